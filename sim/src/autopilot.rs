@@ -1,0 +1,1 @@
+//! TODO: `autopilot` (see docs/DESIGN.md).

@@ -1,0 +1,1 @@
+//! TODO: `fleet` (see docs/DESIGN.md).

@@ -1,0 +1,1 @@
+//! TODO: `links` (see docs/DESIGN.md).

@@ -1,0 +1,1 @@
+//! TODO: `mavio` (see docs/DESIGN.md).

@@ -1,0 +1,1 @@
+//! TODO: `protocol` (see docs/DESIGN.md).

@@ -1,0 +1,1 @@
+//! TODO: `analyze` (see docs/DESIGN.md).

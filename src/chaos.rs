@@ -1,0 +1,1 @@
+//! TODO: `chaos` (see docs/DESIGN.md).

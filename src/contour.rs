@@ -1,0 +1,1 @@
+//! TODO: `contour` (see docs/DESIGN.md).

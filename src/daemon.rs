@@ -1,0 +1,1 @@
+//! TODO: `daemon` (see docs/DESIGN.md).

@@ -1,0 +1,1 @@
+//! TODO: `geo` (see docs/DESIGN.md).

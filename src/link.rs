@@ -1,0 +1,1 @@
+//! TODO: `link` (see docs/DESIGN.md).

@@ -1,0 +1,1 @@
+//! TODO: `mission` (see docs/DESIGN.md).

@@ -1,0 +1,1 @@
+//! TODO: `plan` (see docs/DESIGN.md).

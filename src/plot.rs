@@ -1,0 +1,1 @@
+//! TODO: `plot` (see docs/DESIGN.md).

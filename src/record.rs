@@ -1,0 +1,1 @@
+//! TODO: `record` (see docs/DESIGN.md).

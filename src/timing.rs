@@ -1,0 +1,1 @@
+//! TODO: `timing` (see docs/DESIGN.md).

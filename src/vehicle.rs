@@ -1,0 +1,1 @@
+//! TODO: `vehicle` (see docs/DESIGN.md).
