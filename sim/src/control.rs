@@ -2,14 +2,31 @@
 //! -> mixer.
 //!
 //! CONTRACT (owned by the physics/control engineer; extend, don't rename).
+//!
+//! The structure follows PX4/ArduPilot multicopter control: a square-root position controller
+//! (linear near the target, constant deceleration far away, as ArduPilot's `sqrt_controller`)
+//! feeding a velocity PID with anti-windup, an acceleration -> thrust-vector step with a
+//! vertical-priority tilt limit, a quaternion attitude P controller that corrects tilt before
+//! yaw (PX4's reduced-attitude weighting), a body-rate PID in angular-acceleration units (so
+//! the same gains fly any inertia) and a mixer that keeps roll/pitch authority when a motor
+//! saturates and sacrifices yaw first. Nothing in `update` allocates.
 
-use nalgebra::Vector3;
+use std::f64::consts::PI;
 
-use crate::model::QuadModel;
+use nalgebra::{Matrix3, Matrix4, Quaternion, Rotation3, UnitQuaternion, Vector3, Vector4};
+
+use crate::model::{QuadModel, GRAVITY};
 use crate::physics::BodyState;
 
 /// What the autopilot asks the controller to do. `None` fields are not controlled
 /// (that is how type_mask "ignore" bits arrive here). All NED, metres from home.
+///
+/// * `pos` Some: position control, `vel`/`acc` (when Some) are feed-forward.
+/// * `pos` None, `vel` Some: velocity control, `acc` is feed-forward.
+/// * only `acc` Some: acceleration control.
+/// * none of the three: hold the position where the vehicle was when this began.
+/// * `yaw` Some: yaw control (`yaw_rate` is feed-forward); `yaw_rate` only: integrate it;
+///   neither: hold the current yaw.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Setpoint {
     pub pos: Option<Vector3<f64>>,
@@ -33,26 +50,564 @@ pub struct ControlLimits {
     pub max_yaw_rate: f64,
 }
 
+impl Default for ControlLimits {
+    /// 12 m/s horizontal, 5 up, 3 down, 8 m/s^2, 35 deg tilt, 200 deg/s yaw.
+    fn default() -> Self {
+        ControlLimits {
+            max_speed_xy: 12.0,
+            max_speed_up: 5.0,
+            max_speed_down: 3.0,
+            max_accel_xy: 8.0,
+            max_tilt: 35f64.to_radians(),
+            max_yaw_rate: 200f64.to_radians(),
+        }
+    }
+}
+
+/// Controller gains. Rate-loop gains are in angular-acceleration units (rad/s^2 per rad/s), so
+/// they are independent of inertia; the motor lag sets how fast the rate loop may be.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gains {
+    /// Position P, 1/s (horizontal, vertical).
+    pub pos_p_xy: f64,
+    pub pos_p_z: f64,
+    /// Deceleration the square-root position controller plans with, m/s^2. The horizontal
+    /// one is capped at a fraction of `ControlLimits::max_accel_xy` at run time.
+    pub pos_decel_xy: f64,
+    pub pos_decel_z: f64,
+    /// Velocity PID (acceleration per m/s error).
+    pub vel_p_xy: f64,
+    pub vel_i_xy: f64,
+    pub vel_p_z: f64,
+    pub vel_i_z: f64,
+    /// Velocity-integrator limits, m/s^2.
+    pub vel_i_max_xy: f64,
+    pub vel_i_max_z: f64,
+    /// Attitude P, 1/s (roll/pitch, yaw).
+    pub att_p_rp: f64,
+    pub att_p_yaw: f64,
+    /// Maximum roll/pitch rate setpoint, rad/s.
+    pub max_rate_rp: f64,
+    /// Body-rate PID (p, q, r).
+    pub rate_p: Vector3<f64>,
+    pub rate_i: Vector3<f64>,
+    pub rate_d: Vector3<f64>,
+    /// Rate-integrator limit, rad/s^2.
+    pub rate_i_max: Vector3<f64>,
+    /// Cut-off of the rate-derivative low-pass, Hz.
+    pub rate_d_cutoff_hz: f64,
+}
+
+impl Gains {
+    /// Gains tuned for a model: the rate loop is placed relative to the motor time constant
+    /// (damping ~0.7 against the motor lag), the outer loops are model independent.
+    pub fn for_model(model: &QuadModel) -> Gains {
+        let tau = model.motor_time_constant.max(0.005);
+        let k_rate = 0.5 / tau;
+        Gains {
+            pos_p_xy: 1.0,
+            pos_p_z: 1.0,
+            pos_decel_xy: 4.0,
+            pos_decel_z: 2.5,
+            vel_p_xy: 3.0,
+            vel_i_xy: 0.6,
+            vel_p_z: 4.0,
+            vel_i_z: 2.0,
+            vel_i_max_xy: 3.0,
+            vel_i_max_z: 4.0,
+            att_p_rp: k_rate / 3.0,
+            att_p_yaw: 2.8,
+            max_rate_rp: 220f64.to_radians(),
+            rate_p: Vector3::new(k_rate, k_rate, 0.4 * k_rate),
+            rate_i: Vector3::new(0.5 * k_rate, 0.5 * k_rate, 0.2 * k_rate),
+            rate_d: Vector3::zeros(),
+            rate_i_max: Vector3::new(30.0, 30.0, 10.0),
+            rate_d_cutoff_hz: 30.0,
+        }
+    }
+}
+
 /// The cascade controller state (integrators, filters).
 #[derive(Debug, Clone)]
 pub struct Controller {
     pub limits: ControlLimits,
+    pub gains: Gains,
+    mass: f64,
+    inertia: Matrix3<f64>,
+    max_total_thrust: f64,
+    /// Per motor: normalised level per unit of (collective N, roll N m, pitch N m, yaw N m).
+    mix: [Vector4<f64>; 4],
+    vel_int: Vector3<f64>,
+    rate_int: Vector3<f64>,
+    rate_d_state: Vector3<f64>,
+    prev_rates: Option<Vector3<f64>>,
+    yaw_target: Option<f64>,
+    hold_pos: Option<Vector3<f64>>,
+    accel_saturated: [bool; 3],
+    mixer_saturated_rp: bool,
+    mixer_saturated_yaw: bool,
+    out: [f64; 4],
+}
+
+/// Intermediate values of the last `update`, for telemetry and tests.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlDebug {
+    pub vel_sp: Vector3<f64>,
+    pub acc_sp: Vector3<f64>,
+    pub thrust: f64,
+    pub rate_sp: Vector3<f64>,
 }
 
 impl Controller {
     pub fn new(model: &QuadModel) -> Controller {
-        let _ = model;
-        todo!("physics engineer")
+        Controller::with_gains(model, Gains::for_model(model), ControlLimits::default())
+    }
+
+    /// A controller with explicit gains and limits.
+    pub fn with_gains(model: &QuadModel, gains: Gains, limits: ControlLimits) -> Controller {
+        // Allocation: [T, tx, ty, tz] = A * thrusts; the mixer is its inverse in units of
+        // the motor's full thrust.
+        let pos = model.rotor_positions();
+        let dirs = model.spin_directions();
+        let mut a = Matrix4::zeros();
+        for i in 0..4 {
+            a[(0, i)] = 1.0;
+            a[(1, i)] = -pos[i].y;
+            a[(2, i)] = pos[i].x;
+            a[(3, i)] = dirs[i] * model.torque_per_thrust;
+        }
+        let inv = a.try_inverse().unwrap_or_else(Matrix4::zeros) / model.max_thrust_per_motor;
+        let mix = [0, 1, 2, 3].map(|i| inv.row(i).transpose());
+        Controller {
+            limits,
+            gains,
+            mass: model.mass,
+            inertia: model.inertia,
+            max_total_thrust: model.max_total_thrust(),
+            mix,
+            vel_int: Vector3::zeros(),
+            rate_int: Vector3::zeros(),
+            rate_d_state: Vector3::zeros(),
+            prev_rates: None,
+            yaw_target: None,
+            hold_pos: None,
+            accel_saturated: [false; 3],
+            mixer_saturated_rp: false,
+            mixer_saturated_yaw: false,
+            out: [0.0; 4],
+        }
     }
 
     /// One control step: normalised motor commands (0..1) for the current state.
     pub fn update(&mut self, sp: &Setpoint, state: &BodyState, dt: f64) -> [f64; 4] {
-        let _ = (sp, state, dt);
-        todo!("physics engineer")
+        self.update_debug(sp, state, dt).0
+    }
+
+    /// `update`, also returning the intermediate setpoints.
+    pub fn update_debug(
+        &mut self,
+        sp: &Setpoint,
+        state: &BodyState,
+        dt: f64,
+    ) -> ([f64; 4], ControlDebug) {
+        let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
+        let g = self.gains;
+        let lim = self.limits;
+        let mut dbg = ControlDebug::default();
+
+        if state.landed {
+            // Nothing to integrate against while the ground holds the airframe.
+            self.vel_int = Vector3::zeros();
+            self.rate_int = Vector3::zeros();
+        }
+
+        // --- Translational loops -> desired acceleration (NED) ---
+        let finite = |v: &Option<Vector3<f64>>| v.filter(|v| v.iter().all(|c| c.is_finite()));
+        let (sp_pos, sp_vel, sp_acc) = (finite(&sp.pos), finite(&sp.vel), finite(&sp.acc));
+        let hold = sp_pos.is_none() && sp_vel.is_none() && sp_acc.is_none();
+        if hold {
+            if self.hold_pos.is_none() {
+                self.hold_pos = Some(state.pos);
+            }
+        } else {
+            self.hold_pos = None;
+        }
+        let pos_target = sp_pos.or(self.hold_pos);
+
+        let acc_sp = if pos_target.is_some() || sp_vel.is_some() {
+            let mut vel_sp = match pos_target {
+                Some(p) => {
+                    let e = p - state.pos;
+                    let decel_xy = g.pos_decel_xy.min(0.6 * lim.max_accel_xy).max(0.1);
+                    let exy = Vector3::new(e.x, e.y, 0.0);
+                    let nxy = exy.norm();
+                    let mut v = if nxy > 1e-9 {
+                        exy * (sqrt_controller(nxy, g.pos_p_xy, decel_xy) / nxy)
+                    } else {
+                        Vector3::zeros()
+                    };
+                    v.z = sqrt_controller_signed(e.z, g.pos_p_z, g.pos_decel_z);
+                    v + sp_vel.unwrap_or_else(Vector3::zeros)
+                }
+                None => sp_vel.unwrap_or_else(Vector3::zeros),
+            };
+            let vxy = vel_sp.xy().norm();
+            if vxy > lim.max_speed_xy && vxy > 0.0 {
+                let k = lim.max_speed_xy / vxy;
+                vel_sp.x *= k;
+                vel_sp.y *= k;
+            }
+            vel_sp.z = vel_sp.z.clamp(-lim.max_speed_up, lim.max_speed_down);
+            dbg.vel_sp = vel_sp;
+
+            let ev = vel_sp - state.vel;
+            let kp = Vector3::new(g.vel_p_xy, g.vel_p_xy, g.vel_p_z);
+            let ki = Vector3::new(g.vel_i_xy, g.vel_i_xy, g.vel_i_z);
+            let imax = Vector3::new(g.vel_i_max_xy, g.vel_i_max_xy, g.vel_i_max_z);
+            for k in 0..3 {
+                // Conditional integration: never push further into a saturated output.
+                let pushing = self.accel_saturated[k] && ev[k] * self.vel_int[k] > 0.0;
+                if !pushing && !state.landed {
+                    self.vel_int[k] =
+                        (self.vel_int[k] + ki[k] * ev[k] * dt).clamp(-imax[k], imax[k]);
+                }
+            }
+            kp.component_mul(&ev) + self.vel_int + sp_acc.unwrap_or_else(Vector3::zeros)
+        } else {
+            self.vel_int = Vector3::zeros();
+            sp_acc.unwrap_or_else(Vector3::zeros)
+        };
+
+        // --- Acceleration -> thrust vector (vertical priority, tilt and thrust limits) ---
+        let (f, sat) = self.thrust_vector(acc_sp);
+        self.accel_saturated = sat;
+        dbg.acc_sp = acc_sp;
+        let fnorm = f.norm();
+        let z_des = if fnorm > 1e-9 {
+            -f / fnorm
+        } else {
+            Vector3::z()
+        };
+        let body_z = state.att * Vector3::z();
+        // Thrust along the body axis actually available: less when still tilting the wrong way.
+        let collective = (-f.dot(&body_z)).clamp(0.0, self.max_total_thrust);
+        dbg.thrust = collective;
+
+        // --- Yaw target ---
+        let (_, _, yaw_now) = state.euler();
+        let yaw_rate_ff = sp
+            .yaw_rate
+            .filter(|r| r.is_finite())
+            .map(|r| r.clamp(-lim.max_yaw_rate, lim.max_yaw_rate));
+        let yaw_sp = match (sp.yaw.filter(|y| y.is_finite()), yaw_rate_ff) {
+            (Some(y), _) => wrap_pi(y),
+            (None, Some(r)) => wrap_pi(self.yaw_target.unwrap_or(yaw_now) + r * dt),
+            (None, None) => self.yaw_target.unwrap_or(yaw_now),
+        };
+        self.yaw_target = Some(yaw_sp);
+
+        // --- Attitude (quaternion error, tilt before yaw) -> body-rate setpoint ---
+        let q_des = attitude_from_z_yaw(&z_des, yaw_sp);
+        let mut rate_sp = self.attitude_rates(&state.att, &body_z, &z_des, &q_des);
+        if let Some(r) = yaw_rate_ff {
+            rate_sp += state.att.inverse() * Vector3::new(0.0, 0.0, r);
+        }
+        rate_sp.x = rate_sp.x.clamp(-g.max_rate_rp, g.max_rate_rp);
+        rate_sp.y = rate_sp.y.clamp(-g.max_rate_rp, g.max_rate_rp);
+        rate_sp.z = rate_sp.z.clamp(-lim.max_yaw_rate, lim.max_yaw_rate);
+        dbg.rate_sp = rate_sp;
+
+        // --- Body-rate PID -> torque ---
+        let er = rate_sp - state.rates;
+        let rates_dot = match (self.prev_rates, dt > 0.0) {
+            (Some(p), true) => (state.rates - p) / dt,
+            _ => Vector3::zeros(),
+        };
+        self.prev_rates = Some(state.rates);
+        if dt > 0.0 {
+            let a = 1.0 - (-2.0 * PI * g.rate_d_cutoff_hz * dt).exp();
+            self.rate_d_state += (rates_dot - self.rate_d_state) * a;
+        }
+        for k in 0..3 {
+            let sat = if k < 2 {
+                self.mixer_saturated_rp
+            } else {
+                self.mixer_saturated_yaw
+            };
+            let pushing = sat && er[k] * self.rate_int[k] > 0.0;
+            if !pushing && !state.landed {
+                self.rate_int[k] = (self.rate_int[k] + g.rate_i[k] * er[k] * dt)
+                    .clamp(-g.rate_i_max[k], g.rate_i_max[k]);
+            }
+        }
+        let alpha_sp = g.rate_p.component_mul(&er) + self.rate_int
+            - g.rate_d.component_mul(&self.rate_d_state);
+        let torque = self.inertia * alpha_sp + state.rates.cross(&(self.inertia * state.rates));
+
+        // --- Mixer ---
+        self.out = self.mix(collective, &torque);
+        (self.out, dbg)
     }
 
     /// Forget integrators (on arming, mode changes).
     pub fn reset(&mut self) {
-        todo!("physics engineer")
+        self.vel_int = Vector3::zeros();
+        self.rate_int = Vector3::zeros();
+        self.rate_d_state = Vector3::zeros();
+        self.prev_rates = None;
+        self.yaw_target = None;
+        self.hold_pos = None;
+        self.accel_saturated = [false; 3];
+        self.mixer_saturated_rp = false;
+        self.mixer_saturated_yaw = false;
+        self.out = [0.0; 4];
+    }
+
+    /// The last motor commands `update` returned.
+    pub fn last_output(&self) -> [f64; 4] {
+        self.out
+    }
+
+    /// Desired force (NED, N) for a desired acceleration, with the vertical component given
+    /// priority, then the tilt and total-thrust limits on the horizontal part. Also reports per
+    /// axis whether the acceleration was cut (for integrator anti-windup).
+    fn thrust_vector(&self, acc: Vector3<f64>) -> (Vector3<f64>, [bool; 3]) {
+        let lim = self.limits;
+        let m = self.mass;
+        let t_max = 0.95 * self.max_total_thrust;
+        let t_min = 0.08 * self.max_total_thrust;
+        let mut sat = [false; 3];
+
+        let up_wanted = m * (GRAVITY - acc.z);
+        let up = up_wanted.clamp(t_min, t_max);
+        sat[2] = up != up_wanted;
+
+        let mut axy = acc.xy();
+        let n = axy.norm();
+        if n > lim.max_accel_xy && n > 0.0 {
+            axy *= lim.max_accel_xy / n;
+            sat[0] = true;
+            sat[1] = true;
+        }
+        let tilt = lim.max_tilt.clamp(0.0, 89f64.to_radians());
+        let max_h = (up * tilt.tan()).min((t_max * t_max - up * up).max(0.0).sqrt());
+        let mut fxy = axy * m;
+        let nf = fxy.norm();
+        if nf > max_h && nf > 0.0 {
+            fxy *= max_h / nf;
+            sat[0] = true;
+            sat[1] = true;
+        }
+        (Vector3::new(fxy.x, fxy.y, -up), sat)
+    }
+
+    /// PX4-style attitude control: rotate the thrust axis first, and let yaw follow with a
+    /// lower weight, so large yaw errors never cost tilt authority.
+    fn attitude_rates(
+        &self,
+        q: &UnitQuaternion<f64>,
+        body_z: &Vector3<f64>,
+        z_des: &Vector3<f64>,
+        q_des: &UnitQuaternion<f64>,
+    ) -> Vector3<f64> {
+        let g = self.gains;
+        let yaw_w = if g.att_p_rp > 0.0 {
+            (g.att_p_yaw / g.att_p_rp).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let q_red = UnitQuaternion::rotation_between(body_z, z_des)
+            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI));
+        let qd_red = q_red * q;
+        let mut q_mix = (qd_red.inverse() * q_des).into_inner();
+        if q_mix.w < 0.0 {
+            q_mix = -q_mix;
+        }
+        let w = q_mix.w.clamp(-1.0, 1.0);
+        let z = q_mix.k.clamp(-1.0, 1.0);
+        let yaw_part = UnitQuaternion::new_normalize(Quaternion::new(
+            (yaw_w * w.acos()).cos(),
+            0.0,
+            0.0,
+            (yaw_w * z.asin()).sin(),
+        ));
+        let qd = qd_red * yaw_part;
+        let mut qe = (q.inverse() * qd).into_inner();
+        if qe.w < 0.0 {
+            qe = -qe;
+        }
+        let eq = 2.0 * qe.imag();
+        let yaw_gain = if yaw_w > 1e-4 {
+            g.att_p_yaw / yaw_w
+        } else {
+            0.0
+        };
+        Vector3::new(g.att_p_rp * eq.x, g.att_p_rp * eq.y, yaw_gain * eq.z)
+    }
+
+    /// Mix collective thrust (N) and body torques (N m) into motor levels 0..1. Roll/pitch are
+    /// scaled down only if their spread alone exceeds the motor range, the collective is shifted
+    /// to fit them, and yaw gets what headroom is left.
+    fn mix(&mut self, collective: f64, torque: &Vector3<f64>) -> [f64; 4] {
+        let mut thr = [0.0; 4];
+        let mut rp = [0.0; 4];
+        let mut yaw = [0.0; 4];
+        for i in 0..4 {
+            let c = &self.mix[i];
+            thr[i] = c[0] * collective;
+            rp[i] = c[1] * torque.x + c[2] * torque.y;
+            yaw[i] = c[3] * torque.z;
+        }
+        let mut sat_rp = false;
+        let (mut lo, mut hi) = min_max(&rp);
+        if hi - lo > 1.0 {
+            let k = 1.0 / (hi - lo);
+            for v in &mut rp {
+                *v *= k;
+            }
+            lo *= k;
+            hi *= k;
+            sat_rp = true;
+        }
+        // Shift the collective (same for all motors in symmetric frames) so roll/pitch fit.
+        let base = thr.iter().sum::<f64>() / 4.0;
+        let shifted = base.clamp(-lo, 1.0 - hi);
+        if (shifted - base).abs() > 1e-12 {
+            sat_rp = true;
+        }
+        let mut out = [0.0; 4];
+        for i in 0..4 {
+            out[i] = shifted + (thr[i] - base) + rp[i];
+        }
+        // Yaw: the largest common scale that keeps every motor in range.
+        let mut s: f64 = 1.0;
+        for i in 0..4 {
+            if yaw[i] > 1e-12 {
+                s = s.min((1.0 - out[i]) / yaw[i]);
+            } else if yaw[i] < -1e-12 {
+                s = s.min(-out[i] / yaw[i]);
+            }
+        }
+        let s = s.clamp(0.0, 1.0);
+        self.mixer_saturated_rp = sat_rp;
+        self.mixer_saturated_yaw = s < 1.0;
+        for i in 0..4 {
+            out[i] = (out[i] + s * yaw[i]).clamp(0.0, 1.0);
+        }
+        out
+    }
+}
+
+/// ArduPilot's square-root controller for a non-negative error: linear (gain `p`) near zero,
+/// and the speed from which `decel` stops exactly at the target further away.
+fn sqrt_controller(error: f64, p: f64, decel: f64) -> f64 {
+    if p <= 0.0 {
+        return (2.0 * decel * error).sqrt();
+    }
+    let linear = decel / (p * p);
+    if error > linear {
+        (2.0 * decel * (error - linear / 2.0)).sqrt()
+    } else {
+        p * error
+    }
+}
+
+fn sqrt_controller_signed(error: f64, p: f64, decel: f64) -> f64 {
+    error.signum() * sqrt_controller(error.abs(), p, decel)
+}
+
+fn min_max(v: &[f64; 4]) -> (f64, f64) {
+    v.iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        })
+}
+
+/// Wrap an angle to (-pi, pi].
+pub fn wrap_pi(a: f64) -> f64 {
+    let r = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if r <= -PI {
+        r + 2.0 * PI
+    } else {
+        r
+    }
+}
+
+/// The attitude whose body z axis is `z_des` (unit, NED) and whose heading is `yaw`.
+fn attitude_from_z_yaw(z_des: &Vector3<f64>, yaw: f64) -> UnitQuaternion<f64> {
+    let x_c = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let mut y_b = z_des.cross(&x_c);
+    if y_b.norm_squared() < 1e-12 {
+        // Thrust axis horizontal along the heading: any perpendicular will do.
+        y_b = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+    }
+    let y_b = y_b.normalize();
+    let x_b = y_b.cross(z_des);
+    let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x_b, y_b, *z_des]));
+    UnitQuaternion::from_rotation_matrix(&r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::{Environment, Quad};
+
+    fn fly(model: &str, sp: Setpoint, secs: f64) -> (Quad, Controller) {
+        let m = QuadModel::by_name(model).unwrap();
+        let mut c = Controller::new(&m);
+        let mut q = Quad::new(m, Environment::default(), 7);
+        let dt = 1.0 / 400.0;
+        for _ in 0..(secs / dt) as usize {
+            let cmd = c.update(&sp, &q.state, dt);
+            q.step(cmd, dt);
+        }
+        (q, c)
+    }
+
+    #[test]
+    fn wrap_pi_range() {
+        for a in [-10.0, -PI, -1.0, 0.0, 1.0, PI, 7.0, 100.0] {
+            let w = wrap_pi(a);
+            assert!(w > -PI - 1e-12 && w <= PI + 1e-12);
+            assert!(
+                ((a - w) / (2.0 * PI)).fract().abs() < 1e-9
+                    || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9
+            );
+        }
+    }
+
+    #[test]
+    fn attitude_from_level_z_is_pure_yaw() {
+        let q = attitude_from_z_yaw(&Vector3::z(), 0.7);
+        let (r, p, y) = q.euler_angles();
+        assert!(r.abs() < 1e-12 && p.abs() < 1e-12 && (y - 0.7).abs() < 1e-12);
+    }
+
+    #[test]
+    fn takes_off_to_a_position_on_both_models() {
+        for model in QuadModel::names() {
+            let sp = Setpoint {
+                pos: Some(Vector3::new(0.0, 0.0, -5.0)),
+                ..Default::default()
+            };
+            let (q, _) = fly(model, sp, 10.0);
+            assert!(!q.state.landed);
+            assert!(
+                (q.state.pos - Vector3::new(0.0, 0.0, -5.0)).norm() < 0.05,
+                "{model}: {:?}",
+                q.state.pos
+            );
+        }
+    }
+
+    #[test]
+    fn mixer_keeps_roll_when_saturated() {
+        let m = QuadModel::by_name("default").unwrap();
+        let mut c = Controller::new(&m);
+        // Full collective plus a large roll torque: roll must survive, collective gives way.
+        let out = c.mix(m.max_total_thrust(), &Vector3::new(2.0, 0.0, 1.0));
+        let rolled = (out[1] + out[2]) - (out[0] + out[3]);
+        assert!(rolled > 0.5, "{out:?}");
+        assert!(out.iter().all(|v| (0.0..=1.0).contains(v)));
     }
 }
