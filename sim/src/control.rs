@@ -83,6 +83,13 @@ pub struct Gains {
     /// Velocity-integrator limits, m/s^2.
     pub vel_i_max_xy: f64,
     pub vel_i_max_z: f64,
+    /// Vertical slew limit of the velocity setpoint, m/s^2 (horizontal uses
+    /// `ControlLimits::max_accel_xy`). Shaping the setpoint keeps the velocity loop from
+    /// overshooting after steps.
+    pub vel_slew_z: f64,
+    /// Jerk with which a setpoint ramp tapers off, m/s^3 (horizontal, vertical).
+    pub vel_jerk_xy: f64,
+    pub vel_jerk_z: f64,
     /// Attitude P, 1/s (roll/pitch, yaw).
     pub att_p_rp: f64,
     pub att_p_yaw: f64,
@@ -103,10 +110,12 @@ impl Gains {
     /// (damping ~0.7 against the motor lag), the outer loops are model independent.
     pub fn for_model(model: &QuadModel) -> Gains {
         let tau = model.motor_time_constant.max(0.005);
-        let k_rate = 0.5 / tau;
+        // Rate loop against the motor lag: tau s^2 + (1 + D) s + K = 0 with D = 0.5 and
+        // K = 1.1 / tau gives damping ~0.7 at ~1/tau rad/s.
+        let k_rate = 1.1 / tau;
         Gains {
-            pos_p_xy: 1.0,
-            pos_p_z: 1.0,
+            pos_p_xy: 2.2,
+            pos_p_z: 1.5,
             pos_decel_xy: 4.0,
             pos_decel_z: 2.5,
             vel_p_xy: 3.0,
@@ -115,12 +124,15 @@ impl Gains {
             vel_i_z: 2.0,
             vel_i_max_xy: 3.0,
             vel_i_max_z: 4.0,
-            att_p_rp: k_rate / 3.0,
+            vel_slew_z: 4.0,
+            vel_jerk_xy: 5.0,
+            vel_jerk_z: 10.0,
+            att_p_rp: k_rate / 4.0,
             att_p_yaw: 2.8,
             max_rate_rp: 220f64.to_radians(),
-            rate_p: Vector3::new(k_rate, k_rate, 0.4 * k_rate),
-            rate_i: Vector3::new(0.5 * k_rate, 0.5 * k_rate, 0.2 * k_rate),
-            rate_d: Vector3::zeros(),
+            rate_p: Vector3::new(k_rate, k_rate, 0.25 * k_rate),
+            rate_i: Vector3::new(0.3 * k_rate, 0.3 * k_rate, 0.1 * k_rate),
+            rate_d: Vector3::new(0.5, 0.5, 0.0),
             rate_i_max: Vector3::new(30.0, 30.0, 10.0),
             rate_d_cutoff_hz: 30.0,
         }
@@ -143,6 +155,10 @@ pub struct Controller {
     prev_rates: Option<Vector3<f64>>,
     yaw_target: Option<f64>,
     hold_pos: Option<Vector3<f64>>,
+    vel_sp_prev: Option<Vector3<f64>>,
+    /// Direction of the active setpoint ramp (zero when not ramping).
+    ramp_dir_xy: nalgebra::Vector2<f64>,
+    ramp_dir_z: f64,
     accel_saturated: [bool; 3],
     mixer_saturated_rp: bool,
     mixer_saturated_yaw: bool,
@@ -191,6 +207,9 @@ impl Controller {
             prev_rates: None,
             yaw_target: None,
             hold_pos: None,
+            vel_sp_prev: None,
+            ramp_dir_xy: nalgebra::Vector2::zeros(),
+            ramp_dir_z: 0.0,
             accel_saturated: [false; 3],
             mixer_saturated_rp: false,
             mixer_saturated_yaw: false,
@@ -235,19 +254,38 @@ impl Controller {
         let pos_target = sp_pos.or(self.hold_pos);
 
         let acc_sp = if pos_target.is_some() || sp_vel.is_some() {
+            // Acceleration the position loop's own output implies (derivative of the square-
+            // root curve along the closing speed), fed forward so braking starts on time.
+            let mut pos_ff = Vector3::zeros();
             let mut vel_sp = match pos_target {
                 Some(p) => {
                     let e = p - state.pos;
-                    let decel_xy = g.pos_decel_xy.min(0.6 * lim.max_accel_xy).max(0.1);
+                    let v_ff = sp_vel.unwrap_or_else(Vector3::zeros);
+                    let v_rel = state.vel - v_ff;
+                    let tilt_acc = GRAVITY * lim.max_tilt.clamp(0.0, 1.4).tan();
+                    let decel_xy = g
+                        .pos_decel_xy
+                        .min(0.6 * lim.max_accel_xy)
+                        .min(0.6 * tilt_acc)
+                        .max(0.1);
                     let exy = Vector3::new(e.x, e.y, 0.0);
                     let nxy = exy.norm();
-                    let mut v = if nxy > 1e-9 {
-                        exy * (sqrt_controller(nxy, g.pos_p_xy, decel_xy) / nxy)
-                    } else {
-                        Vector3::zeros()
-                    };
-                    v.z = sqrt_controller_signed(e.z, g.pos_p_z, g.pos_decel_z);
-                    v + sp_vel.unwrap_or_else(Vector3::zeros)
+                    let mut v = Vector3::zeros();
+                    if nxy > 1e-9 {
+                        let dir = exy / nxy;
+                        let (speed, slope) = sqrt_controller(nxy, g.pos_p_xy, decel_xy);
+                        v = dir * speed;
+                        if speed < lim.max_speed_xy {
+                            let closing = v_rel.dot(&dir);
+                            pos_ff = -dir * (slope * closing).clamp(-decel_xy, decel_xy);
+                        }
+                    }
+                    let (vz, slope_z) = sqrt_controller(e.z.abs(), g.pos_p_z, g.pos_decel_z);
+                    v.z = e.z.signum() * vz;
+                    let closing_z = v_rel.z * e.z.signum();
+                    pos_ff.z =
+                        -e.z.signum() * (slope_z * closing_z).clamp(-g.pos_decel_z, g.pos_decel_z);
+                    v + v_ff
                 }
                 None => sp_vel.unwrap_or_else(Vector3::zeros),
             };
@@ -258,6 +296,46 @@ impl Controller {
                 vel_sp.y *= k;
             }
             vel_sp.z = vel_sp.z.clamp(-lim.max_speed_up, lim.max_speed_down);
+            // Jumps in the setpoint (a new target, a changed speed limit) become a ramp at the
+            // tilt-feasible acceleration that tapers off with a bounded jerk; the ramp's
+            // acceleration is fed forward and the integrator rests meanwhile, so the vehicle
+            // follows the ramp instead of overshooting its end. Smooth setpoints (trajectories
+            // with their own feed-forward) never trigger it.
+            let prev = self.vel_sp_prev.unwrap_or(state.vel);
+            let mut slew_acc = Vector3::zeros();
+            let mut slewing = [false; 3];
+            let tilt_acc = GRAVITY * lim.max_tilt.clamp(0.0, 1.4).tan();
+            let acc_xy = lim.max_accel_xy.min(0.8 * tilt_acc).max(0.1);
+            let (dv_xy, ramp_xy) = ramp(
+                vel_sp.xy() - prev.xy(),
+                &mut self.ramp_dir_xy,
+                acc_xy,
+                g.vel_jerk_xy,
+                dt,
+            );
+            if let Some(a) = ramp_xy {
+                vel_sp.x = prev.x + dv_xy.x;
+                vel_sp.y = prev.y + dv_xy.y;
+                slew_acc.x = a.x;
+                slew_acc.y = a.y;
+                slewing[0] = true;
+                slewing[1] = true;
+            }
+            let mut dir_z = nalgebra::Vector2::new(self.ramp_dir_z, 0.0);
+            let (dv_z, ramp_z) = ramp(
+                nalgebra::Vector2::new(vel_sp.z - prev.z, 0.0),
+                &mut dir_z,
+                g.vel_slew_z,
+                g.vel_jerk_z,
+                dt,
+            );
+            self.ramp_dir_z = dir_z.x;
+            if let Some(a) = ramp_z {
+                vel_sp.z = prev.z + dv_z.x;
+                slew_acc.z = a.x;
+                slewing[2] = true;
+            }
+            self.vel_sp_prev = Some(vel_sp);
             dbg.vel_sp = vel_sp;
 
             let ev = vel_sp - state.vel;
@@ -267,14 +345,24 @@ impl Controller {
             for k in 0..3 {
                 // Conditional integration: never push further into a saturated output.
                 let pushing = self.accel_saturated[k] && ev[k] * self.vel_int[k] > 0.0;
-                if !pushing && !state.landed {
+                if !pushing && !slewing[k] && !state.landed {
                     self.vel_int[k] =
                         (self.vel_int[k] + ki[k] * ev[k] * dt).clamp(-imax[k], imax[k]);
                 }
             }
-            kp.component_mul(&ev) + self.vel_int + sp_acc.unwrap_or_else(Vector3::zeros)
+            for k in 0..3 {
+                if slewing[k] {
+                    pos_ff[k] = 0.0;
+                }
+            }
+            kp.component_mul(&ev)
+                + self.vel_int
+                + slew_acc
+                + pos_ff
+                + sp_acc.unwrap_or_else(Vector3::zeros)
         } else {
             self.vel_int = Vector3::zeros();
+            self.vel_sp_prev = None;
             sp_acc.unwrap_or_else(Vector3::zeros)
         };
 
@@ -357,6 +445,9 @@ impl Controller {
         self.prev_rates = None;
         self.yaw_target = None;
         self.hold_pos = None;
+        self.vel_sp_prev = None;
+        self.ramp_dir_xy = nalgebra::Vector2::zeros();
+        self.ramp_dir_z = 0.0;
         self.accel_saturated = [false; 3];
         self.mixer_saturated_rp = false;
         self.mixer_saturated_yaw = false;
@@ -499,21 +590,54 @@ impl Controller {
 }
 
 /// ArduPilot's square-root controller for a non-negative error: linear (gain `p`) near zero,
-/// and the speed from which `decel` stops exactly at the target further away.
-fn sqrt_controller(error: f64, p: f64, decel: f64) -> f64 {
+/// and the speed from which `decel` stops exactly at the target further away. Returns the
+/// speed and its derivative with respect to the error.
+fn sqrt_controller(error: f64, p: f64, decel: f64) -> (f64, f64) {
     if p <= 0.0 {
-        return (2.0 * decel * error).sqrt();
+        let v = (2.0 * decel * error).sqrt();
+        return (v, if v > 1e-9 { decel / v } else { 0.0 });
     }
     let linear = decel / (p * p);
     if error > linear {
-        (2.0 * decel * (error - linear / 2.0)).sqrt()
+        let v = (2.0 * decel * (error - linear / 2.0)).sqrt();
+        (v, decel / v)
     } else {
-        p * error
+        (p * error, p)
     }
 }
 
-fn sqrt_controller_signed(error: f64, p: f64, decel: f64) -> f64 {
-    error.signum() * sqrt_controller(error.abs(), p, decel)
+/// One step of a setpoint ramp. `want` is the jump from the ramp's current value to the raw
+/// setpoint. A ramp starts when the jump exceeds what `acc` allows in one step, moves at `acc`
+/// tapering as sqrt(2 jerk distance), and ends when it arrives or the raw setpoint crosses it.
+/// Returns the change to apply and, while ramping, the ramp's acceleration.
+fn ramp(
+    want: nalgebra::Vector2<f64>,
+    dir: &mut nalgebra::Vector2<f64>,
+    acc: f64,
+    jerk: f64,
+    dt: f64,
+) -> (nalgebra::Vector2<f64>, Option<nalgebra::Vector2<f64>>) {
+    let d = want.norm();
+    if dt <= 0.0 {
+        return (nalgebra::Vector2::zeros(), None);
+    }
+    let ramping = dir.norm_squared() > 0.0;
+    if !ramping && d <= acc * dt {
+        return (want, None);
+    }
+    if ramping && want.dot(dir) <= 0.0 {
+        // The raw setpoint came back across the ramp: follow it directly again.
+        *dir = nalgebra::Vector2::zeros();
+        return (want, None);
+    }
+    let a = acc.min((2.0 * jerk * d).sqrt());
+    if d <= a * dt {
+        *dir = nalgebra::Vector2::zeros();
+        return (want, None);
+    }
+    let u = want / d;
+    *dir = u;
+    (u * (a * dt), Some(u * a))
 }
 
 fn min_max(v: &[f64; 4]) -> (f64, f64) {

@@ -82,8 +82,8 @@ impl QuadModel {
         }
     }
 
-    /// The paper's 200 g quad (PythonRobotics: m = 0.2 kg, size 0.25 m so rotors at 0.125 m in a
-    /// + layout). PythonRobotics uses unit inertia (1 kg m^2), which for this airframe leaves
+    /// The paper's 200 g quad (PythonRobotics: m = 0.2 kg, size 0.25 m so rotors at 0.125 m in
+    /// a plus layout). PythonRobotics uses unit inertia (1 kg m^2), which for this airframe leaves
     /// about 0.12 rad/s^2 of roll authority: controllable on paper, but far too sluggish to
     /// track anything. We use a physically plausible inertia for a 200 g, 250 mm quad instead.
     pub fn paper_quad() -> QuadModel {
