@@ -1,0 +1,142 @@
+//! The vehicle's clock, estimated from the `time_boot_ms` stamps of its telemetry.
+//!
+//! The trajectory is flown on vehicle time so that a simulator running at K× real time is
+//! flown correctly: between stamps the clock is extrapolated with the measured rate
+//! (vehicle seconds per wall second), and it never runs backwards except on a real reset.
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+/// Samples older than this (wall seconds) no longer shape the rate estimate.
+const RATE_WINDOW_S: f64 = 3.0;
+/// The rate is re-measured only over at least this much wall time, to average out jitter.
+const MIN_RATE_SPAN_S: f64 = 0.3;
+/// A prediction this far (vehicle seconds) from a fresh stamp means the model is stale: snap.
+const SNAP_S: f64 = 0.5;
+
+/// Estimates vehicle time (seconds since boot) at any wall time.
+#[derive(Debug, Clone, Default)]
+pub struct VehicleClock {
+    samples: VecDeque<(f64, f64)>,
+    rate: f64,
+    last_out: Option<f64>,
+    resets: u32,
+}
+
+impl VehicleClock {
+    /// A clock that has seen no stamp yet.
+    pub fn new() -> Self {
+        Self {
+            rate: 1.0,
+            ..Self::default()
+        }
+    }
+
+    /// Feeds a telemetry stamp received at wall time `wall`.
+    pub fn observe(&mut self, wall: Duration, time_boot_ms: u32) {
+        let w = wall.as_secs_f64();
+        let b = f64::from(time_boot_ms) / 1000.0;
+        if let Some(&(_, last_b)) = self.samples.back() {
+            if b + 1.0 < last_b {
+                // The vehicle rebooted (or a different clock source): start over.
+                self.samples.clear();
+                self.last_out = None;
+                self.rate = 1.0;
+                self.resets += 1;
+            } else if b < last_b {
+                // Stamps of different messages interleave slightly out of order: ignore.
+                return;
+            }
+        }
+        if let Some(pred) = self.predict(wall) {
+            if (pred - b).abs() > SNAP_S {
+                self.last_out = None;
+            }
+        }
+        self.samples.push_back((w, b));
+        while let Some(&(w0, _)) = self.samples.front() {
+            if w - w0 > RATE_WINDOW_S && self.samples.len() > 2 {
+                self.samples.pop_front();
+            } else {
+                break;
+            }
+        }
+        if let (Some(&(w0, b0)), Some(&(w1, b1))) = (self.samples.front(), self.samples.back()) {
+            let span = w1 - w0;
+            if span >= MIN_RATE_SPAN_S && b1 > b0 {
+                self.rate = ((b1 - b0) / span).clamp(0.01, 1000.0);
+            }
+        }
+    }
+
+    fn predict(&self, wall: Duration) -> Option<f64> {
+        let &(w1, b1) = self.samples.back()?;
+        Some(b1 + self.rate * (wall.as_secs_f64() - w1).max(0.0))
+    }
+
+    /// Vehicle time (s since boot) at wall time `wall`, or `None` before the first stamp.
+    /// Monotonic between resets.
+    pub fn now(&mut self, wall: Duration) -> Option<f64> {
+        let pred = self.predict(wall)?;
+        let out = match self.last_out {
+            Some(prev) => prev.max(pred),
+            None => pred,
+        };
+        self.last_out = Some(out);
+        Some(out)
+    }
+
+    /// The same as [`Self::now`] without updating the monotonic floor.
+    pub fn peek(&self, wall: Duration) -> Option<f64> {
+        let pred = self.predict(wall)?;
+        Some(self.last_out.map_or(pred, |prev| prev.max(pred)))
+    }
+
+    /// Measured vehicle seconds per wall second.
+    pub fn rate(&self) -> f64 {
+        self.rate
+    }
+
+    /// How many times the vehicle clock restarted (reboots).
+    pub fn resets(&self) -> u32 {
+        self.resets
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ms(x: u64) -> Duration {
+        Duration::from_millis(x)
+    }
+
+    #[test]
+    fn measures_a_tenfold_speedup_and_interpolates() {
+        let mut c = VehicleClock::new();
+        // The vehicle advances 100 ms for every 10 ms of wall time.
+        for i in 0..100u64 {
+            c.observe(ms(i * 10), (i * 100) as u32);
+        }
+        assert!((c.rate() - 10.0).abs() < 1e-6, "rate {}", c.rate());
+        // 5 ms of wall after the last stamp (9.9 s) is 50 ms of vehicle time.
+        let t = c.now(ms(995)).unwrap_or(f64::NAN);
+        assert!((t - 9.95).abs() < 1e-6, "t {t}");
+    }
+
+    #[test]
+    fn never_runs_backwards_on_jitter_and_resets_on_reboot() {
+        let mut c = VehicleClock::new();
+        c.observe(ms(0), 0);
+        c.observe(ms(1000), 1000);
+        let a = c.now(ms(1400)).unwrap_or(f64::NAN);
+        // A late stamp (arrived 100 ms after its time) would pull the prediction back.
+        c.observe(ms(1500), 1300);
+        let b = c.now(ms(1500)).unwrap_or(f64::NAN);
+        assert!(b >= a, "{b} < {a}");
+        c.observe(ms(2000), 10);
+        assert_eq!(c.resets(), 1);
+        let r = c.now(ms(2000)).unwrap_or(f64::NAN);
+        assert!((r - 0.01).abs() < 1e-9);
+    }
+}
