@@ -1,1 +1,519 @@
-//! TODO: `daemon` (see docs/DESIGN.md).
+//! The fleet supervisor and the daemon's own MAVLink component.
+//!
+//! [`Fleet`] is sans-IO: it owns one [`VehicleMachine`] per mission vehicle and the
+//! [`DaemonComponent`], takes incoming messages and ticks, and produces [`FleetOutput`]s.
+//! [`run_fleet`] is the async loop around it.
+//!
+//! Concurrency: one task ticks every machine. The machines are cheap and purely
+//! computational (a setpoint costs a few microseconds), so one task keeps a 250-vehicle
+//! fleet at 50 Hz well inside a core, makes fleet-wide commands atomic (one COMMAND_ACK that
+//! reflects every vehicle's answer, no cross-task round trips), and keeps the run
+//! deterministic. The I/O (link hub, recorder) lives in other tasks behind [`FleetIo`] and
+//! [`FleetSink`].
+
+pub mod component;
+pub mod params;
+
+pub use component::{
+    ComponentAction, DaemonComponent, FleetAction, Target, DAEMON_COMPONENT, DEFAULT_DAEMON_SYSID,
+};
+pub use params::{Param, ParamError, Settings, YawMode};
+
+use crate::vehicle::{
+    CommandError, ComponentId, MavMessage, Output, Severity, SharedTrajectory, State, SystemId,
+    TrackRow, VehicleCommand, VehicleEvent, VehicleMachine,
+};
+use mavlink::dialects::ardupilotmega as mav;
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::time::{Duration, Instant};
+
+/// Re-plans one vehicle with new settings (HP_SCALE, HP_YAW_MODE). Implemented over
+/// `plan::plan_vehicle` by the caller; the fleet only needs the new trajectory.
+pub trait Replanner: Send {
+    /// The vehicle's trajectory under `settings` (timed for `settings.speed`).
+    fn replan(&self, sysid: SystemId, settings: &Settings) -> Result<SharedTrajectory, String>;
+}
+
+/// Errors of the daemon run loop.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// A link failed in a way the loop cannot ride out.
+    #[error("link: {0}")]
+    Link(String),
+    /// The recorder failed.
+    #[error("recording: {0}")]
+    Record(String),
+    /// Bad configuration (no vehicles, duplicate sysids, ...).
+    #[error("configuration: {0}")]
+    Config(String),
+}
+
+/// What the fleet asks its driver to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FleetOutput {
+    /// Send from the daemon's component; routed by the message's target fields, broadcast
+    /// when it has none.
+    Send(MavMessage),
+    /// A vehicle event (already turned into a STATUSTEXT when it deserves one).
+    Event(SystemId, VehicleEvent),
+    /// A flight-log row.
+    Row(SystemId, TrackRow),
+}
+
+/// One message received on a link.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Incoming {
+    /// Sender system.
+    pub sysid: SystemId,
+    /// Sender component.
+    pub compid: ComponentId,
+    /// The message.
+    pub msg: MavMessage,
+}
+
+/// The fleet: the machines plus the daemon component.
+pub struct Fleet {
+    component: DaemonComponent,
+    vehicles: BTreeMap<SystemId, VehicleMachine>,
+    replanner: Option<Box<dyn Replanner>>,
+    autostart: bool,
+    autostarted: Vec<SystemId>,
+    last_heartbeat: Option<Duration>,
+    outputs: Vec<FleetOutput>,
+}
+
+impl std::fmt::Debug for Fleet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fleet")
+            .field("component", &self.component)
+            .field("vehicles", &self.vehicles.keys().collect::<Vec<_>>())
+            .field("autostart", &self.autostart)
+            .finish()
+    }
+}
+
+fn severity(s: Severity) -> mav::MavSeverity {
+    match s {
+        Severity::Error => mav::MavSeverity::MAV_SEVERITY_ERROR,
+        Severity::Warning => mav::MavSeverity::MAV_SEVERITY_WARNING,
+        Severity::Info => mav::MavSeverity::MAV_SEVERITY_INFO,
+    }
+}
+
+/// A STATUSTEXT, cut to the 50 bytes the message carries (at a char boundary).
+pub fn statustext(sev: mav::MavSeverity, text: &str) -> MavMessage {
+    let mut end = text.len().min(50);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    MavMessage::STATUSTEXT(mav::STATUSTEXT_DATA {
+        severity: sev,
+        text: text[..end].into(),
+    })
+}
+
+impl Fleet {
+    /// A fleet of `vehicles` under the daemon `component`. Fails on duplicate sysids.
+    pub fn new(
+        component: DaemonComponent,
+        vehicles: Vec<VehicleMachine>,
+        replanner: Option<Box<dyn Replanner>>,
+        autostart: bool,
+    ) -> Result<Self, DaemonError> {
+        let mut map = BTreeMap::new();
+        for v in vehicles {
+            let id = v.sysid();
+            if map.insert(id, v).is_some() {
+                return Err(DaemonError::Config(format!(
+                    "duplicate vehicle sysid {}",
+                    id.0
+                )));
+            }
+        }
+        if map.is_empty() {
+            return Err(DaemonError::Config("no vehicles".into()));
+        }
+        if map.len() > 1 && map.contains_key(&component.sysid()) {
+            return Err(DaemonError::Config(
+                "the daemon may share a vehicle's sysid only for a single-vehicle mission".into(),
+            ));
+        }
+        let mut component = component;
+        component.set_shares_vehicle_sysid(map.contains_key(&component.sysid()));
+        Ok(Self {
+            component,
+            vehicles: map,
+            replanner,
+            autostart,
+            autostarted: Vec::new(),
+            last_heartbeat: None,
+            outputs: Vec::new(),
+        })
+    }
+
+    /// The daemon component.
+    pub fn component(&self) -> &DaemonComponent {
+        &self.component
+    }
+
+    /// A vehicle's machine.
+    pub fn vehicle(&self, id: SystemId) -> Option<&VehicleMachine> {
+        self.vehicles.get(&id)
+    }
+
+    /// All vehicles' states.
+    pub fn states(&self) -> Vec<(SystemId, State)> {
+        self.vehicles.iter().map(|(k, v)| (*k, v.state())).collect()
+    }
+
+    /// Takes the outputs produced so far.
+    pub fn drain_outputs(&mut self) -> std::vec::Drain<'_, FleetOutput> {
+        self.outputs.drain(..)
+    }
+
+    /// Earliest wall time at which [`Self::tick`] has work.
+    pub fn next_wakeup(&self, wall: Duration) -> Duration {
+        let hb = self
+            .last_heartbeat
+            .map_or(wall, |t| t + Duration::from_secs(1));
+        self.vehicles
+            .values()
+            .map(|v| v.next_wakeup(wall))
+            .fold(hb, Duration::min)
+    }
+
+    /// Feeds one received message: telemetry to its vehicle, requests to the component.
+    pub fn handle_message(&mut self, wall: Duration, inc: &Incoming) {
+        if inc.sysid == self.component.sysid() && inc.compid == self.component.compid() {
+            return; // our own echo
+        }
+        if let Some(v) = self.vehicles.get_mut(&inc.sysid) {
+            v.handle_message(wall, inc.compid, &inc.msg);
+        }
+        let actions = self.component.handle(&inc.msg);
+        for a in actions {
+            self.apply(wall, a);
+        }
+        self.collect();
+    }
+
+    /// Heartbeat, machine timers, setpoints.
+    pub fn tick(&mut self, wall: Duration) {
+        if self
+            .last_heartbeat
+            .is_none_or(|t| wall >= t + Duration::from_secs(1))
+        {
+            self.last_heartbeat = Some(wall);
+            self.outputs
+                .push(FleetOutput::Send(self.component.heartbeat()));
+        }
+        for v in self.vehicles.values_mut() {
+            v.tick(wall);
+        }
+        if self.autostart {
+            let ready: Vec<SystemId> = self
+                .vehicles
+                .iter()
+                .filter(|(id, v)| v.state() == State::Ready && !self.autostarted.contains(id))
+                .map(|(id, _)| *id)
+                .collect();
+            for id in ready {
+                self.autostarted.push(id);
+                if let Some(v) = self.vehicles.get_mut(&id) {
+                    if let Err(e) = v.command(wall, VehicleCommand::Start) {
+                        let text = format!("autostart: {e}");
+                        self.outputs.push(FleetOutput::Send(statustext(
+                            mav::MavSeverity::MAV_SEVERITY_WARNING,
+                            &text,
+                        )));
+                    }
+                }
+            }
+        }
+        self.collect();
+    }
+
+    /// Stops commanding every vehicle (SIGINT/SIGTERM): one hold request each, then silence.
+    pub fn shutdown(&mut self) {
+        for v in self.vehicles.values_mut() {
+            v.shutdown();
+        }
+        self.collect();
+    }
+
+    fn apply(&mut self, wall: Duration, action: ComponentAction) {
+        match action {
+            ComponentAction::Reply(m) => self.outputs.push(FleetOutput::Send(m)),
+            ComponentAction::ParamRefused(e) => self.outputs.push(FleetOutput::Send(statustext(
+                mav::MavSeverity::MAV_SEVERITY_WARNING,
+                &e.to_string(),
+            ))),
+            ComponentAction::ParamChanged(p, settings) => self.param_changed(wall, p, &settings),
+            ComponentAction::Fleet { command, action } => {
+                let result = self.fleet_command(wall, action);
+                self.outputs
+                    .push(FleetOutput::Send(DaemonComponent::ack(command, result)));
+            }
+        }
+    }
+
+    fn param_changed(&mut self, wall: Duration, p: Param, s: &Settings) {
+        tracing::info!(param = %p, value = s.get(p), "parameter changed");
+        match p {
+            Param::RateHz => self
+                .vehicles
+                .values_mut()
+                .for_each(|v| v.set_rate_hz(s.rate_hz)),
+            Param::Speed => self
+                .vehicles
+                .values_mut()
+                .for_each(|v| v.set_cruise_speed(s.speed)),
+            Param::Scale | Param::YawMode => {
+                let Some(rp) = &self.replanner else {
+                    self.outputs.push(FleetOutput::Send(statustext(
+                        mav::MavSeverity::MAV_SEVERITY_WARNING,
+                        "re-planning unavailable: change ignored",
+                    )));
+                    return;
+                };
+                for (id, v) in self.vehicles.iter_mut() {
+                    match rp.replan(*id, s) {
+                        Ok(plan) => v.replace_plan(wall, plan, s.speed),
+                        Err(e) => {
+                            tracing::warn!(vehicle = id.0, error = %e, "re-plan failed");
+                            self.outputs.push(FleetOutput::Send(statustext(
+                                mav::MavSeverity::MAV_SEVERITY_WARNING,
+                                &format!("V{} re-plan failed: {e}", id.0),
+                            )));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Runs a fleet command; ACCEPTED when at least one addressed vehicle accepted it,
+    /// DENIED when none did (each refusal is also announced by STATUSTEXT).
+    fn fleet_command(&mut self, wall: Duration, action: FleetAction) -> mav::MavResult {
+        let (target, cmd) = match action {
+            FleetAction::Start(t) => (t, VehicleCommand::Start),
+            FleetAction::Pause(t) => (t, VehicleCommand::Pause),
+            FleetAction::Continue(t) => (t, VehicleCommand::Continue),
+            FleetAction::Stop(a) => (Target::All, VehicleCommand::Stop(a)),
+        };
+        let ids: Vec<SystemId> = match target {
+            Target::All => self.vehicles.keys().copied().collect(),
+            Target::Vehicle(id) if self.vehicles.contains_key(&id) => vec![id],
+            Target::Vehicle(id) => {
+                self.outputs.push(FleetOutput::Send(statustext(
+                    mav::MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("no vehicle {}", id.0),
+                )));
+                return mav::MavResult::MAV_RESULT_DENIED;
+            }
+        };
+        let mut accepted = 0;
+        for id in ids {
+            let Some(v) = self.vehicles.get_mut(&id) else {
+                continue;
+            };
+            match v.command(wall, cmd) {
+                Ok(()) => accepted += 1,
+                Err(e) => self.refused(&e),
+            }
+        }
+        if accepted > 0 {
+            mav::MavResult::MAV_RESULT_ACCEPTED
+        } else {
+            mav::MavResult::MAV_RESULT_DENIED
+        }
+    }
+
+    fn refused(&mut self, e: &CommandError) {
+        tracing::warn!(error = %e, "command refused");
+        self.outputs.push(FleetOutput::Send(statustext(
+            mav::MavSeverity::MAV_SEVERITY_WARNING,
+            &e.to_string(),
+        )));
+    }
+
+    fn collect(&mut self) {
+        for (id, v) in self.vehicles.iter_mut() {
+            for o in v.drain_outputs() {
+                match o {
+                    Output::Send(m) => self.outputs.push(FleetOutput::Send(m)),
+                    Output::Row(r) => self.outputs.push(FleetOutput::Row(*id, r)),
+                    Output::Event(e) => {
+                        if let Some(text) = status_line(*id, &e) {
+                            self.outputs.push(FleetOutput::Send(text));
+                        }
+                        self.outputs.push(FleetOutput::Event(*id, e));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The STATUSTEXT announcing a vehicle event: every transition and every notice; the
+/// autopilot's own texts are not repeated.
+fn status_line(id: SystemId, e: &VehicleEvent) -> Option<MavMessage> {
+    match e {
+        VehicleEvent::Transition {
+            to,
+            reason,
+            severity: s,
+            ..
+        } => Some(statustext(
+            severity(*s),
+            &format!("V{} {to}: {reason}", id.0),
+        )),
+        VehicleEvent::Notice { severity: s, text } => Some(statustext(severity(*s), text)),
+        VehicleEvent::AutopilotText { .. } => None,
+    }
+}
+
+/// The transport side of the run loop (the link hub): incoming messages from every link,
+/// and outgoing messages from the daemon's component, routed by their target fields.
+pub trait FleetIo {
+    /// The next incoming message, or `None` when every link is closed.
+    fn recv(&mut self) -> impl Future<Output = Option<Incoming>> + Send;
+    /// Sends a message from the daemon's component. Transient failures (no peer yet,
+    /// network unreachable) must be counted and swallowed by the implementation; an error
+    /// here stops the daemon.
+    fn send(&mut self, msg: MavMessage) -> impl Future<Output = Result<(), DaemonError>> + Send;
+}
+
+/// Where rows and events go (the recorder).
+pub trait FleetSink {
+    /// One setpoint row.
+    fn row(&mut self, vehicle: SystemId, row: &TrackRow) -> Result<(), DaemonError>;
+    /// One event.
+    fn event(&mut self, vehicle: SystemId, event: &VehicleEvent) -> Result<(), DaemonError>;
+    /// Flush everything to disk (on shutdown).
+    fn flush(&mut self) -> Result<(), DaemonError>;
+}
+
+/// A sink that records nothing.
+#[derive(Debug, Default)]
+pub struct NullSink;
+
+impl FleetSink for NullSink {
+    fn row(&mut self, _: SystemId, _: &TrackRow) -> Result<(), DaemonError> {
+        Ok(())
+    }
+    fn event(&mut self, _: SystemId, _: &VehicleEvent) -> Result<(), DaemonError> {
+        Ok(())
+    }
+    fn flush(&mut self) -> Result<(), DaemonError> {
+        Ok(())
+    }
+}
+
+/// Counts of one run.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RunSummary {
+    /// Messages received.
+    pub received: u64,
+    /// Messages sent.
+    pub sent: u64,
+    /// Setpoint rows recorded.
+    pub rows: u64,
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "no SIGTERM handler; SIGINT only");
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+async fn flush_outputs<Io: FleetIo, S: FleetSink>(
+    fleet: &mut Fleet,
+    io: &mut Io,
+    sink: &mut S,
+    summary: &mut RunSummary,
+) -> Result<(), DaemonError> {
+    let outs: Vec<FleetOutput> = fleet.drain_outputs().collect();
+    for o in outs {
+        match o {
+            FleetOutput::Send(m) => {
+                io.send(m).await?;
+                summary.sent += 1;
+            }
+            FleetOutput::Row(id, r) => {
+                sink.row(id, &r)?;
+                summary.rows += 1;
+            }
+            FleetOutput::Event(id, e) => sink.event(id, &e)?,
+        }
+    }
+    Ok(())
+}
+
+/// The daemon loop: feeds incoming messages to the fleet, ticks it when its next setpoint or
+/// timer is due, and on `shutdown` (e.g. [`shutdown_signal`]) stops commanding (each
+/// commanded vehicle is asked once to hold) and flushes the recorder.
+pub async fn run_fleet<Io, S, F>(
+    mut fleet: Fleet,
+    mut io: Io,
+    mut sink: S,
+    shutdown: F,
+) -> Result<RunSummary, DaemonError>
+where
+    Io: FleetIo,
+    S: FleetSink,
+    F: Future<Output = ()>,
+{
+    let start = Instant::now();
+    let mut summary = RunSummary::default();
+    tokio::pin!(shutdown);
+    let result = loop {
+        let wall = start.elapsed();
+        let wake = fleet.next_wakeup(wall);
+        let deadline = tokio::time::Instant::from_std(start + wake);
+        tokio::select! {
+            biased;
+            _ = &mut shutdown => {
+                tracing::info!("shutting down: releasing the vehicles");
+                break Ok(());
+            }
+            inc = io.recv() => match inc {
+                Some(inc) => {
+                    summary.received += 1;
+                    fleet.handle_message(start.elapsed(), &inc);
+                }
+                None => break Err(DaemonError::Link("all links closed".into())),
+            },
+            _ = tokio::time::sleep_until(deadline) => fleet.tick(start.elapsed()),
+        }
+        if let Err(e) = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary).await {
+            break Err(e);
+        }
+    };
+    fleet.shutdown();
+    let last = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary).await;
+    let flushed = sink.flush();
+    result.and(last).and(flushed).map(|()| summary)
+}
+
+#[cfg(test)]
+mod tests;

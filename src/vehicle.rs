@@ -983,11 +983,9 @@ impl VehicleMachine {
                     }
                 }
             }
-            State::LinkLost => {
-                if self.link_back_wall.is_some_and(|back| wall >= back) {
-                    self.link_back_wall = None;
-                    self.on_link_restored(v);
-                }
+            State::LinkLost if self.link_back_wall.is_some_and(|back| wall >= back) => {
+                self.link_back_wall = None;
+                self.on_link_restored(v);
             }
             _ => {}
         }
@@ -1226,7 +1224,7 @@ impl VehicleMachine {
             .fresh_fix(v)
             .filter(|f| self.cfg.safety.contains(&f.enu))
             .map(|f| TrajSample::hold(f.enu, self.current_yaw()))
-            .or_else(|| match &self.motion {
+            .or(match &self.motion {
                 Motion::Hold(h) => Some(*h),
                 _ => self.last_sp,
             });
@@ -1241,7 +1239,7 @@ impl VehicleMachine {
             }
         };
         self.plan_t = t_star;
-        self.time_scale = self.time_scale_target.min(1.0).max(0.1);
+        self.time_scale = self.time_scale_target.clamp(0.1, 1.0);
         self.track_err_since = None;
         let target = self.plan.sample(t_star);
         let d = (target.pos - from.pos).norm();

@@ -166,8 +166,7 @@ impl Fake {
         })
     }
 
-    fn pos_enu(&self, m: &VehicleMachine) -> Vector3<f64> {
-        let _ = m;
+    fn pos_enu(&self) -> Vector3<f64> {
         Vector3::new(30.0, -5.0, 0.0)
             + Vector3::new(self.pos_ned.y, self.pos_ned.x, -self.pos_ned.z)
     }
@@ -371,8 +370,6 @@ fn px4_streams_setpoints_at_least_one_second_before_offboard() {
         before.len()
     );
     // The pre-stream holds the vehicle where it is.
-    let here = f.pos_ned;
-    let _ = here;
     let held = sp_ned(before[0]);
     assert!(
         (held - Vector3::new(2.0, 1.0, -10.0)).norm() < 1e-4,
@@ -461,7 +458,7 @@ fn patrol_setpoints_are_the_plan_in_local_ned() {
         assert!((vel - Vector3::new(want.vel.y, want.vel.x, -want.vel.z)).norm() < 1e-4);
         let yaw = std::f64::consts::FRAC_PI_2 - want.yaw;
         let dyaw = (f64::from(sp.yaw) - yaw).rem_euclid(std::f64::consts::TAU);
-        assert!(dyaw < 1e-4 || dyaw > std::f64::consts::TAU - 1e-4);
+        assert!(!(1e-4..=std::f64::consts::TAU - 1e-4).contains(&dyaw));
         assert_eq!(enu_to_ned(&rel), ned);
         assert!((yaw_enu_to_ned(want.yaw) - f64::from(sp.yaw)).abs() < 1e-4);
     }
@@ -544,7 +541,7 @@ fn ardupilot_link_loss_stops_and_rejoins_without_a_jump() {
     f.next_hb = f.boot;
     f.next_pos = f.boot + 0.02;
     let t_back = f.boot;
-    let reported = f.pos_enu(&m);
+    let reported = f.pos_enu();
     f.run(&mut m, 20.0);
     let after = f.setpoints_after(t_back);
     assert!(!after.is_empty(), "no rejoin");
@@ -588,7 +585,7 @@ fn px4_link_loss_with_failsafe_waits_for_an_explicit_start() {
     assert_eq!(m.state(), State::Interrupted);
     assert!(f.setpoints_after(t_back).is_empty());
     m.command(f.wall, VehicleCommand::Start).expect("resume");
-    let reported = f.pos_enu(&m);
+    let reported = f.pos_enu();
     let t_start = f.boot;
     f.run(&mut m, 5.0);
     let after = f.setpoints_after(t_start);

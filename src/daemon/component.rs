@@ -1,0 +1,249 @@
+//! The daemon's own MAVLink component: heartbeat, parameter protocol, and the parsing of
+//! the commands addressed to it (executing them is the fleet's job, which knows the
+//! vehicles and therefore the right COMMAND_ACK).
+//!
+//! Command conventions (documented for GCS scripts):
+//! - `MAV_CMD_MISSION_START` (300): param1 = vehicle sysid, 0 (or NaN) = all vehicles.
+//! - `MAV_CMD_DO_PAUSE_CONTINUE` (193): param1 = 0 pause, 1 continue; param2 = vehicle sysid,
+//!   0 (or NaN) = all.
+//! - `MAV_CMD_OVERRIDE_GOTO` (252): param1 = 0 (MAV_GOTO_DO_HOLD) stops the patrol and puts
+//!   every vehicle in its hold mode; param1 = 1 (MAV_GOTO_DO_CONTINUE) = continue all.
+//! - `MAV_CMD_NAV_LAND` (21) / `MAV_CMD_NAV_RETURN_TO_LAUNCH` (20) / `MAV_CMD_NAV_LOITER_UNLIM`
+//!   (17) addressed to the daemon: stop the patrol and land / RTL / hold, on all vehicles.
+//! - Anything else addressed to the daemon: MAV_RESULT_UNSUPPORTED.
+
+use super::params::{Param, ParamError, Settings, PARAMS};
+use crate::vehicle::{ComponentId, EndAction, MavMessage, SystemId};
+use mavlink::dialects::ardupilotmega as mav;
+
+/// The component id of the daemon (MAV_COMP_ID_ONBOARD_COMPUTER).
+pub const DAEMON_COMPONENT: ComponentId = ComponentId(191);
+/// The default system id of the daemon: not a vehicle (1..) and not a GCS (255, 245).
+pub const DEFAULT_DAEMON_SYSID: SystemId = SystemId(199);
+
+/// Which vehicles a fleet command addresses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// Every vehicle of the mission.
+    All,
+    /// One vehicle.
+    Vehicle(SystemId),
+}
+
+/// A command for the fleet, parsed from COMMAND_LONG/COMMAND_INT.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FleetAction {
+    /// Start (or explicitly resume) the patrol.
+    Start(Target),
+    /// Pause.
+    Pause(Target),
+    /// Continue.
+    Continue(Target),
+    /// Stop and run an end action.
+    Stop(EndAction),
+}
+
+/// What the component wants done after a message.
+// Short-lived values handed straight to the fleet: boxing every reply would cost more.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum ComponentAction {
+    /// Send this reply (PARAM_VALUE, COMMAND_ACK, ...).
+    Reply(MavMessage),
+    /// Execute a fleet command and ACK `command` with the outcome.
+    Fleet {
+        /// The command to acknowledge.
+        command: mav::MavCmd,
+        /// What to do.
+        action: FleetAction,
+    },
+    /// A parameter changed: apply it to the vehicles.
+    ParamChanged(Param, Settings),
+    /// A parameter set was refused (for a STATUSTEXT).
+    ParamRefused(ParamError),
+}
+
+/// The daemon's component state.
+#[derive(Debug, Clone)]
+pub struct DaemonComponent {
+    sysid: SystemId,
+    compid: ComponentId,
+    settings: Settings,
+    shares_vehicle_sysid: bool,
+}
+
+fn vehicle_param(p: f32) -> Target {
+    if p.is_finite() && (1.0..=255.0).contains(&p) {
+        Target::Vehicle(SystemId(p.round() as u8))
+    } else {
+        Target::All
+    }
+}
+
+fn param_id(name: &str) -> mavlink::types::CharArray<16> {
+    name.into()
+}
+
+fn param_name(id: &mavlink::types::CharArray<16>) -> String {
+    let bytes: &[u8] = id.as_ref();
+    let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+impl DaemonComponent {
+    /// A component with its ids and initial settings.
+    pub fn new(sysid: SystemId, compid: ComponentId, settings: Settings) -> Self {
+        Self {
+            sysid,
+            compid,
+            settings,
+            shares_vehicle_sysid: false,
+        }
+    }
+
+    /// Set for a single-vehicle companion using its vehicle's sysid: it then answers only
+    /// requests addressed to its own component id, never the (sysid, 0) broadcast meant for
+    /// the autopilot (whose parameter list would otherwise get mixed with ours).
+    pub fn set_shares_vehicle_sysid(&mut self, shares: bool) {
+        self.shares_vehicle_sysid = shares;
+    }
+
+    /// Own system id.
+    pub fn sysid(&self) -> SystemId {
+        self.sysid
+    }
+
+    /// Own component id.
+    pub fn compid(&self) -> ComponentId {
+        self.compid
+    }
+
+    /// Current settings.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The 1 Hz HEARTBEAT: an onboard controller with no autopilot, so that pymavlink and
+    /// MAVSDK never take the daemon for a vehicle.
+    pub fn heartbeat(&self) -> MavMessage {
+        MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: mav::MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+            autopilot: mav::MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: mav::MavModeFlag::empty(),
+            system_status: mav::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn for_me(&self, target_system: u8, target_component: u8, allow_broadcast: bool) -> bool {
+        let sys_ok = target_system == self.sysid.0 || target_system == 0;
+        let comp_ok = target_component == self.compid.0
+            || (allow_broadcast && target_component == 0 && !self.shares_vehicle_sysid);
+        sys_ok && comp_ok
+    }
+
+    fn param_value(&self, p: Param) -> MavMessage {
+        MavMessage::PARAM_VALUE(mav::PARAM_VALUE_DATA {
+            param_value: self.settings.get(p),
+            param_count: PARAMS.len() as u16,
+            param_index: p.index(),
+            param_id: param_id(p.name()),
+            param_type: mav::MavParamType::MAV_PARAM_TYPE_REAL32,
+        })
+    }
+
+    /// An ACK for `command`.
+    pub fn ack(command: mav::MavCmd, result: mav::MavResult) -> MavMessage {
+        MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA { command, result })
+    }
+
+    /// Handles one message; returns nothing for messages not addressed to the daemon.
+    pub fn handle(&mut self, msg: &MavMessage) -> Vec<ComponentAction> {
+        match msg {
+            MavMessage::PARAM_REQUEST_LIST(r)
+                if self.for_me(r.target_system, r.target_component, true) =>
+            {
+                PARAMS
+                    .iter()
+                    .map(|p| ComponentAction::Reply(self.param_value(*p)))
+                    .collect()
+            }
+            MavMessage::PARAM_REQUEST_READ(r)
+                if self.for_me(r.target_system, r.target_component, true) =>
+            {
+                let p = if r.param_index >= 0 {
+                    PARAMS.get(r.param_index as usize).copied()
+                } else {
+                    Param::from_name(&param_name(&r.param_id))
+                };
+                // Unknown parameters get no answer (the requester times out), as autopilots do.
+                p.map(|p| vec![ComponentAction::Reply(self.param_value(p))])
+                    .unwrap_or_default()
+            }
+            MavMessage::PARAM_SET(s) if self.for_me(s.target_system, s.target_component, true) => {
+                let Some(p) = Param::from_name(&param_name(&s.param_id)) else {
+                    return Vec::new();
+                };
+                let mut out = Vec::new();
+                match self.settings.set(p, s.param_value) {
+                    Ok(true) => out.push(ComponentAction::ParamChanged(p, self.settings)),
+                    Ok(false) => {}
+                    Err(e) => out.push(ComponentAction::ParamRefused(e)),
+                }
+                // The echo carries the value now in force (unchanged when refused).
+                out.push(ComponentAction::Reply(self.param_value(p)));
+                out
+            }
+            MavMessage::COMMAND_LONG(c)
+                if self.for_me(c.target_system, c.target_component, false) =>
+            {
+                self.command(c.command, [c.param1, c.param2, c.param3])
+            }
+            MavMessage::COMMAND_INT(c)
+                if self.for_me(c.target_system, c.target_component, false) =>
+            {
+                self.command(c.command, [c.param1, c.param2, c.param3])
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    fn command(&self, command: mav::MavCmd, p: [f32; 3]) -> Vec<ComponentAction> {
+        use mav::MavCmd as C;
+        let action = match command {
+            C::MAV_CMD_MISSION_START => Some(FleetAction::Start(vehicle_param(p[0]))),
+            C::MAV_CMD_DO_PAUSE_CONTINUE => {
+                let target = vehicle_param(p[1]);
+                if p[0] == 0.0 {
+                    Some(FleetAction::Pause(target))
+                } else if p[0] == 1.0 {
+                    Some(FleetAction::Continue(target))
+                } else {
+                    return vec![ComponentAction::Reply(Self::ack(
+                        command,
+                        mav::MavResult::MAV_RESULT_DENIED,
+                    ))];
+                }
+            }
+            C::MAV_CMD_OVERRIDE_GOTO => {
+                if p[0] == 1.0 {
+                    Some(FleetAction::Continue(Target::All))
+                } else {
+                    Some(FleetAction::Stop(EndAction::Hold))
+                }
+            }
+            C::MAV_CMD_NAV_LAND => Some(FleetAction::Stop(EndAction::Land)),
+            C::MAV_CMD_NAV_RETURN_TO_LAUNCH => Some(FleetAction::Stop(EndAction::Rtl)),
+            C::MAV_CMD_NAV_LOITER_UNLIM => Some(FleetAction::Stop(EndAction::Hold)),
+            _ => None,
+        };
+        match action {
+            Some(action) => vec![ComponentAction::Fleet { command, action }],
+            None => vec![ComponentAction::Reply(Self::ack(
+                command,
+                mav::MavResult::MAV_RESULT_UNSUPPORTED,
+            ))],
+        }
+    }
+}

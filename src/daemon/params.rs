@@ -1,0 +1,199 @@
+//! The daemon's own run-time settings, exposed through the MAVLink parameter protocol.
+//!
+//! All values are REAL32 on the wire. A change is validated here; what it does to the
+//! vehicles (re-plan with a blend, re-time, new rate) is the fleet's business.
+
+use std::fmt;
+
+/// Yaw policy selectable at run time (HP_YAW_MODE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum YawMode {
+    /// 0: the camera looks at the structure's axis.
+    FaceAxis,
+    /// 1: heading along the velocity.
+    AlongTrack,
+    /// 2: a fixed heading.
+    Fixed,
+}
+
+impl YawMode {
+    /// From the parameter value (0, 1, 2).
+    pub fn from_index(i: u8) -> Option<Self> {
+        match i {
+            0 => Some(Self::FaceAxis),
+            1 => Some(Self::AlongTrack),
+            2 => Some(Self::Fixed),
+            _ => None,
+        }
+    }
+
+    fn index(self) -> u8 {
+        match self {
+            Self::FaceAxis => 0,
+            Self::AlongTrack => 1,
+            Self::Fixed => 2,
+        }
+    }
+}
+
+/// The settings behind the HP_* parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// HP_SCALE: metres per map unit (re-plans, blended).
+    pub scale: f64,
+    /// HP_SPEED: cruise speed, m/s (re-times smoothly).
+    pub speed: f64,
+    /// HP_RATE_HZ: setpoint rate, 2..100 Hz.
+    pub rate_hz: f64,
+    /// HP_YAW_MODE.
+    pub yaw_mode: YawMode,
+}
+
+/// One parameter of [`Settings`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Param {
+    /// HP_SCALE.
+    Scale,
+    /// HP_SPEED.
+    Speed,
+    /// HP_RATE_HZ.
+    RateHz,
+    /// HP_YAW_MODE.
+    YawMode,
+}
+
+/// All parameters, in PARAM_VALUE index order.
+pub const PARAMS: [Param; 4] = [Param::Scale, Param::Speed, Param::RateHz, Param::YawMode];
+
+impl Param {
+    /// The on-wire name (≤ 16 characters).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Scale => "HP_SCALE",
+            Self::Speed => "HP_SPEED",
+            Self::RateHz => "HP_RATE_HZ",
+            Self::YawMode => "HP_YAW_MODE",
+        }
+    }
+
+    /// Looks a parameter up by its wire name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        PARAMS.into_iter().find(|p| p.name() == name)
+    }
+
+    /// Position in [`PARAMS`].
+    pub fn index(self) -> u16 {
+        PARAMS.iter().position(|p| *p == self).unwrap_or(0) as u16
+    }
+
+    fn range(self) -> (f64, f64) {
+        match self {
+            Self::Scale => (0.01, 1000.0),
+            Self::Speed => (0.1, 50.0),
+            Self::RateHz => (2.0, 100.0),
+            Self::YawMode => (0.0, 2.0),
+        }
+    }
+}
+
+impl fmt::Display for Param {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why a PARAM_SET was refused (the echo then carries the unchanged value).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    /// Not a finite number, or outside the allowed range.
+    #[error("{param} = {value} outside [{min}, {max}]")]
+    OutOfRange {
+        /// Which parameter.
+        param: Param,
+        /// The refused value.
+        value: f32,
+        /// Lowest allowed.
+        min: f64,
+        /// Highest allowed.
+        max: f64,
+    },
+}
+
+impl Settings {
+    /// Current value as sent in PARAM_VALUE.
+    pub fn get(&self, p: Param) -> f32 {
+        match p {
+            Param::Scale => self.scale as f32,
+            Param::Speed => self.speed as f32,
+            Param::RateHz => self.rate_hz as f32,
+            Param::YawMode => f32::from(self.yaw_mode.index()),
+        }
+    }
+
+    /// Validates and applies a new value; `Ok(true)` when it changed.
+    pub fn set(&mut self, p: Param, value: f32) -> Result<bool, ParamError> {
+        let (min, max) = p.range();
+        let v = f64::from(value);
+        if !v.is_finite() || v < min || v > max {
+            return Err(ParamError::OutOfRange {
+                param: p,
+                value,
+                min,
+                max,
+            });
+        }
+        let before = *self;
+        match p {
+            Param::Scale => self.scale = v,
+            Param::Speed => self.speed = v,
+            Param::RateHz => self.rate_hz = v,
+            Param::YawMode => {
+                self.yaw_mode =
+                    YawMode::from_index(v.round() as u8).ok_or(ParamError::OutOfRange {
+                        param: p,
+                        value,
+                        min,
+                        max,
+                    })?;
+            }
+        }
+        Ok(before != *self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings() -> Settings {
+        Settings {
+            scale: 10.0,
+            speed: 5.0,
+            rate_hz: 20.0,
+            yaw_mode: YawMode::FaceAxis,
+        }
+    }
+
+    #[test]
+    fn names_fit_param_id_and_round_trip() {
+        for p in PARAMS {
+            assert!(p.name().len() <= 16);
+            assert_eq!(Param::from_name(p.name()), Some(p));
+            assert_eq!(PARAMS[usize::from(p.index())], p);
+        }
+    }
+
+    #[test]
+    fn out_of_range_and_nan_are_refused_without_change() {
+        let mut s = settings();
+        assert!(s.set(Param::RateHz, 150.0).is_err());
+        assert!(s.set(Param::RateHz, 1.0).is_err());
+        assert!(s.set(Param::Scale, f32::NAN).is_err());
+        assert!(s.set(Param::YawMode, 3.0).is_err());
+        assert_eq!(s, settings());
+        assert_eq!(s.set(Param::RateHz, 50.0), Ok(true));
+        assert_eq!(s.set(Param::RateHz, 50.0), Ok(false));
+        assert_eq!(s.set(Param::YawMode, 2.0), Ok(true));
+        assert_eq!(s.get(Param::YawMode), 2.0);
+    }
+}
