@@ -1,1 +1,583 @@
-//! TODO: `protocol` (see docs/DESIGN.md).
+//! MAVLink in and out for one simulated vehicle, sans I/O.
+//!
+//! The I/O layer feeds every received message to [`SimVehicle::handle`], advances physics with
+//! [`SimVehicle::step`] and collects periodic telemetry with [`SimVehicle::poll`]; it sends each
+//! [`Outgoing`] with header (sysid, compid 1), MAVLink 2. Nothing here touches a socket or the
+//! wall clock: all times are the simulated `now_us` since boot.
+//!
+//! What the messages mean and which fields the clients read is laid down in
+//! `docs/autopilot-contract.md` (shared docs); the section numbers below refer to it.
+//!
+//! Note: the workspace builds rust-mavlink without `mav2-message-extensions`, so MAVLink 2
+//! extension fields (e.g. COMMAND_ACK.target_system, MISSION_COUNT.mission_type) are neither
+//! sent nor read. Clients accept that (MAVSDK treats target 0 as "anyone"); missions are
+//! therefore always of type MISSION.
+
+// The clients this stands in for still send (and expect) messages MAVLink has deprecated:
+// SET_MODE, REQUEST_DATA_STREAM, PING, MISSION_ITEM/MISSION_REQUEST, MISSION_SET_CURRENT.
+#![allow(deprecated)]
+
+mod commands;
+mod missions;
+mod telemetry;
+
+pub use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::dialects::ardupilotmega::{
+    MavParamType, MavSeverity, PARAM_VALUE_DATA, PING_DATA, SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, TIMESYNC_DATA,
+};
+use mavlink::Message;
+use nalgebra::Vector3;
+
+use crate::autopilot::geo::GeoPoint;
+use crate::autopilot::modes;
+use crate::autopilot::params::{ParamKind, ParamTable};
+pub use crate::autopilot::Flavor;
+use crate::autopilot::{
+    AltRef, Autopilot, AutopilotConfig, Event, LandedState, RawTarget, Refusal, Severity,
+    TargetFrame,
+};
+use crate::model::QuadModel;
+use crate::physics::{BodyState, Environment};
+
+use missions::MissionStore;
+use telemetry::LinkStreams;
+pub use telemetry::Telem;
+
+/// One attachment of the vehicle to the outside world (a UDP peer, a TCP client, ...).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct LinkId(pub u16);
+
+/// How to build one vehicle.
+#[derive(Debug, Clone)]
+pub struct VehicleConfig {
+    pub sysid: u8,
+    pub flavor: Flavor,
+    pub model: QuadModel,
+    pub home_lat_deg: f64,
+    pub home_lon_deg: f64,
+    pub home_alt_m: f64,
+    pub seed: u64,
+    pub env: Environment,
+    /// ArduPilot: stream a default set without being asked (real SITL streams only
+    /// HEARTBEAT and TIMESYNC until a client asks). PX4 always streams its default set.
+    pub stream_by_default: bool,
+    /// PX4 offboard proof-of-life rules: refuse OFFBOARD without a > 2 Hz setpoint stream,
+    /// leave it after COM_OF_LOSS_T without setpoints.
+    pub strict_px4_offboard: bool,
+    /// Simulated seconds from boot to GPS 3-D fix / pre-arm OK.
+    pub gps_fix_delay_s: f64,
+    /// Ask for mission items with MISSION_REQUEST_INT (true) or the old MISSION_REQUEST.
+    pub mission_request_int: bool,
+    /// Unix time at boot, µs (SYSTEM_TIME.time_unix_usec = this + now_us).
+    pub unix_time_at_boot_us: u64,
+}
+
+impl VehicleConfig {
+    /// Defaults of the flavour's SITL: ArduPilot at CMAC, PX4 at Zurich; ids and seed from
+    /// `sysid`.
+    pub fn new(sysid: u8, flavor: Flavor, model: QuadModel) -> VehicleConfig {
+        let (lat, lon, alt) = match flavor {
+            Flavor::ArduPilot => (-35.363261, 149.165230, 584.0),
+            Flavor::Px4 => (47.397742, 8.545594, 488.0),
+        };
+        VehicleConfig {
+            sysid,
+            flavor,
+            model,
+            home_lat_deg: lat,
+            home_lon_deg: lon,
+            home_alt_m: alt,
+            seed: u64::from(sysid),
+            env: Environment::default(),
+            stream_by_default: false,
+            strict_px4_offboard: true,
+            gps_fix_delay_s: 2.0,
+            mission_request_int: true,
+            // 2026-01-01T00:00:00Z: deterministic unless the I/O layer sets the wall clock.
+            unix_time_at_boot_us: 1_767_225_600_000_000,
+        }
+    }
+}
+
+/// Where an outgoing message goes: one link, or every link this vehicle is attached to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dest {
+    Link(LinkId),
+    All,
+}
+
+/// One message to send, from (sysid, 1).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outgoing {
+    pub dest: Dest,
+    pub msg: MavMessage,
+}
+
+/// One simulated vehicle: flight stack + MAVLink protocol state.
+#[derive(Debug, Clone)]
+pub struct SimVehicle {
+    sysid: u8,
+    flavor: Flavor,
+    stream_by_default: bool,
+    mission_request_int: bool,
+    unix_time_at_boot_us: u64,
+    ap: Autopilot,
+    links: Vec<LinkStreams>,
+    mission: MissionStore,
+    /// Messages ignored because they were addressed to someone else.
+    not_for_us: u64,
+}
+
+fn statustext(severity: Severity, text: &str) -> MavMessage {
+    let severity = match severity {
+        Severity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
+        Severity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+        Severity::Notice => MavSeverity::MAV_SEVERITY_NOTICE,
+        Severity::Info => MavSeverity::MAV_SEVERITY_INFO,
+    };
+    // STATUSTEXT carries at most 50 bytes; cut on a character boundary.
+    let mut end = text.len().min(50);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: text[..end].into(),
+    })
+}
+
+impl SimVehicle {
+    pub fn new(cfg: VehicleConfig) -> SimVehicle {
+        let ap = Autopilot::new(&AutopilotConfig {
+            sysid: cfg.sysid,
+            flavor: cfg.flavor,
+            model: cfg.model,
+            env: cfg.env,
+            seed: cfg.seed,
+            home: GeoPoint {
+                lat_deg: cfg.home_lat_deg,
+                lon_deg: cfg.home_lon_deg,
+                alt_m: cfg.home_alt_m,
+            },
+            gps_fix_delay_s: cfg.gps_fix_delay_s,
+            strict_px4_offboard: cfg.strict_px4_offboard,
+        });
+        SimVehicle {
+            sysid: cfg.sysid,
+            flavor: cfg.flavor,
+            stream_by_default: cfg.stream_by_default,
+            mission_request_int: cfg.mission_request_int,
+            unix_time_at_boot_us: cfg.unix_time_at_boot_us,
+            ap,
+            links: Vec::new(),
+            mission: MissionStore::default(),
+            not_for_us: 0,
+        }
+    }
+
+    pub fn sysid(&self) -> u8 {
+        self.sysid
+    }
+
+    pub fn flavor(&self) -> Flavor {
+        self.flavor
+    }
+
+    /// A link was attached: its HEARTBEAT starts at the next poll, and for PX4 (or ArduPilot
+    /// with `stream_by_default`) the default telemetry set too. Attaching twice is a no-op.
+    pub fn attach_link(&mut self, link: LinkId) {
+        if self.links.iter().any(|l| l.id == link) {
+            return;
+        }
+        let defaults = self.flavor == Flavor::Px4 || self.stream_by_default;
+        self.links
+            .push(LinkStreams::new(link, self.flavor, defaults));
+    }
+
+    /// Forget a link (its streams stop).
+    pub fn detach_link(&mut self, link: LinkId) {
+        self.links.retain(|l| l.id != link);
+    }
+
+    /// Links currently attached.
+    pub fn links(&self) -> impl Iterator<Item = LinkId> + '_ {
+        self.links.iter().map(|l| l.id)
+    }
+
+    /// Handle one received message; `sender` = (sysid, compid) from its header.
+    pub fn handle(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        sender: (u8, u8),
+        msg: &MavMessage,
+        out: &mut Vec<Outgoing>,
+    ) {
+        self.attach_link(link);
+        if !self.addressed_to_us(msg) {
+            self.not_for_us += 1;
+            return;
+        }
+        let to_link = |msg: MavMessage| Outgoing {
+            dest: Dest::Link(link),
+            msg,
+        };
+        match msg {
+            MavMessage::COMMAND_LONG(d) => {
+                let c = commands::Cmd::from_long(d);
+                self.handle_command(now_us, link, sender, &c, out);
+            }
+            MavMessage::COMMAND_INT(d) => {
+                let c = commands::Cmd::from_int(d);
+                self.handle_command(now_us, link, sender, &c, out);
+            }
+            MavMessage::SET_MODE(d) => match modes::by_custom_mode(self.flavor, d.custom_mode) {
+                Some(mode) => {
+                    if let Err(Refusal {
+                        reason: Some(r), ..
+                    }) = self.ap.request_mode(mode)
+                    {
+                        out.push(Outgoing {
+                            dest: Dest::All,
+                            msg: statustext(Severity::Warning, &r),
+                        });
+                    }
+                }
+                None => out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: statustext(Severity::Warning, "Unknown mode"),
+                }),
+            },
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => self.local_target(now_us, sender, d),
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => self.global_target(now_us, sender, d),
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                for i in 0..self.ap.params().len() {
+                    if let Some(m) = self.param_value(i) {
+                        out.push(to_link(m));
+                    }
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(d) => {
+                let index = if d.param_index < 0 {
+                    d.param_id
+                        .to_str()
+                        .ok()
+                        .and_then(|n| self.ap.params().index_of(n))
+                } else {
+                    Some(d.param_index as usize)
+                };
+                if let Some(m) = index.and_then(|i| self.param_value(i)) {
+                    out.push(to_link(m));
+                }
+            }
+            MavMessage::PARAM_SET(d) => {
+                let Ok(name) = d.param_id.to_str() else {
+                    return;
+                };
+                let name = name.to_string();
+                let Some(kind) = self
+                    .ap
+                    .params()
+                    .index_of(&name)
+                    .and_then(|i| self.ap.params().by_index(i))
+                    .map(|p| p.kind)
+                else {
+                    return;
+                };
+                let value = ParamTable::decode(self.flavor, kind, d.param_value);
+                if let Some(i) = self.ap.set_param(&name, value) {
+                    if let Some(m) = self.param_value(i) {
+                        out.push(Outgoing {
+                            dest: Dest::All,
+                            msg: m,
+                        });
+                    }
+                }
+            }
+            // ArduPilot applies stream groups per link; PX4 ignores the message. No ACK.
+            MavMessage::REQUEST_DATA_STREAM(d) if self.flavor == Flavor::ArduPilot => {
+                let rate = if d.start_stop == 0 {
+                    0
+                } else {
+                    d.req_message_rate
+                };
+                if let Some(l) = self.link_mut(link) {
+                    l.request_data_stream(d.req_stream_id as u32, rate, now_us);
+                }
+            }
+            // A TIMESYNC request (tc1 = 0) is answered with our clock in ns.
+            MavMessage::TIMESYNC(d) if d.tc1 == 0 => {
+                out.push(to_link(MavMessage::TIMESYNC(TIMESYNC_DATA {
+                    tc1: (now_us as i64).saturating_mul(1000),
+                    ts1: d.ts1,
+                })));
+            }
+            // A PING to everyone is a request; answer it to the sender.
+            MavMessage::PING(d) if d.target_system == 0 => {
+                out.push(to_link(MavMessage::PING(PING_DATA {
+                    time_usec: d.time_usec,
+                    seq: d.seq,
+                    target_system: sender.0,
+                    target_component: sender.1,
+                })));
+            }
+            MavMessage::MISSION_COUNT(_)
+            | MavMessage::MISSION_ITEM_INT(_)
+            | MavMessage::MISSION_ITEM(_)
+            | MavMessage::MISSION_REQUEST_LIST(_)
+            | MavMessage::MISSION_REQUEST_INT(_)
+            | MavMessage::MISSION_REQUEST(_)
+            | MavMessage::MISSION_CLEAR_ALL(_)
+            | MavMessage::MISSION_SET_CURRENT(_)
+            | MavMessage::MISSION_ACK(_) => self.handle_mission(now_us, link, sender, msg, out),
+            _ => {}
+        }
+        self.drain_events(now_us, out);
+    }
+
+    /// Advance physics + autopilot by `dt` simulated seconds; `now_us` = time since boot.
+    pub fn step(&mut self, now_us: u64, dt: f64) {
+        self.ap.step(now_us, dt);
+    }
+
+    /// Telemetry and periodic messages due at `now_us`, plus anything the flight stack has to
+    /// announce (mode changes, STATUSTEXT, mission progress).
+    pub fn poll(&mut self, now_us: u64, out: &mut Vec<Outgoing>) {
+        self.drain_events(now_us, out);
+        self.mission_timeouts(now_us, out);
+        self.poll_streams(now_us, out);
+    }
+
+    pub fn truth(&self) -> &BodyState {
+        self.ap.truth()
+    }
+
+    pub fn mode_name(&self) -> &str {
+        self.ap.mode().name
+    }
+
+    pub fn armed(&self) -> bool {
+        self.ap.armed()
+    }
+
+    pub fn landed_state(&self) -> LandedState {
+        self.ap.landed_state()
+    }
+
+    /// SET_POSITION_TARGET_* messages addressed to this vehicle (any mode, any sender).
+    pub fn setpoints_received(&self) -> u64 {
+        self.ap.setpoints_received()
+    }
+
+    /// ... from one sender (sysid, compid).
+    pub fn setpoints_from(&self, sender: (u8, u8)) -> u64 {
+        self.ap.setpoints_from(sender)
+    }
+
+    /// Simulated time of the newest setpoint.
+    pub fn last_setpoint_us(&self) -> Option<u64> {
+        self.ap.last_setpoint_us()
+    }
+
+    /// Messages dropped because their target was another system or component.
+    pub fn not_for_us(&self) -> u64 {
+        self.not_for_us
+    }
+
+    pub fn autopilot(&self) -> &Autopilot {
+        &self.ap
+    }
+
+    /// Set a parameter by name in engineering units (for CLI overrides before flight).
+    pub fn set_param(&mut self, name: &str, value: f64) -> bool {
+        self.ap.set_param(name, value).is_some()
+    }
+
+    /// Current interval of a stream on a link (None = off or unknown link).
+    pub fn stream_interval_us(&self, link: LinkId, msg_id: u32) -> Option<u64> {
+        let t = Telem::from_msg_id(msg_id)?;
+        self.links.iter().find(|l| l.id == link)?.interval_us(t)
+    }
+
+    // ----- internals ---------------------------------------------------------------------------
+
+    fn link_mut(&mut self, link: LinkId) -> Option<&mut LinkStreams> {
+        self.links.iter_mut().find(|l| l.id == link)
+    }
+
+    /// target_system 0 or ours, target_component 0 or 1 (autopilot); messages without target
+    /// fields are for everyone.
+    fn addressed_to_us(&self, msg: &MavMessage) -> bool {
+        let sys_ok = msg
+            .target_system_id()
+            .is_none_or(|t| t == 0 || t == self.sysid);
+        let comp_ok = msg.target_component_id().is_none_or(|c| c == 0 || c == 1);
+        sys_ok && comp_ok
+    }
+
+    fn drain_events(&mut self, now_us: u64, out: &mut Vec<Outgoing>) {
+        let events: Vec<Event> = self.ap.drain_events().collect();
+        let mut heartbeat = false;
+        let mut home = false;
+        for e in events {
+            match e {
+                Event::StatusText(sev, text) => out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: statustext(sev, &text),
+                }),
+                Event::StateChanged => heartbeat = true,
+                Event::HomeChanged => home = true,
+                Event::MissionCurrent(seq) => out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: telemetry::mission_current(seq),
+                }),
+                Event::MissionItemReached(seq) => out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: telemetry::mission_item_reached(seq),
+                }),
+            }
+        }
+        if heartbeat {
+            out.push(Outgoing {
+                dest: Dest::All,
+                msg: self.heartbeat(),
+            });
+        }
+        if home {
+            if let Some(m) = self.build(Telem::HomePosition, now_us) {
+                out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: m,
+                });
+            }
+        }
+    }
+
+    fn param_value(&self, index: usize) -> Option<MavMessage> {
+        let params = self.ap.params();
+        let p = params.by_index(index)?;
+        let param_type = match p.kind {
+            ParamKind::Int8 => MavParamType::MAV_PARAM_TYPE_INT8,
+            ParamKind::Int16 => MavParamType::MAV_PARAM_TYPE_INT16,
+            ParamKind::Int32 => MavParamType::MAV_PARAM_TYPE_INT32,
+            ParamKind::Real32 => MavParamType::MAV_PARAM_TYPE_REAL32,
+        };
+        Some(MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: ParamTable::encode(self.flavor, p),
+            param_count: params.len() as u16,
+            param_index: index as u16,
+            param_id: p.name.into(),
+            param_type,
+        }))
+    }
+
+    fn local_target(
+        &mut self,
+        now_us: u64,
+        sender: (u8, u8),
+        d: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+    ) {
+        let frame = match d.coordinate_frame as u32 {
+            1 => TargetFrame::LocalNed,
+            7 => TargetFrame::LocalOffsetNed,
+            8 => TargetFrame::BodyNed,
+            9 | 12 => TargetFrame::BodyOffsetNed,
+            _ => return,
+        };
+        let raw = decode_mask(
+            d.type_mask.bits(),
+            [d.x, d.y, d.z],
+            [d.vx, d.vy, d.vz],
+            [d.afx, d.afy, d.afz],
+            d.yaw,
+            d.yaw_rate,
+        );
+        self.ap.position_target(now_us, sender, frame, raw);
+    }
+
+    fn global_target(
+        &mut self,
+        now_us: u64,
+        sender: (u8, u8),
+        d: &SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    ) {
+        let alt_ref = match d.coordinate_frame as u32 {
+            0 | 5 => AltRef::Amsl,
+            3 | 6 => AltRef::RelHome,
+            10 | 11 => AltRef::Terrain,
+            _ => return,
+        };
+        let mut raw = decode_mask(
+            d.type_mask.bits(),
+            [0.0, 0.0, d.alt],
+            [d.vx, d.vy, d.vz],
+            [d.afx, d.afy, d.afz],
+            d.yaw,
+            d.yaw_rate,
+        );
+        raw.pos = raw.pos.map(|p| {
+            Vector3::new(
+                crate::autopilot::geo::e7_to_deg(d.lat_int),
+                crate::autopilot::geo::e7_to_deg(d.lon_int),
+                p.z,
+            )
+        });
+        self.ap
+            .position_target(now_us, sender, TargetFrame::Global(alt_ref), raw);
+    }
+}
+
+/// Decode a POSITION_TARGET_TYPEMASK (bits 0–2 ignore position, 3–5 velocity, 6–8
+/// acceleration, 10 yaw, 11 yaw rate). A vector is used only when all three axes are given
+/// and finite (as ArduPilot requires); NaN fields count as ignored (as PX4 reads them).
+fn decode_mask(
+    mask: u16,
+    pos: [f32; 3],
+    vel: [f32; 3],
+    acc: [f32; 3],
+    yaw: f32,
+    yaw_rate: f32,
+) -> RawTarget {
+    let vec = |bits: u16, v: [f32; 3]| -> Option<Vector3<f64>> {
+        let used = mask & bits == 0;
+        let v = Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]));
+        (used && v.iter().all(|c| c.is_finite())).then_some(v)
+    };
+    let scalar = |bit: u16, v: f32| (mask & bit == 0 && v.is_finite()).then_some(f64::from(v));
+    RawTarget {
+        pos: vec(0b111, pos),
+        vel: vec(0b111 << 3, vel),
+        acc: vec(0b111 << 6, acc),
+        yaw: scalar(1 << 10, yaw),
+        yaw_rate: scalar(1 << 11, yaw_rate),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn type_masks_of_the_contract_decode() {
+        let p = [1.0, 2.0, -3.0];
+        let v = [0.5, 0.0, 0.0];
+        // 2552 = 0x09F8: position + yaw (MAVSDK).
+        let t = decode_mask(2552, p, v, [0.0; 3], 0.7, 0.0);
+        assert!(t.pos.is_some() && t.vel.is_none() && t.acc.is_none());
+        assert_eq!(t.yaw, Some(f64::from(0.7f32)));
+        assert_eq!(t.yaw_rate, None);
+        // 3576 = 0x0DF8: position only.
+        let t = decode_mask(3576, p, v, [0.0; 3], 0.7, 0.0);
+        assert!(t.pos.is_some() && t.yaw.is_none() && t.yaw_rate.is_none());
+        // 0x0DC7: velocity only.
+        let t = decode_mask(0x0DC7, p, v, [0.0; 3], 0.0, 0.0);
+        assert!(t.pos.is_none() && t.vel.is_some() && t.acc.is_none() && t.yaw.is_none());
+        // 2048: everything but yaw rate.
+        let t = decode_mask(2048, p, v, [0.1, 0.2, 0.3], 0.0, 0.0);
+        assert!(t.pos.is_some() && t.vel.is_some() && t.acc.is_some() && t.yaw.is_some());
+        // NaN position with the bits clear counts as ignored.
+        let t = decode_mask(2048, [f32::NAN, 0.0, 0.0], v, [0.0; 3], f32::NAN, 0.0);
+        assert!(t.pos.is_none() && t.yaw.is_none());
+    }
+}

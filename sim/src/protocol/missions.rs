@@ -1,0 +1,330 @@
+//! The mission micro-service (contract §6): upload, download, clear, set current.
+
+use mavlink::dialects::ardupilotmega::{
+    MavCmd, MavFrame, MavMessage, MavMissionResult, MISSION_ACK_DATA, MISSION_COUNT_DATA,
+    MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
+};
+
+use super::{Dest, LinkId, Outgoing, SimVehicle};
+use crate::autopilot::geo::{deg_to_e7, e7_to_deg};
+use crate::autopilot::mission::MissionItem;
+use crate::autopilot::Flavor;
+
+/// Re-request a missing item after this long without progress...
+const UPLOAD_RETRY_US: u64 = 1_500_000;
+/// ...this many times, then give up.
+const UPLOAD_RETRIES: u8 = 5;
+
+/// Frames whose x/y are latitude/longitude.
+fn is_global(frame: u32) -> bool {
+    matches!(frame, 0 | 3 | 5 | 6 | 10 | 11)
+}
+
+/// Frames whose x/y are metres (·1e4 in the INT form).
+fn is_local(frame: u32) -> bool {
+    matches!(frame, 1 | 4 | 7 | 8 | 9 | 12..=21)
+}
+
+#[derive(Debug, Clone)]
+struct Upload {
+    link: LinkId,
+    peer: (u8, u8),
+    count: u16,
+    next: u16,
+    items: Vec<MISSION_ITEM_INT_DATA>,
+    last_us: u64,
+    retries: u8,
+    /// Answer with MISSION_REQUEST_INT (else MISSION_REQUEST).
+    int: bool,
+}
+
+/// The stored mission (in its INT wire form, for download) and an upload in progress.
+#[derive(Debug, Clone, Default)]
+pub(super) struct MissionStore {
+    items: Vec<MISSION_ITEM_INT_DATA>,
+    upload: Option<Upload>,
+}
+
+fn to_int(d: &MISSION_ITEM_DATA) -> MISSION_ITEM_INT_DATA {
+    let f = d.frame as u32;
+    let (x, y) = if is_global(f) {
+        (deg_to_e7(f64::from(d.x)), deg_to_e7(f64::from(d.y)))
+    } else if is_local(f) {
+        (
+            (f64::from(d.x) * 1e4).round() as i32,
+            (f64::from(d.y) * 1e4).round() as i32,
+        )
+    } else {
+        (d.x.round() as i32, d.y.round() as i32)
+    };
+    MISSION_ITEM_INT_DATA {
+        param1: d.param1,
+        param2: d.param2,
+        param3: d.param3,
+        param4: d.param4,
+        x,
+        y,
+        z: d.z,
+        seq: d.seq,
+        command: d.command,
+        target_system: d.target_system,
+        target_component: d.target_component,
+        frame: d.frame,
+        current: d.current,
+        autocontinue: d.autocontinue,
+    }
+}
+
+fn to_float(d: &MISSION_ITEM_INT_DATA) -> MISSION_ITEM_DATA {
+    let f = d.frame as u32;
+    let (x, y) = if is_global(f) {
+        (e7_to_deg(d.x) as f32, e7_to_deg(d.y) as f32)
+    } else if is_local(f) {
+        (
+            (f64::from(d.x) * 1e-4) as f32,
+            (f64::from(d.y) * 1e-4) as f32,
+        )
+    } else {
+        (d.x as f32, d.y as f32)
+    };
+    MISSION_ITEM_DATA {
+        param1: d.param1,
+        param2: d.param2,
+        param3: d.param3,
+        param4: d.param4,
+        x,
+        y,
+        z: d.z,
+        seq: d.seq,
+        command: d.command,
+        target_system: d.target_system,
+        target_component: d.target_component,
+        frame: d.frame,
+        current: d.current,
+        autocontinue: d.autocontinue,
+    }
+}
+
+fn to_autopilot(d: &MISSION_ITEM_INT_DATA) -> MissionItem {
+    let f = d.frame as u32;
+    let (x, y) = if is_global(f) {
+        (e7_to_deg(d.x), e7_to_deg(d.y))
+    } else if is_local(f) {
+        (f64::from(d.x) * 1e-4, f64::from(d.y) * 1e-4)
+    } else {
+        (f64::from(d.x), f64::from(d.y))
+    };
+    MissionItem {
+        seq: d.seq,
+        command: (d.command as u32).min(u32::from(u16::MAX)) as u16,
+        frame: f.min(255) as u8,
+        params: [d.param1, d.param2, d.param3, d.param4],
+        x,
+        y,
+        z: f64::from(d.z),
+        autocontinue: d.autocontinue != 0,
+    }
+}
+
+fn ack(peer: (u8, u8), result: MavMissionResult) -> MavMessage {
+    MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: peer.0,
+        target_component: peer.1,
+        mavtype: result,
+    })
+}
+
+fn request(peer: (u8, u8), seq: u16, int: bool) -> MavMessage {
+    if int {
+        MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: peer.0,
+            target_component: peer.1,
+        })
+    } else {
+        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+            seq,
+            target_system: peer.0,
+            target_component: peer.1,
+        })
+    }
+}
+
+impl SimVehicle {
+    /// The mission as a client downloads it. ArduPilot reports home as item 0.
+    fn download_items(&self) -> Vec<MISSION_ITEM_INT_DATA> {
+        let mut items = self.mission.items.clone();
+        if self.flavor == Flavor::ArduPilot {
+            let h = self.ap.home_geo();
+            #[allow(deprecated)]
+            let frame = MavFrame::MAV_FRAME_GLOBAL_INT;
+            let home = MISSION_ITEM_INT_DATA {
+                x: deg_to_e7(h.lat_deg),
+                y: deg_to_e7(h.lon_deg),
+                z: h.alt_m as f32,
+                seq: 0,
+                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                frame,
+                autocontinue: 1,
+                ..Default::default()
+            };
+            if items.is_empty() {
+                items.push(home);
+            } else {
+                items[0] = home;
+            }
+        }
+        items
+    }
+
+    fn commit_mission(&mut self, items: Vec<MISSION_ITEM_INT_DATA>) {
+        let ap_items = items.iter().map(to_autopilot).collect();
+        self.mission.items = items;
+        self.ap.set_mission(ap_items);
+    }
+
+    pub(super) fn handle_mission(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        sender: (u8, u8),
+        msg: &MavMessage,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let mut reply = |m: MavMessage| {
+            out.push(Outgoing {
+                dest: Dest::Link(link),
+                msg: m,
+            })
+        };
+        match msg {
+            MavMessage::MISSION_COUNT(d) => {
+                if d.count == 0 {
+                    self.mission.upload = None;
+                    self.commit_mission(Vec::new());
+                    reply(ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED));
+                    return;
+                }
+                let int = self.mission_request_int;
+                self.mission.upload = Some(Upload {
+                    link,
+                    peer: sender,
+                    count: d.count,
+                    next: 0,
+                    items: Vec::with_capacity(usize::from(d.count)),
+                    last_us: now_us,
+                    retries: 0,
+                    int,
+                });
+                reply(request(sender, 0, int));
+            }
+            MavMessage::MISSION_ITEM_INT(_) | MavMessage::MISSION_ITEM(_) => {
+                let item = match msg {
+                    MavMessage::MISSION_ITEM_INT(d) => d.clone(),
+                    MavMessage::MISSION_ITEM(d) => to_int(d),
+                    _ => return,
+                };
+                let Some(up) = self.mission.upload.as_mut() else {
+                    // Not uploading (e.g. an old-style guided "goto" item): ignore.
+                    return;
+                };
+                if up.peer != sender {
+                    return;
+                }
+                if item.seq < up.next {
+                    // A duplicate of an item we have: the request for `next` is already out.
+                    return;
+                }
+                if item.seq > up.next {
+                    let (peer, next, int) = (up.peer, up.next, up.int);
+                    reply(request(peer, next, int));
+                    return;
+                }
+                up.items.push(item);
+                up.next += 1;
+                up.last_us = now_us;
+                up.retries = 0;
+                if up.next < up.count {
+                    let (peer, next, int) = (up.peer, up.next, up.int);
+                    reply(request(peer, next, int));
+                    return;
+                }
+                let done = self.mission.upload.take();
+                if let Some(up) = done {
+                    self.commit_mission(up.items);
+                    out.push(Outgoing {
+                        dest: Dest::Link(link),
+                        msg: ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED),
+                    });
+                }
+            }
+            MavMessage::MISSION_REQUEST_LIST(_) => {
+                let count = self.download_items().len() as u16;
+                reply(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count,
+                    target_system: sender.0,
+                    target_component: sender.1,
+                }));
+            }
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq, .. })
+            | MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA { seq, .. }) => {
+                let items = self.download_items();
+                match items.get(usize::from(*seq)) {
+                    Some(item) => {
+                        let mut item = item.clone();
+                        item.target_system = sender.0;
+                        item.target_component = sender.1;
+                        item.current = u8::from(
+                            usize::from(item.seq) == usize::from(self.ap.mission_current()),
+                        );
+                        if matches!(msg, MavMessage::MISSION_REQUEST(_)) {
+                            reply(MavMessage::MISSION_ITEM(to_float(&item)));
+                        } else {
+                            reply(MavMessage::MISSION_ITEM_INT(item));
+                        }
+                    }
+                    None => reply(ack(sender, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)),
+                }
+            }
+            MavMessage::MISSION_CLEAR_ALL(_) => {
+                self.mission.upload = None;
+                self.commit_mission(Vec::new());
+                reply(ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED));
+            }
+            MavMessage::MISSION_SET_CURRENT(d) => {
+                if self.ap.mission_set_current(d.seq) {
+                    // The MISSION_CURRENT event goes out with the other events.
+                } else {
+                    reply(ack(sender, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE));
+                }
+            }
+            // The client's ACK closes a download; nothing to keep.
+            _ => {}
+        }
+    }
+
+    /// Re-request a stalled upload item, and give up after a few tries.
+    pub(super) fn mission_timeouts(&mut self, now_us: u64, out: &mut Vec<Outgoing>) {
+        let Some(up) = self.mission.upload.as_mut() else {
+            return;
+        };
+        if now_us.saturating_sub(up.last_us) < UPLOAD_RETRY_US {
+            return;
+        }
+        if up.retries >= UPLOAD_RETRIES {
+            let (link, peer) = (up.link, up.peer);
+            self.mission.upload = None;
+            out.push(Outgoing {
+                dest: Dest::Link(link),
+                msg: ack(peer, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED),
+            });
+            return;
+        }
+        up.retries += 1;
+        up.last_us = now_us;
+        out.push(Outgoing {
+            dest: Dest::Link(up.link),
+            msg: request(up.peer, up.next, up.int),
+        });
+    }
+}
