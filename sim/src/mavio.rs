@@ -1,1 +1,471 @@
-//! TODO: `mavio` (see docs/DESIGN.md).
+//! MAVLink framing between raw bytes and messages, with per-link counters.
+//!
+//! The simulator faces clients it does not control (pymavlink scripts, MAVSDK, the daemon,
+//! and the tests' garbage generators), so nothing that arrives on a link may be fatal:
+//! - [`Decoder`] turns an arbitrary byte stream (TCP, pty) or a datagram into frames. It accepts
+//!   MAVLink 1 and 2 (pymavlink speaks v1 until it hears v2), checks the CRC with the dialect's
+//!   CRC_EXTRA and parses with rust-mavlink's generated parsers. Bad CRCs, unknown message ids,
+//!   unsupported flags and bytes between frames are dropped and counted; after garbage the
+//!   decoder resynchronises on the next frame marker, retrying from the byte after a rejected
+//!   marker so a real frame hidden just behind a false one is not lost.
+//! - [`Encoder`] writes MAVLink 2 frames with a header (sysid, compid) and a sequence number kept
+//!   per sending system, per link (what a receiver uses to count loss).
+//!
+//! The framing is our own (a few lines) rather than mavlink-core's reader because the reader skips
+//! invalid candidates silently and we must count them.
+
+use std::fmt;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use mavlink::{calculate_crc, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
+
+pub use mavlink::dialects::ardupilotmega::MavMessage;
+
+/// MAVLink 1 start-of-frame marker.
+const STX_V1: u8 = 0xFE;
+/// MAVLink 2 start-of-frame marker.
+const STX_V2: u8 = 0xFD;
+/// MAVLink 2 incompatibility flag: the frame carries a 13-byte signature.
+const IFLAG_SIGNED: u8 = 0x01;
+const V1_HEADER: usize = 6;
+const V2_HEADER: usize = 10;
+const CHECKSUM: usize = 2;
+const SIGNATURE: usize = 13;
+/// The largest frame (v2, 255-byte payload, signed).
+pub const MAX_FRAME_LEN: usize = V2_HEADER + 255 + CHECKSUM + SIGNATURE;
+
+/// Traffic counters of one link. Atomic so that the control port and tests can read them while
+/// the link task updates them (relaxed ordering: they are statistics, not synchronisation).
+#[derive(Debug, Default)]
+pub struct LinkCounters {
+    rx_frames: AtomicU64,
+    rx_bytes: AtomicU64,
+    tx_frames: AtomicU64,
+    tx_bytes: AtomicU64,
+    parse_errors: AtomicU64,
+    garbage_bytes: AtomicU64,
+    dropped: AtomicU64,
+}
+
+/// A copy of a link's counters at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CounterSnapshot {
+    /// Frames received that parsed as a message of the dialect.
+    pub rx_frames: u64,
+    /// Raw bytes received (good or bad).
+    pub rx_bytes: u64,
+    /// Frames handed to the transport.
+    pub tx_frames: u64,
+    /// Bytes handed to the transport.
+    pub tx_bytes: u64,
+    /// Frame candidates rejected: bad CRC, unknown message id, bad flags, bad payload.
+    pub parse_errors: u64,
+    /// Bytes skipped while looking for a frame (garbage, rejected candidates, partial datagrams).
+    pub garbage_bytes: u64,
+    /// Well-formed frames not delivered: fault injection (loss, cut), full queues, dead peers.
+    pub dropped: u64,
+}
+
+impl LinkCounters {
+    pub fn snapshot(&self) -> CounterSnapshot {
+        CounterSnapshot {
+            rx_frames: self.rx_frames.load(Ordering::Relaxed),
+            rx_bytes: self.rx_bytes.load(Ordering::Relaxed),
+            tx_frames: self.tx_frames.load(Ordering::Relaxed),
+            tx_bytes: self.tx_bytes.load(Ordering::Relaxed),
+            parse_errors: self.parse_errors.load(Ordering::Relaxed),
+            garbage_bytes: self.garbage_bytes.load(Ordering::Relaxed),
+            dropped: self.dropped.load(Ordering::Relaxed),
+        }
+    }
+
+    pub fn add_rx_bytes(&self, n: usize) {
+        self.rx_bytes.fetch_add(n as u64, Ordering::Relaxed);
+    }
+
+    pub fn add_tx(&self, frames: usize, bytes: usize) {
+        self.tx_frames.fetch_add(frames as u64, Ordering::Relaxed);
+        self.tx_bytes.fetch_add(bytes as u64, Ordering::Relaxed);
+    }
+
+    pub fn add_dropped(&self, n: usize) {
+        self.dropped.fetch_add(n as u64, Ordering::Relaxed);
+    }
+
+    fn add_rx_frame(&self) {
+        self.rx_frames.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn add_parse_error(&self) {
+        self.parse_errors.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn add_garbage(&self, n: usize) {
+        if n > 0 {
+            self.garbage_bytes.fetch_add(n as u64, Ordering::Relaxed);
+        }
+    }
+}
+
+impl fmt::Display for CounterSnapshot {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "rx_frames={} rx_bytes={} tx_frames={} tx_bytes={} parse_errors={} garbage_bytes={} dropped={}",
+            self.rx_frames,
+            self.rx_bytes,
+            self.tx_frames,
+            self.tx_bytes,
+            self.parse_errors,
+            self.garbage_bytes,
+            self.dropped
+        )
+    }
+}
+
+/// One received message with the header it came with.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub header: MavHeader,
+    pub version: MavlinkVersion,
+    pub msg: MavMessage,
+}
+
+/// Incremental MAVLink 1/2 decoder for one byte stream (or one datagram at a time).
+#[derive(Debug, Default)]
+pub struct Decoder {
+    buf: Vec<u8>,
+    start: usize,
+}
+
+impl Decoder {
+    pub fn new() -> Decoder {
+        Decoder {
+            buf: Vec::with_capacity(4096),
+            start: 0,
+        }
+    }
+
+    /// Append received bytes (counted as received).
+    pub fn push(&mut self, bytes: &[u8], counters: &LinkCounters) {
+        counters.add_rx_bytes(bytes.len());
+        if self.start > 0 && self.start == self.buf.len() {
+            self.buf.clear();
+            self.start = 0;
+        } else if self.start > 4096 {
+            self.buf.drain(..self.start);
+            self.start = 0;
+        }
+        self.buf.extend_from_slice(bytes);
+    }
+
+    /// Bytes held while waiting for the rest of a frame.
+    pub fn pending(&self) -> usize {
+        self.buf.len() - self.start
+    }
+
+    /// Forget an incomplete frame at the end of a datagram: datagrams carry whole frames, so
+    /// whatever is left over is garbage.
+    pub fn discard_partial(&mut self, counters: &LinkCounters) {
+        counters.add_garbage(self.pending());
+        self.buf.clear();
+        self.start = 0;
+    }
+
+    /// The next valid message, or `None` when more bytes are needed.
+    pub fn next_frame(&mut self, counters: &LinkCounters) -> Option<Frame> {
+        loop {
+            let avail = &self.buf[self.start..];
+            let Some(offset) = avail.iter().position(|&b| b == STX_V1 || b == STX_V2) else {
+                counters.add_garbage(avail.len());
+                self.buf.clear();
+                self.start = 0;
+                return None;
+            };
+            counters.add_garbage(offset);
+            self.start += offset;
+            match self.try_frame_at_start() {
+                Candidate::Incomplete => return None,
+                Candidate::Reject => {
+                    counters.add_parse_error();
+                    counters.add_garbage(1);
+                    self.start += 1;
+                }
+                Candidate::Unparsable(len) => {
+                    counters.add_parse_error();
+                    counters.add_garbage(len);
+                    self.start += len;
+                }
+                Candidate::Good(len, frame) => {
+                    counters.add_rx_frame();
+                    self.start += len;
+                    return Some(frame);
+                }
+            }
+        }
+    }
+
+    fn try_frame_at_start(&self) -> Candidate {
+        let c = &self.buf[self.start..];
+        let v2 = c[0] == STX_V2;
+        let header_len = if v2 { V2_HEADER } else { V1_HEADER };
+        if c.len() < header_len {
+            return Candidate::Incomplete;
+        }
+        let payload_len = usize::from(c[1]);
+        let mut frame_len = header_len + payload_len + CHECKSUM;
+        if v2 {
+            let incompat = c[2];
+            if incompat & !IFLAG_SIGNED != 0 {
+                return Candidate::Reject;
+            }
+            if incompat & IFLAG_SIGNED != 0 {
+                frame_len += SIGNATURE;
+            }
+        }
+        if c.len() < frame_len {
+            return Candidate::Incomplete;
+        }
+        let (seq, sysid, compid, msgid) = if v2 {
+            (
+                c[4],
+                c[5],
+                c[6],
+                u32::from_le_bytes([c[7], c[8], c[9], 0]),
+            )
+        } else {
+            (c[2], c[3], c[4], u32::from(c[5]))
+        };
+        let crc_end = header_len + payload_len;
+        let expected = u16::from_le_bytes([c[crc_end], c[crc_end + 1]]);
+        let actual = calculate_crc(&c[1..crc_end], MavMessage::extra_crc(msgid));
+        if actual != expected {
+            return Candidate::Reject;
+        }
+        let version = if v2 {
+            MavlinkVersion::V2
+        } else {
+            MavlinkVersion::V1
+        };
+        match MavMessage::parse(version, msgid, &c[header_len..crc_end]) {
+            Ok(msg) => Candidate::Good(
+                frame_len,
+                Frame {
+                    header: MavHeader {
+                        system_id: u32::from(sysid),
+                        component_id: compid,
+                        sequence: seq,
+                    },
+                    version,
+                    msg,
+                },
+            ),
+            Err(_) => Candidate::Unparsable(frame_len),
+        }
+    }
+}
+
+enum Candidate {
+    /// Not enough bytes yet to judge.
+    Incomplete,
+    /// Not a frame: skip the marker byte only.
+    Reject,
+    /// A CRC-valid frame whose payload the dialect cannot parse: skip it whole.
+    Unparsable(usize),
+    Good(usize, Frame),
+}
+
+/// MAVLink 2 encoder for one link: sequence numbers per sending system id.
+#[derive(Debug, Clone)]
+pub struct Encoder {
+    seq: [u8; 256],
+}
+
+impl Default for Encoder {
+    fn default() -> Self {
+        Encoder { seq: [0; 256] }
+    }
+}
+
+impl Encoder {
+    pub fn new() -> Encoder {
+        Encoder::default()
+    }
+
+    /// Append one v2 frame for `msg` sent by (sysid, compid); returns its length.
+    pub fn encode(&mut self, sysid: u8, compid: u8, msg: &MavMessage, out: &mut Vec<u8>) -> usize {
+        let seq = &mut self.seq[usize::from(sysid)];
+        let header = MavHeader {
+            system_id: u32::from(sysid),
+            component_id: compid,
+            sequence: *seq,
+        };
+        *seq = seq.wrapping_add(1);
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.serialize_message(header, msg);
+        let bytes = raw.raw_bytes();
+        out.extend_from_slice(bytes);
+        bytes.len()
+    }
+}
+
+/// Encode `msg` as a MAVLink 1 frame (for tests that imitate pymavlink before it switches to v2).
+pub fn encode_v1(header: MavHeader, msg: &MavMessage, out: &mut Vec<u8>) -> usize {
+    let mut raw = mavlink::MAVLinkV1MessageRaw::new();
+    raw.serialize_message(header, msg);
+    let bytes = raw.raw_bytes();
+    out.extend_from_slice(bytes);
+    bytes.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{
+        MavAutopilot, MavModeFlag, MavState, MavType, COMMAND_LONG_DATA, HEARTBEAT_DATA,
+    };
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn heartbeat(custom_mode: u32) -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            system_status: MavState::MAV_STATE_STANDBY,
+            mavlink_version: 3,
+        })
+    }
+
+    fn decode_all(dec: &mut Decoder, c: &LinkCounters) -> Vec<Frame> {
+        std::iter::from_fn(|| dec.next_frame(c)).collect()
+    }
+
+    #[test]
+    fn v2_roundtrip_with_sequence_per_system() {
+        let mut enc = Encoder::new();
+        let mut bytes = Vec::new();
+        for i in 0..3 {
+            enc.encode(1, 1, &heartbeat(i), &mut bytes);
+        }
+        enc.encode(2, 1, &heartbeat(9), &mut bytes);
+        let c = LinkCounters::default();
+        let mut dec = Decoder::new();
+        dec.push(&bytes, &c);
+        let frames = decode_all(&mut dec, &c);
+        assert_eq!(frames.len(), 4);
+        let seqs: Vec<(u32, u8)> = frames
+            .iter()
+            .map(|f| (f.header.system_id, f.header.sequence))
+            .collect();
+        assert_eq!(seqs, vec![(1, 0), (1, 1), (1, 2), (2, 0)]);
+        assert!(frames.iter().all(|f| f.version == MavlinkVersion::V2));
+        assert!(matches!(frames[2].msg, MavMessage::HEARTBEAT(ref h) if h.custom_mode == 2));
+        let s = c.snapshot();
+        assert_eq!((s.rx_frames, s.parse_errors, s.garbage_bytes), (4, 0, 0));
+    }
+
+    #[test]
+    fn v1_frames_decode() {
+        let mut bytes = Vec::new();
+        let msg = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            target_system: 1,
+            command: mavlink::dialects::ardupilotmega::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            param1: 1.0,
+            ..Default::default()
+        });
+        let header = MavHeader {
+            system_id: 255,
+            component_id: 0,
+            sequence: 7,
+        };
+        encode_v1(header, &msg, &mut bytes);
+        let c = LinkCounters::default();
+        let mut dec = Decoder::new();
+        dec.push(&bytes, &c);
+        let f = dec.next_frame(&c).expect("a v1 frame");
+        assert_eq!(f.version, MavlinkVersion::V1);
+        assert_eq!(f.header, header);
+        assert!(matches!(f.msg, MavMessage::COMMAND_LONG(ref d) if d.param1 == 1.0));
+    }
+
+    #[test]
+    fn byte_at_a_time_and_resync_after_garbage() {
+        let mut enc = Encoder::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut stream = Vec::new();
+        let mut expected = 0;
+        for i in 0..200 {
+            let junk: Vec<u8> = (0..rng.gen_range(0..300)).map(|_| rng.gen()).collect();
+            stream.extend_from_slice(&junk);
+            enc.encode(1, 1, &heartbeat(i), &mut stream);
+            expected += 1;
+        }
+        let c = LinkCounters::default();
+        let mut dec = Decoder::new();
+        let mut got = Vec::new();
+        for chunk in stream.chunks(7) {
+            dec.push(chunk, &c);
+            got.extend(decode_all(&mut dec, &c));
+        }
+        // Random junk may by chance hide a heartbeat behind a long false candidate only until the
+        // candidate is rejected; every real frame must come out, in order.
+        let modes: Vec<u32> = got
+            .iter()
+            .filter_map(|f| match &f.msg {
+                MavMessage::HEARTBEAT(h) => Some(h.custom_mode),
+                _ => None,
+            })
+            .collect();
+        let want: Vec<u32> = (0..expected).collect();
+        assert_eq!(modes, want);
+        let s = c.snapshot();
+        assert!(s.garbage_bytes > 10_000, "{s}");
+        assert!(s.parse_errors > 0, "{s}");
+        assert_eq!(s.rx_bytes, stream.len() as u64);
+    }
+
+    #[test]
+    fn bad_crc_and_unknown_id_are_counted() {
+        let mut enc = Encoder::new();
+        let mut bytes = Vec::new();
+        enc.encode(1, 1, &heartbeat(1), &mut bytes);
+        let last = bytes.len() - 1;
+        bytes[last] ^= 0x55; // break the CRC
+        let mut unknown = Vec::new();
+        enc.encode(1, 1, &heartbeat(2), &mut unknown);
+        // Message id 0x00FFFF is not in the dialect; give it a CRC computed with extra 0 so that
+        // only the parse step can reject it.
+        unknown[7] = 0xFF;
+        unknown[8] = 0xFF;
+        let end = unknown.len() - 2;
+        let crc = calculate_crc(&unknown[1..end], 0);
+        unknown[end..].copy_from_slice(&crc.to_le_bytes());
+        bytes.extend_from_slice(&unknown);
+        enc.encode(1, 1, &heartbeat(3), &mut bytes);
+        let c = LinkCounters::default();
+        let mut dec = Decoder::new();
+        dec.push(&bytes, &c);
+        let frames = decode_all(&mut dec, &c);
+        assert_eq!(frames.len(), 1);
+        assert!(matches!(frames[0].msg, MavMessage::HEARTBEAT(ref h) if h.custom_mode == 3));
+        assert!(c.snapshot().parse_errors >= 2);
+    }
+
+    #[test]
+    fn partial_datagram_is_discarded() {
+        let mut enc = Encoder::new();
+        let mut bytes = Vec::new();
+        enc.encode(1, 1, &heartbeat(1), &mut bytes);
+        let c = LinkCounters::default();
+        let mut dec = Decoder::new();
+        dec.push(&bytes[..bytes.len() - 3], &c);
+        assert!(dec.next_frame(&c).is_none());
+        dec.discard_partial(&c);
+        assert_eq!(dec.pending(), 0);
+        dec.push(&bytes, &c);
+        assert!(dec.next_frame(&c).is_some());
+        assert_eq!(c.snapshot().garbage_bytes, bytes.len() as u64 - 3);
+    }
+}
