@@ -1,1 +1,801 @@
-//! TODO: `fleet` (see docs/DESIGN.md).
+//! The fleet: N vehicles, one simulated clock, routing between vehicles and links, and the
+//! ground-truth recording.
+//!
+//! One task owns every vehicle, so the simulation is a plain loop with no locks: each physics
+//! tick steps every vehicle by `dt` (default 1/400 s) in sysid order, then lets each emit its
+//! telemetry at the new time. Messages from links are handled between ticks, at the current
+//! simulated time, and every time a vehicle reports comes from that clock. Given the seed and
+//! the sequence of (simulated time, message) it received, a run is exactly reproducible.
+//!
+//! Clock modes ([`ClockMode`]):
+//! - `RealTime { speedup }`: simulated time runs `speedup` times faster than the wall clock.
+//!   When the host cannot keep up, the simulation runs late rather than skipping ticks.
+//! - `AsFastAsPossible`: no pacing (benchmarks).
+//! - `Lockstep`: time advances only when the control port says `step SECONDS`; messages are
+//!   handled at once at the paused time. A client that waits for a reply to its last command
+//!   before stepping gets bit-identical runs whatever the machine load.
+//!
+//! Routing: a vehicle hears a link it is attached to (its own default links, plus the shared
+//! `--link`s). A message with a target_system goes to that vehicle only; target 0 or no target
+//! goes to every vehicle on the link. A vehicle's `Dest::All` goes to all its links.
+
+pub mod control;
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::future::Future;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use mavlink::Message;
+use tokio::sync::{mpsc, oneshot};
+use tokio::time::Instant;
+use tracing::{info, warn};
+
+use crate::links::{self, EndpointSpec, FaultConfig, Inbound, LinkError, LinkHandle, OutFrame};
+use crate::mavio::MavMessage;
+use crate::physics::BodyState;
+use crate::protocol::{Dest, LinkId, Outgoing, SimVehicle};
+
+/// Inbound frames queued for the fleet before links start dropping them.
+const INBOUND_QUEUE: usize = 8192;
+/// Ticks run back to back before the loop looks at its channels again.
+const MAX_BATCH: u32 = 400;
+
+/// What the fleet needs from a vehicle. [`SimVehicle`] is the real one; tests use doubles.
+pub trait Vehicle {
+    fn sysid(&self) -> u8;
+    fn attach_link(&mut self, link: LinkId);
+    /// Handle one received message at simulated time `now_us`.
+    fn handle(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        sender: (u8, u8),
+        msg: &MavMessage,
+        out: &mut Vec<Outgoing>,
+    );
+    /// Advance physics from `now_us` by `dt` seconds.
+    fn step(&mut self, now_us: u64, dt: f64);
+    /// Emit whatever is due at `now_us` (telemetry, timeouts).
+    fn poll(&mut self, now_us: u64, out: &mut Vec<Outgoing>);
+    fn truth(&self) -> &BodyState;
+    fn mode_name(&self) -> &str;
+    fn armed(&self) -> bool;
+}
+
+impl Vehicle for SimVehicle {
+    fn sysid(&self) -> u8 {
+        SimVehicle::sysid(self)
+    }
+    fn attach_link(&mut self, link: LinkId) {
+        SimVehicle::attach_link(self, link)
+    }
+    fn handle(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        sender: (u8, u8),
+        msg: &MavMessage,
+        out: &mut Vec<Outgoing>,
+    ) {
+        SimVehicle::handle(self, now_us, link, sender, msg, out)
+    }
+    fn step(&mut self, now_us: u64, dt: f64) {
+        SimVehicle::step(self, now_us, dt)
+    }
+    fn poll(&mut self, now_us: u64, out: &mut Vec<Outgoing>) {
+        SimVehicle::poll(self, now_us, out)
+    }
+    fn truth(&self) -> &BodyState {
+        SimVehicle::truth(self)
+    }
+    fn mode_name(&self) -> &str {
+        SimVehicle::mode_name(self)
+    }
+    fn armed(&self) -> bool {
+        SimVehicle::armed(self)
+    }
+}
+
+/// Which vehicles hear which links.
+#[derive(Debug, Default, Clone)]
+pub struct Router {
+    by_sysid: HashMap<u8, usize>,
+    link_vehicles: HashMap<LinkId, Vec<usize>>,
+    vehicle_links: Vec<Vec<LinkId>>,
+}
+
+impl Router {
+    /// A router for vehicles with these system ids (index = vehicle index).
+    pub fn new(sysids: &[u8]) -> Router {
+        Router {
+            by_sysid: sysids.iter().enumerate().map(|(i, s)| (*s, i)).collect(),
+            link_vehicles: HashMap::new(),
+            vehicle_links: vec![Vec::new(); sysids.len()],
+        }
+    }
+
+    pub fn attach(&mut self, vehicle: usize, link: LinkId) {
+        let vs = self.link_vehicles.entry(link).or_default();
+        if !vs.contains(&vehicle) {
+            vs.push(vehicle);
+            vs.sort_unstable();
+        }
+        if let Some(ls) = self.vehicle_links.get_mut(vehicle) {
+            if !ls.contains(&link) {
+                ls.push(link);
+            }
+        }
+    }
+
+    /// Vehicles (indices) that must handle `msg` received on `link`.
+    pub fn inbound_targets(&self, link: LinkId, msg: &MavMessage) -> Vec<usize> {
+        let Some(on_link) = self.link_vehicles.get(&link) else {
+            return Vec::new();
+        };
+        match msg.target_system_id() {
+            Some(t) if t != 0 => match self.by_sysid.get(&t) {
+                Some(i) if on_link.contains(i) => vec![*i],
+                _ => Vec::new(),
+            },
+            _ => on_link.clone(),
+        }
+    }
+
+    /// Links of a vehicle (in attachment order).
+    pub fn links_of(&self, vehicle: usize) -> &[LinkId] {
+        self.vehicle_links
+            .get(vehicle)
+            .map(Vec::as_slice)
+            .unwrap_or(&[])
+    }
+
+    pub fn is_attached(&self, vehicle: usize, link: LinkId) -> bool {
+        self.links_of(vehicle).contains(&link)
+    }
+}
+
+/// How simulated time relates to the wall clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ClockMode {
+    RealTime { speedup: f64 },
+    AsFastAsPossible,
+    Lockstep,
+}
+
+/// Ground-truth CSV settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordConfig {
+    pub path: PathBuf,
+    pub rate_hz: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FleetConfig {
+    /// Physics rate, Hz.
+    pub rate_hz: f64,
+    pub clock: ClockMode,
+    pub record: Option<RecordConfig>,
+    /// Stop after this much simulated time.
+    pub duration_s: Option<f64>,
+}
+
+impl Default for FleetConfig {
+    fn default() -> Self {
+        FleetConfig {
+            rate_hz: 400.0,
+            clock: ClockMode::RealTime { speedup: 1.0 },
+            record: None,
+            duration_s: None,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FleetError {
+    #[error("physics rate must be between 1 and 100000 Hz, got {0}")]
+    BadRate(f64),
+    #[error("speedup must be a finite number > 0, got {0}")]
+    BadSpeedup(f64),
+    #[error("record rate must be > 0 Hz, got {0}")]
+    BadRecordRate(f64),
+    #[error("duplicate system id {0}")]
+    DuplicateSysid(u8),
+    #[error("no vehicle {0}")]
+    NoSuchVehicle(usize),
+    #[error("cannot write {path}: {source}")]
+    Record { path: PathBuf, source: io::Error },
+    #[error(transparent)]
+    Link(#[from] LinkError),
+}
+
+/// Which vehicles a new link serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scope {
+    Vehicle(usize),
+    All,
+}
+
+/// Assembles vehicles and links, then becomes a [`Fleet`].
+pub struct FleetBuilder<V: Vehicle> {
+    vehicles: Vec<V>,
+    router: Router,
+    links: Vec<LinkHandle>,
+    inbound_tx: mpsc::Sender<Inbound>,
+    inbound_rx: mpsc::Receiver<Inbound>,
+    seed: u64,
+}
+
+impl<V: Vehicle> FleetBuilder<V> {
+    pub fn new(vehicles: Vec<V>, seed: u64) -> Result<FleetBuilder<V>, FleetError> {
+        let sysids: Vec<u8> = vehicles.iter().map(|v| v.sysid()).collect();
+        for (i, s) in sysids.iter().enumerate() {
+            if sysids[..i].contains(s) {
+                return Err(FleetError::DuplicateSysid(*s));
+            }
+        }
+        let (inbound_tx, inbound_rx) = mpsc::channel(INBOUND_QUEUE);
+        Ok(FleetBuilder {
+            router: Router::new(&sysids),
+            vehicles,
+            links: Vec::new(),
+            inbound_tx,
+            inbound_rx,
+            seed,
+        })
+    }
+
+    pub fn vehicles(&self) -> &[V] {
+        &self.vehicles
+    }
+
+    /// Open an endpoint for one vehicle or for all; returns the new link's handle.
+    pub async fn add_link(
+        &mut self,
+        spec: &EndpointSpec,
+        global_faults: FaultConfig,
+        scope: Scope,
+    ) -> Result<&LinkHandle, FleetError> {
+        if let Scope::Vehicle(i) = scope {
+            if i >= self.vehicles.len() {
+                return Err(FleetError::NoSuchVehicle(i));
+            }
+        }
+        let id = LinkId(self.links.len() as u16);
+        let faults = spec.faults.over(global_faults);
+        let handle = links::open(id, spec, faults, self.seed, self.inbound_tx.clone()).await?;
+        let members: Vec<usize> = match scope {
+            Scope::Vehicle(i) => vec![i],
+            Scope::All => (0..self.vehicles.len()).collect(),
+        };
+        for i in members {
+            self.router.attach(i, id);
+            self.vehicles[i].attach_link(id);
+        }
+        self.links.push(handle);
+        Ok(&self.links[self.links.len() - 1])
+    }
+
+    /// The readiness line of a link: `listening tcp 127.0.0.1:5760 sysid 1 link 0`.
+    pub fn announce(&self, link: &LinkHandle) -> String {
+        let members: Vec<String> = self
+            .vehicles
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.router.is_attached(*i, link.id()))
+            .map(|(_, v)| v.sysid().to_string())
+            .collect();
+        let who = if members.len() > 1 && members.len() == self.vehicles.len() {
+            "all".to_string()
+        } else {
+            members.join(",")
+        };
+        format!("{} sysid {} link {}", link.addr(), who, link.id().0)
+    }
+
+    pub fn links(&self) -> &[LinkHandle] {
+        &self.links
+    }
+
+    pub fn build(self, cfg: FleetConfig) -> Result<Fleet<V>, FleetError> {
+        if !(1.0..=100_000.0).contains(&cfg.rate_hz) {
+            return Err(FleetError::BadRate(cfg.rate_hz));
+        }
+        if let ClockMode::RealTime { speedup } = cfg.clock {
+            if !(speedup.is_finite() && speedup > 0.0) {
+                return Err(FleetError::BadSpeedup(speedup));
+            }
+        }
+        let recorder = match &cfg.record {
+            Some(r) => Some(Recorder::create(&r.path, r.rate_hz)?),
+            None => None,
+        };
+        let dt_us = (1e6 / cfg.rate_hz).round().max(1.0) as u64;
+        let (control_tx, control_rx) = mpsc::channel(64);
+        Ok(Fleet {
+            vehicles: self.vehicles,
+            router: self.router,
+            links: self.links,
+            inbound_rx: self.inbound_rx,
+            control_tx,
+            control_rx,
+            now_us: 0,
+            dt_us,
+            end_us: cfg.duration_s.map(|d| (d.max(0.0) * 1e6).round() as u64),
+            clock: cfg.clock,
+            recorder,
+            out: Vec::with_capacity(64),
+            ticks: 0,
+            handled: 0,
+            unrouted: 0,
+        })
+    }
+}
+
+/// A request from the control port; the reply is one or more lines, the last `ok ...` or
+/// `error: ...`.
+#[derive(Debug)]
+pub struct ControlRequest {
+    pub cmd: control::Command,
+    pub reply: oneshot::Sender<String>,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FleetSummary {
+    pub sim_time_us: u64,
+    pub ticks: u64,
+    pub handled: u64,
+    pub unrouted: u64,
+    pub wall: Duration,
+}
+
+/// The running simulation. Build it with [`FleetBuilder`], then [`Fleet::run`] it.
+pub struct Fleet<V: Vehicle> {
+    vehicles: Vec<V>,
+    router: Router,
+    links: Vec<LinkHandle>,
+    inbound_rx: mpsc::Receiver<Inbound>,
+    control_tx: mpsc::Sender<ControlRequest>,
+    control_rx: mpsc::Receiver<ControlRequest>,
+    now_us: u64,
+    dt_us: u64,
+    end_us: Option<u64>,
+    clock: ClockMode,
+    recorder: Option<Recorder>,
+    out: Vec<Outgoing>,
+    ticks: u64,
+    handled: u64,
+    unrouted: u64,
+}
+
+impl<V: Vehicle> Fleet<V> {
+    /// A sender for control requests (what the control port uses).
+    pub fn control(&self) -> mpsc::Sender<ControlRequest> {
+        self.control_tx.clone()
+    }
+
+    pub fn links(&self) -> &[LinkHandle] {
+        &self.links
+    }
+
+    pub fn now_us(&self) -> u64 {
+        self.now_us
+    }
+
+    pub fn vehicles(&self) -> &[V] {
+        &self.vehicles
+    }
+
+    /// One physics tick for every vehicle, then telemetry at the new time.
+    pub fn tick(&mut self) {
+        let dt = self.dt_us as f64 * 1e-6;
+        let t0 = self.now_us;
+        for v in &mut self.vehicles {
+            v.step(t0, dt);
+        }
+        self.now_us += self.dt_us;
+        self.ticks += 1;
+        for i in 0..self.vehicles.len() {
+            self.vehicles[i].poll(self.now_us, &mut self.out);
+            self.route_out(i);
+        }
+        self.record();
+    }
+
+    /// Handle one received message at the current simulated time.
+    pub fn handle_inbound(&mut self, inb: Inbound) {
+        let targets = self.router.inbound_targets(inb.link, &inb.msg);
+        if targets.is_empty() {
+            self.unrouted += 1;
+        }
+        for i in targets {
+            self.handled += 1;
+            self.vehicles[i].handle(self.now_us, inb.link, inb.sender, &inb.msg, &mut self.out);
+            self.route_out(i);
+        }
+    }
+
+    fn route_out(&mut self, vehicle: usize) {
+        if self.out.is_empty() {
+            return;
+        }
+        let sysid = self.vehicles[vehicle].sysid();
+        let mut out = std::mem::take(&mut self.out);
+        for o in out.drain(..) {
+            match o.dest {
+                Dest::Link(l) => {
+                    if self.router.is_attached(vehicle, l) {
+                        if let Some(h) = self.links.get(usize::from(l.0)) {
+                            h.send(OutFrame {
+                                sysid,
+                                compid: 1,
+                                msg: o.msg,
+                            });
+                        }
+                    }
+                }
+                Dest::All => {
+                    let links = &self.links;
+                    let send = |l: &LinkId, msg: MavMessage| {
+                        if let Some(h) = links.get(usize::from(l.0)) {
+                            h.send(OutFrame {
+                                sysid,
+                                compid: 1,
+                                msg,
+                            });
+                        }
+                    };
+                    if let Some((last, rest)) = self.router.links_of(vehicle).split_last() {
+                        for l in rest {
+                            send(l, o.msg.clone());
+                        }
+                        send(last, o.msg);
+                    }
+                }
+            }
+        }
+        self.out = out;
+    }
+
+    fn record(&mut self) {
+        if let Some(r) = &mut self.recorder {
+            if let Err(e) = r.maybe_write(self.now_us, &self.vehicles) {
+                warn!("truth recording stopped: {e}");
+                self.recorder = None;
+            }
+        }
+    }
+
+    fn drain_inbound(&mut self) {
+        while let Ok(inb) = self.inbound_rx.try_recv() {
+            self.handle_inbound(inb);
+        }
+    }
+
+    fn finished(&self) -> bool {
+        self.end_us.is_some_and(|e| self.now_us >= e)
+    }
+
+    /// Run until `shutdown` resolves, the duration elapses, or the control port says `quit`.
+    /// The truth file is flushed on every exit path.
+    pub async fn run(
+        mut self,
+        shutdown: impl Future<Output = ()>,
+    ) -> Result<FleetSummary, FleetError> {
+        tokio::pin!(shutdown);
+        let wall0 = Instant::now();
+        // Wall-clock anchor of the real-time mapping; re-anchored after a stall so that a
+        // late simulation does not race to "catch up" in a burst.
+        let mut anchor = (wall0, self.now_us);
+        let mut late_warned = false;
+        let mut step_target: Option<(u64, oneshot::Sender<String>)> = None;
+        self.record();
+        loop {
+            // 1. Run the ticks that are due.
+            let mut busy = false;
+            match self.clock {
+                ClockMode::RealTime { speedup } => {
+                    let elapsed = anchor.0.elapsed().as_secs_f64();
+                    let target = anchor.1 + (elapsed * speedup * 1e6) as u64;
+                    let mut n = 0;
+                    while self.now_us + self.dt_us <= target && n < MAX_BATCH && !self.finished() {
+                        self.tick();
+                        self.drain_inbound();
+                        n += 1;
+                    }
+                    if n == MAX_BATCH {
+                        busy = true;
+                        let lag = target.saturating_sub(self.now_us);
+                        if lag > 1_000_000 {
+                            if !late_warned {
+                                warn!(
+                                    lag_ms = lag / 1000,
+                                    "simulation cannot keep up with the wall clock; running late"
+                                );
+                                late_warned = true;
+                            }
+                            anchor = (Instant::now(), self.now_us);
+                        }
+                    }
+                }
+                ClockMode::AsFastAsPossible => {
+                    for _ in 0..MAX_BATCH {
+                        if self.finished() {
+                            break;
+                        }
+                        self.tick();
+                        self.drain_inbound();
+                    }
+                    busy = true;
+                }
+                ClockMode::Lockstep => {
+                    if let Some((t, _)) = &step_target {
+                        let t = *t;
+                        let mut n = 0;
+                        while self.now_us < t && n < MAX_BATCH && !self.finished() {
+                            self.tick();
+                            self.drain_inbound();
+                            n += 1;
+                        }
+                        if self.now_us >= t || self.finished() {
+                            if let Some((_, reply)) = step_target.take() {
+                                let _ = reply.send(format!("ok t_us={}", self.now_us));
+                            }
+                        } else {
+                            busy = true;
+                        }
+                    }
+                }
+            }
+            if self.finished() {
+                info!(t_us = self.now_us, "duration reached");
+                break;
+            }
+            // 2. Wait for the next tick, a message or a control request.
+            let next_tick = match self.clock {
+                ClockMode::RealTime { speedup } => {
+                    let next_us = self.now_us + self.dt_us - anchor.1;
+                    Some(anchor.0 + Duration::from_secs_f64(next_us as f64 / (speedup * 1e6)))
+                }
+                _ => None,
+            };
+            tokio::select! {
+                biased;
+                _ = &mut shutdown => {
+                    info!(t_us = self.now_us, "shutdown requested");
+                    break;
+                }
+                Some(req) = self.control_rx.recv() => {
+                    if self.on_control(req, &mut step_target) {
+                        break;
+                    }
+                }
+                Some(inb) = self.inbound_rx.recv() => self.handle_inbound(inb),
+                _ = tokio::task::yield_now(), if busy => {}
+                _ = sleep_until_opt(next_tick), if !busy && next_tick.is_some() => {}
+            }
+        }
+        if let Some((_, reply)) = step_target.take() {
+            let _ = reply.send(format!("error: stopped at t_us={}", self.now_us));
+        }
+        self.flush()?;
+        Ok(FleetSummary {
+            sim_time_us: self.now_us,
+            ticks: self.ticks,
+            handled: self.handled,
+            unrouted: self.unrouted,
+            wall: wall0.elapsed(),
+        })
+    }
+
+    fn flush(&mut self) -> Result<(), FleetError> {
+        if let Some(r) = &mut self.recorder {
+            r.flush()?;
+        }
+        for l in &self.links {
+            l.close();
+        }
+        Ok(())
+    }
+
+    /// Apply a control request; true means stop.
+    fn on_control(
+        &mut self,
+        req: ControlRequest,
+        step_target: &mut Option<(u64, oneshot::Sender<String>)>,
+    ) -> bool {
+        use control::Command;
+        let link = |n: u16| self.links.get(usize::from(n));
+        let reply = match req.cmd {
+            Command::Cut(sel) | Command::Restore(sel) => {
+                let cut = matches!(req.cmd, Command::Cut(_));
+                match sel {
+                    control::LinkSel::All => {
+                        self.links.iter().for_each(|l| l.set_cut(cut));
+                        "ok".to_string()
+                    }
+                    control::LinkSel::One(n) => match link(n) {
+                        Some(l) => {
+                            l.set_cut(cut);
+                            "ok".to_string()
+                        }
+                        None => format!("error: no link {n}"),
+                    },
+                }
+            }
+            Command::Status => {
+                let mut s = String::new();
+                for l in &self.links {
+                    s.push_str(&format!(
+                        "link {} {} cut={} {}\n",
+                        l.id().0,
+                        l.addr(),
+                        u8::from(l.is_cut()),
+                        l.counters()
+                    ));
+                }
+                for v in &self.vehicles {
+                    let p = v.truth().pos;
+                    s.push_str(&format!(
+                        "vehicle {} mode={} armed={} n={:.3} e={:.3} d={:.3}\n",
+                        v.sysid(),
+                        v.mode_name(),
+                        u8::from(v.armed()),
+                        p.x,
+                        p.y,
+                        p.z
+                    ));
+                }
+                s.push_str(&format!("ok t_us={}", self.now_us));
+                s
+            }
+            Command::Time => format!("ok t_us={}", self.now_us),
+            Command::Step(secs) => {
+                if self.clock != ClockMode::Lockstep {
+                    "error: step needs --lockstep".to_string()
+                } else if step_target.is_some() {
+                    "error: a step is already running".to_string()
+                } else {
+                    let t = self.now_us + (secs * 1e6).round() as u64;
+                    *step_target = Some((t, req.reply));
+                    return false;
+                }
+            }
+            Command::Quit => {
+                let _ = req.reply.send(format!("ok t_us={}", self.now_us));
+                return true;
+            }
+        };
+        let _ = req.reply.send(reply);
+        false
+    }
+}
+
+async fn sleep_until_opt(t: Option<Instant>) {
+    match t {
+        Some(t) => tokio::time::sleep_until(t).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Writes `t,sysid,n,e,d,vn,ve,vd,roll,pitch,yaw,mode,armed,landed` rows at a fixed simulated
+/// rate. Positions are NED metres from each vehicle's own home (what its LOCAL_POSITION_NED
+/// reports); angles are radians in the Rz*Ry*Rx convention.
+pub struct Recorder {
+    path: PathBuf,
+    out: BufWriter<File>,
+    period_us: u64,
+    next_us: u64,
+}
+
+pub const TRUTH_HEADER: &str = "t,sysid,n,e,d,vn,ve,vd,roll,pitch,yaw,mode,armed,landed";
+
+impl Recorder {
+    pub fn create(path: &Path, rate_hz: f64) -> Result<Recorder, FleetError> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(FleetError::BadRecordRate(rate_hz));
+        }
+        let err = |source| FleetError::Record {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = File::create(path).map_err(err)?;
+        let mut out = BufWriter::new(file);
+        writeln!(out, "{TRUTH_HEADER}").map_err(err)?;
+        Ok(Recorder {
+            path: path.to_path_buf(),
+            out,
+            period_us: (1e6 / rate_hz).round().max(1.0) as u64,
+            next_us: 0,
+        })
+    }
+
+    fn maybe_write<V: Vehicle>(&mut self, now_us: u64, vehicles: &[V]) -> Result<(), FleetError> {
+        if now_us < self.next_us {
+            return Ok(());
+        }
+        while self.next_us <= now_us {
+            self.next_us += self.period_us;
+        }
+        for v in vehicles {
+            self.write_row(now_us, v)
+                .map_err(|source| FleetError::Record {
+                    path: self.path.clone(),
+                    source,
+                })?;
+        }
+        Ok(())
+    }
+
+    fn write_row<V: Vehicle>(&mut self, now_us: u64, v: &V) -> io::Result<()> {
+        let s = v.truth();
+        let (roll, pitch, yaw) = s.att.euler_angles();
+        writeln!(
+            self.out,
+            "{}.{:06},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{},{},{}",
+            now_us / 1_000_000,
+            now_us % 1_000_000,
+            v.sysid(),
+            s.pos.x,
+            s.pos.y,
+            s.pos.z,
+            s.vel.x,
+            s.vel.y,
+            s.vel.z,
+            roll,
+            pitch,
+            yaw,
+            v.mode_name(),
+            u8::from(v.armed()),
+            u8::from(s.landed)
+        )
+    }
+
+    pub fn flush(&mut self) -> Result<(), FleetError> {
+        self.out.flush().map_err(|source| FleetError::Record {
+            path: self.path.clone(),
+            source,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{COMMAND_LONG_DATA, HEARTBEAT_DATA};
+
+    fn cmd(target: u8) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            target_system: target,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn routing_by_target_system() {
+        let mut r = Router::new(&[1, 2, 3]);
+        let own = [LinkId(0), LinkId(1), LinkId(2)];
+        for (i, l) in own.iter().enumerate() {
+            r.attach(i, *l);
+        }
+        let shared = LinkId(3);
+        for i in 0..3 {
+            r.attach(i, shared);
+        }
+        assert_eq!(r.inbound_targets(shared, &cmd(2)), vec![1]);
+        assert_eq!(r.inbound_targets(shared, &cmd(0)), vec![0, 1, 2]);
+        assert_eq!(
+            r.inbound_targets(shared, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())),
+            vec![0, 1, 2]
+        );
+        // A vehicle's own link does not carry commands for another vehicle.
+        assert!(r.inbound_targets(own[0], &cmd(2)).is_empty());
+        assert_eq!(r.inbound_targets(own[0], &cmd(1)), vec![0]);
+        assert_eq!(r.inbound_targets(own[0], &cmd(0)), vec![0]);
+        assert!(r.inbound_targets(LinkId(9), &cmd(0)).is_empty());
+        assert_eq!(r.links_of(1), &[LinkId(1), shared]);
+    }
+}

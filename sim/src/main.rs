@@ -1,1 +1,476 @@
-fn main() {}
+//! `hyperpatrol-sim`: a MAVLink quadrotor fleet that stands in for ArduPilot Copter SITL or
+//! PX4 SITL.
+//!
+//! On start it prints one line per endpoint on stdout, then `ready`, so that scripts and tests
+//! can wait for it:
+//! ```text
+//! listening tcp 127.0.0.1:5760 sysid 1 link 0
+//! sending udp 127.0.0.1:14540 from 127.0.0.1:14580 sysid 1 link 0
+//! listening udp 127.0.0.1:40000 sysid all link 2
+//! serial-pty: /dev/pts/7 sysid 1 link 3
+//! control tcp 127.0.0.1:40001
+//! ready vehicles 2 flavor ardupilot
+//! ```
+//! Logs go to stderr (`RUST_LOG` filters them).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, ValueEnum};
+use nalgebra::Vector3;
+use tracing::info;
+
+use hyperpatrol_sim::fleet::{self, ClockMode, FleetBuilder, FleetConfig, RecordConfig, Scope};
+use hyperpatrol_sim::links::{parse_delay_ms, EndpointKind, EndpointSpec, FaultConfig};
+use hyperpatrol_sim::model::QuadModel;
+use hyperpatrol_sim::physics::Environment;
+use hyperpatrol_sim::protocol::{Flavor, SimVehicle, VehicleConfig};
+
+/// Earth radius used to place the vehicles' homes side by side, m.
+const EARTH_RADIUS_M: f64 = 6_378_137.0;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FlavorArg {
+    Ardupilot,
+    Px4,
+}
+
+/// MAVLink quadrotor fleet simulator speaking like ArduPilot Copter SITL or PX4 SITL.
+///
+/// Default links per vehicle i (0-based, sysid i+1): ArduPilot: TCP server on 127.0.0.1,
+/// port 5760+10i. PX4: UDP push to 127.0.0.1:14540+i from local port 14580+i (API/offboard
+/// link) and to 127.0.0.1:14550 from 18570+i (GCS link). --base-port shifts all of them.
+#[derive(Debug, Parser)]
+#[command(name = "hyperpatrol-sim", version, about, long_about = None)]
+struct Cli {
+    /// Which autopilot to imitate.
+    #[arg(long, value_enum, default_value_t = FlavorArg::Ardupilot)]
+    flavor: FlavorArg,
+    /// Number of vehicles (system ids 1..=N).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=254))]
+    vehicles: u8,
+    /// Airframe: `default` (1.5 kg quad) or `paper` (200 g quad).
+    #[arg(long, default_value = "default")]
+    model: String,
+    /// Home of vehicle 0 as LAT,LON,ALT (degrees, degrees, metres AMSL). Default: CMAC for
+    /// ArduPilot (-35.363261,149.165230,584), Zurich for PX4 (47.397742,8.545594,488).
+    #[arg(long, value_parser = parse_home, allow_hyphen_values = true)]
+    home: Option<[f64; 3]>,
+    /// Vehicle i spawns this many metres east of vehicle 0.
+    #[arg(long, default_value_t = 5.0)]
+    spacing: f64,
+    /// First default port (ArduPilot: TCP 5760; PX4: API UDP 14540); the others keep their
+    /// offsets.
+    #[arg(long)]
+    base_port: Option<u16>,
+    /// Open no default links (use --link / --link-vehicle).
+    #[arg(long)]
+    no_default_links: bool,
+    /// Extra endpoint shared by all vehicles (repeatable): udpout:IP:PORT[,from=IP:PORT],
+    /// udpin:IP:PORT, tcpin:IP:PORT, serial-pty[:SYMLINK]; options ,loss=P ,dup=P ,corrupt=P
+    /// ,delay=MS override the global fault flags. Port 0 picks a free port.
+    #[arg(long = "link", visible_alias = "out", value_name = "SPEC")]
+    links: Vec<EndpointSpec>,
+    /// Extra endpoint for one vehicle: SYSID=SPEC (repeatable).
+    #[arg(long = "link-vehicle", value_name = "SYSID=SPEC", value_parser = parse_link_vehicle)]
+    link_vehicle: Vec<(u8, EndpointSpec)>,
+    /// Control port (cut/restore links, status, lockstep steps): tcpin:IP:PORT.
+    #[arg(long, value_name = "tcpin:IP:PORT")]
+    control: Option<String>,
+    /// Seed of every random draw (gusts, GPS noise, link faults).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write ground truth to this CSV file.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Ground-truth rows per simulated second.
+    #[arg(long, default_value_t = 10.0)]
+    record_rate: f64,
+    /// Simulated seconds per wall second; 0 runs as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f64,
+    /// Advance time only on the control port's `step S` (needs --control).
+    #[arg(long)]
+    lockstep: bool,
+    /// Physics rate, Hz.
+    #[arg(long, default_value_t = 400.0)]
+    rate: f64,
+    /// Stop after this many simulated seconds.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// ArduPilot: stream the default telemetry set without being asked (PX4 always does).
+    #[arg(long)]
+    stream_default: bool,
+    /// PX4: accept OFFBOARD without a setpoint stream and never fail-safe on its loss.
+    #[arg(long)]
+    lenient_offboard: bool,
+    /// Probability that a frame is lost, every link, both directions.
+    #[arg(long, default_value_t = 0.0)]
+    loss: f64,
+    /// Added latency on every link, milliseconds.
+    #[arg(long, default_value = "0", value_parser = parse_delay_ms)]
+    delay: Duration,
+    /// Probability that a frame is duplicated.
+    #[arg(long, default_value_t = 0.0)]
+    dup: f64,
+    /// Probability that a sent frame has a bit flipped.
+    #[arg(long, default_value_t = 0.0)]
+    corrupt: f64,
+    /// Steady wind N,E,D in m/s.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    wind: Option<[f64; 3]>,
+    /// Gust standard deviation, m/s.
+    #[arg(long, default_value_t = 0.0)]
+    gust: f64,
+    /// GPS horizontal noise standard deviation, m.
+    #[arg(long, default_value_t = 0.0)]
+    gps_noise: f64,
+}
+
+fn parse_floats<const N: usize>(s: &str, what: &str) -> Result<[f64; N], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != N {
+        return Err(format!("expected {what}, got {s:?}"));
+    }
+    let mut out = [0.0; N];
+    for (o, p) in out.iter_mut().zip(parts) {
+        *o = p
+            .trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{p:?} is not a number (in {what})"))?;
+    }
+    Ok(out)
+}
+
+fn parse_home(s: &str) -> Result<[f64; 3], String> {
+    let h = parse_floats::<3>(s, "LAT,LON,ALT")?;
+    if !(-90.0..=90.0).contains(&h[0]) || !(-180.0..=180.0).contains(&h[1]) {
+        return Err(format!("home {s:?} is not a valid latitude/longitude"));
+    }
+    Ok(h)
+}
+
+fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
+    parse_floats::<3>(s, "N,E,D")
+}
+
+fn parse_link_vehicle(s: &str) -> Result<(u8, EndpointSpec), String> {
+    let (id, spec) = s
+        .split_once('=')
+        .ok_or_else(|| format!("expected SYSID=SPEC, got {s:?}"))?;
+    let id: u8 = id
+        .trim()
+        .parse()
+        .map_err(|_| format!("bad system id {id:?}"))?;
+    let spec: EndpointSpec = spec.parse().map_err(|e| format!("{e}"))?;
+    Ok((id, spec))
+}
+
+fn port(base: u16, offset: u32) -> Result<u16> {
+    u16::try_from(u32::from(base) + offset)
+        .with_context(|| format!("port {base}+{offset} is beyond 65535 (lower --base-port)"))
+}
+
+fn loopback(port: u16) -> SocketAddr {
+    SocketAddr::from(([127, 0, 0, 1], port))
+}
+
+/// The SITL-convention endpoints of vehicle `i`.
+fn default_links(flavor: FlavorArg, base: Option<u16>, i: u32) -> Result<Vec<EndpointSpec>> {
+    let spec = |kind| EndpointSpec {
+        kind,
+        faults: Default::default(),
+    };
+    Ok(match flavor {
+        FlavorArg::Ardupilot => {
+            let b = base.unwrap_or(5760);
+            vec![spec(EndpointKind::TcpIn {
+                bind: loopback(port(b, 10 * i)?),
+            })]
+        }
+        FlavorArg::Px4 => {
+            let b = base.unwrap_or(14540);
+            // Keep PX4's offsets: API 14540+i from 14580+i, GCS 14550 from 18570+i.
+            vec![
+                spec(EndpointKind::UdpOut {
+                    target: loopback(port(b, i)?),
+                    bind: Some(loopback(port(b, 40 + i)?)),
+                }),
+                spec(EndpointKind::UdpOut {
+                    target: loopback(port(b, 10)?),
+                    bind: Some(loopback(port(b, 4030 + i)?)),
+                }),
+            ]
+        }
+    })
+}
+
+/// Home of vehicle i: `spacing * i` metres east of `home`.
+fn home_of(home: [f64; 3], spacing: f64, i: u32) -> [f64; 3] {
+    let east = spacing * f64::from(i);
+    let dlon = (east / (EARTH_RADIUS_M * home[0].to_radians().cos())).to_degrees();
+    [home[0], home[1] + dlon, home[2]]
+}
+
+async fn shutdown_signal() {
+    use tokio::signal::unix::{signal, SignalKind};
+    match (
+        signal(SignalKind::interrupt()),
+        signal(SignalKind::terminate()),
+    ) {
+        (Ok(mut int), Ok(mut term)) => {
+            tokio::select! {
+                _ = int.recv() => {}
+                _ = term.recv() => {}
+            }
+        }
+        _ => {
+            let _ = tokio::signal::ctrl_c().await;
+        }
+    }
+}
+
+async fn run(cli: Cli) -> Result<()> {
+    let flavor = match cli.flavor {
+        FlavorArg::Ardupilot => Flavor::ArduPilot,
+        FlavorArg::Px4 => Flavor::Px4,
+    };
+    let model = QuadModel::by_name(&cli.model)
+        .with_context(|| format!("unknown model {:?} (default, paper)", cli.model))?;
+    let home = cli.home.unwrap_or(match cli.flavor {
+        FlavorArg::Ardupilot => [-35.363261, 149.165230, 584.0],
+        FlavorArg::Px4 => [47.397742, 8.545594, 488.0],
+    });
+    if !cli.spacing.is_finite() {
+        bail!("--spacing must be a number");
+    }
+    if cli.lockstep && cli.control.is_none() {
+        bail!("--lockstep needs --control tcpin:IP:PORT to receive `step` commands");
+    }
+    let faults = FaultConfig {
+        loss: cli.loss,
+        delay: cli.delay,
+        dup: cli.dup,
+        corrupt: cli.corrupt,
+    };
+    faults.validate()?;
+    for (name, v) in [("--gust", cli.gust), ("--gps-noise", cli.gps_noise)] {
+        if !(v.is_finite() && v >= 0.0) {
+            bail!("{name} must be a standard deviation >= 0, got {v}");
+        }
+    }
+    let w = cli.wind.unwrap_or([0.0; 3]);
+    let env = Environment {
+        wind: Vector3::new(w[0], w[1], w[2]),
+        gust_std: cli.gust,
+        gps_noise_std: cli.gps_noise,
+    };
+    let vehicles: Vec<SimVehicle> = (0..u32::from(cli.vehicles))
+        .map(|i| {
+            let h = home_of(home, cli.spacing, i);
+            SimVehicle::new(VehicleConfig {
+                sysid: (i + 1) as u8,
+                flavor,
+                model: model.clone(),
+                home_lat_deg: h[0],
+                home_lon_deg: h[1],
+                home_alt_m: h[2],
+                seed: cli
+                    .seed
+                    .wrapping_add(u64::from(i).wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+                env: env.clone(),
+                stream_by_default: cli.stream_default,
+                strict_px4_offboard: !cli.lenient_offboard,
+            })
+        })
+        .collect();
+    for (sysid, _) in &cli.link_vehicle {
+        if *sysid == 0 || *sysid > cli.vehicles {
+            bail!("--link-vehicle {sysid}=...: there is no vehicle with system id {sysid}");
+        }
+    }
+    let mut builder = FleetBuilder::new(vehicles, cli.seed)?;
+    for i in 0..u32::from(cli.vehicles) {
+        if !cli.no_default_links {
+            for spec in default_links(cli.flavor, cli.base_port, i)? {
+                builder
+                    .add_link(&spec, faults, Scope::Vehicle(i as usize))
+                    .await?;
+            }
+        }
+        for (sysid, spec) in &cli.link_vehicle {
+            if u32::from(*sysid) == i + 1 {
+                builder
+                    .add_link(spec, faults, Scope::Vehicle(i as usize))
+                    .await?;
+            }
+        }
+    }
+    for spec in &cli.links {
+        builder.add_link(spec, faults, Scope::All).await?;
+    }
+    if builder.links().is_empty() {
+        bail!("no links: drop --no-default-links or add --link");
+    }
+    let mut out = String::new();
+    for l in builder.links() {
+        out.push_str(&builder.announce(l));
+        out.push('\n');
+    }
+    let clock = if cli.lockstep {
+        ClockMode::Lockstep
+    } else if cli.speedup == 0.0 {
+        ClockMode::AsFastAsPossible
+    } else {
+        ClockMode::RealTime {
+            speedup: cli.speedup,
+        }
+    };
+    let fleet = builder.build(FleetConfig {
+        rate_hz: cli.rate,
+        clock,
+        record: cli.record.clone().map(|path| RecordConfig {
+            path,
+            rate_hz: cli.record_rate,
+        }),
+        duration_s: cli.duration,
+    })?;
+    if let Some(c) = &cli.control {
+        let bind = match c.parse::<EndpointSpec>() {
+            Ok(EndpointSpec {
+                kind: EndpointKind::TcpIn { bind },
+                ..
+            }) => bind,
+            _ => bail!("--control must be tcpin:IP:PORT, got {c:?}"),
+        };
+        let addr = fleet::control::serve(bind, fleet.control())
+            .await
+            .with_context(|| format!("cannot bind the control port {bind}"))?;
+        out.push_str(&format!("control tcp {addr}\n"));
+    }
+    out.push_str(&format!(
+        "ready vehicles {} flavor {}\n",
+        cli.vehicles,
+        match cli.flavor {
+            FlavorArg::Ardupilot => "ardupilot",
+            FlavorArg::Px4 => "px4",
+        }
+    ));
+    {
+        use std::io::Write;
+        let mut stdout = std::io::stdout().lock();
+        stdout.write_all(out.as_bytes())?;
+        stdout.flush()?;
+    }
+    let summary = fleet.run(shutdown_signal()).await?;
+    info!(
+        sim_s = summary.sim_time_us as f64 * 1e-6,
+        wall_s = summary.wall.as_secs_f64(),
+        ticks = summary.ticks,
+        handled = summary.handled,
+        unrouted = summary.unrouted,
+        "simulator stopped"
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let cli = Cli::parse();
+    let rt = match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match rt.block_on(run(cli)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn homes_are_spaced_east() {
+        let h = home_of([-35.363261, 149.165230, 584.0], 5.0, 2);
+        let dx =
+            (h[1] - 149.165230).to_radians() * EARTH_RADIUS_M * (-35.363261f64).to_radians().cos();
+        assert!((dx - 10.0).abs() < 1e-6, "{dx}");
+        assert_eq!(h[0], -35.363261);
+    }
+
+    #[test]
+    fn sitl_ports() {
+        let ap = default_links(FlavorArg::Ardupilot, None, 1).unwrap();
+        assert_eq!(
+            ap[0].kind,
+            EndpointKind::TcpIn {
+                bind: loopback(5770)
+            }
+        );
+        let px = default_links(FlavorArg::Px4, None, 2).unwrap();
+        assert_eq!(
+            px[0].kind,
+            EndpointKind::UdpOut {
+                target: loopback(14542),
+                bind: Some(loopback(14582))
+            }
+        );
+        assert_eq!(
+            px[1].kind,
+            EndpointKind::UdpOut {
+                target: loopback(14550),
+                bind: Some(loopback(18572))
+            }
+        );
+        assert!(default_links(FlavorArg::Px4, Some(65000), 0).is_err());
+    }
+
+    #[test]
+    fn cli_parses() {
+        let cli = Cli::try_parse_from([
+            "hyperpatrol-sim",
+            "--home",
+            "-35.1,149.2,500",
+            "--wind",
+            "-1,2,0",
+            "--link",
+            "tcpin:127.0.0.1:0",
+            "--out",
+            "udpout:127.0.0.1:14550",
+            "--link-vehicle",
+            "1=serial-pty",
+            "--delay",
+            "20",
+        ])
+        .unwrap();
+        assert_eq!(cli.home, Some([-35.1, 149.2, 500.0]));
+        assert_eq!(cli.links.len(), 2);
+        assert_eq!(cli.link_vehicle[0].0, 1);
+        assert_eq!(cli.delay, Duration::from_millis(20));
+        assert!(Cli::try_parse_from(["hyperpatrol-sim", "--home", "1,2"]).is_err());
+        assert!(Cli::try_parse_from(["hyperpatrol-sim", "--vehicles", "0"]).is_err());
+        assert!(Cli::try_parse_from(["hyperpatrol-sim", "--link", "bogus"]).is_err());
+    }
+}

@@ -199,7 +199,7 @@ impl Decoder {
                 Candidate::Good(len, frame) => {
                     counters.add_rx_frame();
                     self.start += len;
-                    return Some(frame);
+                    return Some(*frame);
                 }
             }
         }
@@ -227,12 +227,7 @@ impl Decoder {
             return Candidate::Incomplete;
         }
         let (seq, sysid, compid, msgid) = if v2 {
-            (
-                c[4],
-                c[5],
-                c[6],
-                u32::from_le_bytes([c[7], c[8], c[9], 0]),
-            )
+            (c[4], c[5], c[6], u32::from_le_bytes([c[7], c[8], c[9], 0]))
         } else {
             (c[2], c[3], c[4], u32::from(c[5]))
         };
@@ -250,7 +245,7 @@ impl Decoder {
         match MavMessage::parse(version, msgid, &c[header_len..crc_end]) {
             Ok(msg) => Candidate::Good(
                 frame_len,
-                Frame {
+                Box::new(Frame {
                     header: MavHeader {
                         system_id: u32::from(sysid),
                         component_id: compid,
@@ -258,7 +253,7 @@ impl Decoder {
                     },
                     version,
                     msg,
-                },
+                }),
             ),
             Err(_) => Candidate::Unparsable(frame_len),
         }
@@ -272,7 +267,7 @@ enum Candidate {
     Reject,
     /// A CRC-valid frame whose payload the dialect cannot parse: skip it whole.
     Unparsable(usize),
-    Good(usize, Frame),
+    Good(usize, Box<Frame>),
 }
 
 /// MAVLink 2 encoder for one link: sequence numbers per sending system id.
