@@ -273,20 +273,17 @@ async fn run(cli: Cli) -> Result<()> {
     let vehicles: Vec<SimVehicle> = (0..u32::from(cli.vehicles))
         .map(|i| {
             let h = home_of(home, cli.spacing, i);
-            SimVehicle::new(VehicleConfig {
-                sysid: (i + 1) as u8,
-                flavor,
-                model: model.clone(),
-                home_lat_deg: h[0],
-                home_lon_deg: h[1],
-                home_alt_m: h[2],
-                seed: cli
-                    .seed
-                    .wrapping_add(u64::from(i).wrapping_mul(0x9E37_79B9_7F4A_7C15)),
-                env: env.clone(),
-                stream_by_default: cli.stream_default,
-                strict_px4_offboard: !cli.lenient_offboard,
-            })
+            let mut cfg = VehicleConfig::new((i + 1) as u8, flavor, model.clone());
+            cfg.home_lat_deg = h[0];
+            cfg.home_lon_deg = h[1];
+            cfg.home_alt_m = h[2];
+            cfg.seed = cli
+                .seed
+                .wrapping_add(u64::from(i).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            cfg.env = env.clone();
+            cfg.stream_by_default = cli.stream_default;
+            cfg.strict_px4_offboard = !cli.lenient_offboard;
+            SimVehicle::new(cfg)
         })
         .collect();
     for (sysid, _) in &cli.link_vehicle {
@@ -380,8 +377,10 @@ async fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    use std::io::IsTerminal;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
