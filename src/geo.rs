@@ -270,7 +270,10 @@ mod tests {
         let origin = GeoPoint::new(47.3, 8.5, 400.0);
         let frame = LocalLevelFrame::new(origin);
         let dlat = 0.018_f64; // ≈ 2 km
-        let (a, b) = (origin.lat_deg.to_radians(), (origin.lat_deg + dlat).to_radians());
+        let (a, b) = (
+            origin.lat_deg.to_radians(),
+            (origin.lat_deg + dlat).to_radians(),
+        );
         let steps = 1000;
         let hstep = (b - a) / steps as f64;
         let mut s = 0.0;

@@ -539,7 +539,18 @@ mod tests {
 
     /// A v2 frame of an id no dialect defines (CRC computed with an arbitrary extra byte).
     fn unknown_v2(payload: &[u8]) -> Vec<u8> {
-        let mut f = vec![STX_V2, payload.len() as u8, 0, 0, 7, 42, 1, 0x10, 0x27, 0x0F];
+        let mut f = vec![
+            STX_V2,
+            payload.len() as u8,
+            0,
+            0,
+            7,
+            42,
+            1,
+            0x10,
+            0x27,
+            0x0F,
+        ];
         assert!(!is_known(0x0F2710));
         f.extend_from_slice(payload);
         let crc = calculate_crc(&f[1..], 99);
