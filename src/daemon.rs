@@ -12,11 +12,13 @@
 //! [`FleetSink`].
 
 pub mod component;
+pub mod hub;
 pub mod params;
 
 pub use component::{
     ComponentAction, DaemonComponent, FleetAction, Target, DAEMON_COMPONENT, DEFAULT_DAEMON_SYSID,
 };
+pub use hub::HubIo;
 pub use params::{Param, ParamError, Settings, YawMode};
 
 use crate::vehicle::{

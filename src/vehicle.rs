@@ -38,16 +38,10 @@ use std::fmt;
 use std::sync::Arc;
 use std::time::Duration;
 
-/// The MAVLink dialect the daemon speaks (ardupilotmega is a superset of common).
-pub type MavMessage = mav::MavMessage;
+/// The MAVLink dialect the daemon speaks (ardupilotmega, a superset of common).
+pub use crate::mavio::MavMessage;
 
-/// A MAVLink system id (stand-in until `link` exports its newtype).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct SystemId(pub u8);
-
-/// A MAVLink component id (stand-in until `link` exports its newtype).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct ComponentId(pub u8);
+pub use crate::mavio::{ComponentId, SystemId};
 
 /// The autopilot's component id: setpoints and commands always go to (sysid, 1).
 pub const AUTOPILOT_COMPONENT: ComponentId = ComponentId(1);

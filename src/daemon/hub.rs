@@ -1,0 +1,69 @@
+//! [`FleetIo`] over the link engineer's [`crate::link::Hub`].
+
+use super::{DaemonError, FleetIo, Incoming};
+use crate::link::{Hub, HubHandle, LinkError, Received};
+use crate::vehicle::MavMessage;
+use std::future::Future;
+use tokio::sync::mpsc;
+
+/// The hub as the fleet's transport. Frames whose payload did not parse are skipped (the
+/// hub already counts them); a send with no route yet (the vehicle not heard on any link,
+/// pitfall 13) is counted and dropped, never fatal. Only a closed hub stops the daemon.
+#[derive(Debug)]
+pub struct HubIo {
+    _hub: Hub,
+    handle: HubHandle,
+    rx: mpsc::Receiver<Received>,
+    unroutable: u64,
+}
+
+impl HubIo {
+    /// Wraps an opened hub and its incoming queue (from [`Hub::open`]).
+    pub fn new(hub: Hub, rx: mpsc::Receiver<Received>) -> Self {
+        Self {
+            handle: hub.handle(),
+            _hub: hub,
+            rx,
+            unroutable: 0,
+        }
+    }
+
+    /// Messages dropped because their target had not been seen on any link.
+    pub fn unroutable(&self) -> u64 {
+        self.unroutable
+    }
+}
+
+impl FleetIo for HubIo {
+    fn recv(&mut self) -> impl Future<Output = Option<Incoming>> + Send {
+        async move {
+            loop {
+                let r = self.rx.recv().await?;
+                if let Some(msg) = r.msg {
+                    return Some(Incoming {
+                        sysid: r.header.system,
+                        compid: r.header.component,
+                        msg,
+                    });
+                }
+            }
+        }
+    }
+
+    fn send(&mut self, msg: MavMessage) -> impl Future<Output = Result<(), DaemonError>> + Send {
+        let result = self.handle.send(&msg);
+        if let Err(LinkError::NoRoute { .. }) = &result {
+            self.unroutable += 1;
+        }
+        async move {
+            match result {
+                Ok(_) => Ok(()),
+                Err(LinkError::Closed) => Err(DaemonError::Link("the hub has shut down".into())),
+                Err(e) => {
+                    tracing::debug!(error = %e, "message not sent");
+                    Ok(())
+                }
+            }
+        }
+    }
+}
