@@ -35,17 +35,15 @@ impl HubIo {
 }
 
 impl FleetIo for HubIo {
-    fn recv(&mut self) -> impl Future<Output = Option<Incoming>> + Send {
-        async move {
-            loop {
-                let r = self.rx.recv().await?;
-                if let Some(msg) = r.msg {
-                    return Some(Incoming {
-                        sysid: r.header.system,
-                        compid: r.header.component,
-                        msg,
-                    });
-                }
+    async fn recv(&mut self) -> Option<Incoming> {
+        loop {
+            let r = self.rx.recv().await?;
+            if let Some(msg) = r.msg {
+                return Some(Incoming {
+                    sysid: r.header.system,
+                    compid: r.header.component,
+                    msg,
+                });
             }
         }
     }
