@@ -315,14 +315,18 @@ pub fn encode_v1(header: FrameHeader, msg: &MavMessage) -> Result<RawFrame, Mavi
     Ok(Arc::from(raw.raw_bytes()))
 }
 
+/// Whether the dialect defines `msg_id`. The generated `extra_crc` returns 0 for unknown ids,
+/// so only an id whose CRC_EXTRA really is 0 needs the (dearer) default-message probe.
 fn is_known(msg_id: u32) -> bool {
-    MavMessage::default_message_from_id(msg_id).is_some()
+    MavMessage::extra_crc(msg_id) != 0 || MavMessage::default_message_from_id(msg_id).is_some()
 }
 
 /// Incremental, sans-IO decoder of MAVLink frames; one per byte stream or datagram socket.
 #[derive(Debug, Default)]
 pub struct FrameDecoder {
     buf: Vec<u8>,
+    /// Bytes of `buf` before this offset are consumed (compacted on the next `push`).
+    start: usize,
     signer: Option<Arc<Signer>>,
     counts: DecodeCounts,
 }
@@ -343,14 +347,24 @@ impl FrameDecoder {
 
     /// Appends bytes read from a stream (TCP, serial, a file).
     pub fn push(&mut self, bytes: &[u8]) {
+        if self.start > 0 {
+            // Usually only a partial frame is left: this moves a few bytes at most.
+            self.buf.drain(..self.start);
+            self.start = 0;
+        }
         self.buf.extend_from_slice(bytes);
     }
 
     /// Next complete frame from the pushed stream bytes; `None` when more bytes are needed.
     /// A partial frame at the end stays buffered for the next `push`.
     pub fn next_frame(&mut self) -> Option<Frame> {
-        let (used, frame) = scan(&mut self.counts, self.signer.as_deref(), &self.buf, false);
-        self.buf.drain(..used);
+        let rest = &self.buf[self.start..];
+        let (used, frame) = scan(&mut self.counts, self.signer.as_deref(), rest, false);
+        self.start += used;
+        if self.start == self.buf.len() {
+            self.buf.clear();
+            self.start = 0;
+        }
         frame
     }
 
@@ -369,13 +383,14 @@ impl FrameDecoder {
 
     /// Stream end: whatever is buffered is garbage. Also used on reconnect.
     pub fn reset(&mut self) {
-        self.counts.garbage_bytes += self.buf.len() as u64;
+        self.counts.garbage_bytes += self.buffered() as u64;
         self.buf.clear();
+        self.start = 0;
     }
 
     /// Bytes waiting for the rest of a frame.
     pub fn buffered(&self) -> usize {
-        self.buf.len()
+        self.buf.len() - self.start
     }
 
     /// Counts since the last [`take_counts`](Self::take_counts).
