@@ -638,15 +638,19 @@ impl<V: Vehicle> Fleet<V> {
                     ));
                 }
                 for v in &self.vehicles {
-                    let p = v.truth().pos;
+                    let (p, vel) = (v.truth().pos, v.truth().vel);
                     s.push_str(&format!(
-                        "vehicle {} mode={} armed={} n={:.3} e={:.3} d={:.3}\n",
+                        "vehicle {} mode={} armed={} n={:.3} e={:.3} d={:.3} vn={:.3} ve={:.3} vd={:.3} landed={}\n",
                         v.sysid(),
                         v.mode_name(),
                         u8::from(v.armed()),
                         p.x,
                         p.y,
-                        p.z
+                        p.z,
+                        vel.x,
+                        vel.y,
+                        vel.z,
+                        u8::from(v.truth().landed)
                     ));
                 }
                 s.push_str(&format!("ok t_us={}", self.now_us));

@@ -88,15 +88,15 @@ pub async fn serve(
                 let mut lines = BufReader::new(rd).lines();
                 while let Ok(Some(line)) = lines.next_line().await {
                     let reply = match parse(&line) {
-                        Ok(cmd) => {
-                            let (tx, rx) = oneshot::channel();
-                            if fleet.send(ControlRequest { cmd, reply: tx }).await.is_err() {
-                                "error: simulator stopped".to_string()
-                            } else {
-                                rx.await
-                                    .unwrap_or_else(|_| "error: simulator stopped".to_string())
-                            }
+                        // Answer before stopping: once the fleet stops, the process exits.
+                        Ok(Command::Quit) => {
+                            let now = ask(&fleet, Command::Time).await;
+                            let _ = wr.write_all(format!("{now}\n").as_bytes()).await;
+                            let _ = wr.flush().await;
+                            ask(&fleet, Command::Quit).await;
+                            break;
                         }
+                        Ok(cmd) => ask(&fleet, cmd).await,
                         Err(e) => format!("error: {e}"),
                     };
                     if wr.write_all(format!("{reply}\n").as_bytes()).await.is_err() {
@@ -107,6 +107,15 @@ pub async fn serve(
         }
     });
     Ok(local)
+}
+
+async fn ask(fleet: &mpsc::Sender<ControlRequest>, cmd: Command) -> String {
+    let (tx, rx) = oneshot::channel();
+    if fleet.send(ControlRequest { cmd, reply: tx }).await.is_err() {
+        return "error: simulator stopped".to_string();
+    }
+    rx.await
+        .unwrap_or_else(|_| "error: simulator stopped".to_string())
 }
 
 #[cfg(test)]
