@@ -19,6 +19,9 @@ use crate::model::{QuadModel, GRAVITY};
 const GUST_CORRELATION_TIME: f64 = 2.0;
 /// Vertical gusts are weaker than horizontal ones near the ground.
 const GUST_VERTICAL_RATIO: f64 = 0.5;
+/// Correlation time of the GPS position error, s. Receivers (and the EKF output autopilots
+/// report) wander smoothly rather than jumping independently on every fix.
+const GPS_CORRELATION_TIME: f64 = 1.0;
 
 /// The full physical state of one vehicle.
 #[derive(Debug, Clone, PartialEq)]
@@ -90,6 +93,9 @@ pub struct Quad {
     time: f64,
     wind_rng: ChaCha8Rng,
     gps_rng: ChaCha8Rng,
+    /// Current horizontal GPS error (NED x, y) and the simulated time it was drawn at.
+    gps_err: [f64; 2],
+    gps_err_time: Option<f64>,
 }
 
 impl Quad {
@@ -110,6 +116,8 @@ impl Quad {
             time: 0.0,
             wind_rng,
             gps_rng,
+            gps_err: [0.0; 2],
+            gps_err_time: None,
         }
     }
 
@@ -211,16 +219,26 @@ impl Quad {
 
     /// Position as the GPS reports it (with seeded noise), NED metres from home.
     ///
-    /// Horizontal noise is white with `gps_noise_std`; altitude comes from the barometer in
-    /// real autopilots, so it is left exact here.
+    /// The horizontal error is a first-order Gauss-Markov process with standard deviation
+    /// `gps_noise_std`, advanced exactly over the simulated time since the previous read, so
+    /// the result depends on the seed and the read times only (never on wall-clock time or on
+    /// the physics rate). Altitude comes from the barometer in real autopilots and is exact.
     pub fn gps_position(&mut self) -> Vector3<f64> {
         let mut p = self.state.pos;
         let std = self.env.gps_noise_std;
-        if std > 0.0 {
-            let nx: f64 = self.gps_rng.sample(StandardNormal);
-            let ny: f64 = self.gps_rng.sample(StandardNormal);
-            p.x += std * nx;
-            p.y += std * ny;
+        if std > 0.0 && std.is_finite() {
+            let phi = match self.gps_err_time {
+                Some(t0) => (-(self.time - t0).max(0.0) / GPS_CORRELATION_TIME).exp(),
+                None => 0.0,
+            };
+            let k = std * (1.0 - phi * phi).sqrt();
+            for e in &mut self.gps_err {
+                let n: f64 = self.gps_rng.sample(StandardNormal);
+                *e = phi * *e + k * n;
+            }
+            self.gps_err_time = Some(self.time);
+            p.x += self.gps_err[0];
+            p.y += self.gps_err[1];
         }
         p
     }
@@ -287,6 +305,34 @@ mod tests {
         let (roll, pitch, yaw) = q.euler();
         assert!(yaw > 0.001, "yaw {yaw}");
         assert!(roll.abs() < 1e-9 && pitch.abs() < 1e-9);
+    }
+
+    #[test]
+    fn gusts_have_the_configured_spread() {
+        let env = Environment {
+            wind: Vector3::new(2.0, 0.0, 0.0),
+            gust_std: 1.5,
+            gps_noise_std: 0.0,
+        };
+        let mut q = Quad::new(QuadModel::by_name("default").unwrap(), env, 4);
+        let n = 40_000;
+        let mut sq = Vector3::zeros();
+        let mut mean = Vector3::zeros();
+        for _ in 0..n {
+            q.step([0.0; 4], 0.05);
+            let g = q.wind_now() - q.env.wind;
+            sq += g.component_mul(&g);
+            mean += g;
+        }
+        let std = (sq / n as f64).map(f64::sqrt);
+        assert!(
+            (std.x - 1.5).abs() < 0.2 && (std.y - 1.5).abs() < 0.2,
+            "{std:?}"
+        );
+        assert!((std.z - 0.75).abs() < 0.1, "{std:?}");
+        assert!((mean / n as f64).norm() < 0.2);
+        // Resting on the ground, the wind does not slide it.
+        assert_eq!(q.state.pos, Vector3::zeros());
     }
 
     #[test]

@@ -127,6 +127,38 @@ fn ten_metre_step_settles_within_5s_with_little_overshoot() {
 }
 
 #[test]
+fn takeoff_climb_honours_vertical_limits() {
+    for (up, down) in [(5.0, 3.0), (1.5, 1.0)] {
+        let mut sim = Sim::new("default");
+        sim.ctrl.limits.max_speed_up = up;
+        sim.ctrl.limits.max_speed_down = down;
+        let mut max_up: f64 = 0.0;
+        let mut max_alt: f64 = 0.0;
+        sim.run(&at(v(0.0, 0.0, -20.0)), 25.0, |s| {
+            max_up = max_up.max(-s.state().vel.z);
+            max_alt = max_alt.max(-s.state().pos.z);
+        });
+        let alt = -sim.state().pos.z;
+        let mut max_down: f64 = 0.0;
+        sim.run(&at(v(0.0, 0.0, -5.0)), 25.0, |s| {
+            max_down = max_down.max(s.state().vel.z)
+        });
+        println!(
+            "limits up {up} down {down}: climb {max_up:.2} m/s, overshoot {:.3} m, descent {max_down:.2} m/s",
+            max_alt - 20.0
+        );
+        assert!((alt - 20.0).abs() < 0.05, "{alt}");
+        assert!(max_alt - 20.0 < 0.3, "overshoot {max_alt}");
+        assert!(max_up < up * 1.08 && max_up > up * 0.9, "climb {max_up}");
+        assert!(
+            max_down < down * 1.08 && max_down > down * 0.9,
+            "descent {max_down}"
+        );
+        assert!((sim.state().pos.z + 5.0).abs() < 0.05);
+    }
+}
+
+#[test]
 fn speed_limit_changes_behaviour() {
     let slow = ControlLimits {
         max_speed_xy: 2.0,
@@ -438,14 +470,31 @@ fn wind_and_noise_are_deterministic_per_seed() {
     let last_a = a.last().expect("samples").0;
     let last_c = c.last().expect("samples").0;
     assert!((last_a - last_c).norm() > 1e-6);
-    // GPS noise has roughly the configured spread.
-    let spread: f64 = a
-        .iter()
-        .map(|(p, g)| (g - p).xy().norm_squared())
-        .sum::<f64>()
-        / a.len() as f64;
-    let per_axis = (spread / 2.0).sqrt();
-    assert!(per_axis > 0.5 && per_axis < 1.1, "{per_axis}");
+}
+
+#[test]
+fn gps_noise_has_the_configured_spread_and_is_smooth() {
+    let env = Environment {
+        gps_noise_std: 0.8,
+        ..Default::default()
+    };
+    let mut q = Quad::new(QuadModel::by_name("default").expect("default"), env, 9);
+    let n = 20_000;
+    let (mut sq, mut jump_sq) = (0.0, 0.0);
+    let mut prev = q.gps_position();
+    for _ in 0..n {
+        q.step([0.0; 4], 0.1);
+        let g = q.gps_position();
+        assert_eq!(g.z, 0.0, "altitude is left exact");
+        sq += g.xy().norm_squared();
+        jump_sq += (g - prev).xy().norm_squared();
+        prev = g;
+    }
+    let per_axis = (sq / (2.0 * n as f64)).sqrt();
+    let jump = (jump_sq / (2.0 * n as f64)).sqrt();
+    assert!((per_axis - 0.8).abs() < 0.08, "spread {per_axis}");
+    // Correlated over ~1 s: 10 Hz fixes move far less than independent draws would (1.13 m).
+    assert!(jump < 0.45, "fix-to-fix jump {jump}");
 }
 
 #[test]
@@ -464,7 +513,11 @@ fn steady_wind_is_rejected() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 24,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn random_setpoints_stay_finite_and_unit(
