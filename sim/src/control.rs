@@ -725,6 +725,23 @@ mod tests {
     }
 
     #[test]
+    fn mixer_gives_up_yaw_before_thrust() {
+        let m = QuadModel::by_name("default").unwrap();
+        let mut c = Controller::new(&m);
+        let weight = m.mass * GRAVITY;
+        // An impossible yaw torque at hover: thrust stays, yaw is scaled to the headroom.
+        let out = c.mix(weight, &Vector3::new(0.0, 0.0, 5.0));
+        let total: f64 = out.iter().sum::<f64>() * m.max_thrust_per_motor;
+        assert!((total - weight).abs() < 1e-9, "{out:?}");
+        assert!(
+            out[0] > out[2] && out[1] > out[3],
+            "CCW motors speed up: {out:?}"
+        );
+        assert!(out.iter().all(|v| (0.0..=1.0).contains(v)));
+        assert!(c.mixer_saturated_yaw && !c.mixer_saturated_rp);
+    }
+
+    #[test]
     fn mixer_keeps_roll_when_saturated() {
         let m = QuadModel::by_name("default").unwrap();
         let mut c = Controller::new(&m);
