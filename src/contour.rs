@@ -157,7 +157,7 @@ impl Contour {
                 // The radius is linear in t, so checking both ends covers the whole helix.
                 let t_end = TAU * turns;
                 let r_end = r0 + growth * t_end;
-                if !(r_end > 0.0) {
+                if r_end.is_nan() || r_end <= 0.0 {
                     return Err(ContourError::RadiusVanishes {
                         radius: r_end,
                         t: t_end,
@@ -201,7 +201,7 @@ impl Contour {
                 for from in 0..segments {
                     let to = (from + 1) % n;
                     let len = (points[to] - points[from]).norm();
-                    if !(len >= MIN_SEGMENT_LENGTH) {
+                    if len.is_nan() || len < MIN_SEGMENT_LENGTH {
                         return Err(ContourError::ZeroLengthSegment { from, to });
                     }
                 }
