@@ -8,8 +8,10 @@
 //!   zero acceleration, whose segment durations come from the vehicle's limits.
 //!
 //! ## How `smooth` picks its durations
-//! Durations start at distance / cruise speed (with a floor, so repeated waypoints get a short
-//! pause-free loop instead of a zero-length segment). The spline is solved (one tridiagonal
+//! Durations start at distance / cruise speed (with a floor, so a repeated waypoint becomes a
+//! short loop back through the same point rather than a zero-length segment), then a cheap
+//! presize pass stretches those whose acceleration, estimated by one Jacobi sweep of the
+//! spline's equations, is obviously too high. The spline is solved (one tridiagonal
 //! solve, three right-hand sides), every piece is checked against the limits on its whole
 //! interval, not only at knots, and the waypoint segments that violate are stretched by the
 //! factor that would fix an isolated piece (time scaling by `f` divides speed by `f` and
