@@ -1,6 +1,385 @@
 //! Command-line interface: clap definitions and dispatch.
+//!
+//! Adding a subcommand is one [`Command`] variant (with its `Args` struct) and one arm in
+//! [`dispatch`]. Errors reach the edge as `anyhow::Error`; an [`InvalidInput`] (or a
+//! [`MissionErrors`]) anywhere in the chain exits with 2, anything else with 1.
+
+use std::fs;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use crate::mission::{self, MissionErrors, Validated};
+use crate::plan::Plan;
+
+/// Exit code for invalid input (a bad mission, bad arguments), as clap uses for usage errors.
+pub const EXIT_INVALID: u8 = 2;
+/// Exit code for runtime errors.
+pub const EXIT_RUNTIME: u8 = 1;
+
+/// The user gave something we cannot use: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct InvalidInput(pub String);
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "hyperpatrol",
+    version,
+    about = "Hyperchaotic surveillance patrols for MAVLink quadrotors"
+)]
+pub struct Cli {
+    /// Log level (error, warn, info, debug, trace) or a tracing filter (`hyperpatrol=debug`).
+    #[arg(long, global = true, default_value = "info")]
+    pub log_level: String,
+    /// Logs as JSON lines (on stderr, like all logs).
+    #[arg(long, global = true)]
+    pub log_json: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Plan a mission: waypoints or the sampled trajectory as CSV or JSON (no MAVLink).
+    Plan(PlanArgs),
+    /// Validate a mission: limits, divergence, geofence, separation (exit 2 if invalid).
+    Check(CheckArgs),
+}
+
+/// Runs the subcommand.
+pub fn dispatch(cmd: &Command) -> Result<()> {
+    match cmd {
+        Command::Plan(a) => run_plan(a),
+        Command::Check(a) => run_check(a),
+    }
+}
 
 /// Entry point of the `hyperpatrol` binary.
-pub fn main() -> std::process::ExitCode {
-    std::process::ExitCode::SUCCESS
+pub fn main() -> ExitCode {
+    // clap prints usage errors itself and exits with 2; --help/--version exit 0.
+    let cli = Cli::parse();
+    if let Err(e) = init_tracing(&cli.log_level, cli.log_json) {
+        eprintln!("error: {e:#}");
+        return ExitCode::from(EXIT_INVALID);
+    }
+    match dispatch(&cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(exit_code(&e))
+        }
+    }
+}
+
+/// 2 for invalid input anywhere in the error chain, else 1.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    let invalid = e
+        .chain()
+        .any(|c| c.is::<InvalidInput>() || c.is::<MissionErrors>());
+    if invalid {
+        EXIT_INVALID
+    } else {
+        EXIT_RUNTIME
+    }
+}
+
+fn init_tracing(level: &str, json: bool) -> Result<()> {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_new(level)
+        .map_err(|e| InvalidInput(format!("--log-level {level:?}: {e}")))?;
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(io::stderr);
+    let res = if json {
+        builder.json().try_init()
+    } else {
+        builder.try_init()
+    };
+    res.map_err(|e| anyhow::anyhow!("cannot set up logging: {e}"))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Shared helpers.
+
+/// Reads and validates a mission file. Unreadable file: runtime error; invalid: [`MissionErrors`].
+pub fn load_mission(path: &Path) -> Result<Validated> {
+    let src = fs::read_to_string(path)
+        .with_context(|| format!("cannot read mission {}", path.display()))?;
+    let v =
+        mission::validate(&src).with_context(|| format!("invalid mission {}", path.display()))?;
+    for w in &v.warnings {
+        tracing::warn!("{w}");
+    }
+    Ok(v)
+}
+
+/// Output to a file or stdout, buffered.
+fn open_out(out: Option<&Path>) -> Result<Box<dyn Write>> {
+    Ok(match out {
+        Some(p) => Box::new(BufWriter::new(
+            fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+        )),
+        None => Box::new(BufWriter::new(io::stdout().lock())),
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// check
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// Mission file (TOML).
+    pub mission: PathBuf,
+    /// Print the problems as a JSON list of {path, message} (and `[]` when valid).
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn run_check(a: &CheckArgs) -> Result<()> {
+    let src = fs::read_to_string(&a.mission)
+        .with_context(|| format!("cannot read mission {}", a.mission.display()))?;
+    let mut out = io::stdout().lock();
+    match mission::validate(&src) {
+        Ok(v) => {
+            if a.json {
+                writeln!(out, "[]")?;
+            } else {
+                for w in &v.warnings {
+                    writeln!(out, "warning: {w}")?;
+                }
+                writeln!(out, "{}", summary(&a.mission, &v))?;
+            }
+            Ok(())
+        }
+        Err(errs) => {
+            if a.json {
+                serde_json::to_writer_pretty(&mut out, &errs.issues)?;
+                writeln!(out)?;
+            } else {
+                for i in &errs.issues {
+                    writeln!(out, "{i}")?;
+                }
+            }
+            out.flush()?;
+            Err(InvalidInput(format!(
+                "{}: {} problem{}",
+                a.mission.display(),
+                errs.issues.len(),
+                if errs.issues.len() == 1 { "" } else { "s" }
+            ))
+            .into())
+        }
+    }
+}
+
+fn summary(path: &Path, v: &Validated) -> String {
+    let m = &v.mission;
+    let dur = v.plans.iter().map(Plan::duration).fold(0.0, f64::max);
+    let sep = match &v.separation {
+        Some(r) => format!(
+            ", closest approach {:.2} m (vehicles {} and {} at t = {:.1} s)",
+            r.min_distance, v.plans[r.a].vehicle_id, v.plans[r.b].vehicle_id, r.t
+        ),
+        None => String::new(),
+    };
+    format!(
+        "ok: {} \"{}\": {} vehicle{}, {} waypoints each, {:.1} s{}",
+        path.display(),
+        m.name,
+        m.vehicles.len(),
+        if m.vehicles.len() == 1 { "" } else { "s" },
+        m.map.waypoints,
+        dur,
+        sep
+    )
+}
+
+// ---------------------------------------------------------------------------------------------
+// plan
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    Csv,
+    Json,
+}
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// Mission file (TOML).
+    pub mission: PathBuf,
+    /// Only this vehicle (system id).
+    #[arg(long)]
+    pub vehicle: Option<u8>,
+    /// Sample this long, s (default: each vehicle's own plan duration).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Samples per second (default: the mission's stream.rate_hz).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Print the waypoints instead of the sampled trajectory.
+    #[arg(long)]
+    pub waypoints: bool,
+    #[arg(long, value_enum, default_value_t = Format::Csv)]
+    pub format: Format,
+    /// Write here instead of stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// CSV header of the sampled trajectory (ENU m, m/s, m/s², s, rad).
+pub const TRAJECTORY_COLUMNS: &str = "vehicle,t,station,x,y,z,vx,vy,vz,ax,ay,az,yaw";
+/// CSV header of `--waypoints`.
+pub const WAYPOINT_COLUMNS: &str = "vehicle,j,station,x,y,z";
+
+#[derive(serde::Serialize)]
+struct TrajRow {
+    vehicle: u8,
+    t: f64,
+    station: usize,
+    x: f64,
+    y: f64,
+    z: f64,
+    vx: f64,
+    vy: f64,
+    vz: f64,
+    ax: f64,
+    ay: f64,
+    az: f64,
+    yaw: f64,
+}
+
+#[derive(serde::Serialize)]
+struct WpRow {
+    vehicle: u8,
+    j: usize,
+    station: usize,
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+fn run_plan(a: &PlanArgs) -> Result<()> {
+    if let Some(d) = a.duration {
+        if !(d.is_finite() && d >= 0.0) {
+            return Err(InvalidInput(format!("--duration must be >= 0 s, got {d}")).into());
+        }
+    }
+    if let Some(r) = a.rate {
+        if !(r.is_finite() && r > 0.0 && r <= 10_000.0) {
+            return Err(InvalidInput(format!("--rate must be in (0, 10000] Hz, got {r}")).into());
+        }
+    }
+    let v = load_mission(&a.mission)?;
+    let plans: Vec<&Plan> = v
+        .plans
+        .iter()
+        .filter(|p| a.vehicle.is_none_or(|id| p.vehicle_id.0 == id))
+        .collect();
+    if plans.is_empty() {
+        let id = a.vehicle.unwrap_or(0);
+        return Err(InvalidInput(format!(
+            "no vehicle with id {id} in {}",
+            a.mission.display()
+        ))
+        .into());
+    }
+    let rate = a.rate.unwrap_or(v.mission.stream.rate_hz);
+    let mut out = open_out(a.out.as_deref())?;
+    match (a.waypoints, a.format) {
+        (true, Format::Csv) => {
+            writeln!(out, "{WAYPOINT_COLUMNS}")?;
+            for p in &plans {
+                for w in &p.waypoints {
+                    writeln!(
+                        out,
+                        "{},{},{},{},{},{}",
+                        p.vehicle_id, w.j, w.station, w.pos.x, w.pos.y, w.pos.z
+                    )?;
+                }
+            }
+        }
+        (true, Format::Json) => {
+            let rows: Vec<WpRow> = plans
+                .iter()
+                .flat_map(|p| {
+                    p.waypoints.iter().map(|w| WpRow {
+                        vehicle: p.vehicle_id.0,
+                        j: w.j,
+                        station: w.station,
+                        x: w.pos.x,
+                        y: w.pos.y,
+                        z: w.pos.z,
+                    })
+                })
+                .collect();
+            serde_json::to_writer(&mut out, &rows)?;
+            writeln!(out)?;
+        }
+        (false, fmt) => {
+            if fmt == Format::Csv {
+                writeln!(out, "{TRAJECTORY_COLUMNS}")?;
+            } else {
+                write!(out, "[")?;
+            }
+            let mut first = true;
+            for p in &plans {
+                let duration = a.duration.unwrap_or_else(|| p.duration());
+                // Samples at i/rate for i = 0..=floor(duration·rate).
+                let n = (duration * rate + 1e-9).floor() as u64;
+                for i in 0..=n {
+                    let s = p.sample(i as f64 / rate);
+                    let t = i as f64 / rate;
+                    let row = TrajRow {
+                        vehicle: p.vehicle_id.0,
+                        t,
+                        station: s.station,
+                        x: s.pos.x,
+                        y: s.pos.y,
+                        z: s.pos.z,
+                        vx: s.vel.x,
+                        vy: s.vel.y,
+                        vz: s.vel.z,
+                        ax: s.acc.x,
+                        ay: s.acc.y,
+                        az: s.acc.z,
+                        yaw: s.yaw,
+                    };
+                    if fmt == Format::Csv {
+                        writeln!(
+                            out,
+                            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                            row.vehicle,
+                            row.t,
+                            row.station,
+                            row.x,
+                            row.y,
+                            row.z,
+                            row.vx,
+                            row.vy,
+                            row.vz,
+                            row.ax,
+                            row.ay,
+                            row.az,
+                            row.yaw
+                        )?;
+                    } else {
+                        if !first {
+                            write!(out, ",")?;
+                        }
+                        serde_json::to_writer(&mut out, &row)?;
+                    }
+                    first = false;
+                }
+            }
+            if fmt == Format::Json {
+                writeln!(out, "]")?;
+            }
+        }
+    }
+    out.flush()?;
+    Ok(())
 }
