@@ -554,7 +554,7 @@ fn build(raw: RawMission, is: &mut Issues) -> Option<Mission> {
     let stream = build_stream(&raw.stream, is);
     let safety = build_safety(&raw.safety, is);
     let base = map.as_ref().map_or(DEFAULT_INITIAL, |m| m.1);
-    let vehicles = build_vehicles(&raw.vehicle, &origin, base, cycle, is);
+    let vehicles = build_vehicles(&raw.vehicle, &origin, base, cycle, closed, is);
     let (map, _) = map?;
     Some(Mission {
         name: raw.name,
@@ -1050,6 +1050,7 @@ fn build_vehicles(
     origin: &Option<Origin>,
     base: State,
     cycle: Option<usize>,
+    closed: Option<bool>,
     is: &mut Issues,
 ) -> Vec<VehicleSpec> {
     if raw.is_empty() {
@@ -1086,7 +1087,12 @@ fn build_vehicles(
         let phase = match (v.phase, cycle) {
             (Some(ph), Some(c)) => is.int(&p("phase"), ph, 0, c as i64 - 1) as usize,
             (Some(ph), None) => ph.max(0) as usize,
-            (None, Some(c)) => (i * c + n / 2) / n.max(1) % c.max(1),
+            // Spread along the contour, all starting in the same direction: on an open
+            // contour phases k and cycle−k share a station, so spread over the stations.
+            (None, Some(c)) => {
+                let span = if closed == Some(true) { c } else { c / 2 };
+                (i * span + n / 2) / n.max(1) % c.max(1)
+            }
             (None, None) => 0,
         };
         let home = match (origin, &v.home) {
@@ -1407,12 +1413,13 @@ fn table_path_at(src: &str, offset: usize) -> String {
             break;
         }
         let t = strip_comment(line).trim();
-        if let Some(name) = t.strip_prefix("[[").and_then(|r| r.strip_suffix("]]")) {
+        // Unclosed headers (a syntax error) still name their table.
+        if let Some(name) = t.strip_prefix("[[").map(|r| r.trim_end_matches(']')) {
             let name = normalize_key(name);
             let c = counts.entry(name.clone()).or_insert(0);
             path = format!("{name}[{c}]");
             *c += 1;
-        } else if let Some(name) = t.strip_prefix('[').and_then(|r| r.strip_suffix(']')) {
+        } else if let Some(name) = t.strip_prefix('[').map(|r| r.trim_end_matches(']')) {
             path = normalize_key(name);
         }
         pos += line.len();

@@ -1,0 +1,119 @@
+//! `hyperpatrol check`: every bad mission of the corpus exits 2 naming its field, without a
+//! panic; every shipped config exits 0.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_hyperpatrol");
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn check(args: &[&str], mission: &Path) -> Output {
+    Command::new(BIN)
+        .arg("--log-level")
+        .arg("warn")
+        .arg("check")
+        .args(args)
+        .arg(mission)
+        .output()
+        .expect("run the hyperpatrol binary")
+}
+
+fn toml_files(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = fs::read_dir(dir)
+        .expect("read the directory")
+        .map(|e| e.expect("directory entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn every_bad_mission_exits_2_and_names_its_field() {
+    let files = toml_files(&root().join("tests/data/bad_missions"));
+    assert!(files.len() >= 25, "only {} bad missions", files.len());
+    let mut failures = Vec::new();
+    for f in &files {
+        let src = fs::read_to_string(f).expect("read the mission");
+        let expect = src
+            .lines()
+            .next()
+            .and_then(|l| l.strip_prefix("# expect: "))
+            .unwrap_or_else(|| panic!("{} lacks its '# expect: <path>' line", f.display()))
+            .trim()
+            .to_string();
+        let out = check(&[], f);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        // The problem must be reported as a `path: message` line for that very path.
+        let names_it = stdout
+            .lines()
+            .any(|l| l.starts_with(&format!("{expect}: ")));
+        if out.status.code() != Some(2) || !names_it || stderr.contains("panicked") {
+            failures.push(format!(
+                "{}: exit {:?}, expected a line '{expect}: ...'\nstdout: {stdout}\nstderr: {stderr}",
+                f.display(),
+                out.status.code()
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn json_output_is_a_list_of_issues() {
+    let f = root().join("tests/data/bad_missions/rate_200.toml");
+    let out = check(&["--json"], &f);
+    assert_eq!(out.status.code(), Some(2));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
+    let list = v.as_array().expect("a JSON list");
+    assert_eq!(list.len(), 1);
+    assert_eq!(list[0]["path"], "stream.rate_hz");
+    assert!(list[0]["message"]
+        .as_str()
+        .is_some_and(|m| m.contains("200")));
+}
+
+#[test]
+fn every_config_is_valid() {
+    let files = toml_files(&root().join("config"));
+    assert!(files.len() >= 3, "tower, stadium and pyramid at least");
+    for f in &files {
+        let out = check(&[], f);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}: {}{}",
+            f.display(),
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stdout).starts_with("ok: "));
+        let json = check(&["--json"], f);
+        assert_eq!(json.status.code(), Some(0));
+        let v: serde_json::Value = serde_json::from_slice(&json.stdout).expect("JSON");
+        assert_eq!(v, serde_json::json!([]));
+    }
+}
+
+#[test]
+fn unreadable_file_is_a_runtime_error() {
+    let out = check(&[], &root().join("tests/data/no-such-mission.toml"));
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read mission"));
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    let out = Command::new(BIN)
+        .args(["check", "--no-such-flag", "x.toml"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let out = Command::new(BIN).arg("frobnicate").output().expect("run");
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -1,0 +1,187 @@
+//! `hyperpatrol plan`: CSV/JSON output, columns, row counts, filters.
+
+use std::fs;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_hyperpatrol");
+
+/// Two vehicles on a circle, paper timing with T_P = 2 s and 13 waypoints: 24 s each.
+const MISSION: &str = r#"
+name = "cli-plan"
+[contour]
+kind = "circle"
+radius = 10.0
+z = 10.0
+steps = 12
+[map]
+scale = 1.0
+transient = 1000
+[timing]
+mode = "paper"
+segment_duration = 2.0
+max_speed = 10.0
+[stream]
+rate_hz = 20
+[safety]
+separation_policy = "warn"
+[[vehicle]]
+id = 3
+home = [0.0, -40.0, 0.0]
+[[vehicle]]
+id = 7
+home = [5.0, -40.0, 0.0]
+"#;
+
+fn mission_file(name: &str) -> PathBuf {
+    let p = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("cli_plan_{name}.toml"));
+    fs::write(&p, MISSION).expect("write the mission");
+    p
+}
+
+fn plan(name: &str, args: &[&str]) -> Output {
+    let out = Command::new(BIN)
+        .args(["--log-level", "error", "plan"])
+        .arg(mission_file(name))
+        .args(args)
+        .output()
+        .expect("run the hyperpatrol binary");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn rows(out: &Output) -> Vec<Vec<String>> {
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
+
+#[test]
+fn trajectory_csv_header_and_rows() {
+    let r = rows(&plan("traj", &["--duration", "3", "--rate", "10"]));
+    assert_eq!(
+        r[0].join(","),
+        "vehicle,t,station,x,y,z,vx,vy,vz,ax,ay,az,yaw"
+    );
+    // 3 s at 10 Hz: t = 0.0 .. 3.0, 31 rows per vehicle, two vehicles.
+    assert_eq!(r.len() - 1, 2 * 31);
+    for row in &r[1..] {
+        assert_eq!(row.len(), 13);
+        for v in row {
+            let x: f64 = v.parse().expect("numeric cell");
+            assert!(x.is_finite());
+        }
+    }
+    let ts: Vec<f64> = r[1..32].iter().map(|row| row[1].parse().unwrap()).collect();
+    assert_eq!(ts[0], 0.0);
+    assert!((ts[30] - 3.0).abs() < 1e-12);
+    assert_eq!(r[1][0], "3");
+    assert_eq!(r[32][0], "7");
+    // Paper timing stops at every waypoint: zero velocity at t = 0 and t = 2 s.
+    let speed = |row: &Vec<String>| -> f64 {
+        (6..9)
+            .map(|i| row[i].parse::<f64>().unwrap().powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    assert!(speed(&r[1]) < 1e-9 && speed(&r[21]) < 1e-9);
+    assert!(speed(&r[11]) > 0.1, "moving mid-segment");
+}
+
+#[test]
+fn default_duration_and_rate_come_from_the_plan() {
+    // 24 s at the mission's 20 Hz: 481 rows for the one vehicle.
+    let r = rows(&plan("default", &["--vehicle", "7"]));
+    assert_eq!(r.len() - 1, 481);
+    assert!(r[1..].iter().all(|row| row[0] == "7"));
+    let last: f64 = r[481][1].parse().unwrap();
+    assert!((last - 24.0).abs() < 1e-9);
+}
+
+#[test]
+fn waypoints_csv() {
+    let r = rows(&plan("wps", &["--waypoints"]));
+    assert_eq!(r[0].join(","), "vehicle,j,station,x,y,z");
+    // Closed contour of 12 stations: one lap + 1 = 13 waypoints per vehicle.
+    assert_eq!(r.len() - 1, 2 * 13);
+    let stations: Vec<usize> = r[1..14].iter().map(|row| row[2].parse().unwrap()).collect();
+    let js: Vec<usize> = r[1..14].iter().map(|row| row[1].parse().unwrap()).collect();
+    assert_eq!(js, (0..13).collect::<Vec<_>>());
+    // Vehicle 0 has phase 0: round the lap and back to station 0.
+    assert_eq!(stations, vec![0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 0]);
+}
+
+#[test]
+fn json_outputs_parse() {
+    let out = plan(
+        "json",
+        &["--format", "json", "--duration", "1", "--rate", "4"],
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let list = v.as_array().expect("list");
+    assert_eq!(list.len(), 2 * 5);
+    for key in [
+        "vehicle", "t", "station", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw",
+    ] {
+        assert!(list[0].get(key).is_some(), "missing {key}");
+    }
+    let out = plan(
+        "jsonwp",
+        &["--format", "json", "--waypoints", "--vehicle", "3"],
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let list = v.as_array().expect("list");
+    assert_eq!(list.len(), 13);
+    assert_eq!(list[12]["j"], 12);
+    assert_eq!(list[0]["vehicle"], 3);
+}
+
+#[test]
+fn out_file_matches_stdout() {
+    let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli_plan_out.csv");
+    let _ = fs::remove_file(&path);
+    let a = plan("out1", &["--duration", "2"]);
+    let b = plan(
+        "out2",
+        &["--duration", "2", "--out", path.to_str().unwrap()],
+    );
+    assert!(b.stdout.is_empty());
+    assert_eq!(fs::read(&path).expect("the --out file"), a.stdout);
+}
+
+#[test]
+fn unknown_vehicle_and_bad_arguments_exit_2() {
+    for args in [
+        &["--vehicle", "9"][..],
+        &["--rate", "0"][..],
+        &["--duration", "-1"][..],
+        &["--format", "xml"][..],
+    ] {
+        let out = Command::new(BIN)
+            .arg("plan")
+            .arg(mission_file("bad"))
+            .args(args)
+            .output()
+            .expect("run");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+    }
+}
+
+#[test]
+fn invalid_mission_exits_2_with_its_problems() {
+    let bad =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/bad_missions/rate_200.toml");
+    let out = Command::new(BIN)
+        .arg("plan")
+        .arg(bad)
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("stream.rate_hz"));
+}
