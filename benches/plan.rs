@@ -1,0 +1,93 @@
+//! Planning benchmarks (SPEC §7: 1000 vehicles × (49,000 transient + 10,000 waypoints) in well
+//! under 2 s on one core). Run: `cargo bench -p hyperpatrol --bench plan`.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use hyperpatrol::mission::{Mission, VehicleId};
+use hyperpatrol::plan::{plan_mission, plan_vehicle, separation, PlanInputs};
+
+/// A tower mission with `n` vehicles and `waypoints` waypoints each (smooth timing).
+fn fleet(n: usize, waypoints: usize) -> Mission {
+    let src = format!(
+        r#"
+name = "bench"
+[contour]
+kind = "helix"
+r0 = 15.0
+pitch = 8.333
+turns = 3.0
+z0 = 5.0
+steps = 60
+[map]
+scale = 1.5
+transient = 49000
+waypoints = {waypoints}
+[safety]
+separation_policy = "warn"
+[[vehicle]]
+id = 1
+home = [0, -40, 0]
+"#
+    );
+    let mut m = match Mission::from_toml_str(&src) {
+        Ok(m) => m,
+        Err(e) => panic!("bench mission: {e}"),
+    };
+    let cycle = m.cycle_len();
+    let v0 = m.vehicles[0].clone();
+    m.vehicles = (0..n)
+        .map(|i| {
+            let mut v = v0.clone();
+            // Ids repeat across links in a fleet this large; the planner does not care.
+            v.id = VehicleId((i % 255 + 1) as u8);
+            v.initial = [0.1 + 0.01 * i as f64 / n as f64, 0.1 + 0.01 * i as f64 / n as f64];
+            v.phase = i * cycle / n;
+            v
+        })
+        .collect();
+    m
+}
+
+fn bench_plan(c: &mut Criterion) {
+    let mut g = c.benchmark_group("plan");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(20));
+
+    let big = fleet(1000, 10_000);
+    g.bench_function("plan_mission 1000 vehicles x (49000 + 10000)", |b| {
+        b.iter(|| black_box(plan_mission(black_box(&big)).map(|p| p.len())))
+    });
+
+    let one = fleet(1, 10_000);
+    let stations = one.stations().expect("stations");
+    g.bench_function("plan_vehicle 1 vehicle x (49000 + 10000)", |b| {
+        b.iter(|| {
+            let inp = PlanInputs::for_vehicle(&one, &stations, 0);
+            black_box(plan_vehicle(black_box(&inp)).map(|p| p.waypoints.len()))
+        })
+    });
+
+    let fleet100 = fleet(100, 200);
+    let plans = plan_mission(&fleet100).expect("plans");
+    let dur = plans.iter().map(|p| p.duration()).fold(0.0, f64::max);
+    g.bench_function(
+        format!("separation 100 vehicles, {dur:.0} s at dt = 0.1 s"),
+        |b| b.iter(|| black_box(separation(black_box(&plans), 0.1))),
+    );
+    g.finish();
+
+    let p = &plans[0];
+    let d = p.duration();
+    let mut k = 0u64;
+    c.bench_function("Plan::sample", |b| {
+        b.iter(|| {
+            k = k.wrapping_add(7919);
+            black_box(p.sample(black_box((k % 10_000) as f64 * d / 10_000.0)))
+        })
+    });
+}
+
+criterion_group!(benches, bench_plan);
+criterion_main!(benches);
