@@ -12,7 +12,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use hyperpatrol_sim::mavio::{Decoder, LinkCounters};
+use hyperpatrol_sim::mavio::{Decoder, Encoder, LinkCounters, MavMessage};
+use mavlink::dialects::ardupilotmega::{MavCmd, COMMAND_LONG_DATA};
 
 fn env_or(name: &str, default: u64) -> u64 {
     std::env::var(name)
@@ -43,6 +44,46 @@ fn sim_time_s(control: &str) -> f64 {
         / 1e6
 }
 
+fn control(addr: &str, cmd: &str) -> String {
+    let mut s = TcpStream::connect(addr).expect("control");
+    s.write_all(format!("{cmd}\n").as_bytes()).expect("write");
+    let mut out = String::new();
+    for line in BufReader::new(s).lines().map_while(Result::ok) {
+        let last = line.starts_with("ok") || line.starts_with("error");
+        out.push_str(&line);
+        out.push('\n');
+        if last {
+            break;
+        }
+    }
+    out
+}
+
+/// PX4-style arm and takeoff (all params NaN but the arm flag) to vehicle `sysid`.
+fn arm_and_takeoff(sock: &UdpSocket, to: &str, sysid: u8, enc: &mut Encoder) {
+    for (cmd, p1) in [
+        (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0),
+        (MavCmd::MAV_CMD_NAV_TAKEOFF, f32::NAN),
+    ] {
+        let msg = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            target_system: sysid,
+            target_component: 1,
+            command: cmd,
+            confirmation: 0,
+            param1: p1,
+            param2: f32::NAN,
+            param3: f32::NAN,
+            param4: f32::NAN,
+            param5: f32::NAN,
+            param6: f32::NAN,
+            param7: f32::NAN,
+        });
+        let mut b = Vec::new();
+        enc.encode(245, 190, &msg, &mut b);
+        let _ = sock.send_to(&b, to);
+    }
+}
+
 fn main() {
     // `cargo test --benches` runs benches with --bench absent; only measure under cargo bench.
     if !std::env::args().any(|a| a == "--bench") {
@@ -60,6 +101,7 @@ fn main() {
         .unwrap_or(100.0);
 
     let consumer = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let commander = consumer.try_clone().expect("clone");
     consumer
         .set_read_timeout(Some(Duration::from_millis(200)))
         .expect("timeout");
@@ -103,30 +145,67 @@ fn main() {
         .spawn()
         .expect("spawn simulator");
     let pid = child.id();
-    let mut control = String::new();
+    let mut ctl = String::new();
+    // (sysid, the link's local address) of each vehicle, to send it commands.
+    let mut vehicle_links: Vec<(u8, String)> = Vec::new();
     for line in BufReader::new(child.stdout.take().expect("stdout"))
         .lines()
         .map_while(Result::ok)
     {
         if let Some(a) = line.strip_prefix("control tcp ") {
-            control = a.to_string();
+            ctl = a.to_string();
+        }
+        if line.starts_with("sending udp") {
+            let w: Vec<&str> = line.split_whitespace().collect();
+            if let (Some(from), Some(id)) = (w.get(4), w.get(6).and_then(|s| s.parse().ok())) {
+                vehicle_links.push((id, from.to_string()));
+            }
         }
         if line.starts_with("ready") {
             break;
         }
     }
+    // Get every vehicle hovering (AUTO.TAKEOFF then AUTO.LOITER at 2.5 m): physics and the
+    // whole control cascade run only in the air.
+    let mut enc = Encoder::new();
+    let t_up = Instant::now();
+    loop {
+        let st = control(&ctl, "status");
+        let flying = st
+            .lines()
+            .filter(|l| l.starts_with("vehicle ") && l.contains("armed=1"))
+            .filter(|l| {
+                l.split_whitespace()
+                    .find_map(|w| w.strip_prefix("d="))
+                    .and_then(|d| d.parse::<f64>().ok())
+                    .is_some_and(|d| d < -2.0)
+            })
+            .count();
+        if flying == vehicles as usize {
+            break;
+        }
+        assert!(
+            t_up.elapsed() < Duration::from_secs(120),
+            "only {flying} vehicles flying"
+        );
+        for (id, from) in &vehicle_links {
+            arm_and_takeoff(&commander, from, *id, &mut enc);
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let control_addr = ctl;
     std::thread::sleep(Duration::from_secs(2)); // warm-up
 
     let (cpu0, sim0, f0, t0) = (
         cpu_seconds(pid, clk_tck),
-        sim_time_s(&control),
+        sim_time_s(&control_addr),
         frames.load(Ordering::Relaxed),
         Instant::now(),
     );
     std::thread::sleep(Duration::from_secs(seconds));
     let (cpu1, sim1, f1, wall) = (
         cpu_seconds(pid, clk_tck),
-        sim_time_s(&control),
+        sim_time_s(&control_addr),
         frames.load(Ordering::Relaxed),
         t0.elapsed().as_secs_f64(),
     );
@@ -137,8 +216,8 @@ fn main() {
 
     let cpu = (cpu1 - cpu0) / wall;
     println!(
-        "fleet: {vehicles} PX4 vehicles, 400 Hz physics, default telemetry over {vehicles} UDP links, \
-         real time, {wall:.1} s window"
+        "fleet: {vehicles} PX4 vehicles hovering, 400 Hz physics, default telemetry over \
+         {vehicles} UDP links, real time, {wall:.1} s window"
     );
     println!("  simulator CPU: {:.1} % of one core", cpu * 100.0);
     println!("  simulated/wall time: {:.3}", (sim1 - sim0) / wall);
