@@ -4,7 +4,9 @@
 //! well under 2 s, i.e. 59,000 steps per vehicle in well under 2 ms.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use hyperpatrol::chaos::{advance, iterate_into, lyapunov_spectrum, MapKind, State, DEFAULT_BOUND};
+use hyperpatrol::chaos::{
+    advance, advance_batch, iterate_into, lyapunov_spectrum, MapKind, State, DEFAULT_BOUND,
+};
 
 fn ndmh_steps(c: &mut Criterion) {
     let map = MapKind::default();
@@ -15,6 +17,15 @@ fn ndmh_steps(c: &mut Criterion) {
     c.bench_function("ndmh 49000 transient + 10000 stored", |b| {
         b.iter(|| iterate_into(&map, black_box([0.1, 0.1]), 49_001, &mut buf, DEFAULT_BOUND))
     });
+    let mut group = c.benchmark_group("fleet");
+    group.sample_size(10);
+    group.bench_function("ndmh 1000 orbits x 59000 steps (batch)", |b| {
+        b.iter(|| {
+            let mut st: Vec<State> = (0..1000).map(|i| [0.1 + 1e-4 * i as f64, 0.1]).collect();
+            advance_batch(&map, &mut st, 1, 59_000, DEFAULT_BOUND).map(|()| st)
+        })
+    });
+    group.finish();
     let mut group = c.benchmark_group("lyapunov");
     group.sample_size(10);
     group.bench_function("ndmh spectrum 10^6 iterations", |b| {

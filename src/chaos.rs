@@ -19,7 +19,7 @@ pub use analysis::{
     LyapunovSpectrum, LyapunovSweepPoint, Outcome, ParamRange, Sensitivity, SensitivityPoint,
 };
 pub use maps::{Henon, Lozi, MapKind, Ndmh};
-pub use orbit::{advance, iterate_into, orbit, Orbit};
+pub use orbit::{advance, advance_batch, iterate_batch, iterate_into, orbit, BatchError, Orbit};
 
 /// A map state: `[x, q]` for NDMH, `[x, y]` for Hénon and Lozi.
 pub type State = [f64; 2];
@@ -35,6 +35,17 @@ pub trait Map2D {
 
     /// The Jacobian `d step(n, s) / d s` at iterate `n`, row-major: `j[i][k] = d s'_i / d s_k`.
     fn jacobian(&self, n: u64, s: State) -> [[f64; 2]; 2];
+
+    /// Steps many states that are all at iterate `n`, in place (default: `step` on each).
+    ///
+    /// Must give exactly the same bits as `step`; maps override it to share the
+    /// state-independent work of an iterate (NDMH's forcing `c sin(r n + r)`).
+    #[inline]
+    fn step_many(&self, n: u64, states: &mut [State]) {
+        for s in states {
+            *s = self.step(n, *s);
+        }
+    }
 
     /// A human-readable name with the parameters, for error messages.
     fn describe(&self) -> String {

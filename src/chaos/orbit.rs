@@ -116,6 +116,67 @@ pub fn orbit(
     Ok(out)
 }
 
+/// An error in one orbit of a batch.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("orbit {index} of the batch: {source}")]
+pub struct BatchError {
+    /// Index of the failing orbit in the batch.
+    pub index: usize,
+    /// What went wrong with it.
+    #[source]
+    pub source: ChaosError,
+}
+
+/// Advances many orbits of the same map in lockstep, all at iterate `from_n`, by `steps`
+/// steps, calling `visit(n, states)` with every iterate's states before stepping them
+/// (so `visit` sees iterates `from_n .. from_n + steps`; afterwards `states` hold iterate
+/// `from_n + steps`).
+///
+/// Why a batch: one NDMH step is a dependent chain through `sin(pi x)`, so a single orbit runs
+/// at the latency of `sin`; independent orbits interleaved overlap those latencies, and the
+/// state-independent forcing `sin(r n + r)` can be shared. Results are bit-identical to
+/// stepping each orbit alone with [`Map2D::step`].
+pub fn iterate_batch(
+    map: &impl Map2D,
+    states: &mut [State],
+    from_n: u64,
+    steps: u64,
+    bound: f64,
+    mut visit: impl FnMut(u64, &[State]),
+) -> Result<(), BatchError> {
+    let wrap = |index: usize| move |source: ChaosError| BatchError { index, source };
+    let bound = check_bound(bound).map_err(wrap(0))?;
+    check_first(from_n).map_err(wrap(0))?;
+    for (i, s) in states.iter().enumerate() {
+        check(map, from_n, *s, bound).map_err(wrap(i))?;
+    }
+    let mut n = from_n;
+    for _ in 0..steps {
+        visit(n, states);
+        map.step_many(n, states);
+        let ok = states.iter().fold(true, |ok, s| ok & inside(*s, bound));
+        n += 1;
+        if !ok {
+            // Cold path: find the first escaped orbit.
+            for (i, s) in states.iter().enumerate() {
+                check(map, n, *s, bound).map_err(wrap(i))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// [`iterate_batch`] without a visitor: skips a shared transient for many orbits.
+pub fn advance_batch(
+    map: &impl Map2D,
+    states: &mut [State],
+    from_n: u64,
+    steps: u64,
+    bound: f64,
+) -> Result<(), BatchError> {
+    iterate_batch(map, states, from_n, steps, bound, |_, _| {})
+}
+
 /// An endless orbit as an iterator of `(n, state)`, starting from a known iterate.
 ///
 /// Yields `Ok((n, s))` for each iterate in turn, or one `Err` when the orbit leaves the bound,
@@ -209,6 +270,48 @@ mod tests {
             .collect::<Result<_, _>>()
             .unwrap();
         assert_eq!(resumed[2], (1002, full[1001]));
+    }
+
+    #[test]
+    fn batch_iteration_is_bit_identical_to_single_orbits() {
+        let m = MapKind::default();
+        let inits: Vec<State> = (0..7)
+            .map(|i| [0.1 + 0.01 * i as f64, 0.1 + 0.01 * i as f64])
+            .collect();
+        let mut states = inits.clone();
+        let mut seen = vec![Vec::new(); inits.len()];
+        iterate_batch(&m, &mut states, 1, 3000, DEFAULT_BOUND, |n, s| {
+            if n > 2990 {
+                for (k, v) in s.iter().enumerate() {
+                    seen[k].push(*v);
+                }
+            }
+        })
+        .unwrap();
+        for (k, init) in inits.iter().enumerate() {
+            let o = orbit(&m, *init, 2991, 11, DEFAULT_BOUND).unwrap();
+            assert!(seen[k][..] == o[..10], "orbit {k}");
+            assert!(states[k] == o[10], "orbit {k} final state");
+        }
+        let mut st = inits.clone();
+        advance_batch(&m, &mut st, 1, 3000, DEFAULT_BOUND).unwrap();
+        assert!(st == states);
+    }
+
+    #[test]
+    fn batch_reports_which_orbit_diverged() {
+        let m = MapKind::Ndmh(Ndmh {
+            u: 0.99,
+            ..Ndmh::default()
+        });
+        let mut st = vec![[0.1, 0.1], [f64::NAN, 0.0]];
+        let e = advance_batch(&m, &mut st, 1, 10, DEFAULT_BOUND).unwrap_err();
+        assert_eq!(e.index, 1);
+        assert!(matches!(e.source, ChaosError::NonFinite { .. }));
+        let mut st = vec![[0.1, 0.1]];
+        let e = advance_batch(&m, &mut st, 1, 59_000, DEFAULT_BOUND).unwrap_err();
+        let single = advance(&m, [0.1, 0.1], 1, 59_000, DEFAULT_BOUND).unwrap_err();
+        assert_eq!((e.index, e.source), (0, single));
     }
 
     #[test]
