@@ -76,6 +76,11 @@ pub struct MapArgs {
     /// Divergence bound on max(|x|, |q|).
     #[arg(long, default_value_t = DEFAULT_BOUND)]
     pub bound: f64,
+}
+
+/// Output format of an analysis.
+#[derive(clap::Args, Debug, Clone)]
+pub struct OutputArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -106,6 +111,9 @@ pub struct LyapunovArgs {
     pub map: MapArgs,
     #[command(flatten)]
     #[allow(missing_docs)]
+    pub output: OutputArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
     pub sweep: SweepArgs,
     /// Iterations averaged (default: 1,000,000; 100,000 per value in a sweep).
     #[arg(long)]
@@ -121,6 +129,9 @@ pub struct BifurcationArgs {
     #[command(flatten)]
     #[allow(missing_docs)]
     pub map: MapArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub output: OutputArgs,
     #[command(flatten)]
     #[allow(missing_docs)]
     pub sweep: SweepArgs,
@@ -160,6 +171,9 @@ pub struct SensitivityArgs {
     #[command(flatten)]
     #[allow(missing_docs)]
     pub map: MapArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub output: OutputArgs,
     /// Offset of the second initial condition on both coordinates (the paper's fleet spacing:
     /// (0.1, 0.1) against (0.11, 0.11)).
     #[arg(long, default_value_t = 0.01, allow_hyphen_values = true)]
@@ -178,6 +192,9 @@ pub struct CoverageArgs {
     #[command(flatten)]
     #[allow(missing_docs)]
     pub map: MapArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub output: OutputArgs,
     /// Orbit points counted.
     #[arg(long, default_value_t = 10_000)]
     pub iterations: usize,
@@ -237,7 +254,8 @@ impl MapArgs {
         Ok(m)
     }
 
-    fn init_for(&self, m: &MapKind) -> State {
+    /// The initial condition: `--init` or the map's usual one.
+    pub fn init_for(&self, m: &MapKind) -> State {
         self.init.unwrap_or_else(|| m.default_initial())
     }
 }
@@ -257,7 +275,8 @@ fn default_range(map: &MapKind, param: &str) -> Option<(f64, f64)> {
 }
 
 impl SweepArgs {
-    fn range(&self, map: &MapKind, default_param: &str) -> anyhow::Result<ParamRange> {
+    /// The swept range: `--param` (or `default_param`) over `--from..--to` (or the paper's range).
+    pub fn range(&self, map: &MapKind, default_param: &str) -> anyhow::Result<ParamRange> {
         let name = self
             .param
             .clone()
@@ -281,7 +300,7 @@ impl SweepArgs {
 }
 
 /// The parameter a bifurcation diagram sweeps by default (paper Fig. 2b: x versus d).
-fn default_bifurcation_param(map: &MapKind) -> &'static str {
+pub fn default_bifurcation_param(map: &MapKind) -> &'static str {
     match map {
         MapKind::Ndmh(_) => "d",
         MapKind::Henon(_) | MapKind::Lozi(_) => "a",
@@ -289,7 +308,7 @@ fn default_bifurcation_param(map: &MapKind) -> &'static str {
 }
 
 /// The parameter an LE sweep varies by default (paper Fig. 2d: LE versus u).
-fn default_lyapunov_param(map: &MapKind) -> &'static str {
+pub fn default_lyapunov_param(map: &MapKind) -> &'static str {
     match map {
         MapKind::Ndmh(_) => "u",
         MapKind::Henon(_) | MapKind::Lozi(_) => "a",
@@ -413,7 +432,7 @@ fn lyapunov(a: &LyapunovArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             },
         });
     }
-    if a.map.json {
+    if a.output.json {
         return write_json(out, &rows);
     }
     writeln!(
@@ -461,7 +480,7 @@ fn lyapunov_sweep(a: &LyapunovArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         a.map.bound,
         &mut |d, t| progress.update(d, t),
     )?;
-    if a.map.json {
+    if a.output.json {
         return write_json(
             out,
             &SweepReport {
@@ -543,7 +562,7 @@ fn bifurcation(a: &BifurcationArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     };
     let mut progress = Progress::new("bifurcation");
     let cols = chaos::bifurcation(&spec, &mut |d, t| progress.update(d, t))?;
-    if a.map.json {
+    if a.output.json {
         #[derive(Serialize)]
         struct Report<'a> {
             map: String,
@@ -608,7 +627,7 @@ fn sensitivity(a: &SensitivityArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let init_a = a.map.init_for(&m);
     let init_b = [init_a[0] + a.delta, init_a[1] + a.delta];
     let s: Sensitivity = chaos::sensitivity(&m, init_a, init_b, a.from_n, a.to_n, a.map.bound)?;
-    if a.map.json {
+    if a.output.json {
         return write_json(out, &s);
     }
     let [cx, cq] = m.coordinate_names();
@@ -677,7 +696,7 @@ fn coverage(a: &CoverageArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             random: r.fraction,
         })
         .collect();
-    if a.map.json {
+    if a.output.json {
         #[derive(Serialize)]
         struct Report<'a> {
             map: String,

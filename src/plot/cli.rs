@@ -1,0 +1,206 @@
+//! The `plot` subcommand: writes the chaos figures into a directory.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+
+use crate::analyze::{
+    default_bifurcation_param, default_lyapunov_param, MapArgs, Progress, SweepArgs,
+    LYAPUNOV_TRANSIENT, SWEEP_ITERATIONS,
+};
+use crate::chaos::{self, BifurcationSpec, BoundingBox};
+
+/// Which picture to draw.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlotKind {
+    /// Attractor scatter (x against q).
+    Attractor,
+    /// Bifurcation diagram (x against a parameter).
+    Bifurcation,
+    /// Lyapunov exponents against a parameter.
+    Lyapunov,
+    /// Two nearby orbits against n.
+    Sensitivity,
+    /// Box-counting coverage of the orbit against uniform random points.
+    Coverage,
+    /// All of the above.
+    All,
+}
+
+/// Image format of the files written.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// Scalable vector graphics.
+    Svg,
+    /// PNG bitmap.
+    Png,
+}
+
+/// `hyperpatrol plot <what> --out DIR`
+#[derive(clap::Args, Debug, Clone)]
+pub struct PlotArgs {
+    /// The picture to draw.
+    #[arg(value_enum)]
+    pub what: PlotKind,
+    /// Output directory (created if missing).
+    #[arg(long, default_value = "plots")]
+    pub out: PathBuf,
+    /// Image format.
+    #[arg(long, value_enum, default_value_t = ImageFormat::Svg)]
+    pub format: ImageFormat,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub map: MapArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub sweep: SweepArgs,
+    /// Orbit points drawn (attractor, coverage) or kept per parameter value (bifurcation).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Iterations discarded first.
+    #[arg(long, default_value_t = 1000)]
+    pub transient: u64,
+}
+
+/// Runs `hyperpatrol plot`, printing the files written.
+pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
+    for f in write_plots(args)? {
+        println!("{}", f.display());
+    }
+    Ok(())
+}
+
+/// Writes the requested figures and returns their paths.
+pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let ext = match args.format {
+        ImageFormat::Svg => "svg",
+        ImageFormat::Png => "png",
+    };
+    let m = args.map.resolve()?;
+    let init = args.map.init_for(&m);
+    let names = m.coordinate_names();
+    let file = |stem: &str| args.out.join(format!("{}-{stem}.{ext}", m.name()));
+    let want = |k: PlotKind| args.what == k || args.what == PlotKind::All;
+    let mut written = Vec::new();
+
+    if want(PlotKind::Attractor) {
+        let n = args.iterations.unwrap_or(10_000);
+        let o = chaos::orbit(&m, init, args.transient + 1, n, args.map.bound)?;
+        let f = file("attractor");
+        super::attractor(&o, names, &format!("{m} attractor"), &f)?;
+        written.push(f);
+    }
+    if want(PlotKind::Bifurcation) {
+        let spec = BifurcationSpec {
+            map: m,
+            range: args.sweep.range(&m, default_bifurcation_param(&m))?,
+            init,
+            transient: args.transient,
+            samples: args.iterations.unwrap_or(200),
+            coordinate: 0,
+            bound: args.map.bound,
+        };
+        let mut p = Progress::new("bifurcation");
+        let cols = chaos::bifurcation(&spec, &mut |d, t| p.update(d, t))?;
+        let f = file("bifurcation");
+        let title = format!("{m}: {} versus {}", names[0], spec.range.name);
+        super::bifurcation(&cols, &spec.range.name, names[0], &title, &f)?;
+        written.push(f);
+    }
+    if want(PlotKind::Lyapunov) {
+        let range = args.sweep.range(&m, default_lyapunov_param(&m))?;
+        let mut p = Progress::new("lyapunov sweep");
+        let pts = chaos::lyapunov_sweep(
+            &m,
+            &range,
+            init,
+            LYAPUNOV_TRANSIENT,
+            SWEEP_ITERATIONS,
+            args.map.bound,
+            &mut |d, t| p.update(d, t),
+        )?;
+        let f = file("lyapunov");
+        let title = format!("{m}: Lyapunov exponents versus {}", range.name);
+        super::lyapunov_sweep(&pts, &range.name, &title, &f)?;
+        written.push(f);
+    }
+    if want(PlotKind::Sensitivity) {
+        let b = [init[0] + 0.01, init[1] + 0.01];
+        let s = chaos::sensitivity(&m, init, b, 1950, 2000, args.map.bound)?;
+        let f = file("sensitivity");
+        super::sensitivity(&s, names, &format!("{m}: sensitivity"), &f)?;
+        written.push(f);
+    }
+    if want(PlotKind::Coverage) {
+        let n = args.iterations.unwrap_or(10_000).max(1);
+        let o = chaos::orbit(&m, init, args.transient + 1, n, args.map.bound)?;
+        let bbox = BoundingBox::of(&o).context("the orbit has no finite point")?;
+        let r = chaos::uniform_random_points(&bbox, n, 1);
+        let cps: Vec<usize> = (1..=20).map(|i| i * n / 20).collect();
+        let co = chaos::coverage_curve(&o, &bbox, 100, &cps)?;
+        let cr = chaos::coverage_curve(&r, &bbox, 100, &cps)?;
+        let f = file("coverage");
+        super::coverage_curves(
+            &[(m.name(), &co), ("uniform random", &cr)],
+            &format!("{m}: coverage of a 100x100 grid over its bounding box"),
+            &f,
+        )?;
+        written.push(f);
+    }
+    Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: PlotArgs,
+    }
+
+    #[test]
+    fn plot_all_writes_every_figure() {
+        let dir = std::env::temp_dir().join(format!("hyperpatrol-plotcli-{}", std::process::id()));
+        let cli = Cli::try_parse_from([
+            "plot",
+            "all",
+            "--out",
+            dir.to_str().unwrap(),
+            "--format",
+            "png",
+            "--steps",
+            "5",
+            "--iterations",
+            "500",
+        ])
+        .unwrap();
+        let files = write_plots(&cli.args).unwrap();
+        assert_eq!(files.len(), 5);
+        for f in &files {
+            let len = std::fs::metadata(f).unwrap().len();
+            assert!(len > 1000, "{} is {len} bytes", f.display());
+        }
+    }
+
+    #[test]
+    fn divergent_parameters_are_a_clear_error() {
+        let dir =
+            std::env::temp_dir().join(format!("hyperpatrol-plotcli-d-{}", std::process::id()));
+        let cli = Cli::try_parse_from([
+            "plot",
+            "attractor",
+            "--out",
+            dir.to_str().unwrap(),
+            "--set",
+            "u=0.99",
+        ])
+        .unwrap();
+        let e = write_plots(&cli.args).unwrap_err();
+        assert!(e.to_string().contains("u=0.99"), "{e}");
+    }
+}

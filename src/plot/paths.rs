@@ -1,0 +1,406 @@
+//! 3-D paths (ENU metres) in a 3-D chart and as XY / XZ projections: contours, waypoints,
+//! trajectories, and the "planned versus flown" comparison that `report` reuses.
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::{
+    axis_range, caption_style, color, desc_style, label_style, render, DrawResult, Figure,
+    PlotError,
+};
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SeriesKind {
+    /// A solid line through the points.
+    Line,
+    /// A dashed line (e.g. a flown path over its plan).
+    Dashed,
+    /// A marker at each point (e.g. waypoints).
+    Points,
+}
+
+/// One named series of ENU points.
+#[derive(Debug, Clone, Copy)]
+pub struct Path3<'a> {
+    /// Legend text (empty: no legend entry).
+    pub label: &'a str,
+    /// The points, `[east, north, up]` in metres.
+    pub points: &'a [[f64; 3]],
+    /// Line, dashed line or markers.
+    pub kind: SeriesKind,
+    /// Palette index of the colour.
+    pub color: usize,
+}
+
+/// Which view of the paths to draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum View {
+    /// A 3-D chart (up is vertical).
+    ThreeD,
+    /// Top view: east against north.
+    Xy,
+    /// Side view: east against up.
+    Xz,
+}
+
+fn finite(p: &[f64; 3]) -> bool {
+    p.iter().all(|v| v.is_finite())
+}
+
+/// Equal-aspect ranges: every axis gets the span of the largest, so circles look round.
+fn cube_ranges(series: &[Path3]) -> [std::ops::Range<f64>; 3] {
+    let r = [0, 1, 2].map(|k| {
+        axis_range(
+            series
+                .iter()
+                .flat_map(|s| s.points.iter().filter(|p| finite(p)).map(move |p| p[k])),
+        )
+    });
+    let half = r
+        .iter()
+        .map(|r| (r.end - r.start) / 2.0)
+        .fold(0.0f64, f64::max);
+    r.map(|r| {
+        let mid = (r.start + r.end) / 2.0;
+        (mid - half)..(mid + half)
+    })
+}
+
+fn draw_3d<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    series: &[Path3],
+    title: &str,
+) -> DrawResult {
+    let [xr, yr, zr] = cube_ranges(series);
+    let (x1, y0, z0) = (xr.end, yr.start, zr.start);
+    let (x0, y1, z1) = (xr.start, yr.end, zr.end);
+    // plotters' 3-D y axis is vertical: chart (x, y, z) = ENU (east, up, north).
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, caption_style())
+        .margin(10)
+        .margin_left(45)
+        .build_cartesian_3d(xr, zr, yr)?;
+    chart.with_projection(|mut pb| {
+        pb.yaw = 0.6;
+        pb.pitch = 0.35;
+        pb.scale = 0.8;
+        pb.into_matrix()
+    });
+    chart
+        .configure_axes()
+        .label_style(label_style())
+        .light_grid_style(BLACK.mix(0.08))
+        .max_light_lines(3)
+        .draw()?;
+    // Axis names at the far ends of the axes (3-D charts have no axis descriptions).
+    let names = [
+        ("east (m)", (x1, z0, y0)),
+        ("up (m)", (x0, z1, y0)),
+        ("north (m)", (x0, z0, y1)),
+    ];
+    chart.draw_series(names.iter().map(|(t, p)| Text::new(*t, *p, desc_style())))?;
+    for s in series {
+        let c = color(s.color);
+        let pts: Vec<(f64, f64, f64)> = s
+            .points
+            .iter()
+            .filter(|p| finite(p))
+            .map(|p| (p[0], p[2], p[1]))
+            .collect();
+        let anno = match s.kind {
+            SeriesKind::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2)))?,
+            SeriesKind::Dashed => {
+                chart.draw_series(DashedLineSeries::new(pts, 6, 4, c.stroke_width(2)))?
+            }
+            SeriesKind::Points => {
+                chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))?
+            }
+        };
+        if !s.label.is_empty() {
+            anno.label(s.label).legend(legend_mark(s.kind, c));
+        }
+    }
+    if series.iter().any(|s| !s.label.is_empty()) {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(label_style())
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    Ok(())
+}
+
+fn legend_mark<DB: DrawingBackend>(
+    kind: SeriesKind,
+    c: RGBColor,
+) -> impl Fn((i32, i32)) -> DynElement<'static, DB, (i32, i32)> {
+    move |(x, y)| match kind {
+        SeriesKind::Points => Circle::new((x + 10, y), 4, c.filled()).into_dyn(),
+        SeriesKind::Line | SeriesKind::Dashed => {
+            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)).into_dyn()
+        }
+    }
+}
+
+fn draw_projection<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    series: &[Path3],
+    view: View,
+    title: &str,
+) -> DrawResult {
+    let (k1, k2, d1, d2) = match view {
+        View::Xz => (0, 2, "east (m)", "up (m)"),
+        View::Xy | View::ThreeD => (0, 1, "east (m)", "north (m)"),
+    };
+    let [r0, r1, r2] = cube_ranges(series);
+    let ranges = [r0, r1, r2];
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, caption_style())
+        .margin(10)
+        .x_label_area_size(50)
+        .y_label_area_size(65)
+        .build_cartesian_2d(ranges[k1].clone(), ranges[k2].clone())?;
+    chart
+        .configure_mesh()
+        .x_desc(d1)
+        .y_desc(d2)
+        .label_style(label_style())
+        .axis_desc_style(desc_style())
+        .light_line_style(BLACK.mix(0.05))
+        .draw()?;
+    for s in series {
+        let c = color(s.color);
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|p| finite(p))
+            .map(|p| (p[k1], p[k2]))
+            .collect();
+        let anno = match s.kind {
+            SeriesKind::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2)))?,
+            SeriesKind::Dashed => {
+                chart.draw_series(DashedLineSeries::new(pts, 6, 4, c.stroke_width(2)))?
+            }
+            SeriesKind::Points => {
+                chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))?
+            }
+        };
+        if !s.label.is_empty() {
+            anno.label(s.label).legend(legend_mark(s.kind, c));
+        }
+    }
+    if series.iter().any(|s| !s.label.is_empty()) {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(label_style())
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    Ok(())
+}
+
+struct PathsFig<'a> {
+    series: &'a [Path3<'a>],
+    view: View,
+    title: &'a str,
+}
+
+impl Figure for PathsFig<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1000, 900)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        match self.view {
+            View::ThreeD => draw_3d(root, self.series, self.title),
+            v => draw_projection(root, self.series, v, self.title),
+        }
+    }
+}
+
+/// Draws named 3-D series (contours, waypoints, trajectories) in one view.
+pub fn paths(series: &[Path3], view: View, title: &str, path: &Path) -> Result<(), PlotError> {
+    render(
+        &PathsFig {
+            series,
+            view,
+            title,
+        },
+        path,
+    )
+}
+
+/// One vehicle's planned and flown paths.
+#[derive(Debug, Clone, Copy)]
+pub struct VehiclePaths<'a> {
+    /// Legend name, e.g. `uav1`.
+    pub label: &'a str,
+    /// The planned trajectory, sampled (ENU metres).
+    pub planned: &'a [[f64; 3]],
+    /// The flown path, from telemetry or ground truth (ENU metres).
+    pub flown: &'a [[f64; 3]],
+}
+
+struct PlannedVsFlown<'a> {
+    series: Vec<(String, String)>,
+    vehicles: &'a [VehiclePaths<'a>],
+    title: &'a str,
+}
+
+impl Figure for PlannedVsFlown<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1600, 1000)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        let series: Vec<Path3> = self
+            .vehicles
+            .iter()
+            .zip(&self.series)
+            .enumerate()
+            .flat_map(|(i, (v, (lp, lf)))| {
+                [
+                    Path3 {
+                        label: lp.as_str(),
+                        points: v.planned,
+                        kind: SeriesKind::Line,
+                        color: 2 * i,
+                    },
+                    Path3 {
+                        label: lf.as_str(),
+                        points: v.flown,
+                        kind: SeriesKind::Dashed,
+                        color: 2 * i + 1,
+                    },
+                ]
+            })
+            .collect();
+        let root = root.titled(self.title, caption_style())?;
+        let (left, right) = root.split_horizontally(900);
+        let (top, bottom) = right.split_vertically(475);
+        draw_3d(&left, &series, "3-D")?;
+        draw_projection(&top, &series, View::Xy, "top view (XY)")?;
+        draw_projection(&bottom, &series, View::Xz, "side view (XZ)")?;
+        Ok(())
+    }
+}
+
+/// Planned against flown paths for every vehicle: a 3-D view and the XY and XZ projections
+/// (planned: solid line; flown: dashed line in the paired colour).
+pub fn planned_vs_flown(
+    vehicles: &[VehiclePaths],
+    title: &str,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let series = vehicles
+        .iter()
+        .map(|v| (format!("{} planned", v.label), format!("{} flown", v.label)))
+        .collect();
+    render(
+        &PlannedVsFlown {
+            series,
+            vehicles,
+            title,
+        },
+        path,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_util::{assert_png, series_colours, texts_containing};
+    use super::*;
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("hyperpatrol-paths-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    fn helix(n: usize, r: f64, phase: f64) -> Vec<[f64; 3]> {
+        (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.1 + phase;
+                [r * t.cos(), r * t.sin(), 0.5 * t]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn paths_in_every_view() {
+        let c = helix(200, 10.0, 0.0);
+        let w = helix(20, 11.0, 0.05);
+        let series = [
+            Path3 {
+                label: "contour",
+                points: &c,
+                kind: SeriesKind::Line,
+                color: 0,
+            },
+            Path3 {
+                label: "waypoints",
+                points: &w,
+                kind: SeriesKind::Points,
+                color: 1,
+            },
+        ];
+        for (view, name) in [(View::ThreeD, "3d"), (View::Xy, "xy"), (View::Xz, "xz")] {
+            let svg = tmp(&format!("paths-{name}.svg"));
+            paths(&series, view, "helix", &svg).unwrap();
+            assert_eq!(series_colours(&svg).len(), 2, "{name}");
+            assert_eq!(texts_containing(&svg, "waypoints"), 1, "{name}");
+        }
+        let png = tmp("paths-3d.png");
+        paths(&series, View::ThreeD, "helix", &png).unwrap();
+        assert_png(&png);
+    }
+
+    #[test]
+    fn planned_vs_flown_for_two_vehicles() {
+        let p1 = helix(100, 10.0, 0.0);
+        let f1 = helix(100, 10.3, 0.02);
+        let p2 = helix(100, 10.0, 3.0);
+        let f2 = helix(100, 9.8, 3.02);
+        let v = [
+            VehiclePaths {
+                label: "uav1",
+                planned: &p1,
+                flown: &f1,
+            },
+            VehiclePaths {
+                label: "uav2",
+                planned: &p2,
+                flown: &f2,
+            },
+        ];
+        let svg = tmp("pvf.svg");
+        planned_vs_flown(&v, "planned vs flown", &svg).unwrap();
+        assert_eq!(series_colours(&svg).len(), 4);
+        // Each legend entry appears once in each of the three panels.
+        assert_eq!(texts_containing(&svg, "uav2 flown"), 3);
+        let png = tmp("pvf.png");
+        planned_vs_flown(&v, "planned vs flown", &png).unwrap();
+        assert_png(&png);
+    }
+
+    #[test]
+    fn degenerate_paths_do_not_panic() {
+        let one = [[1.0, 2.0, 3.0]];
+        let s = [Path3 {
+            label: "one",
+            points: &one,
+            kind: SeriesKind::Line,
+            color: 0,
+        }];
+        paths(&s, View::ThreeD, "one", &tmp("one-3d.svg")).unwrap();
+        paths(&[], View::Xz, "none", &tmp("none-xz.png")).unwrap();
+        planned_vs_flown(&[], "none", &tmp("pvf-none.svg")).unwrap();
+    }
+}
