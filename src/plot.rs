@@ -8,6 +8,7 @@
 
 mod chaos_figs;
 mod cli;
+mod mission_figs;
 mod paths;
 
 use std::ops::Range;
@@ -20,7 +21,8 @@ use plotters::style::{register_font, FontStyle};
 
 pub use chaos_figs::{attractor, bifurcation, coverage_curves, lyapunov_sweep, sensitivity};
 pub use cli::{run, write_plots, ImageFormat, PlotArgs, PlotKind};
-pub use paths::{paths, planned_vs_flown, Path3, SeriesKind, VehiclePaths, View};
+pub use mission_figs::{contour_frames, fleet_paths};
+pub use paths::{paths, planned_vs_flown, three_views, Path3, SeriesKind, VehiclePaths, View};
 
 /// What can go wrong when drawing a picture.
 #[derive(Debug, thiserror::Error)]

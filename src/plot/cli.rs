@@ -23,7 +23,11 @@ pub enum PlotKind {
     Sensitivity,
     /// Box-counting coverage of the orbit against uniform random points.
     Coverage,
-    /// All of the above.
+    /// The mission's contour with its stations' frames and planes (needs MISSION).
+    Contour,
+    /// Every vehicle's waypoints and trajectory, 3-D and XY/XZ (needs MISSION).
+    Trajectories,
+    /// All of the above (the mission figures only with MISSION).
     All,
 }
 
@@ -42,6 +46,8 @@ pub struct PlotArgs {
     /// The picture to draw.
     #[arg(value_enum)]
     pub what: PlotKind,
+    /// Mission file: its map, first vehicle's initial condition, contour and plans are drawn.
+    pub mission: Option<PathBuf>,
     /// Output directory (created if missing).
     #[arg(long, default_value = "plots")]
     pub out: PathBuf,
@@ -78,8 +84,33 @@ pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
         ImageFormat::Svg => "svg",
         ImageFormat::Png => "png",
     };
-    let m = args.map.resolve()?;
-    let init = args.map.init_for(&m);
+    let validated = match &args.mission {
+        Some(p) => {
+            let src = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read mission {}", p.display()))?;
+            Some(
+                crate::mission::validate(&src)
+                    .with_context(|| format!("invalid mission {}", p.display()))?,
+            )
+        }
+        None => None,
+    };
+    let (m, init) = match &validated {
+        Some(v) if args.map.map.is_none() && args.map.set.is_empty() => {
+            let m = v.mission.map.kind;
+            let init = v
+                .mission
+                .vehicles
+                .first()
+                .map(|veh| veh.initial)
+                .unwrap_or_else(|| m.default_initial());
+            (m, args.map.init.unwrap_or(init))
+        }
+        _ => {
+            let m = args.map.resolve()?;
+            (m, args.map.init_for(&m))
+        }
+    };
     let names = m.coordinate_names();
     let file = |stem: &str| args.out.join(format!("{}-{stem}.{ext}", m.name()));
     let want = |k: PlotKind| args.what == k || args.what == PlotKind::All;
@@ -149,6 +180,49 @@ pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
         )?;
         written.push(f);
     }
+    let mission_kind = matches!(args.what, PlotKind::Contour | PlotKind::Trajectories);
+    match &validated {
+        None if mission_kind => anyhow::bail!("`plot {:?}` needs a MISSION file", args.what),
+        None => {}
+        Some(v) => {
+            let name = &v.mission.name;
+            let mfile = |stem: &str| args.out.join(format!("{name}-{stem}.{ext}"));
+            let contour: Vec<[f64; 3]> = v
+                .mission
+                .contour
+                .polyline(600)?
+                .iter()
+                .map(|p| [p.x, p.y, p.z])
+                .collect();
+            if want(PlotKind::Contour) {
+                let stations = v.mission.stations()?;
+                let scale = v.mission.map.scale;
+                let every = (stations.len() / 20).max(1);
+                let f = mfile("contour");
+                super::contour_frames(
+                    &contour,
+                    &stations,
+                    every,
+                    scale,
+                    1.5 * scale,
+                    &format!("{name}: contour, moving frames and planes"),
+                    &f,
+                )?;
+                written.push(f);
+            }
+            if want(PlotKind::Trajectories) {
+                let f = mfile("trajectories");
+                super::fleet_paths(
+                    &contour,
+                    &v.plans,
+                    0.2,
+                    &format!("{name}: waypoints and trajectories"),
+                    &f,
+                )?;
+                written.push(f);
+            }
+        }
+    }
     Ok(written)
 }
 
@@ -184,6 +258,22 @@ mod tests {
         for f in &files {
             let len = std::fs::metadata(f).unwrap().len();
             assert!(len > 1000, "{} is {len} bytes", f.display());
+        }
+    }
+
+    #[test]
+    fn mission_figures_need_a_mission_and_are_drawn_from_one() {
+        let dir =
+            std::env::temp_dir().join(format!("hyperpatrol-plotcli-m-{}", std::process::id()));
+        let out = dir.to_str().unwrap();
+        let cli = Cli::try_parse_from(["plot", "contour", "--out", out]).unwrap();
+        assert!(write_plots(&cli.args).is_err());
+        let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/config/tower.toml");
+        for what in ["contour", "trajectories"] {
+            let cli = Cli::try_parse_from(["plot", what, mission, "--out", out]).unwrap();
+            let files = write_plots(&cli.args).unwrap();
+            assert_eq!(files.len(), 1);
+            assert!(std::fs::metadata(&files[0]).unwrap().len() > 1000);
         }
     }
 

@@ -69,7 +69,7 @@ fn cube_ranges(series: &[Path3]) -> [std::ops::Range<f64>; 3] {
     })
 }
 
-fn draw_3d<DB: DrawingBackend>(
+pub(crate) fn draw_3d<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     series: &[Path3],
     title: &str,
@@ -248,48 +248,30 @@ pub struct VehiclePaths<'a> {
     pub flown: &'a [[f64; 3]],
 }
 
-struct PlannedVsFlown<'a> {
-    series: Vec<(String, String)>,
-    vehicles: &'a [VehiclePaths<'a>],
+struct ThreeViews<'a> {
+    series: &'a [Path3<'a>],
     title: &'a str,
 }
 
-impl Figure for PlannedVsFlown<'_> {
+impl Figure for ThreeViews<'_> {
     fn size(&self) -> (u32, u32) {
         (1600, 1000)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        let series: Vec<Path3> = self
-            .vehicles
-            .iter()
-            .zip(&self.series)
-            .enumerate()
-            .flat_map(|(i, (v, (lp, lf)))| {
-                [
-                    Path3 {
-                        label: lp.as_str(),
-                        points: v.planned,
-                        kind: SeriesKind::Line,
-                        color: 2 * i,
-                    },
-                    Path3 {
-                        label: lf.as_str(),
-                        points: v.flown,
-                        kind: SeriesKind::Dashed,
-                        color: 2 * i + 1,
-                    },
-                ]
-            })
-            .collect();
         let root = root.titled(self.title, caption_style())?;
         let (left, right) = root.split_horizontally(900);
         let (top, bottom) = right.split_vertically(475);
-        draw_3d(&left, &series, "3-D")?;
-        draw_projection(&top, &series, View::Xy, "top view (XY)")?;
-        draw_projection(&bottom, &series, View::Xz, "side view (XZ)")?;
+        draw_3d(&left, self.series, "3-D")?;
+        draw_projection(&top, self.series, View::Xy, "top view (XY)")?;
+        draw_projection(&bottom, self.series, View::Xz, "side view (XZ)")?;
         Ok(())
     }
+}
+
+/// One picture with a 3-D view and the XY and XZ projections of the same series.
+pub fn three_views(series: &[Path3], title: &str, path: &Path) -> Result<(), PlotError> {
+    render(&ThreeViews { series, title }, path)
 }
 
 /// Planned against flown paths for every vehicle: a 3-D view and the XY and XZ projections
@@ -299,18 +281,32 @@ pub fn planned_vs_flown(
     title: &str,
     path: &Path,
 ) -> Result<(), PlotError> {
-    let series = vehicles
+    let labels: Vec<(String, String)> = vehicles
         .iter()
         .map(|v| (format!("{} planned", v.label), format!("{} flown", v.label)))
         .collect();
-    render(
-        &PlannedVsFlown {
-            series,
-            vehicles,
-            title,
-        },
-        path,
-    )
+    let series: Vec<Path3> = vehicles
+        .iter()
+        .zip(&labels)
+        .enumerate()
+        .flat_map(|(i, (v, (lp, lf)))| {
+            [
+                Path3 {
+                    label: lp.as_str(),
+                    points: v.planned,
+                    kind: SeriesKind::Line,
+                    color: 2 * i,
+                },
+                Path3 {
+                    label: lf.as_str(),
+                    points: v.flown,
+                    kind: SeriesKind::Dashed,
+                    color: 2 * i + 1,
+                },
+            ]
+        })
+        .collect();
+    three_views(&series, title, path)
 }
 
 #[cfg(test)]
