@@ -1,1 +1,951 @@
-//! TODO: `report` (see docs/DESIGN.md).
+//! `hyperpatrol report DIR`: metrics and pictures from a flight's log directory.
+//!
+//! # The log directory
+//!
+//! The daemon (`hyperpatrol run MISSION --log-dir DIR`) writes, and this module reads:
+//!
+//! | file | constant / function | content |
+//! |---|---|---|
+//! | `DIR/mission.toml` | [`MISSION_FILE`] | a copy of the mission flown |
+//! | `DIR/vehicle-<sysid>.csv` | [`vehicle_log_file`] | per-vehicle flight log ([`crate::record`]) |
+//! | `DIR/traffic.tlog` | [`TLOG_FILE`] | all MAVLink traffic (optional for the report) |
+//! | `DIR/truth.csv` | [`TRUTH_FILE`] | simulator ground truth (`hyperpatrol-sim --record`, optional) |
+//!
+//! When two vehicles of a mission share a system id (on different links) their logs are named
+//! `vehicle-<sysid>-<i>.csv` instead, `i` the 0-based position in the mission's vehicle list.
+//! The report writes its pictures into the same directory (`paths-3d`, `paths-xy`, `paths-xz`,
+//! `tracking-error`, each `.svg` and `.png`).
+//!
+//! # Clocks
+//!
+//! Flight-log rows are put on each vehicle's **boot clock** (`time_boot_ms`), which always
+//! advances (the trajectory time `t` stands still outside the patrol). For fleet metrics the
+//! vehicles must share a clock: when `traffic.tlog` holds position/attitude messages of every
+//! vehicle, each boot clock is mapped to the tlog's wall clock (offset = the smallest
+//! `recorded_at − time_boot_ms` seen); otherwise the boot clocks are taken as one clock, which is
+//! exact in the simulator (every simulated vehicle boots at simulation time 0, and the truth
+//! file's `t` is that same clock). The report says which clock it used.
+//!
+//! # Metrics
+//!
+//! * **Tracking error** (patrol rows only): RMS, max and mean of the flight log's `err` column;
+//!   when `truth.csv` is present, also of `|truth(t) − setpoint(t)|` with truth converted from
+//!   NED-from-the-vehicle's-home to mission ENU with the mission's `vehicle.home`. The report
+//!   prefers truth when it has it and names the source.
+//! * **Durations**: time per state (each row's interval to the next row is charged to its state),
+//!   patrol time, and total logged time.
+//! * **Stations visited**: distinct `station` values recorded while patrolling, out of
+//!   `contour.steps`.
+//! * **Separation**: every vehicle's position track (truth when present, else the flight log's
+//!   measured position) is linearly interpolated on one common time grid (default 0.05 s;
+//!   gaps over 1 s are not bridged) and the smallest pairwise distance is reported with its time
+//!   and pair, against `safety.min_separation`.
+//! * **Coverage of the surveillance band.** The band is cut into cells: for every station `s`
+//!   of the contour, a `G × G` grid over the plane of its frame `(E1[s], E2[s])`. A point `p` is
+//!   assigned to the station whose position `P[s]` is nearest (Euclidean), and its offset is
+//!   projected and divided by the scale: `a = (p − P[s])·E1[s] / S`, `b = (p − P[s])·E2[s] / S`
+//!   (map units: `a` carries the map's `q`, `b` its `x`, as in the embedding). The grid spans
+//!   the bounding box in `(a, b)` of every planned patrol setpoint of the fleet, so the plan
+//!   reaches every edge. Coverage = cells holding at least one flown patrol position / all
+//!   `steps · G²` cells, per vehicle and for the fleet (union). The same number for the
+//!   setpoints (the "planned" coverage) is the best the flown coverage can be. Points outside the
+//!   extent are counted, not binned.
+//! * **Geofence**: setpoints (and, separately, flown positions) outside the mission's fence
+//!   (`max_radius` round the axis, `min_alt..max_alt`).
+
+mod metrics;
+mod plots;
+mod sources;
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::contour::Station;
+use crate::mission::Mission;
+use crate::record::{read_flight_log, FlightRow, RecordError};
+
+pub use metrics::{
+    boot_s, coverage, error_stats, is_patrol, min_separation, patrol_state, state_durations,
+    stations_visited, total_duration, tracking_stats, truth_tracking_stats, Band, BandError,
+    BandPoint, CellSet, Coverage, ErrorStats, Fence, Interpolator, Separation, Track,
+};
+pub use plots::{write_plots, PlotData, VehicleSeries, PLOT_NAMES};
+pub use sources::{
+    parse_truth, read_clock_pairs, read_truth, truth_to_mission, ClockPairs, TruthTracks,
+    TRUTH_COLUMNS,
+};
+
+/// An owned [`Track`].
+pub type TrackBuf = Vec<(f64, Vector3<f64>)>;
+
+/// The mission copy in a log directory.
+pub const MISSION_FILE: &str = "mission.toml";
+/// All MAVLink traffic of the flight.
+pub const TLOG_FILE: &str = "traffic.tlog";
+/// Simulator ground truth, when the flight was simulated.
+pub const TRUTH_FILE: &str = "truth.csv";
+
+/// File name of vehicle `index`'s flight log, given the system ids of the whole mission in
+/// order: `vehicle-<sysid>.csv`, or `vehicle-<sysid>-<index>.csv` when the id is shared by
+/// another vehicle (on another link).
+pub fn vehicle_log_file(ids: &[u8], index: usize) -> String {
+    let Some(&id) = ids.get(index) else {
+        return format!("vehicle-unknown-{index}.csv");
+    };
+    if ids.iter().filter(|&&x| x == id).count() > 1 {
+        format!("vehicle-{id}-{index}.csv")
+    } else {
+        format!("vehicle-{id}.csv")
+    }
+}
+
+/// Errors of the report. Bad logs are errors naming the file (and line), never panics.
+#[derive(Debug, Error)]
+pub enum ReportError {
+    /// A file the report needs is not there.
+    #[error("{what} not found: {}", path.display())]
+    Missing {
+        /// What the file is ("log directory", "mission", "flight log").
+        what: &'static str,
+        /// Where it was looked for.
+        path: PathBuf,
+    },
+    /// Reading a file failed.
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A flight log or tlog could not be read (names the file and line or byte).
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// A row of a CSV (truth) is malformed.
+    #[error("{}:{line}: {reason}", path.display())]
+    BadRow {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A log holds no data rows.
+    #[error("{}: no data rows", path.display())]
+    EmptyLog {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The mission copy is invalid.
+    #[error("{}: invalid mission:\n{reason}", path.display())]
+    Mission {
+        /// The file.
+        path: PathBuf,
+        /// Every problem, one per line.
+        reason: String,
+    },
+    /// Report options out of range.
+    #[error("bad report option: {0}")]
+    Options(String),
+    /// A picture could not be drawn or written.
+    #[error("cannot draw {}: {reason}", path.display())]
+    Plot {
+        /// The picture file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// What the report needs of the mission (kept apart from the mission schema so that the math
+/// can be run on hand-made data).
+#[derive(Debug, Clone)]
+pub struct MissionInfo {
+    /// Mission name.
+    pub name: String,
+    /// `safety.min_separation`, m.
+    pub min_separation: f64,
+    /// The geofence.
+    pub fence: Fence,
+    /// `contour.steps`.
+    pub steps: usize,
+    /// `map.scale`, S.
+    pub scale: f64,
+    /// The contour's stations.
+    pub stations: Vec<Station>,
+    /// The fleet in mission order.
+    pub vehicles: Vec<MissionVehicle>,
+}
+
+impl MissionInfo {
+    /// What the report needs of a validated mission.
+    pub fn from_mission(m: &Mission) -> Result<Self, String> {
+        let stations = m.stations().map_err(|e| e.to_string())?;
+        Ok(Self {
+            name: m.name.clone(),
+            min_separation: m.safety.min_separation,
+            fence: Fence {
+                max_radius: m.safety.max_radius,
+                min_alt: m.safety.min_alt,
+                max_alt: m.safety.max_alt,
+            },
+            steps: m.steps,
+            scale: m.map.scale,
+            stations,
+            vehicles: m
+                .vehicles
+                .iter()
+                .map(|v| MissionVehicle {
+                    id: v.id.0,
+                    home: v.home,
+                })
+                .collect(),
+        })
+    }
+
+    /// Parses and validates mission TOML (every problem, one per line, on failure).
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let m = Mission::from_toml_str(text).map_err(|e| e.to_string())?;
+        Self::from_mission(&m)
+    }
+}
+
+/// One vehicle as the mission lists it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MissionVehicle {
+    /// MAVLink system id.
+    pub id: u8,
+    /// Home (local NED origin) in mission ENU; `None` with a global origin.
+    pub home: Option<Vector3<f64>>,
+}
+
+/// Tunables of the analysis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportOptions {
+    /// Cells per side of each station's coverage grid (G).
+    pub grid: usize,
+    /// Step of the common time grid for separation, s.
+    pub dt: f64,
+    /// Samples further apart than this are not interpolated across, s.
+    pub max_gap: f64,
+    /// Write the pictures.
+    pub plots: bool,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        Self {
+            grid: 8,
+            dt: 0.05,
+            max_gap: 1.0,
+            plots: true,
+        }
+    }
+}
+
+/// Which clock the fleet metrics use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// Every vehicle's `time_boot_ms` taken as one clock (exact in the simulator).
+    Boot,
+    /// Boot clocks mapped to the tlog's wall clock (Unix seconds).
+    Wall,
+}
+
+/// Where a tracking error or a position comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// Simulator ground truth.
+    Truth,
+    /// The flight log (the daemon's view of the vehicle's telemetry).
+    FlightLog,
+}
+
+impl Source {
+    fn label(self) -> &'static str {
+        match self {
+            Source::Truth => "ground truth",
+            Source::FlightLog => "flight log",
+        }
+    }
+}
+
+/// Metrics of one vehicle.
+#[derive(Debug, Clone, Serialize)]
+pub struct VehicleReport {
+    /// System id.
+    pub id: u8,
+    /// The flight log read.
+    pub log: PathBuf,
+    /// Data rows.
+    pub rows: usize,
+    /// The source of `tracking` and of the positions used for separation and coverage.
+    pub source: Source,
+    /// Tracking error from the preferred source (patrol rows).
+    pub tracking: Option<ErrorStats>,
+    /// From the flight log's `err` column.
+    pub tracking_log: Option<ErrorStats>,
+    /// From ground truth vs setpoint, when truth is present.
+    pub tracking_truth: Option<ErrorStats>,
+    /// Seconds in the patrol state.
+    pub patrol_s: f64,
+    /// Seconds from the first row to the last.
+    pub total_s: f64,
+    /// Seconds per state.
+    pub states: BTreeMap<String, f64>,
+    /// Distinct stations visited while patrolling.
+    pub stations_visited: usize,
+    /// Stations of the contour.
+    pub steps: usize,
+    /// Coverage of the band by the flown patrol positions.
+    pub coverage: Option<Coverage>,
+    /// Coverage by the patrol setpoints.
+    pub planned_coverage: Option<Coverage>,
+    /// Setpoints outside the geofence.
+    pub setpoints_outside_fence: usize,
+    /// Flown positions outside the geofence.
+    pub positions_outside_fence: usize,
+}
+
+/// Fleet-wide metrics.
+#[derive(Debug, Clone, Serialize)]
+pub struct FleetReport {
+    /// The clock of `separation.t`.
+    pub clock: Clock,
+    /// Closest approach of two vehicles (system ids), if two vehicles overlap in time.
+    pub separation: Option<Separation<u8>>,
+    /// `safety.min_separation`.
+    pub required_separation: f64,
+    /// Whether the closest approach respects it.
+    pub separation_ok: Option<bool>,
+    /// Union coverage of the fleet's flown patrol positions.
+    pub coverage: Option<Coverage>,
+    /// Union coverage of the fleet's patrol setpoints.
+    pub planned_coverage: Option<Coverage>,
+    /// Coverage grid: cells per side, and the extent along E1 (`a`) and E2 (`b`), map units.
+    pub grid: usize,
+    pub extent_a: Option<(f64, f64)>,
+    pub extent_b: Option<(f64, f64)>,
+    /// Setpoints outside the geofence, all vehicles.
+    pub setpoints_outside_fence: usize,
+}
+
+/// Everything `report` computes.
+#[derive(Debug, Clone, Serialize)]
+pub struct FlightReport {
+    /// The log directory.
+    pub dir: PathBuf,
+    /// Mission name.
+    pub mission: String,
+    pub vehicles: Vec<VehicleReport>,
+    pub fleet: FleetReport,
+    /// Pictures written.
+    pub plots: Vec<PathBuf>,
+    /// Things the reader should know (missing logs, ignored truth, a corrupt tlog tail).
+    pub notes: Vec<String>,
+}
+
+/// One vehicle's logs, loaded.
+#[derive(Debug, Clone)]
+pub struct VehicleLog {
+    /// The mission's entry.
+    pub vehicle: MissionVehicle,
+    /// Where the log was read from.
+    pub path: PathBuf,
+    pub rows: Vec<FlightRow>,
+    /// Ground truth in mission ENU on the boot clock, when available.
+    pub truth: Option<TrackBuf>,
+    /// Boot clock → common clock offset, s.
+    pub clock_offset: f64,
+}
+
+/// A log directory's files.
+#[derive(Debug, Clone)]
+pub struct LogDir {
+    dir: PathBuf,
+}
+
+impl LogDir {
+    /// Opens a log directory (it must exist and hold the mission copy).
+    pub fn open(dir: impl AsRef<Path>) -> Result<Self, ReportError> {
+        let dir = dir.as_ref().to_path_buf();
+        if !dir.is_dir() {
+            return Err(ReportError::Missing {
+                what: "log directory",
+                path: dir,
+            });
+        }
+        let me = Self { dir };
+        if !me.mission().is_file() {
+            return Err(ReportError::Missing {
+                what: "mission copy",
+                path: me.mission(),
+            });
+        }
+        Ok(me)
+    }
+
+    /// The directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// `mission.toml`.
+    pub fn mission(&self) -> PathBuf {
+        self.dir.join(MISSION_FILE)
+    }
+
+    /// `traffic.tlog`.
+    pub fn tlog(&self) -> PathBuf {
+        self.dir.join(TLOG_FILE)
+    }
+
+    /// `truth.csv`.
+    pub fn truth(&self) -> PathBuf {
+        self.dir.join(TRUTH_FILE)
+    }
+
+    /// Flight log of vehicle `index` of a fleet with these ids.
+    pub fn vehicle_log(&self, ids: &[u8], index: usize) -> PathBuf {
+        self.dir.join(vehicle_log_file(ids, index))
+    }
+}
+
+/// Loads the mission copy of a log directory.
+pub fn load_mission(path: &Path) -> Result<MissionInfo, ReportError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    MissionInfo::from_toml(&text).map_err(|reason| ReportError::Mission {
+        path: path.to_path_buf(),
+        reason,
+    })
+}
+
+/// Analyses a log directory with the default options (pictures included).
+pub fn analyze_dir(dir: impl AsRef<Path>) -> Result<FlightReport, ReportError> {
+    analyze_dir_with(dir, &ReportOptions::default())
+}
+
+/// Analyses a log directory: reads the mission copy, every vehicle's flight log, the truth and
+/// the tlog when present; computes the metrics; writes the pictures if asked.
+pub fn analyze_dir_with(
+    dir: impl AsRef<Path>,
+    opts: &ReportOptions,
+) -> Result<FlightReport, ReportError> {
+    let ld = LogDir::open(dir)?;
+    let mission = load_mission(&ld.mission())?;
+    let mut notes = Vec::new();
+    let logs = load_logs(&ld, &mission, &mut notes)?;
+    let mut report = analyze(&mission, &logs, opts, &mut notes)?;
+    report.dir = ld.dir().to_path_buf();
+    if opts.plots {
+        report.plots = write_plots(ld.dir(), &plot_data(&mission, &logs, &report))?;
+    }
+    report.notes = notes;
+    Ok(report)
+}
+
+/// Reads the flight logs (and truth, and the tlog's clocks) of every vehicle of the mission.
+/// Missing logs are notes unless no vehicle has one.
+pub fn load_logs(
+    ld: &LogDir,
+    mission: &MissionInfo,
+    notes: &mut Vec<String>,
+) -> Result<Vec<VehicleLog>, ReportError> {
+    let ids: Vec<u8> = mission.vehicles.iter().map(|v| v.id).collect();
+    let mut logs = Vec::new();
+    let mut first_missing = None;
+    let mut first_empty = None;
+    for (i, v) in mission.vehicles.iter().enumerate() {
+        let path = ld.vehicle_log(&ids, i);
+        if !path.is_file() {
+            notes.push(format!(
+                "vehicle {}: no flight log {}",
+                v.id,
+                path.display()
+            ));
+            first_missing.get_or_insert(path);
+            continue;
+        }
+        let rows = read_flight_log(&path)?;
+        if rows.is_empty() {
+            notes.push(format!("vehicle {}: {} has no rows", v.id, path.display()));
+            first_empty.get_or_insert(path);
+            continue;
+        }
+        logs.push(VehicleLog {
+            vehicle: *v,
+            path,
+            rows,
+            truth: None,
+            clock_offset: 0.0,
+        });
+    }
+    if logs.is_empty() {
+        return Err(match (first_empty, first_missing) {
+            (Some(path), _) => ReportError::EmptyLog { path },
+            (None, Some(path)) => ReportError::Missing {
+                what: "flight log",
+                path,
+            },
+            (None, None) => ReportError::Missing {
+                what: "vehicle in the mission",
+                path: ld.mission(),
+            },
+        });
+    }
+    let unique = |id: u8| ids.iter().filter(|&&x| x == id).count() == 1;
+    let truth_path = ld.truth();
+    if truth_path.is_file() {
+        let truth = read_truth(&truth_path)?;
+        for log in &mut logs {
+            let id = log.vehicle.id;
+            match (truth.get(&id), log.vehicle.home, unique(id)) {
+                (Some(tr), Some(home), true) => {
+                    log.truth = Some(truth_to_mission(tr, home));
+                }
+                (None, _, _) => notes.push(format!("vehicle {id}: not in {TRUTH_FILE}")),
+                (_, None, _) => notes.push(format!(
+                    "vehicle {id}: truth ignored (global origin: no home in the mission frame)"
+                )),
+                (_, _, false) => notes.push(format!(
+                    "vehicle {id}: truth ignored (system id shared by several vehicles)"
+                )),
+            }
+        }
+    }
+    let tlog_path = ld.tlog();
+    if tlog_path.is_file() {
+        let pairs = read_clock_pairs(&tlog_path)?;
+        if let Some(why) = &pairs.stopped {
+            notes.push(format!("{TLOG_FILE}: read stopped early: {why}"));
+        }
+        let all_known = logs
+            .iter()
+            .all(|l| unique(l.vehicle.id) && pairs.offsets.contains_key(&l.vehicle.id));
+        if all_known && logs.len() > 1 {
+            for log in &mut logs {
+                log.clock_offset = pairs.offsets[&log.vehicle.id];
+            }
+        } else if logs.len() > 1 {
+            notes.push(format!(
+                "{TLOG_FILE} lacks timed messages of some vehicle: boot clocks taken as one clock"
+            ));
+        }
+    }
+    Ok(logs)
+}
+
+/// Positions used for separation and coverage: truth when present, else the flight log's
+/// measured positions, on the vehicle's boot clock.
+fn position_track(log: &VehicleLog) -> TrackBuf {
+    match &log.truth {
+        Some(tr) => {
+            // Only the span the daemon logged: before and after, the vehicle was not flown.
+            let (t0, t1) = match (log.rows.first(), log.rows.last()) {
+                (Some(a), Some(b)) => (boot_s(a), boot_s(b)),
+                _ => return Vec::new(),
+            };
+            tr.iter()
+                .filter(|(t, _)| *t >= t0 && *t <= t1)
+                .copied()
+                .collect()
+        }
+        None => log
+            .rows
+            .iter()
+            .filter(|r| metrics::finite(&r.pos))
+            .map(|r| (boot_s(r), r.pos))
+            .collect(),
+    }
+}
+
+/// Flown position at each row's time (truth interpolated at the row, or the row's `pos`).
+fn flown_at_rows(log: &VehicleLog, max_gap: f64) -> Vec<Option<Vector3<f64>>> {
+    match &log.truth {
+        Some(tr) => {
+            let mut it = Interpolator::new(tr, max_gap);
+            log.rows.iter().map(|r| it.at(boot_s(r))).collect()
+        }
+        None => log
+            .rows
+            .iter()
+            .map(|r| metrics::finite(&r.pos).then_some(r.pos))
+            .collect(),
+    }
+}
+
+/// The metrics of loaded logs (no files touched).
+pub fn analyze(
+    mission: &MissionInfo,
+    logs: &[VehicleLog],
+    opts: &ReportOptions,
+    notes: &mut Vec<String>,
+) -> Result<FlightReport, ReportError> {
+    if opts.grid == 0 || opts.grid > 1000 {
+        return Err(ReportError::Options(format!(
+            "grid must be 1..=1000 cells per side (got {})",
+            opts.grid
+        )));
+    }
+    if !(opts.dt.is_finite() && opts.dt > 0.0 && opts.max_gap.is_finite() && opts.max_gap > 0.0) {
+        return Err(ReportError::Options(
+            "dt and max_gap must be finite and > 0".into(),
+        ));
+    }
+    let patrol = patrol_state();
+    let planned_points = || {
+        logs.iter().flat_map(|l| {
+            l.rows
+                .iter()
+                .filter(|r| r.state == patrol && metrics::finite(&r.sp_pos))
+                .map(|r| r.sp_pos)
+        })
+    };
+    let band = if planned_points().next().is_some() {
+        match Band::fit(
+            mission.stations.clone(),
+            mission.scale,
+            opts.grid,
+            planned_points(),
+        ) {
+            Ok(b) => Some(b),
+            Err(e) => {
+                notes.push(format!("coverage not computed: {e}"));
+                None
+            }
+        }
+    } else {
+        notes.push("coverage not computed: no patrol setpoints".into());
+        None
+    };
+    let mut fleet_flown: Option<CellSet> = None;
+    let mut fleet_planned: Option<CellSet> = None;
+    let mut vehicles = Vec::new();
+    for log in logs {
+        let flown = flown_at_rows(log, opts.max_gap);
+        let tracking_log = tracking_stats(&log.rows);
+        let tracking_truth = log
+            .truth
+            .as_ref()
+            .and_then(|tr| truth_tracking_stats(&log.rows, tr, opts.max_gap));
+        let source = if log.truth.is_some() {
+            Source::Truth
+        } else {
+            Source::FlightLog
+        };
+        let tracking = match source {
+            Source::Truth => tracking_truth,
+            Source::FlightLog => tracking_log,
+        };
+        let states = state_durations(&log.rows);
+        let patrol_s = states.get(&patrol).copied().unwrap_or(0.0);
+        let flown_patrol = || {
+            log.rows
+                .iter()
+                .zip(&flown)
+                .filter(|(r, _)| r.state == patrol)
+                .filter_map(|(_, p)| *p)
+        };
+        let planned_patrol = || {
+            log.rows
+                .iter()
+                .filter(|r| r.state == patrol && metrics::finite(&r.sp_pos))
+                .map(|r| r.sp_pos)
+        };
+        let (cov, pcov) = match &band {
+            Some(b) => {
+                let f = b.occupied(flown_patrol());
+                let p = b.occupied(planned_patrol());
+                let out = (Some(Coverage::from(&f)), Some(Coverage::from(&p)));
+                match &mut fleet_flown {
+                    Some(s) => s.union_with(&f),
+                    None => fleet_flown = Some(f),
+                }
+                match &mut fleet_planned {
+                    Some(s) => s.union_with(&p),
+                    None => fleet_planned = Some(p),
+                }
+                out
+            }
+            None => (None, None),
+        };
+        vehicles.push(VehicleReport {
+            id: log.vehicle.id,
+            log: log.path.clone(),
+            rows: log.rows.len(),
+            source,
+            tracking,
+            tracking_log,
+            tracking_truth,
+            patrol_s,
+            total_s: total_duration(&log.rows),
+            states,
+            stations_visited: stations_visited(&log.rows).len(),
+            steps: mission.steps,
+            coverage: cov,
+            planned_coverage: pcov,
+            setpoints_outside_fence: mission
+                .fence
+                .count_outside(log.rows.iter().map(|r| r.sp_pos)),
+            positions_outside_fence: mission.fence.count_outside(flown.iter().flatten().copied()),
+        });
+    }
+    let clock = if logs.iter().any(|l| l.clock_offset != 0.0) {
+        Clock::Wall
+    } else {
+        Clock::Boot
+    };
+    let tracks: Vec<(u8, TrackBuf)> = logs
+        .iter()
+        .map(|l| {
+            let tr = position_track(l)
+                .into_iter()
+                .map(|(t, p)| (t + l.clock_offset, p))
+                .collect();
+            (l.vehicle.id, tr)
+        })
+        .collect();
+    let refs: Vec<(u8, &Track)> = tracks.iter().map(|(k, v)| (*k, v.as_slice())).collect();
+    let separation = min_separation(&refs, opts.dt, opts.max_gap);
+    let extent = band.as_ref().map(|b| b.extent());
+    let fleet = FleetReport {
+        clock,
+        separation,
+        required_separation: mission.min_separation,
+        separation_ok: separation.map(|s| s.distance >= mission.min_separation),
+        coverage: fleet_flown.as_ref().map(Coverage::from),
+        planned_coverage: fleet_planned.as_ref().map(Coverage::from),
+        grid: opts.grid,
+        extent_a: extent.map(|e| e.0),
+        extent_b: extent.map(|e| e.1),
+        setpoints_outside_fence: vehicles.iter().map(|v| v.setpoints_outside_fence).sum(),
+    };
+    Ok(FlightReport {
+        dir: PathBuf::new(),
+        mission: mission.name.clone(),
+        vehicles,
+        fleet,
+        plots: Vec::new(),
+        notes: Vec::new(),
+    })
+}
+
+/// The pictures' inputs from the logs and the report.
+pub fn plot_data(mission: &MissionInfo, logs: &[VehicleLog], report: &FlightReport) -> PlotData {
+    let vehicles = logs
+        .iter()
+        .zip(&report.vehicles)
+        .map(|(log, vr)| {
+            let planned = log.rows.iter().map(|r| r.sp_pos).collect();
+            let flown = position_track(log).into_iter().map(|(_, p)| p).collect();
+            let error = match (&log.truth, vr.source) {
+                (Some(tr), Source::Truth) => {
+                    let mut it = Interpolator::new(tr, 1.0);
+                    log.rows
+                        .iter()
+                        .filter(|r| is_patrol(r))
+                        .filter_map(|r| Some((boot_s(r), (it.at(boot_s(r))? - r.sp_pos).norm())))
+                        .collect()
+                }
+                _ => log
+                    .rows
+                    .iter()
+                    .filter(|r| is_patrol(r))
+                    .map(|r| (boot_s(r), r.err))
+                    .collect(),
+            };
+            VehicleSeries {
+                label: format!("vehicle {}", log.vehicle.id),
+                planned,
+                flown,
+                error,
+            }
+        })
+        .collect();
+    let source = if report.vehicles.iter().any(|v| v.source == Source::Truth) {
+        Source::Truth
+    } else {
+        Source::FlightLog
+    };
+    PlotData {
+        title: mission.name.clone(),
+        contour: mission.stations.iter().map(|s| s.position).collect(),
+        vehicles,
+        error_source: source.label().into(),
+    }
+}
+
+fn opt_m(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".into(), |x| format!("{x:.3}"))
+}
+
+fn pct(c: &Option<Coverage>) -> String {
+    c.map_or_else(|| "-".into(), |c| format!("{:.1}%", 100.0 * c.fraction))
+}
+
+impl FlightReport {
+    /// The human-readable report: a table per vehicle, then the fleet lines.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "Flight report: {}  (mission \"{}\")",
+            self.dir.display(),
+            self.mission
+        );
+        let _ = writeln!(s);
+        let _ = writeln!(
+            s,
+            "{:>7} {:>7} {:>9} {:>9} {:>12} {:>8} {:>8} {:>9} {:>8} {:>8} {:>7} {:>7}",
+            "vehicle",
+            "rows",
+            "total s",
+            "patrol s",
+            "error from",
+            "rms m",
+            "max m",
+            "stations",
+            "cover",
+            "planned",
+            "sp out",
+            "pos out"
+        );
+        for v in &self.vehicles {
+            let _ = writeln!(
+                s,
+                "{:>7} {:>7} {:>9.1} {:>9.1} {:>12} {:>8} {:>8} {:>9} {:>8} {:>8} {:>7} {:>7}",
+                v.id,
+                v.rows,
+                v.total_s,
+                v.patrol_s,
+                v.source.label(),
+                opt_m(v.tracking.map(|t| t.rms)),
+                opt_m(v.tracking.map(|t| t.max)),
+                format!("{}/{}", v.stations_visited, v.steps),
+                pct(&v.coverage),
+                pct(&v.planned_coverage),
+                v.setpoints_outside_fence,
+                v.positions_outside_fence,
+            );
+        }
+        let _ = writeln!(s);
+        for v in &self.vehicles {
+            let states: Vec<String> = v
+                .states
+                .iter()
+                .map(|(k, t)| format!("{k} {t:.1} s"))
+                .collect();
+            let _ = writeln!(s, "vehicle {} time per state: {}", v.id, states.join(", "));
+            if let (Some(l), Some(t)) = (v.tracking_log, v.tracking_truth) {
+                let _ = writeln!(
+                    s,
+                    "vehicle {} error: truth rms {:.3} m max {:.3} m; flight log rms {:.3} m max {:.3} m",
+                    v.id, t.rms, t.max, l.rms, l.max
+                );
+            }
+        }
+        let f = &self.fleet;
+        let _ = writeln!(s);
+        let clock = match f.clock {
+            Clock::Boot => "vehicle boot clock",
+            Clock::Wall => "wall clock (from the tlog)",
+        };
+        match f.separation {
+            Some(sep) => {
+                let verdict = if sep.distance >= f.required_separation {
+                    "ok"
+                } else {
+                    "VIOLATED"
+                };
+                let _ = writeln!(
+                    s,
+                    "fleet min separation: {:.3} m between vehicles {} and {} at t = {:.2} s ({clock}); required {:.3} m: {verdict}",
+                    sep.distance, sep.a, sep.b, sep.t, f.required_separation
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "fleet min separation: - (fewer than two vehicles overlap in time)"
+                );
+            }
+        }
+        if let (Some(c), Some((a0, a1)), Some((b0, b1))) = (f.coverage, f.extent_a, f.extent_b) {
+            let _ = writeln!(
+                s,
+                "fleet coverage: {}/{} cells = {:.1}% (planned {}); grid {g}x{g} per station over E1 [{a0:.3}, {a1:.3}] x E2 [{b0:.3}, {b1:.3}] map units",
+                c.cells,
+                c.total,
+                100.0 * c.fraction,
+                pct(&f.planned_coverage),
+                g = f.grid
+            );
+        } else {
+            let _ = writeln!(s, "fleet coverage: -");
+        }
+        let _ = writeln!(
+            s,
+            "setpoints outside the geofence: {}",
+            f.setpoints_outside_fence
+        );
+        if !self.plots.is_empty() {
+            let _ = writeln!(s);
+            let _ = writeln!(s, "plots:");
+            for p in &self.plots {
+                let _ = writeln!(s, "  {}", p.display());
+            }
+        }
+        if !self.notes.is_empty() {
+            let _ = writeln!(s);
+            let _ = writeln!(s, "notes:");
+            for n in &self.notes {
+                let _ = writeln!(s, "  {n}");
+            }
+        }
+        s
+    }
+}
+
+/// Arguments of `hyperpatrol report`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReportArgs {
+    /// Log directory written by `hyperpatrol run --log-dir`.
+    pub dir: PathBuf,
+    /// Print the report as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Do not write the pictures.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Coverage cells per side of each station's grid.
+    #[arg(long, default_value_t = 8)]
+    pub grid: usize,
+}
+
+/// Runs `hyperpatrol report`: analyses the directory and prints the report to stdout.
+pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
+    let opts = ReportOptions {
+        grid: args.grid,
+        plots: !args.no_plots,
+        ..ReportOptions::default()
+    };
+    let report = analyze_dir_with(&args.dir, &opts)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(())
+}

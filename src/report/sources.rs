@@ -1,0 +1,194 @@
+//! Readers for the log directory's other sources: the simulator's ground truth and the tlog's
+//! clock pairs (wall clock vs each vehicle's `time_boot_ms`).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+
+use nalgebra::Vector3;
+
+use super::ReportError;
+use crate::geo::local_ned_to_mission;
+use crate::mavio::MavMessage;
+use crate::record::TlogReader;
+
+/// Columns the simulator's `--record` CSV starts with (`hyperpatrol-sim`'s `TRUTH_HEADER`).
+pub const TRUTH_COLUMNS: [&str; 14] = [
+    "t", "sysid", "n", "e", "d", "vn", "ve", "vd", "roll", "pitch", "yaw", "mode", "armed",
+    "landed",
+];
+
+/// Ground-truth positions per system id: `(sim seconds, NED metres from the vehicle's own
+/// home)`, time-sorted.
+pub type TruthTracks = BTreeMap<u8, Vec<(f64, Vector3<f64>)>>;
+
+/// Reads a truth CSV. The simulator's clock is also every simulated vehicle's boot clock, so
+/// `t` lines up with `time_boot_ms / 1000` of the flight logs.
+pub fn read_truth(path: &Path) -> Result<TruthTracks, ReportError> {
+    let f = File::open(path).map_err(|source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_truth(BufReader::new(f), path)
+}
+
+/// Parses truth CSV text (`path` names it in errors).
+pub fn parse_truth(r: impl BufRead, path: &Path) -> Result<TruthTracks, ReportError> {
+    let bad = |line: usize, reason: String| ReportError::BadRow {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    };
+    let mut out = TruthTracks::new();
+    let mut header = false;
+    for (i, line) in r.lines().enumerate() {
+        let n = i + 1;
+        let line = line.map_err(|source| ReportError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let line = line.trim_end_matches('\r');
+        if !header {
+            let want = TRUTH_COLUMNS.join(",");
+            if !line.starts_with(&want) {
+                return Err(bad(n, format!("header must start with `{want}`")));
+            }
+            header = true;
+            continue;
+        }
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() < TRUTH_COLUMNS.len() {
+            return Err(bad(
+                n,
+                format!("{} fields, expected {}", f.len(), TRUTH_COLUMNS.len()),
+            ));
+        }
+        let num = |k: usize| -> Result<f64, ReportError> {
+            f[k].trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    bad(
+                        n,
+                        format!("column {}: `{}` is not a number", TRUTH_COLUMNS[k], f[k]),
+                    )
+                })
+        };
+        let sysid = f[1]
+            .trim()
+            .parse::<u8>()
+            .map_err(|_| bad(n, format!("column sysid: `{}` is not a system id", f[1])))?;
+        let sample = (num(0)?, Vector3::new(num(2)?, num(3)?, num(4)?));
+        out.entry(sysid).or_default().push(sample);
+    }
+    if !header {
+        return Err(ReportError::EmptyLog {
+            path: path.to_path_buf(),
+        });
+    }
+    for track in out.values_mut() {
+        track.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    Ok(out)
+}
+
+/// Converts a truth track (NED from the vehicle's home) into the mission frame (ENU), given the
+/// vehicle's home in mission ENU.
+pub fn truth_to_mission(
+    track: &[(f64, Vector3<f64>)],
+    home_enu: Vector3<f64>,
+) -> Vec<(f64, Vector3<f64>)> {
+    track
+        .iter()
+        .map(|(t, ned)| (*t, local_ned_to_mission(*ned, home_enu)))
+        .collect()
+}
+
+/// What the tlog says about the clocks.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ClockPairs {
+    /// Per system id: wall-clock seconds minus boot seconds, the smallest seen (a message is
+    /// recorded after its stamp, so the smallest difference is the least delayed estimate).
+    pub offsets: BTreeMap<u8, f64>,
+    /// Frames read.
+    pub frames: u64,
+    /// The first corrupt entry, if reading stopped early.
+    pub stopped: Option<String>,
+}
+
+/// Reads `(recorded at, time_boot_ms)` pairs from a tlog's position and attitude messages, so
+/// that vehicles whose boot clocks differ can be put on one clock. A corrupt tail is not an
+/// error: what was read before it is used, and the reason is kept.
+pub fn read_clock_pairs(path: &Path) -> Result<ClockPairs, ReportError> {
+    let reader = TlogReader::open(path)?;
+    let mut out = ClockPairs::default();
+    for entry in reader {
+        let entry = match entry {
+            Ok(e) => e,
+            Err(e) => {
+                out.stopped = Some(e.to_string());
+                break;
+            }
+        };
+        out.frames += 1;
+        let boot_ms = match &entry.frame.msg {
+            Some(MavMessage::LOCAL_POSITION_NED(m)) => m.time_boot_ms,
+            Some(MavMessage::GLOBAL_POSITION_INT(m)) => m.time_boot_ms,
+            Some(MavMessage::ATTITUDE(m)) => m.time_boot_ms,
+            _ => continue,
+        };
+        let wall = entry.timestamp_us as f64 / 1e6;
+        let off = wall - f64::from(boot_ms) / 1000.0;
+        let slot = out
+            .offsets
+            .entry(entry.frame.header.system.0)
+            .or_insert(off);
+        *slot = slot.min(off);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn truth_rows_convert_ned_to_mission_enu() {
+        let text = "t,sysid,n,e,d,vn,ve,vd,roll,pitch,yaw,mode,armed,landed\n\
+                    0.5,2,1.0,2.0,-3.0,0,0,0,0,0,0,GUIDED,1,0\n\
+                    0.0,2,0,0,0,0,0,0,0,0,0,GUIDED,1,1\n";
+        let tr = parse_truth(text.as_bytes(), Path::new("truth.csv")).expect("valid");
+        let v = &tr[&2];
+        assert_eq!(v[0].0, 0.0, "sorted by time");
+        let enu = truth_to_mission(v, Vector3::new(10.0, 20.0, 1.0));
+        // n=1, e=2, d=-3 → ENU (2, 1, 3) + home.
+        assert_eq!(enu[1].1, Vector3::new(12.0, 21.0, 4.0));
+    }
+
+    #[test]
+    fn bad_truth_rows_name_the_line() {
+        let text = "t,sysid,n,e,d,vn,ve,vd,roll,pitch,yaw,mode,armed,landed\n\
+                    0.5,2,1.0,2.0,-3.0,0,0,0,0,0,0,GUIDED,1,0\n\
+                    0.6,2,1.0,oops,-3.0,0,0,0,0,0,0,GUIDED,1,0\n";
+        match parse_truth(text.as_bytes(), Path::new("truth.csv")) {
+            Err(ReportError::BadRow { line, reason, .. }) => {
+                assert_eq!(line, 3);
+                assert!(reason.contains("column e"), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            parse_truth("".as_bytes(), Path::new("t")),
+            Err(ReportError::EmptyLog { .. })
+        ));
+        assert!(matches!(
+            parse_truth("x,y\n".as_bytes(), Path::new("t")),
+            Err(ReportError::BadRow { line: 1, .. })
+        ));
+    }
+}
