@@ -49,7 +49,9 @@
 //!   reaches every edge. Coverage = cells holding at least one flown patrol position / all
 //!   `steps · G²` cells, per vehicle and for the fleet (union). The same number for the
 //!   setpoints (the "planned" coverage) is the best the flown coverage can be. Points outside the
-//!   extent are counted, not binned.
+//!   extent are counted, not binned. Between stations the trajectory is in no station's plane:
+//!   the contour's bend shows there as an inward `a` offset of about `R·(1 − cos(Δθ/2))/S`
+//!   (R the radius, Δθ the angle between stations), small for the usual station spacing.
 //! * **Geofence**: setpoints (and, separately, flown positions) outside the mission's fence
 //!   (`max_radius` round the axis, `min_alt..max_alt`).
 

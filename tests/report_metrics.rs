@@ -280,6 +280,7 @@ fn analyze_dir_on_the_fixture_reports_truth_metrics_and_writes_plots() {
     let dir = scratch("fixture");
     copy_dir(&fixture_dir(), &dir);
     let r = analyze_dir(&dir).expect("report");
+    println!("{}", r.to_text());
     assert_eq!(r.mission, "report-fixture");
     assert_eq!(r.vehicles.len(), 2);
     for v in &r.vehicles {
@@ -319,6 +320,14 @@ fn analyze_dir_on_the_fixture_reports_truth_metrics_and_writes_plots() {
             "{name}.png"
         );
     }
+    // The subcommand entry point runs on the same directory (JSON, no pictures).
+    report::run(&report::ReportArgs {
+        dir: dir.clone(),
+        json: true,
+        no_plots: true,
+        grid: 4,
+    })
+    .expect("report run");
     // Without the truth file the flight log is the source.
     std::fs::remove_file(dir.join("truth.csv")).expect("rm");
     let r = analyze_dir_with(

@@ -191,4 +191,61 @@ mod tests {
             Err(ReportError::BadRow { line: 1, .. })
         ));
     }
+
+    #[test]
+    fn tlog_clock_pairs_give_the_least_delayed_offset_per_vehicle() {
+        use crate::mavio::{dialect, encode_v2, ComponentId, FrameHeader, SystemId};
+        use crate::record::TlogWriter;
+        let frame = |sys: u8, boot_ms: u32| {
+            let msg = MavMessage::LOCAL_POSITION_NED(dialect::LOCAL_POSITION_NED_DATA {
+                time_boot_ms: boot_ms,
+                ..Default::default()
+            });
+            encode_v2(
+                FrameHeader {
+                    system: SystemId(sys),
+                    component: ComponentId(1),
+                    sequence: 0,
+                },
+                &msg,
+            )
+        };
+        let mut w = TlogWriter::new(Vec::new());
+        // Vehicle 1 booted at wall 1000 s, vehicle 2 at wall 1003.5 s; deliveries are late by
+        // 0..40 ms, so the smallest difference is the offset to within the best delivery.
+        for k in 0..50u32 {
+            let late = u64::from(k % 5) * 10_000;
+            let boot = 100 * k;
+            w.write(
+                1_000_000_000 + u64::from(boot) * 1000 + late,
+                &frame(1, boot),
+            )
+            .expect("write");
+            w.write(
+                1_003_500_000 + u64::from(boot) * 1000 + late,
+                &frame(2, boot),
+            )
+            .expect("write");
+        }
+        let mut bytes = w.into_inner().expect("bytes");
+        bytes.extend_from_slice(&[0u8; 5]); // a cut tail: reported, not fatal
+        let dir = std::env::temp_dir().join(format!("hp-report-tlog-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("traffic.tlog");
+        std::fs::write(&path, &bytes).expect("write");
+        let pairs = read_clock_pairs(&path).expect("pairs");
+        assert_eq!(pairs.frames, 100);
+        assert!(pairs.stopped.is_some());
+        assert!(
+            (pairs.offsets[&1] - 1000.0).abs() < 1e-6,
+            "{:?}",
+            pairs.offsets
+        );
+        assert!(
+            (pairs.offsets[&2] - 1003.5).abs() < 1e-6,
+            "{:?}",
+            pairs.offsets
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
