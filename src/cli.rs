@@ -48,6 +48,12 @@ pub enum Command {
     Plan(PlanArgs),
     /// Validate a mission: limits, divergence, geofence, separation (exit 2 if invalid).
     Check(CheckArgs),
+    /// Analyse the chaotic maps: Lyapunov spectrum, bifurcation, sensitivity, coverage.
+    Analyze(crate::analyze::AnalyzeArgs),
+    /// Draw pictures (SVG/PNG): contour and frames, trajectories, attractor, bifurcation, LE sweep.
+    Plot(crate::plot::PlotArgs),
+    /// Report on a flight-log directory: tracking error, separation, coverage, with plots.
+    Report(crate::report::ReportArgs),
 }
 
 /// Runs the subcommand.
@@ -55,6 +61,9 @@ pub fn dispatch(cmd: &Command) -> Result<()> {
     match cmd {
         Command::Plan(a) => run_plan(a),
         Command::Check(a) => run_check(a),
+        Command::Analyze(a) => crate::analyze::run(a),
+        Command::Plot(a) => crate::plot::run(a),
+        Command::Report(a) => crate::report::run(a),
     }
 }
 
