@@ -63,6 +63,15 @@ pub trait Vehicle {
     fn truth(&self) -> &BodyState;
     fn mode_name(&self) -> &str;
     fn armed(&self) -> bool;
+    /// SET_POSITION_TARGET_* received so far (any mode), for the control port's `status`:
+    /// tests check that a companion stopped streaming. Doubles that do not count report 0.
+    fn setpoints_received(&self) -> u64 {
+        0
+    }
+    /// Simulated time of the newest setpoint received.
+    fn last_setpoint_us(&self) -> Option<u64> {
+        None
+    }
 }
 
 impl Vehicle for SimVehicle {
@@ -96,6 +105,12 @@ impl Vehicle for SimVehicle {
     }
     fn armed(&self) -> bool {
         SimVehicle::armed(self)
+    }
+    fn setpoints_received(&self) -> u64 {
+        SimVehicle::setpoints_received(self)
+    }
+    fn last_setpoint_us(&self) -> Option<u64> {
+        SimVehicle::last_setpoint_us(self)
     }
 }
 
@@ -640,7 +655,7 @@ impl<V: Vehicle> Fleet<V> {
                 for v in &self.vehicles {
                     let (p, vel) = (v.truth().pos, v.truth().vel);
                     s.push_str(&format!(
-                        "vehicle {} mode={} armed={} n={:.3} e={:.3} d={:.3} vn={:.3} ve={:.3} vd={:.3} landed={}\n",
+                        "vehicle {} mode={} armed={} n={:.3} e={:.3} d={:.3} vn={:.3} ve={:.3} vd={:.3} landed={} setpoints={} last_sp_us={}\n",
                         v.sysid(),
                         v.mode_name(),
                         u8::from(v.armed()),
@@ -650,7 +665,10 @@ impl<V: Vehicle> Fleet<V> {
                         vel.x,
                         vel.y,
                         vel.z,
-                        u8::from(v.truth().landed)
+                        u8::from(v.truth().landed),
+                        v.setpoints_received(),
+                        v.last_setpoint_us()
+                            .map_or_else(|| "-".to_string(), |t| t.to_string())
                     ));
                 }
                 s.push_str(&format!("ok t_us={}", self.now_us));

@@ -5,7 +5,8 @@
 //! - `cut N` / `restore N` (N = link number from the readiness lines, or `all`): the link stops
 //!   (or resumes) carrying frames in both directions, keeping its sockets and clients.
 //! - `status`: one `link ...` line per link (cut flag and counters), one `vehicle ...` line per
-//!   vehicle, then `ok t_us=T`.
+//!   vehicle (mode, armed, NED truth, landed, `setpoints=N` received so far in any mode and
+//!   `last_sp_us=T` of the newest, `-` before the first), then `ok t_us=T`.
 //! - `time`: `ok t_us=T` (simulated microseconds).
 //! - `step S` (only with `--lockstep`): advance S simulated seconds, reply when done.
 //! - `quit`: stop the simulator cleanly (flushes the truth file).
