@@ -1554,7 +1554,14 @@ impl VehicleMachine {
                 self.prestream_first_v.get_or_insert(v);
             }
             self.last_sp = Some(sp);
-            self.last_sp_v = Some(v);
+            // Pace on the nominal schedule, not on when this tick happened to run: a wake-up
+            // late by the timer's granularity (1 ms wall is 10 ms of vehicle time at 10x)
+            // must not lower the rate. More than a period behind, the schedule restarts now.
+            let period = 1.0 / self.cfg.rate_hz;
+            self.last_sp_v = Some(match self.last_sp_v {
+                Some(last) if v - last < 2.0 * period => last + period,
+                _ => v,
+            });
             self.outputs.push(Output::Row(TrackRow {
                 vehicle_time: v,
                 plan_time: self.plan_t,
