@@ -246,3 +246,12 @@ def sim_time_s(sim):
     """Simulated seconds, from the control port."""
     line = sim.control("time")[-1]
     return int(line.split("t_us=")[1]) / 1e6
+
+
+def pytest_configure(config):
+    """The daemon-vs-simulator fixtures (`daemon_factory`, `patrol`) live in
+    daemon_fixtures.py, which imports the helpers above: registered as a plugin once this
+    file is loaded."""
+    import daemon_fixtures
+
+    config.pluginmanager.register(daemon_fixtures, "daemon_fixtures")
