@@ -645,7 +645,15 @@ fn guided_flight_takeoff_target_global_position_and_land() {
     s.run(3.0);
     s.take();
     s.run(0.5);
-    let g = last_global(&s.take()).expect("GLOBAL_POSITION_INT");
+    let recent = s.take();
+    let echo = recent.iter().rev().find_map(|o| match &o.msg {
+        MavMessage::POSITION_TARGET_LOCAL_NED(t) => Some(t.clone()),
+        _ => None,
+    });
+    let echo = echo.expect("the target is echoed");
+    assert_eq!((echo.x, echo.y, echo.z), (20.0, 10.0, -15.0));
+    assert_eq!(echo.type_mask.bits() & 0b111, 0, "position is controlled");
+    let g = last_global(&recent).expect("GLOBAL_POSITION_INT");
     let (home_lat, home_lon, home_alt) = (-35.363261, 149.165230, 584.0);
     let (n, e) = sphere_offset(
         home_lat,
@@ -1244,4 +1252,124 @@ fn mission_upload_download_and_flight() {
         (p.x - 25.0).abs() < 2.5 && p.y.abs() < 2.5 && s.v.truth().landed,
         "landed at {p:?}"
     );
+}
+
+#[test]
+fn rtl_climbs_to_rtl_alt_returns_lands_and_disarms() {
+    let mut s = Sim::new(Flavor::ArduPilot);
+    s.apm_airborne(5.0);
+    s.send(ned_target(30.0, -20.0, -5.0));
+    assert!(s.run_until(30.0, |s| (s.v.truth().pos
+        - nalgebra::Vector3::new(30.0, -20.0, -5.0))
+    .norm()
+        < 0.5));
+    // pymavlink's set_mode_rtl() sends MAV_CMD_NAV_RETURN_TO_LAUNCH.
+    let r = s.send(cmd_long(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]));
+    assert_eq!(ack_result(&r), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(s.v.mode_name(), "RTL");
+    let mut top: f64 = 0.0;
+    // Distance from home when the climb first reached RTL_ALT.
+    let mut out_at_climb = None;
+    let done = s.run_until(120.0, |s| {
+        let p = s.v.truth().pos;
+        top = top.max(-p.z);
+        if -p.z > 14.5 && out_at_climb.is_none() {
+            out_at_climb = Some(p.xy().norm());
+        }
+        !s.v.armed()
+    });
+    assert!(done, "disarmed after RTL, at {:?}", s.v.truth().pos);
+    assert!((top - 15.0).abs() < 0.6, "climbed to RTL_ALT 15 m: {top}");
+    let out = out_at_climb.unwrap_or(0.0);
+    assert!(
+        out > 34.0,
+        "the climb happened before the return ({out} m out)"
+    );
+    let p = s.v.truth().pos;
+    assert!(
+        p.xy().norm() < 1.5 && s.v.truth().landed,
+        "landed at home: {p:?}"
+    );
+}
+
+#[test]
+fn px4_reposition_flies_to_a_global_point_in_hold() {
+    let mut s = Sim::new(Flavor::Px4);
+    s.ready_and_armed(None);
+    s.send(cmd_long(MavCmd::MAV_CMD_NAV_TAKEOFF, [f32::NAN; 7]));
+    assert!(s.run_until(20.0, |s| s.v.mode_name() == "AUTO.LOITER"));
+    // MAVSDK goto_location: COMMAND_INT 192, frame GLOBAL (AMSL), p2 = 1, yaw in degrees.
+    let (lat0, lon0, alt0) = (47.397742f64, 8.545594f64, 488.0f32);
+    let east = 15.0 / (111_320.0 * lat0.to_radians().cos());
+    let r = s.send(MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        param1: f32::NAN,
+        param2: 1.0,
+        param4: 90.0,
+        x: (lat0 * 1e7).round() as i32,
+        y: ((lon0 + east) * 1e7).round() as i32,
+        z: alt0 + 6.0,
+        command: MavCmd::MAV_CMD_DO_REPOSITION,
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::MAV_FRAME_GLOBAL,
+        ..Default::default()
+    }));
+    assert_eq!(ack_result(&r), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let goal = nalgebra::Vector3::new(0.0, 15.0, -6.0);
+    assert!(
+        s.run_until(30.0, |s| (s.v.truth().pos - goal).norm() < 0.5),
+        "at {:?}",
+        s.v.truth().pos
+    );
+    s.run(3.0);
+    let yaw = s.v.autopilot().euler().2;
+    assert!(
+        (yaw - std::f64::consts::FRAC_PI_2).abs() < 0.1,
+        "faces east: {yaw}"
+    );
+    assert_eq!(s.v.mode_name(), "AUTO.LOITER");
+}
+
+#[test]
+fn legacy_set_mode_message_and_mission_request() {
+    use mavlink::dialects::ardupilotmega::SET_MODE_DATA;
+    let mut s = Sim::with(Flavor::ArduPilot, |c| c.mission_request_int = false);
+    s.run(1.2);
+    let out = s.send(MavMessage::SET_MODE(SET_MODE_DATA {
+        custom_mode: 5,
+        target_system: 1,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    }));
+    assert!(
+        acks(&out).is_empty(),
+        "SET_MODE is a message, not a command"
+    );
+    assert_eq!(s.v.mode_name(), "LOITER");
+    assert_eq!(heartbeats(&out).pop().map(|h| h.custom_mode), Some(5));
+    // Old scripts wait for MISSION_REQUEST; MISSION_ITEM answers are accepted.
+    let out = s.send(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: 2,
+        target_system: 1,
+        target_component: 0,
+    }));
+    assert!(matches!(&out[0].msg, MavMessage::MISSION_REQUEST(r) if r.seq == 0));
+    let float_item = |seq: u16| {
+        MavMessage::MISSION_ITEM(mavlink::dialects::ardupilotmega::MISSION_ITEM_DATA {
+            x: -35.36,
+            y: 149.16,
+            z: 10.0,
+            seq,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 1,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            autocontinue: 1,
+            ..Default::default()
+        })
+    };
+    let out = s.send(float_item(0));
+    assert!(matches!(&out[0].msg, MavMessage::MISSION_REQUEST(r) if r.seq == 1));
+    let out = s.send(float_item(1));
+    assert!(matches!(&out[0].msg, MavMessage::MISSION_ACK(a) if a.mavtype as u32 == 0));
+    let it = &s.v.autopilot().mission_items()[1];
+    assert!((it.x - -35.36).abs() < 1e-6 && (it.y - 149.16).abs() < 1e-5);
 }
