@@ -1373,3 +1373,132 @@ fn legacy_set_mode_message_and_mission_request() {
     let it = &s.v.autopilot().mission_items()[1];
     assert!((it.x - -35.36).abs() < 1e-6 && (it.y - 149.16).abs() < 1e-5);
 }
+
+#[test]
+fn hostile_values_never_panic() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let nasty = [
+        f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::MAX,
+        -f32::MAX,
+        0.0,
+        -1.0,
+        1.0,
+        21196.0,
+        65535.0,
+        1e9,
+    ];
+    let ids = [
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        MavCmd::MAV_CMD_NAV_TAKEOFF,
+        MavCmd::MAV_CMD_NAV_LAND,
+        MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        MavCmd::MAV_CMD_NAV_LOITER_UNLIM,
+        MavCmd::MAV_CMD_MISSION_START,
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL,
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        MavCmd::MAV_CMD_DO_REPOSITION,
+        MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+        MavCmd::MAV_CMD_DO_SET_HOME,
+    ];
+    for flavor in [Flavor::ArduPilot, Flavor::Px4] {
+        let mut s = Sim::new(flavor);
+        s.run(1.2);
+        let pick = |rng: &mut rand_chacha::ChaCha8Rng| nasty[rng.gen_range(0..nasty.len())];
+        for round in 0..400 {
+            let c = ids[rng.gen_range(0..ids.len())];
+            let p: [f32; 7] = std::array::from_fn(|_| pick(&mut rng));
+            let out = if round % 2 == 0 {
+                s.send(cmd_long(c, p))
+            } else {
+                s.send(MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+                    param1: p[0],
+                    param2: p[1],
+                    param3: p[2],
+                    param4: p[3],
+                    x: rng.gen(),
+                    y: rng.gen(),
+                    z: p[6],
+                    command: c,
+                    target_system: 1,
+                    target_component: 1,
+                    frame: [
+                        MavFrame::MAV_FRAME_GLOBAL,
+                        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                        MavFrame::MAV_FRAME_LOCAL_NED,
+                    ][round % 3],
+                    ..Default::default()
+                }))
+            };
+            assert_eq!(acks(&out).len(), 1, "every command is answered");
+            let mask = rng.gen::<u16>();
+            s.send(local_target(
+                mask,
+                MavFrame::MAV_FRAME_BODY_OFFSET_NED,
+                [pick(&mut rng), pick(&mut rng), pick(&mut rng)],
+                [pick(&mut rng); 3],
+            ));
+            s.send(MavMessage::SET_POSITION_TARGET_GLOBAL_INT(
+                SET_POSITION_TARGET_GLOBAL_INT_DATA {
+                    lat_int: rng.gen(),
+                    lon_int: rng.gen(),
+                    alt: pick(&mut rng),
+                    type_mask: PositionTargetTypemask::from_bits_retain(rng.gen()),
+                    coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                    ..Default::default()
+                },
+            ));
+            s.send(MavMessage::PARAM_SET(PARAM_SET_DATA {
+                param_value: pick(&mut rng),
+                target_system: 1,
+                target_component: 1,
+                param_id: [
+                    "WPNAV_SPEED",
+                    "COM_OF_LOSS_T",
+                    "DISARM_DELAY",
+                    "MPC_XY_VEL_MAX",
+                    "RTL_ALT",
+                ][round % 5]
+                    .into(),
+                param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+            }));
+            s.send(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                count: rng.gen_range(0..4),
+                target_system: 1,
+                target_component: 0,
+            }));
+            for seq in 0..3 {
+                s.send(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+                    param1: pick(&mut rng),
+                    param2: pick(&mut rng),
+                    x: rng.gen(),
+                    y: rng.gen(),
+                    z: pick(&mut rng),
+                    seq,
+                    command: [
+                        MavCmd::MAV_CMD_NAV_WAYPOINT,
+                        MavCmd::MAV_CMD_DO_JUMP,
+                        MavCmd::MAV_CMD_NAV_TAKEOFF,
+                        MavCmd::MAV_CMD_NAV_LOITER_TIME,
+                    ][rng.gen_range(0..4)],
+                    frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                    ..Default::default()
+                }));
+            }
+            s.run(0.02);
+        }
+        s.take();
+        s.run(2.0);
+        assert!(count(&s.take(), "HEARTBEAT") >= 2, "{flavor:?} still alive");
+        let t = s.v.truth();
+        assert!(
+            t.pos.iter().chain(t.vel.iter()).all(|c| c.is_finite()),
+            "{flavor:?}: bad input never corrupts the state: {t:?}"
+        );
+    }
+}

@@ -310,7 +310,8 @@ impl Autopilot {
                         return pos_sp(target, yaw);
                     }
                     if forever || hold_s > 0.0 {
-                        let until_us = (!forever).then(|| self.now_us + (hold_s * 1e6) as u64);
+                        let until_us =
+                            (!forever).then(|| self.now_us.saturating_add((hold_s * 1e6) as u64));
                         self.run.phase = Phase::Holding { target, until_us };
                         return pos_sp(target, yaw);
                     }

@@ -222,9 +222,9 @@ impl LinkStreams {
                 buf.push(t);
                 // Keep the cadence, but never burst to catch up after a long gap.
                 slot.next_due_us = if now_us - slot.next_due_us >= iv {
-                    now_us + iv
+                    now_us.saturating_add(iv)
                 } else {
-                    slot.next_due_us + iv
+                    slot.next_due_us.saturating_add(iv)
                 };
             }
         }
