@@ -799,6 +799,12 @@ fn build_contour(c: &RawContour, is: &mut Issues) -> Option<Contour> {
             Contour::Polyline { points, closed }
         }
     };
+    if is.len() == before {
+        // Backstop: the contour module's own checks (e.g. a length that overflows).
+        if let Err(e) = contour.validate() {
+            is.push("contour", e.to_string());
+        }
+    }
     (is.len() == before).then_some(contour)
 }
 

@@ -165,13 +165,13 @@ pub fn plan_vehicle(inp: &PlanInputs) -> Result<Plan, PlanError> {
         initial: inp.initial,
         source,
     };
-    let states = chaos::orbit(
-        &inp.map,
-        inp.initial,
-        inp.transient,
-        inp.waypoints,
-        inp.bound,
-    )
+    // Dispatch once, so the 10⁴–10⁵-step inner loop is monomorphised for the concrete map.
+    let (init, first, count, bound) = (inp.initial, inp.transient, inp.waypoints, inp.bound);
+    let states = match &inp.map {
+        MapKind::Ndmh(m) => chaos::orbit(m, init, first, count, bound),
+        MapKind::Henon(m) => chaos::orbit(m, init, first, count, bound),
+        MapKind::Lozi(m) => chaos::orbit(m, init, first, count, bound),
+    }
     .map_err(diverged)?;
     let steps = inp.stations.len();
     let waypoints: Vec<Waypoint> = states
