@@ -42,7 +42,10 @@ home = [0, -40, 0]
             let mut v = v0.clone();
             // Ids repeat across links in a fleet this large; the planner does not care.
             v.id = VehicleId((i % 255 + 1) as u8);
-            v.initial = [0.1 + 0.01 * i as f64 / n as f64, 0.1 + 0.01 * i as f64 / n as f64];
+            v.initial = [
+                0.1 + 0.01 * i as f64 / n as f64,
+                0.1 + 0.01 * i as f64 / n as f64,
+            ];
             v.phase = i * cycle / n;
             v
         })
@@ -66,6 +69,27 @@ fn bench_plan(c: &mut Criterion) {
         b.iter(|| {
             let inp = PlanInputs::for_vehicle(&one, &stations, 0);
             black_box(plan_vehicle(black_box(&inp)).map(|p| p.waypoints.len()))
+        })
+    });
+
+    // The two halves of plan_vehicle, to see where the time goes.
+    let inp = PlanInputs::for_vehicle(&one, &stations, 0);
+    g.bench_function("chaos::orbit 49000 + 10000 (NDMH)", |b| {
+        b.iter(|| {
+            black_box(
+                hyperpatrol::chaos::orbit(&inp.map, inp.initial, 49_000, 10_000, 1e3)
+                    .map(|o| o.len()),
+            )
+        })
+    });
+    let plan1 = plan_vehicle(&inp).expect("plan");
+    let wps: Vec<_> = plan1.waypoints.iter().map(|w| w.pos).collect();
+    g.bench_function("timing::Trajectory::smooth 10000 waypoints", |b| {
+        b.iter(|| {
+            black_box(
+                hyperpatrol::timing::Trajectory::smooth(&wps, &one.timing.limits)
+                    .map(|t| t.duration()),
+            )
         })
     });
 

@@ -7,7 +7,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::chaos::{self, ChaosError, MapKind, State};
+use crate::chaos::{self, ChaosError, MapKind, Ndmh, State};
 use crate::contour::{ContourError, Station};
 use crate::mission::{Mission, TimingMode, TimingSpec, VehicleId, YawMode};
 use crate::timing::{TimingError, Trajectory};
@@ -21,7 +21,7 @@ pub enum PlanError {
     #[error("contour: {0}")]
     Contour(#[from] ContourError),
     #[error(
-        "the {map} orbit of vehicle {vehicle} (vehicle[{index}]) from initial [{x}, {q}] leaves the bound: {source}",
+        "vehicle {vehicle} (vehicle[{index}]), initial [{x}, {q}]: {source}",
         x = initial[0], q = initial[1]
     )]
     Diverged {
@@ -30,7 +30,8 @@ pub enum PlanError {
         /// The map and its parameters, for the message.
         map: String,
         initial: State,
-        source: ChaosError,
+        /// Boxed: the chaos error carries strings and would bloat every `Result`.
+        source: Box<ChaosError>,
     },
     #[error("vehicle {vehicle}: cannot time the trajectory: {source}")]
     Timing {
@@ -100,6 +101,67 @@ pub struct PlanInputs<'a> {
     pub phase: usize,
     pub timing: TimingSpec,
     pub yaw: YawMode,
+    /// A shared table of the NDMH forcing term (see [`NdmhForcing`]); `None` iterates plainly.
+    pub forcing: Option<&'a NdmhForcing>,
+}
+
+/// The NDMH forcing term `c·sin(r·n + r)` depends on the iterate `n` only, not on the state,
+/// so a fleet shares one table of it and each vehicle's orbit costs one sine per step instead
+/// of two. Results are bit-identical to [`chaos::Ndmh`]'s own `step` (same operations in the
+/// same order), which a test checks.
+#[derive(Clone, Debug)]
+pub struct NdmhForcing {
+    map: Ndmh,
+    /// `table[n − 1] = c·sin(r·n + r)`, n = 1..=len.
+    table: Vec<f64>,
+}
+
+impl NdmhForcing {
+    /// The table for iterates 1..=last_n.
+    pub fn new(map: &Ndmh, last_n: u64) -> Self {
+        let table = (1..=last_n)
+            .map(|n| map.c * (map.r * n as f64 + map.r).sin())
+            .collect();
+        NdmhForcing { map: *map, table }
+    }
+
+    /// States of iterates `first..first + count`, or `None` when the orbit leaves the bound (or
+    /// the table is too short): the caller then runs `chaos::orbit` for the exact error.
+    fn orbit(
+        &self,
+        m: &Ndmh,
+        init: State,
+        first: u64,
+        count: usize,
+        bound: f64,
+    ) -> Option<Vec<State>> {
+        let last = first.checked_add(count as u64)?.checked_sub(1)?;
+        if first == 0 || count == 0 || *m != self.map || (self.table.len() as u64) < last {
+            return None;
+        }
+        let inside = |s: State| s[0].abs() <= bound && s[1].abs() <= bound;
+        let mut s = init;
+        if !inside(s) {
+            return None;
+        }
+        let mut out = Vec::with_capacity(count);
+        for (n, f) in (1..last).zip(&self.table) {
+            if n >= first {
+                out.push(s);
+            }
+            let [x, q] = s;
+            let mm = q * q - 1.0 + f;
+            s = [
+                m.u * x * mm + m.d * (std::f64::consts::PI * x).sin(),
+                q + m.k * x,
+            ];
+            if !inside(s) {
+                return None;
+            }
+        }
+        out.push(s);
+        Some(out)
+    }
 }
 
 impl<'a> PlanInputs<'a> {
@@ -123,6 +185,7 @@ impl<'a> PlanInputs<'a> {
             phase: v.phase,
             timing: m.timing,
             yaw: m.stream.yaw,
+            forcing: None,
         }
     }
 }
@@ -158,21 +221,28 @@ fn describe_map(map: &MapKind) -> String {
 
 /// Plans one vehicle: W[j] = P[s] + S·(q·E1[s] + x·E2[s]) with the state at iterate N0 + j.
 pub fn plan_vehicle(inp: &PlanInputs) -> Result<Plan, PlanError> {
-    let diverged = |source| PlanError::Diverged {
+    let diverged = |source: ChaosError| PlanError::Diverged {
         vehicle: inp.vehicle_id,
         index: inp.vehicle_index,
         map: describe_map(&inp.map),
         initial: inp.initial,
-        source,
+        source: Box::new(source),
     };
     // Dispatch once, so the 10⁴–10⁵-step inner loop is monomorphised for the concrete map.
     let (init, first, count, bound) = (inp.initial, inp.transient, inp.waypoints, inp.bound);
-    let states = match &inp.map {
-        MapKind::Ndmh(m) => chaos::orbit(m, init, first, count, bound),
-        MapKind::Henon(m) => chaos::orbit(m, init, first, count, bound),
-        MapKind::Lozi(m) => chaos::orbit(m, init, first, count, bound),
-    }
-    .map_err(diverged)?;
+    let fast = match (&inp.map, inp.forcing) {
+        (MapKind::Ndmh(m), Some(f)) => f.orbit(m, init, first, count, bound),
+        _ => None,
+    };
+    let states = match fast {
+        Some(states) => states,
+        None => match &inp.map {
+            MapKind::Ndmh(m) => chaos::orbit(m, init, first, count, bound),
+            MapKind::Henon(m) => chaos::orbit(m, init, first, count, bound),
+            MapKind::Lozi(m) => chaos::orbit(m, init, first, count, bound),
+        }
+        .map_err(diverged)?,
+    };
     let steps = inp.stations.len();
     let waypoints: Vec<Waypoint> = states
         .iter()
@@ -246,8 +316,19 @@ fn held_headings(p: &[Vector3<f64>]) -> Vec<f64> {
 /// Plans every vehicle of a validated mission.
 pub fn plan_mission(m: &Mission) -> Result<Vec<Plan>, PlanError> {
     let stations = m.stations()?;
+    let forcing = match &m.map.kind {
+        MapKind::Ndmh(p) if m.vehicles.len() > 1 => Some(NdmhForcing::new(
+            p,
+            m.map.transient + m.map.waypoints as u64,
+        )),
+        _ => None,
+    };
     (0..m.vehicles.len())
-        .map(|i| plan_vehicle(&PlanInputs::for_vehicle(m, &stations, i)))
+        .map(|i| {
+            let mut inp = PlanInputs::for_vehicle(m, &stations, i);
+            inp.forcing = forcing.as_ref();
+            plan_vehicle(&inp)
+        })
         .collect()
 }
 
@@ -480,6 +561,32 @@ mod tests {
         assert_eq!(shifted, vec![2, 3, 2, 1, 0, 1]);
         let closed: Vec<_> = (0..7).map(|j| station_of(j, 1, 4, true)).collect();
         assert_eq!(closed, vec![1, 2, 3, 0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn shared_forcing_table_is_bit_identical_to_the_map() {
+        let m = Ndmh::default();
+        let f = NdmhForcing::new(&m, 6000);
+        for (init, first, count) in [
+            ([0.1, 0.1], 1, 1),
+            ([0.11, 0.11], 4000, 2000),
+            ([0.3, -0.2], 17, 3),
+        ] {
+            let fast = f.orbit(&m, init, first, count, 1e3);
+            let plain = chaos::orbit(&m, init, first, count, 1e3).ok();
+            assert_eq!(fast, plain);
+        }
+        // Diverging or too short a table: no answer, the caller falls back.
+        let wild = Ndmh { u: 0.99, ..m };
+        let fw = NdmhForcing::new(&wild, 6000);
+        assert!(chaos::orbit(&wild, [0.1, 0.1], 4000, 2000, 1e3).is_err());
+        assert_eq!(fw.orbit(&wild, [0.1, 0.1], 4000, 2000, 1e3), None);
+        assert_eq!(f.orbit(&m, [0.1, 0.1], 5000, 2000, 1e3), None);
+        assert_eq!(
+            f.orbit(&wild, [0.1, 0.1], 10, 10, 1e3),
+            None,
+            "other parameters"
+        );
     }
 
     #[test]
