@@ -48,6 +48,8 @@ pub enum Command {
     Plan(PlanArgs),
     /// Validate a mission: limits, divergence, geofence, separation (exit 2 if invalid).
     Check(CheckArgs),
+    /// Lyapunov table, bifurcation, sensitivity and coverage of the chaotic maps.
+    Analyze(crate::analyze::AnalyzeArgs),
 }
 
 /// Runs the subcommand.
@@ -55,6 +57,7 @@ pub fn dispatch(cmd: &Command) -> Result<()> {
     match cmd {
         Command::Plan(a) => run_plan(a),
         Command::Check(a) => run_check(a),
+        Command::Analyze(a) => crate::analyze::run(a),
     }
 }
 
