@@ -54,6 +54,10 @@ pub enum Command {
     Plot(crate::plot::PlotArgs),
     /// Report on a flight-log directory: tracking error, separation, coverage, with plots.
     Report(crate::report::ReportArgs),
+    /// Run the daemon: fly MISSION through MAVLink links (see `run --help`).
+    Run(crate::run::RunArgs),
+    /// The simulator and the daemon on the built-in mission, then the report.
+    Demo(crate::demo::DemoArgs),
 }
 
 /// Runs the subcommand.
@@ -64,6 +68,8 @@ pub fn dispatch(cmd: &Command) -> Result<()> {
         Command::Analyze(a) => crate::analyze::run(a),
         Command::Plot(a) => crate::plot::run(a),
         Command::Report(a) => crate::report::run(a),
+        Command::Run(a) => crate::run::cli_run(a),
+        Command::Demo(a) => crate::demo::run(a),
     }
 }
 

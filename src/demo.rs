@@ -1,0 +1,459 @@
+//! `hyperpatrol demo`: the bundled simulator and the daemon on the built-in tower mission,
+//! one bounce cycle with takeoff and landing, then the report.
+//!
+//! Also home of [`SimProcess`], the one way this crate starts `hyperpatrol-sim` (the demo
+//! and the integration tests share it): OS-chosen ports, readiness lines parsed, clean `quit`
+//! over the control port so the truth file is complete, killed on drop otherwise.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context, Result};
+use clap::ValueEnum;
+use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
+use tokio::process::{Child, Command};
+use tokio::sync::watch;
+
+use crate::report::TRUTH_FILE;
+use crate::run::{self, Finish, FleetStatus, LoadedMission, RunOptions, StopReason};
+
+/// The built-in mission: three vehicles round a 30 m tower, one bounce cycle.
+pub const DEFAULT_MISSION: &str = include_str!("../config/tower.toml");
+
+/// Name of the simulator binary.
+pub const SIM_BIN: &str = "hyperpatrol-sim";
+
+/// How long the simulator may take to print `ready` (a guard against a hung process).
+const SIM_READY_GUARD: Duration = Duration::from_secs(60);
+
+/// Autopilot flavour the simulator imitates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Flavor {
+    /// ArduPilot Copter SITL.
+    Ardupilot,
+    /// PX4 SITL.
+    Px4,
+}
+
+impl Flavor {
+    /// The simulator's `--flavor` value.
+    pub fn arg(self) -> &'static str {
+        match self {
+            Self::Ardupilot => "ardupilot",
+            Self::Px4 => "px4",
+        }
+    }
+}
+
+/// `hyperpatrol demo`: simulate three quadrotors and fly the built-in tower patrol.
+///
+/// Starts `hyperpatrol-sim` (building it with cargo if it is missing), runs the daemon on the
+/// mission with takeoff, one full bounce cycle and a landing, prints progress while it flies,
+/// then the flight report. Logs, ground truth and plots stay in the output directory.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Autopilot flavour to simulate.
+    #[arg(long, value_enum, default_value_t = Flavor::Ardupilot)]
+    pub flavor: Flavor,
+    /// Simulated seconds per wall second.
+    #[arg(long, default_value_t = 10.0)]
+    pub speedup: f64,
+    /// Fly this mission instead of the built-in tower (its vehicle homes must be 5 m apart
+    /// eastwards, like the simulator's spawn points).
+    #[arg(long)]
+    pub mission: Option<PathBuf>,
+    /// Output directory (default demo-out/<UTC timestamp>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seconds between progress lines (wall clock).
+    #[arg(long, default_value_t = 3.0)]
+    pub progress_every: f64,
+}
+
+// ---------------------------------------------------------------------------------------------
+// The simulator process.
+
+/// How to start the simulator.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    /// The binary.
+    pub bin: PathBuf,
+    /// Flavour.
+    pub flavor: Flavor,
+    /// Number of vehicles (sysids 1..=N).
+    pub vehicles: u8,
+    /// Simulated seconds per wall second.
+    pub speedup: f64,
+    /// Ground-truth CSV to write.
+    pub record: Option<PathBuf>,
+    /// Where its stderr goes (discarded when `None`).
+    pub log: Option<PathBuf>,
+    /// Further arguments.
+    pub extra: Vec<String>,
+}
+
+/// A running simulator with one shared TCP server for all vehicles and a control port.
+#[derive(Debug)]
+pub struct SimProcess {
+    child: Child,
+    /// The readiness lines it printed.
+    pub lines: Vec<String>,
+    /// Its TCP server (every vehicle): connect with `tcpout:ADDR`.
+    pub tcp: SocketAddr,
+    control: SocketAddr,
+}
+
+fn addr_after(line: &str, prefix: &str) -> Option<SocketAddr> {
+    line.strip_prefix(prefix)?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
+impl SimProcess {
+    /// Starts the simulator on `tcpin:127.0.0.1:0` and waits for its `ready` line.
+    pub async fn spawn(o: &SimOptions) -> Result<Self> {
+        let mut cmd = Command::new(&o.bin);
+        cmd.arg("--flavor")
+            .arg(o.flavor.arg())
+            .arg("--vehicles")
+            .arg(o.vehicles.to_string())
+            .arg("--speedup")
+            .arg(o.speedup.to_string())
+            .arg("--no-default-links")
+            .arg("--link")
+            .arg("tcpin:127.0.0.1:0")
+            .arg("--control")
+            .arg("tcpin:127.0.0.1:0");
+        if let Some(r) = &o.record {
+            cmd.arg("--record").arg(r);
+        }
+        cmd.args(&o.extra);
+        cmd.stdin(Stdio::null()).stdout(Stdio::piped());
+        match &o.log {
+            Some(p) => {
+                let f = std::fs::File::create(p)
+                    .with_context(|| format!("cannot create {}", p.display()))?;
+                cmd.stderr(f);
+            }
+            None => {
+                cmd.stderr(Stdio::null());
+            }
+        }
+        cmd.kill_on_drop(true);
+        let mut child = cmd
+            .spawn()
+            .with_context(|| format!("cannot start {}", o.bin.display()))?;
+        let stdout = child
+            .stdout
+            .take()
+            .context("the simulator's stdout is not piped")?;
+        let mut reader = BufReader::new(stdout).lines();
+        let mut lines = Vec::new();
+        let read = async {
+            while let Some(line) = reader.next_line().await? {
+                let done = line.starts_with("ready");
+                lines.push(line);
+                if done {
+                    return Ok::<bool, std::io::Error>(true);
+                }
+            }
+            Ok(false)
+        };
+        let ready = tokio::time::timeout(SIM_READY_GUARD, read)
+            .await
+            .map_err(|_| anyhow::anyhow!("the simulator did not get ready: {lines:?}"))??;
+        if !ready {
+            let status = child.wait().await.ok();
+            bail!("the simulator exited ({status:?}) before it was ready: {lines:?}");
+        }
+        // Keep draining stdout so the simulator never blocks on a full pipe.
+        tokio::spawn(async move { while let Ok(Some(_)) = reader.next_line().await {} });
+        let tcp = lines
+            .iter()
+            .find_map(|l| addr_after(l, "listening tcp "))
+            .context("the simulator announced no TCP server")?;
+        let control = lines
+            .iter()
+            .find_map(|l| addr_after(l, "control tcp "))
+            .context("the simulator announced no control port")?;
+        Ok(Self {
+            child,
+            lines,
+            tcp,
+            control,
+        })
+    }
+
+    /// Sends one control-port command and returns the reply lines.
+    pub async fn control(&self, command: &str) -> Result<String> {
+        let mut s = tokio::net::TcpStream::connect(self.control)
+            .await
+            .context("cannot reach the simulator's control port")?;
+        s.write_all(format!("{command}\n").as_bytes()).await?;
+        let mut reply = String::new();
+        let read = async {
+            let mut buf = [0u8; 4096];
+            loop {
+                let n = s.read(&mut buf).await?;
+                if n == 0 {
+                    break;
+                }
+                reply.push_str(&String::from_utf8_lossy(&buf[..n]));
+                if reply
+                    .lines()
+                    .any(|l| l.starts_with("ok") || l.starts_with("error"))
+                {
+                    break;
+                }
+            }
+            Ok::<(), std::io::Error>(())
+        };
+        tokio::time::timeout(Duration::from_secs(10), read)
+            .await
+            .map_err(|_| anyhow::anyhow!("no reply from the simulator to {command:?}"))??;
+        Ok(reply)
+    }
+
+    /// Stops the simulator cleanly (`quit`: the truth file is flushed), killing it if it does
+    /// not exit in time.
+    pub async fn quit(mut self) -> Result<()> {
+        let asked = self.control("quit").await;
+        let waited = tokio::time::timeout(Duration::from_secs(10), self.child.wait()).await;
+        match waited {
+            Ok(Ok(_)) => Ok(()),
+            _ => {
+                let _ = self.child.kill().await;
+                asked.and(Err(anyhow::anyhow!("the simulator did not quit; killed")))
+            }
+        }
+    }
+}
+
+/// Where the simulator binary should be: next to the running executable (or its parent,
+/// for test binaries in `target/*/deps`).
+pub fn find_sim() -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let dir = exe.parent()?;
+    let found = [Some(dir), dir.parent()]
+        .into_iter()
+        .flatten()
+        .map(|d| d.join(SIM_BIN))
+        .find(|p| p.is_file());
+    found
+}
+
+/// The simulator binary, building it with cargo when it is missing and cargo is available.
+pub fn ensure_sim() -> Result<PathBuf> {
+    if let Some(p) = find_sim() {
+        return Ok(p);
+    }
+    let exe = std::env::current_exe().ok();
+    let release = exe
+        .as_deref()
+        .and_then(Path::parent)
+        .is_some_and(|d| d.ends_with("release"));
+    let mut args = vec!["build", "-p", "hyperpatrol-sim", "--bin", SIM_BIN];
+    if release {
+        args.push("--release");
+    }
+    eprintln!(
+        "{SIM_BIN} not found next to this executable; running `cargo {}`",
+        args.join(" ")
+    );
+    let status = std::process::Command::new("cargo").args(&args).status();
+    match status {
+        Ok(s) if s.success() => {}
+        _ => bail!(
+            "{SIM_BIN} is missing and could not be built: run `cargo build --release --workspace` \
+             (or `cargo build -p hyperpatrol-sim`) first"
+        ),
+    }
+    find_sim().with_context(|| {
+        format!("{SIM_BIN} still not found next to the executable after building it")
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// The demo mission.
+
+/// Prepares mission text for a simulated flight: drops every vehicle's own `link` (the
+/// simulator's address is passed instead), optionally forces the takeoff and the end action.
+pub fn simulated_mission(text: &str, takeoff: bool, end_action: Option<&str>) -> Result<String> {
+    let mut doc: toml::Table = text.parse().context("the mission is not valid TOML")?;
+    if let Some(toml::Value::Array(vs)) = doc.get_mut("vehicle") {
+        for v in vs.iter_mut() {
+            if let toml::Value::Table(t) = v {
+                t.remove("link");
+            }
+        }
+    }
+    let safety = doc
+        .entry("safety")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if let toml::Value::Table(s) = safety {
+        if takeoff {
+            s.insert("takeoff".into(), toml::Value::Boolean(true));
+        }
+        if let Some(a) = end_action {
+            s.insert("end_action".into(), toml::Value::String(a.into()));
+        }
+    }
+    toml::to_string(&doc).context("cannot write the mission back as TOML")
+}
+
+/// `YYYYmmdd-HHMMSS` in UTC.
+fn utc_stamp(t: SystemTime) -> String {
+    let secs = t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// One progress line: `t 12s  V1 Patrol 34%  V2 Transit 0%  ...`.
+pub fn progress_line(wall: Duration, s: &FleetStatus) -> String {
+    let mut line = format!("[{:5.1} s]", wall.as_secs_f64());
+    for v in &s.vehicles {
+        line.push_str(&format!(
+            "  V{} {} {:3.0}%",
+            v.sysid,
+            v.state,
+            100.0 * v.progress()
+        ));
+        if let Some(e) = v.tracking_error {
+            line.push_str(&format!(" err {e:.2} m"));
+        }
+    }
+    line
+}
+
+/// The `demo` subcommand.
+pub fn run(a: &DemoArgs) -> Result<()> {
+    if !(a.speedup.is_finite() && a.speedup > 0.0 && a.speedup <= 100.0) {
+        return Err(crate::cli::InvalidInput(format!(
+            "--speedup must be in (0, 100], got {}",
+            a.speedup
+        ))
+        .into());
+    }
+    let text = match &a.mission {
+        Some(p) => std::fs::read_to_string(p)
+            .with_context(|| format!("cannot read mission {}", p.display()))?,
+        None => DEFAULT_MISSION.to_string(),
+    };
+    let text = simulated_mission(&text, true, Some("land"))?;
+    let mission = LoadedMission::from_toml(&text).context("invalid mission")?;
+    let n = mission.validated.mission.vehicles.len();
+    let vehicles = u8::try_from(n)
+        .ok()
+        .filter(|n| *n > 0)
+        .context("the mission needs 1..=254 vehicles")?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("demo-out").join(utc_stamp(SystemTime::now())));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let sim_bin = ensure_sim()?;
+    let every = Duration::from_secs_f64(a.progress_every.clamp(0.5, 60.0));
+    println!(
+        "demo: {} vehicles, {} flavour, {}x real time; logs in {}",
+        vehicles,
+        a.flavor.arg(),
+        a.speedup,
+        out.display()
+    );
+    let rt = run::runtime()?;
+    let outcome = rt.block_on(async {
+        let sim = SimProcess::spawn(&SimOptions {
+            bin: sim_bin,
+            flavor: a.flavor,
+            vehicles,
+            speedup: a.speedup,
+            record: Some(out.join(TRUTH_FILE)),
+            log: Some(out.join("sim.log")),
+            extra: Vec::new(),
+        })
+        .await?;
+        let (tx, mut rx) = watch::channel(FleetStatus::default());
+        let opts = RunOptions {
+            links: vec![format!("tcpout:{}", sim.tcp)],
+            log_dir: Some(out.clone()),
+            autostart: true,
+            exit_when_done: true,
+            status: Some(tx),
+            ..RunOptions::default()
+        };
+        let start = std::time::Instant::now();
+        let printer = tokio::spawn(async move {
+            let mut tick = tokio::time::interval(every);
+            tick.tick().await;
+            loop {
+                tick.tick().await;
+                let s = rx.borrow_and_update().clone();
+                println!("{}", progress_line(start.elapsed(), &s));
+            }
+        });
+        let outcome = run::run(&mission, opts).await;
+        printer.abort();
+        let quit = sim.quit().await;
+        let outcome = outcome.map_err(run::cli_error)?;
+        if let Err(e) = quit {
+            tracing::warn!(error = %e, "simulator stop");
+        }
+        Ok::<_, anyhow::Error>(outcome)
+    })?;
+    match outcome.reason {
+        StopReason::Finished(Finish::Done) => println!("demo: every vehicle landed"),
+        StopReason::Finished(Finish::Failed) => println!("demo: a vehicle failed"),
+        other => println!("demo: stopped ({other:?})"),
+    }
+    let report = crate::report::analyze_dir(&out)
+        .with_context(|| format!("cannot analyse {}", out.display()))?;
+    println!("{}", report.to_text());
+    println!("logs and plots: {}", out.display());
+    if outcome.reason == StopReason::Finished(Finish::Failed) {
+        bail!("a vehicle failed (see {})", out.display());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_stamp_matches_known_dates() {
+        assert_eq!(utc_stamp(UNIX_EPOCH), "19700101-000000");
+        let t = UNIX_EPOCH + Duration::from_secs(1_709_210_096); // 2024-02-29 12:34:56
+        assert_eq!(utc_stamp(t), "20240229-123456");
+    }
+
+    #[test]
+    fn simulated_mission_drops_links_and_forces_landing() {
+        let text = simulated_mission(DEFAULT_MISSION, true, Some("land")).unwrap();
+        assert!(!text.contains("tcpout"), "{text}");
+        let m = LoadedMission::from_toml(&text).unwrap();
+        let m = &m.validated.mission;
+        assert!(m.vehicles.iter().all(|v| v.link.is_none()));
+        assert!(m.safety.takeoff);
+        assert_eq!(m.safety.end_action, crate::mission::EndAction::Land);
+        assert_eq!(m.vehicles.len(), 3);
+    }
+}
