@@ -145,7 +145,8 @@ impl Fake {
 
     fn position(&self) -> MavMessage {
         MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
-            time_boot_ms: (self.boot * 1000.0) as u32,
+            // Whole milliseconds of its own clock, as an autopilot stamps them.
+            time_boot_ms: (self.boot * 1000.0).round() as u32,
             x: self.pos_ned.x as f32,
             y: self.pos_ned.y as f32,
             z: self.pos_ned.z as f32,
@@ -271,12 +272,15 @@ fn bench_setpoint(c: &mut Criterion) {
             while left > 0 {
                 let n = left.min(chunk);
                 let (mut m, mut f) = patrolling(&traj);
+                let mut sent = 0u64;
                 let t0 = Instant::now();
                 for _ in 0..n {
-                    black_box(f.step(&mut m, 1.0 / RATE_HZ));
+                    sent += black_box(f.step(&mut m, 1.0 / RATE_HZ)) as u64;
                 }
                 total += t0.elapsed();
                 assert_eq!(m.state(), State::Patrol);
+                // One setpoint per tick (the first may land a hair early and wait a tick).
+                assert!(sent + 1 >= n, "{sent} setpoints in {n} ticks");
                 left -= n;
             }
             total
