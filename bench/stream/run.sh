@@ -7,7 +7,8 @@
 #
 # Environment: RATE (50 Hz), WINDOW (20 s measured), WARMUP (8 s after every vehicle's first
 # setpoint, for the daemon: transit and Patrol), OUT (target/stream-bench), LOG_DIR=1 to also
-# run the daemon with --log-dir (recording every setpoint row and the tlog).
+# run the daemon with --log-dir (recording every setpoint row and the tlog), HYPERPATROL_BIN
+# (a prebuilt hyperpatrol to measure instead of building this checkout's).
 # Everything is on 127.0.0.1 with OS-chosen ports, and every wait is bounded.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -18,14 +19,16 @@ WARMUP=${WARMUP:-8}
 OUT=${OUT:-target/stream-bench}
 if [ "$#" -gt 0 ]; then VEHICLES=("$@"); else VEHICLES=(100); fi
 CLK_TCK=$(getconf CLK_TCK)
-HP=target/release/hyperpatrol
+HP=${HYPERPATROL_BIN:-target/release/hyperpatrol}
 RECV=target/stream-receiver/release/stream-receiver
 PY=.venv/bin/python
 
 step() { printf '\n==> %s\n' "$*" >&2; }
 
 step "build (release): hyperpatrol and the fake autopilot"
-cargo build --release --locked -p hyperpatrol --bin hyperpatrol
+if [ -z "${HYPERPATROL_BIN:-}" ]; then
+  cargo build --release --locked -p hyperpatrol --bin hyperpatrol
+fi
 CARGO_TARGET_DIR=target/stream-receiver \
   cargo build --release --offline --manifest-path bench/stream/receiver/Cargo.toml
 
