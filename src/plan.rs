@@ -7,7 +7,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::chaos::{self, ChaosError, MapKind, Ndmh, State};
+use crate::chaos::{self, ChaosError, MapKind, State};
 use crate::contour::{ContourError, Station};
 use crate::mission::{Mission, TimingMode, TimingSpec, VehicleId, YawMode};
 use crate::timing::{TimingError, Trajectory};
@@ -101,67 +101,6 @@ pub struct PlanInputs<'a> {
     pub phase: usize,
     pub timing: TimingSpec,
     pub yaw: YawMode,
-    /// A shared table of the NDMH forcing term (see [`NdmhForcing`]); `None` iterates plainly.
-    pub forcing: Option<&'a NdmhForcing>,
-}
-
-/// The NDMH forcing term `c·sin(r·n + r)` depends on the iterate `n` only, not on the state,
-/// so a fleet shares one table of it and each vehicle's orbit costs one sine per step instead
-/// of two. Results are bit-identical to [`chaos::Ndmh`]'s own `step` (same operations in the
-/// same order), which a test checks.
-#[derive(Clone, Debug)]
-pub struct NdmhForcing {
-    map: Ndmh,
-    /// `table[n − 1] = c·sin(r·n + r)`, n = 1..=len.
-    table: Vec<f64>,
-}
-
-impl NdmhForcing {
-    /// The table for iterates 1..=last_n.
-    pub fn new(map: &Ndmh, last_n: u64) -> Self {
-        let table = (1..=last_n)
-            .map(|n| map.c * (map.r * n as f64 + map.r).sin())
-            .collect();
-        NdmhForcing { map: *map, table }
-    }
-
-    /// States of iterates `first..first + count`, or `None` when the orbit leaves the bound (or
-    /// the table is too short): the caller then runs `chaos::orbit` for the exact error.
-    fn orbit(
-        &self,
-        m: &Ndmh,
-        init: State,
-        first: u64,
-        count: usize,
-        bound: f64,
-    ) -> Option<Vec<State>> {
-        let last = first.checked_add(count as u64)?.checked_sub(1)?;
-        if first == 0 || count == 0 || *m != self.map || (self.table.len() as u64) < last {
-            return None;
-        }
-        let inside = |s: State| s[0].abs() <= bound && s[1].abs() <= bound;
-        let mut s = init;
-        if !inside(s) {
-            return None;
-        }
-        let mut out = Vec::with_capacity(count);
-        for (n, f) in (1..last).zip(&self.table) {
-            if n >= first {
-                out.push(s);
-            }
-            let [x, q] = s;
-            let mm = q * q - 1.0 + f;
-            s = [
-                m.u * x * mm + m.d * (std::f64::consts::PI * x).sin(),
-                q + m.k * x,
-            ];
-            if !inside(s) {
-                return None;
-            }
-        }
-        out.push(s);
-        Some(out)
-    }
 }
 
 impl<'a> PlanInputs<'a> {
@@ -185,7 +124,6 @@ impl<'a> PlanInputs<'a> {
             phase: v.phase,
             timing: m.timing,
             yaw: m.stream.yaw,
-            forcing: None,
         }
     }
 }
@@ -219,30 +157,79 @@ fn describe_map(map: &MapKind) -> String {
     }
 }
 
-/// Plans one vehicle: W[j] = P[s] + S·(q·E1[s] + x·E2[s]) with the state at iterate N0 + j.
-pub fn plan_vehicle(inp: &PlanInputs) -> Result<Plan, PlanError> {
-    let diverged = |source: ChaosError| PlanError::Diverged {
+/// Orbits stepped together by [`plan_mission`] and [`plan_each`]: enough independent
+/// `sin(pi x)` chains to hide the sine's latency (one orbit alone waits for every sine), few
+/// enough that the batch's output rows stay in cache.
+const BATCH: usize = 32;
+
+fn diverged(inp: &PlanInputs, source: ChaosError) -> PlanError {
+    PlanError::Diverged {
         vehicle: inp.vehicle_id,
         index: inp.vehicle_index,
         map: describe_map(&inp.map),
         initial: inp.initial,
         source: Box::new(source),
-    };
+    }
+}
+
+/// Plans one vehicle: W[j] = P[s] + S·(q·E1[s] + x·E2[s]) with the state at iterate N0 + j.
+pub fn plan_vehicle(inp: &PlanInputs) -> Result<Plan, PlanError> {
     // Dispatch once, so the 10⁴–10⁵-step inner loop is monomorphised for the concrete map.
     let (init, first, count, bound) = (inp.initial, inp.transient, inp.waypoints, inp.bound);
-    let fast = match (&inp.map, inp.forcing) {
-        (MapKind::Ndmh(m), Some(f)) => f.orbit(m, init, first, count, bound),
-        _ => None,
+    let states = match &inp.map {
+        MapKind::Ndmh(m) => chaos::orbit(m, init, first, count, bound),
+        MapKind::Henon(m) => chaos::orbit(m, init, first, count, bound),
+        MapKind::Lozi(m) => chaos::orbit(m, init, first, count, bound),
+    }
+    .map_err(|e| diverged(inp, e))?;
+    plan_from_orbit(inp, &states)
+}
+
+/// The orbits (iterates N0 .. N0 + waypoints) of vehicles that share the map, transient,
+/// waypoint count and bound, stepped in lockstep with [`chaos::iterate_batch`] (bit-identical
+/// to [`chaos::orbit`]). `None` when they do not share them or any orbit fails: the caller
+/// then plans them one by one, which gives each vehicle its own exact error.
+fn batch_orbits(inputs: &[PlanInputs]) -> Option<Vec<Vec<State>>> {
+    let first = inputs.first()?;
+    let shared = |i: &PlanInputs| {
+        i.map == first.map
+            && i.transient == first.transient
+            && i.waypoints == first.waypoints
+            && i.bound.to_bits() == first.bound.to_bits()
     };
-    let states = match fast {
-        Some(states) => states,
-        None => match &inp.map {
-            MapKind::Ndmh(m) => chaos::orbit(m, init, first, count, bound),
-            MapKind::Henon(m) => chaos::orbit(m, init, first, count, bound),
-            MapKind::Lozi(m) => chaos::orbit(m, init, first, count, bound),
+    if first.transient == 0 || first.waypoints == 0 || !inputs.iter().all(shared) {
+        return None;
+    }
+    let (map, n0, count, bound) = (&first.map, first.transient, first.waypoints, first.bound);
+    let mut states: Vec<State> = inputs.iter().map(|i| i.initial).collect();
+    chaos::advance_batch(map, &mut states, 1, n0 - 1, bound).ok()?;
+    let mut out: Vec<Vec<State>> = inputs.iter().map(|_| Vec::with_capacity(count)).collect();
+    chaos::iterate_batch(map, &mut states, n0, count as u64 - 1, bound, |_, s| {
+        for (o, st) in out.iter_mut().zip(s) {
+            o.push(*st);
         }
-        .map_err(diverged)?,
-    };
+    })
+    .ok()?;
+    for (o, st) in out.iter_mut().zip(&states) {
+        o.push(*st);
+    }
+    Some(out)
+}
+
+/// Plans a group of vehicles, in order: batched orbits when possible, one by one otherwise.
+fn plan_batch(inputs: &[PlanInputs]) -> Vec<Result<Plan, PlanError>> {
+    match batch_orbits(inputs) {
+        Some(orbits) => inputs
+            .iter()
+            .zip(orbits)
+            .map(|(inp, states)| plan_from_orbit(inp, &states))
+            .collect(),
+        None => inputs.iter().map(plan_vehicle).collect(),
+    }
+}
+
+/// The plan of a vehicle whose orbit states (iterates N0 .. N0 + waypoints) are known.
+fn plan_from_orbit(inp: &PlanInputs, states: &[State]) -> Result<Plan, PlanError> {
     let steps = inp.stations.len();
     let waypoints: Vec<Waypoint> = states
         .iter()
@@ -313,23 +300,39 @@ fn held_headings(p: &[Vector3<f64>]) -> Vec<f64> {
     out
 }
 
-/// Plans every vehicle of a validated mission.
+/// Plans every vehicle of a validated mission; the first error (in vehicle order) stops it.
+///
+/// Same plans as [`plan_vehicle`] on each vehicle, bit for bit, but the orbits are stepped
+/// [`BATCH`] vehicles at a time, and the stations are placed once for the whole fleet.
 pub fn plan_mission(m: &Mission) -> Result<Vec<Plan>, PlanError> {
     let stations = m.stations()?;
-    let forcing = match &m.map.kind {
-        MapKind::Ndmh(p) if m.vehicles.len() > 1 => Some(NdmhForcing::new(
-            p,
-            m.map.transient + m.map.waypoints as u64,
-        )),
-        _ => None,
-    };
-    (0..m.vehicles.len())
-        .map(|i| {
-            let mut inp = PlanInputs::for_vehicle(m, &stations, i);
-            inp.forcing = forcing.as_ref();
-            plan_vehicle(&inp)
-        })
+    let mut plans = Vec::with_capacity(m.vehicles.len());
+    for batch in batches(m, &stations) {
+        for r in plan_batch(&batch) {
+            plans.push(r?);
+        }
+    }
+    Ok(plans)
+}
+
+/// Plans every vehicle of a mission with its stations (from [`Mission::stations`]), keeping
+/// every vehicle's result: what `check` needs to report all the failures at once.
+pub fn plan_each(m: &Mission, stations: &[Station]) -> Vec<Result<Plan, PlanError>> {
+    batches(m, stations)
+        .flat_map(|batch| plan_batch(&batch))
         .collect()
+}
+
+/// The vehicles' inputs, [`BATCH`] at a time.
+fn batches<'a>(
+    m: &'a Mission,
+    stations: &'a [Station],
+) -> impl Iterator<Item = Vec<PlanInputs<'a>>> + 'a {
+    (0..m.vehicles.len()).step_by(BATCH).map(move |start| {
+        (start..(start + BATCH).min(m.vehicles.len()))
+            .map(|i| PlanInputs::for_vehicle(m, stations, i))
+            .collect()
+    })
 }
 
 impl Plan {
@@ -563,30 +566,93 @@ mod tests {
         assert_eq!(closed, vec![1, 2, 3, 0, 1, 2, 3]);
     }
 
-    #[test]
-    fn shared_forcing_table_is_bit_identical_to_the_map() {
-        let m = Ndmh::default();
-        let f = NdmhForcing::new(&m, 6000);
-        for (init, first, count) in [
-            ([0.1, 0.1], 1, 1),
-            ([0.11, 0.11], 4000, 2000),
-            ([0.3, -0.2], 17, 3),
-        ] {
-            let fast = f.orbit(&m, init, first, count, 1e3);
-            let plain = chaos::orbit(&m, init, first, count, 1e3).ok();
-            assert_eq!(fast, plain);
-        }
-        // Diverging or too short a table: no answer, the caller falls back.
-        let wild = Ndmh { u: 0.99, ..m };
-        let fw = NdmhForcing::new(&wild, 6000);
-        assert!(chaos::orbit(&wild, [0.1, 0.1], 4000, 2000, 1e3).is_err());
-        assert_eq!(fw.orbit(&wild, [0.1, 0.1], 4000, 2000, 1e3), None);
-        assert_eq!(f.orbit(&m, [0.1, 0.1], 5000, 2000, 1e3), None);
-        assert_eq!(
-            f.orbit(&wild, [0.1, 0.1], 10, 10, 1e3),
-            None,
-            "other parameters"
+    /// A mission of `n` vehicles on a short open helix.
+    fn fleet(n: usize, map: &str, transient: u64) -> Mission {
+        let src = format!(
+            r#"
+name = "t"
+[contour]
+kind = "helix"
+r0 = 15.0
+pitch = 8.0
+turns = 1.0
+z0 = 5.0
+steps = 12
+[map]
+{map}
+transient = {transient}
+waypoints = 60
+[safety]
+separation_policy = "warn"
+min_separation = 0.1
+[[vehicle]]
+id = 1
+home = [0, -40, 0]
+"#
         );
+        let mut m = Mission::from_toml_str(&src).expect("mission");
+        let v0 = m.vehicles[0].clone();
+        m.vehicles = (0..n)
+            .map(|i| {
+                let mut v = v0.clone();
+                v.id = VehicleId((i % 255 + 1) as u8);
+                v.initial = [0.1 + 1e-3 * i as f64, 0.1 - 1e-3 * i as f64];
+                v.phase = i % 7;
+                v
+            })
+            .collect();
+        m
+    }
+
+    #[test]
+    fn batched_plans_are_bit_identical_to_one_by_one() {
+        // 2·BATCH + 3 vehicles: full batches and a partial one.
+        for map in ["", "kind = \"henon\"\nbound = 10.0", "kind = \"lozi\""] {
+            let m = fleet(2 * BATCH + 3, map, 500);
+            let stations = m.stations().expect("stations");
+            let fleet = plan_mission(&m).expect("plans");
+            let each = plan_each(&m, &stations);
+            assert_eq!(fleet.len(), m.vehicles.len());
+            for (i, (p, e)) in fleet.iter().zip(&each).enumerate() {
+                let alone = plan_vehicle(&PlanInputs::for_vehicle(&m, &stations, i))
+                    .expect("plan");
+                let e = e.as_ref().expect("plan_each");
+                for q in [p, e] {
+                    assert_eq!(q.vehicle_index, i);
+                    assert!(q.waypoints == alone.waypoints, "{map}: vehicle {i}");
+                    assert!(
+                        q.trajectory.waypoint_times() == alone.trajectory.waypoint_times(),
+                        "{map}: vehicle {i} timing"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_divergent_vehicle_in_a_batch_gets_its_own_error() {
+        let mut m = fleet(BATCH + 2, "", 2000);
+        let stations = m.stations().expect("stations");
+        // Far outside the attractor: escapes at once; the others stay bounded.
+        let bad = [5, BATCH + 1];
+        m.vehicles[bad[0]].initial = [f64::NAN, 0.1];
+        m.vehicles[bad[1]].initial = [3.0e5, 3.0e5];
+        let each = plan_each(&m, &stations);
+        assert_eq!(each.len(), m.vehicles.len());
+        for (i, r) in each.iter().enumerate() {
+            match r {
+                Err(PlanError::Diverged { index, .. }) => {
+                    assert!(bad.contains(&i), "vehicle {i} should be fine: {r:?}");
+                    assert_eq!(*index, i);
+                }
+                Err(e) => panic!("vehicle {i}: {e}"),
+                Ok(_) => assert!(!bad.contains(&i), "vehicle {i} should diverge"),
+            }
+        }
+        match plan_mission(&m) {
+            Err(PlanError::Diverged { index, .. }) => assert_eq!(index, 5),
+            other => panic!("expected vehicle 5's error, got {other:?}"),
+        }
     }
 
     #[test]

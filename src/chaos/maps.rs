@@ -40,12 +40,37 @@ impl Default for Ndmh {
     }
 }
 
+impl Ndmh {
+    /// The state-independent forcing term `c sin(r n + r)` of iterate `n`.
+    #[inline(always)]
+    fn forcing(&self, n: u64) -> f64 {
+        self.c * (self.r * n as f64 + self.r).sin()
+    }
+
+    /// One step given iterate `n`'s forcing and `sin(pi x)`: the single code path of `step`
+    /// and `step_many`, so that both give the same bits.
+    #[inline(always)]
+    fn step_sine(&self, forcing: f64, sine: f64, s: State) -> State {
+        let [x, q] = s;
+        let m = q * q - 1.0 + forcing;
+        [self.u * x * m + self.d * sine, q + self.k * x]
+    }
+}
+
 impl Map2D for Ndmh {
     #[inline]
     fn step(&self, n: u64, s: State) -> State {
-        let [x, q] = s;
-        let m = q * q - 1.0 + self.c * (self.r * n as f64 + self.r).sin();
-        [self.u * x * m + self.d * (PI * x).sin(), q + self.k * x]
+        self.step_sine(self.forcing(n), (PI * s[0]).sin(), s)
+    }
+
+    /// One forcing sine for the whole batch; the states' `sin(pi x)` are independent of each
+    /// other, so the CPU overlaps them.
+    #[inline]
+    fn step_many(&self, n: u64, states: &mut [State]) {
+        let forcing = self.forcing(n);
+        for s in states {
+            *s = self.step_sine(forcing, (PI * s[0]).sin(), *s);
+        }
     }
 
     #[inline]
@@ -344,6 +369,16 @@ impl Map2D for MapKind {
             MapKind::Ndmh(m) => m.step(n, s),
             MapKind::Henon(m) => m.step(n, s),
             MapKind::Lozi(m) => m.step(n, s),
+        }
+    }
+
+    /// Dispatches once per batch rather than once per state.
+    #[inline]
+    fn step_many(&self, n: u64, states: &mut [State]) {
+        match self {
+            MapKind::Ndmh(m) => m.step_many(n, states),
+            MapKind::Henon(m) => m.step_many(n, states),
+            MapKind::Lozi(m) => m.step_many(n, states),
         }
     }
 
