@@ -614,8 +614,7 @@ home = [0, -40, 0]
             let each = plan_each(&m, &stations);
             assert_eq!(fleet.len(), m.vehicles.len());
             for (i, (p, e)) in fleet.iter().zip(&each).enumerate() {
-                let alone = plan_vehicle(&PlanInputs::for_vehicle(&m, &stations, i))
-                    .expect("plan");
+                let alone = plan_vehicle(&PlanInputs::for_vehicle(&m, &stations, i)).expect("plan");
                 let e = e.as_ref().expect("plan_each");
                 for q in [p, e] {
                     assert_eq!(q.vehicle_index, i);
