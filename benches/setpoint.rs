@@ -20,8 +20,8 @@ use hyperpatrol::mission::Mission;
 use hyperpatrol::plan::{plan_mission, Plan};
 use hyperpatrol::vehicle::frames::{enu_to_ned, yaw_enu_to_ned};
 use hyperpatrol::vehicle::{
-    ComponentId, EndAction, MavMessage, Origin, SafetyLimits, State, SystemId, TrajSample,
-    Trajectory, VehicleCommand, VehicleConfig, VehicleMachine,
+    ComponentId, EndAction, MavMessage, Origin, SafetyLimits, State, SystemId, VehicleCommand,
+    VehicleConfig, VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
@@ -66,25 +66,6 @@ home = [0.0, 0.0, 0.0]
         Ok(mut p) if !p.is_empty() => p.swap_remove(0),
         Ok(_) => panic!("bench mission has no vehicle"),
         Err(e) => panic!("bench plan: {e}"),
-    }
-}
-
-/// The plan as the machine's trajectory.
-#[derive(Debug)]
-struct PlanTraj(Plan);
-
-impl Trajectory for PlanTraj {
-    fn sample(&self, t: f64) -> TrajSample {
-        let s = self.0.sample(t);
-        TrajSample {
-            pos: s.pos,
-            vel: s.vel,
-            acc: s.acc,
-            yaw: s.yaw,
-        }
-    }
-    fn duration(&self) -> f64 {
-        self.0.duration()
     }
 }
 
@@ -187,7 +168,7 @@ impl Fake {
 
 /// A machine in Patrol (driven there by the fake, as `tests/vehicle_machine.rs` does), and
 /// its fake, one setpoint period after the last setpoint.
-fn patrolling(traj: &Arc<PlanTraj>) -> (VehicleMachine, Fake) {
+fn patrolling(traj: &Arc<Plan>) -> (VehicleMachine, Fake) {
     let first = traj.sample(0.0).pos;
     let home = Vector3::new(first.x, first.y, 0.0);
     let cfg = VehicleConfig {
@@ -262,7 +243,7 @@ fn bench_setpoint(c: &mut Criterion) {
         })
     });
 
-    let traj = Arc::new(PlanTraj(plan.clone()));
+    let traj = Arc::new(plan.clone());
     // The plan lasts ~250 s = 12,500 setpoints: fresh machines are made (untimed) as needed.
     let chunk = ((dur - 20.0) * RATE_HZ) as u64;
     g.bench_function("vehicle tick in Patrol (setpoint due)", |b| {

@@ -3,7 +3,7 @@
 
 It sends, at RATE Hz, one SET_POSITION_TARGET_LOCAL_NED per vehicle (the same positions,
 velocities, accelerations and yaw the daemon would send, preloaded from
-`hyperpatrol plan MISSION --format csv`), from system 199 / component 191 like the daemon, as
+`hyperpatrol plan MISSION --format csv`), from component 191 of system --sysid like the daemon, as
 MAVLink 2. Ticks are scheduled on absolute deadlines (next += 1/rate) with time.sleep, the
 usual way to write such a loop. It reads nothing back. It stops after --duration seconds.
 """
@@ -58,6 +58,7 @@ def main():
     ap.add_argument("--plan-csv", required=True, help="hyperpatrol plan --format csv at --rate")
     ap.add_argument("--homes", required=True, help="JSON {sysid: [x, y, z]} (mission ENU)")
     ap.add_argument("--duration", type=float, required=True)
+    ap.add_argument("--sysid", type=int, default=199, help="our system id (the daemon's)")
     a = ap.parse_args()
     if not (a.rate > 0 and a.duration > 0 and 1 <= a.vehicles <= 255):
         sys.exit("pymav_stream: bad --rate/--duration/--vehicles")
@@ -66,7 +67,7 @@ def main():
     plans = load(a.plan_csv, homes, a.vehicles)
 
     conn = mavutil.mavlink_connection(
-        f"udpout:127.0.0.1:{a.port}", source_system=199, source_component=191
+        f"udpout:127.0.0.1:{a.port}", source_system=a.sysid, source_component=191
     )
     mav = conn.mav
     frame = mavutil.mavlink.MAV_FRAME_LOCAL_NED

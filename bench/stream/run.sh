@@ -8,7 +8,8 @@
 # Environment: RATE (50 Hz), WINDOW (20 s measured), WARMUP (8 s after every vehicle's first
 # setpoint, for the daemon: transit and Patrol), OUT (target/stream-bench), LOG_DIR=1 to also
 # run the daemon with --log-dir (recording every setpoint row and the tlog), HYPERPATROL_BIN
-# (a prebuilt hyperpatrol to measure instead of building this checkout's).
+# (a prebuilt hyperpatrol to measure instead of building this checkout's), NICE (e.g. -10:
+# run the receiver and both senders at that nice level, to shield them from other load).
 # Everything is on 127.0.0.1 with OS-chosen ports, and every wait is bounded.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -22,6 +23,10 @@ CLK_TCK=$(getconf CLK_TCK)
 HP=${HYPERPATROL_BIN:-target/release/hyperpatrol}
 RECV=target/stream-receiver/release/stream-receiver
 PY=.venv/bin/python
+# The senders' own system id: above every vehicle's (1..N, up to 250).
+SYSID=254
+PRIO=()
+if [ -n "${NICE:-}" ]; then PRIO=(nice -n "$NICE"); fi
 
 step() { printf '\n==> %s\n' "$*" >&2; }
 
@@ -87,7 +92,7 @@ phase() {
   local timeout=$((WINDOW + 120))
   step "$label: $n vehicles at $RATE Hz (warm-up ${warm} s, window ${WINDOW} s)"
   # shellcheck disable=SC2086
-  "$RECV" --vehicles "$n" --rate-hz "$RATE" --warmup "$warm" --window "$WINDOW" \
+  "${PRIO[@]}" "$RECV" --vehicles "$n" --rate-hz "$RATE" --warmup "$warm" --window "$WINDOW" \
     --timeout "$timeout" --pid-file "$dir/sender.pid" --clk-tck "$CLK_TCK" \
     --label "$label" $rflags >"$dir/receiver.out" 2>"$dir/receiver.err" &
   local rpid=$!
@@ -97,10 +102,16 @@ phase() {
   local cmd=()
   for a in "$@"; do cmd+=("${a//@PORT@/$port}"); done
   echo "    ${cmd[*]}" >&2
-  "${cmd[@]}" >"$dir/sender.out" 2>"$dir/sender.err" &
+  # nice execs the command: $! is the sender's own pid.
+  "${PRIO[@]}" "${cmd[@]}" >"$dir/sender.out" 2>"$dir/sender.err" &
   local spid=$!
   PIDS+=("$spid")
   echo "$spid" >"$dir/sender.pid"
+  # Until the receiver reports (bounded by its --timeout), or the sender dies first.
+  while kill -0 "$rpid" 2>/dev/null && kill -0 "$spid" 2>/dev/null; do
+    sleep 0.2
+  done
+  stop "$rpid"
   local rc=0
   wait "$rpid" || rc=$?
   stop "$spid"
@@ -121,19 +132,21 @@ for n in "${VEHICLES[@]}"; do
     --out "$m" --homes-out "$homes"
 
   phase "daemon-$n" "$n" "$WARMUP" "" -- \
-    "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart
+    "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --sysid "$SYSID"
 
   if [ "${LOG_DIR:-0}" = 1 ]; then
     rm -rf "$OUT/logs-$n"
     phase "daemon-logdir-$n" "$n" "$WARMUP" "" -- \
-      "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --log-dir "$OUT/logs-$n"
+      "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --sysid "$SYSID" \
+      --log-dir "$OUT/logs-$n"
   fi
 
   plan_s=$((WINDOW + 20))
   "$HP" plan "$m" --rate "$RATE" --duration "$plan_s" --format csv --out "$OUT/plan-$n.csv"
   phase "pymavlink-$n" "$n" 2 "--passive" -- \
     "$PY" bench/stream/pymav_stream.py --port @PORT@ --vehicles "$n" --rate "$RATE" \
-    --plan-csv "$OUT/plan-$n.csv" --homes "$homes" --duration "$((WINDOW + 15))"
+    --plan-csv "$OUT/plan-$n.csv" --homes "$homes" --duration "$((WINDOW + 15))" \
+    --sysid "$SYSID"
 done
 
 step "results ($RESULTS)"
