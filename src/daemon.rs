@@ -141,6 +141,11 @@ impl Fleet {
                 "the daemon may share a vehicle's sysid only for a single-vehicle mission".into(),
             ));
         }
+        // One plan clock for the fleet: fresh starts wait at their first point for the others.
+        let synchronized = map.len() > 1;
+        for v in map.values_mut() {
+            v.set_synchronized_start(synchronized);
+        }
         let mut component = component;
         component.set_shares_vehicle_sysid(map.contains_key(&component.sysid()));
         Ok(Self {
@@ -233,7 +238,29 @@ impl Fleet {
                 }
             }
         }
+        self.release_synchronized_start(wall);
         self.collect();
+    }
+
+    /// Starts the plans of the vehicles waiting at their first point together, once no other
+    /// vehicle is still on its way there (the mission's separation check assumes the fleet's
+    /// plans share one clock; transits of different lengths would skew it).
+    fn release_synchronized_start(&mut self, wall: Duration) {
+        if !self.vehicles.values().any(VehicleMachine::waiting_at_start) {
+            return;
+        }
+        let autostart = self.autostart;
+        let en_route = self.vehicles.values().any(|v| {
+            (v.heading_to_start() && !v.waiting_at_start())
+                || matches!(v.state(), State::PreStream | State::ModeSwitch)
+                || (autostart && matches!(v.state(), State::Arming | State::TakingOff))
+        });
+        if en_route {
+            return;
+        }
+        for v in self.vehicles.values_mut() {
+            v.release_start(wall);
+        }
     }
 
     /// Stops commanding every vehicle (SIGINT/SIGTERM): one hold request each, then silence.

@@ -427,6 +427,13 @@ pub struct VehicleMachine {
     start_requested: bool,
     streams_requested_v: Option<f64>,
     streams_wanted: bool,
+    /// Fleet-synchronised start: a fresh transit ends holding the plan's first point until
+    /// [`VehicleMachine::release_start`] (the fleet's plans share one clock).
+    sync_start: bool,
+    /// Set on a fresh join while `sync_start`; cleared by the release.
+    awaiting_release: bool,
+    /// The fresh transit has reached the plan's first point (waiting for the release).
+    at_start: bool,
     outputs: Vec<Output>,
 }
 
@@ -471,6 +478,9 @@ impl VehicleMachine {
             start_requested: false,
             streams_requested_v: None,
             streams_wanted: false,
+            sync_start: false,
+            awaiting_release: false,
+            at_start: false,
             outputs: Vec::new(),
         }
     }
@@ -773,6 +783,45 @@ impl VehicleMachine {
         }
     }
 
+    /// Makes fresh starts wait at the plan's first point for [`Self::release_start`], so
+    /// that a fleet whose transits differ in length still starts its plans together (the
+    /// separation check assumes one plan clock for the whole fleet).
+    pub fn set_synchronized_start(&mut self, on: bool) {
+        self.sync_start = on;
+        if !on {
+            self.awaiting_release = false;
+        }
+    }
+
+    /// Whether a fresh start is on its way to the plan's first point (or not yet released).
+    pub fn heading_to_start(&self) -> bool {
+        self.awaiting_release && self.state == State::Transit
+    }
+
+    /// Whether the vehicle holds at the plan's first point, waiting for the release.
+    pub fn waiting_at_start(&self) -> bool {
+        self.heading_to_start() && self.at_start
+    }
+
+    /// Releases a vehicle waiting at the plan's first point: the patrol starts now.
+    pub fn release_start(&mut self, wall: Duration) {
+        if !self.waiting_at_start() {
+            return;
+        }
+        self.awaiting_release = false;
+        self.at_start = false;
+        self.motion = Motion::Follow { blend: None };
+        self.track_err_since = None;
+        // The plan clock starts at the release, not at the last tick.
+        if let Some(v) = self.clock.now(wall) {
+            self.last_tick_v = Some(v);
+        }
+        self.set_state(State::Patrol, "reached the trajectory", Severity::Info);
+        if let Some((p, speed)) = self.pending_plan.take() {
+            self.swap_plan(self.last_tick_v, p, speed);
+        }
+    }
+
     /// Advances timers and streams the next setpoint when it is due (call often).
     pub fn tick(&mut self, wall: Duration) {
         let Some(v) = self.clock.now(wall) else {
@@ -828,7 +877,10 @@ impl VehicleMachine {
             }
         }
         if let Motion::Transit { tr, start_v } = &self.motion {
-            if self.state == State::Transit && v - start_v >= tr.dur {
+            if self.state == State::Transit && v - start_v >= tr.dur && self.awaiting_release {
+                // Hold the plan's first point (the transit's clamped end) until released.
+                self.at_start = true;
+            } else if self.state == State::Transit && v - start_v >= tr.dur {
                 self.motion = Motion::Follow { blend: None };
                 self.track_err_since = None;
                 self.set_state(State::Patrol, "reached the trajectory", Severity::Info);
@@ -1226,6 +1278,8 @@ impl VehicleMachine {
             self.begin_ending(v, EndAction::Hold, "no position to join from");
             return;
         };
+        self.awaiting_release = self.sync_start && join == Join::Fresh;
+        self.at_start = false;
         let t_star = match join {
             Join::Fresh => 0.0,
             Join::Resume => {

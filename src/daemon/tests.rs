@@ -113,6 +113,8 @@ struct Vehicle {
     id: u8,
     boot_ms: u32,
     mode: u32,
+    /// Reported LOCAL_POSITION_NED x, y, z.
+    ned: (f32, f32, f32),
 }
 
 impl Vehicle {
@@ -121,6 +123,7 @@ impl Vehicle {
             id,
             boot_ms: 10_000,
             mode: px4_custom_mode(3, 0),
+            ned: (0.0, 20.0, -10.0),
         }
     }
     fn feed(&mut self, f: &mut Fleet, wall: Duration) {
@@ -136,9 +139,9 @@ impl Vehicle {
         });
         let pos = MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
             time_boot_ms: self.boot_ms,
-            x: 0.0,
-            y: 20.0,
-            z: -10.0,
+            x: self.ned.0,
+            y: self.ned.1,
+            z: self.ned.2,
             vx: 0.0,
             vy: 0.0,
             vz: 0.0,
@@ -502,4 +505,76 @@ async fn run_loop_answers_and_shuts_down_on_request() {
         other => panic!("run_fleet: {other:?}"),
     };
     assert!(summary.received >= 1 && summary.sent >= 5);
+}
+
+#[test]
+fn fleet_plans_start_together_after_transits_of_different_lengths() {
+    let mut f = fleet(&[1, 2], None);
+    let mut near = Vehicle::new(1); // 5 m from the plan's start
+    let mut far = Vehicle::new(2);
+    far.ned = (0.0, -10.0, -10.0); // 30 m from it
+    let mut wall = Duration::from_secs(1);
+    let step = |f: &mut Fleet, near: &mut Vehicle, far: &mut Vehicle, wall: Duration| {
+        near.feed(f, wall);
+        far.feed(f, wall);
+        f.tick(wall);
+        for m in sends(f) {
+            match m {
+                MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_DO_SET_MODE => {
+                    let mode = px4_custom_mode(c.param2 as u8, c.param3 as u8);
+                    match c.target_system {
+                        1 => near.mode = mode,
+                        2 => far.mode = mode,
+                        _ => {}
+                    }
+                }
+                // A perfect autopilot: it is where it was told to be.
+                MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => match sp.target_system {
+                    1 => near.ned = (sp.x, sp.y, sp.z),
+                    2 => far.ned = (sp.x, sp.y, sp.z),
+                    _ => {}
+                },
+                _ => {}
+            }
+        }
+    };
+    for _ in 0..10 {
+        wall += Duration::from_millis(50);
+        step(&mut f, &mut near, &mut far, wall);
+    }
+    f.handle_message(
+        wall,
+        &command(
+            mav::MavCmd::MAV_CMD_MISSION_START,
+            0.0,
+            0.0,
+            DAEMON_COMPONENT.0,
+        ),
+    );
+    let _ = sends(&mut f);
+    let state = |f: &Fleet, id: u8| f.vehicle(SystemId(id)).map(|v| v.state());
+    let mut waited = false;
+    let mut patrol_at = [None, None];
+    for i in 0..2000 {
+        wall += Duration::from_millis(50);
+        step(&mut f, &mut near, &mut far, wall);
+        waited |= f
+            .vehicle(SystemId(1))
+            .is_some_and(VehicleMachine::waiting_at_start)
+            && state(&f, 2) == Some(State::Transit);
+        for (k, id) in [1u8, 2].iter().enumerate() {
+            if patrol_at[k].is_none() && state(&f, *id) == Some(State::Patrol) {
+                patrol_at[k] = Some(i);
+            }
+        }
+        if patrol_at.iter().all(Option::is_some) {
+            break;
+        }
+    }
+    assert!(waited, "the near vehicle never waited for the far one");
+    assert!(patrol_at[0].is_some(), "never patrolled: {patrol_at:?}");
+    assert_eq!(patrol_at[0], patrol_at[1], "plans started apart");
+    let t1 = f.vehicle(SystemId(1)).map(VehicleMachine::plan_time);
+    let t2 = f.vehicle(SystemId(2)).map(VehicleMachine::plan_time);
+    assert_eq!(t1, t2);
 }
