@@ -11,6 +11,9 @@ use std::time::Duration;
 const RATE_WINDOW_S: f64 = 3.0;
 /// The rate is re-measured only over at least this much wall time, to average out jitter.
 const MIN_RATE_SPAN_S: f64 = 0.3;
+/// Stamps this recent (wall seconds) form the delivery-delay envelope of the prediction: long
+/// enough to include a promptly delivered stamp, short enough that a rate error stays small.
+const ENVELOPE_S: f64 = 0.5;
 /// A prediction this far (vehicle seconds) from a fresh stamp means the model is stale: snap.
 const SNAP_S: f64 = 0.5;
 
@@ -71,7 +74,18 @@ impl VehicleClock {
 
     fn predict(&self, wall: Duration) -> Option<f64> {
         let &(w1, b1) = self.samples.back()?;
-        Some(b1 + self.rate * (wall.as_secs_f64() - w1).max(0.0))
+        // Every stamp arrives late by its delivery delay (queues, scheduling), and a sped-up
+        // simulator multiplies that delay by its rate. The stamp that arrived with the least
+        // delay bounds the vehicle's time from below: take the upper envelope of the recent
+        // stamps, projected to the newest one with the measured rate.
+        let at_w1 = self
+            .samples
+            .iter()
+            .rev()
+            .take_while(|&&(w, _)| w1 - w <= ENVELOPE_S)
+            .map(|&(w, b)| b + self.rate * (w1 - w))
+            .fold(b1, f64::max);
+        Some(at_w1 + self.rate * (wall.as_secs_f64() - w1).max(0.0))
     }
 
     /// Vehicle time (s since boot) at wall time `wall`, or `None` before the first stamp.
@@ -122,6 +136,22 @@ mod tests {
         // 5 ms of wall after the last stamp (9.9 s) is 50 ms of vehicle time.
         let t = c.now(ms(995)).unwrap_or(f64::NAN);
         assert!((t - 9.95).abs() < 1e-6, "t {t}");
+    }
+
+    #[test]
+    fn late_stamps_do_not_drag_the_clock_behind() {
+        let mut c = VehicleClock::new();
+        // 10x: every stamp b = 10·w, but most arrive 8 ms (80 ms of vehicle time) late and
+        // only every tenth promptly.
+        for i in 0..300u64 {
+            let sent = i * 10;
+            let delay = if i % 10 == 0 { 0 } else { 8 };
+            c.observe(ms(sent + delay), (sent * 10) as u32);
+        }
+        let w = 2998; // just after the last (late) stamp of t = 29.9 s, sent at 2990 ms
+        let t = c.now(ms(w)).unwrap_or(f64::NAN);
+        // Truth is 29.98 s; the newest stamp alone would give 29.9 s.
+        assert!((t - 29.98).abs() < 0.01, "t {t}");
     }
 
     #[test]
