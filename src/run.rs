@@ -29,7 +29,7 @@ use crate::daemon::{
 use crate::link::{self, Endpoint, EndpointSpec, Hub, HubConfig, HubHandle, LinkError, Received};
 use crate::mission::{self, Mission, MissionErrors, Validated};
 use crate::plan::{self, Plan, PlanInputs};
-use crate::record::{FlightLogWriter, FlightRow, RecordError, TlogRecorder};
+use crate::record::{FlightLogWriter, FlightRow, FlushPolicy, RecordError, TlogRecorder};
 use crate::report::{vehicle_log_file, MISSION_FILE, TLOG_FILE};
 use crate::vehicle::{
     frames::GeoPoint, EndAction, MavMessage, Origin, SafetyLimits, SharedTrajectory, State,
@@ -39,6 +39,9 @@ use crate::vehicle::{
 /// How long the tracking error may exceed its bound before the vehicle holds (vehicle s).
 /// Not a mission field: long enough to ride out a gust, short enough to stop a runaway.
 pub const TRACKING_GRACE_S: f64 = 2.0;
+
+/// Flight logs are flushed to the OS at least this often (and at shutdown).
+const LOG_FLUSH: Duration = Duration::from_millis(500);
 
 // ---------------------------------------------------------------------------------------------
 // Glue: the plan as the vehicle machine's trajectory.
@@ -191,9 +194,66 @@ pub struct RunOutcome {
 // ---------------------------------------------------------------------------------------------
 // The recorder sink.
 
+/// What the flight-log thread is asked to do.
+enum LogMsg {
+    Row(SystemId, FlightRow),
+    Flush(std::sync::mpsc::Sender<Result<(), String>>),
+}
+
+/// The per-vehicle CSV writers on a thread of their own: file writes can block for a long
+/// time when the disk is busy, and the fleet loop must never miss a setpoint for that.
+struct LogThread {
+    tx: std::sync::mpsc::Sender<LogMsg>,
+    failed: Arc<Mutex<Option<String>>>,
+}
+
+impl LogThread {
+    fn start(mut writers: BTreeMap<SystemId, FlightLogWriter>) -> Result<Self, RunError> {
+        let (tx, rx) = std::sync::mpsc::channel::<LogMsg>();
+        let failed = Arc::new(Mutex::new(None::<String>));
+        let failed_w = failed.clone();
+        let fail = move |e: RecordError| {
+            if let Ok(mut g) = failed_w.lock() {
+                g.get_or_insert_with(|| e.to_string());
+            }
+        };
+        std::thread::Builder::new()
+            .name("flight-logs".into())
+            .spawn(move || {
+                while let Ok(m) = rx.recv() {
+                    match m {
+                        LogMsg::Row(id, row) => {
+                            if let Some(w) = writers.get_mut(&id) {
+                                if let Err(e) = w.write_row(&row) {
+                                    fail(e);
+                                }
+                            }
+                        }
+                        LogMsg::Flush(reply) => {
+                            let r = writers
+                                .values_mut()
+                                .try_for_each(FlightLogWriter::flush)
+                                .map_err(|e| e.to_string());
+                            let _ = reply.send(r);
+                        }
+                    }
+                }
+            })
+            .map_err(|e| RunError::LogDir {
+                path: PathBuf::from("."),
+                reason: format!("cannot start the flight-log thread: {e}"),
+            })?;
+        Ok(Self { tx, failed })
+    }
+
+    fn error(&self) -> Option<String> {
+        self.failed.lock().ok().and_then(|g| g.clone())
+    }
+}
+
 /// Writes the fleet's rows as per-vehicle flight logs and publishes the fleet's status.
 struct LogSink {
-    writers: BTreeMap<SystemId, FlightLogWriter>,
+    logs: Option<LogThread>,
     plans: PlanTable,
     index: BTreeMap<SystemId, usize>,
     status: FleetStatus,
@@ -225,10 +285,6 @@ impl LogSink {
     }
 }
 
-fn record_err(e: RecordError) -> DaemonError {
-    DaemonError::Record(e.to_string())
-}
-
 impl FleetSink for LogSink {
     fn row(&mut self, vehicle: SystemId, row: &TrackRow) -> Result<(), DaemonError> {
         let station = if row.state == State::Patrol {
@@ -239,7 +295,10 @@ impl FleetSink for LogSink {
         } else {
             None
         };
-        if let Some(w) = self.writers.get_mut(&vehicle) {
+        if let Some(logs) = &self.logs {
+            if let Some(e) = logs.error() {
+                return Err(DaemonError::Record(e));
+            }
             let nan3 = nalgebra::Vector3::from_element(f64::NAN);
             let fr = FlightRow {
                 t: row.plan_time,
@@ -256,7 +315,9 @@ impl FleetSink for LogSink {
                 err: row.tracking_error.unwrap_or(f64::NAN),
                 station,
             };
-            w.write_row(&fr).map_err(record_err)?;
+            if logs.tx.send(LogMsg::Row(vehicle, fr)).is_err() {
+                return Err(DaemonError::Record("the flight-log thread stopped".into()));
+            }
         }
         if let Some(v) = self.vehicle(vehicle) {
             v.state = row.state;
@@ -289,10 +350,23 @@ impl FleetSink for LogSink {
     }
 
     fn flush(&mut self) -> Result<(), DaemonError> {
-        for w in self.writers.values_mut() {
-            w.flush().map_err(record_err)?;
+        let Some(logs) = &self.logs else {
+            return Ok(());
+        };
+        let (tx, rx) = std::sync::mpsc::channel();
+        if logs.tx.send(LogMsg::Flush(tx)).is_err() {
+            return Err(DaemonError::Record("the flight-log thread stopped".into()));
         }
-        Ok(())
+        // Only at shutdown: waiting here delays nothing that matters.
+        match rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(DaemonError::Record(e)),
+            Err(_) => return Err(DaemonError::Record("the flight-log thread stopped".into())),
+        }
+        match logs.error() {
+            Some(e) => Err(DaemonError::Record(e)),
+            None => Ok(()),
+        }
     }
 }
 
@@ -582,7 +656,9 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
         std::fs::write(&mpath, &mission.text).map_err(|e| log_dir_err(&mpath, e))?;
         recorder = Some(TlogRecorder::create(dir.join(TLOG_FILE))?);
         for (i, v) in m.vehicles.iter().enumerate() {
-            let w = FlightLogWriter::create(dir.join(vehicle_log_file(&ids, i)))?;
+            let path = dir.join(vehicle_log_file(&ids, i));
+            let f = std::fs::File::create(&path).map_err(|e| log_dir_err(&path, e))?;
+            let w = FlightLogWriter::with_policy(f, &path, FlushPolicy::Every(LOG_FLUSH))?;
             writers.insert(SystemId(v.id.0), w);
         }
     }
@@ -655,8 +731,13 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
 
     // Run until a signal, the duration, the caller's stop, or the fleet's end.
     let (tx, mut status_rx) = watch::channel(status.clone());
+    let logs = if writers.is_empty() {
+        None
+    } else {
+        Some(LogThread::start(writers)?)
+    };
     let sink = LogSink {
-        writers,
+        logs,
         plans,
         index,
         status,
