@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import BIN_DIR, GUARD_S, REPO, Sim, ARDUPILOT_HOME, PX4_HOME, offset_m, wait_for
+from conftest import ARDUPILOT_HOME, BIN_DIR, GUARD_S, offset_m, wait_for
 
 HP_BIN = BIN_DIR / "hyperpatrol"
 MISSIONS = Path(__file__).resolve().parent / "missions"
@@ -173,19 +173,15 @@ def daemon_factory(tmp_path):
 
 
 class Patrol:
-    """A simulator and a daemon wired together, plus (optionally) a GCS connection."""
+    """A simulator and a daemon wired together."""
 
-    def __init__(self, sim, daemon, gcs=None):
+    def __init__(self, sim, daemon):
         self.sim = sim
         self.daemon = daemon
-        self.gcs = gcs
 
     @property
     def log_dir(self):
         return self.daemon.log_dir
-
-    def vehicle_status(self):
-        return sim_vehicles(self.sim)
 
 
 @pytest.fixture
@@ -445,6 +441,8 @@ def local_to_enu(msg, sysid):
 def wait_rows(path, cond, n=1, what=None, timeout=GUARD_S):
     """Poll a flight log until `n` rows satisfy `cond`; returns all rows read then."""
 
+    seen = {"states": []}
+
     def ready():
         if not Path(path).exists():
             return None
@@ -452,9 +450,15 @@ def wait_rows(path, cond, n=1, what=None, timeout=GUARD_S):
             rows = read_flight_log(path)
         except (ValueError, KeyError):  # a row being written
             return None
+        seen["states"] = [r["state"] for r in rows]
         return rows if sum(1 for r in rows if cond(r)) >= n else None
 
-    return wait_for(ready, what or f"{n} rows in {path}", timeout=timeout, poll=0.05)
+    try:
+        return wait_for(ready, what or f"{n} rows in {path}", timeout=timeout, poll=0.05)
+    except AssertionError as e:
+        states = seen["states"]
+        runs = [s for k, s in enumerate(states) if k == 0 or states[k - 1] != s]
+        raise AssertionError(f"{e}; states logged: {runs}") from None
 
 
 def tlog_messages(path, mtype=None):

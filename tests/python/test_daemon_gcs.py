@@ -7,7 +7,7 @@ import re
 
 from pymavlink import mavutil
 
-from conftest import GUARD_S, wait_for
+from conftest import wait_for
 from daemon_fixtures import (
     DAEMON_COMPID,
     DAEMON_SYSID,
@@ -80,6 +80,19 @@ def longest_run(js):
 
 
 def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
+    # The plans at scale S and S/2, computed before the flight: on a 2-core host the test's
+    # own CPU use must not starve the simulator and the daemon while they fly.
+    half = tmp_path / "ring3-half.toml"
+    half.write_text(MISSION.read_text().replace("scale = 2.0", f"scale = {SCALE / 2}"))
+    plans = {}
+    for i in IDS:
+        a, b = plan_samples(MISSION, i), plan_samples(half, i)
+        plans[i] = {
+            "a": a, "b": b, "line_a": Polyline([q for _, q in a]),
+            "line_b": Polyline([q for _, q in b]),
+            "wp_a": plan_waypoints(MISSION, i), "wp_b": plan_waypoints(half, i),
+        }
+
     p = patrol(MISSION, vehicles=3)
     m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     col = Collector(m)
@@ -129,43 +142,21 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
         assert ack.result == M.MAV_RESULT_ACCEPTED
         patrol_at = {}
         for i in IDS:
-            k, t, _ = wait_text(col, i, r"Patrol:", mark)
-            patrol_at[i] = k
+            patrol_at[i], _, _ = wait_text(col, i, r"Patrol:", mark)
         wait_sim_seconds(p.sim, 15.0)
 
-        # Positions seen by the script move along the planned path.
-        plans = {i: Polyline([q for _, q in plan_samples(MISSION, i)]) for i in IDS}
-        for i in IDS:
-            msgs = [g for _, g in col.since(patrol_at[i], "GLOBAL_POSITION_INT", i)]
-            assert len(msgs) > 50, f"vehicle {i}: {len(msgs)} positions"
-            # Skip the first second: the transit's last metres end on the path, not along it.
-            fixes = [global_to_enu(g, i) for g in msgs
-                     if g.time_boot_ms >= msgs[0].time_boot_ms + 1000]
-            travelled = sum(math.dist(a, b) for a, b in zip(fixes, fixes[1:]))
-            assert travelled > 15.0, f"vehicle {i} moved {travelled:.1f} m"
-            off = [plans[i].distance(f) for f in fixes]
-            assert max(off) < 1.0, f"vehicle {i}: {max(off):.2f} m off the planned path"
-
         # --- pause: every vehicle below 0.2 m/s within 3 simulated seconds, and stays there.
-        mark = col.mark()
+        pause_mark = mark = col.mark()
         ack = daemon_command(m, col, M.MAV_CMD_DO_PAUSE_CONTINUE, 0, 0)
         assert ack.result == M.MAV_RESULT_ACCEPTED
         paused_ms = {i: boot_ms_after(col, i, mark) for i in IDS}
         wait_sim_seconds(p.sim, 5.0)
-        for i in IDS:
-            samples = [
-                (q.time_boot_ms, math.sqrt(q.vx**2 + q.vy**2 + q.vz**2))
-                for _, q in col.since(mark, "LOCAL_POSITION_NED", i)
-            ]
-            late = [v for t, v in samples if t >= paused_ms[i] + 3000]
-            assert late, f"vehicle {i}: no samples 3 s after the pause"
-            assert max(late) < 0.2, f"vehicle {i} still at {max(late):.2f} m/s 3 s after pause"
-            assert max(v for t, v in samples if t <= paused_ms[i] + 200) > 0.5, (
-                f"vehicle {i} was not moving before the pause"
-            )
-            slow = next(t for t, v in samples if t > paused_ms[i] and v < 0.2)
-            print(f"V{i} pause: below 0.2 m/s after {(slow - paused_ms[i]) / 1000:.2f} s, "
-                  f"max {max(late):.3f} m/s from 3 s on")
+        # Checked after the flight (below).
+        pause_samples = {
+            i: [(q.time_boot_ms, math.sqrt(q.vx**2 + q.vy**2 + q.vz**2))
+                for _, q in col.since(mark, "LOCAL_POSITION_NED", i)]
+            for i in IDS
+        }
 
         # --- continue: back on the planned trajectory.
         mark = col.mark()
@@ -209,16 +200,42 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
                 assert any(t.startswith(f"V{i} {state}:") for t in texts), (i, state, texts)
     finally:
         col.close()
+    p.daemon.stop()
+
+    # --- what the script saw: positions moving along the planned path until the pause.
+    for i in IDS:
+        msgs = [
+            g for k, (_, g) in enumerate(col.msgs[:pause_mark])
+            if k >= patrol_at[i] and g.get_type() == "GLOBAL_POSITION_INT"
+            and g.get_srcSystem() == i
+        ]
+        assert len(msgs) > 50, f"vehicle {i}: {len(msgs)} positions"
+        # Skip the first second: the transit's last metres end on the path, not along it.
+        fixes = [global_to_enu(g, i) for g in msgs if g.time_boot_ms >= msgs[0].time_boot_ms + 1000]
+        travelled = sum(math.dist(a, b) for a, b in zip(fixes, fixes[1:]))
+        assert travelled > 15.0, f"vehicle {i} moved {travelled:.1f} m"
+        off = [plans[i]["line_a"].distance(f) for f in fixes]
+        k = max(range(len(off)), key=off.__getitem__)
+        assert off[k] < 1.0, f"vehicle {i}: {off[k]:.2f} m off the planned path at {fixes[k]}"
+
+    # --- the pause, from the script's LOCAL_POSITION_NED velocities.
+    for i in IDS:
+        samples = pause_samples[i]
+        late = [v for t, v in samples if t >= paused_ms[i] + 3000]
+        assert late, f"vehicle {i}: no samples 3 s after the pause"
+        assert max(late) < 0.2, f"vehicle {i} still at {max(late):.2f} m/s 3 s after pause"
+        assert max(v for t, v in samples if t <= paused_ms[i] + 200) > 0.5, (
+            f"vehicle {i} was not moving before the pause"
+        )
+        slow = next(t for t, v in samples if t > paused_ms[i] and v < 0.2)
+        print(f"V{i} pause: below 0.2 m/s after {(slow - paused_ms[i]) / 1000:.2f} s, "
+              f"max {max(late):.3f} m/s from 3 s on")
 
     # --- the flight logs against the plans at scale S and S/2.
-    half = tmp_path / "ring3-half.toml"
-    half.write_text(MISSION.read_text().replace("scale = 2.0", f"scale = {SCALE / 2}"))
     for i in IDS:
         rows = read_flight_log(p.log_dir / f"vehicle-{i}.csv")
-        plan_a = Polyline([q for _, q in plan_samples(MISSION, i)])
-        plan_b = Polyline([q for _, q in plan_samples(half, i)])
-        wp_a = plan_waypoints(MISSION, i)
-        wp_b = plan_waypoints(half, i)
+        plan_a, plan_b = plans[i]["line_a"], plans[i]["line_b"]
+        wp_a, wp_b = plans[i]["wp_a"], plans[i]["wp_b"]
         assert [(j, s) for j, s, _ in wp_a] == [(j, s) for j, s, _ in wp_b]
 
         def window(lo_ms, hi_ms, state="Patrol"):
@@ -269,8 +286,8 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
             return rms(band_offset(q) for t, q in samples if any(a <= t <= b for a, b in spans))
 
         ratio = spread(after) / spread(before + again)
-        expected = (plan_spread(plan_samples(half, i), [after])
-                    / plan_spread(plan_samples(MISSION, i), [before, again]))
+        expected = (plan_spread(plans[i]["b"], [after])
+                    / plan_spread(plans[i]["a"], [before, again]))
         print(f"V{i}: waypoints flown before {len(js_before)}, after {len(js_after)}; setpoint "
               f"band ratio at the waypoints {flown / full:.3f}; flown-position band ratio "
               f"{ratio:.3f}, planned {expected:.3f}")

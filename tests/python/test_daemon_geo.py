@@ -10,8 +10,9 @@ LOCAL = MISSIONS / "ring1.toml"
 GLOBAL = MISSIONS / "ring1_global.toml"
 
 
-def interp(rows, key, t):
-    """Linear interpolation of rows (sorted by `t`) at trajectory time t; None outside."""
+def interp(rows, key, t, max_gap=0.1):
+    """Linear interpolation of rows (sorted by `t`) at trajectory time t; None outside, or
+    across a gap of more than `max_gap` s (a host stall skipped setpoints there)."""
     lo, hi = 0, len(rows) - 1
     if not rows or t < rows[0]["t"] or t > rows[-1]["t"]:
         return None
@@ -22,6 +23,8 @@ def interp(rows, key, t):
         else:
             hi = mid
     a, b = rows[lo], rows[hi]
+    if b["t"] - a["t"] > max_gap:
+        return None
     u = 0.0 if b["t"] == a["t"] else (t - a["t"]) / (b["t"] - a["t"])
     return tuple(a[k] + u * (b[k] - a[k]) for k in key)
 

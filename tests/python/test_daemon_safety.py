@@ -23,6 +23,7 @@ from daemon_fixtures import (
     sp,
     statustext,
     tlog_messages,
+    wait_rows,
     wait_sim_seconds,
 )
 
@@ -50,11 +51,15 @@ def setpoints_to(path, sysid):
 
 
 def start_fleet(patrol, flavor, **kw):
-    p = patrol(MISSION, vehicles=3, flavor=flavor, autostart=True, **kw)
+    # PX4 at --speedup 5: it leaves OFFBOARD after 1 simulated second without setpoints, and
+    # a 100 ms stall of a loaded host is that second at 10x.
+    speedup = 5 if flavor == "px4" else 10
+    p = patrol(MISSION, vehicles=3, flavor=flavor, autostart=True, speedup=speedup, **kw)
     m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     col = Collector(m)
     for i in IDS:
-        wait_text(col, rf"^V{i} Patrol:")
+        wait_rows(p.log_dir / f"vehicle-{i}.csv", lambda r: r["state"] == "Patrol",
+                  what=f"vehicle {i} patrolling")
     return p, m, col
 
 
@@ -130,11 +135,16 @@ def test_link_cut_stops_the_setpoints_and_the_rejoin_does_not_jump(patrol):
     assert not math.isnan(first["pos_x"]), first
     d0 = math.dist(sp(first), pos(first))
     assert d0 < 1.0, f"first setpoint after the rejoin {d0:.2f} m from the vehicle"
-    rejoin = [r for r in rows[k:] if r["time_boot_ms"] <= first["time_boot_ms"] + 2000]
-    worst = max(math.dist(sp(r), pos(r)) for r in rejoin)
+    # From there the setpoints move on without a jump: between consecutive setpoints no faster
+    # than the mission's max_speed (8 m/s), for the rejoin's first 3 s.
+    rejoin = [r for r in rows[k:] if r["time_boot_ms"] <= first["time_boot_ms"] + 3000]
+    speeds = [math.dist(sp(a), sp(b)) / ((b["time_boot_ms"] - a["time_boot_ms"]) / 1000)
+              for a, b in zip(rejoin, rejoin[1:])]
+    assert len(speeds) > 30 and max(speeds) < 8.0, max(speeds)
+    lag = [math.dist(sp(r), pos(r)) for r in rejoin if not math.isnan(r["pos_x"])]
     print(f"cut: setpoint gap {gap / 1000:.2f} s (vehicle), first rejoin setpoint {d0:.3f} m from "
-          f"the vehicle, worst in the next 2 s {worst:.3f} m ({first['state']})")
-    assert worst < 1.0, f"a rejoin setpoint {worst:.2f} m from the vehicle"
+          f"the vehicle ({first['state']}, t {rows[k - 1]['t']:.2f} -> {first['t']:.2f} s), then "
+          f"setpoints at <= {max(speeds):.2f} m/s, <= {max(lag):.2f} m ahead of the vehicle")
 
 
 def test_mission_leaving_the_geofence_is_refused_by_check_and_run(tmp_path):

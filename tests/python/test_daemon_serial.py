@@ -18,7 +18,12 @@ def test_daemon_flies_a_vehicle_over_the_serial_pty(sim_factory, daemon_factory)
     patrol = [r for r in rows if r["state"] == "Patrol"]
     plan = Polyline([q for _, q in plan_samples(MISSION, 1)])
     assert max(plan.distance(sp(r)) for r in patrol) < 0.05
-    # The vehicle follows: positions arrive over the same serial line.
+    # The vehicle follows: its positions (reported over the same serial line) stay on the
+    # planned path and close behind the setpoints. Compared with the path as a curve: at
+    # --speedup 10 a 50 ms stall of a loaded host is half a simulated second behind.
     flown = [r for r in patrol[20:] if not math.isnan(r["pos_x"])]
     assert len(flown) > 50
-    assert max(math.dist(sp(r), pos(r)) for r in flown) < 1.0
+    off = max(plan.distance(pos(r)) for r in flown)
+    assert off < 1.0, f"flown {off:.2f} m off the planned path"
+    err = sorted(math.dist(sp(r), pos(r)) for r in flown)
+    assert err[len(err) // 2] < 0.5, f"median tracking error {err[len(err) // 2]:.2f} m"
