@@ -42,6 +42,11 @@ use crate::protocol::{Dest, LinkId, Outgoing, SimVehicle};
 const INBOUND_QUEUE: usize = 8192;
 /// Ticks run back to back before the loop looks at its channels again.
 const MAX_BATCH: u32 = 400;
+/// In real time, at most this much simulated time (µs) runs before the link tasks get to
+/// deliver new frames: after a stall of the process, the catch-up must not fly a second of
+/// simulated time on setpoints that are already waiting, unread, in the sockets (PX4's
+/// offboard-loss timeout would fire, and every vehicle would lag its stream).
+const REALTIME_BATCH_US: u64 = 20_000;
 
 /// What the fleet needs from a vehicle. [`SimVehicle`] is the real one; tests use doubles.
 pub trait Vehicle {
@@ -500,13 +505,16 @@ impl<V: Vehicle> Fleet<V> {
                 ClockMode::RealTime { speedup } => {
                     let elapsed = anchor.0.elapsed().as_secs_f64();
                     let target = anchor.1 + (elapsed * speedup * 1e6) as u64;
+                    let batch = u32::try_from((REALTIME_BATCH_US / self.dt_us.max(1)).max(1))
+                        .unwrap_or(MAX_BATCH)
+                        .min(MAX_BATCH);
                     let mut n = 0;
-                    while self.now_us + self.dt_us <= target && n < MAX_BATCH && !self.finished() {
+                    while self.now_us + self.dt_us <= target && n < batch && !self.finished() {
                         self.tick();
                         self.drain_inbound();
                         n += 1;
                     }
-                    if n == MAX_BATCH {
+                    if n == batch {
                         busy = true;
                         let lag = target.saturating_sub(self.now_us);
                         if lag > 1_000_000 {
