@@ -1,0 +1,113 @@
+//! Shared helpers of the daemon-vs-simulator tests: the simulator binary, a fleet flight
+//! through the in-process daemon, and the flown setpoints read back from the tlog.
+#![allow(dead_code)] // each test binary uses its own subset
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use hyperpatrol::demo::{simulated_mission, Flavor, SimOptions, SimProcess, SIM_BIN};
+use hyperpatrol::report::{analyze_dir_with, FlightReport, ReportOptions, TRUTH_FILE};
+use hyperpatrol::run::{run, LoadedMission, RunOptions, RunOutcome};
+
+/// The built-in mission.
+pub const TOWER: &str = include_str!("../../config/tower.toml");
+
+/// Simulated seconds per wall second.
+pub const SPEEDUP: f64 = 10.0;
+
+/// A guard against a hung flight (never a timing assertion): a bounce cycle of the tower at
+/// 10x takes about 25 s of wall time.
+pub const FLIGHT_GUARD: Duration = Duration::from_secs(240);
+
+/// The daemon binary under test.
+pub fn daemon_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_hyperpatrol"))
+}
+
+/// The simulator binary next to the daemon's, built with cargo if it is missing.
+pub fn sim_bin() -> PathBuf {
+    let dir = daemon_bin()
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let bin = dir.join(SIM_BIN);
+    if !bin.is_file() {
+        let status = std::process::Command::new(env!("CARGO"))
+            .args(["build", "-p", "hyperpatrol-sim", "--bin", SIM_BIN])
+            .status();
+        assert!(status.is_ok_and(|s| s.success()), "cannot build {SIM_BIN}");
+    }
+    assert!(bin.is_file(), "{} missing after the build", bin.display());
+    bin
+}
+
+/// A fresh directory for one test's logs.
+pub fn log_dir(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    dir
+}
+
+/// One flight: the simulator with one vehicle per mission vehicle, the daemon in-process
+/// with `--autostart --exit-when-done`, takeoff and landing forced; then the report
+/// (ground truth included, no pictures).
+pub struct Flight {
+    pub dir: PathBuf,
+    pub mission: LoadedMission,
+    pub outcome: RunOutcome,
+    pub report: FlightReport,
+}
+
+pub fn fly(flavor: Flavor, mission_text: &str, name: &str) -> Flight {
+    let dir = log_dir(name);
+    let text = simulated_mission(mission_text, true, Some("land"))
+        .unwrap_or_else(|e| panic!("mission: {e:#}"));
+    let mission = LoadedMission::from_toml(&text).unwrap_or_else(|e| panic!("mission: {e}"));
+    let vehicles = mission.validated.mission.vehicles.len() as u8;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap_or_else(|e| panic!("runtime: {e}"));
+    let outcome = rt.block_on(async {
+        let sim = SimProcess::spawn(&SimOptions {
+            bin: sim_bin(),
+            flavor,
+            vehicles,
+            speedup: SPEEDUP,
+            record: Some(dir.join(TRUTH_FILE)),
+            log: Some(dir.join("sim.log")),
+            extra: Vec::new(),
+        })
+        .await
+        .unwrap_or_else(|e| panic!("simulator: {e:#}"));
+        let opts = RunOptions {
+            links: vec![format!("tcpout:{}", sim.tcp)],
+            log_dir: Some(dir.clone()),
+            autostart: true,
+            exit_when_done: true,
+            duration: Some(FLIGHT_GUARD),
+            ..RunOptions::default()
+        };
+        let outcome = run(&mission, opts).await;
+        let quit = sim.quit().await;
+        let outcome = outcome.unwrap_or_else(|e| panic!("daemon: {e}"));
+        quit.unwrap_or_else(|e| panic!("simulator stop: {e:#}"));
+        outcome
+    });
+    let report = analyze_dir_with(
+        &dir,
+        &ReportOptions {
+            plots: false,
+            ..ReportOptions::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("report: {e}"));
+    Flight {
+        dir,
+        mission,
+        outcome,
+        report,
+    }
+}
