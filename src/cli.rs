@@ -55,6 +55,7 @@ pub enum Command {
     /// Report on a flight-log directory: tracking error, separation, coverage, with plots.
     Report(crate::report::ReportArgs),
     /// Run the daemon: fly MISSION through MAVLink links (see `run --help`).
+    #[command(long_about = crate::run::RUN_LONG_ABOUT)]
     Run(crate::run::RunArgs),
     /// The simulator and the daemon on the built-in mission, then the report.
     Demo(crate::demo::DemoArgs),

@@ -846,19 +846,25 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
 // ---------------------------------------------------------------------------------------------
 // CLI.
 
-/// `hyperpatrol run`: fly a mission through MAVLink links.
-///
-/// Opens every vehicle's `link` from the mission plus each `--link` (vehicles are found by
-/// system id on whichever link their heartbeat arrives), and each `--gcs` endpoint; traffic is
-/// forwarded between all of them by the MAVLink routing rules, so a GCS script sees the
-/// vehicles and the daemon (sysid 199, component 191). Endpoints: udpin:HOST:PORT,
-/// udpout:HOST:PORT, tcpin:HOST:PORT, tcpout:HOST:PORT, serial:PATH:BAUD; port 0 lets the OS
-/// choose. Once open it prints one line per endpoint (`link 0 udpin 127.0.0.1:41234`,
-/// `gcs 1 udpin 127.0.0.1:41235`) and then `ready` on stdout.
-///
-/// Without --autostart the patrol starts on MAV_CMD_MISSION_START from a GCS. SIGINT/SIGTERM
-/// stop commanding (each flying vehicle is asked to hold), flush the logs and exit 0. An
-/// invalid mission is refused (exit 2) before any link opens, with `check`'s messages.
+/// `hyperpatrol run --help`.
+pub const RUN_LONG_ABOUT: &str = "\
+Run the daemon: fly MISSION through MAVLink links.
+
+Opens every vehicle `link` of the mission plus each --link (vehicles are found by system id on
+whichever link their heartbeat arrives) and each --gcs endpoint; traffic is forwarded between all
+of them by the MAVLink routing rules, so a GCS script sees the vehicles and the daemon (system
+199, component 191). Endpoints: udpin:HOST:PORT, udpout:HOST:PORT, tcpin:HOST:PORT,
+tcpout:HOST:PORT, serial:PATH:BAUD; port 0 lets the OS choose. Once open, one line per endpoint
+and then `ready` are printed on stdout:
+  link 0 udpin 127.0.0.1:41234
+  gcs 1 udpin 127.0.0.1:41235
+  ready
+
+Without --autostart the patrol starts on MAV_CMD_MISSION_START (param1 = vehicle, 0 = all).
+SIGINT/SIGTERM: each flying vehicle is asked to hold, logs are flushed, exit 0. An invalid
+mission is refused before any link opens, with `check`'s messages (exit 2). See docs/daemon.md.";
+
+/// `hyperpatrol run` arguments (the help text is [`RUN_LONG_ABOUT`]).
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
     /// Mission file (TOML).
