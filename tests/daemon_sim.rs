@@ -142,6 +142,18 @@ fn a_mission_outside_its_geofence_is_refused_before_any_link_opens() {
     assert!(!dir.join("logs").exists(), "the log dir was written");
 }
 
+/// A child process that a failing test must not leave behind.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
 /// Waits (bounded) for a datagram carrying a message that `pick` accepts.
 /// `say` is sent before every read (the daemon answers a udpin peer once it has heard it).
 fn recv_until<T>(
@@ -176,7 +188,7 @@ fn run_announces_its_endpoints_answers_a_gcs_and_stops_on_sigint() {
     let text = simulated_mission(TOWER, false, None).unwrap_or_else(|e| panic!("{e:#}"));
     let path = dir.join("tower.toml");
     std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));
-    let mut child = Command::new(daemon_bin())
+    let child = Command::new(daemon_bin())
         .arg("run")
         .arg(&path)
         .args(["--link", "udpin:127.0.0.1:0", "--gcs", "udpin:127.0.0.1:0"])
@@ -186,7 +198,8 @@ fn run_announces_its_endpoints_answers_a_gcs_and_stops_on_sigint() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap_or_else(|e| panic!("{e}"));
-    let stdout = child.stdout.take().unwrap_or_else(|| panic!("no stdout"));
+    let mut child = KillOnDrop(child);
+    let stdout = child.0.stdout.take().unwrap_or_else(|| panic!("no stdout"));
     let mut lines = Vec::new();
     for line in BufReader::new(stdout).lines() {
         let line = line.unwrap_or_else(|e| panic!("{e}"));
@@ -242,10 +255,10 @@ fn run_announces_its_endpoints_answers_a_gcs_and_stops_on_sigint() {
     assert_eq!(speed, Some(5.0), "HP_SPEED is the mission's cruise speed");
 
     // SIGINT: logs flushed, exit 0.
-    let pid = child.id().to_string();
+    let pid = child.0.id().to_string();
     let killed = Command::new("kill").args(["-INT", &pid]).status();
     assert!(killed.is_ok_and(|s| s.success()));
-    let status = child.wait().unwrap_or_else(|e| panic!("{e}"));
+    let status = child.0.wait().unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(status.code(), Some(0));
     assert!(dir.join("logs").join("mission.toml").is_file());
     assert!(dir.join("logs").join(TLOG_FILE).is_file());

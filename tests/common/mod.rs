@@ -3,6 +3,7 @@
 #![allow(dead_code)] // each test binary uses its own subset
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::time::Duration;
 
 use hyperpatrol::demo::{simulated_mission, Flavor, SimOptions, SimProcess, SIM_BIN};
@@ -12,12 +13,19 @@ use hyperpatrol::run::{run, LoadedMission, RunOptions, RunOutcome};
 /// The built-in mission.
 pub const TOWER: &str = include_str!("../../config/tower.toml");
 
-/// Simulated seconds per wall second.
-pub const SPEEDUP: f64 = 10.0;
+/// Simulated seconds per wall second (SPEC: 10x). `HYPERPATROL_TEST_SPEEDUP` lowers it on a
+/// saturated machine, where a 100 ms scheduling stall at 10x is a second of flight.
+pub fn speedup() -> f64 {
+    std::env::var("HYPERPATROL_TEST_SPEEDUP")
+        .ok()
+        .and_then(|s| s.parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s > 0.0)
+        .unwrap_or(10.0)
+}
 
 /// A guard against a hung flight (never a timing assertion): a bounce cycle of the tower at
-/// 10x takes about 25 s of wall time.
-pub const FLIGHT_GUARD: Duration = Duration::from_secs(240);
+/// 10x takes about 25 s of wall time, at 2x about two minutes.
+pub const FLIGHT_GUARD: Duration = Duration::from_secs(600);
 
 /// The daemon binary under test.
 pub fn daemon_bin() -> PathBuf {
@@ -59,7 +67,14 @@ pub struct Flight {
     pub report: FlightReport,
 }
 
+/// One flight at a time: at 10x a 100 ms scheduling stall is a second of simulated time
+/// (PX4's offboard-loss timeout), and two fleets in parallel on a small machine invite it.
+static ONE_FLIGHT: Mutex<()> = Mutex::new(());
+
 pub fn fly(flavor: Flavor, mission_text: &str, name: &str) -> Flight {
+    let _one = ONE_FLIGHT
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let dir = log_dir(name);
     let text = simulated_mission(mission_text, true, Some("land"))
         .unwrap_or_else(|e| panic!("mission: {e:#}"));
@@ -75,7 +90,7 @@ pub fn fly(flavor: Flavor, mission_text: &str, name: &str) -> Flight {
             bin: sim_bin(),
             flavor,
             vehicles,
-            speedup: SPEEDUP,
+            speedup: speedup(),
             record: Some(dir.join(TRUTH_FILE)),
             log: Some(dir.join("sim.log")),
             extra: Vec::new(),
