@@ -160,7 +160,7 @@ fn describe_map(map: &MapKind) -> String {
 /// Orbits stepped together by [`plan_mission`] and [`plan_each`]: enough independent
 /// `sin(pi x)` chains to hide the sine's latency (one orbit alone waits for every sine), few
 /// enough that the batch's output rows stay in cache.
-const BATCH: usize = 32;
+const BATCH: usize = 256;
 
 fn diverged(inp: &PlanInputs, source: ChaosError) -> PlanError {
     PlanError::Diverged {
@@ -230,8 +230,16 @@ fn plan_batch(inputs: &[PlanInputs]) -> Vec<Result<Plan, PlanError>> {
 
 /// The plan of a vehicle whose orbit states (iterates N0 .. N0 + waypoints) are known.
 fn plan_from_orbit(inp: &PlanInputs, states: &[State]) -> Result<Plan, PlanError> {
+    let waypoints = waypoints_of(inp, states);
+    let positions: Vec<Vector3<f64>> = waypoints.iter().map(|w| w.pos).collect();
+    let timed = time_path(inp, &positions);
+    assemble(inp, waypoints, &positions, timed)
+}
+
+/// W[j] = P[s] + S·(q·E1[s] + x·E2[s]) for each orbit state, s the station of waypoint j.
+fn waypoints_of(inp: &PlanInputs, states: &[State]) -> Vec<Waypoint> {
     let steps = inp.stations.len();
-    let waypoints: Vec<Waypoint> = states
+    states
         .iter()
         .enumerate()
         .map(|(j, s)| {
@@ -243,30 +251,45 @@ fn plan_from_orbit(inp: &PlanInputs, states: &[State]) -> Result<Plan, PlanError
                 pos: st.position + (st.e1 * s[1] + st.e2 * s[0]) * inp.scale,
             }
         })
-        .collect();
-    let positions: Vec<Vector3<f64>> = waypoints.iter().map(|w| w.pos).collect();
-    let timing_err = |source| PlanError::Timing {
-        vehicle: inp.vehicle_id,
-        source,
-    };
-    let (trajectory, speed_bound) = match inp.timing.mode {
-        TimingMode::Smooth => (
-            Trajectory::smooth(&positions, &inp.timing.limits).map_err(timing_err)?,
+        .collect()
+}
+
+/// The trajectory through the waypoints in the mission's timing mode, with an upper bound of
+/// its speed.
+fn time_path(
+    inp: &PlanInputs,
+    positions: &[Vector3<f64>],
+) -> Result<(Trajectory, f64), TimingError> {
+    match inp.timing.mode {
+        TimingMode::Smooth => Ok((
+            Trajectory::smooth(positions, &inp.timing.limits)?,
             inp.timing.limits.max_speed,
-        ),
+        )),
         TimingMode::Paper => {
-            let t =
-                Trajectory::paper(&positions, inp.timing.segment_duration).map_err(timing_err)?;
+            let t = Trajectory::paper(positions, inp.timing.segment_duration)?;
             // A rest-to-rest quintic peaks at 15/8 of its mean speed.
             let longest = positions
                 .windows(2)
                 .map(|w| (w[1] - w[0]).norm())
                 .fold(0.0, f64::max);
-            (t, 1.875 * longest / inp.timing.segment_duration)
+            Ok((t, 1.875 * longest / inp.timing.segment_duration))
         }
-    };
+    }
+}
+
+/// Puts a vehicle's plan together from its waypoints and timed trajectory.
+fn assemble(
+    inp: &PlanInputs,
+    waypoints: Vec<Waypoint>,
+    positions: &[Vector3<f64>],
+    timed: Result<(Trajectory, f64), TimingError>,
+) -> Result<Plan, PlanError> {
+    let (trajectory, speed_bound) = timed.map_err(|source| PlanError::Timing {
+        vehicle: inp.vehicle_id,
+        source,
+    })?;
     let held_yaw = match inp.yaw {
-        YawMode::AlongTrack => held_headings(&positions),
+        YawMode::AlongTrack => held_headings(positions),
         _ => Vec::new(),
     };
     Ok(Plan {

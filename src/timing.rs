@@ -503,6 +503,10 @@ impl Spline {
     /// Checks every piece against the limits. Writes into `factors` the stretch factor each
     /// waypoint segment needs (1 when fine) and returns the largest, or `None` if anything
     /// overflowed (a non-finite time, position or moment makes a piece's norms non-finite).
+    ///
+    /// Branch-free but for the rare speed refinement: after `presize` many pieces sit near the
+    /// acceleration limit, so a per-piece "fine?" branch would be unpredictable. A fine piece
+    /// has factor 1, which leaves `factors` and the worst factor as they are (both start at 1).
     fn violations(&self, limits: &Limits, factors: &mut [f64]) -> Option<f64> {
         if !self.knots[self.pieces()].is_finite() {
             return None;
@@ -511,6 +515,7 @@ impl Spline {
         let v_lim = limits.max_speed * ACCEPT;
         let a_lim = limits.max_accel * ACCEPT;
         let (v_lim2, a_lim2) = (v_lim * v_lim, a_lim * a_lim);
+        let (a_aim, v_aim) = (limits.max_accel * AIM, limits.max_speed * AIM);
         let mut worst: f64 = 1.0;
         // Sum of every norm below: NaN and infinity propagate through it (`max` drops NaN).
         let mut sentinel = 0.0;
@@ -519,36 +524,42 @@ impl Spline {
         let mut v0: Vector3<f64> = Vector3::zeros();
         let mut nv0: f64 = 0.0;
         let mut nm0: f64 = 0.0;
-        for p in 0..self.pieces() {
-            let h = self.knots[p + 1] - self.knots[p];
-            let (m0, m1) = (self.m[p], self.m[p + 1]);
-            let chord = (self.y[p + 1] - self.y[p]) * (1.0 / h);
+        // Non-NaN max in one instruction: a NaN anywhere makes the sentinel NaN and the result
+        // `None`, so what `larger` does with NaN never matters.
+        let larger = |a: f64, b: f64| if a > b { a } else { b };
+        let pieces = self.pieces();
+        let rows = self.knots[..=pieces]
+            .windows(2)
+            .zip(self.y[..=pieces].windows(2))
+            .zip(self.m[..=pieces].windows(2));
+        for (p, ((k, y), m)) in rows.enumerate() {
+            let h = k[1] - k[0];
+            let (m0, m1) = (m[0], m[1]);
+            let chord = (y[1] - y[0]) * (1.0 / h);
             // Velocity as a quadratic Bézier: start, middle control point, end.
             let v2 = chord + (m0 + m1 * 2.0) * (h / 6.0);
             let v1 = v0 + m0 * (0.5 * h);
             let (nm1, nv1, nv2) = (m1.norm_squared(), v1.norm_squared(), v2.norm_squared());
             sentinel += nm1 + nv1 + nv2;
-            let a2 = nm0.max(nm1);
-            let hull2 = nv0.max(nv1).max(nv2);
+            let a2 = larger(nm0, nm1);
+            let hull2 = larger(larger(nv0, nv1), nv2);
             let start = v0;
             (v0, nv0, nm0) = (v2, nv2, nm1);
-            if hull2 <= v_lim2 && a2 <= a_lim2 {
-                continue;
-            }
-            let mut factor: f64 = 1.0;
-            if a2 > a_lim2 {
-                factor = factor.max((a2.sqrt() / (limits.max_accel * AIM)).sqrt());
-            }
+            // Acceleration is linear on a piece: its norm peaks at a knot.
+            let accel_factor = (a2.sqrt() / a_aim).sqrt();
+            let mut factor: f64 = if a2 > a_lim2 {
+                larger(accel_factor, 1.0)
+            } else {
+                1.0
+            };
             if hull2 > v_lim2 {
                 if let Some(speed) = speed_over_limit(start, v1, v2, v_lim) {
-                    factor = factor.max(speed / (limits.max_speed * AIM));
+                    factor = larger(factor, speed / v_aim);
                 }
             }
-            if factor > 1.0 {
-                let seg = self.segment_of_piece(p);
-                factors[seg] = factors[seg].max(factor);
-                worst = worst.max(factor);
-            }
+            let seg = self.segment_of_piece(p);
+            factors[seg] = larger(factors[seg], factor);
+            worst = larger(worst, factor);
         }
         sentinel.is_finite().then_some(worst)
     }

@@ -1,6 +1,6 @@
 //! The three maps: NDMH (the paper's hyperchaotic map), Hénon and Lozi (its comparisons).
 
-use std::f64::consts::PI;
+use std::f64::consts::{FRAC_PI_2, PI};
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
@@ -40,6 +40,37 @@ impl Default for Ndmh {
     }
 }
 
+/// Batches smaller than this step without grouping their sines (too few for runs).
+const SINE_GROUPING_MIN: usize = 64;
+/// States whose sines are grouped together (fits `u16` indices and a stack buffer).
+const SINE_BLOCK: usize = 256;
+/// Number of [`sine_class`] values.
+const SINE_CLASSES: usize = 2 * (SINE_EDGES.len() + 1);
+/// Values of `|a|` where a libm `sin(a)` typically changes path (glibc: the polynomial near 0,
+/// the table ranges, the `π/2` quadrant reductions and their sign flips), for `|a|` up to
+/// `3π/2 + 0.126`; beyond that everything is one class. Only a performance hint.
+const SINE_EDGES: [f64; 11] = [
+    0.126,
+    0.855469,
+    FRAC_PI_2,
+    2.426265,
+    PI - 0.126,
+    PI,
+    PI + 0.126,
+    1.25 * PI,
+    1.5 * PI - 0.126,
+    1.5 * PI,
+    1.5 * PI + 0.126,
+];
+
+/// Which range of [`SINE_EDGES`] `a` falls in, and its sign; branch-free (NaN: class 0 or 1).
+#[inline(always)]
+fn sine_class(a: f64) -> u8 {
+    let m = a.abs();
+    let range: u8 = SINE_EDGES.iter().map(|&e| u8::from(m >= e)).sum();
+    2 * range + u8::from(a < 0.0)
+}
+
 impl Ndmh {
     /// The state-independent forcing term `c sin(r n + r)` of iterate `n`.
     #[inline(always)]
@@ -65,11 +96,44 @@ impl Map2D for Ndmh {
 
     /// One forcing sine for the whole batch; the states' `sin(pi x)` are independent of each
     /// other, so the CPU overlaps them.
+    ///
+    /// The sines of a block are evaluated grouped by [`sine_class`] of their argument (then
+    /// used in the states' order): the order of calls to a pure function changes no result,
+    /// but the chaotic arguments of a batch make every path choice inside `sin` a coin toss
+    /// for the branch predictor, while grouped they come in runs.
     #[inline]
     fn step_many(&self, n: u64, states: &mut [State]) {
         let forcing = self.forcing(n);
-        for s in states {
-            *s = self.step_sine(forcing, (PI * s[0]).sin(), *s);
+        if states.len() < SINE_GROUPING_MIN {
+            for s in states {
+                *s = self.step_sine(forcing, (PI * s[0]).sin(), *s);
+            }
+            return;
+        }
+        for block in states.chunks_mut(SINE_BLOCK) {
+            let mut class = [0u8; SINE_BLOCK];
+            let mut starts = [0u16; SINE_CLASSES + 1];
+            for (c, s) in class.iter_mut().zip(block.iter()) {
+                *c = sine_class(PI * s[0]);
+                starts[usize::from(*c) + 1] += 1;
+            }
+            for k in 1..starts.len() {
+                starts[k] += starts[k - 1];
+            }
+            let mut order = [0u16; SINE_BLOCK];
+            for (i, &c) in class.iter().enumerate().take(block.len()) {
+                let slot = &mut starts[usize::from(c)];
+                order[usize::from(*slot)] = i as u16;
+                *slot += 1;
+            }
+            let mut sines = [0.0; SINE_BLOCK];
+            for &i in &order[..block.len()] {
+                let i = usize::from(i);
+                sines[i] = (PI * block[i][0]).sin();
+            }
+            for (s, &sine) in block.iter_mut().zip(sines.iter()) {
+                *s = self.step_sine(forcing, sine, *s);
+            }
         }
     }
 
