@@ -1153,8 +1153,8 @@ fn check_plan(
     };
     check_stations_in_fence(m, &stations, is);
     let mut plans = Vec::with_capacity(m.vehicles.len());
-    for i in 0..m.vehicles.len() {
-        match plan::plan_vehicle(&plan::PlanInputs::for_vehicle(m, &stations, i)) {
+    for (i, r) in plan::plan_each(m, &stations).into_iter().enumerate() {
+        match r {
             Ok(p) => plans.push(p),
             Err(e) => {
                 is.push(plan_error_path(m, i, &e), e.to_string());

@@ -519,6 +519,35 @@ mod tests {
     }
 
     #[test]
+    fn ndmh_step_many_is_bit_identical_to_step() {
+        // Enough states for the sine grouping (several blocks, a partial one), with arguments
+        // in every class, both signs, beyond the last edge, and non-finite ones.
+        let m = Ndmh::default();
+        let mut states: Vec<State> = (0..700)
+            .map(|i| {
+                let x = -2.2 + 4.4 * ((i * 7919) % 700) as f64 / 700.0;
+                [x, 0.3 - 0.001 * i as f64]
+            })
+            .collect();
+        states.extend([[f64::NAN, 0.1], [f64::INFINITY, 0.0], [-0.0, 0.5], [40.0, 1.0]]);
+        for n in [1, 2, 977] {
+            let expect: Vec<State> = states.iter().map(|s| m.step(n, *s)).collect();
+            let mut got = states.clone();
+            m.step_many(n, &mut got);
+            let bits = |v: &[State]| -> Vec<[u64; 2]> {
+                v.iter().map(|s| [s[0].to_bits(), s[1].to_bits()]).collect()
+            };
+            assert_eq!(bits(&got), bits(&expect), "iterate {n}");
+            // Small batches take the ungrouped path; same bits.
+            let mut few = states[..9].to_vec();
+            MapKind::Ndmh(m).step_many(n, &mut few);
+            assert_eq!(bits(&few), bits(&expect[..9]));
+        }
+        assert!(sine_class(f64::NAN) < 2);
+        assert_eq!(usize::from(sine_class(-100.0)), SINE_CLASSES - 1);
+    }
+
+    #[test]
     fn henon_and_lozi_steps() {
         assert_eq!(Henon::default().step(1, [0.0, 0.0]), [1.0, 0.0]);
         let [x, y] = Henon::default().step(7, [1.0, 0.0]);
