@@ -529,7 +529,12 @@ mod tests {
                 [x, 0.3 - 0.001 * i as f64]
             })
             .collect();
-        states.extend([[f64::NAN, 0.1], [f64::INFINITY, 0.0], [-0.0, 0.5], [40.0, 1.0]]);
+        states.extend([
+            [f64::NAN, 0.1],
+            [f64::INFINITY, 0.0],
+            [-0.0, 0.5],
+            [40.0, 1.0],
+        ]);
         for n in [1, 2, 977] {
             let expect: Vec<State> = states.iter().map(|s| m.step(n, *s)).collect();
             let mut got = states.clone();
