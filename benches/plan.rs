@@ -2,7 +2,7 @@
 //! under 2 s on one core). Run: `cargo bench -p hyperpatrol --bench plan`.
 
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use hyperpatrol::mission::{Mission, VehicleId};
@@ -53,12 +53,50 @@ home = [0, -40, 0]
     m
 }
 
+/// This process's CPU time so far, (user, system) seconds, from `/proc/self/stat` (Linux; in
+/// USER_HZ = 100 ticks per second). `None` elsewhere.
+fn cpu_times() -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let mut fields = rest.split_whitespace().skip(11);
+    let utime: f64 = fields.next()?.parse().ok()?;
+    let stime: f64 = fields.next()?.parse().ok()?;
+    Some((utime / 100.0, stime / 100.0))
+}
+
+/// One timed `plan_mission` run with its CPU time: on a shared machine the wall time of the
+/// criterion samples includes waiting for a core, the CPU time does not.
+fn report_cpu_time(m: &Mission) {
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let (Some(before), t0) = (cpu_times(), Instant::now()) else {
+        return;
+    };
+    let planned = black_box(plan_mission(black_box(m)).map(|p| p.len()));
+    let wall = t0.elapsed().as_secs_f64();
+    let Some(after) = cpu_times() else { return };
+    println!(
+        "plan_mission {} vehicles, one run: wall {wall:.3} s, CPU user {:.2} s + system {:.2} s \
+         (load average {}){}",
+        m.vehicles.len(),
+        after.0 - before.0,
+        after.1 - before.1,
+        load.split_whitespace()
+            .take(3)
+            .collect::<Vec<_>>()
+            .join(" "),
+        if planned.is_ok() { "" } else { ", FAILED" },
+    );
+}
+
 fn bench_plan(c: &mut Criterion) {
+    let big = fleet(1000, 10_000);
+    report_cpu_time(&big);
+
     let mut g = c.benchmark_group("plan");
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(20));
 
-    let big = fleet(1000, 10_000);
     g.bench_function("plan_mission 1000 vehicles x (49000 + 10000)", |b| {
         b.iter(|| black_box(plan_mission(black_box(&big)).map(|p| p.len())))
     });

@@ -182,14 +182,15 @@ pub fn plan_vehicle(inp: &PlanInputs) -> Result<Plan, PlanError> {
         MapKind::Lozi(m) => chaos::orbit(m, init, first, count, bound),
     }
     .map_err(|e| diverged(inp, e))?;
-    plan_from_orbit(inp, &states)
+    plan_from_waypoints(inp, waypoints_of(inp, &states))
 }
 
-/// The orbits (iterates N0 .. N0 + waypoints) of vehicles that share the map, transient,
-/// waypoint count and bound, stepped in lockstep with [`chaos::iterate_batch`] (bit-identical
-/// to [`chaos::orbit`]). `None` when they do not share them or any orbit fails: the caller
-/// then plans them one by one, which gives each vehicle its own exact error.
-fn batch_orbits(inputs: &[PlanInputs]) -> Option<Vec<Vec<State>>> {
+/// The waypoints of vehicles that share the map, transient, waypoint count and bound, their
+/// orbits stepped in lockstep with [`chaos::iterate_batch`] (bit-identical to
+/// [`chaos::orbit`]) and each state placed as it comes (no orbit is stored). `None` when they
+/// do not share them or any orbit fails: the caller then plans them one by one, which gives
+/// each vehicle its own exact error.
+fn batch_waypoints(inputs: &[PlanInputs]) -> Option<Vec<Vec<Waypoint>>> {
     let first = inputs.first()?;
     let shared = |i: &PlanInputs| {
         i.map == first.map
@@ -203,54 +204,58 @@ fn batch_orbits(inputs: &[PlanInputs]) -> Option<Vec<Vec<State>>> {
     let (map, n0, count, bound) = (&first.map, first.transient, first.waypoints, first.bound);
     let mut states: Vec<State> = inputs.iter().map(|i| i.initial).collect();
     chaos::advance_batch(map, &mut states, 1, n0 - 1, bound).ok()?;
-    let mut out: Vec<Vec<State>> = inputs.iter().map(|_| Vec::with_capacity(count)).collect();
-    chaos::iterate_batch(map, &mut states, n0, count as u64 - 1, bound, |_, s| {
-        for (o, st) in out.iter_mut().zip(s) {
-            o.push(*st);
+    let mut out: Vec<Vec<Waypoint>> = inputs.iter().map(|_| Vec::with_capacity(count)).collect();
+    let place = |out: &mut [Vec<Waypoint>], s: &[State]| {
+        for ((o, st), inp) in out.iter_mut().zip(s).zip(inputs) {
+            o.push(waypoint(inp, o.len(), st));
         }
+    };
+    chaos::iterate_batch(map, &mut states, n0, count as u64 - 1, bound, |_, s| {
+        place(&mut out, s)
     })
     .ok()?;
-    for (o, st) in out.iter_mut().zip(&states) {
-        o.push(*st);
-    }
+    place(&mut out, &states);
     Some(out)
 }
 
 /// Plans a group of vehicles, in order: batched orbits when possible, one by one otherwise.
 fn plan_batch(inputs: &[PlanInputs]) -> Vec<Result<Plan, PlanError>> {
-    match batch_orbits(inputs) {
-        Some(orbits) => inputs
+    match batch_waypoints(inputs) {
+        Some(waypoints) => inputs
             .iter()
-            .zip(orbits)
-            .map(|(inp, states)| plan_from_orbit(inp, &states))
+            .zip(waypoints)
+            .map(|(inp, w)| plan_from_waypoints(inp, w))
             .collect(),
         None => inputs.iter().map(plan_vehicle).collect(),
     }
 }
 
-/// The plan of a vehicle whose orbit states (iterates N0 .. N0 + waypoints) are known.
-fn plan_from_orbit(inp: &PlanInputs, states: &[State]) -> Result<Plan, PlanError> {
-    let waypoints = waypoints_of(inp, states);
+/// The plan of a vehicle whose waypoints are placed.
+fn plan_from_waypoints(inp: &PlanInputs, waypoints: Vec<Waypoint>) -> Result<Plan, PlanError> {
     let positions: Vec<Vector3<f64>> = waypoints.iter().map(|w| w.pos).collect();
     let timed = time_path(inp, &positions);
     assemble(inp, waypoints, &positions, timed)
 }
 
-/// W[j] = P[s] + S·(q·E1[s] + x·E2[s]) for each orbit state, s the station of waypoint j.
+/// Waypoint `j`, from the orbit state at iterate N0 + j:
+/// W[j] = P[s] + S·(q·E1[s] + x·E2[s]), s the station of waypoint j.
+#[inline]
+fn waypoint(inp: &PlanInputs, j: usize, s: &State) -> Waypoint {
+    let station = station_of(j, inp.phase, inp.stations.len(), inp.closed);
+    let st = &inp.stations[station];
+    Waypoint {
+        j,
+        station,
+        pos: st.position + (st.e1 * s[1] + st.e2 * s[0]) * inp.scale,
+    }
+}
+
+/// The waypoints of a vehicle from its orbit states (iterates N0 .. N0 + waypoints).
 fn waypoints_of(inp: &PlanInputs, states: &[State]) -> Vec<Waypoint> {
-    let steps = inp.stations.len();
     states
         .iter()
         .enumerate()
-        .map(|(j, s)| {
-            let station = station_of(j, inp.phase, steps, inp.closed);
-            let st = &inp.stations[station];
-            Waypoint {
-                j,
-                station,
-                pos: st.position + (st.e1 * s[1] + st.e2 * s[0]) * inp.scale,
-            }
-        })
+        .map(|(j, s)| waypoint(inp, j, s))
         .collect()
 }
 
