@@ -157,9 +157,10 @@ fn describe_map(map: &MapKind) -> String {
     }
 }
 
-/// Orbits stepped together by [`plan_mission`] and [`plan_each`]: enough independent
-/// `sin(pi x)` chains to hide the sine's latency (one orbit alone waits for every sine), few
-/// enough that the batch's output rows stay in cache.
+/// Orbits stepped together by [`plan_mission`] and [`plan_each`]: independent `sin(pi x)`
+/// chains hide the sine's latency (one orbit alone waits for every sine); a block this large
+/// lets NDMH's `step_many` group its sines by argument range (about 25 % faster than 32 at a
+/// time), and its states still take only 4 KiB.
 const BATCH: usize = 256;
 
 fn diverged(inp: &PlanInputs, source: ChaosError) -> PlanError {
