@@ -3,8 +3,6 @@ discovery, the daemon's parameters, start, pause/continue, an in-flight HP_SCALE
 fleet-wide land, each acknowledged; the flight is checked against `hyperpatrol plan`."""
 
 import math
-
-import pytest
 import re
 
 from pymavlink import mavutil
@@ -81,7 +79,6 @@ def longest_run(js):
     return best
 
 
-@pytest.mark.xfail(strict=False, reason='open defect (issue 4): after CONTINUE one vehicle was seen 1.32 m off the planned path on a loaded machine; the rejoin/blend after pause is not yet tight enough')
 def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
     # The plans at scale S and S/2, computed before the flight: on a 2-core host the test's
     # own CPU use must not starve the simulator and the daemon while they fly.

@@ -1,12 +1,12 @@
 """Geographic origin: the same patrol flown through SET_POSITION_TARGET_GLOBAL_INT (a
 global-origin mission whose axis sits where the local mission puts it) matches the
-SET_POSITION_TARGET_LOCAL_NED flight."""
+SET_POSITION_TARGET_LOCAL_NED flight, judged by the simulator's ground truth (which shares
+no conversion with the daemon)."""
 
+import csv
 import math
 
-import pytest
-
-from daemon_fixtures import MISSIONS, Polyline, pos, read_flight_log, sp, tlog_messages
+from daemon_fixtures import MISSIONS, Polyline, home_enu, read_flight_log, sp, tlog_messages
 
 LOCAL = MISSIONS / "ring1.toml"
 GLOBAL = MISSIONS / "ring1_global.toml"
@@ -31,15 +31,47 @@ def interp(rows, key, t, max_gap=0.1):
     return tuple(a[k] + u * (b[k] - a[k]) for k in key)
 
 
-@pytest.mark.xfail(strict=False, reason='open defect (issue 4): GLOBAL_INT and LOCAL_NED setpoints of the same plan differ by up to 0.13 m (tolerance 0.05 m); cause not yet found')
-def test_global_origin_flight_matches_the_local_one(patrol):
-    # Both flights at once (separate simulators and daemons): each ends by itself.
-    runs = {
-        name: patrol(mission, vehicles=1, autostart=True, exit_when_done=True)
-        for name, mission in (("local", LOCAL), ("global", GLOBAL))
-    }
+def read_truth(path, sysid=1):
+    """[(sim s, mission-ENU position)] of one vehicle from the simulator's truth CSV (NED
+    metres from the vehicle's home)."""
+    h = home_enu(sysid)
+    with open(path, newline="") as f:
+        return [
+            (float(r["t"]), (h[0] + float(r["e"]), h[1] + float(r["n"]), h[2] - float(r["d"])))
+            for r in csv.DictReader(f)
+            if int(r["sysid"]) == sysid
+        ]
+
+
+def truth_at(truth, t):
+    """Truth position at sim time t (linear between the 50 Hz samples); None outside."""
+    lo, hi = 0, len(truth) - 1
+    if not truth or t < truth[0][0] or t > truth[-1][0]:
+        return None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if truth[mid][0] <= t:
+            lo = mid
+        else:
+            hi = mid
+    (ta, a), (tb, b) = truth[lo], truth[hi]
+    u = 0.0 if tb == ta else (t - ta) / (tb - ta)
+    return tuple(a[k] + u * (b[k] - a[k]) for k in range(3))
+
+
+def test_global_origin_flight_matches_the_local_one(patrol, tmp_path):
+    # Both flights at once, each ending by itself, at --speedup 5. Flown side by side, a
+    # stall of the (loaded, 2-core) host falls on both at the same plan time; at 5x it is
+    # half as long in simulated time as at 10x.
+    runs = {}
+    for name, mission in (("local", LOCAL), ("global", GLOBAL)):
+        truth = tmp_path / f"truth-{name}.csv"
+        runs[name] = patrol(mission, vehicles=1, speedup=5, autostart=True, exit_when_done=True,
+                            sim_args=("--record", truth, "--record-rate", 50))
+        runs[name].truth = truth
     for name, p in runs.items():
         assert p.daemon.wait_exit() == 0, (name, p.daemon.stderr()[-2000:])
+        p.sim.stop()  # flushes the truth file
 
     kinds = {}
     for name, p in runs.items():
@@ -61,25 +93,28 @@ def test_global_origin_flight_matches_the_local_one(patrol):
     }
     a, b = logs["local"], logs["global"]
     assert len(a) > 300 and len(b) > 300, (len(a), len(b))
-    # Same plan, same trajectory time: the commanded points coincide, and so do the flown
-    # positions (each in mission ENU from its own telemetry: LOCAL_POSITION_NED vs
-    # GLOBAL_POSITION_INT + HOME_POSITION) up to the timing of the reports.
-    d_sp, d_pos = [], []
-    for r in b:
-        q = interp(a, ("sp_x", "sp_y", "sp_z"), r["t"])
-        f = interp(a, ("pos_x", "pos_y", "pos_z"), r["t"])
-        if q is None or f is None or math.isnan(r["pos_x"]) or any(map(math.isnan, f)):
-            continue
-        d_sp.append(math.dist(sp(r), q))
-        d_pos.append(math.dist(pos(r), f))
+    # Same plan, same trajectory time: the commanded points (mission ENU) coincide.
+    d_sp = [math.dist(sp(r), q) for r in b
+            if (q := interp(a, ("sp_x", "sp_y", "sp_z"), r["t"])) is not None]
     assert len(d_sp) > 300, len(d_sp)
     assert max(d_sp) < 0.05, f"setpoints differ by {max(d_sp):.3f} m"
-    assert sorted(d_pos)[len(d_pos) // 2] < 0.1, f"median position gap {sorted(d_pos)[len(d_pos) // 2]:.3f} m"
-    # The flown paths as curves, each within 0.5 m of the other. (Compared as curves: at
-    # --speedup 10, a 0.1 s scheduling stall of the host is 1 simulated second, which shifts
-    # a flight in time without moving it off its path.)
-    flown = {k: [pos(r) for r in v if not math.isnan(r["pos_x"])] for k, v in logs.items()}
+
+    # Where each vehicle really was (simulator truth, mission ENU) at each Patrol setpoint.
+    flown = {}
+    for name, p in runs.items():
+        truth = read_truth(p.truth)
+        flown[name] = [(r, q) for r in logs[name]
+                       if (q := truth_at(truth, r["time_boot_ms"] / 1000.0)) is not None]
+        assert len(flown[name]) > 300, (name, len(flown[name]))
+        # Each flight goes where its daemon commanded, in the true world frame: the origin
+        # (global) or the home (local) put the mission where the simulator flies it.
+        lag = sorted(math.dist(sp(r), q) for r, q in flown[name])
+        assert lag[len(lag) // 2] < 0.3, f"{name}: median {lag[len(lag) // 2]:.2f} m from its setpoints"
+    # The two true flown paths, as curves, within 0.5 m of each other.
+    offs = []
     for x, y in (("local", "global"), ("global", "local")):
-        line = Polyline(flown[x])
-        off = max(line.distance(q) for q in flown[y])
-        assert off < 0.5, f"{y} flight {off:.3f} m from the {x} one"
+        line = Polyline([q for _, q in flown[x]])
+        offs.append(max(line.distance(q) for _, q in flown[y]))
+        assert offs[-1] < 0.5, f"{y} flight {offs[-1]:.3f} m from the {x} one"
+    print(f"geo: setpoints at equal plan time differ by <= {max(d_sp) * 1000:.1f} mm; true "
+          f"flown paths <= {max(offs):.3f} m apart")
