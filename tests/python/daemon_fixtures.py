@@ -27,6 +27,8 @@ from conftest import ARDUPILOT_HOME, BIN_DIR, GUARD_S, offset_m, wait_for
 
 HP_BIN = BIN_DIR / "hyperpatrol"
 MISSIONS = Path(__file__).resolve().parent / "missions"
+# Simulated seconds per wall second in the daemon tests (see `patrol`).
+SPEEDUP = 5
 
 DAEMON_SYSID = 199
 DAEMON_COMPID = 191
@@ -188,9 +190,13 @@ class Patrol:
 def patrol(sim_factory, daemon_factory):
     """`start(mission, vehicles=N, flavor=..., speedup=..., per_vehicle_links=False,
     sim_args=(), **daemon_kw)`: a simulator with TCP servers on free ports and a control
-    port, and a daemon connected to them with a GCS endpoint on a free port."""
+    port, and a daemon connected to them with a GCS endpoint on a free port.
 
-    def start(mission, vehicles=1, flavor="ardupilot", speedup=10, per_vehicle_links=False,
+    SPEEDUP (5) is as fast as a shared 2-core host allows: there a 100 ms stall of the
+    daemon is common, which at 10x is a simulated second without setpoints (PX4 leaves
+    OFFBOARD; any vehicle falls a metre or two behind and cuts a corner)."""
+
+    def start(mission, vehicles=1, flavor="ardupilot", speedup=None, per_vehicle_links=False,
               sim_args=(), gcs=("tcpin:127.0.0.1:0",), **daemon_kw):
         links = (
             [a for i in range(vehicles) for a in ("--link-vehicle", f"{i + 1}=tcpin:127.0.0.1:0")]
@@ -199,7 +205,7 @@ def patrol(sim_factory, daemon_factory):
         )
         sim = sim_factory(
             "--flavor", flavor, "--vehicles", vehicles, "--no-default-links", *links,
-            "--control", "tcpin:127.0.0.1:0", "--speedup", speedup, *sim_args,
+            "--control", "tcpin:127.0.0.1:0", "--speedup", speedup or SPEEDUP, *sim_args,
         )
         specs = [f"tcpout:{h}:{p}" for h, p, _ in sim.endpoints("listening tcp")]
         d = daemon_factory(mission, links=specs, gcs=list(gcs), **daemon_kw)

@@ -60,13 +60,12 @@ def truth_at(truth, t):
 
 
 def test_global_origin_flight_matches_the_local_one(patrol, tmp_path):
-    # Both flights at once, each ending by itself, at --speedup 5. Flown side by side, a
-    # stall of the (loaded, 2-core) host falls on both at the same plan time; at 5x it is
-    # half as long in simulated time as at 10x.
+    # Both flights at once, each ending by itself: side by side, a stall of the (loaded,
+    # 2-core) host falls on both at the same plan time.
     runs = {}
     for name, mission in (("local", LOCAL), ("global", GLOBAL)):
         truth = tmp_path / f"truth-{name}.csv"
-        runs[name] = patrol(mission, vehicles=1, speedup=5, autostart=True, exit_when_done=True,
+        runs[name] = patrol(mission, vehicles=1, autostart=True, exit_when_done=True,
                             sim_args=("--record", truth, "--record-rate", 50))
         runs[name].truth = truth
     for name, p in runs.items():

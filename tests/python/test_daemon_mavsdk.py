@@ -58,10 +58,8 @@ async def watch(port, log, n_samples):
 
 def test_mavsdk_sees_offboard_and_the_planned_path_while_the_daemon_flies(patrol):
     port = free_port(socket.SOCK_DGRAM)
-    # --speedup 5, not 10: PX4 leaves OFFBOARD after 1 simulated second without setpoints,
-    # and on a loaded 2-core host a 100 ms stall of the daemon is that second at 10x.
     p = patrol(
-        MISSION, vehicles=1, flavor="px4", speedup=5,
+        MISSION, vehicles=1, flavor="px4",
         sim_args=("--link-vehicle", f"1=udpout:127.0.0.1:{port}"),
         autostart=True,
     )

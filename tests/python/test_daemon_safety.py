@@ -51,10 +51,7 @@ def setpoints_to(path, sysid):
 
 
 def start_fleet(patrol, flavor, **kw):
-    # PX4 at --speedup 5: it leaves OFFBOARD after 1 simulated second without setpoints, and
-    # a 100 ms stall of a loaded host is that second at 10x.
-    speedup = 5 if flavor == "px4" else 10
-    p = patrol(MISSION, vehicles=3, flavor=flavor, autostart=True, speedup=speedup, **kw)
+    p = patrol(MISSION, vehicles=3, flavor=flavor, autostart=True, **kw)
     m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     col = Collector(m)
     for i in IDS:
