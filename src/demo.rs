@@ -422,14 +422,17 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     match outcome.reason {
         StopReason::Finished(Finish::Done) => println!("demo: every vehicle landed"),
         StopReason::Finished(Finish::Failed) => println!("demo: a vehicle failed"),
+        StopReason::Finished(Finish::Abandoned) => {
+            println!("demo: a vehicle left the daemon's control (failsafe)");
+        }
         other => println!("demo: stopped ({other:?})"),
     }
     let report = crate::report::analyze_dir(&out)
         .with_context(|| format!("cannot analyse {}", out.display()))?;
     println!("{}", report.to_text());
     println!("logs and plots: {}", out.display());
-    if outcome.reason == StopReason::Finished(Finish::Failed) {
-        bail!("a vehicle failed (see {})", out.display());
+    if let StopReason::Finished(Finish::Failed | Finish::Abandoned) = outcome.reason {
+        bail!("not every vehicle finished (see {})", out.display());
     }
     Ok(())
 }

@@ -163,6 +163,9 @@ pub enum Finish {
     Done,
     /// At least one vehicle failed (arming, takeoff, end action).
     Failed,
+    /// None failed, but at least one left the daemon's control (a pilot or a failsafe changed
+    /// its mode) and nobody started it again.
+    Abandoned,
 }
 
 /// Why the run stopped.
@@ -260,8 +263,13 @@ struct LogSink {
     tx: watch::Sender<FleetStatus>,
 }
 
+/// States the daemon leaves only on an operator's command: with `exit_when_done`, a fleet whose
+/// every vehicle is in one of them has nothing more to do.
 fn is_terminal(s: State) -> bool {
-    matches!(s, State::Done | State::Failed)
+    matches!(
+        s,
+        State::Done | State::Failed | State::PilotOverride | State::Interrupted
+    )
 }
 
 impl LogSink {
@@ -271,16 +279,16 @@ impl LogSink {
     }
 
     fn publish(&mut self) {
-        if self.status.finished.is_none()
-            && self.status.vehicles.iter().all(|v| is_terminal(v.state))
-        {
-            let failed = self
-                .status
-                .vehicles
-                .iter()
-                .any(|v| v.state == State::Failed);
-            self.status.finished = Some(if failed { Finish::Failed } else { Finish::Done });
-        }
+        let states = || self.status.vehicles.iter().map(|v| v.state);
+        self.status.finished = if !states().all(is_terminal) {
+            None
+        } else if states().any(|s| s == State::Failed) {
+            Some(Finish::Failed)
+        } else if states().any(|s| s != State::Done) {
+            Some(Finish::Abandoned)
+        } else {
+            Some(Finish::Done)
+        };
         self.tx.send_replace(self.status.clone());
     }
 }
@@ -491,7 +499,7 @@ pub struct RunOptions {
     pub sysid: Option<u8>,
     /// Start as soon as the vehicles are Ready (`--autostart`).
     pub autostart: bool,
-    /// Stop once every vehicle is Done or Failed (`--exit-when-done`).
+    /// Stop once every vehicle is Done, Failed, or out of the daemon's hands (`--exit-when-done`).
     pub exit_when_done: bool,
     /// Stop after this long (`--duration`).
     pub duration: Option<Duration>,
@@ -885,8 +893,8 @@ pub struct RunArgs {
     /// Start the patrol as soon as the vehicles are ready (no MISSION_START needed).
     #[arg(long)]
     pub autostart: bool,
-    /// Exit once every vehicle has finished: 0 when all confirmed their end action, 1 if one
-    /// failed.
+    /// Exit once no vehicle has anything left to do: 0 when all confirmed their end action, 1
+    /// if one failed or was taken over (pilot or failsafe mode change) and not started again.
     #[arg(long)]
     pub exit_when_done: bool,
     /// Stop after this many seconds (wall clock).
@@ -951,15 +959,18 @@ pub fn cli_run(a: &RunArgs) -> anyhow::Result<()> {
     let outcome = runtime()?
         .block_on(run(&mission, opts))
         .map_err(cli_error)?;
-    if outcome.reason == StopReason::Finished(Finish::Failed) {
-        let failed: Vec<String> = outcome
+    if let StopReason::Finished(Finish::Failed | Finish::Abandoned) = outcome.reason {
+        let not_done: Vec<String> = outcome
             .status
             .vehicles
             .iter()
-            .filter(|v| v.state == State::Failed)
-            .map(|v| v.sysid.to_string())
+            .filter(|v| v.state != State::Done)
+            .map(|v| format!("{} ({})", v.sysid, v.state))
             .collect();
-        anyhow::bail!("vehicle(s) {} failed", failed.join(", "));
+        anyhow::bail!(
+            "vehicle(s) did not finish their patrol: {}",
+            not_done.join(", ")
+        );
     }
     Ok(())
 }

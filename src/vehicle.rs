@@ -1287,6 +1287,9 @@ impl VehicleMachine {
             }
         };
         self.plan_t = t_star;
+        // The plan clock restarts here: time spent away (a link outage, over which the vehicle
+        // clock may have jumped) must not be added on the next tick.
+        self.last_tick_v = Some(v);
         self.time_scale = self.time_scale_target.clamp(0.1, 1.0);
         self.track_err_since = None;
         let target = self.plan.sample(t_star);

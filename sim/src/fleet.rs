@@ -47,6 +47,11 @@ const MAX_BATCH: u32 = 400;
 /// simulated time on setpoints that are already waiting, unread, in the sockets (PX4's
 /// offboard-loss timeout would fire, and every vehicle would lag its stream).
 const REALTIME_BATCH_US: u64 = 20_000;
+/// In real time, the most simulated time (µs) the fleet may be behind the wall clock before it
+/// gives the lag up and runs late, as SITL does. Catching up a longer stall in a burst would fly
+/// that time on the setpoints of before the stall: the companion computer, which follows the
+/// vehicle's clock, gets no chance to answer in between.
+const MAX_CATCH_UP_US: u64 = 100_000;
 
 /// What the fleet needs from a vehicle. [`SimVehicle`] is the real one; tests use doubles.
 pub trait Vehicle {
@@ -519,7 +524,19 @@ impl<V: Vehicle> Fleet<V> {
             match self.clock {
                 ClockMode::RealTime { speedup } => {
                     let elapsed = anchor.0.elapsed().as_secs_f64();
-                    let target = anchor.1 + (elapsed * speedup * 1e6) as u64;
+                    let mut target = anchor.1 + (elapsed * speedup * 1e6) as u64;
+                    let lag = target.saturating_sub(self.now_us);
+                    if lag > MAX_CATCH_UP_US {
+                        if !late_warned {
+                            warn!(
+                                lag_ms = lag / 1000,
+                                "simulation cannot keep up with the wall clock; running late"
+                            );
+                            late_warned = true;
+                        }
+                        anchor = (Instant::now(), self.now_us);
+                        target = self.now_us;
+                    }
                     let batch = u32::try_from((REALTIME_BATCH_US / self.dt_us.max(1)).max(1))
                         .unwrap_or(MAX_BATCH)
                         .min(MAX_BATCH);
@@ -529,20 +546,7 @@ impl<V: Vehicle> Fleet<V> {
                         self.drain_inbound();
                         n += 1;
                     }
-                    if n == batch {
-                        busy = true;
-                        let lag = target.saturating_sub(self.now_us);
-                        if lag > 1_000_000 {
-                            if !late_warned {
-                                warn!(
-                                    lag_ms = lag / 1000,
-                                    "simulation cannot keep up with the wall clock; running late"
-                                );
-                                late_warned = true;
-                            }
-                            anchor = (Instant::now(), self.now_us);
-                        }
-                    }
+                    busy = n == batch;
                 }
                 ClockMode::AsFastAsPossible => {
                     for _ in 0..MAX_BATCH {
@@ -580,7 +584,7 @@ impl<V: Vehicle> Fleet<V> {
             // 2. Wait for the next tick, a message or a control request.
             let next_tick = match self.clock {
                 ClockMode::RealTime { speedup } => {
-                    let next_us = self.now_us + self.dt_us - anchor.1;
+                    let next_us = (self.now_us + self.dt_us).saturating_sub(anchor.1);
                     Some(anchor.0 + Duration::from_secs_f64(next_us as f64 / (speedup * 1e6)))
                 }
                 _ => None,

@@ -16,6 +16,10 @@ const MIN_RATE_SPAN_S: f64 = 0.3;
 const ENVELOPE_S: f64 = 0.5;
 /// A prediction this far (vehicle seconds) from a fresh stamp means the model is stale: snap.
 const SNAP_S: f64 = 0.5;
+/// The furthest (vehicle seconds) the clock runs past the newest stamp. Telemetry stamps come
+/// every 0.1 s or so; when they stop, the vehicle (or a simulator stalled on a busy host) may
+/// have stopped too, and setpoints raced ahead of it would be flown as a jump once it resumes.
+const MAX_AHEAD_S: f64 = 0.3;
 
 /// Estimates vehicle time (seconds since boot) at any wall time.
 #[derive(Debug, Clone, Default)]
@@ -77,15 +81,24 @@ impl VehicleClock {
         // Every stamp arrives late by its delivery delay (queues, scheduling), and a sped-up
         // simulator multiplies that delay by its rate. The stamp that arrived with the least
         // delay bounds the vehicle's time from below: take the upper envelope of the recent
-        // stamps, projected to the newest one with the measured rate.
+        // stamps, projected to the newest one with the measured rate. Only the stamps since the
+        // last gap in the stream count: across a stall (a simulator on a busy host running late)
+        // the rate says nothing about how far the vehicle got.
+        let max_gap = MAX_AHEAD_S / self.rate;
+        let mut newer = w1;
         let at_w1 = self
             .samples
             .iter()
             .rev()
-            .take_while(|&&(w, _)| w1 - w <= ENVELOPE_S)
+            .take_while(|&&(w, _)| {
+                let unbroken = w1 - w <= ENVELOPE_S && newer - w <= max_gap;
+                newer = w;
+                unbroken
+            })
             .map(|&(w, b)| b + self.rate * (w1 - w))
             .fold(b1, f64::max);
-        Some(at_w1 + self.rate * (wall.as_secs_f64() - w1).max(0.0))
+        let ahead = self.rate * (wall.as_secs_f64() - w1).max(0.0);
+        Some((at_w1 + ahead).min(b1 + MAX_AHEAD_S))
     }
 
     /// Vehicle time (s since boot) at wall time `wall`, or `None` before the first stamp.
@@ -136,6 +149,23 @@ mod tests {
         // 5 ms of wall after the last stamp (9.9 s) is 50 ms of vehicle time.
         let t = c.now(ms(995)).unwrap_or(f64::NAN);
         assert!((t - 9.95).abs() < 1e-6, "t {t}");
+    }
+
+    #[test]
+    fn stops_shortly_after_the_stamps_stop() {
+        let mut c = VehicleClock::new();
+        for i in 0..100u64 {
+            c.observe(ms(i * 10), (i * 100) as u32);
+        }
+        // The simulator stalls for 200 ms of wall time (2 s at 10x): the clock does not run
+        // more than MAX_AHEAD_S past the last stamp (9.9 s) ...
+        let t = c.now(ms(1190)).unwrap_or(f64::NAN);
+        assert!((t - (9.9 + MAX_AHEAD_S)).abs() < 1e-9, "t {t}");
+        // ... and follows the stamps again when they resume.
+        c.observe(ms(1200), 10_000);
+        let t = c.now(ms(1201)).unwrap_or(f64::NAN);
+        // (The monotonic floor holds it at the 10.2 s it had reached.)
+        assert!((10.0..10.21).contains(&t), "t {t}");
     }
 
     #[test]

@@ -25,7 +25,7 @@ pub fn speedup() -> f64 {
 
 /// A guard against a hung flight (never a timing assertion): a bounce cycle of the tower at
 /// 10x takes about 25 s of wall time, at 2x about two minutes.
-pub const FLIGHT_GUARD: Duration = Duration::from_secs(600);
+pub const FLIGHT_GUARD: Duration = Duration::from_secs(300);
 
 /// The daemon binary under test.
 pub fn daemon_bin() -> PathBuf {
