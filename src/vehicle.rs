@@ -16,7 +16,7 @@
 //!  any but Discovering ──(no heartbeat for link_timeout)──> LinkLost
 //!  LinkLost ──(heartbeat back, still OFFBOARD/GUIDED)──> Patrol/Paused (rejoin, no jump)
 //!  LinkLost ──(heartbeat back, mode changed by the failsafe)──> Interrupted (wait for start)
-//!  Patrol ──(end of plan) / stop──> Ending ──(heartbeat shows hold/land/RTL)──> Done
+//!  Patrol ──(end of plan) / stop──> Ending ──(heartbeat shows hold; land/RTL: touchdown)──> Done
 //! ```
 //!
 //! Time: the trajectory runs on the *vehicle's* clock ([`VehicleClock`], from time_boot_ms),
@@ -53,6 +53,9 @@ const COMMAND_RETRY_S: f64 = 1.0;
 const COMMAND_ATTEMPTS: u32 = 5;
 /// Takeoff must reach 90 % of its altitude within this long.
 const TAKEOFF_TIMEOUT_S: f64 = 60.0;
+/// After handing a vehicle to LAND/RTL, wait this long (vehicle seconds) for the touchdown
+/// before calling the end action done unconfirmed (an autopilot that never auto-disarms).
+const TOUCHDOWN_TIMEOUT_S: f64 = 300.0;
 /// A position older than this (vehicle seconds) is not used for decisions.
 const POSITION_FRESH_S: f64 = 1.0;
 /// Rejoins farther than this from the trajectory fly a transit instead of a blend.
@@ -406,6 +409,8 @@ pub struct VehicleMachine {
     last_tick_v: Option<f64>,
     last_hb_wall: Option<Duration>,
     ending_start_mode: Option<u32>,
+    /// In Ending(Land/Rtl): the autopilot shows the end mode; waiting for touchdown.
+    handed_back: bool,
     link_back_wall: Option<Duration>,
     resume_after_link: Option<State>,
     fix: Option<Fix>,
@@ -457,6 +462,7 @@ impl VehicleMachine {
             last_tick_v: None,
             last_hb_wall: None,
             ending_start_mode: None,
+            handed_back: false,
             link_back_wall: None,
             resume_after_link: None,
             fix: None,
@@ -681,6 +687,14 @@ impl VehicleMachine {
                 self.home_alt_amsl = Some(f64::from(h.altitude) / 1000.0);
             }
             MavMessage::COMMAND_ACK(ack) => self.on_ack(ack),
+            MavMessage::EXTENDED_SYS_STATE(x)
+                if self.handed_back
+                    && x.landed_state == mav::MavLandedState::MAV_LANDED_STATE_ON_GROUND =>
+            {
+                if let State::Ending(_) = self.state {
+                    self.set_state(State::Done, "landed (on ground)", Severity::Info);
+                }
+            }
             MavMessage::STATUSTEXT(s) => {
                 let text = String::from_utf8_lossy(s.text.as_ref())
                     .trim_end_matches('\0')
@@ -988,11 +1002,23 @@ impl VehicleMachine {
                 } else if fl.is_mode(hb.custom_mode, target) {
                     self.pending = None;
                     self.motion = Motion::Idle;
-                    self.set_state(
-                        State::Done,
-                        &format!("vehicle in {}", fl.mode_of(hb.custom_mode)),
-                        Severity::Info,
-                    );
+                    let mode = fl.mode_of(hb.custom_mode);
+                    if action == EndAction::Hold || !self.armed {
+                        let why = if action == EndAction::Hold {
+                            format!("vehicle in {mode}")
+                        } else {
+                            format!("landed ({mode}, disarmed)")
+                        };
+                        self.set_state(State::Done, &why, Severity::Info);
+                    } else if !self.handed_back {
+                        // LAND/RTL fly on by themselves: done once the vehicle is down.
+                        self.handed_back = true;
+                        self.state_since_v = v.unwrap_or(self.state_since_v);
+                        self.notice(
+                            Severity::Info,
+                            format!("V{} in {mode}: waiting for touchdown", self.cfg.sysid.0),
+                        );
+                    }
                 }
             }
             _ => {}
@@ -1243,6 +1269,7 @@ impl VehicleMachine {
         self.set_state(State::Ending(action), why, Severity::Info);
         self.state_since_v = v;
         self.ending_start_mode = self.mode;
+        self.handed_back = false;
         match action {
             EndAction::Hold => self.send_set_mode(ModeTarget::Hold, v),
             EndAction::Rtl => self.send_set_mode(ModeTarget::Rtl, v),
@@ -1390,6 +1417,16 @@ impl VehicleMachine {
                     self.send_set_mode(ModeTarget::Control, v);
                 }
             }
+        }
+        if self.handed_back
+            && matches!(self.state, State::Ending(_))
+            && v - self.state_since_v > TOUCHDOWN_TIMEOUT_S
+        {
+            self.set_state(
+                State::Done,
+                "no touchdown seen (still armed): done unconfirmed",
+                Severity::Warning,
+            );
         }
         if self.state == State::TakingOff && v - self.state_since_v > TAKEOFF_TIMEOUT_S {
             self.pending = None;

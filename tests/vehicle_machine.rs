@@ -99,6 +99,8 @@ struct Fake {
     armed: bool,
     pos_ned: Vector3<f64>,
     stuck: bool,
+    /// In LAND/RTL: touches down (and auto-disarms) at this vehicle time.
+    touchdown_at: Option<f64>,
     link_up: bool,
     next_hb: f64,
     next_pos: f64,
@@ -123,6 +125,7 @@ impl Fake {
             // Airborne, 10 m up, a little north-east of home.
             pos_ned: Vector3::new(2.0, 1.0, -10.0),
             stuck: false,
+            touchdown_at: None,
             link_up: true,
             next_hb: 50.0,
             next_pos: 50.0,
@@ -130,6 +133,13 @@ impl Fake {
             events: Vec::new(),
             rows: Vec::new(),
         }
+    }
+
+    fn start_descent_if_landing(&mut self) {
+        let landing = [ModeTarget::Land, ModeTarget::Rtl]
+            .into_iter()
+            .any(|t| self.flavour.is_mode(self.mode, t));
+        self.touchdown_at = landing.then_some(self.boot + 2.0);
     }
 
     fn control_mode(&self) -> u32 {
@@ -204,6 +214,11 @@ impl Fake {
                     Flavour::Px4 => px4_custom_mode(c.param2 as u8, c.param3 as u8),
                     Flavour::ArduPilot => c.param2 as u32,
                 };
+                self.start_descent_if_landing();
+            }
+            MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_NAV_LAND => {
+                self.mode = self.flavour.custom_mode(ModeTarget::Land);
+                self.start_descent_if_landing();
             }
             MavMessage::COMMAND_LONG(c)
                 if c.command == mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM =>
@@ -230,6 +245,11 @@ impl Fake {
         for _ in 0..steps {
             self.boot += dt;
             self.wall += Duration::from_secs_f64(dt / self.speedup);
+            if self.touchdown_at.is_some_and(|t| self.boot >= t) {
+                self.touchdown_at = None;
+                self.pos_ned.z = 0.0;
+                self.armed = false;
+            }
             if self.link_up && self.boot >= self.next_hb {
                 self.next_hb += 1.0;
                 let hb = self.heartbeat();
@@ -738,8 +758,16 @@ fn end_of_plan_runs_the_end_action() {
     let mut f = Fake::new(Flavour::ArduPilot);
     let mut m = machine(shared(plan), safety);
     to_patrol(&mut f, &mut m);
-    f.run(&mut m, 12.0);
+    f.run(&mut m, 9.0);
+    // In RTL but still flying: the end action is not done until the vehicle is down.
+    assert!(
+        matches!(m.state(), State::Ending(EndAction::Rtl)),
+        "{}",
+        m.state()
+    );
+    f.run(&mut m, 3.0);
     assert_eq!(m.state(), State::Done);
+    assert!(!f.armed);
     assert!(!f.set_mode_requests(ModeTarget::Rtl).is_empty());
     let done_at = f.boot;
     f.run(&mut m, 3.0);
