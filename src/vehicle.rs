@@ -63,6 +63,9 @@ const BLEND_MAX_DISTANCE_M: f64 = 3.0;
 /// Shortest blend, and the share of cruise speed a blend may add.
 const BLEND_MIN_S: f64 = 2.0;
 const BLEND_SPEED_SHARE: f64 = 0.5;
+/// The share of the mission's max acceleration a blend may demand: a vehicle rejoining from a
+/// hover has to pick up the trajectory's speed, and a hard blend is flown metres behind.
+const BLEND_ACC_SHARE: f64 = 0.4;
 /// Window searched for the nearest trajectory time when rejoining (trajectory seconds).
 const REJOIN_WINDOW_S: f64 = 60.0;
 /// How fast the trajectory time scale may change (per vehicle second).
@@ -595,7 +598,9 @@ impl VehicleMachine {
         self.time_scale_target = self.retime_target();
         self.time_scale = self.time_scale.min(self.time_scale_target.max(0.1));
         if let (State::Patrol, Some(v)) = (self.state, v) {
-            let d = (self.plan.sample(self.plan_t).pos - here).norm();
+            let new = self.plan.sample(self.plan_t);
+            let d = (new.pos - here).norm();
+            let dvel = (new.vel - old.sample(old_t).vel).norm();
             self.motion = Motion::Follow {
                 blend: Some(Blend {
                     from: Anchor::Plan {
@@ -603,7 +608,7 @@ impl VehicleMachine {
                         t: old_t,
                     },
                     start_v: v,
-                    dur: self.blend_duration(d).max(3.0),
+                    dur: self.blend_duration(d, dvel).max(3.0),
                 }),
             };
             self.notice(
@@ -613,9 +618,15 @@ impl VehicleMachine {
         }
     }
 
-    fn blend_duration(&self, distance: f64) -> f64 {
+    /// Long enough that closing `distance` adds at most a share of cruise speed, and that
+    /// changing velocity by `dvel` (plus closing the distance) stays within a share of max_acc
+    /// (peak factors of the quintic blend: 1.875 on speed, 5.77 on acceleration).
+    fn blend_duration(&self, distance: f64, dvel: f64) -> f64 {
         let extra = BLEND_SPEED_SHARE * self.cruise.max(0.1);
-        (1.875 * distance / extra).max(BLEND_MIN_S)
+        let acc = BLEND_ACC_SHARE * self.cfg.max_acc.max(0.1);
+        let by_speed = 1.875 * distance / extra;
+        let by_acc = 1.875 * dvel / acc + (5.77 * distance / acc).sqrt();
+        by_speed.max(by_acc).max(BLEND_MIN_S)
     }
 
     // ----------------------------------------------------------------------------------
@@ -1334,7 +1345,7 @@ impl VehicleMachine {
                 blend: Some(Blend {
                     from: Anchor::Point(from),
                     start_v: v,
-                    dur: self.blend_duration(d),
+                    dur: self.blend_duration(d, (target.vel - from.vel).norm()),
                 }),
             };
             self.set_state(

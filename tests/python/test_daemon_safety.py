@@ -138,7 +138,10 @@ def test_link_cut_stops_the_setpoints_and_the_rejoin_does_not_jump(patrol):
     speeds = [math.dist(sp(a), sp(b)) / ((b["time_boot_ms"] - a["time_boot_ms"]) / 1000)
               for a, b in zip(rejoin, rejoin[1:])]
     assert len(speeds) > 30 and max(speeds) < 8.0, max(speeds)
+    # Nor does the blend back run away from the vehicle: every setpoint of the rejoin stays
+    # within 1 m of the position the vehicle reported.
     lag = [math.dist(sp(r), pos(r)) for r in rejoin if not math.isnan(r["pos_x"])]
+    assert len(lag) > 30 and max(lag) < 1.0, f"a rejoin setpoint {max(lag):.2f} m from the vehicle"
     print(f"cut: setpoint gap {gap / 1000:.2f} s (vehicle), first rejoin setpoint {d0:.3f} m from "
           f"the vehicle ({first['state']}, t {rows[k - 1]['t']:.2f} -> {first['t']:.2f} s), then "
           f"setpoints at <= {max(speeds):.2f} m/s, <= {max(lag):.2f} m ahead of the vehicle")
