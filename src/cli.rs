@@ -309,7 +309,7 @@ fn run_plan(a: &PlanArgs) -> Result<()> {
         (true, Format::Csv) => {
             writeln!(out, "{WAYPOINT_COLUMNS}")?;
             for p in &plans {
-                for w in &p.waypoints {
+                for w in p.waypoints() {
                     writeln!(
                         out,
                         "{},{},{},{},{},{}",
@@ -322,7 +322,7 @@ fn run_plan(a: &PlanArgs) -> Result<()> {
             let rows: Vec<WpRow> = plans
                 .iter()
                 .flat_map(|p| {
-                    p.waypoints.iter().map(|w| WpRow {
+                    p.waypoints().map(|w| WpRow {
                         vehicle: p.vehicle_id.0,
                         j: w.j,
                         station: w.station,

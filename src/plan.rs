@@ -4,6 +4,8 @@
 //! A plan is pure and deterministic: the same mission always gives bit-identical plans, so the
 //! daemon, `plan`, `check` and the tests all see the same trajectory.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -40,7 +42,9 @@ pub enum PlanError {
     },
 }
 
-/// One waypoint of a vehicle's patrol.
+/// One waypoint of a vehicle's patrol, as [`Plan::waypoint`] reports it (plans do not store
+/// these: the station and index follow from the bounce sequence, the position is in the
+/// trajectory).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Waypoint {
     /// Waypoint index (0-based); it uses map iterate N0 + j.
@@ -69,14 +73,20 @@ pub struct PlanSample {
 }
 
 /// The patrol of one vehicle.
+///
+/// Compact, because a fleet's plans are large (SPEC §7 plans 10⁷ waypoints): the waypoints
+/// live only in the trajectory, and [`Plan::waypoint`] rebuilds each one's index and station.
 #[derive(Clone, Debug)]
 pub struct Plan {
     /// Position of the vehicle in the mission's list.
     pub vehicle_index: usize,
     pub vehicle_id: VehicleId,
-    pub waypoints: Vec<Waypoint>,
     pub trajectory: Trajectory,
     pub yaw: YawMode,
+    /// The bounce sequence: [`station_of`]`(j, phase, steps, closed)`.
+    phase: usize,
+    steps: usize,
+    closed: bool,
     /// `along_track`: the heading held when (nearly) stopped at each waypoint, i.e. the
     /// direction of the last horizontal leg arriving there.
     held_yaw: Vec<f64>,
@@ -191,7 +201,7 @@ pub fn plan_vehicle(inp: &PlanInputs) -> Result<Plan, PlanError> {
 /// [`chaos::orbit`]) and each state placed as it comes (no orbit is stored). `None` when they
 /// do not share them or any orbit fails: the caller then plans them one by one, which gives
 /// each vehicle its own exact error.
-fn batch_waypoints(inputs: &[PlanInputs]) -> Option<Vec<Vec<Waypoint>>> {
+fn batch_waypoints(inputs: &[PlanInputs]) -> Option<Vec<Vec<Vector3<f64>>>> {
     let first = inputs.first()?;
     let shared = |i: &PlanInputs| {
         i.map == first.map
@@ -205,8 +215,11 @@ fn batch_waypoints(inputs: &[PlanInputs]) -> Option<Vec<Vec<Waypoint>>> {
     let (map, n0, count, bound) = (&first.map, first.transient, first.waypoints, first.bound);
     let mut states: Vec<State> = inputs.iter().map(|i| i.initial).collect();
     chaos::advance_batch(map, &mut states, 1, n0 - 1, bound).ok()?;
-    let mut out: Vec<Vec<Waypoint>> = inputs.iter().map(|_| Vec::with_capacity(count)).collect();
-    let place = |out: &mut [Vec<Waypoint>], s: &[State]| {
+    let mut out: Vec<Vec<Vector3<f64>>> = inputs
+        .iter()
+        .map(|_| Vec::with_capacity(count + TRAJECTORY_SPARE))
+        .collect();
+    let place = |out: &mut [Vec<Vector3<f64>>], s: &[State]| {
         for ((o, st), inp) in out.iter_mut().zip(s).zip(inputs) {
             o.push(waypoint(inp, o.len(), st));
         }
@@ -231,82 +244,72 @@ fn plan_batch(inputs: &[PlanInputs]) -> Vec<Result<Plan, PlanError>> {
     }
 }
 
-/// The plan of a vehicle whose waypoints are placed.
-fn plan_from_waypoints(inp: &PlanInputs, waypoints: Vec<Waypoint>) -> Result<Plan, PlanError> {
-    let positions: Vec<Vector3<f64>> = waypoints.iter().map(|w| w.pos).collect();
-    let timed = time_path(inp, &positions);
-    assemble(inp, waypoints, &positions, timed)
+/// Room left after a vehicle's waypoints for [`Trajectory::smooth_owned`]'s extra knots, so
+/// that the waypoints' buffer becomes the trajectory's without a copy.
+const TRAJECTORY_SPARE: usize = 2;
+
+/// The plan of a vehicle whose waypoint positions are placed (their buffer becomes the
+/// trajectory's).
+fn plan_from_waypoints(inp: &PlanInputs, positions: Vec<Vector3<f64>>) -> Result<Plan, PlanError> {
+    let held_yaw = match inp.yaw {
+        YawMode::AlongTrack => held_headings(&positions),
+        _ => Vec::new(),
+    };
+    let (trajectory, speed_bound) =
+        time_path(inp, positions).map_err(|source| PlanError::Timing {
+            vehicle: inp.vehicle_id,
+            source,
+        })?;
+    Ok(Plan {
+        vehicle_index: inp.vehicle_index,
+        vehicle_id: inp.vehicle_id,
+        trajectory,
+        yaw: inp.yaw,
+        phase: inp.phase,
+        steps: inp.stations.len(),
+        closed: inp.closed,
+        held_yaw,
+        speed_bound,
+    })
 }
 
-/// Waypoint `j`, from the orbit state at iterate N0 + j:
+/// Position of waypoint `j`, from the orbit state at iterate N0 + j:
 /// W[j] = P[s] + S·(q·E1[s] + x·E2[s]), s the station of waypoint j.
 #[inline]
-fn waypoint(inp: &PlanInputs, j: usize, s: &State) -> Waypoint {
+fn waypoint(inp: &PlanInputs, j: usize, s: &State) -> Vector3<f64> {
     let station = station_of(j, inp.phase, inp.stations.len(), inp.closed);
     let st = &inp.stations[station];
-    Waypoint {
-        j,
-        station,
-        pos: st.position + (st.e1 * s[1] + st.e2 * s[0]) * inp.scale,
-    }
+    st.position + (st.e1 * s[1] + st.e2 * s[0]) * inp.scale
 }
 
-/// The waypoints of a vehicle from its orbit states (iterates N0 .. N0 + waypoints).
-fn waypoints_of(inp: &PlanInputs, states: &[State]) -> Vec<Waypoint> {
-    states
-        .iter()
-        .enumerate()
-        .map(|(j, s)| waypoint(inp, j, s))
-        .collect()
+/// The waypoint positions of a vehicle from its orbit states (iterates N0 .. N0 + waypoints).
+fn waypoints_of(inp: &PlanInputs, states: &[State]) -> Vec<Vector3<f64>> {
+    let mut out = Vec::with_capacity(states.len() + TRAJECTORY_SPARE);
+    out.extend(states.iter().enumerate().map(|(j, s)| waypoint(inp, j, s)));
+    out
 }
 
 /// The trajectory through the waypoints in the mission's timing mode, with an upper bound of
 /// its speed.
 fn time_path(
     inp: &PlanInputs,
-    positions: &[Vector3<f64>],
+    positions: Vec<Vector3<f64>>,
 ) -> Result<(Trajectory, f64), TimingError> {
     match inp.timing.mode {
         TimingMode::Smooth => Ok((
-            Trajectory::smooth(positions, &inp.timing.limits)?,
+            Trajectory::smooth_owned(positions, &inp.timing.limits)?,
             inp.timing.limits.max_speed,
         )),
         TimingMode::Paper => {
-            let t = Trajectory::paper(positions, inp.timing.segment_duration)?;
             // A rest-to-rest quintic peaks at 15/8 of its mean speed.
             let longest = positions
                 .windows(2)
                 .map(|w| (w[1] - w[0]).norm())
                 .fold(0.0, f64::max);
+            let t = Trajectory::paper_owned(positions, inp.timing.segment_duration)?;
             Ok((t, 1.875 * longest / inp.timing.segment_duration))
         }
     }
-}
-
-/// Puts a vehicle's plan together from its waypoints and timed trajectory.
-fn assemble(
-    inp: &PlanInputs,
-    waypoints: Vec<Waypoint>,
-    positions: &[Vector3<f64>],
-    timed: Result<(Trajectory, f64), TimingError>,
-) -> Result<Plan, PlanError> {
-    let (trajectory, speed_bound) = timed.map_err(|source| PlanError::Timing {
-        vehicle: inp.vehicle_id,
-        source,
-    })?;
-    let held_yaw = match inp.yaw {
-        YawMode::AlongTrack => held_headings(positions),
-        _ => Vec::new(),
-    };
-    Ok(Plan {
-        vehicle_index: inp.vehicle_index,
-        vehicle_id: inp.vehicle_id,
-        waypoints,
-        trajectory,
-        yaw: inp.yaw,
-        held_yaw,
-        speed_bound,
-    })
 }
 
 /// Heading of the last horizontal leg arriving at each waypoint (the first waypoint takes the
@@ -329,42 +332,133 @@ fn held_headings(p: &[Vector3<f64>]) -> Vec<f64> {
     out
 }
 
-/// Plans every vehicle of a validated mission; the first error (in vehicle order) stops it.
+/// Plans every vehicle of a validated mission; the first error (in vehicle order) is returned.
 ///
 /// Same plans as [`plan_vehicle`] on each vehicle, bit for bit, but the orbits are stepped
-/// [`BATCH`] vehicles at a time, and the stations are placed once for the whole fleet.
+/// [`BATCH`] vehicles at a time, the batches are spread over the available cores, and the
+/// stations are placed once for the whole fleet.
 pub fn plan_mission(m: &Mission) -> Result<Vec<Plan>, PlanError> {
     let stations = m.stations()?;
-    let mut plans = Vec::with_capacity(m.vehicles.len());
-    for batch in batches(m, &stations) {
-        for r in plan_batch(&batch) {
-            plans.push(r?);
-        }
-    }
-    Ok(plans)
+    plan_each(m, &stations).into_iter().collect()
 }
 
 /// Plans every vehicle of a mission with its stations (from [`Mission::stations`]), keeping
-/// every vehicle's result: what `check` needs to report all the failures at once.
+/// every vehicle's result: what `check` needs to report all the failures at once. Uses
+/// [`default_threads`] threads.
 pub fn plan_each(m: &Mission, stations: &[Station]) -> Vec<Result<Plan, PlanError>> {
-    batches(m, stations)
-        .flat_map(|batch| plan_batch(&batch))
-        .collect()
+    plan_fleet(m, stations, default_threads(m))
 }
 
-/// The vehicles' inputs, [`BATCH`] at a time.
-fn batches<'a>(
-    m: &'a Mission,
-    stations: &'a [Station],
-) -> impl Iterator<Item = Vec<PlanInputs<'a>>> + 'a {
-    (0..m.vehicles.len()).step_by(BATCH).map(move |start| {
-        (start..(start + BATCH).min(m.vehicles.len()))
+/// Map steps below which planning stays on the calling thread: starting a thread costs tens of
+/// microseconds, a map step tens of nanoseconds.
+const PARALLEL_MIN_STEPS: u64 = 1_000_000;
+
+/// Threads [`plan_each`] uses for `m`: every available core when the fleet's orbits are long
+/// enough to be worth it, otherwise 1.
+pub fn default_threads(m: &Mission) -> usize {
+    let per_vehicle = m.map.transient.saturating_add(m.map.waypoints as u64);
+    let steps = per_vehicle.saturating_mul(m.vehicles.len() as u64);
+    if steps < PARALLEL_MIN_STEPS {
+        return 1;
+    }
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+}
+
+/// [`plan_each`] on up to `threads` threads (the caller's included; 0 counts as 1). The
+/// results, in vehicle order, do not depend on `threads`: each batch's plans are bit-identical
+/// to planning its vehicles alone. Batches are handed out as threads become free, so a core
+/// busy with something else slows the fleet down less. A thread that cannot be started is
+/// done without.
+pub fn plan_fleet(
+    m: &Mission,
+    stations: &[Station],
+    threads: usize,
+) -> Vec<Result<Plan, PlanError>> {
+    let n = m.vehicles.len();
+    let threads = threads.clamp(1, n.max(1));
+    // At least one batch per thread, none larger than BATCH.
+    let size = BATCH.min(n.div_ceil(threads)).max(1);
+    let batches: Vec<std::ops::Range<usize>> = (0..n)
+        .step_by(size)
+        .map(|start| start..(start + size).min(n))
+        .collect();
+    let plan_range = |r: &std::ops::Range<usize>| {
+        let inputs: Vec<PlanInputs> = r
+            .clone()
             .map(|i| PlanInputs::for_vehicle(m, stations, i))
-            .collect()
-    })
+            .collect();
+        plan_batch(&inputs)
+    };
+    if threads == 1 || batches.len() < 2 {
+        return batches.iter().flat_map(plan_range).collect();
+    }
+    let next = AtomicUsize::new(0);
+    let work = || {
+        let mut done = Vec::new();
+        loop {
+            let b = next.fetch_add(1, Ordering::Relaxed);
+            let Some(r) = batches.get(b) else { break };
+            done.push((b, plan_range(r)));
+        }
+        done
+    };
+    let mut by_batch: Vec<Option<Vec<Result<Plan, PlanError>>>> =
+        batches.iter().map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let helpers: Vec<_> = (1..threads)
+            .filter_map(|k| {
+                std::thread::Builder::new()
+                    .name(format!("plan-{k}"))
+                    .spawn_scoped(scope, work)
+                    .ok()
+            })
+            .collect();
+        let mut done = work();
+        for h in helpers {
+            match h.join() {
+                Ok(d) => done.extend(d),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+        for (b, results) in done {
+            by_batch[b] = Some(results);
+        }
+    });
+    by_batch.into_iter().flatten().flatten().collect()
 }
 
 impl Plan {
+    /// Number of waypoints.
+    pub fn waypoint_count(&self) -> usize {
+        self.trajectory.waypoint_count()
+    }
+
+    /// Waypoint `j` (index, station, position); `None` past the last.
+    pub fn waypoint(&self, j: usize) -> Option<Waypoint> {
+        Some(Waypoint {
+            j,
+            station: self.station_of(j),
+            pos: self.trajectory.waypoint(j)?,
+        })
+    }
+
+    /// The waypoints, in order.
+    pub fn waypoints(&self) -> impl ExactSizeIterator<Item = Waypoint> + '_ {
+        self.trajectory
+            .waypoints()
+            .enumerate()
+            .map(|(j, pos)| Waypoint {
+                j,
+                station: self.station_of(j),
+                pos,
+            })
+    }
+
+    /// Contour station of waypoint `j`.
+    fn station_of(&self, j: usize) -> usize {
+        station_of(j, self.phase, self.steps, self.closed)
+    }
+
     /// Duration of the patrol, s.
     pub fn duration(&self) -> f64 {
         self.trajectory.duration()
@@ -397,7 +491,7 @@ impl Plan {
             times.get(seg + 1).copied().unwrap_or(0.0),
         );
         let nearer = if t - t0 <= t1 - t { seg } else { seg + 1 };
-        let nearer = nearer.min(self.waypoints.len().saturating_sub(1));
+        let nearer = nearer.min(self.waypoint_count().saturating_sub(1));
         let yaw = match self.yaw {
             YawMode::Fixed(y) => wrap_angle(y),
             YawMode::FaceAxis => {
@@ -405,7 +499,10 @@ impl Plan {
                     (-k.pos.y).atan2(-k.pos.x)
                 } else {
                     // On the axis itself: look at the axis from the station instead.
-                    let p = self.waypoints[nearer].pos;
+                    let p = self
+                        .trajectory
+                        .waypoint(nearer)
+                        .unwrap_or_else(Vector3::zeros);
                     (-p.y).atan2(-p.x)
                 }
             }
@@ -427,7 +524,7 @@ impl Plan {
             yaw,
             segment: seg,
             waypoint: nearer,
-            station: self.waypoints.get(nearer).map_or(0, |w| w.station),
+            station: self.station_of(nearer),
         }
     }
 }
@@ -647,13 +744,77 @@ home = [0, -40, 0]
                 let e = e.as_ref().expect("plan_each");
                 for q in [p, e] {
                     assert_eq!(q.vehicle_index, i);
-                    assert!(q.waypoints == alone.waypoints, "{map}: vehicle {i}");
+                    assert!(q.waypoints().eq(alone.waypoints()), "{map}: vehicle {i}");
                     assert!(
                         q.trajectory.waypoint_times() == alone.trajectory.waypoint_times(),
                         "{map}: vehicle {i} timing"
                     );
                 }
             }
+        }
+    }
+
+    /// Bit-for-bit equality of two plans: waypoints, times and samples (including yaw).
+    fn assert_same_plan(a: &Plan, b: &Plan, what: &str) {
+        assert_eq!(a.vehicle_index, b.vehicle_index, "{what}");
+        assert!(a.waypoints().eq(b.waypoints()), "{what}: waypoints");
+        assert!(
+            a.trajectory.waypoint_times() == b.trajectory.waypoint_times(),
+            "{what}: times"
+        );
+        for k in 0..=50 {
+            let t = a.duration() * k as f64 / 50.0;
+            assert_eq!(a.sample(t), b.sample(t), "{what}: sample at {t}");
+        }
+    }
+
+    #[test]
+    fn threads_do_not_change_the_plans() {
+        // 2·BATCH + 3 vehicles: several batches per thread count, a partial one at the end.
+        let mut m = fleet(2 * BATCH + 3, "", 300);
+        m.stream.yaw = YawMode::AlongTrack;
+        let stations = m.stations().expect("stations");
+        let serial = plan_fleet(&m, &stations, 1);
+        assert_eq!(serial.len(), m.vehicles.len());
+        for threads in [2, 3, 7] {
+            let par = plan_fleet(&m, &stations, threads);
+            assert_eq!(par.len(), serial.len(), "{threads} threads");
+            for (i, (a, b)) in serial.iter().zip(&par).enumerate() {
+                let (a, b) = (a.as_ref().expect("plan"), b.as_ref().expect("plan"));
+                assert_same_plan(a, b, &format!("vehicle {i}, {threads} threads"));
+            }
+        }
+        // Vehicle 0 alone, to tie the fleet to the one-vehicle path too.
+        let alone = plan_vehicle(&PlanInputs::for_vehicle(&m, &stations, 0)).expect("plan");
+        assert_same_plan(serial[0].as_ref().expect("plan"), &alone, "vehicle 0 alone");
+    }
+
+    #[test]
+    fn waypoints_are_rebuilt_from_the_trajectory() {
+        let m = fleet(3, "", 200);
+        let stations = m.stations().expect("stations");
+        let inp = PlanInputs::for_vehicle(&m, &stations, 2);
+        let states = match &inp.map {
+            MapKind::Ndmh(map) => {
+                chaos::orbit(map, inp.initial, inp.transient, inp.waypoints, inp.bound)
+            }
+            _ => unreachable!("the default map is NDMH"),
+        }
+        .expect("orbit");
+        let plan = plan_vehicle(&inp).expect("plan");
+        assert_eq!(plan.waypoint_count(), 60);
+        assert_eq!(plan.waypoints().len(), 60);
+        assert_eq!(plan.waypoint(60), None);
+        for (j, (w, s)) in plan.waypoints().zip(&states).enumerate() {
+            assert_eq!(w.j, j);
+            assert_eq!(w.station, station_of(j, inp.phase, stations.len(), false));
+            // Exactly the embedding of the orbit state, not an approximation.
+            let st = &stations[w.station];
+            assert_eq!(
+                w.pos,
+                st.position + (st.e1 * s[1] + st.e2 * s[0]) * inp.scale
+            );
+            assert_eq!(plan.waypoint(j), Some(w));
         }
     }
 

@@ -125,13 +125,17 @@ fn check_waypoints(waypoints: &[Vector3<f64>]) -> Result<(), TimingError> {
 }
 
 /// A timed curve through a sequence of waypoints, sampled at any time.
+///
+/// Compact on purpose (a fleet plan holds 10⁷ waypoints): per waypoint one time, one knot
+/// position and, for `smooth`, one knot acceleration (56 bytes); the waypoints themselves are
+/// not stored elsewhere ([`Trajectory::waypoint`] reads them from the knots), and the knot
+/// times of `smooth` are derived from the waypoint times ([`cubic_knot_time`]).
 #[derive(Debug, Clone)]
 pub struct Trajectory {
     /// Time at each waypoint; starts at 0.
     waypoint_times: Vec<f64>,
-    /// Polynomial piece boundaries (the waypoint times, plus the extra knots of `smooth`).
-    knot_times: Vec<f64>,
-    /// Position at each knot.
+    /// Position at each polynomial piece boundary ("knot"): the waypoints for `paper`; for
+    /// `smooth` the waypoints with an extra knot after the first and before the last.
     knot_pos: Vec<Vector3<f64>>,
     shape: Shape,
     stretch_iterations: usize,
@@ -150,6 +154,15 @@ impl Trajectory {
     /// ends and duration `segment_duration` (T_P); the vehicle stops at every waypoint.
     pub fn paper(waypoints: &[Vector3<f64>], segment_duration: f64) -> Result<Self, TimingError> {
         check_waypoints(waypoints)?;
+        Self::paper_owned(waypoints.to_vec(), segment_duration)
+    }
+
+    /// [`Trajectory::paper`] keeping the waypoints' buffer (no copy).
+    pub fn paper_owned(
+        waypoints: Vec<Vector3<f64>>,
+        segment_duration: f64,
+    ) -> Result<Self, TimingError> {
+        check_waypoints(&waypoints)?;
         positive("segment_duration", segment_duration)?;
         let times: Vec<f64> = (0..waypoints.len())
             .map(|j| j as f64 * segment_duration)
@@ -158,9 +171,8 @@ impl Trajectory {
             return Err(TimingError::NonFiniteResult);
         }
         Ok(Trajectory {
-            waypoint_times: times.clone(),
-            knot_times: times,
-            knot_pos: waypoints.to_vec(),
+            waypoint_times: times,
+            knot_pos: waypoints,
             shape: Shape::Quintic,
             stretch_iterations: 0,
         })
@@ -173,6 +185,33 @@ impl Trajectory {
         check_waypoints(waypoints)?;
         limits.validate()?;
         let n = waypoints.len();
+        let mut knots = Vec::with_capacity(n + 2);
+        knots.push(waypoints[0]);
+        knots.extend_from_slice(waypoints);
+        knots.push(waypoints[n - 1]);
+        Self::smooth_knots(knots, limits)
+    }
+
+    /// [`Trajectory::smooth`] keeping the waypoints' buffer: no copy when it has room for two
+    /// more (`Vec::with_capacity(n + 2)`), for the extra knots.
+    pub fn smooth_owned(
+        mut waypoints: Vec<Vector3<f64>>,
+        limits: &Limits,
+    ) -> Result<Self, TimingError> {
+        check_waypoints(&waypoints)?;
+        limits.validate()?;
+        let (first, last) = (waypoints[0], waypoints[waypoints.len() - 1]);
+        waypoints.reserve_exact(2);
+        waypoints.insert(0, first);
+        waypoints.push(last);
+        Self::smooth_knots(waypoints, limits)
+    }
+
+    /// The smooth timing of the waypoints `knots[1..knots.len() - 1]` (checked), the first and
+    /// last repeated at both ends as the extra knots' starting values.
+    fn smooth_knots(knots: Vec<Vector3<f64>>, limits: &Limits) -> Result<Self, TimingError> {
+        let n = knots.len() - 2;
+        let waypoints = &knots[1..=n];
         let floor =
             (FLOOR_FRACTION * limits.cruise_speed / limits.max_accel).max(MIN_SEGMENT_SECONDS);
         let mut durations: Vec<f64> = waypoints
@@ -180,7 +219,7 @@ impl Trajectory {
             .map(|w| ((w[1] - w[0]).norm() / limits.cruise_speed).max(floor))
             .collect();
         presize(waypoints, &mut durations, limits.max_accel * AIM);
-        let mut spline = Spline::new(waypoints);
+        let mut spline = Spline::new(knots);
         let mut factors = vec![1.0; n - 1];
         let mut iterations = 0;
         loop {
@@ -223,9 +262,9 @@ impl Trajectory {
     /// streaming at a fixed rate); `hint` is updated.
     pub fn sample_hinted(&self, t: f64, hint: &mut usize) -> Kinematics {
         let t = self.clamp(t);
-        let last = self.knot_times.len() - 2;
+        let last = self.knot_pos.len() - 2;
         let fits = |p: usize| {
-            p <= last && self.knot_times[p] <= t && (t < self.knot_times[p + 1] || p == last)
+            p <= last && self.knot_time(p) <= t && (t < self.knot_time(p + 1) || p == last)
         };
         let piece = if fits(*hint) {
             *hint
@@ -246,6 +285,40 @@ impl Trajectory {
     /// The time at which the trajectory passes each waypoint.
     pub fn waypoint_times(&self) -> &[f64] {
         &self.waypoint_times
+    }
+
+    /// Number of waypoints (at least 2).
+    pub fn waypoint_count(&self) -> usize {
+        self.waypoint_times.len()
+    }
+
+    /// Waypoint `j`, bit for bit as given; `None` past the last.
+    pub fn waypoint(&self, j: usize) -> Option<Vector3<f64>> {
+        (j < self.waypoint_count()).then(|| self.knot_pos[self.waypoint_knot(j)])
+    }
+
+    /// The waypoints, in order, bit for bit as given.
+    pub fn waypoints(&self) -> impl ExactSizeIterator<Item = Vector3<f64>> + '_ {
+        (0..self.waypoint_count()).map(|j| self.knot_pos[self.waypoint_knot(j)])
+    }
+
+    /// Knot of waypoint `j < waypoint_count()`: `smooth` has an extra knot after the first
+    /// waypoint and another before the last.
+    fn waypoint_knot(&self, j: usize) -> usize {
+        match self.shape {
+            Shape::Quintic => j,
+            Shape::Cubic { .. } if j == 0 => 0,
+            Shape::Cubic { .. } if j + 1 == self.waypoint_count() => j + 2,
+            Shape::Cubic { .. } => j + 1,
+        }
+    }
+
+    /// Time of knot `p` (a piece boundary).
+    fn knot_time(&self, p: usize) -> f64 {
+        match self.shape {
+            Shape::Quintic => self.waypoint_times[p],
+            Shape::Cubic { .. } => cubic_knot_time(&self.waypoint_times, p),
+        }
     }
 
     /// Index of the waypoint segment (from waypoint `i` to `i + 1`) containing `t`, clamped.
@@ -271,18 +344,23 @@ impl Trajectory {
         }
     }
 
+    /// The piece containing `t`: the number of knots at or before `t`, less one (clamped).
+    /// Knot times never decrease, so that count is the waypoint times' count plus that of the
+    /// extra knots of `smooth`.
     fn piece_at(&self, t: f64) -> usize {
-        let pieces = self.knot_times.len() - 1;
-        self.knot_times
-            .partition_point(|&k| k <= t)
-            .clamp(1, pieces)
-            - 1
+        let pieces = self.knot_pos.len() - 1;
+        let mut below = self.waypoint_times.partition_point(|&k| k <= t);
+        if let Shape::Cubic { .. } = self.shape {
+            below +=
+                usize::from(self.knot_time(1) <= t) + usize::from(self.knot_time(pieces - 1) <= t);
+        }
+        below.clamp(1, pieces) - 1
     }
 
     /// Evaluates piece `p` at `t` (not clamped to the piece: tests use it for one-sided limits).
     fn eval(&self, p: usize, t: f64) -> Kinematics {
-        let t0 = self.knot_times[p];
-        let h = self.knot_times[p + 1] - t0;
+        let t0 = self.knot_time(p);
+        let h = self.knot_time(p + 1) - t0;
         let u = t - t0;
         let y0 = self.knot_pos[p];
         let y1 = self.knot_pos[p + 1];
@@ -310,6 +388,30 @@ impl Trajectory {
                 }
             }
         }
+    }
+}
+
+/// Time of knot `p` of the smooth spline whose waypoint times are `times` (at least 2): the
+/// waypoint times with the two extra knots at the middle of the first and last segments, or at
+/// its thirds when there is only one. [`Spline::solve`] places the knots with these same
+/// expressions, so the stored trajectory needs no knot times of its own.
+fn cubic_knot_time(times: &[f64], p: usize) -> f64 {
+    let n = times.len();
+    if n == 2 {
+        let h = times[1];
+        return match p {
+            0 => 0.0,
+            1 => h / 3.0,
+            2 => 2.0 * h / 3.0,
+            _ => h,
+        };
+    }
+    match p {
+        0 => 0.0,
+        1 => 0.5 * times[1],
+        p if p < n => times[p - 1],
+        p if p == n => 0.5 * (times[n - 2] + times[n - 1]),
+        _ => times[n - 1],
     }
 }
 
@@ -377,20 +479,13 @@ struct Spline {
 }
 
 impl Spline {
-    fn new(waypoints: &[Vector3<f64>]) -> Self {
-        let n = waypoints.len();
-        // n = 2: the single segment is cut in three by both extra knots; otherwise the first
-        // and last segments are halved. Extra knots start at their base (the end waypoint).
-        let y: Vec<Vector3<f64>> = if n == 2 {
-            vec![waypoints[0], waypoints[0], waypoints[1], waypoints[1]]
-        } else {
-            let mut y = Vec::with_capacity(n + 2);
-            y.push(waypoints[0]);
-            y.extend_from_slice(waypoints);
-            y.push(waypoints[n - 1]);
-            y
-        };
+    /// The spline through `y[1..y.len() - 1]`, whose first and last entries repeat the end
+    /// waypoints: they are the extra knots' starting values. The spline keeps `y` (no copy). With
+    /// two waypoints the single segment is cut in three by both extra knots; otherwise the first
+    /// and last segments are halved.
+    fn new(y: Vec<Vector3<f64>>) -> Self {
         let knots = y.len();
+        let n = knots - 2;
         Spline {
             n,
             times: vec![0.0; n],
@@ -567,7 +662,6 @@ impl Spline {
     fn into_trajectory(self, stretch_iterations: usize) -> Trajectory {
         Trajectory {
             waypoint_times: self.times,
-            knot_times: self.knots,
             knot_pos: self.y,
             shape: Shape::Cubic { acc: self.m },
             stretch_iterations,
@@ -694,8 +788,8 @@ mod tests {
 
     /// Left and right limits of position, velocity and acceleration agree at every knot.
     fn assert_c2(traj: &Trajectory) {
-        for p in 0..traj.knot_times.len() - 2 {
-            let t = traj.knot_times[p + 1];
+        for p in 0..traj.knot_pos.len() - 2 {
+            let t = traj.knot_time(p + 1);
             let left = traj.eval(p, t);
             let right = traj.eval(p + 1, t);
             assert!(
@@ -902,6 +996,72 @@ mod tests {
             Trajectory::smooth(&huge, &ok).unwrap_err(),
             TimingError::NonFiniteResult
         );
+    }
+
+    /// The stored trajectory derives its knot times: they must be the solver's, bit for bit,
+    /// and the waypoints read back from the knots must be the inputs, bit for bit.
+    #[test]
+    fn derived_knots_and_waypoints_are_exact() {
+        let lim = limits(5.0, 8.0, 3.0);
+        let zigzag = |n: usize| -> Vec<Vector3<f64>> {
+            (0..n)
+                .map(|i| Vector3::new(3.0 * i as f64, (i % 3) as f64 * 1.7, 5.0 + 0.1 * i as f64))
+                .collect()
+        };
+        for n in [2, 3, 4, 17] {
+            let w = zigzag(n);
+            let mut knots = Vec::with_capacity(n + 2);
+            knots.push(w[0]);
+            knots.extend_from_slice(&w);
+            knots.push(w[n - 1]);
+            let mut spline = Spline::new(knots);
+            let durations: Vec<f64> = (0..n - 1).map(|i| 1.0 + 0.37 * i as f64).collect();
+            spline.solve(&durations);
+            for (p, &k) in spline.knots.iter().enumerate() {
+                assert_eq!(
+                    cubic_knot_time(&spline.times, p).to_bits(),
+                    k.to_bits(),
+                    "n {n} knot {p}"
+                );
+            }
+            let smooth = Trajectory::smooth(&w, &lim).unwrap();
+            let owned = Trajectory::smooth_owned(w.clone(), &lim).unwrap();
+            let paper = Trajectory::paper(&w, 2.0).unwrap();
+            for traj in [&smooth, &owned, &paper] {
+                assert_eq!(traj.waypoint_count(), n);
+                assert!(traj.waypoints().eq(w.iter().copied()), "n {n}");
+                assert_eq!(traj.waypoint(n - 1), Some(w[n - 1]));
+                assert_eq!(traj.waypoint(n), None);
+            }
+            assert_eq!(smooth.waypoint_times(), owned.waypoint_times());
+            for k in 0..=40 {
+                let t = smooth.duration() * k as f64 / 40.0;
+                assert_eq!(smooth.sample(t), owned.sample(t));
+            }
+        }
+    }
+
+    /// The piece lookup counts knots at or before `t`; at a knot itself the later piece wins,
+    /// and each piece's interval is [knot p, knot p + 1).
+    #[test]
+    fn piece_lookup_agrees_with_the_knots() {
+        let w: Vec<_> = (0..6)
+            .map(|i| Vector3::new(4.0 * i as f64, (i % 2) as f64, 3.0))
+            .collect();
+        for traj in [
+            Trajectory::smooth(&w, &limits(4.0, 6.0, 2.0)).unwrap(),
+            Trajectory::smooth(&w[..2], &limits(4.0, 6.0, 2.0)).unwrap(),
+            Trajectory::paper(&w, 1.5).unwrap(),
+        ] {
+            let pieces = traj.knot_pos.len() - 1;
+            for p in 0..pieces {
+                let (a, b) = (traj.knot_time(p), traj.knot_time(p + 1));
+                assert!(a < b, "knots increase");
+                assert_eq!(traj.piece_at(a), p);
+                assert_eq!(traj.piece_at(0.5 * (a + b)), p);
+            }
+            assert_eq!(traj.piece_at(traj.duration()), pieces - 1);
+        }
     }
 
     #[test]

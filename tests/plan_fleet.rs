@@ -53,9 +53,8 @@ fn close_initial_conditions_give_different_offsets_after_the_transient() {
     let plans = plan_mission(&m).expect("plans");
     let s = m.map.scale;
     let far = plans[0]
-        .waypoints
-        .iter()
-        .zip(&plans[1].waypoints)
+        .waypoints()
+        .zip(plans[1].waypoints())
         .filter(|(a, b)| {
             assert_eq!(a.station, b.station);
             let p = stations[a.station].position;
@@ -72,7 +71,7 @@ fn close_initial_conditions_give_different_offsets_after_the_transient() {
 fn waypoints_follow_the_bounce_sequence_with_the_phase() {
     let m = mission(&helix(1, "phase = 5", "transient = 100\nwaypoints = 130"));
     let plans = plan_mission(&m).expect("plans");
-    let stations: Vec<usize> = plans[0].waypoints.iter().map(|w| w.station).collect();
+    let stations: Vec<usize> = plans[0].waypoints().map(|w| w.station).collect();
     // steps = 30: 5,6,...,29,28,...,0,1,... (cycle 58).
     let mut expect = Vec::new();
     let mut s: i64 = 5;
@@ -88,7 +87,7 @@ fn waypoints_follow_the_bounce_sequence_with_the_phase() {
     assert_eq!(station_of(0, 5, 30, false), 5);
     // Waypoint j lies at P[s] + S·(q·E1 + x·E2): its offset from the station is ≤ S·|state|.
     let st = m.stations().expect("stations");
-    for w in &plans[0].waypoints {
+    for w in plans[0].waypoints() {
         let off = w.pos - st[w.station].position;
         assert!(
             off.dot(&st[w.station].tangent).abs() < 1e-9,
@@ -101,7 +100,10 @@ fn waypoints_follow_the_bounce_sequence_with_the_phase() {
 fn default_phases_start_vehicles_on_different_stations() {
     let m = mission(&helix(3, "", "transient = 100"));
     let plans = plan_mission(&m).expect("plans");
-    let firsts: Vec<usize> = plans.iter().map(|p| p.waypoints[0].station).collect();
+    let firsts: Vec<usize> = plans
+        .iter()
+        .map(|p| p.waypoint(0).expect("waypoint 0").station)
+        .collect();
     assert_eq!(firsts, vec![0, 10, 19]);
 }
 
@@ -138,7 +140,7 @@ home = [0, -40, 0]
                 ..Ndmh::default()
             });
             let p = plan_vehicle(&inp).expect("bounded for u in 0..0.97");
-            for w in &p.waypoints {
+            for w in p.waypoints() {
                 lo = lo.min(w.pos.z);
                 hi = hi.max(w.pos.z);
             }
@@ -259,14 +261,16 @@ fn samples_clamp_and_name_their_station() {
     let p = &plan_mission(&m).expect("plans")[0];
     let end = p.sample(p.duration() + 100.0);
     assert_eq!(end.t, p.duration());
-    assert_eq!(end.waypoint, p.waypoints.len() - 1);
-    assert!((end.pos - p.waypoints.last().expect("waypoints").pos).norm() < 1e-6);
+    let last = p.waypoint(p.waypoint_count() - 1).expect("last waypoint");
+    assert_eq!(end.waypoint, last.j);
+    assert!((end.pos - last.pos).norm() < 1e-6);
     let start = p.sample(-5.0);
-    assert_eq!(start.station, p.waypoints[0].station);
-    assert!((start.pos - p.waypoints[0].pos).norm() < 1e-6);
+    let first = p.waypoint(0).expect("waypoint 0");
+    assert_eq!(start.station, first.station);
+    assert!((start.pos - first.pos).norm() < 1e-6);
     // At each waypoint time the sample sits on that waypoint and names its station.
     let times = p.trajectory.waypoint_times();
-    for (w, &t) in p.waypoints.iter().zip(times) {
+    for (w, &t) in p.waypoints().zip(times) {
         let s = p.sample(t);
         assert!((s.pos - w.pos).norm() < 1e-6);
         assert_eq!(s.station, w.station);
@@ -279,7 +283,7 @@ fn planning_is_deterministic() {
     let a = plan_mission(&mission(&src)).expect("plans");
     let b = plan_mission(&mission(&src)).expect("plans");
     for (pa, pb) in a.iter().zip(&b) {
-        assert_eq!(pa.waypoints, pb.waypoints);
+        assert!(pa.waypoints().eq(pb.waypoints()));
         for k in 0..100 {
             let t = pa.duration() * k as f64 / 100.0;
             assert_eq!(pa.sample(t), pb.sample(t));

@@ -103,7 +103,7 @@ pub fn fleet_paths(
     type Owned = (String, Vec<[f64; 3]>, String, Vec<[f64; 3]>);
     let mut owned: Vec<Owned> = Vec::new();
     for p in plans {
-        let wps: Vec<[f64; 3]> = p.waypoints.iter().map(|w| p3(&w.pos)).collect();
+        let wps: Vec<[f64; 3]> = p.waypoints().map(|w| p3(&w.pos)).collect();
         let d = p.duration();
         let n = ((d / dt).ceil() as usize).clamp(1, 200_000);
         let traj: Vec<[f64; 3]> = (0..=n)
