@@ -448,6 +448,13 @@ impl Issues {
         v
     }
 
+    /// An optional number: its value, or the field's default when absent, checked against
+    /// what the field accepts.
+    fn field(&mut self, f: &Field, v: Option<f64>) -> f64 {
+        let Accepts { lo, hi, unit } = f.accepts;
+        self.range(f.path, v.unwrap_or(f.default), lo, hi, unit)
+    }
+
     fn positive(&mut self, path: &str, v: f64, max: f64, unit: &str) -> f64 {
         self.range(path, v, Bound::Open(0.0), Bound::Closed(max), unit)
     }
@@ -501,6 +508,122 @@ enum Bound {
     Open(f64),
     Closed(f64),
 }
+
+/// What an optional numeric field accepts (for [`Issues::field`]): its bounds and unit.
+#[derive(Clone, Copy)]
+struct Accepts {
+    lo: Bound,
+    hi: Bound,
+    unit: &'static str,
+}
+
+impl Accepts {
+    /// In `(0, max]`.
+    const fn positive(max: f64, unit: &'static str) -> Self {
+        Accepts {
+            lo: Bound::Open(0.0),
+            hi: Bound::Closed(max),
+            unit,
+        }
+    }
+
+    /// In `[lo, hi]`.
+    const fn closed(lo: f64, hi: f64, unit: &'static str) -> Self {
+        Accepts {
+            lo: Bound::Closed(lo),
+            hi: Bound::Closed(hi),
+            unit,
+        }
+    }
+
+    /// A coordinate in metres, within ±[`MAX_LENGTH`].
+    const COORDINATE: Accepts = Accepts::closed(-MAX_LENGTH, MAX_LENGTH, "m");
+}
+
+/// An optional numeric field: its path, its default and what it accepts. The fields below are
+/// the mission's simple numbers, checked by [`Issues::field`].
+struct Field {
+    path: &'static str,
+    default: f64,
+    accepts: Accepts,
+}
+
+impl Field {
+    const fn new(path: &'static str, default: f64, accepts: Accepts) -> Self {
+        Field {
+            path,
+            default,
+            accepts,
+        }
+    }
+}
+
+const CONTOUR_GROWTH: Field = Field::new(
+    "contour.growth",
+    0.0,
+    Accepts::closed(-MAX_LENGTH, MAX_LENGTH, "m/rad"),
+);
+const CONTOUR_Z0: Field = Field::new("contour.z0", 0.0, Accepts::COORDINATE);
+const CONTOUR_Z: Field = Field::new("contour.z", 0.0, Accepts::COORDINATE);
+const MAP_SCALE: Field = Field::new(
+    "map.scale",
+    1.0,
+    Accepts::positive(1000.0, "m per map unit"),
+);
+const MAP_BOUND: Field = Field::new(
+    "map.bound",
+    DEFAULT_BOUND,
+    Accepts::positive(1e12, "map units"),
+);
+const TIMING_SEGMENT_DURATION: Field = Field::new(
+    "timing.segment_duration",
+    60.0,
+    Accepts::positive(3600.0, "s"),
+);
+const TIMING_CRUISE_SPEED: Field = Field::new(
+    "timing.cruise_speed",
+    5.0,
+    Accepts::positive(MAX_SPEED, "m/s"),
+);
+/// Its default, 8 m/s, is raised to `cruise_speed` when that is faster (see [`build_timing`]).
+const TIMING_MAX_SPEED: Field =
+    Field::new("timing.max_speed", 8.0, Accepts::positive(MAX_SPEED, "m/s"));
+const TIMING_MAX_ACCEL: Field = Field::new(
+    "timing.max_accel",
+    3.0,
+    Accepts::positive(MAX_ACCEL, "m/s²"),
+);
+const STREAM_RATE_HZ: Field = Field::new(
+    "stream.rate_hz",
+    DEFAULT_RATE_HZ,
+    Accepts::closed(2.0, 100.0, "Hz"),
+);
+const STREAM_FIXED_YAW_DEG: Field = Field::new(
+    "stream.fixed_yaw_deg",
+    0.0,
+    Accepts::closed(-360.0, 360.0, "deg"),
+);
+const SAFETY_MIN_SEPARATION: Field = Field::new(
+    "safety.min_separation",
+    3.0,
+    Accepts::closed(0.0, 1000.0, "m"),
+);
+const SAFETY_MAX_RADIUS: Field = Field::new(
+    "safety.max_radius",
+    100.0,
+    Accepts::positive(MAX_LENGTH, "m"),
+);
+const SAFETY_MIN_ALT: Field = Field::new("safety.min_alt", 2.0, Accepts::COORDINATE);
+const SAFETY_MAX_ALT: Field = Field::new("safety.max_alt", 120.0, Accepts::COORDINATE);
+const SAFETY_MAX_TRACKING_ERROR: Field = Field::new(
+    "safety.max_tracking_error",
+    5.0,
+    Accepts::positive(1000.0, "m"),
+);
+const SAFETY_LINK_TIMEOUT: Field =
+    Field::new("safety.link_timeout", 3.0, Accepts::closed(0.1, 600.0, "s"));
+const SAFETY_TAKEOFF_ALT: Field =
+    Field::new("safety.takeoff_alt", 5.0, Accepts::positive(1000.0, "m"));
 
 // ---------------------------------------------------------------------------------------------
 // Validation.
@@ -627,29 +750,41 @@ fn build_contour(c: &RawContour, is: &mut Issues) -> Option<Contour> {
             }
         }
     };
+    // The numbers each kind uses; the others must be absent.
+    let uses: &[&str] = match c.kind {
+        ContourKind::Helix => &["r0", "growth", "pitch", "turns", "z0"],
+        ContourKind::Circle => &["radius", "z"],
+        ContourKind::Ellipse => &["a", "b", "z"],
+        ContourKind::Polyline => &[],
+    };
+    let numbers = [
+        ("r0", &c.r0),
+        ("growth", &c.growth),
+        ("pitch", &c.pitch),
+        ("turns", &c.turns),
+        ("z0", &c.z0),
+        ("radius", &c.radius),
+        ("z", &c.z),
+        ("a", &c.a),
+        ("b", &c.b),
+    ];
+    for (n, v) in numbers.into_iter().filter(|(n, _)| !uses.contains(n)) {
+        is.unused(&format!("contour.{n}"), v, &why);
+    }
+    if !matches!(c.kind, ContourKind::Polyline) {
+        is.unused("contour.points", &c.points, &why);
+        is.unused("contour.closed", &c.closed, &why);
+    }
     let contour = match c.kind {
         ContourKind::Helix => {
-            for (n, v) in [("radius", &c.radius), ("z", &c.z), ("a", &c.a), ("b", &c.b)] {
-                is.unused(&format!("contour.{n}"), v, &why);
-            }
-            is.unused("contour.points", &c.points, &why);
-            is.unused("contour.closed", &c.closed, &why);
             let r0 = required("r0", c.r0, is);
-            let growth = c.growth.unwrap_or(0.0);
             let pitch = required("pitch", c.pitch, is);
             let turns = required("turns", c.turns, is);
-            let z0 = c.z0.unwrap_or(0.0);
             let n = is.len();
             if c.r0.is_some() {
                 is.positive("contour.r0", r0, MAX_LENGTH, "m");
             }
-            is.range(
-                "contour.growth",
-                growth,
-                Bound::Closed(-MAX_LENGTH),
-                Bound::Closed(MAX_LENGTH),
-                "m/rad",
-            );
+            let growth = is.field(&CONTOUR_GROWTH, c.growth);
             if c.pitch.is_some() {
                 is.range(
                     "contour.pitch",
@@ -662,13 +797,7 @@ fn build_contour(c: &RawContour, is: &mut Issues) -> Option<Contour> {
             if c.turns.is_some() {
                 is.positive("contour.turns", turns, 1000.0, "turns");
             }
-            is.range(
-                "contour.z0",
-                z0,
-                Bound::Closed(-MAX_LENGTH),
-                Bound::Closed(MAX_LENGTH),
-                "m",
-            );
+            let z0 = is.field(&CONTOUR_Z0, c.z0);
             if is.len() == n && c.r0.is_some() && c.turns.is_some() {
                 let r_end = r0 + growth * std::f64::consts::TAU * turns;
                 if r_end <= 0.0 {
@@ -689,46 +818,14 @@ fn build_contour(c: &RawContour, is: &mut Issues) -> Option<Contour> {
             }
         }
         ContourKind::Circle => {
-            for (n, v) in [
-                ("r0", &c.r0),
-                ("growth", &c.growth),
-                ("pitch", &c.pitch),
-                ("turns", &c.turns),
-                ("z0", &c.z0),
-                ("a", &c.a),
-                ("b", &c.b),
-            ] {
-                is.unused(&format!("contour.{n}"), v, &why);
-            }
-            is.unused("contour.points", &c.points, &why);
-            is.unused("contour.closed", &c.closed, &why);
             let radius = required("radius", c.radius, is);
             if c.radius.is_some() {
                 is.positive("contour.radius", radius, MAX_LENGTH, "m");
             }
-            let z = c.z.unwrap_or(0.0);
-            is.range(
-                "contour.z",
-                z,
-                Bound::Closed(-MAX_LENGTH),
-                Bound::Closed(MAX_LENGTH),
-                "m",
-            );
+            let z = is.field(&CONTOUR_Z, c.z);
             Contour::Circle { radius, z }
         }
         ContourKind::Ellipse => {
-            for (n, v) in [
-                ("r0", &c.r0),
-                ("growth", &c.growth),
-                ("pitch", &c.pitch),
-                ("turns", &c.turns),
-                ("z0", &c.z0),
-                ("radius", &c.radius),
-            ] {
-                is.unused(&format!("contour.{n}"), v, &why);
-            }
-            is.unused("contour.points", &c.points, &why);
-            is.unused("contour.closed", &c.closed, &why);
             let a = required("a", c.a, is);
             let b = required("b", c.b, is);
             if c.a.is_some() {
@@ -737,30 +834,10 @@ fn build_contour(c: &RawContour, is: &mut Issues) -> Option<Contour> {
             if c.b.is_some() {
                 is.positive("contour.b", b, MAX_LENGTH, "m");
             }
-            let z = c.z.unwrap_or(0.0);
-            is.range(
-                "contour.z",
-                z,
-                Bound::Closed(-MAX_LENGTH),
-                Bound::Closed(MAX_LENGTH),
-                "m",
-            );
+            let z = is.field(&CONTOUR_Z, c.z);
             Contour::Ellipse { a, b, z }
         }
         ContourKind::Polyline => {
-            for (n, v) in [
-                ("r0", &c.r0),
-                ("growth", &c.growth),
-                ("pitch", &c.pitch),
-                ("turns", &c.turns),
-                ("z0", &c.z0),
-                ("radius", &c.radius),
-                ("z", &c.z),
-                ("a", &c.a),
-                ("b", &c.b),
-            ] {
-                is.unused(&format!("contour.{n}"), v, &why);
-            }
             let closed = c.closed.unwrap_or(false);
             let mut points: Vec<Vector3<f64>> = Vec::new();
             match &c.points {
@@ -863,12 +940,7 @@ fn build_map(m: &RawMap, cycle: Option<usize>, is: &mut Issues) -> Option<(MapSp
         None => Some(DEFAULT_INITIAL),
         Some(v) => is.vector::<2>("map.initial", v),
     };
-    let scale = is.positive(
-        "map.scale",
-        m.scale.unwrap_or(1.0),
-        1000.0,
-        "m per map unit",
-    );
+    let scale = is.field(&MAP_SCALE, m.scale);
     let transient = is.int(
         "map.transient",
         m.transient.unwrap_or(DEFAULT_TRANSIENT as i64),
@@ -881,12 +953,7 @@ fn build_map(m: &RawMap, cycle: Option<usize>, is: &mut Issues) -> Option<(MapSp
         (None, Some(c)) => c + 1,
         (None, None) => 2,
     };
-    let bound = is.positive(
-        "map.bound",
-        m.bound.unwrap_or(DEFAULT_BOUND),
-        1e12,
-        "map units",
-    );
+    let bound = is.field(&MAP_BOUND, m.bound);
     (is.len() == before).then_some((
         MapSpec {
             kind,
@@ -901,30 +968,13 @@ fn build_map(m: &RawMap, cycle: Option<usize>, is: &mut Issues) -> Option<(MapSp
 
 fn build_timing(t: &RawTiming, is: &mut Issues) -> Option<TimingSpec> {
     let before = is.len();
-    let segment_duration = is.positive(
-        "timing.segment_duration",
-        t.segment_duration.unwrap_or(60.0),
-        3600.0,
-        "s",
+    let segment_duration = is.field(&TIMING_SEGMENT_DURATION, t.segment_duration);
+    let cruise = is.field(&TIMING_CRUISE_SPEED, t.cruise_speed);
+    let max_speed = is.field(
+        &TIMING_MAX_SPEED,
+        Some(t.max_speed.unwrap_or(8.0_f64.max(cruise))),
     );
-    let cruise = is.positive(
-        "timing.cruise_speed",
-        t.cruise_speed.unwrap_or(5.0),
-        MAX_SPEED,
-        "m/s",
-    );
-    let max_speed = is.positive(
-        "timing.max_speed",
-        t.max_speed.unwrap_or(8.0_f64.max(cruise)),
-        MAX_SPEED,
-        "m/s",
-    );
-    let max_accel = is.positive(
-        "timing.max_accel",
-        t.max_accel.unwrap_or(3.0),
-        MAX_ACCEL,
-        "m/s²",
-    );
+    let max_accel = is.field(&TIMING_MAX_ACCEL, t.max_accel);
     if is.len() == before && cruise > max_speed {
         is.push(
             "timing.cruise_speed",
@@ -944,13 +994,7 @@ fn build_timing(t: &RawTiming, is: &mut Issues) -> Option<TimingSpec> {
 
 fn build_stream(s: &RawStream, is: &mut Issues) -> Option<StreamSpec> {
     let before = is.len();
-    let rate_hz = is.range(
-        "stream.rate_hz",
-        s.rate_hz.unwrap_or(DEFAULT_RATE_HZ),
-        Bound::Closed(2.0),
-        Bound::Closed(100.0),
-        "Hz",
-    );
+    let rate_hz = is.field(&STREAM_RATE_HZ, s.rate_hz);
     let yaw = match s.yaw.unwrap_or_default() {
         RawYaw::FaceAxis | RawYaw::AlongTrack if s.fixed_yaw_deg.is_some() => {
             is.push(
@@ -962,13 +1006,7 @@ fn build_stream(s: &RawStream, is: &mut Issues) -> Option<StreamSpec> {
         RawYaw::FaceAxis => YawMode::FaceAxis,
         RawYaw::AlongTrack => YawMode::AlongTrack,
         RawYaw::Fixed => {
-            let deg = is.range(
-                "stream.fixed_yaw_deg",
-                s.fixed_yaw_deg.unwrap_or(0.0),
-                Bound::Closed(-360.0),
-                Bound::Closed(360.0),
-                "deg",
-            );
+            let deg = is.field(&STREAM_FIXED_YAW_DEG, s.fixed_yaw_deg);
             YawMode::Fixed(deg.to_radians())
         }
     };
@@ -977,33 +1015,10 @@ fn build_stream(s: &RawStream, is: &mut Issues) -> Option<StreamSpec> {
 
 fn build_safety(s: &RawSafety, is: &mut Issues) -> Option<Safety> {
     let before = is.len();
-    let min_separation = is.range(
-        "safety.min_separation",
-        s.min_separation.unwrap_or(3.0),
-        Bound::Closed(0.0),
-        Bound::Closed(1000.0),
-        "m",
-    );
-    let max_radius = is.positive(
-        "safety.max_radius",
-        s.max_radius.unwrap_or(100.0),
-        MAX_LENGTH,
-        "m",
-    );
-    let min_alt = is.range(
-        "safety.min_alt",
-        s.min_alt.unwrap_or(2.0),
-        Bound::Closed(-MAX_LENGTH),
-        Bound::Closed(MAX_LENGTH),
-        "m",
-    );
-    let max_alt = is.range(
-        "safety.max_alt",
-        s.max_alt.unwrap_or(120.0),
-        Bound::Closed(-MAX_LENGTH),
-        Bound::Closed(MAX_LENGTH),
-        "m",
-    );
+    let min_separation = is.field(&SAFETY_MIN_SEPARATION, s.min_separation);
+    let max_radius = is.field(&SAFETY_MAX_RADIUS, s.max_radius);
+    let min_alt = is.field(&SAFETY_MIN_ALT, s.min_alt);
+    let max_alt = is.field(&SAFETY_MAX_ALT, s.max_alt);
     let alt_ok = is.len() == before;
     if alt_ok && min_alt >= max_alt {
         is.push(
@@ -1011,26 +1026,10 @@ fn build_safety(s: &RawSafety, is: &mut Issues) -> Option<Safety> {
             format!("must be > safety.min_alt ({min_alt} m), got {max_alt} m"),
         );
     }
-    let max_tracking_error = is.positive(
-        "safety.max_tracking_error",
-        s.max_tracking_error.unwrap_or(5.0),
-        1000.0,
-        "m",
-    );
-    let link_timeout = is.range(
-        "safety.link_timeout",
-        s.link_timeout.unwrap_or(3.0),
-        Bound::Closed(0.1),
-        Bound::Closed(600.0),
-        "s",
-    );
+    let max_tracking_error = is.field(&SAFETY_MAX_TRACKING_ERROR, s.max_tracking_error);
+    let link_timeout = is.field(&SAFETY_LINK_TIMEOUT, s.link_timeout);
     let takeoff = s.takeoff.unwrap_or(false);
-    let takeoff_alt = is.positive(
-        "safety.takeoff_alt",
-        s.takeoff_alt.unwrap_or(5.0),
-        1000.0,
-        "m",
-    );
+    let takeoff_alt = is.field(&SAFETY_TAKEOFF_ALT, s.takeoff_alt);
     if alt_ok && takeoff_alt.is_finite() && takeoff_alt > max_alt {
         is.push(
             "safety.takeoff_alt",
@@ -1151,6 +1150,8 @@ fn check_plan(
             return (Vec::new(), None);
         }
     };
+    check_homes_in_fence(m, is);
+    let before = is.len();
     check_stations_in_fence(m, &stations, is);
     let mut plans = Vec::with_capacity(m.vehicles.len());
     for (i, r) in plan::plan_each(m, &stations).into_iter().enumerate() {
@@ -1164,7 +1165,7 @@ fn check_plan(
     if plans.len() != m.vehicles.len() {
         return (plans, None);
     }
-    if is.len() > 0 {
+    if is.len() > before {
         // The stations are already outside the fence: no point repeating it per waypoint.
         return (plans, None);
     }
@@ -1251,6 +1252,60 @@ fn horizontal_radius(p: &Vector3<f64>) -> f64 {
     p.x.hypot(p.y)
 }
 
+/// Fraction of `takeoff_alt` at which the daemon ends the take-off and may start the patrol
+/// (`vehicle.rs`, `State::TakingOff`): the lowest height above home a start can see.
+const TAKEOFF_DONE_FRACTION: f64 = 0.9;
+
+/// With `takeoff = true` the daemon starts each vehicle where its take-off leaves it, straight
+/// above its home, and refuses to start one outside the geofence (`SafetyLimits::contains` in
+/// `vehicle.rs`: horizontal distance from the axis ≤ max_radius, min_alt ≤ z ≤ max_alt). The
+/// same rule here, so that `check` fails what `run` could never start. Without take-off the
+/// vehicle starts wherever the operator flew it, which no file tells.
+fn check_homes_in_fence(m: &Mission, is: &mut Issues) {
+    let s = &m.safety;
+    if !s.takeoff {
+        return;
+    }
+    for (i, v) in m.vehicles.iter().enumerate() {
+        let Some(home) = v.home else { continue };
+        let path = format!("vehicle[{i}].home");
+        // The same expression as the daemon's fence test.
+        let r = (home.x * home.x + home.y * home.y).sqrt();
+        if r > s.max_radius {
+            is.push(
+                &path,
+                format!(
+                    "is {r:.2} m from the axis, outside the geofence radius {} m: the daemon \
+                     starts a vehicle above its home only inside the fence",
+                    s.max_radius
+                ),
+            );
+        }
+        let low = home.z + TAKEOFF_DONE_FRACTION * s.takeoff_alt;
+        let high = home.z + s.takeoff_alt;
+        if low < s.min_alt {
+            is.push(
+                &path,
+                format!(
+                    "take-off from z = {} m ends at z = {low:.2} m ({TAKEOFF_DONE_FRACTION} × \
+                     takeoff_alt {} m up), below the geofence floor {} m",
+                    home.z, s.takeoff_alt, s.min_alt
+                ),
+            );
+        }
+        if high > s.max_alt {
+            is.push(
+                &path,
+                format!(
+                    "take-off from z = {} m climbs to z = {high:.2} m (takeoff_alt {} m up), \
+                     above the geofence ceiling {} m",
+                    home.z, s.takeoff_alt, s.max_alt
+                ),
+            );
+        }
+    }
+}
+
 fn check_stations_in_fence(m: &Mission, stations: &[Station], is: &mut Issues) {
     let s = &m.safety;
     if let Some(st) = stations
@@ -1308,7 +1363,7 @@ fn check_plan_in_fence(m: &Mission, p: &Plan, is: &mut Issues) {
             worst_hi = Some((pos.z, t));
         }
     };
-    for (wp, &t) in p.waypoints.iter().zip(p.trajectory.waypoint_times()) {
+    for (wp, &t) in p.waypoints().zip(p.trajectory.waypoint_times()) {
         consider(t, &wp.pos);
     }
     for k in 0..=n {
@@ -1619,6 +1674,45 @@ home = [0, -40, 0]
             .flat_map(|m| m.vehicles.iter().map(|v| v.phase))
             .collect();
         assert_eq!(phases, vec![0, 3, 6, 9]);
+    }
+
+    /// `run` takes off above each home and refuses a start outside the fence: `check` must
+    /// fail the same homes, with the distance and the limit in the message.
+    #[test]
+    fn homes_must_be_inside_the_fence_when_the_daemon_takes_off() {
+        let fenced = |safety: &str, home: &str| {
+            MINIMAL.replace(
+                "home = [0, -40, 0]",
+                &format!("home = {home}\n[safety]\n{safety}"),
+            )
+        };
+        let take_off = "takeoff = true\nmax_radius = 30.0\nmax_alt = 40.0";
+        // 40 m from the axis, fence 30 m.
+        let is = issues(&fenced(take_off, "[0, -40, 0]"));
+        assert_eq!(is.len(), 1, "{is:?}");
+        assert_eq!(is[0].path, "vehicle[0].home");
+        assert!(
+            is[0].message.contains("40.00 m") && is[0].message.contains("radius 30 m"),
+            "{}",
+            is[0].message
+        );
+        // On the fence itself is inside, as for the daemon (r <= max_radius).
+        assert!(issues(&fenced(take_off, "[18, -24, 0]")).is_empty());
+        // Take-off from 10 m down ends at 0.9 * 5 - 10 = -5.5 m, below the 2 m floor.
+        let is = issues(&fenced(take_off, "[0, -20, -10]"));
+        assert_eq!(is.len(), 1, "{is:?}");
+        assert_eq!(is[0].path, "vehicle[0].home");
+        assert!(
+            is[0].message.contains("-5.50 m") && is[0].message.contains("floor 2 m"),
+            "{}",
+            is[0].message
+        );
+        // Take-off from a 38 m roof climbs to 43 m, above the 40 m ceiling.
+        let is = issues(&fenced(take_off, "[0, -20, 38]"));
+        assert_eq!(is.len(), 1, "{is:?}");
+        assert!(is[0].message.contains("ceiling 40 m"), "{}", is[0].message);
+        // Without take-off the vehicle starts wherever the operator flew it: no home rule.
+        assert!(issues(&fenced("max_radius = 30.0", "[0, -40, 0]")).is_empty());
     }
 
     #[test]
