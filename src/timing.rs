@@ -395,8 +395,13 @@ impl Trajectory {
 /// waypoint times with the two extra knots at the middle of the first and last segments, or at
 /// its thirds when there is only one. [`Spline::solve`] places the knots with these same
 /// expressions, so the stored trajectory needs no knot times of its own.
+#[inline]
 fn cubic_knot_time(times: &[f64], p: usize) -> f64 {
     let n = times.len();
+    // The common case first: an interior knot is a waypoint time (2 <= p < n).
+    if (2..n).contains(&p) {
+        return times[p - 1];
+    }
     if n == 2 {
         let h = times[1];
         return match p {
