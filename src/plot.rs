@@ -10,11 +10,14 @@ mod chaos_figs;
 mod cli;
 mod mission_figs;
 mod paths;
+mod time_series;
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use plotters::chart::{MeshStyle, SeriesAnno};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
@@ -22,7 +25,11 @@ use plotters::style::{register_font, FontStyle};
 pub use chaos_figs::{attractor, bifurcation, coverage_curves, lyapunov_sweep, sensitivity};
 pub use cli::{run, write_plots, ImageFormat, PlotArgs, PlotKind};
 pub use mission_figs::{contour_frames, fleet_paths};
-pub use paths::{paths, planned_vs_flown, three_views, Path3, SeriesKind, VehiclePaths, View};
+pub use paths::{
+    paths, planned_vs_flown, planned_vs_flown_view, three_views, Path3, SeriesKind, VehiclePaths,
+    View,
+};
+pub use time_series::magnitude_over_time;
 
 /// What can go wrong when drawing a picture.
 #[derive(Debug, thiserror::Error)]
@@ -188,6 +195,88 @@ pub(crate) fn desc_style() -> TextStyle<'static> {
     (FONT, 20).into()
 }
 
+/// A 2-D chart over `f64` axes.
+pub(crate) type Chart2d<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A 2-D chart in the house style (caption, margins, room for tick labels), so that every
+/// figure looks alike; `caption` is `None` for panels under a shared title.
+pub(crate) fn chart_2d<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: Option<&str>,
+    x: Range<f64>,
+    y: Range<f64>,
+) -> Result<Chart2d<'a, DB>, DrawError> {
+    let mut builder = ChartBuilder::on(area);
+    if let Some(caption) = caption {
+        builder.caption(caption, caption_style());
+    }
+    Ok(builder
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, y)?)
+}
+
+/// The chart's mesh with axis descriptions in the house style; the caller may refine it (e.g.
+/// a tick formatter) before `.draw()`.
+pub(crate) fn mesh<'a, 'b, DB: DrawingBackend>(
+    chart: &'b mut Chart2d<'a, DB>,
+    x_desc: &str,
+    y_desc: &str,
+) -> MeshStyle<'a, 'b, RangedCoordf64, RangedCoordf64, DB> {
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(label_style())
+        .axis_desc_style(desc_style())
+        .light_line_style(BLACK.mix(0.05));
+    mesh
+}
+
+/// Draws the legend box of the labelled series (2-D and 3-D charts alike).
+pub(crate) fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font(label_style())
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+/// Labels a line series, with a short line of its colour as the legend mark.
+pub(crate) fn label_line<DB: DrawingBackend>(
+    anno: &mut SeriesAnno<'_, DB>,
+    label: impl Into<String>,
+    c: RGBColor,
+) {
+    anno.label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+}
+
+/// Labels a scatter series, with a dot of its colour as the legend mark.
+pub(crate) fn label_dots<DB: DrawingBackend>(
+    anno: &mut SeriesAnno<'_, DB>,
+    label: impl Into<String>,
+    c: RGBColor,
+) {
+    anno.label(label)
+        .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+}
+
+/// The runs of consecutive points that pass `keep`, so that a line breaks at a gap (a lost
+/// fix, a diverged orbit) instead of jumping straight across it.
+pub(crate) fn runs<T>(points: &[T], keep: impl Fn(&T) -> bool) -> Vec<&[T]> {
+    points
+        .split(|p| !keep(p))
+        .filter(|r| !r.is_empty())
+        .collect()
+}
+
 #[cfg(test)]
 pub(crate) mod test_util {
     use std::collections::BTreeSet;
@@ -245,6 +334,14 @@ mod tests {
         assert_eq!(axis_range([3.0]), 2.5..3.5);
         assert_eq!(axis_range([]), 0.0..1.0);
         assert_eq!(axis_range([f64::NAN, f64::INFINITY]), 0.0..1.0);
+    }
+
+    #[test]
+    fn runs_break_at_rejected_points() {
+        let v = [1.0, f64::NAN, 2.0, 3.0, f64::NAN, f64::NAN, 4.0];
+        let r = runs(&v, |x| x.is_finite());
+        assert_eq!(r, vec![&[1.0][..], &[2.0, 3.0][..], &[4.0][..]]);
+        assert!(runs(&[f64::NAN], |x: &f64| x.is_finite()).is_empty());
     }
 
     #[test]

@@ -7,14 +7,32 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{
-    axis_range, caption_style, color, desc_style, label_style, render, DrawResult, Figure,
-    PlotError,
+    axis_range, caption_style, chart_2d, color, label_dots, label_line, legend, mesh, render, runs,
+    DrawResult, Figure, PlotError,
 };
 use crate::chaos::{
     BifurcationColumn, CoveragePoint, LyapunovSweepPoint, Outcome, Sensitivity, State,
 };
 
 const DIVERGED: RGBColor = RGBColor(0xd6, 0x27, 0x28);
+
+/// Red crosses on the bottom edge at the parameter values whose orbit diverged.
+fn mark_diverged<DB: DrawingBackend>(
+    chart: &mut super::Chart2d<'_, DB>,
+    params: impl Iterator<Item = f64>,
+    y_floor: f64,
+) -> DrawResult {
+    let crosses: Vec<_> = params
+        .map(|p| Cross::new((p, y_floor), 5, DIVERGED.stroke_width(2)))
+        .collect();
+    if !crosses.is_empty() {
+        chart
+            .draw_series(crosses)?
+            .label("diverged")
+            .legend(|(x, y)| Cross::new((x + 10, y), 5, DIVERGED.stroke_width(2)));
+    }
+    Ok(())
+}
 
 struct Attractor<'a> {
     points: &'a [State],
@@ -30,38 +48,17 @@ impl Figure for Attractor<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
         let xr = axis_range(self.points.iter().map(|p| p[0]));
         let yr = axis_range(self.points.iter().map(|p| p[1]));
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, caption_style())
-            .margin(15)
-            .x_label_area_size(55)
-            .y_label_area_size(70)
-            .build_cartesian_2d(xr, yr)?;
-        chart
-            .configure_mesh()
-            .x_desc(self.names[0])
-            .y_desc(self.names[1])
-            .label_style(label_style())
-            .axis_desc_style(desc_style())
-            .light_line_style(BLACK.mix(0.05))
-            .draw()?;
+        let mut chart = chart_2d(root, Some(self.title), xr, yr)?;
+        mesh(&mut chart, self.names[0], self.names[1]).draw()?;
         let c = color(0);
-        chart
-            .draw_series(
-                self.points
-                    .iter()
-                    .filter(|p| p[0].is_finite() && p[1].is_finite())
-                    .map(|p| Circle::new((p[0], p[1]), 1, c.filled())),
-            )?
-            .label(format!("{} points", self.points.len()))
-            .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(label_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
-        Ok(())
+        let anno = chart.draw_series(
+            self.points
+                .iter()
+                .filter(|p| p[0].is_finite() && p[1].is_finite())
+                .map(|p| Circle::new((p[0], p[1]), 1, c.filled())),
+        )?;
+        label_dots(anno, format!("{} points", self.points.len()), c);
+        legend(&mut chart, SeriesLabelPosition::UpperRight)
     }
 }
 
@@ -104,55 +101,24 @@ impl Figure for Bifurcation<'_> {
                 .copied(),
         );
         let y_floor = yr.start;
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, caption_style())
-            .margin(15)
-            .x_label_area_size(55)
-            .y_label_area_size(70)
-            .build_cartesian_2d(xr, yr)?;
-        chart
-            .configure_mesh()
-            .x_desc(self.param)
-            .y_desc(self.coord)
-            .label_style(label_style())
-            .axis_desc_style(desc_style())
-            .light_line_style(BLACK.mix(0.05))
-            .draw()?;
+        let mut chart = chart_2d(root, Some(self.title), xr, yr)?;
+        mesh(&mut chart, self.param, self.coord).draw()?;
         let c = color(0);
-        chart
-            .draw_series(self.columns.iter().flat_map(|col| {
-                let values: &[f64] = col.outcome.bounded().map_or(&[], |v| v.as_slice());
-                values
-                    .iter()
-                    .filter(|v| v.is_finite())
-                    .map(move |v| Circle::new((col.param, *v), 1, c.mix(0.6).filled()))
-            }))?
-            .label(format!("{} after the transient", self.coord))
-            .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
-        let diverged: Vec<f64> = self
+        let anno = chart.draw_series(self.columns.iter().flat_map(|col| {
+            let values: &[f64] = col.outcome.bounded().map_or(&[], |v| v.as_slice());
+            values
+                .iter()
+                .filter(|v| v.is_finite())
+                .map(move |v| Circle::new((col.param, *v), 1, c.mix(0.6).filled()))
+        }))?;
+        label_dots(anno, format!("{} after the transient", self.coord), c);
+        let diverged = self
             .columns
             .iter()
             .filter(|c| matches!(c.outcome, Outcome::Diverged { .. }))
-            .map(|c| c.param)
-            .collect();
-        if !diverged.is_empty() {
-            chart
-                .draw_series(
-                    diverged
-                        .iter()
-                        .map(|p| Cross::new((*p, y_floor), 5, DIVERGED.stroke_width(2))),
-                )?
-                .label("diverged")
-                .legend(|(x, y)| Cross::new((x + 10, y), 5, DIVERGED.stroke_width(2)));
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(label_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
-        Ok(())
+            .map(|c| c.param);
+        mark_diverged(&mut chart, diverged, y_floor)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)
     }
 }
 
@@ -182,28 +148,6 @@ struct LeSweep<'a> {
     title: &'a str,
 }
 
-/// Splits a sweep into runs of consecutive bounded points, so lines break where orbits diverge.
-fn bounded_runs(points: &[LyapunovSweepPoint], k: usize) -> Vec<Vec<(f64, f64)>> {
-    let mut runs = vec![];
-    let mut cur = vec![];
-    for p in points {
-        match &p.outcome {
-            Outcome::Bounded(s) if s.exponents[k].is_finite() => {
-                cur.push((p.param, s.exponents[k]))
-            }
-            _ => {
-                if !cur.is_empty() {
-                    runs.push(std::mem::take(&mut cur));
-                }
-            }
-        }
-    }
-    if !cur.is_empty() {
-        runs.push(cur);
-    }
-    runs
-}
-
 impl Figure for LeSweep<'_> {
     fn size(&self) -> (u32, u32) {
         (1100, 700)
@@ -219,56 +163,35 @@ impl Figure for LeSweep<'_> {
                 .chain([0.0]),
         );
         let (x0, x1, y_floor) = (xr.start, xr.end, yr.start);
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, caption_style())
-            .margin(15)
-            .x_label_area_size(55)
-            .y_label_area_size(70)
-            .build_cartesian_2d(xr, yr)?;
-        chart
-            .configure_mesh()
-            .x_desc(self.param)
-            .y_desc("Lyapunov exponent (nats / iterate)")
-            .label_style(label_style())
-            .axis_desc_style(desc_style())
-            .light_line_style(BLACK.mix(0.05))
-            .draw()?;
+        let mut chart = chart_2d(root, Some(self.title), xr, yr)?;
+        mesh(&mut chart, self.param, "Lyapunov exponent (nats / iterate)").draw()?;
         chart.draw_series(LineSeries::new([(x0, 0.0), (x1, 0.0)], BLACK.mix(0.5)))?;
         for (k, name) in ["LE1", "LE2"].iter().enumerate() {
             let c = color(k);
-            for (i, run) in bounded_runs(self.points, k).into_iter().enumerate() {
-                let s = chart.draw_series(LineSeries::new(run, c.stroke_width(2)))?;
+            // Exponent k where the orbit stayed bounded; None breaks the line.
+            let values: Vec<(f64, Option<f64>)> = self
+                .points
+                .iter()
+                .map(|p| {
+                    let v = p.outcome.bounded().map(|s| s.exponents[k]);
+                    (p.param, v.filter(|v| v.is_finite()))
+                })
+                .collect();
+            for (i, run) in runs(&values, |v| v.1.is_some()).into_iter().enumerate() {
+                let line = run.iter().filter_map(|&(p, v)| Some((p, v?)));
+                let anno = chart.draw_series(LineSeries::new(line, c.stroke_width(2)))?;
                 if i == 0 {
-                    s.label(*name).legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                    });
+                    label_line(anno, *name, c);
                 }
             }
         }
-        let diverged: Vec<f64> = self
+        let diverged = self
             .points
             .iter()
             .filter(|p| matches!(p.outcome, Outcome::Diverged { .. }))
-            .map(|p| p.param)
-            .collect();
-        if !diverged.is_empty() {
-            chart
-                .draw_series(
-                    diverged
-                        .iter()
-                        .map(|p| Cross::new((*p, y_floor), 5, DIVERGED.stroke_width(2))),
-                )?
-                .label("diverged")
-                .legend(|(x, y)| Cross::new((x + 10, y), 5, DIVERGED.stroke_width(2)));
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font(label_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
-        Ok(())
+            .map(|p| p.param);
+        mark_diverged(&mut chart, diverged, y_floor)?;
+        legend(&mut chart, SeriesLabelPosition::LowerRight)
     }
 }
 
@@ -308,19 +231,9 @@ impl Figure for SensitivityFig<'_> {
         let ns = axis_range(pts.iter().map(|p| p.n as f64));
         for (k, panel) in panels.iter().enumerate() {
             let yr = axis_range(pts.iter().flat_map(|p| [p.a[k], p.b[k]]));
-            let mut chart = ChartBuilder::on(panel)
-                .margin(12)
-                .x_label_area_size(50)
-                .y_label_area_size(70)
-                .build_cartesian_2d(ns.clone(), yr)?;
-            chart
-                .configure_mesh()
-                .x_desc("iterate n")
+            let mut chart = chart_2d(panel, None, ns.clone(), yr)?;
+            mesh(&mut chart, "iterate n", &format!("{}_n", self.names[k]))
                 .x_label_formatter(&|v| format!("{v:.0}"))
-                .y_desc(format!("{}_n", self.names[k]))
-                .label_style(label_style())
-                .axis_desc_style(desc_style())
-                .light_line_style(BLACK.mix(0.05))
                 .draw()?;
             let a = self.data.init_a;
             let b = self.data.init_b;
@@ -332,20 +245,11 @@ impl Figure for SensitivityFig<'_> {
                     .map(|p| (p.n as f64, if pick == 0 { p.a[k] } else { p.b[k] }))
                     .filter(|(_, v)| v.is_finite())
                     .collect();
-                chart
-                    .draw_series(LineSeries::new(series.clone(), c.stroke_width(2)))?
-                    .label(format!("from ({}, {})", init[0], init[1]))
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                    });
+                let anno = chart.draw_series(LineSeries::new(series.clone(), c.stroke_width(2)))?;
+                label_line(anno, format!("from ({}, {})", init[0], init[1]), c);
                 chart.draw_series(series.into_iter().map(|p| Circle::new(p, 3, c.filled())))?;
             }
-            chart
-                .configure_series_labels()
-                .label_font(label_style())
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()?;
+            legend(&mut chart, SeriesLabelPosition::MiddleRight)?;
         }
         Ok(())
     }
@@ -375,42 +279,19 @@ impl Figure for Coverage<'_> {
                 .flat_map(|(_, s)| s.iter().map(|p| p.points as f64))
                 .chain([0.0]),
         );
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, caption_style())
-            .margin(15)
-            .x_label_area_size(55)
-            .y_label_area_size(70)
-            .build_cartesian_2d(xr, 0.0..100.0)?;
-        chart
-            .configure_mesh()
-            .x_desc("points")
-            .y_desc("cells covered (%)")
-            .label_style(label_style())
-            .axis_desc_style(desc_style())
-            .light_line_style(BLACK.mix(0.05))
-            .draw()?;
+        let mut chart = chart_2d(root, Some(self.title), xr, 0.0..100.0)?;
+        mesh(&mut chart, "points", "cells covered (%)").draw()?;
         for (i, (name, pts)) in self.series.iter().enumerate() {
             let c = color(i);
             let line: Vec<(f64, f64)> = pts
                 .iter()
                 .map(|p| (p.points as f64, 100.0 * p.fraction))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(line.clone(), c.stroke_width(2)))?
-                .label(*name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
+            let anno = chart.draw_series(LineSeries::new(line.clone(), c.stroke_width(2)))?;
+            label_line(anno, *name, c);
             chart.draw_series(line.into_iter().map(|p| Circle::new(p, 3, c.filled())))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font(label_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
-        Ok(())
+        legend(&mut chart, SeriesLabelPosition::LowerRight)
     }
 }
 

@@ -4,11 +4,12 @@
 use std::path::Path;
 
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::{
-    axis_range, caption_style, color, desc_style, label_style, render, DrawResult, Figure,
-    PlotError,
+    axis_range, caption_style, chart_2d, color, desc_style, label_style, legend, mesh, render,
+    runs, DrawResult, Figure, PlotError,
 };
 
 /// How a series is drawn.
@@ -102,35 +103,66 @@ pub(crate) fn draw_3d<DB: DrawingBackend>(
         ("north (m)", (x0, z0, y1)),
     ];
     chart.draw_series(names.iter().map(|(t, p)| Text::new(*t, *p, desc_style())))?;
+    draw_series_and_legend(&mut chart, series, |p| (p[0], p[2], p[1]))
+}
+
+/// The elements that draw one run of a series (a line, a dashed line or markers).
+fn elements<DB: DrawingBackend, C: Clone + 'static>(
+    kind: SeriesKind,
+    pts: Vec<C>,
+    c: RGBColor,
+) -> Vec<DynElement<'static, DB, C>> {
+    match kind {
+        SeriesKind::Line => LineSeries::new(pts, c.stroke_width(2)).collect(),
+        SeriesKind::Dashed => {
+            vec![DashedPathElement::new(pts, 6, 4, c.stroke_width(2)).into_dyn()]
+        }
+        SeriesKind::Points => pts
+            .into_iter()
+            .map(|p| Circle::new(p, 3, c.filled()).into_dyn())
+            .collect(),
+    }
+}
+
+/// Draws every series in `chart` (3-D or a projection: `project` maps ENU to chart
+/// coordinates), lines broken where a point is not finite, then the legend if any is named.
+fn draw_series_and_legend<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    series: &[Path3],
+    project: impl Fn(&[f64; 3]) -> CT::From,
+) -> DrawResult
+where
+    DB: DrawingBackend + 'a,
+    CT: CoordTranslate,
+    CT::From: Clone + 'static,
+{
     for s in series {
         let c = color(s.color);
-        let pts: Vec<(f64, f64, f64)> = s
-            .points
-            .iter()
-            .filter(|p| finite(p))
-            .map(|p| (p[0], p[2], p[1]))
-            .collect();
-        let anno = match s.kind {
-            SeriesKind::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2)))?,
-            SeriesKind::Dashed => {
-                chart.draw_series(DashedLineSeries::new(pts, 6, 4, c.stroke_width(2)))?
-            }
-            SeriesKind::Points => {
-                chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))?
-            }
+        let mut pieces: Vec<Vec<CT::From>> = match s.kind {
+            SeriesKind::Points => vec![s
+                .points
+                .iter()
+                .filter(|p| finite(p))
+                .map(&project)
+                .collect()],
+            SeriesKind::Line | SeriesKind::Dashed => runs(s.points, finite)
+                .into_iter()
+                .map(|r| r.iter().map(&project).collect())
+                .collect(),
         };
-        if !s.label.is_empty() {
-            anno.label(s.label).legend(legend_mark(s.kind, c));
+        if pieces.is_empty() {
+            // Still one (empty) series, so that its name reaches the legend.
+            pieces.push(Vec::new());
+        }
+        for (i, pts) in pieces.into_iter().enumerate() {
+            let anno = chart.draw_series(elements(s.kind, pts, c))?;
+            if i == 0 && !s.label.is_empty() {
+                anno.label(s.label).legend(legend_mark(s.kind, c));
+            }
         }
     }
     if series.iter().any(|s| !s.label.is_empty()) {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(label_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
+        legend(chart, SeriesLabelPosition::UpperRight)?;
     }
     Ok(())
 }
@@ -157,53 +189,10 @@ fn draw_projection<DB: DrawingBackend>(
         View::Xz => (0, 2, "east (m)", "up (m)"),
         View::Xy | View::ThreeD => (0, 1, "east (m)", "north (m)"),
     };
-    let [r0, r1, r2] = cube_ranges(series);
-    let ranges = [r0, r1, r2];
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, caption_style())
-        .margin(10)
-        .x_label_area_size(50)
-        .y_label_area_size(65)
-        .build_cartesian_2d(ranges[k1].clone(), ranges[k2].clone())?;
-    chart
-        .configure_mesh()
-        .x_desc(d1)
-        .y_desc(d2)
-        .label_style(label_style())
-        .axis_desc_style(desc_style())
-        .light_line_style(BLACK.mix(0.05))
-        .draw()?;
-    for s in series {
-        let c = color(s.color);
-        let pts: Vec<(f64, f64)> = s
-            .points
-            .iter()
-            .filter(|p| finite(p))
-            .map(|p| (p[k1], p[k2]))
-            .collect();
-        let anno = match s.kind {
-            SeriesKind::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2)))?,
-            SeriesKind::Dashed => {
-                chart.draw_series(DashedLineSeries::new(pts, 6, 4, c.stroke_width(2)))?
-            }
-            SeriesKind::Points => {
-                chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))?
-            }
-        };
-        if !s.label.is_empty() {
-            anno.label(s.label).legend(legend_mark(s.kind, c));
-        }
-    }
-    if series.iter().any(|s| !s.label.is_empty()) {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(label_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
-    }
-    Ok(())
+    let ranges = cube_ranges(series);
+    let mut chart = chart_2d(area, Some(title), ranges[k1].clone(), ranges[k2].clone())?;
+    mesh(&mut chart, d1, d2).draw()?;
+    draw_series_and_legend(&mut chart, series, |p| (p[k1], p[k2]))
 }
 
 struct PathsFig<'a> {
@@ -281,13 +270,52 @@ pub fn planned_vs_flown(
     title: &str,
     path: &Path,
 ) -> Result<(), PlotError> {
-    let labels: Vec<(String, String)> = vehicles
+    let labels = comparison_labels(vehicles);
+    three_views(&comparison_series(&[], vehicles, &labels), title, path)
+}
+
+/// One view of [`planned_vs_flown`] in a picture of its own, with the contour's stations as
+/// grey markers (none if `stations` is empty): the flight report's figures.
+pub fn planned_vs_flown_view(
+    stations: &[[f64; 3]],
+    vehicles: &[VehiclePaths],
+    view: View,
+    title: &str,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let labels = comparison_labels(vehicles);
+    paths(
+        &comparison_series(stations, vehicles, &labels),
+        view,
+        title,
+        path,
+    )
+}
+
+/// Legend names of each vehicle's planned and flown series.
+fn comparison_labels(vehicles: &[VehiclePaths]) -> Vec<(String, String)> {
+    vehicles
         .iter()
         .map(|v| (format!("{} planned", v.label), format!("{} flown", v.label)))
-        .collect();
-    let series: Vec<Path3> = vehicles
+        .collect()
+}
+
+/// The series of a planned-versus-flown picture: stations (if any), then per vehicle its plan
+/// (solid) and its flight (dashed, the next colour).
+fn comparison_series<'a>(
+    stations: &'a [[f64; 3]],
+    vehicles: &'a [VehiclePaths],
+    labels: &'a [(String, String)],
+) -> Vec<Path3<'a>> {
+    let stations = (!stations.is_empty()).then_some(Path3 {
+        label: "stations",
+        points: stations,
+        kind: SeriesKind::Points,
+        color: 9,
+    });
+    let paths = vehicles
         .iter()
-        .zip(&labels)
+        .zip(labels)
         .enumerate()
         .flat_map(|(i, (v, (lp, lf)))| {
             [
@@ -304,9 +332,8 @@ pub fn planned_vs_flown(
                     color: 2 * i + 1,
                 },
             ]
-        })
-        .collect();
-    three_views(&series, title, path)
+        });
+    stations.into_iter().chain(paths).collect()
 }
 
 #[cfg(test)]
