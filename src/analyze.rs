@@ -375,6 +375,60 @@ fn write_json(out: &mut dyn Write, v: &impl Serialize) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The fixed-width tables every analysis prints: cells separated by one space, each padded to
+/// its column's width (numbers right-aligned), and an optional free-text note after two spaces
+/// (remarks such as "diverged at iterate n" do not fit a column). Scripts read these columns,
+/// so the layout is kept in one place.
+struct Table<'a> {
+    out: &'a mut dyn Write,
+    widths: &'a [usize],
+    /// The first column holds names, left-aligned.
+    names_first: bool,
+}
+
+impl<'a> Table<'a> {
+    fn new(out: &'a mut dyn Write, widths: &'a [usize]) -> Self {
+        Table {
+            out,
+            widths,
+            names_first: false,
+        }
+    }
+
+    /// Left-aligns the first column (names rather than numbers).
+    fn names_first(mut self) -> Self {
+        self.names_first = true;
+        self
+    }
+
+    /// Writes one line: `cells`, one per column, then the note.
+    fn row<S: AsRef<str>>(&mut self, cells: &[S], note: Option<&str>) -> std::io::Result<()> {
+        debug_assert_eq!(cells.len(), self.widths.len(), "cells and columns differ");
+        let mut line = String::new();
+        for (i, (cell, &w)) in cells.iter().zip(self.widths).enumerate() {
+            if i > 0 {
+                line.push(' ');
+            }
+            let cell = cell.as_ref();
+            line.push_str(&if i == 0 && self.names_first {
+                format!("{cell:<w$}")
+            } else {
+                format!("{cell:>w$}")
+            });
+        }
+        if let Some(note) = note {
+            line.push_str("  ");
+            line.push_str(note);
+        }
+        writeln!(self.out, "{line}")
+    }
+}
+
+/// `x` with `decimals` digits after the point, for a table cell.
+fn fixed(x: f64, decimals: usize) -> String {
+    format!("{x:.decimals$}")
+}
+
 /// The paper's Table 1 values, for comparison.
 fn paper_values(m: &MapKind) -> Option<[f64; 2]> {
     if *m == MapKind::from_name(m.name()).ok()? {
@@ -440,10 +494,10 @@ fn lyapunov(a: &LyapunovArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         "Lyapunov spectrum (QR method; transient {}, {} iterations)",
         a.transient, iterations
     )?;
-    writeln!(
-        out,
-        "{:<44} {:>16} {:>9} {:>9} {:>10} {:>12}  paper LE1, LE2",
-        "map", "initial", "LE1", "LE2", "LE1+LE2", "<ln|det J|>"
+    let mut table = Table::new(out, &[44, 16, 9, 9, 10, 12]).names_first();
+    table.row(
+        &["map", "initial", "LE1", "LE2", "LE1+LE2", "<ln|det J|>"],
+        Some("paper LE1, LE2"),
     )?;
     for r in &rows {
         let [l1, l2] = r.spectrum.exponents;
@@ -451,15 +505,16 @@ fn lyapunov(a: &LyapunovArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             .paper
             .map(|[p1, p2]| format!("{p1:.4}, {p2:.4}"))
             .unwrap_or_else(|| "-".into());
-        writeln!(
-            out,
-            "{:<44} {:>16} {:>9.4} {:>9.4} {:>10.6} {:>12.6}  {paper}",
-            r.map,
-            format!("({}, {})", r.init[0], r.init[1]),
-            l1,
-            l2,
-            l1 + l2,
-            r.spectrum.mean_log_det
+        table.row(
+            &[
+                r.map.clone(),
+                format!("({}, {})", r.init[0], r.init[1]),
+                fixed(l1, 4),
+                fixed(l2, 4),
+                fixed(l1 + l2, 6),
+                fixed(r.spectrum.mean_log_det, 6),
+            ],
+            Some(&paper),
         )?;
     }
     Ok(())
@@ -496,29 +551,21 @@ fn lyapunov_sweep(a: &LyapunovArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         "Lyapunov exponents of {m} versus {} (transient {}, {iterations} iterations each)",
         range.name, a.transient
     )?;
-    writeln!(
-        out,
-        "{:>10} {:>10} {:>10}  behaviour",
-        range.name, "LE1", "LE2"
-    )?;
+    let mut table = Table::new(out, &[10; 3]);
+    table.row(&[range.name.as_str(), "LE1", "LE2"], Some("behaviour"))?;
     for p in &points {
         match &p.outcome {
             Outcome::Bounded(s) => {
                 let [l1, l2] = s.exponents;
-                writeln!(
-                    out,
-                    "{:>10.4} {:>10.4} {:>10.4}  {}",
-                    p.param,
-                    l1,
-                    l2,
-                    behaviour(s.exponents)
+                table.row(
+                    &[fixed(p.param, 4), fixed(l1, 4), fixed(l2, 4)],
+                    Some(behaviour(s.exponents)),
                 )?;
             }
             Outcome::Diverged { n, .. } => {
-                writeln!(
-                    out,
-                    "{:>10.4} {:>10} {:>10}  diverged at iterate {n}",
-                    p.param, "-", "-"
+                table.row(
+                    &[fixed(p.param, 4), "-".into(), "-".into()],
+                    Some(&format!("diverged at iterate {n}")),
                 )?;
             }
         }
@@ -590,32 +637,34 @@ fn bifurcation(a: &BifurcationArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         "Bifurcation of {m}: {coord} versus {} ({} values after a transient of {})",
         spec.range.name, spec.samples, spec.transient
     )?;
-    writeln!(
-        out,
-        "{:>10} {:>10} {:>10} {:>9}",
-        spec.range.name,
-        format!("min {coord}"),
-        format!("max {coord}"),
-        "distinct"
+    let mut table = Table::new(out, &[10, 10, 10, 9]);
+    table.row(
+        &[
+            spec.range.name.clone(),
+            format!("min {coord}"),
+            format!("max {coord}"),
+            "distinct".into(),
+        ],
+        None,
     )?;
     for c in &cols {
         match &c.outcome {
             Outcome::Bounded(v) => {
                 let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
                 let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                writeln!(
-                    out,
-                    "{:>10.4} {:>10.4} {:>10.4} {:>9}",
-                    c.param,
-                    lo,
-                    hi,
-                    distinct(v)
+                table.row(
+                    &[
+                        fixed(c.param, 4),
+                        fixed(lo, 4),
+                        fixed(hi, 4),
+                        distinct(v).to_string(),
+                    ],
+                    None,
                 )?;
             }
-            Outcome::Diverged { n, .. } => writeln!(
-                out,
-                "{:>10.4} {:>10} {:>10} {:>9}  diverged at iterate {n}",
-                c.param, "-", "-", "-"
+            Outcome::Diverged { n, .. } => table.row(
+                &[fixed(c.param, 4), "-".into(), "-".into(), "-".into()],
+                Some(&format!("diverged at iterate {n}")),
             )?,
         }
     }
@@ -636,22 +685,31 @@ fn sensitivity(a: &SensitivityArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         "Sensitivity of {m}: ({}, {}) against ({}, {})",
         init_a[0], init_a[1], init_b[0], init_b[1]
     )?;
-    writeln!(
-        out,
-        "{:>7} {:>10} {:>10} {:>9} {:>10} {:>10} {:>9}",
-        "n",
-        format!("{cx}_a"),
-        format!("{cx}_b"),
-        format!("|d{cx}|"),
-        format!("{cq}_a"),
-        format!("{cq}_b"),
-        format!("|d{cq}|")
+    let mut table = Table::new(out, &[7, 10, 10, 9, 10, 10, 9]);
+    table.row(
+        &[
+            "n".into(),
+            format!("{cx}_a"),
+            format!("{cx}_b"),
+            format!("|d{cx}|"),
+            format!("{cq}_a"),
+            format!("{cq}_b"),
+            format!("|d{cq}|"),
+        ],
+        None,
     )?;
     for p in &s.points {
-        writeln!(
-            out,
-            "{:>7} {:>10.5} {:>10.5} {:>9.5} {:>10.5} {:>10.5} {:>9.5}",
-            p.n, p.a[0], p.b[0], p.dx, p.a[1], p.b[1], p.dq
+        table.row(
+            &[
+                p.n.to_string(),
+                fixed(p.a[0], 5),
+                fixed(p.b[0], 5),
+                fixed(p.dx, 5),
+                fixed(p.a[1], 5),
+                fixed(p.b[1], 5),
+                fixed(p.dq, 5),
+            ],
+            None,
         )?;
     }
     let mean = |f: fn(&chaos::SensitivityPoint) -> f64| {
@@ -726,14 +784,13 @@ fn coverage(a: &CoverageArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         bbox.max[1],
         g = a.grid
     )?;
-    writeln!(out, "{:>9} {:>9} {:>9}", "points", "orbit", "random")?;
+    let percent = |f: f64| format!("{:.2}%", 100.0 * f);
+    let mut table = Table::new(out, &[9; 3]);
+    table.row(&["points", "orbit", "random"], None)?;
     for r in &rows {
-        writeln!(
-            out,
-            "{:>9} {:>8.2}% {:>8.2}%",
-            r.points,
-            100.0 * r.orbit,
-            100.0 * r.random
+        table.row(
+            &[r.points.to_string(), percent(r.orbit), percent(r.random)],
+            None,
         )?;
     }
     Ok(())
@@ -859,6 +916,22 @@ mod tests {
         let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
         assert!(f(&rows[3], "orbit") >= f(&rows[0], "orbit"));
         assert!(f(&rows[3], "random") > 0.0);
+    }
+
+    #[test]
+    fn table_pads_columns_and_appends_notes() {
+        let mut buf = Vec::new();
+        let mut t = Table::new(&mut buf, &[6, 4]).names_first();
+        t.row(&["map", "LE1"], Some("paper"))
+            .and_then(|()| t.row(&["Hénon", "0.42"], None))
+            .unwrap();
+        let text = String::from_utf8(buf).unwrap();
+        assert_eq!(text, "map     LE1  paper\nHénon  0.42\n");
+        let mut buf = Vec::new();
+        Table::new(&mut buf, &[5, 3])
+            .row(&["1.5", "-"], None)
+            .unwrap();
+        assert_eq!(String::from_utf8(buf).unwrap(), "  1.5   -\n");
     }
 
     #[test]
