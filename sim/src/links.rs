@@ -398,7 +398,7 @@ pub async fn open(
                 source: e,
             })?;
             let peers = Peers::new(Some(*target));
-            let t = tokio::spawn(run_udp(core, sock, peers, rx));
+            let t = tokio::spawn(run(core, Udp::new(sock, peers), rx));
             (
                 LinkAddr::UdpOut {
                     local,
@@ -413,7 +413,7 @@ pub async fn open(
                 addr: *bind,
                 source: e,
             })?;
-            let t = tokio::spawn(run_udp(core, sock, Peers::new(None), rx));
+            let t = tokio::spawn(run(core, Udp::new(sock, Peers::new(None)), rx));
             (LinkAddr::UdpIn { local }, t)
         }
         EndpointKind::TcpIn { bind } => {
@@ -425,16 +425,17 @@ pub async fn open(
                 addr: *bind,
                 source: e,
             })?;
-            let t = tokio::spawn(run_tcp(core, listener, rx));
+            let t = tokio::spawn(run(core, Tcp::new(listener), rx));
             (LinkAddr::TcpIn { local }, t)
         }
         EndpointKind::SerialPty { symlink } => {
             let pty = pty::Pty::open()?;
             let path = pty.slave_path().to_path_buf();
+            let link = pty::PtyLink::new(pty)?;
             if let Some(s) = symlink {
                 make_symlink(&path, s)?;
             }
-            let t = tokio::spawn(pty::run(core, pty, rx));
+            let t = tokio::spawn(run(core, link, rx));
             (
                 LinkAddr::Pty {
                     path,
@@ -715,29 +716,27 @@ impl Peers {
     }
 }
 
-async fn run_udp(
-    mut core: Core,
-    sock: UdpSocket,
-    mut peers: Peers,
-    mut rx: mpsc::Receiver<OutFrame>,
-) {
-    let mut buf = vec![0u8; 65536];
-    let mut decoder = Decoder::new();
+/// One transport's side of a link task: its own input events and how a batch leaves. The
+/// shared loop ([`run`]) owns the outgoing queue, the fault delays and the counters' policy, so
+/// UDP, TCP and the pty differ only here.
+trait Transport {
+    /// Waits for the transport's next input (a datagram, a TCP client's bytes or arrival, pty
+    /// readiness) and handles it; received bytes go to [`Core::on_rx`]. Must be cancel-safe:
+    /// the loop drops it whenever a frame to send or a delayed item comes first.
+    async fn event(&mut self, core: &mut Core);
+
+    /// Hands one batch to the transport and counts it sent or dropped.
+    async fn send(&mut self, core: &mut Core, batch: Batch);
+}
+
+/// The link task: input events, frames to send and due delayed items, until the fleet drops
+/// its sender.
+async fn run(mut core: Core, mut transport: impl Transport, mut rx: mpsc::Receiver<OutFrame>) {
     let mut pending = Vec::with_capacity(256);
     loop {
         let due = core.next_due();
         let ready: Vec<Batch> = tokio::select! {
-            r = sock.recv_from(&mut buf) => {
-                match r {
-                    Ok((n, from)) => {
-                        peers.learn(from);
-                        core.on_rx(&mut decoder, &buf[..n], true);
-                    }
-                    // Linux reports ICMP port-unreachable of an earlier send here; harmless.
-                    Err(e) => debug!(link = core.id.0, "udp recv: {e}"),
-                }
-                Vec::new()
-            }
+            () = transport.event(&mut core) => Vec::new(),
             n = rx.recv_many(&mut pending, 256) => {
                 if n == 0 {
                     return;
@@ -747,20 +746,56 @@ async fn run_udp(
             _ = sleep_until_opt(due) => core.take_due(),
         };
         for batch in ready {
-            let mut sent = false;
-            for chunk in batch.chunks(DATAGRAM_PACK) {
-                for peer in peers.all() {
-                    match sock.send_to(chunk, peer).await {
-                        Ok(_) => sent = true,
-                        Err(e) => debug!(link = core.id.0, %peer, "udp send: {e}"),
-                    }
+            transport.send(&mut core, batch).await;
+        }
+    }
+}
+
+/// A UDP socket with its peers (udpout's fixed target and whoever it heard from).
+struct Udp {
+    sock: UdpSocket,
+    peers: Peers,
+    buf: Vec<u8>,
+    decoder: Decoder,
+}
+
+impl Udp {
+    fn new(sock: UdpSocket, peers: Peers) -> Udp {
+        Udp {
+            sock,
+            peers,
+            buf: vec![0u8; 65536],
+            decoder: Decoder::new(),
+        }
+    }
+}
+
+impl Transport for Udp {
+    async fn event(&mut self, core: &mut Core) {
+        match self.sock.recv_from(&mut self.buf).await {
+            Ok((n, from)) => {
+                self.peers.learn(from);
+                core.on_rx(&mut self.decoder, &self.buf[..n], true);
+            }
+            // Linux reports ICMP port-unreachable of an earlier send here; harmless.
+            Err(e) => debug!(link = core.id.0, "udp recv: {e}"),
+        }
+    }
+
+    async fn send(&mut self, core: &mut Core, batch: Batch) {
+        let mut sent = false;
+        for chunk in batch.chunks(DATAGRAM_PACK) {
+            for peer in self.peers.all() {
+                match self.sock.send_to(chunk, peer).await {
+                    Ok(_) => sent = true,
+                    Err(e) => debug!(link = core.id.0, %peer, "udp send: {e}"),
                 }
             }
-            if sent {
-                core.counters.add_tx(batch.frames(), batch.bytes.len());
-            } else {
-                core.counters.add_dropped(batch.frames());
-            }
+        }
+        if sent {
+            core.counters.add_tx(batch.frames(), batch.bytes.len());
+        } else {
+            core.counters.add_dropped(batch.frames());
         }
     }
 }
@@ -775,85 +810,107 @@ struct Client {
     decoder: Decoder,
 }
 
-async fn run_tcp(mut core: Core, listener: TcpListener, mut rx: mpsc::Receiver<OutFrame>) {
-    let (ev_tx, mut ev_rx) = mpsc::channel::<ClientEvent>(256);
-    let mut clients: HashMap<u64, Client> = HashMap::new();
-    let mut next_client = 0u64;
-    let mut pending = Vec::with_capacity(256);
-    loop {
-        let due = core.next_due();
-        let ready: Vec<Batch> = tokio::select! {
-            acc = listener.accept() => {
-                match acc {
-                    Ok((stream, peer)) => {
-                        let _ = stream.set_nodelay(true);
-                        let id = next_client;
-                        next_client += 1;
-                        info!(link = core.id.0, %peer, client = id, "tcp client connected");
-                        let (mut rd, mut wr) = stream.into_split();
-                        let (ctx, mut crx) = mpsc::channel::<Arc<Vec<u8>>>(CLIENT_QUEUE);
-                        let evs = ev_tx.clone();
-                        tokio::spawn(async move {
-                            let mut buf = vec![0u8; 16384];
-                            loop {
-                                match rd.read(&mut buf).await {
-                                    Ok(0) | Err(_) => break,
-                                    Ok(n) => {
-                                        if evs.send(ClientEvent::Bytes(id, buf[..n].to_vec())).await.is_err() {
-                                            return;
-                                        }
-                                    }
-                                }
-                            }
-                            let _ = evs.send(ClientEvent::Closed(id)).await;
-                        });
-                        tokio::spawn(async move {
-                            while let Some(chunk) = crx.recv().await {
-                                if wr.write_all(&chunk).await.is_err() {
-                                    break;
-                                }
-                            }
-                        });
-                        clients.insert(id, Client { tx: ctx, decoder: Decoder::new() });
-                    }
-                    Err(e) => {
-                        warn!(link = core.id.0, "tcp accept: {e}");
-                        tokio::time::sleep(Duration::from_millis(50)).await;
-                    }
-                }
-                Vec::new()
-            }
-            ev = ev_rx.recv() => {
-                match ev {
-                    Some(ClientEvent::Bytes(id, bytes)) => {
-                        if let Some(c) = clients.get_mut(&id) {
-                            core.on_rx(&mut c.decoder, &bytes, false);
+/// A TCP server: every accepted client gets a reader and a writer task of its own, and
+/// everything sent goes to all of them.
+struct Tcp {
+    listener: TcpListener,
+    ev_tx: mpsc::Sender<ClientEvent>,
+    ev_rx: mpsc::Receiver<ClientEvent>,
+    clients: HashMap<u64, Client>,
+    next_client: u64,
+}
+
+impl Tcp {
+    fn new(listener: TcpListener) -> Tcp {
+        let (ev_tx, ev_rx) = mpsc::channel::<ClientEvent>(256);
+        Tcp {
+            listener,
+            ev_tx,
+            ev_rx,
+            clients: HashMap::new(),
+            next_client: 0,
+        }
+    }
+
+    fn accepted(&mut self, core: &Core, stream: tokio::net::TcpStream, peer: SocketAddr) {
+        let _ = stream.set_nodelay(true);
+        let id = self.next_client;
+        self.next_client += 1;
+        info!(link = core.id.0, %peer, client = id, "tcp client connected");
+        let (mut rd, mut wr) = stream.into_split();
+        let (ctx, mut crx) = mpsc::channel::<Arc<Vec<u8>>>(CLIENT_QUEUE);
+        let evs = self.ev_tx.clone();
+        tokio::spawn(async move {
+            let mut buf = vec![0u8; 16384];
+            loop {
+                match rd.read(&mut buf).await {
+                    Ok(0) | Err(_) => break,
+                    Ok(n) => {
+                        if evs
+                            .send(ClientEvent::Bytes(id, buf[..n].to_vec()))
+                            .await
+                            .is_err()
+                        {
+                            return;
                         }
                     }
-                    Some(ClientEvent::Closed(id)) => {
-                        info!(link = core.id.0, client = id, "tcp client disconnected");
-                        clients.remove(&id);
+                }
+            }
+            let _ = evs.send(ClientEvent::Closed(id)).await;
+        });
+        tokio::spawn(async move {
+            while let Some(chunk) = crx.recv().await {
+                if wr.write_all(&chunk).await.is_err() {
+                    break;
+                }
+            }
+        });
+        self.clients.insert(
+            id,
+            Client {
+                tx: ctx,
+                decoder: Decoder::new(),
+            },
+        );
+    }
+}
+
+impl Transport for Tcp {
+    async fn event(&mut self, core: &mut Core) {
+        tokio::select! {
+            acc = self.listener.accept() => match acc {
+                Ok((stream, peer)) => self.accepted(core, stream, peer),
+                Err(e) => {
+                    warn!(link = core.id.0, "tcp accept: {e}");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            },
+            ev = self.ev_rx.recv() => match ev {
+                Some(ClientEvent::Bytes(id, bytes)) => {
+                    if let Some(c) = self.clients.get_mut(&id) {
+                        core.on_rx(&mut c.decoder, &bytes, false);
                     }
-                    None => {}
                 }
-                Vec::new()
-            }
-            n = rx.recv_many(&mut pending, 256) => {
-                if n == 0 {
-                    return;
+                Some(ClientEvent::Closed(id)) => {
+                    info!(link = core.id.0, client = id, "tcp client disconnected");
+                    self.clients.remove(&id);
                 }
-                core.encode(&mut pending).into_iter().collect()
-            }
-            _ = sleep_until_opt(due) => core.take_due(),
-        };
-        for batch in ready {
-            if clients.is_empty() {
-                core.counters.add_dropped(batch.frames());
-                continue;
-            }
-            let shared = Arc::new(batch.bytes);
-            let mut delivered = false;
-            clients.retain(|id, c| match c.tx.try_send(shared.clone()) {
+                // Never: `self` holds a sender.
+                None => {}
+            },
+        }
+    }
+
+    async fn send(&mut self, core: &mut Core, batch: Batch) {
+        if self.clients.is_empty() {
+            core.counters.add_dropped(batch.frames());
+            return;
+        }
+        let frames = batch.frames();
+        let shared = Arc::new(batch.bytes);
+        let mut delivered = false;
+        self.clients
+            .retain(|id, c| match c.tx.try_send(shared.clone()) {
                 Ok(()) => {
                     delivered = true;
                     true
@@ -864,11 +921,10 @@ async fn run_tcp(mut core: Core, listener: TcpListener, mut rx: mpsc::Receiver<O
                 }
                 Err(mpsc::error::TrySendError::Closed(_)) => false,
             });
-            if delivered {
-                core.counters.add_tx(batch.ends.len(), shared.len());
-            } else {
-                core.counters.add_dropped(batch.ends.len());
-            }
+        if delivered {
+            core.counters.add_tx(frames, shared.len());
+        } else {
+            core.counters.add_dropped(frames);
         }
     }
 }
@@ -886,7 +942,7 @@ mod pty {
     pub(super) struct Pty {
         master: PtyMaster,
         /// Held open so that the terminal lives while clients come and go.
-        _slave: std::fs::File,
+        slave: std::fs::File,
         path: PathBuf,
     }
 
@@ -915,7 +971,7 @@ mod pty {
             .map_err(|x| e("fcntl", x))?;
             Ok(Pty {
                 master,
-                _slave: slave,
+                slave,
                 path: PathBuf::from(name),
             })
         }
@@ -929,29 +985,42 @@ mod pty {
         OFlag::O_NOCTTY.bits()
     }
 
-    pub(super) async fn run(mut core: Core, pty: Pty, mut rx: mpsc::Receiver<OutFrame>) {
-        let Pty { master, _slave, .. } = pty;
-        // SAFETY: the PtyMaster owns its descriptor and moves into the AsyncFd, so the
-        // descriptor stays open and unchanged for the AsyncFd's whole life.
-        let fd = match unsafe { AsyncFd::register(master) } {
-            Ok(fd) => fd,
-            Err(err) => {
-                warn!(link = core.id.0, "pty cannot be polled: {err}");
-                return;
-            }
-        };
-        let _keep_slave = _slave;
-        let mut decoder = Decoder::new();
-        let mut buf = vec![0u8; 16384];
-        let mut out: VecDeque<u8> = VecDeque::new();
-        let mut pending = Vec::with_capacity(256);
-        loop {
-            let due = core.next_due();
-            let ready: Vec<Batch> = tokio::select! {
-                r = fd.readable() => {
+    /// The open terminal as a transport: what is sent waits in `out` until the master is
+    /// writable (nobody reading the slave must not block the link).
+    pub(super) struct PtyLink {
+        fd: AsyncFd<PtyMaster>,
+        /// Held open so that the terminal lives while clients come and go.
+        _slave: std::fs::File,
+        decoder: Decoder,
+        buf: Vec<u8>,
+        out: VecDeque<u8>,
+    }
+
+    impl PtyLink {
+        pub(super) fn new(pty: Pty) -> Result<PtyLink, LinkError> {
+            let Pty { master, slave, .. } = pty;
+            // SAFETY: the PtyMaster owns its descriptor and moves into the AsyncFd, so the
+            // descriptor stays open and unchanged for the AsyncFd's whole life.
+            let fd = unsafe { AsyncFd::register(master) }
+                .map_err(|err| LinkError::Pty(format!("pty cannot be polled: {err}")))?;
+            Ok(PtyLink {
+                fd,
+                _slave: slave,
+                decoder: Decoder::new(),
+                buf: vec![0u8; 16384],
+                out: VecDeque::new(),
+            })
+        }
+    }
+
+    impl Transport for PtyLink {
+        async fn event(&mut self, core: &mut Core) {
+            tokio::select! {
+                r = self.fd.readable() => {
                     if let Ok(mut guard) = r {
-                        match guard.try_io(|inner| inner.get_ref().read(&mut buf)) {
-                            Ok(Ok(n)) if n > 0 => core.on_rx(&mut decoder, &buf[..n], false),
+                        let buf = &mut self.buf;
+                        match guard.try_io(|inner| inner.get_ref().read(buf)) {
+                            Ok(Ok(n)) if n > 0 => core.on_rx(&mut self.decoder, &self.buf[..n], false),
                             Ok(Ok(_)) => {}
                             Ok(Err(err)) => {
                                 // EIO while no client holds the slave on some kernels: wait.
@@ -961,13 +1030,12 @@ mod pty {
                             Err(_would_block) => {}
                         }
                     }
-                    Vec::new()
                 }
-                w = fd.writable(), if !out.is_empty() => {
+                w = self.fd.writable(), if !self.out.is_empty() => {
                     if let Ok(mut guard) = w {
-                        let (a, _) = out.as_slices();
+                        let (a, _) = self.out.as_slices();
                         match guard.try_io(|inner| inner.get_ref().write(a)) {
-                            Ok(Ok(n)) => { out.drain(..n); }
+                            Ok(Ok(n)) => { self.out.drain(..n); }
                             Ok(Err(err)) => {
                                 debug!(link = core.id.0, "pty write: {err}");
                                 tokio::time::sleep(Duration::from_millis(20)).await;
@@ -975,24 +1043,17 @@ mod pty {
                             Err(_would_block) => {}
                         }
                     }
-                    Vec::new()
                 }
-                n = rx.recv_many(&mut pending, 256) => {
-                    if n == 0 {
-                        return;
-                    }
-                    core.encode(&mut pending).into_iter().collect()
-                }
-                _ = sleep_until_opt(due) => core.take_due(),
-            };
-            for batch in ready {
-                if out.len() + batch.bytes.len() > PTY_PENDING_MAX {
-                    core.counters.add_dropped(batch.frames());
-                    continue;
-                }
-                core.counters.add_tx(batch.frames(), batch.bytes.len());
-                out.extend(batch.bytes.iter());
             }
+        }
+
+        async fn send(&mut self, core: &mut Core, batch: Batch) {
+            if self.out.len() + batch.bytes.len() > PTY_PENDING_MAX {
+                core.counters.add_dropped(batch.frames());
+                return;
+            }
+            core.counters.add_tx(batch.frames(), batch.bytes.len());
+            self.out.extend(batch.bytes.iter());
         }
     }
 }
