@@ -112,6 +112,7 @@ pub fn statustext(sev: mav::MavSeverity, text: &str) -> MavMessage {
     MavMessage::STATUSTEXT(mav::STATUSTEXT_DATA {
         severity: sev,
         text: text[..end].into(),
+        ..Default::default()
     })
 }
 
@@ -198,7 +199,7 @@ impl Fleet {
         if let Some(v) = self.vehicles.get_mut(&inc.sysid) {
             v.handle_message(wall, inc.compid, &inc.msg);
         }
-        let actions = self.component.handle(&inc.msg);
+        let actions = self.component.handle((inc.sysid, inc.compid), &inc.msg);
         for a in actions {
             self.apply(wall, a);
         }
@@ -279,10 +280,15 @@ impl Fleet {
                 &e.to_string(),
             ))),
             ComponentAction::ParamChanged(p, settings) => self.param_changed(wall, p, &settings),
-            ComponentAction::Fleet { command, action } => {
+            ComponentAction::Fleet {
+                command,
+                requester,
+                action,
+            } => {
                 let result = self.fleet_command(wall, action);
-                self.outputs
-                    .push(FleetOutput::Send(DaemonComponent::ack(command, result)));
+                self.outputs.push(FleetOutput::Send(DaemonComponent::ack(
+                    command, result, requester,
+                )));
             }
         }
     }

@@ -386,6 +386,44 @@ mod tests {
     }
 
     #[test]
+    fn command_ack_targets_travel_in_v2_and_are_absent_in_v1() {
+        use mavlink::dialects::ardupilotmega::{MavCmd, MavResult, COMMAND_ACK_DATA};
+        let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            result: MavResult::MAV_RESULT_ACCEPTED,
+            target_system: 245,
+            target_component: 190,
+            ..Default::default()
+        });
+        let mut bytes = Vec::new();
+        Encoder::new().encode(1, 1, &ack, &mut bytes);
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        encode_v1(header, &ack, &mut bytes);
+        let c = LinkCounters::default();
+        let mut dec = Decoder::new();
+        dec.push(&bytes, &c);
+        let frames = decode_all(&mut dec, &c);
+        let targets: Vec<(MavlinkVersion, u8, u8)> = frames
+            .iter()
+            .filter_map(|f| match &f.msg {
+                MavMessage::COMMAND_ACK(a) => {
+                    Some((f.version, a.target_system, a.target_component))
+                }
+                _ => None,
+            })
+            .collect();
+        // MAVLink 1 has no extension fields: the receiver reads them as 0.
+        assert_eq!(
+            targets,
+            vec![(MavlinkVersion::V2, 245, 190), (MavlinkVersion::V1, 0, 0)]
+        );
+    }
+
+    #[test]
     fn byte_at_a_time_and_resync_after_garbage() {
         let mut enc = Encoder::new();
         let mut rng = ChaCha8Rng::seed_from_u64(3);

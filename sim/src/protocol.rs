@@ -144,6 +144,7 @@ fn statustext(severity: Severity, text: &str) -> MavMessage {
     MavMessage::STATUSTEXT(STATUSTEXT_DATA {
         severity,
         text: text[..end].into(),
+        ..Default::default()
     })
 }
 
@@ -311,6 +312,8 @@ impl SimVehicle {
                 out.push(to_link(MavMessage::TIMESYNC(TIMESYNC_DATA {
                     tc1: (now_us as i64).saturating_mul(1000),
                     ts1: d.ts1,
+                    target_system: sender.0,
+                    target_component: sender.1,
                 })));
             }
             // A PING to everyone is a request; answer it to the sender.

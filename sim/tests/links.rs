@@ -72,6 +72,7 @@ impl Vehicle for Fake {
                 msg: MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
                     command: c.command,
                     result: MavResult::MAV_RESULT_ACCEPTED,
+                    ..Default::default()
                 }),
             });
         }

@@ -9,11 +9,12 @@ use hyperpatrol_sim::protocol::{
     Dest, Flavor, LinkId, MavMessage, Outgoing, SimVehicle, VehicleConfig,
 };
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavDataStream, MavFrame, MavLandedState, MavModeFlag, MavParamType, MavResult,
-    MavState, PositionTargetTypemask, COMMAND_INT_DATA, COMMAND_LONG_DATA, MISSION_COUNT_DATA,
-    MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
-    PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA, REQUEST_DATA_STREAM_DATA,
-    SET_POSITION_TARGET_GLOBAL_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
+    MavCmd, MavDataStream, MavFrame, MavLandedState, MavMissionResult, MavMissionType, MavModeFlag,
+    MavParamType, MavResult, MavState, PositionTargetTypemask, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
+    MISSION_REQUEST_LIST_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+    REQUEST_DATA_STREAM_DATA, SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 
 const GCS: (u8, u8) = (255, 190);
@@ -458,6 +459,58 @@ fn every_copy_of_a_command_is_acked_to_its_sender() {
         ))
     );
     assert_eq!(count(&out, "AUTOPILOT_VERSION"), 1);
+}
+
+#[test]
+fn command_ack_is_addressed_to_the_requester() {
+    let mut s = Sim::new(Flavor::ArduPilot);
+    s.run(1.2);
+    let request = cmd_long(
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    // A GCS, a MAVSDK companion computer sharing the vehicle's sysid, and a pymavlink script
+    // (source component 0): each ACK names its own requester, accepted or not.
+    for sender in [GCS, (1, 195), (255, 0)] {
+        for (cmd, result) in [
+            (request.clone(), MavResult::MAV_RESULT_ACCEPTED),
+            (
+                cmd_long(MavCmd::MAV_CMD_DO_SET_SERVO, [0.0; 7]),
+                MavResult::MAV_RESULT_UNSUPPORTED,
+            ),
+        ] {
+            let out = s.send_from(LINK, sender, cmd);
+            let a: Vec<_> = out
+                .iter()
+                .filter_map(|o| match &o.msg {
+                    MavMessage::COMMAND_ACK(a) => Some(a),
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(a.len(), 1, "{out:?}");
+            assert_eq!(a[0].result, result);
+            assert_eq!(
+                (a[0].target_system, a[0].target_component),
+                sender,
+                "{:?}",
+                a[0]
+            );
+        }
+    }
+    // A TIMESYNC answer is addressed the same way.
+    let out = s.send_from(
+        LINK,
+        (1, 195),
+        MavMessage::TIMESYNC(TIMESYNC_DATA {
+            tc1: 0,
+            ts1: 7,
+            ..Default::default()
+        }),
+    );
+    assert!(
+        matches!(&out[0].msg, MavMessage::TIMESYNC(t) if (t.target_system, t.target_component) == (1, 195)),
+        "{out:?}"
+    );
 }
 
 #[test]
@@ -1150,7 +1203,11 @@ fn px4_streams_by_default_and_set_message_interval_changes_a_rate_per_link() {
 fn timesync_requests_are_answered_with_the_simulated_clock() {
     let mut s = Sim::new(Flavor::ArduPilot);
     s.run(3.0);
-    let out = s.send(MavMessage::TIMESYNC(TIMESYNC_DATA { tc1: 0, ts1: 42 }));
+    let out = s.send(MavMessage::TIMESYNC(TIMESYNC_DATA {
+        tc1: 0,
+        ts1: 42,
+        ..Default::default()
+    }));
     let MavMessage::TIMESYNC(t) = &out[0].msg else {
         panic!("{out:?}")
     };
@@ -1191,6 +1248,7 @@ fn mission_upload_download_and_flight() {
         count: items.len() as u16,
         target_system: 1,
         target_component: 0,
+        ..Default::default()
     }));
     let mut reply = out;
     for (i, it) in items.iter().enumerate() {
@@ -1214,6 +1272,7 @@ fn mission_upload_download_and_flight() {
         MISSION_REQUEST_LIST_DATA {
             target_system: 1,
             target_component: 0,
+            ..Default::default()
         },
     ));
     assert!(matches!(&out[0].msg, MavMessage::MISSION_COUNT(c) if c.count == 4));
@@ -1221,6 +1280,7 @@ fn mission_upload_download_and_flight() {
         seq: 2,
         target_system: 1,
         target_component: 0,
+        ..Default::default()
     }));
     assert!(
         matches!(&out[0].msg, MavMessage::MISSION_ITEM_INT(i) if i.seq == 2 && i.x == ((lat0 + dlat) * 1e7).round() as i32)
@@ -1252,6 +1312,96 @@ fn mission_upload_download_and_flight() {
         (p.x - 25.0).abs() < 2.5 && p.y.abs() < 2.5 && s.v.truth().landed,
         "landed at {p:?}"
     );
+}
+
+#[test]
+fn fence_and_rally_lists_are_empty_and_kept_apart_from_the_plan() {
+    let mut s = Sim::new(Flavor::Px4);
+    let plan = MavMissionType::MAV_MISSION_TYPE_MISSION;
+    let fence = MavMissionType::MAV_MISSION_TYPE_FENCE;
+    let rally = MavMissionType::MAV_MISSION_TYPE_RALLY;
+    let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+    let count = |n: u16, mission_type| {
+        MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: n,
+            target_system: 1,
+            mission_type,
+            ..Default::default()
+        })
+    };
+    let mission_ack = |out: &[Outgoing]| match &out[0].msg {
+        MavMessage::MISSION_ACK(a) => (a.mavtype, a.mission_type, a.target_system),
+        other => panic!("{other:?}"),
+    };
+    // A two-item plan; its requests and ACK say MISSION.
+    let out = s.send(count(2, plan));
+    assert!(
+        matches!(&out[0].msg, MavMessage::MISSION_REQUEST_INT(r) if r.mission_type == plan),
+        "{out:?}"
+    );
+    s.send(item(0, MavCmd::MAV_CMD_NAV_TAKEOFF, rel, 0.0, 0.0, 5.0));
+    let out = s.send(item(1, MavCmd::MAV_CMD_NAV_LAND, rel, 0.0, 0.0, 0.0));
+    assert_eq!(
+        mission_ack(&out),
+        (MavMissionResult::MAV_MISSION_ACCEPTED, plan, GCS.0)
+    );
+    // Fence and rally read back empty, in their own type.
+    for t in [fence, rally] {
+        let out = s.send(MavMessage::MISSION_REQUEST_LIST(
+            MISSION_REQUEST_LIST_DATA {
+                target_system: 1,
+                mission_type: t,
+                ..Default::default()
+            },
+        ));
+        assert!(
+            matches!(&out[0].msg, MavMessage::MISSION_COUNT(c) if c.count == 0 && c.mission_type == t),
+            "{out:?}"
+        );
+        let out = s.send(MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq: 0,
+            target_system: 1,
+            mission_type: t,
+            ..Default::default()
+        }));
+        assert_eq!(
+            mission_ack(&out),
+            (MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, t, GCS.0)
+        );
+    }
+    // A fence upload is refused, clearing it is fine, and neither touches the plan.
+    assert_eq!(
+        mission_ack(&s.send(count(3, fence))),
+        (MavMissionResult::MAV_MISSION_UNSUPPORTED, fence, GCS.0)
+    );
+    let out = s.send(MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        mission_type: fence,
+        ..Default::default()
+    }));
+    assert_eq!(
+        mission_ack(&out),
+        (MavMissionResult::MAV_MISSION_ACCEPTED, fence, GCS.0)
+    );
+    assert_eq!(s.v.autopilot().mission_items().len(), 2);
+    let out = s.send(MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+        seq: 1,
+        target_system: 1,
+        mission_type: plan,
+        ..Default::default()
+    }));
+    assert!(
+        matches!(&out[0].msg, MavMessage::MISSION_ITEM_INT(i) if i.seq == 1 && i.mission_type == plan),
+        "{out:?}"
+    );
+    // MAV_MISSION_TYPE_ALL clears the plan as well.
+    let out = s.send(MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_ALL,
+        ..Default::default()
+    }));
+    assert_eq!(mission_ack(&out).1, MavMissionType::MAV_MISSION_TYPE_ALL);
+    assert!(s.v.autopilot().mission_items().is_empty());
 }
 
 #[test]
@@ -1351,6 +1501,7 @@ fn legacy_set_mode_message_and_mission_request() {
         count: 2,
         target_system: 1,
         target_component: 0,
+        ..Default::default()
     }));
     assert!(matches!(&out[0].msg, MavMessage::MISSION_REQUEST(r) if r.seq == 0));
     let float_item = |seq: u16| {
@@ -1471,6 +1622,7 @@ fn hostile_values_never_panic() {
                 count: rng.gen_range(0..4),
                 target_system: 1,
                 target_component: 0,
+                ..Default::default()
             }));
             for seq in 0..3 {
                 s.send(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {

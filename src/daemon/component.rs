@@ -50,10 +50,12 @@ pub enum FleetAction {
 pub enum ComponentAction {
     /// Send this reply (PARAM_VALUE, COMMAND_ACK, ...).
     Reply(MavMessage),
-    /// Execute a fleet command and ACK `command` with the outcome.
+    /// Execute a fleet command and ACK `command` with the outcome to `requester`.
     Fleet {
         /// The command to acknowledge.
         command: mav::MavCmd,
+        /// Who sent it: the ACK is addressed to them.
+        requester: Requester,
         /// What to do.
         action: FleetAction,
     },
@@ -62,6 +64,10 @@ pub enum ComponentAction {
     /// A parameter set was refused (for a STATUSTEXT).
     ParamRefused(ParamError),
 }
+
+/// The sender of a request, `(sysid, compid)`: replies carry it as their target, so that
+/// several GCSs and scripts on one link each recognise their own COMMAND_ACK.
+pub type Requester = (SystemId, ComponentId);
 
 /// The daemon's component state.
 #[derive(Debug, Clone)]
@@ -153,13 +159,21 @@ impl DaemonComponent {
         })
     }
 
-    /// An ACK for `command`.
-    pub fn ack(command: mav::MavCmd, result: mav::MavResult) -> MavMessage {
-        MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA { command, result })
+    /// An ACK for `command`, addressed to the requester (MAVLink 2 extension fields; a
+    /// MAVLink 1 peer simply does not see them).
+    pub fn ack(command: mav::MavCmd, result: mav::MavResult, to: Requester) -> MavMessage {
+        MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA {
+            command,
+            result,
+            target_system: to.0 .0,
+            target_component: to.1 .0,
+            ..Default::default()
+        })
     }
 
-    /// Handles one message; returns nothing for messages not addressed to the daemon.
-    pub fn handle(&mut self, msg: &MavMessage) -> Vec<ComponentAction> {
+    /// Handles one message from `from`; returns nothing for messages not addressed to the
+    /// daemon.
+    pub fn handle(&mut self, from: Requester, msg: &MavMessage) -> Vec<ComponentAction> {
         match msg {
             MavMessage::PARAM_REQUEST_LIST(r)
                 if self.for_me(r.target_system, r.target_component, true) =>
@@ -198,18 +212,18 @@ impl DaemonComponent {
             MavMessage::COMMAND_LONG(c)
                 if self.for_me(c.target_system, c.target_component, false) =>
             {
-                self.command(c.command, [c.param1, c.param2, c.param3])
+                self.command(from, c.command, [c.param1, c.param2, c.param3])
             }
             MavMessage::COMMAND_INT(c)
                 if self.for_me(c.target_system, c.target_component, false) =>
             {
-                self.command(c.command, [c.param1, c.param2, c.param3])
+                self.command(from, c.command, [c.param1, c.param2, c.param3])
             }
             _ => Vec::new(),
         }
     }
 
-    fn command(&self, command: mav::MavCmd, p: [f32; 3]) -> Vec<ComponentAction> {
+    fn command(&self, from: Requester, command: mav::MavCmd, p: [f32; 3]) -> Vec<ComponentAction> {
         use mav::MavCmd as C;
         let action = match command {
             C::MAV_CMD_MISSION_START => Some(FleetAction::Start(vehicle_param(p[0]))),
@@ -223,6 +237,7 @@ impl DaemonComponent {
                     return vec![ComponentAction::Reply(Self::ack(
                         command,
                         mav::MavResult::MAV_RESULT_DENIED,
+                        from,
                     ))];
                 }
             }
@@ -239,11 +254,99 @@ impl DaemonComponent {
             _ => None,
         };
         match action {
-            Some(action) => vec![ComponentAction::Fleet { command, action }],
+            Some(action) => vec![ComponentAction::Fleet {
+                command,
+                requester: from,
+                action,
+            }],
             None => vec![ComponentAction::Reply(Self::ack(
                 command,
                 mav::MavResult::MAV_RESULT_UNSUPPORTED,
+                from,
             ))],
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn component() -> DaemonComponent {
+        let settings = Settings {
+            scale: 10.0,
+            speed: 5.0,
+            rate_hz: 20.0,
+            yaw_mode: super::super::params::YawMode::FaceAxis,
+        };
+        DaemonComponent::new(DEFAULT_DAEMON_SYSID, DAEMON_COMPONENT, settings)
+    }
+
+    fn command(command: mav::MavCmd, param1: f32) -> MavMessage {
+        MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
+            target_system: DEFAULT_DAEMON_SYSID.0,
+            target_component: DAEMON_COMPONENT.0,
+            command,
+            param1,
+            ..Default::default()
+        })
+    }
+
+    fn ack_target(a: &ComponentAction) -> Option<(u8, u8, mav::MavResult)> {
+        match a {
+            ComponentAction::Reply(MavMessage::COMMAND_ACK(a)) => {
+                Some((a.target_system, a.target_component, a.result))
+            }
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn acks_are_addressed_to_the_requester() {
+        let mut c = component();
+        let gcs = (SystemId(255), ComponentId(190));
+        let script = (SystemId(245), ComponentId(0));
+        let out = c.handle(gcs, &command(mav::MavCmd::MAV_CMD_DO_SET_SERVO, 0.0));
+        assert_eq!(
+            out.iter().filter_map(ack_target).collect::<Vec<_>>(),
+            vec![(255, 190, mav::MavResult::MAV_RESULT_UNSUPPORTED)]
+        );
+        let out = c.handle(
+            script,
+            &command(mav::MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 7.0),
+        );
+        assert_eq!(
+            out.iter().filter_map(ack_target).collect::<Vec<_>>(),
+            vec![(245, 0, mav::MavResult::MAV_RESULT_DENIED)]
+        );
+        // A fleet command is ACKed by the fleet, which is told whom to address.
+        let out = c.handle(gcs, &command(mav::MavCmd::MAV_CMD_MISSION_START, 0.0));
+        assert_eq!(
+            out,
+            vec![ComponentAction::Fleet {
+                command: mav::MavCmd::MAV_CMD_MISSION_START,
+                requester: gcs,
+                action: FleetAction::Start(Target::All),
+            }]
+        );
+        let MavMessage::COMMAND_ACK(a) = DaemonComponent::ack(
+            mav::MavCmd::MAV_CMD_MISSION_START,
+            mav::MavResult::MAV_RESULT_ACCEPTED,
+            gcs,
+        ) else {
+            unreachable!()
+        };
+        assert_eq!((a.target_system, a.target_component), (255, 190));
+    }
+
+    #[test]
+    fn commands_for_others_get_no_ack() {
+        let mut c = component();
+        let mut msg = command(mav::MavCmd::MAV_CMD_MISSION_START, 0.0);
+        if let MavMessage::COMMAND_LONG(d) = &mut msg {
+            d.target_system = 1;
+            d.target_component = 1;
+        }
+        assert!(c.handle((SystemId(255), ComponentId(190)), &msg).is_empty());
     }
 }

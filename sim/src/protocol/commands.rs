@@ -91,7 +91,7 @@ impl SimVehicle {
         &mut self,
         now_us: u64,
         link: LinkId,
-        _sender: (u8, u8),
+        sender: (u8, u8),
         c: &Cmd,
         out: &mut Vec<Outgoing>,
     ) {
@@ -112,9 +112,14 @@ impl SimVehicle {
         };
         out.push(Outgoing {
             dest: Dest::Link(link),
+            // Addressed to the requester (contract §4): MAVSDK and pymavlink sharing a link
+            // each take only their own ACK.
             msg: MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
                 command: c.cmd,
                 result: mav_result(result),
+                target_system: sender.0,
+                target_component: sender.1,
+                ..Default::default()
             }),
         });
         out.extend(follow_up.into_iter().map(|msg| Outgoing {

@@ -1,8 +1,14 @@
 //! The mission micro-service (contract §6): upload, download, clear, set current.
+//!
+//! Only the flight plan (`MAV_MISSION_TYPE_MISSION`) is stored. Geofence and rally lists read
+//! back empty, clear and empty uploads of them are accepted, and a non-empty upload of one is
+//! refused with `MAV_MISSION_UNSUPPORTED`; every reply carries the request's mission type, as
+//! MAVSDK and pymavlink match replies on it.
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavFrame, MavMessage, MavMissionResult, MISSION_ACK_DATA, MISSION_COUNT_DATA,
-    MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
+    MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MISSION_ACK_DATA,
+    MISSION_COUNT_DATA, MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_DATA,
+    MISSION_REQUEST_INT_DATA,
 };
 
 use super::{Dest, LinkId, Outgoing, SimVehicle};
@@ -72,6 +78,7 @@ fn to_int(d: &MISSION_ITEM_DATA) -> MISSION_ITEM_INT_DATA {
         frame: d.frame,
         current: d.current,
         autocontinue: d.autocontinue,
+        mission_type: d.mission_type,
     }
 }
 
@@ -102,6 +109,7 @@ fn to_float(d: &MISSION_ITEM_INT_DATA) -> MISSION_ITEM_DATA {
         frame: d.frame,
         current: d.current,
         autocontinue: d.autocontinue,
+        mission_type: d.mission_type,
     }
 }
 
@@ -126,26 +134,33 @@ fn to_autopilot(d: &MISSION_ITEM_INT_DATA) -> MissionItem {
     }
 }
 
-fn ack(peer: (u8, u8), result: MavMissionResult) -> MavMessage {
+const PLAN: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
+
+fn ack(peer: (u8, u8), result: MavMissionResult, mission_type: MavMissionType) -> MavMessage {
     MavMessage::MISSION_ACK(MISSION_ACK_DATA {
         target_system: peer.0,
         target_component: peer.1,
         mavtype: result,
+        mission_type,
+        ..Default::default()
     })
 }
 
+/// Uploads are of the flight plan only, so requests for items are too.
 fn request(peer: (u8, u8), seq: u16, int: bool) -> MavMessage {
     if int {
         MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
             seq,
             target_system: peer.0,
             target_component: peer.1,
+            mission_type: PLAN,
         })
     } else {
         MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
             seq,
             target_system: peer.0,
             target_component: peer.1,
+            mission_type: PLAN,
         })
     }
 }
@@ -198,11 +213,19 @@ impl SimVehicle {
             })
         };
         match msg {
+            MavMessage::MISSION_COUNT(d) if d.mission_type != PLAN => {
+                let result = if d.count == 0 {
+                    MavMissionResult::MAV_MISSION_ACCEPTED
+                } else {
+                    MavMissionResult::MAV_MISSION_UNSUPPORTED
+                };
+                reply(ack(sender, result, d.mission_type));
+            }
             MavMessage::MISSION_COUNT(d) => {
                 if d.count == 0 {
                     self.mission.upload = None;
                     self.commit_mission(Vec::new());
-                    reply(ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED));
+                    reply(ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED, PLAN));
                     return;
                 }
                 let int = self.mission_request_int;
@@ -228,7 +251,7 @@ impl SimVehicle {
                     // Not uploading (e.g. an old-style guided "goto" item): ignore.
                     return;
                 };
-                if up.peer != sender {
+                if up.peer != sender || item.mission_type != PLAN {
                     return;
                 }
                 if item.seq < up.next {
@@ -254,26 +277,41 @@ impl SimVehicle {
                     self.commit_mission(up.items);
                     out.push(Outgoing {
                         dest: Dest::Link(link),
-                        msg: ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED),
+                        msg: ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED, PLAN),
                     });
                 }
             }
-            MavMessage::MISSION_REQUEST_LIST(_) => {
-                let count = self.download_items().len() as u16;
+            MavMessage::MISSION_REQUEST_LIST(d) => {
+                let count = if d.mission_type == PLAN {
+                    self.download_items().len() as u16
+                } else {
+                    0
+                };
                 reply(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
                     count,
                     target_system: sender.0,
                     target_component: sender.1,
+                    mission_type: d.mission_type,
+                    ..Default::default()
                 }));
             }
-            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq, .. })
-            | MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA { seq, .. }) => {
-                let items = self.download_items();
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq, mission_type, ..
+            })
+            | MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                seq, mission_type, ..
+            }) => {
+                let items = if *mission_type == PLAN {
+                    self.download_items()
+                } else {
+                    Vec::new()
+                };
                 match items.get(usize::from(*seq)) {
                     Some(item) => {
                         let mut item = item.clone();
                         item.target_system = sender.0;
                         item.target_component = sender.1;
+                        item.mission_type = PLAN;
                         item.current = u8::from(
                             usize::from(item.seq) == usize::from(self.ap.mission_current()),
                         );
@@ -283,19 +321,34 @@ impl SimVehicle {
                             reply(MavMessage::MISSION_ITEM_INT(item));
                         }
                     }
-                    None => reply(ack(sender, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)),
+                    None => reply(ack(
+                        sender,
+                        MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                        *mission_type,
+                    )),
                 }
             }
-            MavMessage::MISSION_CLEAR_ALL(_) => {
-                self.mission.upload = None;
-                self.commit_mission(Vec::new());
-                reply(ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED));
+            MavMessage::MISSION_CLEAR_ALL(d) => {
+                // MAV_MISSION_TYPE_ALL clears the plan too; fence and rally lists are empty.
+                if matches!(d.mission_type, PLAN | MavMissionType::MAV_MISSION_TYPE_ALL) {
+                    self.mission.upload = None;
+                    self.commit_mission(Vec::new());
+                }
+                reply(ack(
+                    sender,
+                    MavMissionResult::MAV_MISSION_ACCEPTED,
+                    d.mission_type,
+                ));
             }
             MavMessage::MISSION_SET_CURRENT(d) => {
                 if self.ap.mission_set_current(d.seq) {
                     // The MISSION_CURRENT event goes out with the other events.
                 } else {
-                    reply(ack(sender, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE));
+                    reply(ack(
+                        sender,
+                        MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                        PLAN,
+                    ));
                 }
             }
             // The client's ACK closes a download; nothing to keep.
@@ -316,7 +369,11 @@ impl SimVehicle {
             self.mission.upload = None;
             out.push(Outgoing {
                 dest: Dest::Link(link),
-                msg: ack(peer, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED),
+                msg: ack(
+                    peer,
+                    MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+                    PLAN,
+                ),
             });
             return;
         }

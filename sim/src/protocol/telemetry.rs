@@ -250,7 +250,10 @@ const SENSOR_GPS: u32 = 0x20;
 const SENSOR_PREARM: u32 = 0x1000_0000;
 
 pub(super) fn mission_current(seq: u16) -> MavMessage {
-    MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA { seq })
+    MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+        seq,
+        ..Default::default()
+    })
 }
 
 pub(super) fn mission_item_reached(seq: u16) -> MavMessage {
@@ -340,6 +343,7 @@ impl SimVehicle {
             flight_custom_version: *b"hpsim\0\0\0",
             middleware_custom_version: [0; 8],
             os_custom_version: [0; 8],
+            ..Default::default()
         })
     }
 
@@ -395,6 +399,7 @@ impl SimVehicle {
                         cog,
                         fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
                         satellites_visible: 12,
+                        ..Default::default()
                     })
                 } else {
                     MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
@@ -431,6 +436,7 @@ impl SimVehicle {
                     rollspeed: s.rates.x as f32,
                     pitchspeed: s.rates.y as f32,
                     yawspeed: s.rates.z as f32,
+                    ..Default::default()
                 })
             }
             Telem::LocalPositionNed => {
@@ -475,6 +481,7 @@ impl SimVehicle {
                     latitude: deg_to_e7(o.lat_deg),
                     longitude: deg_to_e7(o.lon_deg),
                     altitude: sat_i32(o.alt_m * 1000.0),
+                    ..Default::default()
                 })
             }
             Telem::VfrHud => {
@@ -536,6 +543,7 @@ impl SimVehicle {
             Telem::Timesync => MavMessage::TIMESYNC(TIMESYNC_DATA {
                 tc1: 0,
                 ts1: (now_us as i64).saturating_mul(1000),
+                ..Default::default()
             }),
             Telem::BatteryStatus => {
                 let b = self.ap.battery();
@@ -552,6 +560,7 @@ impl SimVehicle {
                     battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
                     mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
                     battery_remaining: b.remaining_pct().round() as i8,
+                    ..Default::default()
                 })
             }
             Telem::EkfStatusReport => {
@@ -577,6 +586,7 @@ impl SimVehicle {
                     compass_variance: 0.02,
                     terrain_alt_variance: 0.0,
                     flags,
+                    ..Default::default()
                 })
             }
             Telem::HomePosition => {
@@ -596,6 +606,7 @@ impl SimVehicle {
                     approach_x: 0.0,
                     approach_y: 0.0,
                     approach_z: 0.0,
+                    ..Default::default()
                 })
             }
             Telem::ExtendedSysState => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
