@@ -65,7 +65,7 @@ const BLEND_MIN_S: f64 = 2.0;
 const BLEND_SPEED_SHARE: f64 = 0.5;
 /// The share of the mission's max acceleration a blend may demand: a vehicle rejoining from a
 /// hover has to pick up the trajectory's speed, and a hard blend is flown metres behind.
-const BLEND_ACC_SHARE: f64 = 0.4;
+const BLEND_ACC_SHARE: f64 = 0.8;
 /// Window searched for the nearest trajectory time when rejoining (trajectory seconds).
 const REJOIN_WINDOW_S: f64 = 60.0;
 /// How fast the trajectory time scale may change (per vehicle second).
@@ -618,14 +618,15 @@ impl VehicleMachine {
         }
     }
 
-    /// Long enough that closing `distance` adds at most a share of cruise speed, and that
-    /// changing velocity by `dvel` (plus closing the distance) stays within a share of max_acc
-    /// (peak factors of the quintic blend: 1.875 on speed, 5.77 on acceleration).
+    /// Long enough that closing `distance` adds at most a share of cruise speed, and that the
+    /// blend's acceleration stays within a share of max_acc. Peaks of the quintic blend over T
+    /// (`traj::mix`): 1.875·d/T on speed; 3.75·dvel/T from the change of velocity plus
+    /// 5.77·d/T² from the distance on acceleration (the second bounded at half the share).
     fn blend_duration(&self, distance: f64, dvel: f64) -> f64 {
         let extra = BLEND_SPEED_SHARE * self.cruise.max(0.1);
         let acc = BLEND_ACC_SHARE * self.cfg.max_acc.max(0.1);
         let by_speed = 1.875 * distance / extra;
-        let by_acc = 1.875 * dvel / acc + (5.77 * distance / acc).sqrt();
+        let by_acc = 3.75 * dvel / acc + (2.0 * 5.77 * distance / acc).sqrt();
         by_speed.max(by_acc).max(BLEND_MIN_S)
     }
 

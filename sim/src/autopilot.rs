@@ -10,7 +10,7 @@ pub mod mission;
 pub mod modes;
 pub mod params;
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 
 use nalgebra::{Rotation3, Vector3};
 
@@ -36,11 +36,9 @@ const GRAVITY: f64 = 9.80665;
 const IDLE_THROTTLE: f64 = 0.05;
 /// How long the vehicle must rest on the ground before a descent counts as a touchdown.
 const TOUCHDOWN_S: f64 = 0.5;
-/// PX4 offboard proof of life: the newest setpoint must be this fresh (a > 2 Hz stream)...
+/// PX4 offboard proof of life: the newest setpoint must be this fresh (a > 2 Hz stream). Like
+/// PX4's commander, only its age counts: MAVSDK sends one setpoint and asks for OFFBOARD at once.
 const OFFBOARD_FRESH_US: u64 = 500_000;
-/// ...and at least `OFFBOARD_MIN_COUNT` setpoints must have arrived within this window.
-const OFFBOARD_WINDOW_US: u64 = 1_000_000;
-const OFFBOARD_MIN_COUNT: usize = 2;
 /// Battery capacity, mAh.
 const BATTERY_CAPACITY_MAH: f64 = 5000.0;
 
@@ -307,7 +305,6 @@ pub struct Autopilot {
     guided: Option<GuidedTarget>,
     /// PX4: the newest offboard setpoint, kept in every mode for the proof of life.
     offboard: Option<GuidedTarget>,
-    offboard_times: VecDeque<u64>,
     /// Takeoff in progress: target point (NED).
     takeoff: Option<Vector3<f64>>,
     land: Option<LandState>,
@@ -356,7 +353,6 @@ impl Autopilot {
             yaw_hold: 0.0,
             guided: None,
             offboard: None,
-            offboard_times: VecDeque::new(),
             takeoff: None,
             land: None,
             rtl: None,
@@ -549,13 +545,7 @@ impl Autopilot {
         let Some(last) = self.offboard.map(|t| t.received_us) else {
             return false;
         };
-        let now = self.now_us;
-        let recent = self
-            .offboard_times
-            .iter()
-            .filter(|&&t| now.saturating_sub(t) <= OFFBOARD_WINDOW_US)
-            .count();
-        now.saturating_sub(last) <= OFFBOARD_FRESH_US && recent >= OFFBOARD_MIN_COUNT
+        self.now_us.saturating_sub(last) <= OFFBOARD_FRESH_US
     }
 
     // ----- mode changes ------------------------------------------------------------------------
@@ -961,14 +951,6 @@ impl Autopilot {
         match self.flavor {
             Flavor::Px4 => {
                 self.offboard = Some(target);
-                self.offboard_times.push_back(now_us);
-                while self
-                    .offboard_times
-                    .front()
-                    .is_some_and(|&t| now_us.saturating_sub(t) > OFFBOARD_WINDOW_US)
-                {
-                    self.offboard_times.pop_front();
-                }
                 if self.mode.behavior == Behavior::Guided {
                     self.guided = Some(target);
                 }

@@ -166,7 +166,7 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
         for i in IDS:
             wait_text(col, i, r"(Patrol|Transit):", mark)
             resumed_ms[i] = boot_ms_after(col, i, mark)
-        wait_sim_seconds(p.sim, 10.0)
+        wait_sim_seconds(p.sim, 18.0)
 
         # --- HP_SCALE halved in flight: echoed, then the band of the setpoints halves.
         mark = col.mark()
@@ -243,8 +243,10 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
 
         before = window(0, paused_ms[i])
         paused = window(paused_ms[i], resumed_ms[i], "Paused")
-        # Rejoin blends last at most 2.25 s (3 m at half the cruise speed); then on the plan.
-        again = window(resumed_ms[i] + 3000, scaled_ms[i])
+        # The blend back from the hold picks up the plan's speed (5 m/s) within 80 % of
+        # max_accel (3 m/s²): 3.75·5/2.4 + sqrt(11.54·d/2.4) s, under 10 s for the d < 0.5 m
+        # a pause leaves; then on the plan.
+        again = window(resumed_ms[i] + 10000, scaled_ms[i])
         # The re-plan blends over >= 3 s, and may wait for a blend in progress: skip 8 s.
         after = window(scaled_ms[i] + 8000, math.inf)
         assert len(before) > 100 and len(again) > 60 and len(after) > 300, (
