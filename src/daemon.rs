@@ -26,7 +26,7 @@ use crate::vehicle::{
     TrackRow, VehicleCommand, VehicleEvent, VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::future::Future;
 use std::time::{Duration, Instant};
 
@@ -83,6 +83,11 @@ pub struct Fleet {
     autostarted: Vec<SystemId>,
     last_heartbeat: Option<Duration>,
     outputs: Vec<FleetOutput>,
+    /// Each vehicle's next wake-up (wall), by sysid: the key of its entry in `due`.
+    wake_at: Vec<Duration>,
+    /// The vehicles ordered by next wake-up, so a wake-up finds the due ones without
+    /// visiting the others (at 250 vehicles × 50 Hz a scan per setpoint dominated the loop).
+    due: BTreeSet<(Duration, SystemId)>,
 }
 
 impl std::fmt::Debug for Fleet {
@@ -148,6 +153,8 @@ impl Fleet {
         }
         let mut component = component;
         component.set_shares_vehicle_sysid(map.contains_key(&component.sysid()));
+        // Every vehicle is due at once: the first tick learns their real wake-ups.
+        let due = map.keys().map(|id| (Duration::ZERO, *id)).collect();
         Ok(Self {
             component,
             vehicles: map,
@@ -156,6 +163,8 @@ impl Fleet {
             autostarted: Vec::new(),
             last_heartbeat: None,
             outputs: Vec::new(),
+            wake_at: vec![Duration::ZERO; usize::from(u8::MAX) + 1],
+            due,
         })
     }
 
@@ -179,15 +188,47 @@ impl Fleet {
         self.outputs.drain(..)
     }
 
-    /// Earliest wall time at which [`Self::tick`] has work.
+    /// Earliest wall time at which [`Self::tick_due`] has work (the heartbeat, or the first
+    /// vehicle's next setpoint or timer). O(1): the vehicles are kept ordered by wake-up.
     pub fn next_wakeup(&self, wall: Duration) -> Duration {
         let hb = self
             .last_heartbeat
             .map_or(wall, |t| t + Duration::from_secs(1));
-        self.vehicles
-            .values()
-            .map(|v| v.next_wakeup(wall))
-            .fold(hb, Duration::min)
+        self.due.first().map_or(hb, |&(t, _)| t.min(hb))
+    }
+
+    /// Re-reads one vehicle's next wake-up after anything that may have changed it.
+    fn reschedule(&mut self, id: SystemId, wall: Duration) {
+        let Some(v) = self.vehicles.get(&id) else {
+            return;
+        };
+        let wake = v.next_wakeup(wall);
+        self.set_wake(id, wake);
+    }
+
+    /// [`Self::reschedule`] for a vehicle just ticked: if it still claims to be due now it
+    /// has nothing it can do yet (e.g. no setpoint to send), so look again a little later
+    /// instead of spinning.
+    fn reschedule_served(&mut self, id: SystemId, wall: Duration) {
+        let Some(v) = self.vehicles.get(&id) else {
+            return;
+        };
+        let wake = v.next_wakeup(wall).max(wall + Duration::from_micros(100));
+        self.set_wake(id, wake);
+    }
+
+    fn set_wake(&mut self, id: SystemId, wake: Duration) {
+        let slot = &mut self.wake_at[usize::from(id.0)];
+        self.due.remove(&(*slot, id));
+        *slot = wake;
+        self.due.insert((wake, id));
+    }
+
+    fn reschedule_all(&mut self, wall: Duration) {
+        let ids: Vec<SystemId> = self.vehicles.keys().copied().collect();
+        for id in ids {
+            self.reschedule(id, wall);
+        }
     }
 
     /// Feeds one received message: telemetry to its vehicle, requests to the component.
@@ -195,18 +236,60 @@ impl Fleet {
         if inc.sysid == self.component.sysid() && inc.compid == self.component.compid() {
             return; // our own echo
         }
-        if let Some(v) = self.vehicles.get_mut(&inc.sysid) {
+        let own = self.vehicles.get_mut(&inc.sysid).map(|v| {
             v.handle_message(wall, inc.compid, &inc.msg);
-        }
+        });
         let actions = self.component.handle(&inc.msg);
+        if actions.is_empty() {
+            if own.is_some() {
+                self.collect_one(inc.sysid);
+                self.reschedule(inc.sysid, wall);
+            }
+            return;
+        }
         for a in actions {
             self.apply(wall, a);
         }
+        // A fleet command or parameter may have changed any vehicle.
         self.collect();
+        self.reschedule_all(wall);
     }
 
-    /// Heartbeat, machine timers, setpoints.
+    /// Heartbeat, every machine's timers and due setpoints (all vehicles are ticked; the run
+    /// loop uses [`Self::tick_due`]).
     pub fn tick(&mut self, wall: Duration) {
+        self.heartbeat(wall);
+        for v in self.vehicles.values_mut() {
+            v.tick(wall);
+        }
+        self.collect();
+        self.fleet_wide(wall);
+        let ids: Vec<SystemId> = self.vehicles.keys().copied().collect();
+        for id in ids {
+            self.reschedule_served(id, wall);
+        }
+    }
+
+    /// Heartbeat, then every vehicle whose wake-up ([`Self::next_wakeup`]) has come, in one
+    /// pass: one wake-up of the run loop serves every vehicle due by `wall`, and vehicles not
+    /// due are not visited (their timers are polled at their own wake-ups, at least every
+    /// 100 ms).
+    pub fn tick_due(&mut self, wall: Duration) {
+        self.heartbeat(wall);
+        while let Some(&(t, id)) = self.due.first() {
+            if t > wall {
+                break;
+            }
+            if let Some(v) = self.vehicles.get_mut(&id) {
+                v.tick(wall);
+            }
+            self.collect_one(id);
+            self.reschedule_served(id, wall);
+        }
+        self.fleet_wide(wall);
+    }
+
+    fn heartbeat(&mut self, wall: Duration) {
         if self
             .last_heartbeat
             .is_none_or(|t| wall >= t + Duration::from_secs(1))
@@ -215,9 +298,11 @@ impl Fleet {
             self.outputs
                 .push(FleetOutput::Send(self.component.heartbeat()));
         }
-        for v in self.vehicles.values_mut() {
-            v.tick(wall);
-        }
+    }
+
+    /// Autostart and the synchronised plan start: decisions that look at the whole fleet
+    /// (plain state reads; the vehicles they act on are collected and rescheduled).
+    fn fleet_wide(&mut self, wall: Duration) {
         if self.autostart {
             let ready: Vec<SystemId> = self
                 .vehicles
@@ -236,18 +321,22 @@ impl Fleet {
                         )));
                     }
                 }
+                self.collect_one(id);
+                self.reschedule(id, wall);
             }
         }
-        self.release_synchronized_start(wall);
-        self.collect();
+        if self.release_synchronized_start(wall) {
+            self.collect();
+            self.reschedule_all(wall);
+        }
     }
 
     /// Starts the plans of the vehicles waiting at their first point together, once no other
     /// vehicle is still on its way there (the mission's separation check assumes the fleet's
-    /// plans share one clock; transits of different lengths would skew it).
-    fn release_synchronized_start(&mut self, wall: Duration) {
+    /// plans share one clock; transits of different lengths would skew it). Whether it did.
+    fn release_synchronized_start(&mut self, wall: Duration) -> bool {
         if !self.vehicles.values().any(VehicleMachine::waiting_at_start) {
-            return;
+            return false;
         }
         let autostart = self.autostart;
         let en_route = self.vehicles.values().any(|v| {
@@ -256,11 +345,12 @@ impl Fleet {
                 || (autostart && matches!(v.state(), State::Arming | State::TakingOff))
         });
         if en_route {
-            return;
+            return false;
         }
         for v in self.vehicles.values_mut() {
             v.release_start(wall);
         }
+        true
     }
 
     /// Stops commanding every vehicle (SIGINT/SIGTERM): one hold request each, then silence.
@@ -367,19 +457,31 @@ impl Fleet {
         )));
     }
 
+    /// Moves every vehicle's outputs to the fleet's.
     fn collect(&mut self) {
         for (id, v) in self.vehicles.iter_mut() {
-            for o in v.drain_outputs() {
-                match o {
-                    Output::Send(m) => self.outputs.push(FleetOutput::Send(m)),
-                    Output::Row(r) => self.outputs.push(FleetOutput::Row(*id, r)),
-                    Output::Event(e) => {
-                        if let Some(text) = status_line(*id, &e) {
-                            self.outputs.push(FleetOutput::Send(text));
-                        }
-                        self.outputs.push(FleetOutput::Event(*id, e));
-                    }
+            collect_from(*id, v, &mut self.outputs);
+        }
+    }
+
+    /// Moves one vehicle's outputs to the fleet's.
+    fn collect_one(&mut self, id: SystemId) {
+        if let Some(v) = self.vehicles.get_mut(&id) {
+            collect_from(id, v, &mut self.outputs);
+        }
+    }
+}
+
+fn collect_from(id: SystemId, v: &mut VehicleMachine, out: &mut Vec<FleetOutput>) {
+    for o in v.drain_outputs() {
+        match o {
+            Output::Send(m) => out.push(FleetOutput::Send(m)),
+            Output::Row(r) => out.push(FleetOutput::Row(id, r)),
+            Output::Event(e) => {
+                if let Some(text) = status_line(id, &e) {
+                    out.push(FleetOutput::Send(text));
                 }
+                out.push(FleetOutput::Event(id, e));
             }
         }
     }
@@ -420,6 +522,11 @@ pub trait FleetSink {
     fn row(&mut self, vehicle: SystemId, row: &TrackRow) -> Result<(), DaemonError>;
     /// One event.
     fn event(&mut self, vehicle: SystemId, event: &VehicleEvent) -> Result<(), DaemonError>;
+    /// The end of one wake-up's outputs: the place to hand accumulated rows on or publish
+    /// status once per batch instead of once per row.
+    fn batch_done(&mut self) -> Result<(), DaemonError> {
+        Ok(())
+    }
     /// Flush everything to disk (on shutdown).
     fn flush(&mut self) -> Result<(), DaemonError>;
 }
@@ -475,14 +582,20 @@ pub async fn shutdown_signal() {
     }
 }
 
+/// Hands the fleet's outputs to the link and the recorder. `spare` is swapped with the
+/// fleet's output buffer so neither is reallocated per wake-up.
 async fn flush_outputs<Io: FleetIo, S: FleetSink>(
     fleet: &mut Fleet,
     io: &mut Io,
     sink: &mut S,
     summary: &mut RunSummary,
+    spare: &mut Vec<FleetOutput>,
 ) -> Result<(), DaemonError> {
-    let outs: Vec<FleetOutput> = fleet.drain_outputs().collect();
-    for o in outs {
+    if fleet.outputs.is_empty() {
+        return Ok(());
+    }
+    std::mem::swap(&mut fleet.outputs, spare);
+    for o in spare.drain(..) {
         match o {
             FleetOutput::Send(m) => {
                 io.send(m).await?;
@@ -495,7 +608,7 @@ async fn flush_outputs<Io: FleetIo, S: FleetSink>(
             FleetOutput::Event(id, e) => sink.event(id, &e)?,
         }
     }
-    Ok(())
+    sink.batch_done()
 }
 
 /// The daemon loop: feeds incoming messages to the fleet, ticks it when its next setpoint or
@@ -514,11 +627,18 @@ where
 {
     let start = Instant::now();
     let mut summary = RunSummary::default();
+    let mut spare = Vec::new();
     tokio::pin!(shutdown);
+    // One timer, moved only when the fleet's next wake-up moves (re-arming a fresh timer on
+    // every loop turn cost a timer-wheel insert and removal per incoming message).
+    let timer = tokio::time::sleep_until(tokio::time::Instant::from_std(start));
+    tokio::pin!(timer);
     let result = loop {
         let wall = start.elapsed();
-        let wake = fleet.next_wakeup(wall);
-        let deadline = tokio::time::Instant::from_std(start + wake);
+        let deadline = tokio::time::Instant::from_std(start + fleet.next_wakeup(wall));
+        if timer.is_elapsed() || timer.deadline() != deadline {
+            timer.as_mut().reset(deadline);
+        }
         tokio::select! {
             biased;
             _ = &mut shutdown => {
@@ -532,14 +652,15 @@ where
                 }
                 None => break Err(DaemonError::Link("all links closed".into())),
             },
-            _ = tokio::time::sleep_until(deadline) => fleet.tick(start.elapsed()),
+            () = &mut timer => fleet.tick_due(start.elapsed()),
         }
-        if let Err(e) = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary).await {
+        let flushed = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary, &mut spare);
+        if let Err(e) = flushed.await {
             break Err(e);
         }
     };
     fleet.shutdown();
-    let last = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary).await;
+    let last = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary, &mut spare).await;
     let flushed = sink.flush();
     result.and(last).and(flushed).map(|()| summary)
 }

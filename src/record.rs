@@ -24,6 +24,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use nalgebra::Vector3;
 use thiserror::Error;
+use tokio::sync::mpsc::error::TryRecvError;
 use tokio::sync::{mpsc, oneshot};
 
 use crate::mavio::{Frame, FrameDecoder, RawFrame};
@@ -309,8 +310,11 @@ pub struct TlogRecorder {
     done: oneshot::Receiver<Result<u64, RecordError>>,
 }
 
-/// Queue length of the recorder (frames).
+/// Queue length of the recorder (frames): over a second of a 250-vehicle fleet at 50 Hz.
 const TLOG_QUEUE: usize = 65_536;
+
+/// How often the recorder thread drains its queue to the file.
+const TLOG_POLL: Duration = Duration::from_millis(20);
 
 impl TlogRecorder {
     /// Creates the file and starts the writer thread.
@@ -329,22 +333,30 @@ impl TlogRecorder {
                         path: thread_path.clone(),
                         source,
                     };
+                    // Polled, not woken per frame: a sender never pays for waking this
+                    // thread, and the file gets one write per poll instead of one per frame.
                     let mut closing = false;
                     while !closing {
-                        let Some(first) = rx.blocking_recv() else {
-                            break;
-                        };
-                        let mut msg = Some(first);
-                        while let Some(m) = msg.take() {
-                            match m {
-                                TlogMsg::Frame(ts, raw) => {
+                        let mut wrote = false;
+                        loop {
+                            match rx.try_recv() {
+                                Ok(TlogMsg::Frame(ts, raw)) => {
                                     writer.write(ts, &raw).map_err(werr)?;
+                                    wrote = true;
                                 }
-                                TlogMsg::Close => closing = true,
+                                Ok(TlogMsg::Close) | Err(TryRecvError::Disconnected) => {
+                                    closing = true;
+                                    break;
+                                }
+                                Err(TryRecvError::Empty) => break,
                             }
-                            msg = rx.try_recv().ok();
                         }
-                        writer.flush().map_err(werr)?;
+                        if wrote {
+                            writer.flush().map_err(werr)?;
+                        }
+                        if !closing {
+                            std::thread::sleep(TLOG_POLL);
+                        }
                     }
                     writer.flush().map_err(werr)?;
                     Ok(writer.frames())
@@ -468,6 +480,8 @@ pub struct FlightLogWriter<W: Write = File> {
     policy: FlushPolicy,
     last_flush: Instant,
     rows: u64,
+    /// The line being formatted, reused so a row costs no allocation.
+    line: String,
 }
 
 impl FlightLogWriter<File> {
@@ -500,6 +514,7 @@ impl<W: Write> FlightLogWriter<W> {
             policy,
             last_flush: Instant::now(),
             rows: 0,
+            line: String::with_capacity(256),
         };
         let header = FLIGHT_LOG_COLUMNS.join(",");
         writeln!(me.out, "{header}").map_err(io_err("write", &me.path))?;
@@ -507,34 +522,34 @@ impl<W: Write> FlightLogWriter<W> {
         Ok(me)
     }
 
-    fn format(row: &FlightRow) -> Result<String, RecordError> {
+    fn format(row: &FlightRow, line: &mut String) -> Result<(), RecordError> {
         use std::fmt::Write as _;
         if row.state.contains([',', '"', '\n', '\r']) {
             return Err(RecordError::BadField(row.state.clone()));
         }
-        let mut line = String::with_capacity(256);
+        line.clear();
         if !row.t.is_nan() {
             let _ = write!(line, "{}", row.t);
         }
         let _ = write!(line, ",{},{}", row.time_boot_ms, row.state);
         for v in [row.sp_pos, row.sp_vel, row.sp_acc] {
             for c in v.iter() {
-                push_f64(&mut line, *c);
+                push_f64(line, *c);
             }
         }
-        push_f64(&mut line, row.sp_yaw);
+        push_f64(line, row.sp_yaw);
         for v in [row.pos, row.vel] {
             for c in v.iter() {
-                push_f64(&mut line, *c);
+                push_f64(line, *c);
             }
         }
-        push_f64(&mut line, row.err);
+        push_f64(line, row.err);
         line.push(',');
         if let Some(s) = row.station {
             let _ = write!(line, "{s}");
         }
         line.push('\n');
-        Ok(line)
+        Ok(())
     }
 
     /// Appends one row (then flushes per the policy).
@@ -545,9 +560,9 @@ impl<W: Write> FlightLogWriter<W> {
     /// Appends rows as one batch (then flushes per the policy).
     pub fn write_rows(&mut self, rows: &[FlightRow]) -> Result<(), RecordError> {
         for row in rows {
-            let line = Self::format(row)?;
+            Self::format(row, &mut self.line)?;
             self.out
-                .write_all(line.as_bytes())
+                .write_all(self.line.as_bytes())
                 .map_err(io_err("write", &self.path))?;
             self.rows += 1;
         }

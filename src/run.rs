@@ -17,7 +17,7 @@ use std::io::Write as _;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use tokio::sync::{mpsc, oneshot, watch};
 
@@ -196,9 +196,17 @@ pub struct RunOutcome {
 
 /// What the flight-log thread is asked to do.
 enum LogMsg {
-    Row(SystemId, FlightRow),
+    Rows(Vec<(SystemId, FlightRow)>),
     Flush(std::sync::mpsc::Sender<Result<(), String>>),
 }
+
+/// Rows are handed to the flight-log thread in batches at least this far apart (and at
+/// shutdown): one channel send and one thread wake-up per batch, not per setpoint.
+const ROW_BATCH: Duration = Duration::from_millis(50);
+
+/// Progress (trajectory time, tracking error) is published at most this often; state
+/// changes at once. Every publish clones the fleet's status and wakes its watchers.
+const STATUS_EVERY: Duration = Duration::from_millis(100);
 
 /// The per-vehicle CSV writers on a thread of their own: file writes can block for a long
 /// time when the disk is busy, and the fleet loop must never miss a setpoint for that.
@@ -222,10 +230,12 @@ impl LogThread {
             .spawn(move || {
                 while let Ok(m) = rx.recv() {
                     match m {
-                        LogMsg::Row(id, row) => {
-                            if let Some(w) = writers.get_mut(&id) {
-                                if let Err(e) = w.write_row(&row) {
-                                    fail(e);
+                        LogMsg::Rows(rows) => {
+                            for (id, row) in &rows {
+                                if let Some(w) = writers.get_mut(id) {
+                                    if let Err(e) = w.write_row(row) {
+                                        fail(e);
+                                    }
                                 }
                             }
                         }
@@ -252,12 +262,21 @@ impl LogThread {
 }
 
 /// Writes the fleet's rows as per-vehicle flight logs and publishes the fleet's status.
+/// Rows are batched ([`ROW_BATCH`]) and progress is published at most every
+/// [`STATUS_EVERY`]; [`FleetSink::flush`] (shutdown, SIGTERM) hands on everything pending.
 struct LogSink {
     logs: Option<LogThread>,
     plans: PlanTable,
     index: BTreeMap<SystemId, usize>,
     status: FleetStatus,
     tx: watch::Sender<FleetStatus>,
+    /// Rows not yet handed to the flight-log thread.
+    pending: Vec<(SystemId, FlightRow)>,
+    last_batch: Instant,
+    /// The status changed since it was last published; `urgent`: a state changed.
+    dirty: bool,
+    urgent: bool,
+    last_publish: Instant,
 }
 
 fn is_terminal(s: State) -> bool {
@@ -265,6 +284,46 @@ fn is_terminal(s: State) -> bool {
 }
 
 impl LogSink {
+    fn new(
+        logs: Option<LogThread>,
+        plans: PlanTable,
+        index: BTreeMap<SystemId, usize>,
+        status: FleetStatus,
+        tx: watch::Sender<FleetStatus>,
+    ) -> Self {
+        let now = Instant::now();
+        Self {
+            logs,
+            plans,
+            index,
+            status,
+            tx,
+            pending: Vec::new(),
+            last_batch: now,
+            dirty: false,
+            urgent: false,
+            last_publish: now,
+        }
+    }
+
+    /// Hands the pending rows to the flight-log thread (first reporting its failure, if any).
+    fn send_rows(&mut self) -> Result<(), DaemonError> {
+        let Some(logs) = &self.logs else {
+            return Ok(());
+        };
+        if let Some(e) = logs.error() {
+            return Err(DaemonError::Record(e));
+        }
+        self.last_batch = Instant::now();
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let rows = std::mem::take(&mut self.pending);
+        logs.tx
+            .send(LogMsg::Rows(rows))
+            .map_err(|_| DaemonError::Record("the flight-log thread stopped".into()))
+    }
+
     fn vehicle(&mut self, id: SystemId) -> Option<&mut VehicleStatus> {
         let i = *self.index.get(&id)?;
         self.status.vehicles.get_mut(i)
@@ -282,23 +341,24 @@ impl LogSink {
             self.status.finished = Some(if failed { Finish::Failed } else { Finish::Done });
         }
         self.tx.send_replace(self.status.clone());
+        self.dirty = false;
+        self.urgent = false;
+        self.last_publish = Instant::now();
     }
 }
 
 impl FleetSink for LogSink {
     fn row(&mut self, vehicle: SystemId, row: &TrackRow) -> Result<(), DaemonError> {
-        let station = if row.state == State::Patrol {
-            self.plans
-                .lock()
-                .ok()
-                .and_then(|t| t.get(&vehicle).map(|p| p.sample(row.plan_time).station))
-        } else {
-            None
-        };
-        if let Some(logs) = &self.logs {
-            if let Some(e) = logs.error() {
-                return Err(DaemonError::Record(e));
-            }
+        if self.logs.is_some() {
+            // Only the flight log needs the station (the plan is sampled again for it).
+            let station = if row.state == State::Patrol {
+                self.plans
+                    .lock()
+                    .ok()
+                    .and_then(|t| t.get(&vehicle).map(|p| p.sample(row.plan_time).station))
+            } else {
+                None
+            };
             let nan3 = nalgebra::Vector3::from_element(f64::NAN);
             let fr = FlightRow {
                 t: row.plan_time,
@@ -315,16 +375,26 @@ impl FleetSink for LogSink {
                 err: row.tracking_error.unwrap_or(f64::NAN),
                 station,
             };
-            if logs.tx.send(LogMsg::Row(vehicle, fr)).is_err() {
-                return Err(DaemonError::Record("the flight-log thread stopped".into()));
-            }
+            self.pending.push((vehicle, fr));
         }
         if let Some(v) = self.vehicle(vehicle) {
+            let changed = v.state != row.state;
             v.state = row.state;
             v.plan_time = row.plan_time;
             v.tracking_error = row.tracking_error;
+            self.urgent |= changed;
+            self.dirty = true;
         }
-        self.publish();
+        Ok(())
+    }
+
+    fn batch_done(&mut self) -> Result<(), DaemonError> {
+        if self.logs.is_some() && self.last_batch.elapsed() >= ROW_BATCH {
+            self.send_rows()?;
+        }
+        if self.dirty && (self.urgent || self.last_publish.elapsed() >= STATUS_EVERY) {
+            self.publish();
+        }
         Ok(())
     }
 
@@ -350,6 +420,10 @@ impl FleetSink for LogSink {
     }
 
     fn flush(&mut self) -> Result<(), DaemonError> {
+        if self.dirty {
+            self.publish();
+        }
+        self.send_rows()?;
         let Some(logs) = &self.logs else {
             return Ok(());
         };
@@ -736,13 +810,7 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
     } else {
         Some(LogThread::start(writers)?)
     };
-    let sink = LogSink {
-        logs,
-        plans,
-        index,
-        status,
-        tx,
-    };
+    let sink = LogSink::new(logs, plans, index, status, tx);
     let extern_status = opts.status;
     let mut forward_rx = status_rx.clone();
     let forward = extern_status.map(|out| {
@@ -962,4 +1030,75 @@ pub fn cli_run(a: &RunArgs) -> anyhow::Result<()> {
         anyhow::bail!("vehicle(s) {} failed", failed.join(", "));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod log_sink_tests {
+    use super::*;
+    use crate::record::read_flight_log;
+    use crate::vehicle::TrajSample;
+    use nalgebra::Vector3;
+
+    fn row(i: usize, state: State) -> TrackRow {
+        TrackRow {
+            vehicle_time: 10.0 + i as f64 * 0.02,
+            plan_time: i as f64 * 0.02,
+            state,
+            setpoint: TrajSample::hold(Vector3::new(i as f64, 2.0, 15.0), 0.0),
+            position: None,
+            tracking_error: None,
+        }
+    }
+
+    /// Rows are handed on in batches, but a flush (what the run does on SIGINT/SIGTERM and
+    /// every other stop) writes every row recorded, up to the last one; and the status is
+    /// published at once on a state change, and with the final progress at the flush.
+    #[test]
+    fn batched_rows_are_all_on_disk_after_the_flush() {
+        let dir = std::env::temp_dir().join(format!("hp-logsink-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(std::fs::create_dir_all(&dir).is_ok());
+        let path = dir.join("vehicle-1.csv");
+        let f = std::fs::File::create(&path).unwrap_or_else(|e| panic!("{e}"));
+        let w = FlightLogWriter::with_policy(f, &path, FlushPolicy::Every(LOG_FLUSH))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let id = SystemId(1);
+        let logs = LogThread::start(BTreeMap::from([(id, w)])).unwrap_or_else(|e| panic!("{e}"));
+        let status = FleetStatus {
+            vehicles: vec![VehicleStatus {
+                sysid: 1,
+                state: State::Transit,
+                plan_time: 0.0,
+                duration: 100.0,
+                tracking_error: None,
+            }],
+            finished: None,
+        };
+        let (tx, mut rx) = watch::channel(status.clone());
+        let plans: PlanTable = Arc::new(Mutex::new(BTreeMap::new()));
+        let mut sink = LogSink::new(Some(logs), plans, BTreeMap::from([(id, 0)]), status, tx);
+        let n = 1234;
+        for i in 0..n {
+            let state = if i < 10 {
+                State::Transit
+            } else {
+                State::Patrol
+            };
+            assert!(sink.row(id, &row(i, state)).is_ok());
+            assert!(sink.batch_done().is_ok());
+            if i == 10 {
+                // The state change is published with the batch that carried it.
+                assert!(rx.has_changed().unwrap_or(false));
+                assert_eq!(rx.borrow_and_update().vehicles[0].state, State::Patrol);
+            }
+        }
+        assert!(sink.flush().is_ok());
+        let back = read_flight_log(&path).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(back.len(), n);
+        assert_eq!(back[n - 1].sp_pos.x, (n - 1) as f64);
+        assert!(back.iter().enumerate().all(|(i, r)| r.sp_pos.x == i as f64));
+        let last = rx.borrow_and_update().vehicles[0].plan_time;
+        assert_eq!(last, (n - 1) as f64 * 0.02);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

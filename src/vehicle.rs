@@ -520,13 +520,16 @@ impl VehicleMachine {
         self.outputs.drain(..)
     }
 
-    /// Wall time of the next setpoint or timer, for the driver's sleep.
+    /// Wall time of the next setpoint or timer, for the driver's sleep. Timers (retries,
+    /// link loss) are polled at least every 100 ms; a setpoint is due one period after the
+    /// nominal time of the last one, converted to wall time at the clock's measured rate.
     pub fn next_wakeup(&self, wall: Duration) -> Duration {
         let idle = wall + Duration::from_millis(100);
+        let streams = self.state.streams() || self.ending_holds();
         let (Some(v), Some(last)) = (self.clock.peek(wall), self.last_sp_v) else {
-            return if self.state.streams() { wall } else { idle };
+            return if streams { wall } else { idle };
         };
-        if !self.state.streams() {
+        if !streams {
             return idle;
         }
         let due_in_v = (last + 1.0 / self.cfg.rate_hz - v).max(0.0);
@@ -1610,10 +1613,13 @@ impl VehicleMachine {
             self.last_sp = Some(sp);
             // Pace on the nominal schedule, not on when this tick happened to run: a wake-up
             // late by the timer's granularity (1 ms wall is 10 ms of vehicle time at 10x)
-            // must not lower the rate. More than a period behind, the schedule restarts now.
+            // must not lower the rate. The due time advances by whole periods to the latest
+            // slot at or before now: missed slots are skipped, never sent in a burst.
             let period = 1.0 / self.cfg.rate_hz;
             self.last_sp_v = Some(match self.last_sp_v {
-                Some(last) if v - last < 2.0 * period => last + period,
+                Some(last) if v >= last => {
+                    last + ((v - last) / period + 1e-6).floor().max(1.0) * period
+                }
                 _ => v,
             });
             self.outputs.push(Output::Row(TrackRow {
