@@ -7,14 +7,21 @@
 //! - `vehicle tick (setpoint due)`: one `VehicleMachine::tick` in Patrol that sends a setpoint
 //!   (plus draining its outputs), with the 50 Hz cadence of a real run and the telemetry a
 //!   fake ArduPilot sends (heartbeat 1 Hz, LOCAL_POSITION_NED 5 Hz) fed in between, amortised.
-//! - `vehicle tick (nothing due)`: a tick between setpoints. The fleet ticks every machine
-//!   whenever any one is due, so this is the per-vehicle overhead of a fleet wake-up.
+//! - `vehicle tick (nothing due)`: a tick between setpoints (the fleet no longer ticks
+//!   machines that are not due, so a run pays this only for its 100 ms timer polls).
+//! - `fleet tick_due, 250 vehicles`: the daemon's fleet loop without I/O, per setpoint: 250
+//!   patrolling machines due together, one `Fleet::tick_due` per 20 ms serving all of them,
+//!   with their telemetry (heartbeat 1 Hz, LOCAL_POSITION_NED 5 Hz each) fed in between.
 
 use std::hint::black_box;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use hyperpatrol::daemon::{
+    DaemonComponent, Fleet, FleetOutput, Incoming, Settings, YawMode, DAEMON_COMPONENT,
+    DEFAULT_DAEMON_SYSID,
+};
 use hyperpatrol::mavio::{encode_v2, FrameHeader};
 use hyperpatrol::mission::Mission;
 use hyperpatrol::plan::{plan_mission, Plan};
@@ -169,10 +176,14 @@ impl Fake {
 /// A machine in Patrol (driven there by the fake, as `tests/vehicle_machine.rs` does), and
 /// its fake, one setpoint period after the last setpoint.
 fn patrolling(traj: &Arc<Plan>) -> (VehicleMachine, Fake) {
+    patrolling_as(traj, SYSID)
+}
+
+fn patrolling_as(traj: &Arc<Plan>, sysid: u8) -> (VehicleMachine, Fake) {
     let first = traj.sample(0.0).pos;
     let home = Vector3::new(first.x, first.y, 0.0);
     let cfg = VehicleConfig {
-        sysid: SystemId(SYSID),
+        sysid: SystemId(sysid),
         home_enu: home,
         origin: Origin::Local,
         safety: SafetyLimits {
@@ -217,6 +228,71 @@ fn patrolling(traj: &Arc<Plan>) -> (VehicleMachine, Fake) {
     }
     assert_eq!(m.state(), State::Patrol, "the machine did not reach Patrol");
     (m, f)
+}
+
+/// `n` machines in Patrol on the same plan and clock (so due together), as one fleet, and
+/// the fake that drove them (its clock and position are every vehicle's).
+fn patrolling_fleet(traj: &Arc<Plan>, n: u8) -> (Fleet, Fake) {
+    let mut fake = None;
+    let machines = (1..=n)
+        .map(|id| {
+            let (m, f) = patrolling_as(traj, id);
+            fake = Some(f);
+            m
+        })
+        .collect();
+    let settings = Settings {
+        scale: 0.5,
+        speed: 5.0,
+        rate_hz: RATE_HZ,
+        yaw_mode: YawMode::FaceAxis,
+    };
+    let component = DaemonComponent::new(DEFAULT_DAEMON_SYSID, DAEMON_COMPONENT, settings);
+    let fleet = match Fleet::new(component, machines, None, false) {
+        Ok(f) => f,
+        Err(e) => panic!("bench fleet: {e}"),
+    };
+    match fake {
+        Some(f) => (fleet, f),
+        None => panic!("empty bench fleet"),
+    }
+}
+
+/// One 20 ms period of the fleet: telemetry of every vehicle when due, one `tick_due`.
+/// Returns the setpoints sent.
+fn fleet_period(fleet: &mut Fleet, f: &mut Fake, n: u8) -> usize {
+    let dt = 1.0 / RATE_HZ;
+    f.boot += dt;
+    f.wall += Duration::from_secs_f64(dt);
+    let mut feed = Vec::new();
+    if f.boot >= f.next_hb {
+        f.next_hb += 1.0;
+        feed.push(Fake::heartbeat());
+    }
+    if f.boot >= f.next_pos {
+        f.next_pos += 0.2;
+        feed.push(f.position());
+    }
+    for msg in feed {
+        for id in 1..=n {
+            let inc = Incoming {
+                sysid: SystemId(id),
+                compid: ComponentId(1),
+                msg: msg.clone(),
+            };
+            fleet.handle_message(f.wall, &inc);
+        }
+    }
+    fleet.tick_due(f.wall);
+    let mut sent = 0;
+    for o in fleet.drain_outputs() {
+        if let FleetOutput::Send(MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)) = o {
+            // Every vehicle flies the same plan from the same home: one position for all.
+            f.pos_ned = Vector3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z));
+            sent += 1;
+        }
+    }
+    sent
 }
 
 fn bench_setpoint(c: &mut Criterion) {
@@ -292,6 +368,33 @@ fn bench_setpoint(c: &mut Criterion) {
                 left -= n;
             }
             total
+        })
+    });
+
+    const FLEET: u8 = 250;
+    g.bench_function("fleet tick_due, 250 vehicles (per setpoint)", |b| {
+        b.iter_custom(|iters| {
+            let periods = iters.div_ceil(u64::from(FLEET));
+            let mut total = Duration::ZERO;
+            let mut left = periods;
+            while left > 0 {
+                let n = left.min(chunk);
+                let (mut fleet, mut f) = patrolling_fleet(&traj, FLEET);
+                let mut sent = 0u64;
+                let t0 = Instant::now();
+                for _ in 0..n {
+                    sent += black_box(fleet_period(&mut fleet, &mut f, FLEET)) as u64;
+                }
+                total += t0.elapsed();
+                let want = n * u64::from(FLEET);
+                assert!(
+                    sent + u64::from(FLEET) >= want,
+                    "{sent} setpoints, {want} due"
+                );
+                left -= n;
+            }
+            // Per setpoint, as the group's other cases.
+            total.mul_f64(iters as f64 / (periods * u64::from(FLEET)) as f64)
         })
     });
     g.finish();

@@ -88,6 +88,8 @@ pub struct Fleet {
     /// The vehicles ordered by next wake-up, so a wake-up finds the due ones without
     /// visiting the others (at 250 vehicles × 50 Hz a scan per setpoint dominated the loop).
     due: BTreeSet<(Duration, SystemId)>,
+    /// Vehicle ticks made by [`Self::tick_due`] so far.
+    served: u64,
 }
 
 impl std::fmt::Debug for Fleet {
@@ -165,6 +167,7 @@ impl Fleet {
             outputs: Vec::new(),
             wake_at: vec![Duration::ZERO; usize::from(u8::MAX) + 1],
             due,
+            served: 0,
         })
     }
 
@@ -282,6 +285,7 @@ impl Fleet {
             }
             if let Some(v) = self.vehicles.get_mut(&id) {
                 v.tick(wall);
+                self.served += 1;
             }
             self.collect_one(id);
             self.reschedule_served(id, wall);
@@ -556,6 +560,11 @@ pub struct RunSummary {
     pub sent: u64,
     /// Setpoint rows recorded.
     pub rows: u64,
+    /// Timer wake-ups of the loop ([`Fleet::tick_due`] calls).
+    pub wakeups: u64,
+    /// Vehicle ticks those wake-ups made (vehicles served): with batching, several per
+    /// wake-up.
+    pub vehicle_ticks: u64,
 }
 
 /// Resolves on SIGINT or SIGTERM.
@@ -652,13 +661,23 @@ where
                 }
                 None => break Err(DaemonError::Link("all links closed".into())),
             },
-            () = &mut timer => fleet.tick_due(start.elapsed()),
+            () = &mut timer => {
+                summary.wakeups += 1;
+                fleet.tick_due(start.elapsed());
+            }
         }
         let flushed = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary, &mut spare);
         if let Err(e) = flushed.await {
             break Err(e);
         }
     };
+    summary.vehicle_ticks = fleet.served;
+    tracing::debug!(
+        wakeups = summary.wakeups,
+        vehicle_ticks = summary.vehicle_ticks,
+        received = summary.received,
+        "fleet loop"
+    );
     fleet.shutdown();
     let last = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary, &mut spare).await;
     let flushed = sink.flush();

@@ -16,7 +16,15 @@ COLUMNS = [
     ("sender CPU", lambda r: f'{100 * r["sender_cpu_share"]:.1f} %'),
     ("CPU per setpoint", lambda r: f'{r["cpu_us_per_setpoint"]:.1f} µs'),
     ("receiver CPU / drops", lambda r: f'{100 * r["receiver_cpu_share"]:.1f} % / {r["receiver_socket_drops"]}'),
+    ("machine idle / load", lambda r: idle_load(r)),
 ]
+
+
+def idle_load(r):
+    idle = r.get("machine_idle_share")
+    idle = "?" if idle is None else f"{100 * idle:.0f} %"
+    load = r.get("loadavg")
+    return f"{idle} / {'?' if load is None else f'{load:.1f}'}"
 
 
 def main():

@@ -9,7 +9,8 @@
 # setpoint, for the daemon: transit and Patrol), OUT (target/stream-bench), LOG_DIR=1 to also
 # run the daemon with --log-dir (recording every setpoint row and the tlog), HYPERPATROL_BIN
 # (a prebuilt hyperpatrol to measure instead of building this checkout's), NICE (e.g. -10:
-# run the receiver and both senders at that nice level, to shield them from other load).
+# run the receiver and both senders at that nice level, to shield them from other load),
+# TASKSET (a CPU list, e.g. 1: pin the receiver and both senders to those cores).
 # Everything is on 127.0.0.1 with OS-chosen ports, and every wait is bounded.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -27,6 +28,7 @@ PY=.venv/bin/python
 SYSID=254
 PRIO=()
 if [ -n "${NICE:-}" ]; then PRIO=(nice -n "$NICE"); fi
+if [ -n "${TASKSET:-}" ]; then PRIO+=(taskset -c "$TASKSET"); fi
 
 step() { printf '\n==> %s\n' "$*" >&2; }
 
@@ -102,7 +104,7 @@ phase() {
   local cmd=()
   for a in "$@"; do cmd+=("${a//@PORT@/$port}"); done
   echo "    ${cmd[*]}" >&2
-  # nice execs the command: $! is the sender's own pid.
+  # nice and taskset exec the command: $! is the sender's own pid.
   "${PRIO[@]}" "${cmd[@]}" >"$dir/sender.out" 2>"$dir/sender.err" &
   local spid=$!
   PIDS+=("$spid")

@@ -216,6 +216,9 @@ struct Report {
     kernel_timestamps: bool,
     /// 1-minute load average at the end (the machine is shared).
     loadavg: Option<f64>,
+    /// Share of the machine's CPU time that was idle over the window (/proc/stat, all
+    /// cores): how much room the other tenants left the senders.
+    machine_idle_share: Option<f64>,
 }
 
 /// Wall clock (CLOCK_REALTIME, ns): the clock of the kernel's receive stamps.
@@ -230,8 +233,8 @@ fn realtime_ns() -> i64 {
 struct Window {
     /// When to open it (our monotonic clock).
     open_at: Duration,
-    /// Opened: realtime ns, sender and own CPU ticks at that moment.
-    opened: Option<(i64, Option<u64>, Option<u64>)>,
+    /// Opened: realtime ns, sender and own CPU ticks, machine (idle, total) ticks then.
+    opened: Option<(i64, Option<u64>, Option<u64>, Option<(u64, u64)>)>,
 }
 
 /// Everything seen so far.
@@ -363,15 +366,16 @@ fn receive_loop(
                 }
                 rec.window = Some(Window {
                     open_at: now,
-                    opened: Some((realtime_ns(), cpu, cpu_ticks_self())),
+                    opened: Some((realtime_ns(), cpu, cpu_ticks_self(), machine_ticks())),
                 });
             }
             Some(Window {
                 open_at,
-                opened: Some((w0, cpu0, self0)),
+                opened: Some((w0, cpu0, self0, machine0)),
             }) if now >= open_at + length => {
                 let cpu1 = sender_pid(args).and_then(cpu_ticks);
                 let self1 = cpu_ticks_self();
+                let machine1 = machine_ticks();
                 let w1 = realtime_ns();
                 // What is still queued was sent before w1: take it in.
                 sock.set_nonblocking(true)?;
@@ -382,13 +386,16 @@ fn receive_loop(
                     (Some(a), Some(b)) => b.saturating_sub(a) as f64 / args.clk_tck.max(1) as f64,
                     _ => f64::NAN,
                 };
-                return Ok(Some(summarize(
-                    &rec,
-                    (w0, w1),
-                    cpu(cpu0, cpu1),
-                    cpu(self0, self1),
-                    port,
-                )));
+                let idle = match (machine0, machine1) {
+                    (Some((i0, t0)), Some((i1, t1))) if t1 > t0 => {
+                        Some(i1.saturating_sub(i0) as f64 / (t1 - t0) as f64)
+                    }
+                    _ => None,
+                };
+                let mut report =
+                    summarize(&rec, (w0, w1), cpu(cpu0, cpu1), cpu(self0, self1), port);
+                report.machine_idle_share = idle;
+                return Ok(Some(report));
             }
             _ => {}
         }
@@ -473,7 +480,23 @@ fn summarize(
         loadavg: fs::read_to_string("/proc/loadavg")
             .ok()
             .and_then(|l| l.split_whitespace().next()?.parse().ok()),
+        machine_idle_share: None,
     }
+}
+
+/// (idle + iowait, total) jiffies of all cores, from the first line of /proc/stat.
+fn machine_ticks() -> Option<(u64, u64)> {
+    let stat = fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().next()?.strip_prefix("cpu ")?;
+    // user nice system idle iowait irq softirq steal (guest time is already in user).
+    let f: Vec<u64> = line
+        .split_whitespace()
+        .take(8)
+        .map(str::parse)
+        .collect::<Result<_, _>>()
+        .ok()?;
+    let idle = f.get(3)? + f.get(4).copied().unwrap_or(0);
+    Some((idle, f.iter().sum()))
 }
 
 /// Nearest-rank percentiles (sorts in place).
