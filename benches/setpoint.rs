@@ -20,7 +20,6 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use hyperpatrol::daemon::{
     DaemonComponent, Fleet, FleetOutput, Incoming, Settings, YawMode, DAEMON_COMPONENT,
-    DEFAULT_DAEMON_SYSID,
 };
 use hyperpatrol::mavio::{encode_v2, FrameHeader};
 use hyperpatrol::mission::Mission;
@@ -247,7 +246,8 @@ fn patrolling_fleet(traj: &Arc<Plan>, n: u8) -> (Fleet, Fake) {
         rate_hz: RATE_HZ,
         yaw_mode: YawMode::FaceAxis,
     };
-    let component = DaemonComponent::new(DEFAULT_DAEMON_SYSID, DAEMON_COMPONENT, settings);
+    // Above the vehicles' ids 1..=250, as `bench/stream/run.sh` runs the daemon.
+    let component = DaemonComponent::new(SystemId(254), DAEMON_COMPONENT, settings);
     let fleet = match Fleet::new(component, machines, None, false) {
         Ok(f) => f,
         Err(e) => panic!("bench fleet: {e}"),
