@@ -992,10 +992,12 @@ pub fn cli_error(e: RunError) -> anyhow::Error {
     }
 }
 
-/// A tokio runtime for the daemon (two workers: the fleet loop and the links).
+/// The tokio runtime of `run` and `demo`: one thread.
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    // One thread for the fleet loop and every link: a frame goes from the machine to its
+    // socket without a hand-off between threads (the flight logs, the tlog and serial ports
+    // have threads of their own).
+    tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))
