@@ -11,6 +11,7 @@ teardown. Everything it records lands in a per-test log directory (`mission.toml
 """
 
 import csv
+import io
 import math
 import os
 import queue
@@ -349,17 +350,21 @@ def daemon_command(m, col, command, *params, timeout=GUARD_S):
 
 def read_flight_log(path):
     """Rows of a daemon `vehicle-<sysid>.csv` as dicts: numbers as float (empty = NaN),
-    `state` as str."""
+    `state` as str. The file may be read while the daemon appends to it: a last line not yet
+    complete (no newline) is left out."""
     rows = []
     with open(path, newline="") as f:
-        for r in csv.DictReader(f):
-            row = {}
-            for k, v in r.items():
-                if k == "state":
-                    row[k] = v
-                else:
-                    row[k] = float(v) if v != "" else math.nan
-            rows.append(row)
+        text = f.read()
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    for r in csv.DictReader(io.StringIO(text, newline="")):
+        row = {}
+        for k, v in r.items():
+            if k == "state":
+                row[k] = v
+            else:
+                row[k] = float(v) if v != "" else math.nan
+        rows.append(row)
     return rows
 
 

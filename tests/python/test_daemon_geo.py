@@ -4,6 +4,7 @@ SET_POSITION_TARGET_LOCAL_NED flight, judged by the simulator's ground truth (wh
 no conversion with the daemon)."""
 
 import csv
+import io
 import math
 
 from daemon_fixtures import MISSIONS, Polyline, home_enu, read_flight_log, sp, tlog_messages
@@ -36,11 +37,14 @@ def read_truth(path, sysid=1):
     metres from the vehicle's home)."""
     h = home_enu(sysid)
     with open(path, newline="") as f:
-        return [
-            (float(r["t"]), (h[0] + float(r["e"]), h[1] + float(r["n"]), h[2] - float(r["d"])))
-            for r in csv.DictReader(f)
-            if int(r["sysid"]) == sysid
-        ]
+        text = f.read()
+    # The simulator may still be appending: leave out a last line without its newline.
+    text = text[: text.rfind("\n") + 1]
+    return [
+        (float(r["t"]), (h[0] + float(r["e"]), h[1] + float(r["n"]), h[2] - float(r["d"])))
+        for r in csv.DictReader(io.StringIO(text, newline=""))
+        if int(r["sysid"]) == sysid
+    ]
 
 
 def truth_at(truth, t):
