@@ -19,21 +19,20 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use tokio::sync::{mpsc, oneshot, watch};
+use tokio::sync::{oneshot, watch};
 
 use crate::contour::Station;
 use crate::daemon::{
-    self, DaemonComponent, DaemonError, Fleet, FleetIo, FleetSink, Incoming, Replanner, Settings,
-    DAEMON_COMPONENT,
+    self, DaemonComponent, DaemonError, Fleet, FleetSink, Replanner, Settings, DAEMON_COMPONENT,
 };
-use crate::link::{self, Endpoint, EndpointSpec, Hub, HubConfig, HubHandle, LinkError, Received};
+use crate::link::{self, Endpoint, EndpointSpec, Hub, HubConfig, LinkError};
 use crate::mission::{self, Mission, MissionErrors, Validated};
 use crate::plan::{self, Plan, PlanInputs};
 use crate::record::{FlightLogWriter, FlightRow, FlushPolicy, RecordError, TlogRecorder};
 use crate::report::{vehicle_log_file, MISSION_FILE, TLOG_FILE};
 use crate::vehicle::{
-    frames::GeoPoint, EndAction, MavMessage, Origin, SafetyLimits, SharedTrajectory, State,
-    SystemId, TrackRow, TrajSample, Trajectory, VehicleConfig, VehicleEvent, VehicleMachine,
+    frames::GeoPoint, EndAction, Origin, SafetyLimits, SharedTrajectory, State, SystemId, TrackRow,
+    TrajSample, Trajectory, VehicleConfig, VehicleEvent, VehicleMachine,
 };
 
 /// How long the tracking error may exceed its bound before the vehicle holds (vehicle s).
@@ -453,49 +452,6 @@ impl FleetSink for LogSink {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Transport: the hub, kept outside so it can be shut down cleanly after the loop.
-
-struct RunIo {
-    handle: HubHandle,
-    rx: mpsc::Receiver<Received>,
-}
-
-impl FleetIo for RunIo {
-    async fn recv(&mut self) -> Option<Incoming> {
-        loop {
-            let r = self.rx.recv().await?;
-            if let Some(msg) = r.msg {
-                return Some(Incoming {
-                    sysid: r.header.system,
-                    compid: r.header.component,
-                    msg,
-                });
-            }
-        }
-    }
-
-    fn send(
-        &mut self,
-        msg: MavMessage,
-    ) -> impl std::future::Future<Output = Result<(), DaemonError>> + Send {
-        if let MavMessage::STATUSTEXT(t) = &msg {
-            tracing::debug!(text = %String::from_utf8_lossy(t.text.as_ref()).trim_end_matches('\0'), "statustext");
-        }
-        let result = self.handle.send(&msg);
-        async move {
-            match result {
-                Ok(_) => Ok(()),
-                Err(LinkError::Closed) => Err(DaemonError::Link("the hub has shut down".into())),
-                Err(e) => {
-                    tracing::debug!(error = %e, "message not sent");
-                    Ok(())
-                }
-            }
-        }
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
 // The run.
 
 /// A mission that passed `check`, with the text it came from (copied into the log dir).
@@ -874,10 +830,8 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
         }
     };
     // The status as it was when the stop came (the release marks everyone Done).
-    let io = RunIo {
-        handle: hub.handle(),
-        rx,
-    };
+    // The hub stays here, to be shut down cleanly after the loop.
+    let io = daemon::HubIo::new(hub.handle(), rx);
     let snapshot = Arc::new(Mutex::new(None::<FleetStatus>));
     let snap_w = snapshot.clone();
     let mut snap_rx = sink.tx.subscribe();
@@ -1061,6 +1015,46 @@ mod log_sink_tests {
             position: None,
             tracking_error: None,
         }
+    }
+
+    /// `--exit-when-done` ends on the fleet status: only when no vehicle has anything left to
+    /// do, and then Done only if every vehicle confirmed its end action.
+    #[test]
+    fn the_fleet_finishes_when_no_vehicle_is_left_in_our_hands() {
+        let vehicle = |sysid| VehicleStatus {
+            sysid,
+            state: State::Patrol,
+            plan_time: 0.0,
+            duration: 100.0,
+            tracking_error: None,
+        };
+        let status = FleetStatus {
+            vehicles: vec![vehicle(1), vehicle(2)],
+            finished: None,
+        };
+        let (tx, rx) = watch::channel(status.clone());
+        let plans: PlanTable = Arc::new(Mutex::new(BTreeMap::new()));
+        let index = BTreeMap::from([(SystemId(1), 0), (SystemId(2), 1)]);
+        let mut sink = LogSink::new(None, plans, index, status, tx);
+        let mut after = |a: State, b: State| {
+            assert!(sink.row(SystemId(1), &row(0, a)).is_ok());
+            assert!(sink.row(SystemId(2), &row(0, b)).is_ok());
+            assert!(sink.batch_done().is_ok());
+            rx.borrow().finished
+        };
+        assert_eq!(after(State::Done, State::Patrol), None);
+        assert_eq!(after(State::Done, State::LinkLost), None);
+        assert_eq!(
+            after(State::Done, State::PilotOverride),
+            Some(Finish::Abandoned)
+        );
+        assert_eq!(
+            after(State::Interrupted, State::Failed),
+            Some(Finish::Failed)
+        );
+        // A vehicle started again after an override is back in our hands.
+        assert_eq!(after(State::Done, State::Transit), None);
+        assert_eq!(after(State::Done, State::Done), Some(Finish::Done));
     }
 
     /// Rows are handed on in batches, but a flush (what the run does on SIGINT/SIGTERM and

@@ -1,7 +1,7 @@
 //! [`FleetIo`] over the link engineer's [`crate::link::Hub`].
 
 use super::{DaemonError, FleetIo, Incoming};
-use crate::link::{Hub, HubHandle, LinkError, Received};
+use crate::link::{HubHandle, LinkError, Received};
 use crate::vehicle::MavMessage;
 use std::future::Future;
 use tokio::sync::mpsc;
@@ -9,20 +9,18 @@ use tokio::sync::mpsc;
 /// The hub as the fleet's transport. Frames whose payload did not parse are skipped (the
 /// hub already counts them); a send with no route yet (the vehicle not heard on any link,
 /// pitfall 13) is counted and dropped, never fatal. Only a closed hub stops the daemon.
-#[derive(Debug)]
+/// The hub itself stays with the caller, which shuts it down after the fleet loop.
 pub struct HubIo {
-    _hub: Hub,
     handle: HubHandle,
     rx: mpsc::Receiver<Received>,
     unroutable: u64,
 }
 
 impl HubIo {
-    /// Wraps an opened hub and its incoming queue (from [`Hub::open`]).
-    pub fn new(hub: Hub, rx: mpsc::Receiver<Received>) -> Self {
+    /// Wraps a hub's handle and its incoming queue (from [`crate::link::Hub::open`]).
+    pub fn new(handle: HubHandle, rx: mpsc::Receiver<Received>) -> Self {
         Self {
-            handle: hub.handle(),
-            _hub: hub,
+            handle,
             rx,
             unroutable: 0,
         }
@@ -49,6 +47,9 @@ impl FleetIo for HubIo {
     }
 
     fn send(&mut self, msg: MavMessage) -> impl Future<Output = Result<(), DaemonError>> + Send {
+        if let MavMessage::STATUSTEXT(t) = &msg {
+            tracing::debug!(text = %String::from_utf8_lossy(t.text.as_ref()).trim_end_matches('\0'), "statustext");
+        }
         let result = self.handle.send(&msg);
         if let Err(LinkError::NoRoute { .. }) = &result {
             self.unroutable += 1;
