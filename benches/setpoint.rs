@@ -24,7 +24,6 @@ use hyperpatrol::daemon::{
 use hyperpatrol::mavio::{encode_v2, FrameHeader};
 use hyperpatrol::mission::Mission;
 use hyperpatrol::plan::{plan_mission, Plan};
-use hyperpatrol::vehicle::frames::{enu_to_ned, yaw_enu_to_ned};
 use hyperpatrol::vehicle::{
     ComponentId, EndAction, MavMessage, Origin, SafetyLimits, State, SystemId, VehicleCommand,
     VehicleConfig, VehicleMachine,
@@ -75,30 +74,13 @@ home = [0.0, 0.0, 0.0]
     }
 }
 
-/// What `VehicleMachine` builds for a local-frame setpoint, then the link's encoding.
-fn setpoint_frame(plan: &Plan, t: f64, home: &Vector3<f64>, seq: u8) -> usize {
-    let s = plan.sample(t);
-    let p = enu_to_ned(&(s.pos - home));
-    let vel = enu_to_ned(&s.vel);
-    let acc = enu_to_ned(&s.acc);
-    let msg = MavMessage::SET_POSITION_TARGET_LOCAL_NED(mav::SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms: (t * 1000.0) as u32,
-        x: p.x as f32,
-        y: p.y as f32,
-        z: p.z as f32,
-        vx: vel.x as f32,
-        vy: vel.y as f32,
-        vz: vel.z as f32,
-        afx: acc.x as f32,
-        afy: acc.y as f32,
-        afz: acc.z as f32,
-        yaw: yaw_enu_to_ned(s.yaw) as f32,
-        yaw_rate: 0.0,
-        type_mask: mav::PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
-        target_system: SYSID,
-        target_component: 1,
-        coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
-    });
+/// What a patrolling `VehicleMachine` builds for a setpoint (its own builder), then the link's
+/// encoding.
+fn setpoint_frame(m: &VehicleMachine, plan: &Plan, t: f64, seq: u8) -> usize {
+    let Some(msg) = m.setpoint_message(&hyperpatrol::vehicle::Trajectory::sample(plan, t), t)
+    else {
+        panic!("no setpoint message in the local frame");
+    };
     let header = FrameHeader {
         system: SystemId(199),
         component: ComponentId(191),
@@ -297,7 +279,6 @@ fn fleet_period(fleet: &mut Fleet, f: &mut Fake, n: u8) -> usize {
 
 fn bench_setpoint(c: &mut Criterion) {
     let plan = plan();
-    let home = Vector3::new(100.0, 0.0, 0.0);
     let dur = plan.duration();
     let mut g = c.benchmark_group("setpoint");
 
@@ -309,17 +290,18 @@ fn bench_setpoint(c: &mut Criterion) {
         })
     });
 
+    let traj = Arc::new(plan.clone());
+    let (machine, _) = patrolling(&traj);
     let mut t = 0.0;
     let mut seq = 0u8;
     g.bench_function("setpoint message (sample + NED + encode_v2)", |b| {
         b.iter(|| {
             t = (t + 1.0 / RATE_HZ) % dur;
             seq = seq.wrapping_add(1);
-            black_box(setpoint_frame(&plan, black_box(t), &home, seq))
+            black_box(setpoint_frame(&machine, &plan, black_box(t), seq))
         })
     });
 
-    let traj = Arc::new(plan.clone());
     // The plan lasts ~250 s = 12,500 setpoints: fresh machines are made (untimed) as needed.
     let chunk = ((dur - 20.0) * RATE_HZ) as u64;
     g.bench_function("vehicle tick in Patrol (setpoint due)", |b| {

@@ -1687,8 +1687,10 @@ impl VehicleMachine {
 
     // Frame 6 (GLOBAL_RELATIVE_ALT_INT) is deprecated in favour of 3, but it is what
     // PX4/ArduPilot and MAVSDK use for SET_POSITION_TARGET_GLOBAL_INT.
+    /// The SET_POSITION_TARGET_* this vehicle is sent for `sp` at vehicle time `v` (public for
+    /// the benchmark of the hot path; `None` without a fix of the geographic origin).
     #[allow(deprecated)]
-    fn setpoint_message(&self, sp: &TrajSample, v: f64) -> Option<MavMessage> {
+    pub fn setpoint_message(&self, sp: &TrajSample, v: f64) -> Option<MavMessage> {
         let vel = frames::enu_to_ned(&sp.vel);
         let acc = frames::enu_to_ned(&sp.acc);
         let yaw = frames::yaw_enu_to_ned(sp.yaw) as f32;
