@@ -243,6 +243,16 @@ impl Fleet {
         let own = self.vehicles.get_mut(&inc.sysid).map(|v| {
             v.handle_message(wall, inc.compid, &inc.msg);
         });
+        // Another system commanding one of our vehicles directly (a GCS "fly here"): a takeover.
+        if own.is_none() {
+            if let Some(id) = vehicle_target(&inc.msg) {
+                if let Some(v) = self.vehicles.get_mut(&id) {
+                    v.foreign_command(wall, inc.sysid, &inc.msg);
+                    self.collect_one(id);
+                    self.reschedule(id, wall);
+                }
+            }
+        }
         let actions = self.component.handle((inc.sysid, inc.compid), &inc.msg);
         if actions.is_empty() {
             if own.is_some() {
@@ -343,12 +353,8 @@ impl Fleet {
         if !self.vehicles.values().any(VehicleMachine::waiting_at_start) {
             return false;
         }
-        let autostart = self.autostart;
-        let en_route = self.vehicles.values().any(|v| {
-            (v.heading_to_start() && !v.waiting_at_start())
-                || matches!(v.state(), State::PreStream | State::ModeSwitch)
-                || (autostart && matches!(v.state(), State::Arming | State::TakingOff))
-        });
+        // A start under way (arming, taking off, streaming, on its way) holds the release.
+        let en_route = self.vehicles.values().any(VehicleMachine::starting);
         if en_route {
             return false;
         }
@@ -480,6 +486,14 @@ impl Fleet {
             collect_from(id, v, &mut self.outputs);
         }
     }
+}
+
+/// The vehicle an addressed message is for: its autopilot (component 1) or all its components.
+fn vehicle_target(msg: &MavMessage) -> Option<SystemId> {
+    use mavlink::Message as _;
+    let (system, component) = msg.target_system_id().zip(msg.target_component_id())?;
+    (system != 0 && (component == 0 || component == crate::vehicle::AUTOPILOT_COMPONENT.0))
+        .then_some(SystemId(system))
 }
 
 fn collect_from(id: SystemId, v: &mut VehicleMachine, out: &mut Vec<FleetOutput>) {

@@ -391,6 +391,8 @@ pub struct HubConfig {
     pub queue_len: usize,
     /// Where to record all traffic (in, and the daemon's own out) as a `.tlog`.
     pub tlog: Option<TlogSink>,
+    /// The vehicles the daemon drives ([`router::Router::watch`]).
+    pub watched: Vec<SystemId>,
 }
 
 impl HubConfig {
@@ -405,6 +407,7 @@ impl HubConfig {
             reconnect_max: Duration::from_secs(2),
             queue_len: 1024,
             tlog: None,
+            watched: Vec::new(),
         }
     }
 }
@@ -733,6 +736,9 @@ impl Hub {
         let (to_hub, from_links) = mpsc::channel::<Received>(queue_len);
         let (local_tx, local_rx) = mpsc::channel::<Received>(queue_len);
         let mut router = Router::new(config.system, config.component);
+        for system in &config.watched {
+            router.watch(*system);
+        }
         let mut slots = Vec::new();
         let mut tasks: Vec<JoinHandle<()>> = Vec::new();
         for (i, spec) in endpoints.iter().enumerate() {
@@ -884,6 +890,15 @@ async fn route_loop(
             match local.try_send(rx) {
                 Ok(()) => {
                     c.delivered.fetch_add(1, Ordering::Relaxed);
+                }
+                // A driven vehicle's telemetry is never dropped (a lost heartbeat would fake a
+                // lost link): wait for room. Anything else is dropped and counted.
+                Err(mpsc::error::TrySendError::Full(rx))
+                    if inner.router().is_watched(rx.header.system) =>
+                {
+                    if local.send(rx).await.is_ok() {
+                        c.delivered.fetch_add(1, Ordering::Relaxed);
+                    }
                 }
                 Err(mpsc::error::TrySendError::Full(_)) => {
                     c.local_drops.fetch_add(1, Ordering::Relaxed);

@@ -738,6 +738,7 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
     let mut hub_cfg = HubConfig::new(sysid);
     hub_cfg.component = DAEMON_COMPONENT;
     hub_cfg.tlog = recorder.as_ref().map(TlogRecorder::sink);
+    hub_cfg.watched = fleet.states().into_iter().map(|(id, _)| id).collect();
     let (hub, rx) = Hub::open(hub_cfg, &endpoints).await?;
     let bound: Vec<BoundEndpoint> = hub
         .links()

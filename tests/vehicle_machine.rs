@@ -3,342 +3,18 @@
 // REQUEST_DATA_STREAM is deprecated in the XML, but ArduPilot needs it: the tests check it.
 #![allow(deprecated)]
 
+mod fake_autopilot;
+
+use fake_autopilot::*;
 use hyperpatrol::vehicle::frames::{enu_to_ned, yaw_enu_to_ned};
 use hyperpatrol::vehicle::modes::px4_custom_mode;
 use hyperpatrol::vehicle::{
     shared, ComponentId, EndAction, Flavour, HoldReason, MavMessage, ModeTarget, Origin, Output,
-    SafetyLimits, SharedTrajectory, State, SystemId, TrajSample, Trajectory, VehicleCommand,
-    VehicleConfig, VehicleEvent, VehicleMachine,
+    State, TrajSample, Trajectory, VehicleCommand, VehicleEvent, VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
 use std::time::Duration;
-
-/// A horizontal circle around the structure's axis, flown anticlockwise, facing the axis.
-#[derive(Debug, Clone, Copy)]
-struct Circle {
-    radius: f64,
-    z: f64,
-    omega: f64,
-    duration: f64,
-}
-
-impl Trajectory for Circle {
-    fn sample(&self, t: f64) -> TrajSample {
-        let t = t.clamp(0.0, self.duration);
-        let a = self.omega * t;
-        let (s, c) = a.sin_cos();
-        let r = self.radius;
-        let w = self.omega;
-        TrajSample {
-            pos: Vector3::new(r * c, r * s, self.z),
-            vel: Vector3::new(-r * w * s, r * w * c, 0.0),
-            acc: Vector3::new(-r * w * w * c, -r * w * w * s, 0.0),
-            yaw: (-s).atan2(-c),
-        }
-    }
-    fn duration(&self) -> f64 {
-        self.duration
-    }
-}
-
-const SYSID: u8 = 3;
-
-fn circle(radius: f64) -> Circle {
-    Circle {
-        radius,
-        z: 15.0,
-        omega: 0.1,
-        duration: 600.0,
-    }
-}
-
-fn limits() -> SafetyLimits {
-    SafetyLimits {
-        max_radius: 40.0,
-        min_alt: 2.0,
-        max_alt: 40.0,
-        max_tracking_error: 5.0,
-        tracking_grace: 2.0,
-        link_timeout: 3.0,
-        end_action: EndAction::Hold,
-        takeoff_alt: None,
-    }
-}
-
-fn config(safety: SafetyLimits) -> VehicleConfig {
-    VehicleConfig {
-        sysid: SystemId(SYSID),
-        home_enu: Vector3::new(30.0, -5.0, 0.0),
-        origin: Origin::Local,
-        safety,
-        rate_hz: 20.0,
-        cruise_speed: 5.0,
-        max_speed: 10.0,
-        max_acc: 3.0,
-    }
-}
-
-/// What the fake saw, stamped with its own boot time (s).
-#[derive(Debug, Clone)]
-struct Sent {
-    vt: f64,
-    state: State,
-    msg: MavMessage,
-}
-
-/// A fake autopilot: heartbeats at 1 Hz and LOCAL_POSITION_NED at 20 Hz of *its* clock,
-/// follows OFFBOARD/GUIDED position targets exactly (or not at all when `stuck`), obeys
-/// DO_SET_MODE, ARM and TAKEOFF. `speedup` vehicle seconds pass per wall second.
-struct Fake {
-    flavour: Flavour,
-    wall: Duration,
-    boot: f64,
-    speedup: f64,
-    mode: u32,
-    armed: bool,
-    pos_ned: Vector3<f64>,
-    stuck: bool,
-    /// In LAND/RTL: touches down (and auto-disarms) at this vehicle time.
-    touchdown_at: Option<f64>,
-    link_up: bool,
-    next_hb: f64,
-    next_pos: f64,
-    sent: Vec<Sent>,
-    events: Vec<VehicleEvent>,
-    rows: Vec<hyperpatrol::vehicle::TrackRow>,
-}
-
-impl Fake {
-    fn new(flavour: Flavour) -> Self {
-        let mode = match flavour {
-            Flavour::Px4 => px4_custom_mode(4, 3),
-            Flavour::ArduPilot => 5,
-        };
-        Self {
-            flavour,
-            wall: Duration::from_secs(100),
-            boot: 50.0,
-            speedup: 1.0,
-            mode,
-            armed: true,
-            // Airborne, 10 m up, a little north-east of home.
-            pos_ned: Vector3::new(2.0, 1.0, -10.0),
-            stuck: false,
-            touchdown_at: None,
-            link_up: true,
-            next_hb: 50.0,
-            next_pos: 50.0,
-            sent: Vec::new(),
-            events: Vec::new(),
-            rows: Vec::new(),
-        }
-    }
-
-    fn start_descent_if_landing(&mut self) {
-        let landing = [ModeTarget::Land, ModeTarget::Rtl]
-            .into_iter()
-            .any(|t| self.flavour.is_mode(self.mode, t));
-        self.touchdown_at = landing.then_some(self.boot + 2.0);
-    }
-
-    fn control_mode(&self) -> u32 {
-        self.flavour.custom_mode(ModeTarget::Control)
-    }
-
-    fn heartbeat(&self) -> MavMessage {
-        let mut base = mav::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-        if self.armed {
-            base |= mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
-        }
-        MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
-            custom_mode: self.mode,
-            mavtype: mav::MavType::MAV_TYPE_QUADROTOR,
-            autopilot: match self.flavour {
-                Flavour::Px4 => mav::MavAutopilot::MAV_AUTOPILOT_PX4,
-                Flavour::ArduPilot => mav::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-            },
-            base_mode: base,
-            system_status: mav::MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        })
-    }
-
-    fn position(&self) -> MavMessage {
-        MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
-            time_boot_ms: (self.boot * 1000.0) as u32,
-            x: self.pos_ned.x as f32,
-            y: self.pos_ned.y as f32,
-            z: self.pos_ned.z as f32,
-            vx: 0.0,
-            vy: 0.0,
-            vz: 0.0,
-        })
-    }
-
-    fn pos_enu(&self) -> Vector3<f64> {
-        Vector3::new(30.0, -5.0, 0.0)
-            + Vector3::new(self.pos_ned.y, self.pos_ned.x, -self.pos_ned.z)
-    }
-
-    fn deliver(&mut self, m: &mut VehicleMachine, msg: &MavMessage) {
-        m.handle_message(self.wall, ComponentId(1), msg);
-    }
-
-    fn collect(&mut self, m: &mut VehicleMachine) {
-        let state = m.state();
-        let outs: Vec<Output> = m.drain_outputs().collect();
-        for o in outs {
-            match o {
-                Output::Send(msg) => {
-                    self.react(&msg);
-                    self.sent.push(Sent {
-                        vt: self.boot,
-                        state,
-                        msg,
-                    });
-                }
-                Output::Event(e) => self.events.push(e),
-                Output::Row(r) => self.rows.push(r),
-            }
-        }
-    }
-
-    fn react(&mut self, msg: &MavMessage) {
-        if !self.link_up {
-            return;
-        }
-        match msg {
-            MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_DO_SET_MODE => {
-                self.mode = match self.flavour {
-                    Flavour::Px4 => px4_custom_mode(c.param2 as u8, c.param3 as u8),
-                    Flavour::ArduPilot => c.param2 as u32,
-                };
-                self.start_descent_if_landing();
-            }
-            MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_NAV_LAND => {
-                self.mode = self.flavour.custom_mode(ModeTarget::Land);
-                self.start_descent_if_landing();
-            }
-            MavMessage::COMMAND_LONG(c)
-                if c.command == mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM =>
-            {
-                self.armed = c.param1 == 1.0;
-            }
-            MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_NAV_TAKEOFF => {
-                // Climb instantly to 5 m (the machine waits for the altitude, not the ACK).
-                self.pos_ned.z = -5.0;
-            }
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)
-                if self.mode == self.control_mode() && !self.stuck =>
-            {
-                self.pos_ned = Vector3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z));
-            }
-            _ => {}
-        }
-    }
-
-    /// Runs for `secs` of vehicle time: the machine is ticked every 5 ms of vehicle time.
-    fn run(&mut self, m: &mut VehicleMachine, secs: f64) {
-        let dt = 0.005;
-        let steps = (secs / dt).round() as usize;
-        for _ in 0..steps {
-            self.boot += dt;
-            self.wall += Duration::from_secs_f64(dt / self.speedup);
-            if self.touchdown_at.is_some_and(|t| self.boot >= t) {
-                self.touchdown_at = None;
-                self.pos_ned.z = 0.0;
-                self.armed = false;
-            }
-            if self.link_up && self.boot >= self.next_hb {
-                self.next_hb += 1.0;
-                let hb = self.heartbeat();
-                self.deliver(m, &hb);
-            }
-            if self.link_up && self.boot >= self.next_pos {
-                self.next_pos += 0.05;
-                let p = self.position();
-                self.deliver(m, &p);
-            }
-            m.tick(self.wall);
-            self.collect(m);
-        }
-    }
-
-    fn setpoints_after(&self, vt: f64) -> Vec<&Sent> {
-        self.sent
-            .iter()
-            .filter(|s| s.vt > vt && is_setpoint(&s.msg))
-            .collect()
-    }
-
-    fn set_mode_requests(&self, target: ModeTarget) -> Vec<&Sent> {
-        let (_, p2, p3) = self.flavour.set_mode_params(target);
-        self.sent
-            .iter()
-            .filter(|s| match &s.msg {
-                MavMessage::COMMAND_LONG(c) => {
-                    c.command == mav::MavCmd::MAV_CMD_DO_SET_MODE
-                        && c.param2 == p2
-                        && c.param3 == p3
-                }
-                _ => false,
-            })
-            .collect()
-    }
-}
-
-fn is_setpoint(m: &MavMessage) -> bool {
-    matches!(
-        m,
-        MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)
-            | MavMessage::SET_POSITION_TARGET_GLOBAL_INT(_)
-    )
-}
-
-fn local(m: &MavMessage) -> Option<&mav::SET_POSITION_TARGET_LOCAL_NED_DATA> {
-    match m {
-        MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => Some(sp),
-        _ => None,
-    }
-}
-
-fn sp_ned(s: &Sent) -> Vector3<f64> {
-    let sp = local(&s.msg).map_or(Vector3::repeat(f64::NAN), |sp| {
-        Vector3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z))
-    });
-    sp
-}
-
-fn machine(plan: SharedTrajectory, safety: SafetyLimits) -> VehicleMachine {
-    VehicleMachine::new(config(safety), plan)
-}
-
-/// Discovers, starts and flies until the machine is patrolling.
-fn to_patrol(f: &mut Fake, m: &mut VehicleMachine) {
-    f.run(m, 1.5);
-    assert_eq!(m.state(), State::Ready);
-    m.command(f.wall, VehicleCommand::Start)
-        .expect("start accepted");
-    f.collect(m);
-    for _ in 0..120 {
-        f.run(m, 0.5);
-        if m.state() == State::Patrol {
-            return;
-        }
-    }
-    panic!("never reached Patrol: {:?}", m.state());
-}
-
-fn transitions(f: &Fake) -> Vec<(State, State)> {
-    f.events
-        .iter()
-        .filter_map(|e| match e {
-            VehicleEvent::Transition { from, to, .. } => Some((*from, *to)),
-            _ => None,
-        })
-        .collect()
-}
 
 #[test]
 fn discovery_sets_flavour_from_the_heartbeat() {
@@ -775,7 +451,7 @@ fn end_of_plan_runs_the_end_action() {
 }
 
 #[test]
-fn takeoff_when_the_mission_asks_then_ready() {
+fn takeoff_only_after_an_explicit_start() {
     let mut safety = limits();
     safety.takeoff_alt = Some(5.0);
     safety.min_alt = 1.0;
@@ -784,20 +460,29 @@ fn takeoff_when_the_mission_asks_then_ready() {
     f.mode = 0;
     f.pos_ned = Vector3::zeros();
     let mut m = machine(shared(circle(20.0)), safety);
-    f.run(&mut m, 6.0);
-    let cmds: Vec<mav::MavCmd> = f
-        .sent
-        .iter()
-        .filter_map(|s| match &s.msg {
-            MavMessage::COMMAND_LONG(c)
-                if c.command != mav::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
-                    && c.command != mav::MavCmd::MAV_CMD_REQUEST_MESSAGE =>
-            {
-                Some(c.command)
-            }
-            _ => None,
-        })
-        .collect();
+    let autopilot_cmds = |f: &Fake| -> Vec<mav::MavCmd> {
+        f.sent
+            .iter()
+            .filter_map(|s| match &s.msg {
+                MavMessage::COMMAND_LONG(c)
+                    if c.command != mav::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                        && c.command != mav::MavCmd::MAV_CMD_REQUEST_MESSAGE =>
+                {
+                    Some(c.command)
+                }
+                _ => None,
+            })
+            .collect()
+    };
+    // Discovered and left alone: no mode change, no arming, however long it waits.
+    f.run(&mut m, 30.0);
+    assert_eq!(m.state(), State::Ready);
+    assert!(autopilot_cmds(&f).is_empty(), "{:?}", autopilot_cmds(&f));
+    assert!(!f.armed);
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    f.collect(&mut m);
+    f.run(&mut m, 8.0);
+    let cmds = autopilot_cmds(&f);
     // ArduPilot: GUIDED first, then arm, then takeoff.
     let pos = |c: mav::MavCmd| cmds.iter().position(|x| *x == c);
     let (g, a, t) = (
@@ -806,10 +491,16 @@ fn takeoff_when_the_mission_asks_then_ready() {
         pos(mav::MavCmd::MAV_CMD_NAV_TAKEOFF),
     );
     assert!(g < a && a < t && g.is_some(), "{cmds:?}");
-    assert_eq!(m.state(), State::Ready);
     let ts = transitions(&f);
-    assert!(ts.contains(&(State::Arming, State::TakingOff)));
-    assert!(ts.contains(&(State::TakingOff, State::Ready)));
+    assert!(ts.contains(&(State::Ready, State::Preflight)), "{ts:?}");
+    assert!(ts.contains(&(State::Arming, State::TakingOff)), "{ts:?}");
+    // The start goes on by itself once the altitude is reached.
+    assert!(ts.contains(&(State::TakingOff, State::PreStream)), "{ts:?}");
+    assert!(
+        matches!(m.state(), State::Transit | State::Patrol),
+        "{}",
+        m.state()
+    );
 }
 
 #[test]

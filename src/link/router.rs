@@ -38,6 +38,10 @@ pub struct Router {
     own_component: ComponentId,
     links: Vec<LinkId>,
     seen: HashMap<SystemId, HashMap<ComponentId, Vec<LinkId>>>,
+    /// Systems the daemon drives: frames other systems address to them are seen locally too
+    /// (a GCS commanding a vehicle directly is a takeover), and their own frames are never
+    /// dropped on the way to the daemon.
+    watched: Vec<SystemId>,
 }
 
 impl Router {
@@ -48,6 +52,27 @@ impl Router {
             own_component,
             links: Vec::new(),
             seen: HashMap::new(),
+            watched: Vec::new(),
+        }
+    }
+
+    /// Watches a system the daemon drives (see the field's doc).
+    pub fn watch(&mut self, system: SystemId) {
+        if !self.watched.contains(&system) {
+            self.watched.push(system);
+        }
+    }
+
+    /// Whether `system` is one the daemon drives.
+    pub fn is_watched(&self, system: SystemId) -> bool {
+        self.watched.contains(&system)
+    }
+
+    /// A frame from someone else addressed to a watched system.
+    fn for_watched(&self, target: Target, sender: SystemId) -> bool {
+        match target {
+            Target::System(s) | Target::Component(s, _) => s != sender && self.is_watched(s),
+            Target::Broadcast => false,
         }
     }
 
@@ -162,10 +187,10 @@ impl Router {
             };
         }
         self.learn(link, header.system, header.component);
-        let local = self.is_local(target);
+        let local = self.is_local(target) || self.for_watched(target, header.system);
         let forward = match target {
             // Exactly for us: nobody else needs it.
-            Target::Component(..) if local => Vec::new(),
+            Target::Component(..) if self.is_local(target) => Vec::new(),
             _ => self.destinations(target, Some(link)),
         };
         Decision {
@@ -201,6 +226,34 @@ mod tests {
         r.incoming(LinkId(1), &h(2, 1), Target::Broadcast);
         r.incoming(LinkId(2), &h(255, 190), Target::Broadcast);
         r
+    }
+
+    #[test]
+    fn frames_for_a_watched_vehicle_are_also_seen_locally() {
+        let mut r = three();
+        r.watch(SystemId(1));
+        // The GCS commands vehicle 1 directly: forwarded to it, and the daemon sees it.
+        let d = r.incoming(
+            LinkId(2),
+            &h(255, 190),
+            Target::Component(SystemId(1), ComponentId(1)),
+        );
+        assert_eq!(d.forward, vec![LinkId(0)]);
+        assert!(d.local);
+        // Vehicle 2 is not watched: forwarded only.
+        let d = r.incoming(
+            LinkId(2),
+            &h(255, 190),
+            Target::Component(SystemId(2), ComponentId(1)),
+        );
+        assert!(!d.local);
+        // Vehicle 1's own frames to the GCS are not the daemon's business.
+        let d = r.incoming(
+            LinkId(0),
+            &h(1, 1),
+            Target::Component(SystemId(255), ComponentId(190)),
+        );
+        assert!(!d.local);
     }
 
     #[test]

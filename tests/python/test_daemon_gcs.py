@@ -131,13 +131,16 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
         assert by_name["HP_SCALE"] == SCALE and by_name["HP_SPEED"] == 5.0
         assert by_name["HP_RATE_HZ"] == 20.0 and by_name["HP_YAW_MODE"] == 0.0  # face_axis
 
-        # --- the mission arms and takes off by itself (takeoff = true); MISSION_START is
-        # taken once every vehicle is discovered (arming) and runs when it is up.
-        wait_for(
-            lambda: all(v["armed"] == 1 for v in sim_vehicles(p.sim).values()),
-            "every vehicle armed by the daemon",
-        )
+        # --- nothing arms before an explicit start (takeoff = true, no --autostart).
+        for i in IDS:
+            wait_text(col, i, r"Ready:", 0)
+        wait_sim_seconds(p.sim, 8.0)
+        assert all(v["armed"] == 0 for v in sim_vehicles(p.sim).values()), sim_vehicles(p.sim)
         mark = col.mark()
+        ack = daemon_command(m, col, M.MAV_CMD_MISSION_START, 0)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        # A start repeated while the vehicles take off is accepted, not DENIED.
+        wait_text(col, IDS[0], r"TakingOff:", mark)
         ack = daemon_command(m, col, M.MAV_CMD_MISSION_START, 0)
         assert ack.result == M.MAV_RESULT_ACCEPTED
         patrol_at = {}

@@ -1,0 +1,555 @@
+//! Operator commands, and the commands the machine sends the autopilot: tracked until
+//! acknowledged and confirmed, retried when the refusal is transient, given up when it is not.
+
+use super::machine::{Ending, Join, Launch, Phase};
+use super::setpoint::Motion;
+use super::telemetry::end_mode;
+use super::{
+    CommandError, EndAction, Flavour, MavMessage, ModeTarget, Severity, State, SystemId,
+    VehicleCommand, VehicleMachine, AUTOPILOT_COMPONENT,
+};
+use mavlink::dialects::ardupilotmega as mav;
+use mavlink::Message as _;
+use std::time::Duration;
+
+/// Command retry period and attempts (vehicle seconds).
+const COMMAND_RETRY_S: f64 = 1.0;
+const COMMAND_ATTEMPTS: u32 = 5;
+/// A start that has to arm gives up when the autopilot is still not armable this long after
+/// the start (vehicle seconds; ArduCopter SITL needs ~24–41 s from boot, PX4 SIH ~35 s).
+pub(super) const START_DEADLINE_S: f64 = 120.0;
+/// Back-off between refused arming attempts: doubles from the first, up to the last.
+const ARM_BACKOFF_FIRST_S: f64 = 2.0;
+const ARM_BACKOFF_MAX_S: f64 = 10.0;
+
+/// What a tracked command is for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Purpose {
+    SetMode(ModeTarget),
+    Arm,
+    Takeoff,
+    Land,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Pending {
+    pub purpose: Purpose,
+    pub command: mav::MavCmd,
+    pub params: [f32; 7],
+    pub sent_v: f64,
+    pub attempts: u32,
+    pub acked: bool,
+}
+
+/// The one command in flight to the autopilot (the machine never has two).
+#[derive(Debug, Clone, Default)]
+pub(super) struct CommandTracker {
+    pub pending: Option<Pending>,
+}
+
+impl CommandTracker {
+    pub fn clear(&mut self) {
+        self.pending = None;
+    }
+
+    fn purpose(&self) -> Option<Purpose> {
+        self.pending.map(|p| p.purpose)
+    }
+}
+
+/// Whether a refusal may pass by itself (retry) or is final (give up at once).
+fn transient(result: mav::MavResult) -> bool {
+    matches!(result, mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
+}
+
+/// A command that moves the vehicle, sent to it by another system: a takeover.
+pub fn moves_vehicle(msg: &MavMessage) -> bool {
+    match msg {
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)
+        | MavMessage::SET_POSITION_TARGET_GLOBAL_INT(_)
+        | MavMessage::SET_ATTITUDE_TARGET(_) => true,
+        MavMessage::COMMAND_LONG(c) => moving_command(c.command),
+        MavMessage::COMMAND_INT(c) => moving_command(c.command),
+        // A guided "fly here" (MAVProxy, Mission Planner): an item with current = 2.
+        MavMessage::MISSION_ITEM_INT(m) => m.current == 2,
+        #[allow(deprecated)]
+        MavMessage::MISSION_ITEM(m) => m.current == 2,
+        _ => false,
+    }
+}
+
+fn moving_command(c: mav::MavCmd) -> bool {
+    use mav::MavCmd as C;
+    matches!(
+        c,
+        C::MAV_CMD_DO_REPOSITION
+            | C::MAV_CMD_NAV_WAYPOINT
+            | C::MAV_CMD_NAV_TAKEOFF
+            | C::MAV_CMD_NAV_LAND
+            | C::MAV_CMD_NAV_RETURN_TO_LAUNCH
+            | C::MAV_CMD_NAV_LOITER_UNLIM
+            | C::MAV_CMD_DO_SET_MODE
+            | C::MAV_CMD_MISSION_START
+            | C::MAV_CMD_DO_CHANGE_SPEED
+            | C::MAV_CMD_CONDITION_YAW
+            | C::MAV_CMD_COMPONENT_ARM_DISARM
+    )
+}
+
+impl VehicleMachine {
+    /// An operator command. Accepted commands take effect at once (their outputs are queued).
+    pub fn command(&mut self, wall: Duration, cmd: VehicleCommand) -> Result<(), CommandError> {
+        let id = self.cfg.sysid.0;
+        let state = self.state();
+        let v = self.clock.now(wall);
+        match cmd {
+            VehicleCommand::Start => self.start(v),
+            VehicleCommand::Pause => match state {
+                State::Transit | State::Patrol => {
+                    let hold = self.hold_point(true);
+                    let v = v.unwrap_or(self.state_since_v);
+                    self.enter_hold(v, super::HoldReason::Commanded, hold, "operator pause");
+                    Ok(())
+                }
+                State::Paused(_) => Ok(()),
+                s => Err(CommandError::WrongState(id, s)),
+            },
+            VehicleCommand::Continue => match state {
+                State::Paused(_) => {
+                    let v = v.unwrap_or(self.state_since_v);
+                    self.join_trajectory(v, Join::Resume, "operator continue");
+                    Ok(())
+                }
+                State::Patrol | State::Transit => Ok(()),
+                s => Err(CommandError::WrongState(id, s)),
+            },
+            VehicleCommand::Stop(action) => self.stop(v.unwrap_or(self.state_since_v), action),
+        }
+    }
+
+    fn start(&mut self, v: Option<f64>) -> Result<(), CommandError> {
+        let id = self.cfg.sysid.0;
+        let state = self.state();
+        let join = match state {
+            State::Discovering => return Err(CommandError::NotDiscovered(id)),
+            // Already starting: the start in progress goes on.
+            State::Preflight | State::Arming | State::TakingOff => return Ok(()),
+            State::Ready | State::Done | State::Failed => Join::Fresh,
+            State::PilotOverride | State::Interrupted => Join::Resume,
+            s if s.streams() || matches!(s, State::Ending(_)) => {
+                return Err(CommandError::AlreadyActive(id, s))
+            }
+            s => return Err(CommandError::NotReady(id, s)),
+        };
+        let v = v.ok_or(CommandError::NotReady(id, state))?;
+        let airborne = |alt: f64| self.ap.fix.is_some_and(|f| f.rel_alt >= 0.9 * alt);
+        match self.cfg.safety.takeoff_alt {
+            Some(_) if !self.ap.armed => {
+                let launch = Launch {
+                    since_v: v,
+                    arms: 0,
+                    next_arm_v: v,
+                    takeoff_mode_seen: false,
+                };
+                self.safety.clear_refusal();
+                let why = "start: waiting for the autopilot to be armable";
+                self.set_phase(Phase::Preflight(launch), v, why, Severity::Info);
+                self.preflight(v, launch);
+                Ok(())
+            }
+            Some(alt) if join == Join::Fresh && !airborne(alt) => {
+                // Armed on the ground (someone armed it): take off first.
+                let launch = Launch {
+                    since_v: v,
+                    arms: 0,
+                    next_arm_v: v,
+                    takeoff_mode_seen: false,
+                };
+                self.send_takeoff(v, launch);
+                Ok(())
+            }
+            None if !self.ap.armed => Err(CommandError::NotArmed(id)),
+            _ => self.begin_start(v, join),
+        }
+    }
+
+    fn stop(&mut self, v: f64, action: EndAction) -> Result<(), CommandError> {
+        let id = self.cfg.sysid.0;
+        match self.phase {
+            Phase::Preflight(_) | Phase::Arming(_) if !self.ap.armed => {
+                self.cmd.clear();
+                self.set_phase(Phase::Ready, v, "stop before takeoff", Severity::Info);
+                Ok(())
+            }
+            Phase::Ending(e) if e.action == action => Ok(()),
+            Phase::Ending(e) if e.handed_back || e.accepted => {
+                Err(CommandError::AlreadyEnding(id, self.state()))
+            }
+            _ if self.state().in_our_hands() => {
+                self.begin_ending(v, action, "operator stop");
+                Ok(())
+            }
+            _ => Err(CommandError::NotInOurHands(id, self.state())),
+        }
+    }
+
+    /// A command from another system that moves this vehicle (a GCS "fly here", a position
+    /// target, a mode change): while we drive the vehicle that is a takeover, and we stop
+    /// commanding it at once, as for a mode change seen in the heartbeat.
+    pub fn foreign_command(&mut self, wall: Duration, from: SystemId, msg: &MavMessage) {
+        if !moves_vehicle(msg) {
+            return;
+        }
+        let ours = match self.phase {
+            Phase::Ending(e) => !(e.handed_back || e.accepted),
+            Phase::Preflight(_) => false,
+            _ => self.state().in_our_hands(),
+        };
+        if ours {
+            let v = self.clock.now(wall).unwrap_or(self.state_since_v);
+            let why = format!("{} from system {}", msg.message_name(), from.0);
+            self.taken_over(v, &why);
+        }
+    }
+
+    /// Stops commanding for a daemon shutdown. A vehicle flying in our control mode is asked
+    /// once to hold (so PX4 does not fall into its offboard-loss failsafe); an end action the
+    /// autopilot already has, a start still on the ground or pre-streaming, and vehicles that
+    /// are not ours get nothing.
+    pub fn shutdown(&mut self) {
+        let state = self.state();
+        if !state.in_our_hands() {
+            return;
+        }
+        let with_autopilot = match self.phase {
+            Phase::Ending(e) => e.handed_back || e.accepted,
+            _ => false,
+        };
+        let hold = !with_autopilot
+            && self.ap.armed
+            && self.ap.in_control()
+            && !matches!(self.phase, Phase::PreStream { .. });
+        if let (true, Some(fl)) = (hold, self.ap.flavour) {
+            let (p1, p2, p3) = fl.set_mode_params(ModeTarget::Hold);
+            self.emit_command(
+                mav::MavCmd::MAV_CMD_DO_SET_MODE,
+                [p1, p2, p3, 0.0, 0.0, 0.0, 0.0],
+                0,
+            );
+        }
+        self.motion = Motion::Idle;
+        self.cmd.clear();
+        let why = if hold {
+            "daemon shutting down: asked the autopilot to hold"
+        } else {
+            "daemon shutting down: left to the autopilot"
+        };
+        let v = self.last_tick_v.unwrap_or(self.state_since_v);
+        self.set_phase(Phase::Done, v, why, Severity::Warning);
+    }
+
+    // ----------------------------------------------------------------------------------
+    // Launch: readiness, arming, takeoff
+    // ----------------------------------------------------------------------------------
+
+    /// Waits for the autopilot's readiness, then arms; gives up at the deadline with the
+    /// autopilot's own reason.
+    pub(super) fn preflight(&mut self, v: f64, l: Launch) {
+        if v - l.since_v > START_DEADLINE_S {
+            let why = self
+                .safety
+                .not_armable_reason(self.ap.flavour, v - l.since_v);
+            let why = format!("not armable after {START_DEADLINE_S:.0} s: {why}");
+            self.fail(v, &why);
+            return;
+        }
+        if v < l.next_arm_v {
+            return;
+        }
+        if let Err(why) = self.safety.readiness.verdict(v - l.since_v) {
+            self.safety.waiting_for(why);
+            return;
+        }
+        let l = Launch {
+            arms: l.arms + 1,
+            ..l
+        };
+        self.set_phase(
+            Phase::Arming(l),
+            v,
+            "autopilot ready: arming",
+            Severity::Info,
+        );
+        let guided_first = self.ap.flavour == Some(Flavour::ArduPilot) && !self.ap.in_control();
+        if guided_first {
+            self.send_set_mode(ModeTarget::Control, v);
+        } else {
+            self.send_arm(v);
+        }
+    }
+
+    pub(super) fn arming_heartbeat(&mut self, v: f64, l: Launch, in_control: bool) {
+        if self.ap.armed {
+            self.send_takeoff(v, l);
+        } else if self.ap.flavour == Some(Flavour::ArduPilot)
+            && in_control
+            && self.cmd.purpose() == Some(Purpose::SetMode(ModeTarget::Control))
+        {
+            self.send_arm(v);
+        }
+    }
+
+    /// Arming refused or unanswered: back to waiting, and try again after a back-off.
+    fn arm_refused(&mut self, v: f64, why: String) {
+        let Phase::Arming(l) = self.phase else { return };
+        self.cmd.clear();
+        let backoff = (ARM_BACKOFF_FIRST_S * 2f64.powi(l.arms.saturating_sub(1).min(8) as i32))
+            .min(ARM_BACKOFF_MAX_S);
+        self.safety.arm_refused(&why);
+        let reason = self
+            .safety
+            .not_armable_reason(self.ap.flavour, v - l.since_v);
+        let text = format!(
+            "V{} arming refused ({why}): {reason}; retrying in {backoff:.0} s",
+            self.cfg.sysid.0
+        );
+        self.notice(Severity::Warning, text);
+        let l = Launch {
+            next_arm_v: v + backoff,
+            ..l
+        };
+        self.set_phase(Phase::Preflight(l), v, "arming refused", Severity::Warning);
+    }
+
+    /// Altitude (or the autopilot's own "takeoff done") reached: the start goes on.
+    pub(super) fn takeoff_progress(&mut self, v: f64, l: Launch) {
+        let alt = self.cfg.safety.takeoff_alt.unwrap_or(0.0);
+        let Some(rel) = self.ap.fix.map(|f| f.rel_alt) else {
+            return;
+        };
+        let reached = rel >= 0.9 * alt;
+        // PX4 ends its takeoff short of the target (its acceptance radius) and switches to
+        // AUTO.LOITER: that switch, well above the ground, is its own "takeoff done".
+        let px4_done = self.ap.flavour == Some(Flavour::Px4)
+            && l.takeoff_mode_seen
+            && self.ap.is_mode(ModeTarget::Hold)
+            && self.ap.armed
+            && rel >= 0.5 * alt;
+        if !(reached || px4_done) {
+            return;
+        }
+        self.cmd.clear();
+        let why = if reached {
+            format!("takeoff altitude reached ({rel:.1} m)")
+        } else {
+            format!("takeoff complete by the autopilot at {rel:.1} m")
+        };
+        self.notice(Severity::Info, format!("V{} {why}", self.cfg.sysid.0));
+        if let Err(e) = self.begin_start(v, Join::Fresh) {
+            self.notice(Severity::Error, e.to_string());
+            self.set_phase(Phase::Ready, v, &why, Severity::Warning);
+        }
+    }
+
+    fn send_arm(&mut self, v: f64) {
+        self.send_tracked(
+            Purpose::Arm,
+            mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            v,
+        );
+    }
+
+    fn send_takeoff(&mut self, v: f64, l: Launch) {
+        let alt = self.cfg.safety.takeoff_alt.unwrap_or(2.5) as f32;
+        let params = match self.ap.flavour {
+            // PX4: NaN = "use current / default"; altitude is AMSL.
+            Some(Flavour::Px4) => {
+                let amsl = self.ap.home_alt_amsl.map_or(f32::NAN, |h| h as f32 + alt);
+                let mut p = [f32::NAN; 7];
+                p[6] = amsl;
+                p
+            }
+            _ => [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alt],
+        };
+        self.send_tracked(
+            Purpose::Takeoff,
+            mav::MavCmd::MAV_CMD_NAV_TAKEOFF,
+            params,
+            v,
+        );
+        self.set_phase(Phase::TakingOff(l), v, "armed", Severity::Info);
+    }
+
+    pub(super) fn send_set_mode(&mut self, target: ModeTarget, v: f64) {
+        let Some(fl) = self.ap.flavour else { return };
+        let (p1, p2, p3) = fl.set_mode_params(target);
+        self.send_tracked(
+            Purpose::SetMode(target),
+            mav::MavCmd::MAV_CMD_DO_SET_MODE,
+            [p1, p2, p3, 0.0, 0.0, 0.0, 0.0],
+            v,
+        );
+    }
+
+    pub(super) fn send_end_action(&mut self, v: f64, action: EndAction) {
+        match action {
+            EndAction::Hold => self.send_set_mode(ModeTarget::Hold, v),
+            EndAction::Rtl => self.send_set_mode(ModeTarget::Rtl, v),
+            EndAction::Land => {
+                let params = match self.ap.flavour {
+                    Some(Flavour::Px4) => [f32::NAN; 7],
+                    _ => [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0, 0.0],
+                };
+                self.send_tracked(Purpose::Land, mav::MavCmd::MAV_CMD_NAV_LAND, params, v);
+            }
+        }
+    }
+
+    // ----------------------------------------------------------------------------------
+    // Acknowledgements and retries
+    // ----------------------------------------------------------------------------------
+
+    pub(super) fn on_ack(&mut self, v: f64, ack: &mav::COMMAND_ACK_DATA) {
+        let Some(p) = self.cmd.pending else { return };
+        if p.command != ack.command {
+            return;
+        }
+        use mav::MavResult as R;
+        match ack.result {
+            R::MAV_RESULT_ACCEPTED | R::MAV_RESULT_IN_PROGRESS => {
+                if p.purpose == Purpose::Takeoff && ack.result == R::MAV_RESULT_ACCEPTED {
+                    // Takeoff is confirmed by altitude (with its own timeout), not by re-sending.
+                    self.cmd.clear();
+                } else {
+                    self.cmd.pending = Some(Pending { acked: true, ..p });
+                }
+                if let Phase::Ending(e) = &mut self.phase {
+                    let end = match e.action {
+                        EndAction::Land => p.purpose == Purpose::Land,
+                        a => p.purpose == Purpose::SetMode(end_mode(a)),
+                    };
+                    e.accepted |= end;
+                }
+            }
+            other => self.refused(v, p, other),
+        }
+    }
+
+    fn refused(&mut self, v: f64, p: Pending, result: mav::MavResult) {
+        let id = self.cfg.sysid.0;
+        let why = format!("{:?} {}", p.command, result_name(result));
+        if p.purpose == Purpose::Arm {
+            // Pre-arm checks fail for a while after boot (FAILED on ArduPilot, DENIED or
+            // TEMPORARILY_REJECTED on PX4): wait and retry, up to the start's deadline.
+            if result == mav::MavResult::MAV_RESULT_UNSUPPORTED {
+                self.fail(v, &format!("arming refused: {why}"));
+            } else {
+                self.arm_refused(v, result_name(result).to_string());
+            }
+            return;
+        }
+        if transient(result) {
+            // The retry timer sends it again, and gives up after the last attempt.
+            self.notice(Severity::Warning, format!("V{id} {why}: will retry"));
+            return;
+        }
+        // Final: retrying a DENIED/FAILED/UNSUPPORTED command would only repeat the answer.
+        self.cmd.clear();
+        match self.phase {
+            Phase::ModeSwitch { .. } => {
+                self.motion = Motion::Idle;
+                let why = format!("control mode refused ({why}): send start to try again");
+                self.set_phase(Phase::Ready, v, &why, Severity::Error);
+            }
+            Phase::Ending(Ending { action, .. }) if action != EndAction::Hold => {
+                self.begin_ending(v, EndAction::Hold, &format!("{action} refused ({why})"));
+            }
+            Phase::Arming(_) | Phase::TakingOff(_) | Phase::Ending(_) => {
+                self.fail(v, &format!("refused: {why}: left to the autopilot"));
+            }
+            _ => self.notice(Severity::Error, format!("V{id} {why}")),
+        }
+    }
+
+    pub(super) fn retry_commands(&mut self, v: f64) {
+        let Some(mut p) = self.cmd.pending else {
+            return;
+        };
+        if v - p.sent_v < COMMAND_RETRY_S {
+            return;
+        }
+        if p.attempts >= COMMAND_ATTEMPTS {
+            self.cmd.clear();
+            let why = format!(
+                "{:?} not confirmed after {} attempts",
+                p.command, p.attempts
+            );
+            match self.phase {
+                Phase::Arming(_) if p.purpose == Purpose::Arm => {
+                    self.arm_refused(v, "no confirmation".into())
+                }
+                Phase::ModeSwitch { .. } => {
+                    self.motion = Motion::Idle;
+                    self.set_phase(Phase::Ready, v, &why, Severity::Error);
+                }
+                Phase::Arming(_) | Phase::TakingOff(_) | Phase::Ending(_) => self.fail(v, &why),
+                _ => self.notice(Severity::Error, why),
+            }
+            return;
+        }
+        // An accepted command is not re-sent; its confirmation (heartbeat) still has to come
+        // within the same number of retry periods.
+        p.attempts += 1;
+        p.sent_v = v;
+        self.cmd.pending = Some(p);
+        if !p.acked {
+            self.emit_command(p.command, p.params, p.attempts - 1);
+        }
+    }
+
+    fn send_tracked(&mut self, purpose: Purpose, command: mav::MavCmd, params: [f32; 7], v: f64) {
+        self.cmd.pending = Some(Pending {
+            purpose,
+            command,
+            params,
+            sent_v: v,
+            attempts: 1,
+            acked: false,
+        });
+        self.emit_command(command, params, 0);
+    }
+
+    pub(super) fn emit_command(&mut self, command: mav::MavCmd, p: [f32; 7], confirmation: u32) {
+        self.outputs
+            .push(super::Output::Send(MavMessage::COMMAND_LONG(
+                mav::COMMAND_LONG_DATA {
+                    param1: p[0],
+                    param2: p[1],
+                    param3: p[2],
+                    param4: p[3],
+                    param5: p[4],
+                    param6: p[5],
+                    param7: p[6],
+                    command,
+                    target_system: self.cfg.sysid.0,
+                    target_component: AUTOPILOT_COMPONENT.0,
+                    confirmation: confirmation.min(255) as u8,
+                },
+            )));
+    }
+}
+
+fn result_name(r: mav::MavResult) -> &'static str {
+    use mav::MavResult as R;
+    match r {
+        R::MAV_RESULT_ACCEPTED => "ACCEPTED",
+        R::MAV_RESULT_TEMPORARILY_REJECTED => "TEMPORARILY_REJECTED",
+        R::MAV_RESULT_DENIED => "DENIED",
+        R::MAV_RESULT_UNSUPPORTED => "UNSUPPORTED",
+        R::MAV_RESULT_FAILED => "FAILED",
+        R::MAV_RESULT_IN_PROGRESS => "IN_PROGRESS",
+        R::MAV_RESULT_CANCELLED => "CANCELLED",
+        _ => "refused",
+    }
+}

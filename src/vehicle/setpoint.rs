@@ -1,0 +1,286 @@
+//! Motion (hold, transit, follow with blends) and the SET_POSITION_TARGET_* stream.
+
+use super::frames;
+use super::machine::Phase;
+use super::traj::{self, SharedTrajectory, TrajSample, Transit};
+use super::{
+    EndAction, HoldReason, MavMessage, Origin, Output, Severity, TrackRow, VehicleMachine,
+    AUTOPILOT_COMPONENT,
+};
+use mavlink::dialects::ardupilotmega as mav;
+
+/// Rejoins farther than this from the trajectory fly a transit instead of a blend.
+pub(super) const BLEND_MAX_DISTANCE_M: f64 = 3.0;
+/// Shortest blend, and the share of cruise speed a blend may add.
+const BLEND_MIN_S: f64 = 2.0;
+const BLEND_SPEED_SHARE: f64 = 0.5;
+/// The share of the mission's max acceleration a blend may demand: a vehicle rejoining from a
+/// hover has to pick up the trajectory's speed, and a hard blend is flown metres behind.
+const BLEND_ACC_SHARE: f64 = 0.8;
+/// Window searched for the nearest trajectory time when rejoining (trajectory seconds).
+pub(super) const REJOIN_WINDOW_S: f64 = 60.0;
+
+/// Where a blend starts from.
+#[derive(Debug, Clone)]
+pub(super) enum Anchor {
+    Point(TrajSample),
+    Plan { traj: SharedTrajectory, t: f64 },
+}
+
+#[derive(Debug, Clone)]
+pub(super) struct Blend {
+    pub from: Anchor,
+    pub start_v: f64,
+    pub dur: f64,
+}
+
+/// What the setpoints describe.
+#[derive(Debug, Clone)]
+pub(super) enum Motion {
+    Idle,
+    Hold(TrajSample),
+    Transit { tr: Transit, start_v: f64 },
+    Follow { blend: Option<Blend> },
+}
+
+impl VehicleMachine {
+    /// Changes the setpoint rate (HP_RATE_HZ), clamped to 2..100 Hz.
+    pub fn set_rate_hz(&mut self, hz: f64) {
+        if hz.is_finite() {
+            self.cfg.rate_hz = hz.clamp(2.0, 100.0);
+        }
+    }
+
+    /// Changes the cruise speed (HP_SPEED): the trajectory is re-timed smoothly (its time
+    /// scale slews at a bounded rate) and transits use the new speed.
+    pub fn set_cruise_speed(&mut self, speed: f64) {
+        if !(speed.is_finite() && speed > 0.0) {
+            return;
+        }
+        self.cruise = speed.min(self.cfg.max_speed);
+        self.time_scale_target = self.retime_target();
+    }
+
+    fn retime_target(&self) -> f64 {
+        let max = self.cfg.max_speed / self.plan_speed.max(1e-3);
+        (self.cruise / self.plan_speed.max(1e-3)).clamp(0.1, max.max(0.1))
+    }
+
+    pub(super) fn swap_plan(&mut self, v: Option<f64>, plan: SharedTrajectory, plan_speed: f64) {
+        let old = std::mem::replace(&mut self.plan, plan);
+        let old_t = self.plan_t;
+        let ratio = if old.duration() > 0.0 {
+            self.plan.duration() / old.duration()
+        } else {
+            1.0
+        };
+        let here = old.sample(old_t).pos;
+        let guess = old_t * ratio;
+        let new_t = traj::nearest_time(self.plan.as_ref(), &here, guess, 30.0);
+        self.plan_t = if matches!(self.phase, Phase::Ready | Phase::Discovering) {
+            0.0
+        } else {
+            new_t
+        };
+        self.plan_speed = plan_speed.max(1e-3);
+        self.time_scale_target = self.retime_target();
+        self.time_scale = self.time_scale.min(self.time_scale_target.max(0.1));
+        if let (Phase::Patrol, Some(v)) = (self.phase, v) {
+            let new = self.plan.sample(self.plan_t);
+            let d = (new.pos - here).norm();
+            let dvel = (new.vel - old.sample(old_t).vel).norm();
+            self.motion = Motion::Follow {
+                blend: Some(Blend {
+                    from: Anchor::Plan {
+                        traj: old,
+                        t: old_t,
+                    },
+                    start_v: v,
+                    dur: self.blend_duration(d, dvel).max(3.0),
+                }),
+            };
+            self.notice(
+                Severity::Info,
+                format!("V{} plan replaced: blending {d:.1} m", self.cfg.sysid.0),
+            );
+        }
+    }
+
+    /// Long enough that closing `distance` adds at most a share of cruise speed, and that the
+    /// blend's acceleration stays within a share of max_acc. Peaks of the quintic blend over T
+    /// (`traj::mix`): 1.875·d/T on speed; 3.75·dvel/T from the change of velocity plus
+    /// 5.77·d/T² from the distance on acceleration (the second bounded at half the share).
+    pub(super) fn blend_duration(&self, distance: f64, dvel: f64) -> f64 {
+        let extra = BLEND_SPEED_SHARE * self.cruise.max(0.1);
+        let acc = BLEND_ACC_SHARE * self.cfg.max_acc.max(0.1);
+        let by_speed = 1.875 * distance / extra;
+        let by_acc = 3.75 * dvel / acc + (2.0 * 5.77 * distance / acc).sqrt();
+        by_speed.max(by_acc).max(BLEND_MIN_S)
+    }
+
+    fn desired(&self, v: f64) -> Option<TrajSample> {
+        match &self.motion {
+            Motion::Idle => None,
+            Motion::Hold(h) => Some(*h),
+            Motion::Transit { tr, start_v } => Some(tr.sample(v - start_v)),
+            Motion::Follow { blend } => {
+                let k = self.time_scale;
+                let scale = |mut s: TrajSample| {
+                    s.vel *= k;
+                    s.acc *= k * k;
+                    s
+                };
+                let target = scale(self.plan.sample(self.plan_t));
+                Some(match blend {
+                    None => target,
+                    Some(b) => {
+                        let from = match &b.from {
+                            Anchor::Point(p) => *p,
+                            Anchor::Plan { traj, t } => scale(traj.sample(*t)),
+                        };
+                        traj::mix(&from, &target, (v - b.start_v) / b.dur, b.dur)
+                    }
+                })
+            }
+        }
+    }
+
+    /// The setpoint to send now, after the fence check on it (a setpoint outside is never
+    /// sent: the vehicle holds instead).
+    fn fenced_setpoint(&mut self, v: f64) -> Option<TrajSample> {
+        let sp = self.desired(v)?;
+        if self.cfg.safety.contains(&sp.pos)
+            && sp.vel.iter().chain(sp.acc.iter()).all(|c| c.is_finite())
+        {
+            return Some(sp);
+        }
+        let text = format!(
+            "V{} refused setpoint outside geofence ({:.1}, {:.1}, {:.1})",
+            self.cfg.sysid.0, sp.pos.x, sp.pos.y, sp.pos.z
+        );
+        self.notice(Severity::Warning, text);
+        if matches!(self.motion, Motion::Hold(_)) {
+            // A hold point is checked when chosen; this is the vehicle outside the fence.
+            self.begin_ending(v, EndAction::Hold, "hold point outside geofence");
+            return None;
+        }
+        let hold = self.hold_point(false);
+        self.enter_hold(
+            v,
+            HoldReason::Geofence,
+            hold,
+            "next setpoint outside geofence",
+        );
+        self.desired(v).filter(|h| self.cfg.safety.contains(&h.pos))
+    }
+
+    pub(super) fn stream_setpoint(&mut self, v: f64) {
+        let Some(mut sp) = self.fenced_setpoint(v) else {
+            return;
+        };
+        // Tracking error above the bound for longer than the grace period: hold.
+        let fix = self.ap.fresh_fix(v);
+        let err = fix.map(|f| (f.enu - sp.pos).norm());
+        if matches!(self.phase, Phase::Transit { .. } | Phase::Patrol) {
+            if let Some(e) = self.safety.tracking_exceeded(v, err, &self.cfg.safety) {
+                let hold = self.hold_point(true);
+                let why = format!("tracking error {e:.1} m");
+                self.enter_hold(v, HoldReason::TrackingError, hold, &why);
+                match self.desired(v) {
+                    Some(h) => sp = h,
+                    None => return,
+                }
+            }
+        }
+        let Some(msg) = self.setpoint_message(&sp, v) else {
+            return;
+        };
+        self.outputs.push(Output::Send(msg));
+        if let Phase::PreStream { sent, first_v, .. } = &mut self.phase {
+            *sent += 1;
+            first_v.get_or_insert(v);
+        }
+        self.last_sp = Some(sp);
+        // Pace on the nominal schedule, not on when this tick happened to run: a wake-up
+        // late by the timer's granularity (1 ms wall is 10 ms of vehicle time at 10x)
+        // must not lower the rate. The due time advances by whole periods to the latest
+        // slot at or before now: missed slots are skipped, never sent in a burst.
+        let period = 1.0 / self.cfg.rate_hz;
+        self.last_sp_v = Some(match self.last_sp_v {
+            Some(last) if v >= last => {
+                last + ((v - last) / period + 1e-6).floor().max(1.0) * period
+            }
+            _ => v,
+        });
+        self.outputs.push(Output::Row(TrackRow {
+            vehicle_time: v,
+            plan_time: self.plan_t,
+            state: self.state(),
+            setpoint: sp,
+            position: fix.map(|f| f.enu),
+            tracking_error: err,
+        }));
+    }
+
+    // Frame 6 (GLOBAL_RELATIVE_ALT_INT) is deprecated in favour of 3, but it is what
+    // PX4/ArduPilot and MAVSDK use for SET_POSITION_TARGET_GLOBAL_INT.
+    /// The SET_POSITION_TARGET_* this vehicle is sent for `sp` at vehicle time `v` (public for
+    /// the benchmark of the hot path; `None` without a fix of the geographic origin).
+    #[allow(deprecated)]
+    pub fn setpoint_message(&self, sp: &TrajSample, v: f64) -> Option<MavMessage> {
+        let vel = frames::enu_to_ned(&sp.vel);
+        let acc = frames::enu_to_ned(&sp.acc);
+        let yaw = frames::yaw_enu_to_ned(sp.yaw) as f32;
+        let time_boot_ms = (v * 1000.0).clamp(0.0, f64::from(u32::MAX)) as u32;
+        let mask = mav::PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE;
+        match self.cfg.origin {
+            Origin::Local => {
+                let p = frames::enu_to_ned(&(sp.pos - self.cfg.home_enu));
+                Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
+                    mav::SET_POSITION_TARGET_LOCAL_NED_DATA {
+                        time_boot_ms,
+                        x: p.x as f32,
+                        y: p.y as f32,
+                        z: p.z as f32,
+                        vx: vel.x as f32,
+                        vy: vel.y as f32,
+                        vz: vel.z as f32,
+                        afx: acc.x as f32,
+                        afy: acc.y as f32,
+                        afz: acc.z as f32,
+                        yaw,
+                        yaw_rate: 0.0,
+                        type_mask: mask,
+                        target_system: self.cfg.sysid.0,
+                        target_component: AUTOPILOT_COMPONENT.0,
+                        coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
+                    },
+                ))
+            }
+            Origin::Global(origin) => {
+                let home_alt = self.ap.home_alt_amsl?;
+                let g = frames::enu_to_geodetic(&origin, &sp.pos);
+                Some(MavMessage::SET_POSITION_TARGET_GLOBAL_INT(
+                    mav::SET_POSITION_TARGET_GLOBAL_INT_DATA {
+                        time_boot_ms,
+                        lat_int: (g.lat_deg * 1e7).round() as i32,
+                        lon_int: (g.lon_deg * 1e7).round() as i32,
+                        alt: (g.alt_m - home_alt) as f32,
+                        vx: vel.x as f32,
+                        vy: vel.y as f32,
+                        vz: vel.z as f32,
+                        afx: acc.x as f32,
+                        afy: acc.y as f32,
+                        afz: acc.z as f32,
+                        yaw,
+                        yaw_rate: 0.0,
+                        type_mask: mask,
+                        target_system: self.cfg.sysid.0,
+                        target_component: AUTOPILOT_COMPONENT.0,
+                        coordinate_frame: mav::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                    },
+                ))
+            }
+        }
+    }
+}

@@ -1,0 +1,447 @@
+//! A scripted fake autopilot for the sans-IO vehicle machine tests: wall time and the
+//! vehicle's boot clock are advanced by the test, no sockets, no sleeps.
+#![allow(dead_code, deprecated)]
+
+use hyperpatrol::vehicle::modes::px4_custom_mode;
+use hyperpatrol::vehicle::{
+    ComponentId, EndAction, Flavour, MavMessage, ModeTarget, Origin, Output, SafetyLimits,
+    SharedTrajectory, State, SystemId, TrajSample, Trajectory, VehicleCommand, VehicleConfig,
+    VehicleEvent, VehicleMachine,
+};
+use mavlink::dialects::ardupilotmega as mav;
+use nalgebra::Vector3;
+use std::time::Duration;
+
+/// A horizontal circle around the structure's axis, flown anticlockwise, facing the axis.
+#[derive(Debug, Clone, Copy)]
+pub struct Circle {
+    pub radius: f64,
+    pub z: f64,
+    pub omega: f64,
+    pub duration: f64,
+}
+
+impl Trajectory for Circle {
+    fn sample(&self, t: f64) -> TrajSample {
+        let t = t.clamp(0.0, self.duration);
+        let a = self.omega * t;
+        let (s, c) = a.sin_cos();
+        let r = self.radius;
+        let w = self.omega;
+        TrajSample {
+            pos: Vector3::new(r * c, r * s, self.z),
+            vel: Vector3::new(-r * w * s, r * w * c, 0.0),
+            acc: Vector3::new(-r * w * w * c, -r * w * w * s, 0.0),
+            yaw: (-s).atan2(-c),
+        }
+    }
+    fn duration(&self) -> f64 {
+        self.duration
+    }
+}
+
+pub const SYSID: u8 = 3;
+
+pub fn circle(radius: f64) -> Circle {
+    Circle {
+        radius,
+        z: 15.0,
+        omega: 0.1,
+        duration: 600.0,
+    }
+}
+
+pub fn limits() -> SafetyLimits {
+    SafetyLimits {
+        max_radius: 40.0,
+        min_alt: 2.0,
+        max_alt: 40.0,
+        max_tracking_error: 5.0,
+        tracking_grace: 2.0,
+        link_timeout: 3.0,
+        end_action: EndAction::Hold,
+        takeoff_alt: None,
+    }
+}
+
+pub fn config(safety: SafetyLimits) -> VehicleConfig {
+    VehicleConfig {
+        sysid: SystemId(SYSID),
+        home_enu: Vector3::new(30.0, -5.0, 0.0),
+        origin: Origin::Local,
+        safety,
+        rate_hz: 20.0,
+        cruise_speed: 5.0,
+        max_speed: 10.0,
+        max_acc: 3.0,
+    }
+}
+
+/// What the fake saw, stamped with its own boot time (s).
+#[derive(Debug, Clone)]
+pub struct Sent {
+    pub vt: f64,
+    pub state: State,
+    pub msg: MavMessage,
+}
+
+/// A fake autopilot: heartbeats at 1 Hz and LOCAL_POSITION_NED at 20 Hz of *its* clock,
+/// follows OFFBOARD/GUIDED position targets exactly (or not at all when `stuck`), obeys
+/// DO_SET_MODE, ARM and TAKEOFF. `speedup` vehicle seconds pass per wall second.
+pub struct Fake {
+    pub flavour: Flavour,
+    pub wall: Duration,
+    pub boot: f64,
+    pub speedup: f64,
+    pub mode: u32,
+    pub armed: bool,
+    pub pos_ned: Vector3<f64>,
+    pub stuck: bool,
+    /// In LAND/RTL: touches down (and auto-disarms) at this vehicle time.
+    pub touchdown_at: Option<f64>,
+    pub link_up: bool,
+    pub next_hb: f64,
+    pub next_pos: f64,
+    pub sent: Vec<Sent>,
+    pub events: Vec<VehicleEvent>,
+    pub rows: Vec<hyperpatrol::vehicle::TrackRow>,
+    /// Answers commands with COMMAND_ACK (delivered on the next step).
+    pub acks: bool,
+    /// Pre-arm checks pass from this boot time on (`None`: always armable).
+    pub ready_at: Option<f64>,
+    /// Sends SYS_STATUS (pre-arm bit present; healthy once ready) at 1 Hz.
+    pub report_status: bool,
+    /// The result of an ARM before `ready_at`.
+    pub arm_refusal: mav::MavResult,
+    /// Where a takeoff ends (m above home), 2.5 s after the command.
+    pub takeoff_stop: f64,
+    /// Boot time at which the takeoff in progress ends.
+    pub takeoff_done_at: Option<f64>,
+    /// DO_SET_MODE to this target is DENIED.
+    pub deny_mode: Option<ModeTarget>,
+    /// Positions are not sent (heartbeats go on).
+    pub positions_off: bool,
+    /// Messages to deliver on the next step (ACKs, texts).
+    pub inbox: Vec<MavMessage>,
+}
+
+impl Fake {
+    pub fn new(flavour: Flavour) -> Self {
+        let mode = match flavour {
+            Flavour::Px4 => px4_custom_mode(4, 3),
+            Flavour::ArduPilot => 5,
+        };
+        Self {
+            flavour,
+            wall: Duration::from_secs(100),
+            boot: 50.0,
+            speedup: 1.0,
+            mode,
+            armed: true,
+            // Airborne, 10 m up, a little north-east of home.
+            pos_ned: Vector3::new(2.0, 1.0, -10.0),
+            stuck: false,
+            touchdown_at: None,
+            link_up: true,
+            next_hb: 50.0,
+            next_pos: 50.0,
+            sent: Vec::new(),
+            events: Vec::new(),
+            rows: Vec::new(),
+            acks: false,
+            ready_at: None,
+            report_status: false,
+            arm_refusal: mav::MavResult::MAV_RESULT_FAILED,
+            takeoff_stop: 5.0,
+            takeoff_done_at: None,
+            deny_mode: None,
+            positions_off: false,
+            inbox: Vec::new(),
+        }
+    }
+
+    pub fn start_descent_if_landing(&mut self) {
+        let landing = [ModeTarget::Land, ModeTarget::Rtl]
+            .into_iter()
+            .any(|t| self.flavour.is_mode(self.mode, t));
+        self.touchdown_at = landing.then_some(self.boot + 2.0);
+    }
+
+    pub fn control_mode(&self) -> u32 {
+        self.flavour.custom_mode(ModeTarget::Control)
+    }
+
+    pub fn heartbeat(&self) -> MavMessage {
+        let mut base = mav::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.armed {
+            base |= mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+            custom_mode: self.mode,
+            mavtype: mav::MavType::MAV_TYPE_QUADROTOR,
+            autopilot: match self.flavour {
+                Flavour::Px4 => mav::MavAutopilot::MAV_AUTOPILOT_PX4,
+                Flavour::ArduPilot => mav::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            },
+            base_mode: base,
+            system_status: mav::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    pub fn position(&self) -> MavMessage {
+        MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
+            time_boot_ms: (self.boot * 1000.0) as u32,
+            x: self.pos_ned.x as f32,
+            y: self.pos_ned.y as f32,
+            z: self.pos_ned.z as f32,
+            vx: 0.0,
+            vy: 0.0,
+            vz: 0.0,
+        })
+    }
+
+    pub fn pos_enu(&self) -> Vector3<f64> {
+        Vector3::new(30.0, -5.0, 0.0)
+            + Vector3::new(self.pos_ned.y, self.pos_ned.x, -self.pos_ned.z)
+    }
+
+    pub fn deliver(&mut self, m: &mut VehicleMachine, msg: &MavMessage) {
+        m.handle_message(self.wall, ComponentId(1), msg);
+    }
+
+    pub fn collect(&mut self, m: &mut VehicleMachine) {
+        let state = m.state();
+        let outs: Vec<Output> = m.drain_outputs().collect();
+        for o in outs {
+            match o {
+                Output::Send(msg) => {
+                    self.react(&msg);
+                    self.sent.push(Sent {
+                        vt: self.boot,
+                        state,
+                        msg,
+                    });
+                }
+                Output::Event(e) => self.events.push(e),
+                Output::Row(r) => self.rows.push(r),
+            }
+        }
+    }
+
+    pub fn ready(&self) -> bool {
+        self.ready_at.is_none_or(|t| self.boot >= t)
+    }
+
+    fn ack(&mut self, command: mav::MavCmd, result: mav::MavResult) {
+        if self.acks {
+            self.inbox
+                .push(MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA {
+                    command,
+                    result,
+                    ..Default::default()
+                }));
+        }
+    }
+
+    pub fn text(&mut self, text: &str) {
+        self.inbox
+            .push(MavMessage::STATUSTEXT(mav::STATUSTEXT_DATA {
+                severity: mav::MavSeverity::MAV_SEVERITY_CRITICAL,
+                text: text.into(),
+                ..Default::default()
+            }));
+    }
+
+    pub fn sys_status(&self) -> MavMessage {
+        let prearm = mav::MavSysStatusSensor::from_bits_truncate(0x1000_0000);
+        MavMessage::SYS_STATUS(mav::SYS_STATUS_DATA {
+            onboard_control_sensors_present: prearm,
+            onboard_control_sensors_enabled: prearm,
+            onboard_control_sensors_health: if self.ready() {
+                prearm
+            } else {
+                mav::MavSysStatusSensor::empty()
+            },
+            ..Default::default()
+        })
+    }
+
+    pub fn react(&mut self, msg: &MavMessage) {
+        if !self.link_up {
+            return;
+        }
+        use mav::MavResult as R;
+        match msg {
+            MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_DO_SET_MODE => {
+                let mode = match self.flavour {
+                    Flavour::Px4 => px4_custom_mode(c.param2 as u8, c.param3 as u8),
+                    Flavour::ArduPilot => c.param2 as u32,
+                };
+                if self
+                    .deny_mode
+                    .is_some_and(|t| self.flavour.is_mode(mode, t))
+                {
+                    self.ack(c.command, R::MAV_RESULT_DENIED);
+                    return;
+                }
+                self.mode = mode;
+                self.ack(c.command, R::MAV_RESULT_ACCEPTED);
+                self.start_descent_if_landing();
+            }
+            MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_NAV_LAND => {
+                self.mode = self.flavour.custom_mode(ModeTarget::Land);
+                self.ack(c.command, R::MAV_RESULT_ACCEPTED);
+                self.start_descent_if_landing();
+            }
+            MavMessage::COMMAND_LONG(c)
+                if c.command == mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM =>
+            {
+                if c.param1 == 1.0 && !self.ready() {
+                    let refusal = self.arm_refusal;
+                    self.ack(c.command, refusal);
+                    if self.flavour == Flavour::ArduPilot {
+                        self.text("PreArm: Need 3D Fix");
+                    }
+                    return;
+                }
+                self.armed = c.param1 == 1.0;
+                self.ack(c.command, R::MAV_RESULT_ACCEPTED);
+            }
+            MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_NAV_TAKEOFF => {
+                self.ack(c.command, R::MAV_RESULT_ACCEPTED);
+                if self.flavour == Flavour::Px4 {
+                    self.mode = self.flavour.custom_mode(ModeTarget::Takeoff);
+                }
+                // Idempotent, as autopilots are: a repeated takeoff does not restart the climb.
+                if self.takeoff_done_at.is_none() && self.pos_ned.z > -self.takeoff_stop + 0.1 {
+                    self.takeoff_done_at = Some(self.boot + 2.5);
+                }
+            }
+            MavMessage::COMMAND_LONG(c) => self.ack(c.command, R::MAV_RESULT_ACCEPTED),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)
+                if self.mode == self.control_mode() && !self.stuck =>
+            {
+                self.pos_ned = Vector3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z));
+            }
+            _ => {}
+        }
+    }
+
+    /// Runs for `secs` of vehicle time: the machine is ticked every 5 ms of vehicle time.
+    pub fn run(&mut self, m: &mut VehicleMachine, secs: f64) {
+        let dt = 0.005;
+        let steps = (secs / dt).round() as usize;
+        for _ in 0..steps {
+            self.boot += dt;
+            self.wall += Duration::from_secs_f64(dt / self.speedup);
+            if self.touchdown_at.is_some_and(|t| self.boot >= t) {
+                self.touchdown_at = None;
+                self.pos_ned.z = 0.0;
+                self.armed = false;
+            }
+            if self.takeoff_done_at.is_some_and(|t| self.boot >= t) {
+                self.takeoff_done_at = None;
+                self.pos_ned.z = -self.takeoff_stop;
+                if self.flavour == Flavour::Px4 {
+                    self.mode = self.flavour.custom_mode(ModeTarget::Hold);
+                }
+            }
+            for msg in std::mem::take(&mut self.inbox) {
+                if self.link_up {
+                    self.deliver(m, &msg);
+                }
+            }
+            if self.link_up && self.boot >= self.next_hb {
+                self.next_hb += 1.0;
+                let hb = self.heartbeat();
+                self.deliver(m, &hb);
+                if self.report_status {
+                    let s = self.sys_status();
+                    self.deliver(m, &s);
+                }
+            }
+            if self.link_up && !self.positions_off && self.boot >= self.next_pos {
+                self.next_pos += 0.05;
+                let p = self.position();
+                self.deliver(m, &p);
+            }
+            m.tick(self.wall);
+            self.collect(m);
+        }
+    }
+
+    pub fn setpoints_after(&self, vt: f64) -> Vec<&Sent> {
+        self.sent
+            .iter()
+            .filter(|s| s.vt > vt && is_setpoint(&s.msg))
+            .collect()
+    }
+
+    pub fn set_mode_requests(&self, target: ModeTarget) -> Vec<&Sent> {
+        let (_, p2, p3) = self.flavour.set_mode_params(target);
+        self.sent
+            .iter()
+            .filter(|s| match &s.msg {
+                MavMessage::COMMAND_LONG(c) => {
+                    c.command == mav::MavCmd::MAV_CMD_DO_SET_MODE
+                        && c.param2 == p2
+                        && c.param3 == p3
+                }
+                _ => false,
+            })
+            .collect()
+    }
+}
+
+pub fn is_setpoint(m: &MavMessage) -> bool {
+    matches!(
+        m,
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)
+            | MavMessage::SET_POSITION_TARGET_GLOBAL_INT(_)
+    )
+}
+
+pub fn local(m: &MavMessage) -> Option<&mav::SET_POSITION_TARGET_LOCAL_NED_DATA> {
+    match m {
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => Some(sp),
+        _ => None,
+    }
+}
+
+pub fn sp_ned(s: &Sent) -> Vector3<f64> {
+    let sp = local(&s.msg).map_or(Vector3::repeat(f64::NAN), |sp| {
+        Vector3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z))
+    });
+    sp
+}
+
+pub fn machine(plan: SharedTrajectory, safety: SafetyLimits) -> VehicleMachine {
+    VehicleMachine::new(config(safety), plan)
+}
+
+/// Discovers, starts and flies until the machine is patrolling.
+pub fn to_patrol(f: &mut Fake, m: &mut VehicleMachine) {
+    f.run(m, 1.5);
+    assert_eq!(m.state(), State::Ready);
+    m.command(f.wall, VehicleCommand::Start)
+        .expect("start accepted");
+    f.collect(m);
+    for _ in 0..120 {
+        f.run(m, 0.5);
+        if m.state() == State::Patrol {
+            return;
+        }
+    }
+    panic!("never reached Patrol: {:?}", m.state());
+}
+
+pub fn transitions(f: &Fake) -> Vec<(State, State)> {
+    f.events
+        .iter()
+        .filter_map(|e| match e {
+            VehicleEvent::Transition { from, to, .. } => Some((*from, *to)),
+            _ => None,
+        })
+        .collect()
+}
