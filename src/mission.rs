@@ -1062,23 +1062,25 @@ fn build_vehicles(
         is.push("vehicle", "the mission needs at least one [[vehicle]]");
     }
     let n = raw.len();
-    let mut seen: HashMap<(Option<&str>, i64), usize> = HashMap::new();
+    // One id per mission, whatever the links: the daemon drives one machine per system id
+    // (and `run` refuses a second one), so vehicles on two links must differ too.
+    let mut seen: HashMap<i64, usize> = HashMap::new();
     let mut out = Vec::with_capacity(n);
     for (i, v) in raw.iter().enumerate() {
         let p = |f: &str| format!("vehicle[{i}].{f}");
         let before = is.len();
         is.int(&p("id"), v.id, 1, 255);
-        if let Some(first) = seen.insert((v.link.as_deref(), v.id), i) {
+        if let Some(first) = seen.insert(v.id, i) {
+            let links = if v.link.is_some() {
+                " (system ids must differ across links too)"
+            } else {
+                ""
+            };
             is.push(
                 p("id"),
                 format!(
-                    "duplicate vehicle id {} (also vehicle[{first}]){}",
-                    v.id,
-                    if v.link.is_some() {
-                        " on the same link"
-                    } else {
-                        ""
-                    }
+                    "duplicate vehicle id {} (also vehicle[{first}]){links}",
+                    v.id
                 ),
             );
         }
@@ -1659,6 +1661,20 @@ home = [0, -40, 0]
         let is = issues(&src);
         assert_eq!(is[0].path, "vehicle[1].id");
         assert!(is[0].message.contains("vehicle[0]"));
+    }
+
+    #[test]
+    fn the_same_id_on_two_links_is_refused_as_run_does() {
+        let src = MINIMAL.replace(
+            "[[vehicle]]\nid = 1\n",
+            "[[vehicle]]\nid = 1\nlink = \"tcpout:127.0.0.1:5760\"\n",
+        ) + "[[vehicle]]\nid = 1\nlink = \"tcpout:127.0.0.1:5770\"\nhome = [5, -40, 0]\n";
+        let is = issues(&src);
+        assert!(
+            is.iter()
+                .any(|i| i.path == "vehicle[1].id" && i.message.contains("across links")),
+            "{is:?}"
+        );
     }
 
     #[test]

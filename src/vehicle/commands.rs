@@ -78,22 +78,26 @@ pub fn moves_vehicle(msg: &MavMessage) -> bool {
     }
 }
 
+/// Commands that move a vehicle without changing its mode (a mode change shows in the
+/// heartbeat, which is the autopilot's own word for it).
 fn moving_command(c: mav::MavCmd) -> bool {
     use mav::MavCmd as C;
     matches!(
         c,
         C::MAV_CMD_DO_REPOSITION
             | C::MAV_CMD_NAV_WAYPOINT
-            | C::MAV_CMD_NAV_TAKEOFF
-            | C::MAV_CMD_NAV_LAND
-            | C::MAV_CMD_NAV_RETURN_TO_LAUNCH
-            | C::MAV_CMD_NAV_LOITER_UNLIM
-            | C::MAV_CMD_DO_SET_MODE
-            | C::MAV_CMD_MISSION_START
             | C::MAV_CMD_DO_CHANGE_SPEED
             | C::MAV_CMD_CONDITION_YAW
-            | C::MAV_CMD_COMPONENT_ARM_DISARM
     )
+}
+
+/// How a takeover command is named in the transition's reason.
+fn describe(msg: &MavMessage) -> String {
+    match msg {
+        MavMessage::COMMAND_LONG(c) => format!("{:?}", c.command),
+        MavMessage::COMMAND_INT(c) => format!("{:?}", c.command),
+        other => other.message_name().to_string(),
+    }
 }
 
 impl VehicleMachine {
@@ -207,7 +211,7 @@ impl VehicleMachine {
         };
         if ours {
             let v = self.clock.now(wall).unwrap_or(self.state_since_v);
-            let why = format!("{} from system {}", msg.message_name(), from.0);
+            let why = format!("{} from system {}", describe(msg), from.0);
             self.taken_over(v, &why);
         }
     }
