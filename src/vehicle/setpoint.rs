@@ -4,10 +4,11 @@ use super::frames;
 use super::machine::Phase;
 use super::traj::{self, SharedTrajectory, TrajSample, Transit};
 use super::{
-    EndAction, HoldReason, MavMessage, Origin, Output, Severity, TrackRow, VehicleMachine,
+    EndAction, Flavour, HoldReason, MavMessage, Origin, Output, Severity, TrackRow, VehicleMachine,
     AUTOPILOT_COMPONENT,
 };
 use mavlink::dialects::ardupilotmega as mav;
+use nalgebra::Vector3;
 
 /// Rejoins farther than this from the trajectory fly a transit instead of a blend.
 pub(super) const BLEND_MAX_DISTANCE_M: f64 = 3.0;
@@ -226,6 +227,12 @@ impl VehicleMachine {
     // PX4/ArduPilot and MAVSDK use for SET_POSITION_TARGET_GLOBAL_INT.
     /// The SET_POSITION_TARGET_* this vehicle is sent for `sp` at vehicle time `v` (public for
     /// the benchmark of the hot path; `None` without a fix of the geographic origin).
+    ///
+    /// A global mission flies LOCAL_NED relative to the EKF origin on ArduPilot: ArduCopter's
+    /// GLOBAL_INT handler keeps position and velocity but drops the acceleration feed-forward
+    /// (GCS_MAVLink_Copter.cpp, `handle_message_set_position_target_global_int` →
+    /// `set_destination_posvel`), its LOCAL_NED handler keeps all three. PX4 converts both
+    /// through the same local reference with all three, so it gets GLOBAL_INT.
     #[allow(deprecated)]
     pub fn setpoint_message(&self, sp: &TrajSample, v: f64) -> Option<MavMessage> {
         let vel = frames::enu_to_ned(&sp.vel);
@@ -233,54 +240,56 @@ impl VehicleMachine {
         let yaw = frames::yaw_enu_to_ned(sp.yaw) as f32;
         let time_boot_ms = (v * 1000.0).clamp(0.0, f64::from(u32::MAX)) as u32;
         let mask = mav::PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE;
-        match self.cfg.origin {
-            Origin::Local => {
-                let p = frames::enu_to_ned(&(sp.pos - self.cfg.home_enu));
-                Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
-                    mav::SET_POSITION_TARGET_LOCAL_NED_DATA {
-                        time_boot_ms,
-                        x: p.x as f32,
-                        y: p.y as f32,
-                        z: p.z as f32,
-                        vx: vel.x as f32,
-                        vy: vel.y as f32,
-                        vz: vel.z as f32,
-                        afx: acc.x as f32,
-                        afy: acc.y as f32,
-                        afz: acc.z as f32,
-                        yaw,
-                        yaw_rate: 0.0,
-                        type_mask: mask,
-                        target_system: self.cfg.sysid.0,
-                        target_component: AUTOPILOT_COMPONENT.0,
-                        coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
-                    },
-                ))
-            }
-            Origin::Global(origin) => {
-                let home_alt = self.ap.home_alt_amsl?;
-                let g = frames::enu_to_geodetic(&origin, &sp.pos);
-                Some(MavMessage::SET_POSITION_TARGET_GLOBAL_INT(
-                    mav::SET_POSITION_TARGET_GLOBAL_INT_DATA {
-                        time_boot_ms,
-                        lat_int: (g.lat_deg * 1e7).round() as i32,
-                        lon_int: (g.lon_deg * 1e7).round() as i32,
-                        alt: (g.alt_m - home_alt) as f32,
-                        vx: vel.x as f32,
-                        vy: vel.y as f32,
-                        vz: vel.z as f32,
-                        afx: acc.x as f32,
-                        afy: acc.y as f32,
-                        afz: acc.z as f32,
-                        yaw,
-                        yaw_rate: 0.0,
-                        type_mask: mask,
-                        target_system: self.cfg.sysid.0,
-                        target_component: AUTOPILOT_COMPONENT.0,
-                        coordinate_frame: mav::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                    },
-                ))
-            }
+        let local = |p: Vector3<f64>| {
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(mav::SET_POSITION_TARGET_LOCAL_NED_DATA {
+                time_boot_ms,
+                x: p.x as f32,
+                y: p.y as f32,
+                z: p.z as f32,
+                vx: vel.x as f32,
+                vy: vel.y as f32,
+                vz: vel.z as f32,
+                afx: acc.x as f32,
+                afy: acc.y as f32,
+                afz: acc.z as f32,
+                yaw,
+                yaw_rate: 0.0,
+                type_mask: mask,
+                target_system: self.cfg.sysid.0,
+                target_component: AUTOPILOT_COMPONENT.0,
+                coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
+            })
+        };
+        let origin = match self.cfg.origin {
+            Origin::Local => return Some(local(frames::enu_to_ned(&(sp.pos - self.cfg.home_enu)))),
+            Origin::Global(origin) => origin,
+        };
+        let home_alt = self.ap.home_alt_amsl?;
+        let g = frames::enu_to_geodetic(&origin, &sp.pos);
+        if let (Some(Flavour::ArduPilot), Some(ekf)) = (self.ap.flavour, self.ap.ekf_origin) {
+            return Some(local(frames::enu_to_ned(&frames::geodetic_to_enu(
+                &ekf, &g,
+            ))));
         }
+        Some(MavMessage::SET_POSITION_TARGET_GLOBAL_INT(
+            mav::SET_POSITION_TARGET_GLOBAL_INT_DATA {
+                time_boot_ms,
+                lat_int: (g.lat_deg * 1e7).round() as i32,
+                lon_int: (g.lon_deg * 1e7).round() as i32,
+                alt: (g.alt_m - home_alt) as f32,
+                vx: vel.x as f32,
+                vy: vel.y as f32,
+                vz: vel.z as f32,
+                afx: acc.x as f32,
+                afy: acc.y as f32,
+                afz: acc.z as f32,
+                yaw,
+                yaw_rate: 0.0,
+                type_mask: mask,
+                target_system: self.cfg.sysid.0,
+                target_component: AUTOPILOT_COMPONENT.0,
+                coordinate_frame: mav::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            },
+        ))
     }
 }

@@ -36,6 +36,8 @@ pub(super) struct Autopilot {
     pub home_alt_amsl: Option<f64>,
     pub heading_enu: Option<f64>,
     pub landed: Option<mav::MavLandedState>,
+    /// ArduPilot's EKF origin (GPS_GLOBAL_ORIGIN): the reference of its LOCAL_NED frame.
+    pub ekf_origin: Option<GeoPoint>,
 }
 
 impl Autopilot {
@@ -86,6 +88,19 @@ impl VehicleMachine {
                 self.clock.observe(wall, a.time_boot_ms);
                 if a.yaw.is_finite() {
                     self.ap.heading_enu = Some(frames::yaw_ned_to_enu(f64::from(a.yaw)));
+                }
+            }
+            MavMessage::GPS_GLOBAL_ORIGIN(o) => {
+                let p = GeoPoint {
+                    lat_deg: f64::from(o.latitude) / 1e7,
+                    lon_deg: f64::from(o.longitude) / 1e7,
+                    alt_m: f64::from(o.altitude) / 1000.0,
+                };
+                if p.lat_deg.abs() <= 90.0
+                    && p.lon_deg.abs() <= 180.0
+                    && (o.latitude, o.longitude) != (0, 0)
+                {
+                    self.ap.ekf_origin = Some(p);
                 }
             }
             MavMessage::HOME_POSITION(h) => {
@@ -290,7 +305,10 @@ impl VehicleMachine {
                     ..
                 }
             )
-            || (matches!(self.cfg.origin, Origin::Global(_)) && self.ap.home_alt_amsl.is_none());
+            || (matches!(self.cfg.origin, Origin::Global(_))
+                && (self.ap.home_alt_amsl.is_none()
+                    || (self.ap.flavour == Some(Flavour::ArduPilot)
+                        && self.ap.ekf_origin.is_none())));
         if !(self.streams.wanted || missing) || self.ap.flavour.is_none() {
             return;
         }
@@ -328,12 +346,19 @@ impl VehicleMachine {
         ] {
             self.emit_command(cmd, [id, interval, 0.0, 0.0, 0.0, 0.0, 0.0], 0);
         }
-        // HOME_POSITION once right now.
+        // HOME_POSITION once right now, and the EKF origin a global mission flies against.
         self.emit_command(
             mav::MavCmd::MAV_CMD_REQUEST_MESSAGE,
             [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             0,
         );
+        if matches!(self.cfg.origin, Origin::Global(_)) {
+            self.emit_command(
+                mav::MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                [49.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                0,
+            );
+        }
         if fl == Flavour::ArduPilot {
             use mav::MavDataStream as S;
             for (stream, rate) in [
