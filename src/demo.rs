@@ -70,6 +70,10 @@ pub struct DemoArgs {
     /// Seconds between progress lines (wall clock).
     #[arg(long, default_value_t = 3.0)]
     pub progress_every: f64,
+    /// Fly signed: the daemon and the simulator both use this passphrase file (as `run
+    /// --signing-key`).
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -370,6 +374,14 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("demo-out").join(utc_stamp(SystemTime::now())));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    if let Some(k) = &a.signing_key {
+        // Refuse a bad key file before anything starts.
+        crate::mavio::SigningKey::load(k).map_err(|e| crate::cli::InvalidInput(e.to_string()))?;
+    }
+    let sim_extra: Vec<String> = match &a.signing_key {
+        Some(k) => vec!["--signing-key".into(), k.display().to_string()],
+        None => Vec::new(),
+    };
     let sim_bin = ensure_sim()?;
     let every = Duration::from_secs_f64(a.progress_every.clamp(0.5, 60.0));
     println!(
@@ -388,7 +400,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             speedup: a.speedup,
             record: Some(out.join(TRUTH_FILE)),
             log: Some(out.join("sim.log")),
-            extra: Vec::new(),
+            extra: sim_extra,
         })
         .await?;
         let (tx, mut rx) = watch::channel(FleetStatus::default());
@@ -398,6 +410,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             autostart: true,
             exit_when_done: true,
             status: Some(tx),
+            signing_key: a.signing_key.clone(),
             ..RunOptions::default()
         };
         let start = std::time::Instant::now();

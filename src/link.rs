@@ -25,6 +25,7 @@
 
 pub mod router;
 mod serial;
+pub mod signing;
 mod stream;
 mod tcp;
 mod udp;
@@ -32,6 +33,7 @@ mod udp;
 use std::collections::HashMap;
 use std::fmt;
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::str::FromStr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -110,6 +112,9 @@ pub enum LinkError {
     /// The hub has been shut down.
     #[error("the hub has shut down")]
     Closed,
+    /// A signing key file (`--signing-key`, `,key=FILE`) cannot be used.
+    #[error(transparent)]
+    SigningKey(mavframe::KeyError),
 }
 
 /// Where an endpoint talks.
@@ -137,8 +142,12 @@ pub enum Endpoint {
 pub struct EndpointSpec {
     /// Transport and address.
     pub endpoint: Endpoint,
-    /// Signing for this link (sign outgoing / verify incoming).
+    /// Signing for this link (sign outgoing / verify incoming); see [`signing::configure`].
     pub signing: Option<SigningSpec>,
+    /// `,unsigned`: with signing, still accept unsigned frames (forged/replayed never pass).
+    pub allow_unsigned: bool,
+    /// `,key=FILE`: this link's own key (a flight controller set up with SETUP_SIGNING).
+    pub key_file: Option<PathBuf>,
 }
 
 impl EndpointSpec {
@@ -170,13 +179,27 @@ impl FromStr for EndpointSpec {
 
 /// Parses `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpin:HOST:PORT`, `tcpout:HOST:PORT` or
 /// `serial:PATH:BAUD` (IPv6 hosts in brackets: `udpin:[::1]:14550`). Port 0 asks the OS.
+/// Options follow after commas, as in the simulator's specs: `,unsigned` (accept unsigned
+/// frames on a signed link) and `,key=FILE` (this link's own signing key).
 pub fn parse_endpoint(text: &str) -> Result<EndpointSpec, LinkError> {
     let bad = |reason: &str| LinkError::BadEndpoint {
         spec: text.to_string(),
         reason: reason.to_string(),
     };
-    let (scheme, rest) = text
-        .trim()
+    let mut parts = text.trim().split(',');
+    let head = parts.next().unwrap_or_default();
+    let mut allow_unsigned = false;
+    let mut key_file = None;
+    for opt in parts {
+        match opt.trim().split_once('=') {
+            None if opt.trim() == "unsigned" => allow_unsigned = true,
+            Some(("key", path)) if !path.trim().is_empty() => {
+                key_file = Some(PathBuf::from(path.trim()));
+            }
+            _ => return Err(bad(&format!("unknown option `{opt}` (unsigned, key=FILE)"))),
+        }
+    }
+    let (scheme, rest) = head
         .split_once(':')
         .ok_or_else(|| bad("expected KIND:ADDRESS, e.g. udpin:0.0.0.0:14550"))?;
     let host_port = |rest: &str| -> Result<String, LinkError> {
@@ -229,6 +252,8 @@ pub fn parse_endpoint(text: &str) -> Result<EndpointSpec, LinkError> {
     Ok(EndpointSpec {
         endpoint,
         signing: None,
+        allow_unsigned,
+        key_file,
     })
 }
 
@@ -244,6 +269,9 @@ pub struct LinkStats {
     garbage_bytes: AtomicU64,
     unknown_ids: AtomicU64,
     signature_rejects: AtomicU64,
+    unsigned_rejects: AtomicU64,
+    bad_signatures: AtomicU64,
+    replays: AtomicU64,
     drops: AtomicU64,
     peers: AtomicU64,
     connects: AtomicU64,
@@ -268,8 +296,14 @@ pub struct LinkStatsSnapshot {
     pub garbage_bytes: u64,
     /// Frames of unknown message id (forwarded raw).
     pub unknown_ids: u64,
-    /// Frames dropped by signature checks.
+    /// Frames dropped by signature checks (the sum of the next three).
     pub signature_rejects: u64,
+    /// Of which unsigned (or MAVLink 1) on a link that requires signatures.
+    pub unsigned_rejects: u64,
+    /// Of which signed with another key (or a malformed signature).
+    pub bad_signatures: u64,
+    /// Of which replays (timestamp not newer than the stream's last).
+    pub replays: u64,
     /// Outgoing frames dropped (queue full, no peer yet, disconnected, send error).
     pub drops: u64,
     /// Peers now: UDP peers within the timeout, TCP clients, 1 if a tcpout/serial is up.
@@ -292,6 +326,9 @@ impl LinkStats {
             garbage_bytes: g(&self.garbage_bytes),
             unknown_ids: g(&self.unknown_ids),
             signature_rejects: g(&self.signature_rejects),
+            unsigned_rejects: g(&self.unsigned_rejects),
+            bad_signatures: g(&self.bad_signatures),
+            replays: g(&self.replays),
             drops: g(&self.drops),
             peers: g(&self.peers),
             connects: g(&self.connects),
@@ -310,6 +347,9 @@ impl LinkStats {
         a(&self.garbage_bytes, c.garbage_bytes);
         a(&self.unknown_ids, c.unknown_ids);
         a(&self.signature_rejects, c.signature_rejects);
+        a(&self.unsigned_rejects, c.unsigned);
+        a(&self.bad_signatures, c.bad_signatures);
+        a(&self.replays, c.replays);
     }
 
     fn sent(&self, bytes: usize) {
@@ -784,7 +824,12 @@ impl Hub {
                     (None, task)
                 }
             };
-            tracing::info!(link = %id, endpoint = %spec, local = ?local_addr, "link open");
+            let signing = match &spec.signing {
+                None => "off",
+                Some(s) if s.allow_unsigned => "signs, accepts unsigned",
+                Some(_) => "signs, requires signatures",
+            };
+            tracing::info!(link = %id, endpoint = %spec, local = ?local_addr, signing, "link open");
             tasks.push(task);
             router.add_link(id);
             slots.push(LinkSlot {
@@ -808,6 +853,9 @@ impl Hub {
             counters: HubCounters::default(),
             tlog: config.tlog,
         });
+        if endpoints.iter().any(|e| e.signing.is_some()) {
+            tasks.push(tokio::spawn(signing::report_refused(inner.clone())));
+        }
         tasks.push(tokio::spawn(route_loop(
             inner.clone(),
             from_links,

@@ -4,7 +4,8 @@
 //! of message ids it does not know (their CRC cannot be checked without the CRC_EXTRA byte, so
 //! the crate drops them), must keep each frame's exact bytes (for the `.tlog` and to forward it
 //! unchanged), and must count what it throws away. The CRC, the payload parsers, the encoders
-//! and MAVLink 2 signing are still rust-mavlink 0.21's.
+//! and the signature HMAC are still rust-mavlink 0.21's; key files, timestamps and the replay
+//! table are the workspace's `mavframe` crate, shared with the simulator.
 //!
 //! Rules, per candidate frame (STX 0xFE = MAVLink 1, 0xFD = MAVLink 2):
 //! * known message id: CRC must match, else the candidate is dropped and scanning resumes at the
@@ -13,14 +14,17 @@
 //!   marker or ends exactly where the input ends (the end of a datagram or of the bytes read so
 //!   far); otherwise it is treated as garbage;
 //! * MAVLink 2 incompatibility flags other than "signed" are rejected (as the spec says);
-//! * with signing configured, signed frames must verify and unsigned ones (and all MAVLink 1)
-//!   pass only if `allow_unsigned`.
+//! * with signing configured, signed frames must verify with the link's key and be newer than
+//!   their (link id, system, component) stream's last ([`mavframe::Signing`]); unsigned ones
+//!   (and all MAVLink 1) pass only if `allow_unsigned`. Refusals are counted by reason.
 //!
 //! Everything dropped is counted in [`DecodeCounts`]; nothing here panics on any input.
 
 use std::fmt;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
 
+use mavframe::Signing;
+pub use mavframe::{SigningKey, Verdict};
 use mavlink::{calculate_crc, MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader, Message};
 use thiserror::Error;
 
@@ -38,8 +42,7 @@ const STX_V2: u8 = 0xFD;
 const IFLAG_SIGNED: u8 = 0x01;
 const V1_HEADER: usize = 6; // stx len seq sys comp msgid
 const V2_HEADER: usize = 10; // stx len incompat compat seq sys comp msgid[3]
-const SIGNATURE_LEN: usize = 13;
-const MAX_FRAME: usize = 280;
+const SIGNATURE_LEN: usize = mavframe::SIGNATURE_LEN;
 
 /// A MAVLink system id (1..=255; 0 means "all systems" as a target).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
@@ -166,8 +169,14 @@ pub struct DecodeCounts {
     pub unknown_ids: u64,
     /// Frames with a good CRC whose payload failed to parse (kept raw).
     pub undecodable: u64,
-    /// Frames dropped by signature checking.
+    /// Frames dropped by signature checking (the sum of the next three).
     pub signature_rejects: u64,
+    /// Of which unsigned (or MAVLink 1) on a link that requires signatures.
+    pub unsigned: u64,
+    /// Of which signed with another key, or malformed signatures.
+    pub bad_signatures: u64,
+    /// Of which replays: timestamps not newer than their stream's last.
+    pub replays: u64,
 }
 
 impl DecodeCounts {
@@ -185,6 +194,19 @@ impl DecodeCounts {
         self.unknown_ids += o.unknown_ids;
         self.undecodable += o.undecodable;
         self.signature_rejects += o.signature_rejects;
+        self.unsigned += o.unsigned;
+        self.bad_signatures += o.bad_signatures;
+        self.replays += o.replays;
+    }
+
+    fn refused(&mut self, why: Verdict) {
+        self.signature_rejects += 1;
+        match why {
+            Verdict::Unsigned => self.unsigned += 1,
+            Verdict::BadSignature => self.bad_signatures += 1,
+            Verdict::Replay => self.replays += 1,
+            Verdict::Signed => {}
+        }
     }
 }
 
@@ -197,32 +219,23 @@ pub enum MavioError {
 }
 
 /// Per-link MAVLink 2 signing settings (the secret key is never printed).
-#[derive(Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SigningSpec {
     /// The 32-byte shared secret.
-    pub key: [u8; 32],
+    pub key: SigningKey,
     /// The link id written into our signatures.
     pub link_id: u8,
-    /// Sign every unsigned MAVLink 2 frame sent on the link.
+    /// Sign every MAVLink 2 frame sent on the link (forwarded signed frames are re-signed).
     pub sign_outgoing: bool,
-    /// Accept unsigned frames (and all MAVLink 1) on receive.
+    /// Accept unsigned frames (and all MAVLink 1) on receive. Badly signed and replayed
+    /// frames are refused regardless.
     pub allow_unsigned: bool,
 }
 
-impl fmt::Debug for SigningSpec {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("SigningSpec")
-            .field("key", &"<redacted>")
-            .field("link_id", &self.link_id)
-            .field("sign_outgoing", &self.sign_outgoing)
-            .field("allow_unsigned", &self.allow_unsigned)
-            .finish()
-    }
-}
-
 /// Live signing state of one link (timestamps and replay protection), from a [`SigningSpec`].
+/// Shared by the sessions of a link (the clients of one `tcpin`), hence the lock.
 pub struct Signer {
-    data: mavlink::SigningData,
+    state: Mutex<Signing>,
     sign_outgoing: bool,
     allow_unsigned: bool,
 }
@@ -239,17 +252,16 @@ impl fmt::Debug for Signer {
 impl Signer {
     /// Fresh signing state for a link.
     pub fn new(spec: &SigningSpec) -> Self {
-        let cfg = mavlink::SigningConfig::new(
-            spec.key,
-            spec.link_id,
-            spec.sign_outgoing,
-            spec.allow_unsigned,
-        );
         Self {
-            data: mavlink::SigningData::from_config(cfg),
+            state: Mutex::new(Signing::new(spec.key.clone(), spec.link_id)),
             sign_outgoing: spec.sign_outgoing,
             allow_unsigned: spec.allow_unsigned,
         }
+    }
+
+    fn state(&self) -> MutexGuard<'_, Signing> {
+        // The state is a key, a counter and a table; a panic elsewhere leaves it usable.
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     /// Whether outgoing frames are to be signed.
@@ -257,43 +269,20 @@ impl Signer {
         self.sign_outgoing
     }
 
-    /// Receive-side check of one complete frame.
-    fn accepts(&self, frame: &[u8]) -> bool {
-        if frame.first() != Some(&STX_V2) || frame.len() > MAX_FRAME {
-            return self.allow_unsigned;
+    /// Receive-side check of one complete frame: `Ok` to accept it, else why it is refused.
+    pub fn check(&self, frame: &[u8]) -> Result<(), Verdict> {
+        match self.state().verify(frame) {
+            Verdict::Signed => Ok(()),
+            Verdict::Unsigned if self.allow_unsigned => Ok(()),
+            v => Err(v),
         }
-        let mut buf = [0u8; mavlink::consts::MAX_FRAME_SIZE];
-        buf[..frame.len()].copy_from_slice(frame);
-        self.data
-            .verify_signature(&MAVLinkV2MessageRaw::from_bytes_unparsed(buf))
     }
 
-    /// Signs an unsigned MAVLink 2 frame (any message id: the CRC is patched for the flag
-    /// change without needing CRC_EXTRA). `None` if it is MAVLink 1, already signed or
-    /// malformed; such frames are sent as they are.
+    /// Signs a MAVLink 2 frame of any message id (an already signed one, e.g. forwarded from
+    /// a vehicle, gets this link's signature instead). `None` for MAVLink 1 or a malformed
+    /// frame; such frames are sent as they are.
     pub fn sign(&self, raw: &[u8]) -> Option<RawFrame> {
-        if raw.len() < V2_HEADER + 2 || raw[0] != STX_V2 || raw[2] & IFLAG_SIGNED != 0 {
-            return None;
-        }
-        let body = V2_HEADER + usize::from(raw[1]);
-        if raw.len() != body + 2 {
-            return None;
-        }
-        let mut buf = [0u8; mavlink::consts::MAX_FRAME_SIZE];
-        buf[..raw.len()].copy_from_slice(raw);
-        buf[2] |= IFLAG_SIGNED;
-        // CRC-16/MCRF4XX is affine: crc(a) ^ crc(b) = crc0(a ^ b) ^ crc0(0..) for equal lengths.
-        // The CRC covers bytes 1..body plus CRC_EXTRA; only the flags byte differs.
-        let n = body - 1;
-        let mut delta = vec![0u8; n];
-        delta[1] = IFLAG_SIGNED;
-        let zeros = vec![0u8; n];
-        let old = u16::from_le_bytes([raw[body], raw[body + 1]]);
-        let new = old ^ calculate_crc(&delta, 0) ^ calculate_crc(&zeros, 0);
-        buf[body..body + 2].copy_from_slice(&new.to_le_bytes());
-        let mut msg = MAVLinkV2MessageRaw::from_bytes_unparsed(buf);
-        self.data.sign_message(&mut msg);
-        Some(Arc::from(msg.raw_bytes()))
+        self.state().sign(raw).map(Arc::from)
     }
 }
 
@@ -481,8 +470,8 @@ fn scan(
         }
         let raw = &c[..len];
         if let Some(s) = signer {
-            if !s.accepts(raw) {
-                counts.signature_rejects += 1;
+            if let Err(why) = s.check(raw) {
+                counts.refused(why);
                 pos += len;
                 continue;
             }
@@ -702,7 +691,7 @@ mod tests {
     #[test]
     fn signing_round_trip_and_rejects() {
         let spec = SigningSpec {
-            key: [7u8; 32],
+            key: SigningKey::from_bytes([7u8; 32]),
             link_id: 1,
             sign_outgoing: true,
             allow_unsigned: false,
@@ -712,23 +701,32 @@ mod tests {
         let plain = encode_v2(hdr(1, 191, 0), &hb());
         let signed = tx.sign(&plain).expect("v2 frame signs");
         assert_eq!(signed.len(), plain.len() + SIGNATURE_LEN);
-        assert!(tx.sign(&signed).is_none());
         let mut d = FrameDecoder::with_signer(Some(rx));
         d.push(&plain);
         d.push(&signed);
         let f = d.next_frame().expect("signed frame accepted");
         assert!(f.signed);
         assert!(matches!(f.msg, Some(MavMessage::HEARTBEAT(_))));
-        assert_eq!(d.counts().signature_rejects, 1);
+        assert_eq!((d.counts().signature_rejects, d.counts().unsigned), (1, 1));
+        // The same bytes again: a replay.
+        d.push(&signed);
+        assert!(d.next_frame().is_none());
+        assert_eq!(d.counts().replays, 1);
+        // A forwarded signed frame is re-signed: a new timestamp, accepted again.
+        let again = tx.sign(&signed).expect("re-signs");
+        assert_eq!(again.len(), signed.len());
+        d.push(&again);
+        assert!(d.next_frame().is_some());
         // Wrong key: rejected.
         let other = Signer::new(&SigningSpec {
-            key: [8u8; 32],
+            key: SigningKey::from_bytes([8u8; 32]),
             ..spec.clone()
         });
         let forged = other.sign(&plain).expect("signs");
         d.push(&forged);
         assert!(d.next_frame().is_none());
-        assert_eq!(d.counts().signature_rejects, 2);
+        let c = d.counts();
+        assert_eq!((c.signature_rejects, c.bad_signatures), (3, 1));
         // Unknown ids can be signed too (CRC patched without CRC_EXTRA).
         let u = unknown_v2(&[5, 6]);
         let us = tx.sign(&u).expect("signs unknown id");
@@ -737,6 +735,33 @@ mod tests {
         assert_eq!(out.len(), 1);
         assert!(out[0].signed);
         assert!(format!("{spec:?}").contains("redacted"));
+        assert!(!format!("{spec:?}").contains("7, 7"));
+    }
+
+    #[test]
+    fn allow_unsigned_still_refuses_forgeries() {
+        let spec = SigningSpec {
+            key: SigningKey::from_bytes([7u8; 32]),
+            link_id: 0,
+            sign_outgoing: true,
+            allow_unsigned: true,
+        };
+        let mut d = FrameDecoder::with_signer(Some(Arc::new(Signer::new(&spec))));
+        let plain = encode_v2(hdr(1, 1, 0), &hb());
+        let v1 = encode_v1(hdr(1, 1, 1), &hb()).expect("fits v1");
+        let forged = Signer::new(&SigningSpec {
+            key: SigningKey::from_bytes([9u8; 32]),
+            ..spec.clone()
+        })
+        .sign(&plain)
+        .expect("signs");
+        d.push(&plain);
+        d.push(&v1);
+        d.push(&forged);
+        assert!(d.next_frame().is_some());
+        assert!(d.next_frame().is_some());
+        assert!(d.next_frame().is_none());
+        assert_eq!(d.counts().bad_signatures, 1);
     }
 
     #[test]

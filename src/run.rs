@@ -541,6 +541,9 @@ pub struct RunOptions {
     pub status: Option<watch::Sender<FleetStatus>>,
     /// Also stop when this resolves (in-process callers); SIGINT/SIGTERM always stop.
     pub stop: Option<oneshot::Receiver<()>>,
+    /// MAVLink 2 signing passphrase file (`--signing-key`): every link signs and requires
+    /// signatures (see `link::signing`).
+    pub signing_key: Option<PathBuf>,
 }
 
 /// Errors of [`run`].
@@ -683,6 +686,14 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
         endpoints.push(parse(g, "--gcs")?);
         roles.push(Role::Gcs);
     }
+    let key = opts
+        .signing_key
+        .as_deref()
+        .map(crate::mavio::SigningKey::load)
+        .transpose()
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    link::signing::configure(&mut endpoints, key.as_ref())
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
 
     // Log directory: the mission copy, the tlog, one flight log per vehicle.
     let ids: Vec<u8> = m.vehicles.iter().map(|v| v.id.0).collect();
@@ -922,6 +933,11 @@ pub struct RunArgs {
     /// Stop after this many seconds (wall clock).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
+    /// MAVLink 2 signing: FILE holds a passphrase (key = SHA-256 of it, as MAVProxy's
+    /// `signing setup`); mode 600. Every link then signs and accepts only frames signed with
+    /// it; endpoint options `,unsigned` and `,key=FILE` change that per link.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
 }
 
 /// Reads and validates a mission file; an invalid one is a [`MissionErrors`] in the chain
@@ -978,6 +994,7 @@ pub fn cli_run(a: &RunArgs) -> anyhow::Result<()> {
         exit_when_done: a.exit_when_done,
         duration,
         announce: true,
+        signing_key: a.signing_key.clone(),
         ..RunOptions::default()
     };
     let outcome = runtime()?

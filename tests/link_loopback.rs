@@ -13,7 +13,7 @@ use hyperpatrol::mavio::dialect::{
 };
 use hyperpatrol::mavio::{
     encode_v1, encode_v2, ComponentId, FrameDecoder, FrameHeader, MavMessage, MavlinkVersion,
-    SigningSpec, SystemId,
+    Signer, SigningKey, SigningSpec, SystemId,
 };
 use rand::{RngCore, SeedableRng};
 use tokio::io::AsyncWriteExt;
@@ -462,7 +462,7 @@ async fn routing_targeted_only_where_seen_broadcast_all_but_source() {
 #[tokio::test]
 async fn signed_link_accepts_only_signed_frames() {
     let spec = SigningSpec {
-        key: *b"0123456789abcdef0123456789abcdef",
+        key: SigningKey::from_bytes(*b"0123456789abcdef0123456789abcdef"),
         link_id: 3,
         sign_outgoing: true,
         allow_unsigned: false,
@@ -474,17 +474,40 @@ async fn signed_link_accepts_only_signed_frames() {
     let a_addr = a.local_addr(LinkId(0)).unwrap();
     let out = parse_endpoint(&format!("udpout:127.0.0.1:{}", a_addr.port()))
         .unwrap()
-        .with_signing(spec);
-    let (b, _b_rx) = Hub::open(config(251), &[out]).await.expect("open");
+        .with_signing(spec.clone());
+    let (b, mut b_rx) = Hub::open(config(251), &[out]).await.expect("open");
 
     let peer = UdpPeer::new().await;
     peer.send(a_addr, &encode_v2(hdr(7, 1, 0), &hb(1))).await;
+    // A frame signed with the key, sent twice: the second copy is a replay.
+    let signed = Signer::new(&spec)
+        .sign(&encode_v2(hdr(8, 1, 0), &hb(3)))
+        .expect("signs");
+    peer.send(a_addr, &signed).await;
+    peer.send(a_addr, &signed).await;
     b.handle().broadcast(&hb(2)).expect("signed send");
     let (got, skipped) = next_matching(&mut a_rx, "signed heartbeat", |r| is_hb(r, 251, 2)).await;
     assert!(got.signed);
-    assert!(skipped.is_empty(), "the unsigned frame must be dropped");
-    let st = a.handle().link_stats(LinkId(0)).unwrap();
-    assert_eq!(st.signature_rejects, 1);
+    assert!(
+        skipped.iter().all(|r| is_hb(r, 8, 3)) && skipped.len() <= 1,
+        "the unsigned frame and the replay must be dropped: {skipped:?}"
+    );
+    wait_until("refusals counted", || {
+        let st = a.handle().link_stats(LinkId(0)).unwrap();
+        (st.signature_rejects, st.unsigned_rejects, st.replays) == (2, 1, 1)
+    })
+    .await;
+    // The refusals are reported on STATUSTEXT (signed, so the other hub accepts it).
+    let (text, _) = next_matching(&mut b_rx, "signing report", |r| {
+        matches!(&r.msg, Some(MavMessage::STATUSTEXT(_)))
+    })
+    .await;
+    let Some(MavMessage::STATUSTEXT(t)) = &text.msg else {
+        unreachable!()
+    };
+    let t = t.text.to_str().expect("ascii");
+    assert_eq!(t, "link0 refused 1 unsigned 0 badsig 1 replay");
+    assert!(text.signed);
     a.shutdown().await;
     b.shutdown().await;
 }
