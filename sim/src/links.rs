@@ -44,7 +44,9 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tracing::{debug, info, warn};
 
-use crate::mavio::{CounterSnapshot, Decoder, Encoder, Frame, LinkCounters, MavMessage};
+use crate::mavio::{
+    CounterSnapshot, Decoder, Encoder, Frame, LinkCounters, MavMessage, SimSigning,
+};
 use crate::protocol::LinkId;
 
 /// Outgoing frames waiting per link before new ones are dropped (a dead or slow peer must not
@@ -177,6 +179,9 @@ pub enum EndpointKind {
 pub struct EndpointSpec {
     pub kind: EndpointKind,
     pub faults: FaultOverrides,
+    /// The signing store the link shares with the simulator's other links (`None`: a store
+    /// of its own, without a key until SETUP_SIGNING).
+    pub signing: Option<Arc<SimSigning>>,
 }
 
 fn parse_addr(s: &str) -> Result<SocketAddr, SpecError> {
@@ -254,7 +259,11 @@ impl FromStr for EndpointSpec {
         if from.is_some() && !matches!(kind, EndpointKind::UdpOut { .. }) {
             return Err(SpecError::BadOption("from= (only for udpout)".to_string()));
         }
-        Ok(EndpointSpec { kind, faults })
+        Ok(EndpointSpec {
+            kind,
+            faults,
+            signing: None,
+        })
     }
 }
 
@@ -373,12 +382,14 @@ pub async fn open(
     let counters = Arc::new(LinkCounters::default());
     let cut = Arc::new(AtomicBool::new(false));
     let (tx, rx) = mpsc::channel(TX_QUEUE);
+    let signing = spec.signing.clone().unwrap_or_default();
     let core = Core {
         id,
         counters: counters.clone(),
         cut: cut.clone(),
         faults: Faults::new(faults, seed, id),
-        encoder: Encoder::new(),
+        encoder: Encoder::with_signing(signing.clone()),
+        signing,
         inbound,
         tx_delayed: VecDeque::new(),
         rx_delayed: VecDeque::new(),
@@ -554,6 +565,7 @@ struct Core {
     cut: Arc<AtomicBool>,
     faults: Faults,
     encoder: Encoder,
+    signing: Arc<SimSigning>,
     inbound: mpsc::Sender<Inbound>,
     tx_delayed: VecDeque<(Instant, Batch)>,
     rx_delayed: VecDeque<(Instant, Inbound)>,
@@ -567,7 +579,7 @@ impl Core {
     /// Decode received bytes and deliver (or delay, or drop) what they hold.
     fn on_rx(&mut self, decoder: &mut Decoder, bytes: &[u8], datagram: bool) {
         decoder.push(bytes, &self.counters);
-        while let Some(frame) = decoder.next_frame(&self.counters) {
+        while let Some(frame) = decoder.next_frame_signed(&self.counters, Some(&self.signing)) {
             self.on_frame(frame);
         }
         if datagram {
@@ -609,6 +621,13 @@ impl Core {
         let mut batch = Batch::default();
         let cut = self.is_cut();
         for f in frames.drain(..) {
+            if let MavMessage::SETUP_SIGNING(d) = &f.msg {
+                // The vehicle accepted a SETUP_SIGNING (protocol checks it is disarmed): its
+                // key takes effect here, on every link, and is never transmitted.
+                info!(link = self.id.0, "signing key set up by SETUP_SIGNING");
+                self.signing.setup(d.secret_key, d.initial_timestamp);
+                continue;
+            }
             if cut || self.faults.lose() {
                 self.counters.add_dropped(1);
                 continue;

@@ -16,6 +16,7 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
@@ -25,6 +26,7 @@ use tracing::info;
 
 use hyperpatrol_sim::fleet::{self, ClockMode, FleetBuilder, FleetConfig, RecordConfig, Scope};
 use hyperpatrol_sim::links::{parse_delay_ms, EndpointKind, EndpointSpec, FaultConfig};
+use hyperpatrol_sim::mavio::{SigningKey, SimSigning};
 use hyperpatrol_sim::model::QuadModel;
 use hyperpatrol_sim::physics::Environment;
 use hyperpatrol_sim::protocol::{Flavor, SimVehicle, VehicleConfig};
@@ -128,6 +130,11 @@ struct Cli {
     /// GPS horizontal noise standard deviation, m.
     #[arg(long, default_value_t = 0.0)]
     gps_noise: f64,
+    /// MAVLink 2 signing as ArduPilot: FILE holds a passphrase (key = SHA-256 of it, as
+    /// MAVProxy's `signing setup`; mode 600). Everything sent is signed; only signed frames are
+    /// accepted (RADIO_STATUS/RADIO excepted). SETUP_SIGNING changes the key at run time.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
 }
 
 fn parse_floats<const N: usize>(s: &str, what: &str) -> Result<[f64; N], String> {
@@ -185,6 +192,7 @@ fn default_links(flavor: FlavorArg, base: Option<u16>, i: u32) -> Result<Vec<End
     let spec = |kind| EndpointSpec {
         kind,
         faults: Default::default(),
+        signing: None,
     };
     Ok(match flavor {
         FlavorArg::Ardupilot => {
@@ -292,24 +300,35 @@ async fn run(cli: Cli) -> Result<()> {
         }
     }
     let mut builder = FleetBuilder::new(vehicles, cli.seed)?;
+    // One signing store for every link, as ArduPilot keeps one key for all its channels.
+    let key = cli
+        .signing_key
+        .as_deref()
+        .map(SigningKey::load)
+        .transpose()?;
+    let store = Arc::new(SimSigning::new(key));
+    let signed = |spec: &EndpointSpec| EndpointSpec {
+        signing: Some(store.clone()),
+        ..spec.clone()
+    };
     for i in 0..u32::from(cli.vehicles) {
         if !cli.no_default_links {
             for spec in default_links(cli.flavor, cli.base_port, i)? {
                 builder
-                    .add_link(&spec, faults, Scope::Vehicle(i as usize))
+                    .add_link(&signed(&spec), faults, Scope::Vehicle(i as usize))
                     .await?;
             }
         }
         for (sysid, spec) in &cli.link_vehicle {
             if u32::from(*sysid) == i + 1 {
                 builder
-                    .add_link(spec, faults, Scope::Vehicle(i as usize))
+                    .add_link(&signed(spec), faults, Scope::Vehicle(i as usize))
                     .await?;
             }
         }
     }
     for spec in &cli.links {
-        builder.add_link(spec, faults, Scope::All).await?;
+        builder.add_link(&signed(spec), faults, Scope::All).await?;
     }
     if builder.links().is_empty() {
         bail!("no links: drop --no-default-links or add --link");

@@ -11,11 +11,23 @@
 //! - [`Encoder`] writes MAVLink 2 frames with a header (sysid, compid) and a sequence number kept
 //!   per sending system, per link (what a receiver uses to count loss).
 //!
+//! - [`SimSigning`] is MAVLink 2 signing as ArduPilot does it: one key for every link (from
+//!   `--signing-key` or installed at run time by SETUP_SIGNING), everything sent is signed, and
+//!   while a key is set only frames signed with it (and newer than their stream's last) are
+//!   accepted, except RADIO_STATUS and RADIO, which ArduPilot's `accept_unsigned_callback`
+//!   lets through for radios that cannot sign. (ArduPilot also trusts its USB port, channel 0,
+//!   unsigned; the simulator has no such port.) Key files, timestamps and the replay table
+//!   are the workspace's `mavframe` crate, shared with the daemon.
+//!
 //! The framing is our own (a few lines) rather than mavlink-core's reader because the reader skips
 //! invalid candidates silently and we must count them.
 
 use std::fmt;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use mavframe::Signing;
+pub use mavframe::{SigningKey, Verdict};
 
 use mavlink::{calculate_crc, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
 
@@ -45,6 +57,7 @@ pub struct LinkCounters {
     parse_errors: AtomicU64,
     garbage_bytes: AtomicU64,
     dropped: AtomicU64,
+    signature_rejects: AtomicU64,
 }
 
 /// A copy of a link's counters at one instant.
@@ -64,6 +77,8 @@ pub struct CounterSnapshot {
     pub garbage_bytes: u64,
     /// Well-formed frames not delivered: fault injection (loss, cut), full queues, dead peers.
     pub dropped: u64,
+    /// Well-formed frames refused by signing (unsigned, wrong key, replayed).
+    pub signature_rejects: u64,
 }
 
 impl LinkCounters {
@@ -76,6 +91,7 @@ impl LinkCounters {
             parse_errors: self.parse_errors.load(Ordering::Relaxed),
             garbage_bytes: self.garbage_bytes.load(Ordering::Relaxed),
             dropped: self.dropped.load(Ordering::Relaxed),
+            signature_rejects: self.signature_rejects.load(Ordering::Relaxed),
         }
     }
 
@@ -96,6 +112,10 @@ impl LinkCounters {
         self.rx_frames.fetch_add(1, Ordering::Relaxed);
     }
 
+    fn add_signature_reject(&self) {
+        self.signature_rejects.fetch_add(1, Ordering::Relaxed);
+    }
+
     fn add_parse_error(&self) {
         self.parse_errors.fetch_add(1, Ordering::Relaxed);
     }
@@ -111,14 +131,15 @@ impl fmt::Display for CounterSnapshot {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "rx_frames={} rx_bytes={} tx_frames={} tx_bytes={} parse_errors={} garbage_bytes={} dropped={}",
+            "rx_frames={} rx_bytes={} tx_frames={} tx_bytes={} parse_errors={} garbage_bytes={} dropped={} signature_rejects={}",
             self.rx_frames,
             self.rx_bytes,
             self.tx_frames,
             self.tx_bytes,
             self.parse_errors,
             self.garbage_bytes,
-            self.dropped
+            self.dropped,
+            self.signature_rejects
         )
     }
 }
@@ -174,6 +195,15 @@ impl Decoder {
 
     /// The next valid message, or `None` when more bytes are needed.
     pub fn next_frame(&mut self, counters: &LinkCounters) -> Option<Frame> {
+        self.next_frame_signed(counters, None)
+    }
+
+    /// [`next_frame`](Self::next_frame), refusing frames `signing` does not accept.
+    pub fn next_frame_signed(
+        &mut self,
+        counters: &LinkCounters,
+        signing: Option<&SimSigning>,
+    ) -> Option<Frame> {
         loop {
             let avail = &self.buf[self.start..];
             let Some(offset) = avail.iter().position(|&b| b == STX_V1 || b == STX_V2) else {
@@ -184,8 +214,12 @@ impl Decoder {
             };
             counters.add_garbage(offset);
             self.start += offset;
-            match self.try_frame_at_start() {
+            match self.try_frame_at_start(signing) {
                 Candidate::Incomplete => return None,
+                Candidate::Refused(len) => {
+                    counters.add_signature_reject();
+                    self.start += len;
+                }
                 Candidate::Reject => {
                     counters.add_parse_error();
                     counters.add_garbage(1);
@@ -205,7 +239,7 @@ impl Decoder {
         }
     }
 
-    fn try_frame_at_start(&self) -> Candidate {
+    fn try_frame_at_start(&self, signing: Option<&SimSigning>) -> Candidate {
         let c = &self.buf[self.start..];
         let v2 = c[0] == STX_V2;
         let header_len = if v2 { V2_HEADER } else { V1_HEADER };
@@ -237,6 +271,11 @@ impl Decoder {
         if actual != expected {
             return Candidate::Reject;
         }
+        if let Some(sg) = signing {
+            if !sg.accepts(&c[..frame_len], msgid) {
+                return Candidate::Refused(frame_len);
+            }
+        }
         let version = if v2 {
             MavlinkVersion::V2
         } else {
@@ -267,24 +306,39 @@ enum Candidate {
     Reject,
     /// A CRC-valid frame whose payload the dialect cannot parse: skip it whole.
     Unparsable(usize),
+    /// A CRC-valid frame that signing refuses: skip it whole.
+    Refused(usize),
     Good(usize, Box<Frame>),
 }
 
-/// MAVLink 2 encoder for one link: sequence numbers per sending system id.
+/// MAVLink 2 encoder for one link: sequence numbers per sending system id, signed while
+/// its [`SimSigning`] has a key.
 #[derive(Debug, Clone)]
 pub struct Encoder {
     seq: [u8; 256],
+    signing: Option<Arc<SimSigning>>,
 }
 
 impl Default for Encoder {
     fn default() -> Self {
-        Encoder { seq: [0; 256] }
+        Encoder {
+            seq: [0; 256],
+            signing: None,
+        }
     }
 }
 
 impl Encoder {
     pub fn new() -> Encoder {
         Encoder::default()
+    }
+
+    /// An encoder that signs while `signing` has a key.
+    pub fn with_signing(signing: Arc<SimSigning>) -> Encoder {
+        Encoder {
+            signing: Some(signing),
+            ..Encoder::default()
+        }
     }
 
     /// Append one v2 frame for `msg` sent by (sysid, compid); returns its length.
@@ -299,8 +353,98 @@ impl Encoder {
         let mut raw = MAVLinkV2MessageRaw::new();
         raw.serialize_message(header, msg);
         let bytes = raw.raw_bytes();
+        if let Some(signed) = self.signing.as_ref().and_then(|s| s.sign(bytes)) {
+            out.extend_from_slice(&signed);
+            return signed.len();
+        }
         out.extend_from_slice(bytes);
         bytes.len()
+    }
+}
+
+/// RADIO_STATUS and RADIO: what ArduPilot accepts unsigned while signing is on.
+pub const ACCEPT_UNSIGNED: [u32; 2] = [109, 166];
+
+/// The simulator's signing key and state, shared by all its links (see the module doc).
+#[derive(Default)]
+pub struct SimSigning {
+    /// Whether a key is set (read on every frame without taking the lock).
+    on: AtomicBool,
+    state: Mutex<Option<Signing>>,
+}
+
+impl fmt::Debug for SimSigning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("SimSigning")
+            .field("on", &self.is_on())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Two handles are equal when they are the same store (links share one).
+impl PartialEq for SimSigning {
+    fn eq(&self, other: &Self) -> bool {
+        std::ptr::eq(self, other)
+    }
+}
+
+impl SimSigning {
+    /// A store with this key (or none: unsigned until SETUP_SIGNING installs one).
+    pub fn new(key: Option<SigningKey>) -> SimSigning {
+        let s = SimSigning::default();
+        if let Some(k) = key {
+            s.install(Some(Signing::new(k, 0)));
+        }
+        s
+    }
+
+    fn state(&self) -> MutexGuard<'_, Option<Signing>> {
+        // A key, a counter and a table: usable whatever a panicking holder left.
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn install(&self, signing: Option<Signing>) {
+        let mut st = self.state();
+        self.on.store(signing.is_some(), Ordering::Relaxed);
+        *st = signing;
+    }
+
+    /// Whether a key is set.
+    pub fn is_on(&self) -> bool {
+        self.on.load(Ordering::Relaxed)
+    }
+
+    /// SETUP_SIGNING, as ArduPilot's `handle_setup_signing`: the key and initial timestamp
+    /// take effect on every link at once; an all-zero key with timestamp 0 turns signing off.
+    pub fn setup(&self, secret_key: [u8; 32], initial_timestamp: u64) {
+        if initial_timestamp == 0 && secret_key == [0u8; 32] {
+            self.install(None);
+        } else {
+            let key = SigningKey::from_bytes(secret_key);
+            self.install(Some(
+                Signing::new(key, 0).with_initial_timestamp(initial_timestamp),
+            ));
+        }
+    }
+
+    /// Receive check of one complete, CRC-valid frame of message id `msgid`.
+    pub fn accepts(&self, frame: &[u8], msgid: u32) -> bool {
+        if !self.is_on() {
+            return true;
+        }
+        let verdict = match self.state().as_mut() {
+            Some(s) => s.verify(frame),
+            None => return true,
+        };
+        verdict == Verdict::Signed || ACCEPT_UNSIGNED.contains(&msgid)
+    }
+
+    /// Signs a frame while a key is set (`None`: send it as it is).
+    pub fn sign(&self, frame: &[u8]) -> Option<Vec<u8>> {
+        if !self.is_on() {
+            return None;
+        }
+        self.state().as_mut()?.sign(frame)
     }
 }
 

@@ -252,6 +252,16 @@ impl SimVehicle {
             },
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => self.local_target(now_us, sender, d),
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => self.global_target(now_us, sender, d),
+            // ArduPilot's handle_setup_signing refuses while armed; otherwise the message goes
+            // back to the links, which install the key on all of them (sim/src/links.rs).
+            MavMessage::SETUP_SIGNING(_) if self.ap.armed() => out.push(Outgoing {
+                dest: Dest::All,
+                msg: statustext(Severity::Warning, "ERROR: Won't setup signing when armed"),
+            }),
+            MavMessage::SETUP_SIGNING(_) => out.push(Outgoing {
+                dest: Dest::All,
+                msg: msg.clone(),
+            }),
             MavMessage::PARAM_REQUEST_LIST(_) => {
                 for i in 0..self.ap.params().len() {
                     if let Some(m) = self.param_value(i) {
