@@ -131,7 +131,7 @@ class Daemon:
 
 
 def daemon_args(mission, links=(), gcs=(), log_dir=None, sysid=None, autostart=False,
-                exit_when_done=False, duration=None, extra=()):
+                exit_when_done=False, duration=None, signing_key=None, extra=()):
     args = ["run", str(mission)]
     for spec in links:
         args += ["--link", spec]
@@ -147,6 +147,8 @@ def daemon_args(mission, links=(), gcs=(), log_dir=None, sysid=None, autostart=F
         args.append("--exit-when-done")
     if duration is not None:
         args += ["--duration", duration]
+    if signing_key is not None:
+        args += ["--signing-key", signing_key]
     return args + list(extra)
 
 
@@ -190,26 +192,30 @@ class Patrol:
 @pytest.fixture
 def patrol(sim_factory, daemon_factory):
     """`start(mission, vehicles=N, flavor=..., speedup=..., per_vehicle_links=False,
-    sim_args=(), **daemon_kw)`: a simulator with TCP servers on free ports and a control
-    port, and a daemon connected to them with a GCS endpoint on a free port.
+    sim_args=(), signing_key=None, **daemon_kw)`: a simulator with TCP servers on free ports
+    and a control port, and a daemon connected to them with a GCS endpoint on a free port.
+    With `signing_key` (a passphrase file) both sign with it (`--signing-key`).
 
     SPEEDUP (5) is as fast as a shared 2-core host allows: there a 100 ms stall of the
     daemon is common, which at 10x is a simulated second without setpoints (PX4 leaves
     OFFBOARD; any vehicle falls a metre or two behind and cuts a corner)."""
 
     def start(mission, vehicles=1, flavor="ardupilot", speedup=None, per_vehicle_links=False,
-              sim_args=(), gcs=("tcpin:127.0.0.1:0",), **daemon_kw):
+              sim_args=(), gcs=("tcpin:127.0.0.1:0",), signing_key=None, **daemon_kw):
         links = (
             [a for i in range(vehicles) for a in ("--link-vehicle", f"{i + 1}=tcpin:127.0.0.1:0")]
             if per_vehicle_links
             else ["--link", "tcpin:127.0.0.1:0"]
         )
+        signed = ("--signing-key", signing_key) if signing_key is not None else ()
         sim = sim_factory(
             "--flavor", flavor, "--vehicles", vehicles, "--no-default-links", *links,
-            "--control", "tcpin:127.0.0.1:0", "--speedup", speedup or SPEEDUP, *sim_args,
+            "--control", "tcpin:127.0.0.1:0", "--speedup", speedup or SPEEDUP, *signed,
+            *sim_args,
         )
         specs = [f"tcpout:{h}:{p}" for h, p, _ in sim.endpoints("listening tcp")]
-        d = daemon_factory(mission, links=specs, gcs=list(gcs), **daemon_kw)
+        d = daemon_factory(mission, links=specs, gcs=list(gcs), signing_key=signing_key,
+                           **daemon_kw)
         return Patrol(sim, d)
 
     return start
