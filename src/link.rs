@@ -16,7 +16,8 @@
 //! let (hub, mut incoming) = Hub::open(HubConfig::new(SystemId(250)), &specs).await?;
 //! let tx = hub.handle();
 //! while let Some(rx) = incoming.recv().await {
-//!     println!("{} from {}/{} on {}", rx.msg_id, rx.header.system, rx.header.component, rx.link);
+//!     let h = rx.frame.header;
+//!     println!("{} from {}/{} on {}", rx.frame.msg_id, h.system, h.component, rx.link);
 //!     # let _ = &tx;
 //! }
 //! hub.shutdown().await;
@@ -44,8 +45,8 @@ use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use crate::mavio::{
-    encode_v2, ComponentId, DecodeCounts, Frame, FrameHeader, MavMessage, MavlinkVersion, RawFrame,
-    Signer, SigningSpec, SystemId, Target,
+    encode_v2, ComponentId, DecodeCounts, Frame, FrameHeader, MavMessage, RawFrame, Signer,
+    SigningSpec, SystemId, Target,
 };
 use crate::record::TlogSink;
 pub use router::{Decision, Router};
@@ -379,36 +380,15 @@ impl LinkStats {
 pub struct Received {
     /// The link it came in on.
     pub link: LinkId,
-    /// Sender system/component and sequence number.
-    pub header: FrameHeader,
-    /// MAVLink 1 or 2.
-    pub version: MavlinkVersion,
-    /// Message id (also for unknown ids).
-    pub msg_id: u32,
-    /// The parsed message, `None` if the id is unknown or the payload did not parse.
-    pub msg: Option<MavMessage>,
-    /// The exact frame bytes.
-    pub raw: RawFrame,
-    /// Whether it carried a MAVLink 2 signature (verified, if the link checks signatures).
-    pub signed: bool,
+    /// The frame: header, parsed message (if known), exact bytes, whether it was signed
+    /// (verified, if the link checks signatures).
+    pub frame: Frame,
 }
 
 impl Received {
-    fn new(link: LinkId, f: Frame) -> Self {
-        Self {
-            link,
-            header: f.header,
-            version: f.version,
-            msg_id: f.msg_id,
-            msg: f.msg,
-            raw: f.raw,
-            signed: f.signed,
-        }
-    }
-
     /// Routing target from the message's target fields (broadcast if unparsed).
     pub fn target(&self) -> Target {
-        self.msg.as_ref().map_or(Target::Broadcast, Target::of)
+        self.frame.target()
     }
 }
 
@@ -716,7 +696,15 @@ impl LinkCtx {
     /// Hands decoded frames to the hub; `false` once the hub is gone (the task should end).
     async fn deliver(&self, frames: Vec<Frame>) -> bool {
         for f in frames {
-            if self.to_hub.send(Received::new(self.id, f)).await.is_err() {
+            if self
+                .to_hub
+                .send(Received {
+                    link: self.id,
+                    frame: f,
+                })
+                .await
+                .is_err()
+            {
                 return false;
             }
         }
@@ -916,15 +904,17 @@ async fn route_loop(
     while let Some(rx) = from_links.recv().await {
         c.received.fetch_add(1, Ordering::Relaxed);
         if let Some(t) = &inner.tlog {
-            t.record(&rx.raw);
+            t.record(&rx.frame.raw);
         }
-        let decision = inner.router().incoming(rx.link, &rx.header, rx.target());
+        let decision = inner
+            .router()
+            .incoming(rx.link, &rx.frame.header, rx.target());
         if decision.echo {
             c.echoes.fetch_add(1, Ordering::Relaxed);
             continue;
         }
         for l in &decision.forward {
-            if inner.queue(*l, &rx.raw) {
+            if inner.queue(*l, &rx.frame.raw) {
                 c.forwarded.fetch_add(1, Ordering::Relaxed);
             }
         }

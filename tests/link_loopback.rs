@@ -101,8 +101,8 @@ async fn wait_until(what: &str, cond: impl Fn() -> bool) {
 }
 
 fn is_hb(r: &Received, sys: u8, custom: u32) -> bool {
-    r.header.system == SystemId(sys)
-        && matches!(&r.msg, Some(MavMessage::HEARTBEAT(h)) if h.custom_mode == custom)
+    r.frame.header.system == SystemId(sys)
+        && matches!(&r.frame.msg, Some(MavMessage::HEARTBEAT(h)) if h.custom_mode == custom)
 }
 
 /// A plain UDP peer: sends raw bytes, and decodes what it receives.
@@ -171,22 +171,25 @@ async fn udpin_udpout_round_trip_v1_v2_and_counters() {
     let bh = b.handle();
     bh.broadcast(&hb(7)).expect("udpout speaks first");
     let (got, _) = next_matching(&mut a_rx, "heartbeat at udpin", |r| is_hb(r, 251, 7)).await;
-    assert_eq!(got.version, MavlinkVersion::V2);
-    assert_eq!(got.header.component, ComponentId::ONBOARD_COMPUTER);
-    assert_eq!(got.header.sequence, 0);
+    assert_eq!(got.frame.version, MavlinkVersion::V2);
+    assert_eq!(got.frame.header.component, ComponentId::ONBOARD_COMPUTER);
+    assert_eq!(got.frame.header.sequence, 0);
 
     // Now the udpin knows its peer and replies reach the udpout.
     ah.broadcast(&hb(8)).expect("reply");
     let (got, _) = next_matching(&mut b_rx, "reply at udpout", |r| is_hb(r, 250, 8)).await;
-    assert_eq!(got.header.sequence, 1, "second frame of component 191");
+    assert_eq!(
+        got.frame.header.sequence, 1,
+        "second frame of component 191"
+    );
 
     // MAVLink 1 in: a raw v1 heartbeat from a plain socket.
     let peer = UdpPeer::new().await;
     let v1 = encode_v1(hdr(9, 1, 3), &hb(9)).expect("v1");
     peer.send(a_addr, &v1).await;
     let (got, _) = next_matching(&mut a_rx, "v1 heartbeat", |r| is_hb(r, 9, 9)).await;
-    assert_eq!(got.version, MavlinkVersion::V1);
-    assert_eq!(&got.raw[..], &v1[..], "raw bytes kept exactly");
+    assert_eq!(got.frame.version, MavlinkVersion::V1);
+    assert_eq!(&got.frame.raw[..], &v1[..], "raw bytes kept exactly");
 
     let sa = ah.link_stats(LinkId(0)).unwrap();
     assert_eq!(sa.packets_in, 2);
@@ -277,10 +280,10 @@ async fn garbage_between_frames_is_skipped_and_counted() {
 
     let (r1, skipped) = next_matching(&mut s_rx, "first frame", |r| is_hb(r, 3, 11)).await;
     assert!(skipped.is_empty());
-    assert_eq!(&r1.raw[..], &good1[..]);
+    assert_eq!(&r1.frame.raw[..], &good1[..]);
     let (r2, skipped) = next_matching(&mut s_rx, "v1 frame", |r| is_hb(r, 3, 12)).await;
     assert!(skipped.is_empty());
-    assert_eq!(r2.version, MavlinkVersion::V1);
+    assert_eq!(r2.frame.version, MavlinkVersion::V1);
     let (_, skipped) = next_matching(&mut s_rx, "frame after bad CRC", |r| is_hb(r, 3, 13)).await;
     assert!(
         skipped.is_empty(),
@@ -415,7 +418,7 @@ async fn routing_targeted_only_where_seen_broadcast_all_but_source() {
     assert!(
         skipped
             .iter()
-            .all(|r| !matches!(r.msg, Some(MavMessage::COMMAND_LONG(_)))),
+            .all(|r| !matches!(r.frame.msg, Some(MavMessage::COMMAND_LONG(_)))),
         "a command for vehicle 2 is not the daemon's"
     );
 
@@ -424,7 +427,7 @@ async fn routing_targeted_only_where_seen_broadcast_all_but_source() {
         .await;
     gcs.send(addr[2], &hb_of(255, 190, 302)).await;
     let (cmd_local, _) = next_matching(&mut local, "own command", |r| {
-        matches!(r.msg, Some(MavMessage::COMMAND_LONG(_)))
+        matches!(r.frame.msg, Some(MavMessage::COMMAND_LONG(_)))
     })
     .await;
     assert_eq!(cmd_local.link, LinkId(2));
@@ -487,7 +490,7 @@ async fn signed_link_accepts_only_signed_frames() {
     peer.send(a_addr, &signed).await;
     b.handle().broadcast(&hb(2)).expect("signed send");
     let (got, skipped) = next_matching(&mut a_rx, "signed heartbeat", |r| is_hb(r, 251, 2)).await;
-    assert!(got.signed);
+    assert!(got.frame.signed);
     assert!(
         skipped.iter().all(|r| is_hb(r, 8, 3)) && skipped.len() <= 1,
         "the unsigned frame and the replay must be dropped: {skipped:?}"
@@ -499,15 +502,15 @@ async fn signed_link_accepts_only_signed_frames() {
     .await;
     // The refusals are reported on STATUSTEXT (signed, so the other hub accepts it).
     let (text, _) = next_matching(&mut b_rx, "signing report", |r| {
-        matches!(&r.msg, Some(MavMessage::STATUSTEXT(_)))
+        matches!(&r.frame.msg, Some(MavMessage::STATUSTEXT(_)))
     })
     .await;
-    let Some(MavMessage::STATUSTEXT(t)) = &text.msg else {
+    let Some(MavMessage::STATUSTEXT(t)) = &text.frame.msg else {
         unreachable!()
     };
     let t = t.text.to_str().expect("ascii");
     assert_eq!(t, "link0 refused 1 unsigned 0 badsig 1 replay");
-    assert!(text.signed);
+    assert!(text.frame.signed);
     a.shutdown().await;
     b.shutdown().await;
 }

@@ -136,7 +136,7 @@ async fn hub_records_incoming_and_own_outgoing_traffic() {
         .await
         .expect("in time")
         .expect("frame");
-    assert_eq!(&got.raw[..], &incoming[..]);
+    assert_eq!(&got.frame.raw[..], &incoming[..]);
     let sent = hub
         .handle()
         .send(&setpoint(3.0))

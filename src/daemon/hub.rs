@@ -36,10 +36,10 @@ impl FleetIo for HubIo {
     async fn recv(&mut self) -> Option<Incoming> {
         loop {
             let r = self.rx.recv().await?;
-            if let Some(msg) = r.msg {
+            if let Some(msg) = r.frame.msg {
                 return Some(Incoming {
-                    sysid: r.header.system,
-                    compid: r.header.component,
+                    sysid: r.frame.header.system,
+                    compid: r.frame.header.component,
                     msg,
                 });
             }
