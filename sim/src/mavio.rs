@@ -631,6 +631,46 @@ mod tests {
     }
 
     #[test]
+    fn signing_like_ardupilot() {
+        let key = SigningKey::from_passphrase("abc").expect("valid");
+        let store = Arc::new(SimSigning::new(None));
+        let mut enc = Encoder::with_signing(store.clone());
+        let c = LinkCounters::default();
+        let mut bytes = Vec::new();
+        enc.encode(1, 1, &heartbeat(1), &mut bytes);
+        assert_eq!(bytes[2] & IFLAG_SIGNED, 0, "no key: unsigned");
+        // SETUP_SIGNING's key: everything sent is signed, unsigned frames are refused...
+        store.setup(*key.bytes(), 1);
+        let mut signed = Vec::new();
+        enc.encode(1, 1, &heartbeat(2), &mut signed);
+        assert_eq!(signed[2] & IFLAG_SIGNED, IFLAG_SIGNED);
+        let mut peer = Signing::new(key, 7);
+        assert_eq!(peer.verify(&signed), Verdict::Signed);
+        let mut dec = Decoder::new();
+        dec.push(&bytes, &c);
+        assert!(dec.next_frame_signed(&c, Some(&store)).is_none());
+        assert_eq!(c.snapshot().signature_rejects, 1);
+        // ...except RADIO_STATUS, and frames signed with the key.
+        let mut radio = Vec::new();
+        let rs = MavMessage::RADIO_STATUS(Default::default());
+        Encoder::new().encode(51, 68, &rs, &mut radio);
+        let good = peer.sign(&bytes).expect("signs");
+        dec.push(&radio, &c);
+        dec.push(&good, &c);
+        assert!(dec.next_frame_signed(&c, Some(&store)).is_some());
+        assert!(dec.next_frame_signed(&c, Some(&store)).is_some());
+        // The same signed frame again is a replay.
+        dec.push(&good, &c);
+        assert!(dec.next_frame_signed(&c, Some(&store)).is_none());
+        assert_eq!(c.snapshot().signature_rejects, 2);
+        // An all-zero key with timestamp 0 turns signing off.
+        store.setup([0; 32], 0);
+        assert!(!store.is_on());
+        dec.push(&bytes, &c);
+        assert!(dec.next_frame_signed(&c, Some(&store)).is_some());
+    }
+
+    #[test]
     fn partial_datagram_is_discarded() {
         let mut enc = Encoder::new();
         let mut bytes = Vec::new();
