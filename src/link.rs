@@ -711,6 +711,40 @@ impl LinkCtx {
         true
     }
 
+    /// Decodes bytes read from a stream (TCP, serial) and hands the frames to the hub;
+    /// `false` once the hub is gone (the task should end).
+    async fn receive_stream(&self, dec: &mut crate::mavio::FrameDecoder, bytes: &[u8]) -> bool {
+        self.stats.received_bytes(bytes.len());
+        dec.push(bytes);
+        let mut frames = Vec::new();
+        while let Some(f) = dec.next_frame() {
+            frames.push(f);
+        }
+        self.stats.add_decode(&dec.take_counts());
+        self.deliver(frames).await
+    }
+
+    /// Awaits `fut` (a reconnect delay, a connection attempt) while dropping, and counting,
+    /// what is queued for the link: nobody may wait on a link that is down, and stale
+    /// setpoints must not arrive in a burst later. `None` if the queue closed (the task
+    /// should end).
+    async fn dropping_until<F: std::future::Future>(
+        &self,
+        fut: F,
+        out: &mut mpsc::Receiver<RawFrame>,
+    ) -> Option<F::Output> {
+        tokio::pin!(fut);
+        loop {
+            tokio::select! {
+                r = &mut fut => return Some(r),
+                f = out.recv() => match f {
+                    None => return None,
+                    Some(_) => self.stats.dropped(),
+                },
+            }
+        }
+    }
+
     /// Applies this link's outgoing signing policy to a frame.
     fn outgoing(&self, raw: RawFrame) -> RawFrame {
         match &self.signer {

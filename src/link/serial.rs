@@ -53,16 +53,12 @@ pub(super) async fn run(
         let p = match port.take() {
             Some(p) => p,
             None => {
-                let wait = tokio::time::sleep(backoff);
-                tokio::pin!(wait);
-                loop {
-                    tokio::select! {
-                        _ = &mut wait => break,
-                        f = out.recv() => match f {
-                            None => return,
-                            Some(_) => ctx.stats.dropped(),
-                        },
-                    }
+                if ctx
+                    .dropping_until(tokio::time::sleep(backoff), &mut out)
+                    .await
+                    .is_none()
+                {
+                    return;
                 }
                 backoff = (backoff * 2).min(ctx.reconnect_max);
                 match open(path.clone(), baud).await {
@@ -112,14 +108,7 @@ async fn session(ctx: &LinkCtx, port: Port, out: &mut mpsc::Receiver<RawFrame>) 
                 None => return SessionEnd::PeerGone("reader stopped".into()),
                 Some(Err(e)) => return SessionEnd::PeerGone(e.to_string()),
                 Some(Ok(bytes)) => {
-                    ctx.stats.received_bytes(bytes.len());
-                    dec.push(&bytes);
-                    let mut frames = Vec::new();
-                    while let Some(f) = dec.next_frame() {
-                        frames.push(f);
-                    }
-                    ctx.stats.add_decode(&dec.take_counts());
-                    if !ctx.deliver(frames).await {
+                    if !ctx.receive_stream(&mut dec, &bytes).await {
                         return SessionEnd::Shutdown;
                     }
                 }

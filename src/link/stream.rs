@@ -32,14 +32,7 @@ where
             r = rd.read(&mut buf) => match r {
                 Ok(0) => return SessionEnd::PeerGone("closed by peer".into()),
                 Ok(n) => {
-                    ctx.stats.received_bytes(n);
-                    dec.push(&buf[..n]);
-                    let mut frames = Vec::new();
-                    while let Some(f) = dec.next_frame() {
-                        frames.push(f);
-                    }
-                    ctx.stats.add_decode(&dec.take_counts());
-                    if !ctx.deliver(frames).await {
+                    if !ctx.receive_stream(&mut dec, &buf[..n]).await {
                         return SessionEnd::Shutdown;
                     }
                 }

@@ -78,16 +78,8 @@ pub(super) async fn run_client(ctx: LinkCtx, addr: SocketAddr, mut out: mpsc::Re
     let mut backoff = ctx.reconnect_min;
     loop {
         let attempt = tokio::time::timeout(CONNECT_TIMEOUT, TcpStream::connect(addr));
-        tokio::pin!(attempt);
-        let conn = loop {
-            tokio::select! {
-                r = &mut attempt => break r,
-                // Nobody may wait on us while we connect: drain and drop.
-                f = out.recv() => match f {
-                    None => return,
-                    Some(_) => ctx.stats.dropped(),
-                },
-            }
+        let Some(conn) = ctx.dropping_until(attempt, &mut out).await else {
+            return;
         };
         match conn {
             Ok(Ok(sock)) => {
@@ -108,16 +100,12 @@ pub(super) async fn run_client(ctx: LinkCtx, addr: SocketAddr, mut out: mpsc::Re
             Ok(Err(e)) => log.err(&ctx.name, "cannot connect", &e),
             Err(_) => log.err(&ctx.name, "cannot connect", &"timed out"),
         }
-        let wait = tokio::time::sleep(backoff);
-        tokio::pin!(wait);
-        loop {
-            tokio::select! {
-                _ = &mut wait => break,
-                f = out.recv() => match f {
-                    None => return,
-                    Some(_) => ctx.stats.dropped(),
-                },
-            }
+        if ctx
+            .dropping_until(tokio::time::sleep(backoff), &mut out)
+            .await
+            .is_none()
+        {
+            return;
         }
         backoff = (backoff * 2).min(ctx.reconnect_max);
     }
