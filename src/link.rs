@@ -16,7 +16,8 @@
 //! let (hub, mut incoming) = Hub::open(HubConfig::new(SystemId(250)), &specs).await?;
 //! let tx = hub.handle();
 //! while let Some(rx) = incoming.recv().await {
-//!     println!("{} from {}/{} on {}", rx.msg_id, rx.header.system, rx.header.component, rx.link);
+//!     let h = rx.frame.header;
+//!     println!("{} from {}/{} on {}", rx.frame.msg_id, h.system, h.component, rx.link);
 //!     # let _ = &tx;
 //! }
 //! hub.shutdown().await;
@@ -25,6 +26,7 @@
 
 pub mod router;
 mod serial;
+pub mod signing;
 mod stream;
 mod tcp;
 mod udp;
@@ -32,6 +34,7 @@ mod udp;
 use std::collections::HashMap;
 use std::fmt;
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::str::FromStr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -42,8 +45,8 @@ use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use crate::mavio::{
-    encode_v2, ComponentId, DecodeCounts, Frame, FrameHeader, MavMessage, MavlinkVersion, RawFrame,
-    Signer, SigningSpec, SystemId, Target,
+    encode_v2, ComponentId, DecodeCounts, Frame, FrameHeader, MavMessage, RawFrame, Signer,
+    SigningSpec, SystemId, Target,
 };
 use crate::record::TlogSink;
 pub use router::{Decision, Router};
@@ -110,6 +113,9 @@ pub enum LinkError {
     /// The hub has been shut down.
     #[error("the hub has shut down")]
     Closed,
+    /// A signing key file (`--signing-key`, `,key=FILE`) cannot be used.
+    #[error(transparent)]
+    SigningKey(mavframe::KeyError),
 }
 
 /// Where an endpoint talks.
@@ -137,8 +143,12 @@ pub enum Endpoint {
 pub struct EndpointSpec {
     /// Transport and address.
     pub endpoint: Endpoint,
-    /// Signing for this link (sign outgoing / verify incoming).
+    /// Signing for this link (sign outgoing / verify incoming); see [`signing::configure`].
     pub signing: Option<SigningSpec>,
+    /// `,unsigned`: with signing, still accept unsigned frames (forged/replayed never pass).
+    pub allow_unsigned: bool,
+    /// `,key=FILE`: this link's own key (a flight controller set up with SETUP_SIGNING).
+    pub key_file: Option<PathBuf>,
 }
 
 impl EndpointSpec {
@@ -170,13 +180,27 @@ impl FromStr for EndpointSpec {
 
 /// Parses `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpin:HOST:PORT`, `tcpout:HOST:PORT` or
 /// `serial:PATH:BAUD` (IPv6 hosts in brackets: `udpin:[::1]:14550`). Port 0 asks the OS.
+/// Options follow after commas, as in the simulator's specs: `,unsigned` (accept unsigned
+/// frames on a signed link) and `,key=FILE` (this link's own signing key).
 pub fn parse_endpoint(text: &str) -> Result<EndpointSpec, LinkError> {
     let bad = |reason: &str| LinkError::BadEndpoint {
         spec: text.to_string(),
         reason: reason.to_string(),
     };
-    let (scheme, rest) = text
-        .trim()
+    let mut parts = text.trim().split(',');
+    let head = parts.next().unwrap_or_default();
+    let mut allow_unsigned = false;
+    let mut key_file = None;
+    for opt in parts {
+        match opt.trim().split_once('=') {
+            None if opt.trim() == "unsigned" => allow_unsigned = true,
+            Some(("key", path)) if !path.trim().is_empty() => {
+                key_file = Some(PathBuf::from(path.trim()));
+            }
+            _ => return Err(bad(&format!("unknown option `{opt}` (unsigned, key=FILE)"))),
+        }
+    }
+    let (scheme, rest) = head
         .split_once(':')
         .ok_or_else(|| bad("expected KIND:ADDRESS, e.g. udpin:0.0.0.0:14550"))?;
     let host_port = |rest: &str| -> Result<String, LinkError> {
@@ -229,6 +253,8 @@ pub fn parse_endpoint(text: &str) -> Result<EndpointSpec, LinkError> {
     Ok(EndpointSpec {
         endpoint,
         signing: None,
+        allow_unsigned,
+        key_file,
     })
 }
 
@@ -244,6 +270,9 @@ pub struct LinkStats {
     garbage_bytes: AtomicU64,
     unknown_ids: AtomicU64,
     signature_rejects: AtomicU64,
+    unsigned_rejects: AtomicU64,
+    bad_signatures: AtomicU64,
+    replays: AtomicU64,
     drops: AtomicU64,
     peers: AtomicU64,
     connects: AtomicU64,
@@ -268,8 +297,14 @@ pub struct LinkStatsSnapshot {
     pub garbage_bytes: u64,
     /// Frames of unknown message id (forwarded raw).
     pub unknown_ids: u64,
-    /// Frames dropped by signature checks.
+    /// Frames dropped by signature checks (the sum of the next three).
     pub signature_rejects: u64,
+    /// Of which unsigned (or MAVLink 1) on a link that requires signatures.
+    pub unsigned_rejects: u64,
+    /// Of which signed with another key (or a malformed signature).
+    pub bad_signatures: u64,
+    /// Of which replays (timestamp not newer than the stream's last).
+    pub replays: u64,
     /// Outgoing frames dropped (queue full, no peer yet, disconnected, send error).
     pub drops: u64,
     /// Peers now: UDP peers within the timeout, TCP clients, 1 if a tcpout/serial is up.
@@ -292,6 +327,9 @@ impl LinkStats {
             garbage_bytes: g(&self.garbage_bytes),
             unknown_ids: g(&self.unknown_ids),
             signature_rejects: g(&self.signature_rejects),
+            unsigned_rejects: g(&self.unsigned_rejects),
+            bad_signatures: g(&self.bad_signatures),
+            replays: g(&self.replays),
             drops: g(&self.drops),
             peers: g(&self.peers),
             connects: g(&self.connects),
@@ -310,6 +348,9 @@ impl LinkStats {
         a(&self.garbage_bytes, c.garbage_bytes);
         a(&self.unknown_ids, c.unknown_ids);
         a(&self.signature_rejects, c.signature_rejects);
+        a(&self.unsigned_rejects, c.unsigned);
+        a(&self.bad_signatures, c.bad_signatures);
+        a(&self.replays, c.replays);
     }
 
     fn sent(&self, bytes: usize) {
@@ -339,36 +380,15 @@ impl LinkStats {
 pub struct Received {
     /// The link it came in on.
     pub link: LinkId,
-    /// Sender system/component and sequence number.
-    pub header: FrameHeader,
-    /// MAVLink 1 or 2.
-    pub version: MavlinkVersion,
-    /// Message id (also for unknown ids).
-    pub msg_id: u32,
-    /// The parsed message, `None` if the id is unknown or the payload did not parse.
-    pub msg: Option<MavMessage>,
-    /// The exact frame bytes.
-    pub raw: RawFrame,
-    /// Whether it carried a MAVLink 2 signature (verified, if the link checks signatures).
-    pub signed: bool,
+    /// The frame: header, parsed message (if known), exact bytes, whether it was signed
+    /// (verified, if the link checks signatures).
+    pub frame: Frame,
 }
 
 impl Received {
-    fn new(link: LinkId, f: Frame) -> Self {
-        Self {
-            link,
-            header: f.header,
-            version: f.version,
-            msg_id: f.msg_id,
-            msg: f.msg,
-            raw: f.raw,
-            signed: f.signed,
-        }
-    }
-
     /// Routing target from the message's target fields (broadcast if unparsed).
     pub fn target(&self) -> Target {
-        self.msg.as_ref().map_or(Target::Broadcast, Target::of)
+        self.frame.target()
     }
 }
 
@@ -679,11 +699,53 @@ impl LinkCtx {
     /// Hands decoded frames to the hub; `false` once the hub is gone (the task should end).
     async fn deliver(&self, frames: Vec<Frame>) -> bool {
         for f in frames {
-            if self.to_hub.send(Received::new(self.id, f)).await.is_err() {
+            if self
+                .to_hub
+                .send(Received {
+                    link: self.id,
+                    frame: f,
+                })
+                .await
+                .is_err()
+            {
                 return false;
             }
         }
         true
+    }
+
+    /// Decodes bytes read from a stream (TCP, serial) and hands the frames to the hub;
+    /// `false` once the hub is gone (the task should end).
+    async fn receive_stream(&self, dec: &mut crate::mavio::FrameDecoder, bytes: &[u8]) -> bool {
+        self.stats.received_bytes(bytes.len());
+        dec.push(bytes);
+        let mut frames = Vec::new();
+        while let Some(f) = dec.next_frame() {
+            frames.push(f);
+        }
+        self.stats.add_decode(&dec.take_counts());
+        self.deliver(frames).await
+    }
+
+    /// Awaits `fut` (a reconnect delay, a connection attempt) while dropping, and counting,
+    /// what is queued for the link: nobody may wait on a link that is down, and stale
+    /// setpoints must not arrive in a burst later. `None` if the queue closed (the task
+    /// should end).
+    async fn dropping_until<F: std::future::Future>(
+        &self,
+        fut: F,
+        out: &mut mpsc::Receiver<RawFrame>,
+    ) -> Option<F::Output> {
+        tokio::pin!(fut);
+        loop {
+            tokio::select! {
+                r = &mut fut => return Some(r),
+                f = out.recv() => match f {
+                    None => return None,
+                    Some(_) => self.stats.dropped(),
+                },
+            }
+        }
     }
 
     /// Applies this link's outgoing signing policy to a frame.
@@ -790,7 +852,12 @@ impl Hub {
                     (None, task)
                 }
             };
-            tracing::info!(link = %id, endpoint = %spec, local = ?local_addr, "link open");
+            let signing = match &spec.signing {
+                None => "off",
+                Some(s) if s.allow_unsigned => "signs, accepts unsigned",
+                Some(_) => "signs, requires signatures",
+            };
+            tracing::info!(link = %id, endpoint = %spec, local = ?local_addr, signing, "link open");
             tasks.push(task);
             router.add_link(id);
             slots.push(LinkSlot {
@@ -814,6 +881,9 @@ impl Hub {
             counters: HubCounters::default(),
             tlog: config.tlog,
         });
+        if endpoints.iter().any(|e| e.signing.is_some()) {
+            tasks.push(tokio::spawn(signing::report_refused(inner.clone())));
+        }
         tasks.push(tokio::spawn(route_loop(
             inner.clone(),
             from_links,
@@ -874,15 +944,17 @@ async fn route_loop(
     while let Some(rx) = from_links.recv().await {
         c.received.fetch_add(1, Ordering::Relaxed);
         if let Some(t) = &inner.tlog {
-            t.record(&rx.raw);
+            t.record(&rx.frame.raw);
         }
-        let decision = inner.router().incoming(rx.link, &rx.header, rx.target());
+        let decision = inner
+            .router()
+            .incoming(rx.link, &rx.frame.header, rx.target());
         if decision.echo {
             c.echoes.fetch_add(1, Ordering::Relaxed);
             continue;
         }
         for l in &decision.forward {
-            if inner.queue(*l, &rx.raw) {
+            if inner.queue(*l, &rx.frame.raw) {
                 c.forwarded.fetch_add(1, Ordering::Relaxed);
             }
         }
