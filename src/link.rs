@@ -966,7 +966,7 @@ async fn route_loop(
                 // A driven vehicle's telemetry is never dropped (a lost heartbeat would fake a
                 // lost link): wait for room. Anything else is dropped and counted.
                 Err(mpsc::error::TrySendError::Full(rx))
-                    if inner.router().is_watched(rx.header.system) =>
+                    if inner.router().is_watched(rx.frame.header.system) =>
                 {
                     if local.send(rx).await.is_ok() {
                         c.delivered.fetch_add(1, Ordering::Relaxed);
