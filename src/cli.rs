@@ -12,18 +12,19 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::mission::{self, MissionErrors, Validated};
+use crate::mission::MissionErrors;
 use crate::plan::Plan;
+use crate::preflight::Validated;
 
 /// Exit code for invalid input (a bad mission, bad arguments), as clap uses for usage errors.
 pub const EXIT_INVALID: u8 = 2;
 /// Exit code for runtime errors.
 pub const EXIT_RUNTIME: u8 = 1;
 
-/// The user gave something we cannot use: exit code 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct InvalidInput(pub String);
+pub use crate::error::InvalidInput;
+pub use run_cmd::RunArgs;
+
+mod run_cmd;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -55,8 +56,8 @@ pub enum Command {
     /// Report on a flight-log directory: tracking error, separation, coverage, with plots.
     Report(crate::report::ReportArgs),
     /// Run the daemon: fly MISSION through MAVLink links (see `run --help`).
-    #[command(long_about = crate::run::RUN_LONG_ABOUT)]
-    Run(crate::run::RunArgs),
+    #[command(long_about = run_cmd::RUN_LONG_ABOUT)]
+    Run(RunArgs),
     /// The simulator and the daemon on the built-in mission, then the report.
     Demo(crate::demo::DemoArgs),
 }
@@ -69,7 +70,7 @@ pub fn dispatch(cmd: &Command) -> Result<()> {
         Command::Analyze(a) => crate::analyze::run(a),
         Command::Plot(a) => crate::plot::run(a),
         Command::Report(a) => crate::report::run(a),
-        Command::Run(a) => crate::run::cli_run(a),
+        Command::Run(a) => run_cmd::run(a),
         Command::Demo(a) => crate::demo::run(a),
     }
 }
@@ -125,8 +126,8 @@ fn init_tracing(level: &str, json: bool) -> Result<()> {
 pub fn load_mission(path: &Path) -> Result<Validated> {
     let src = fs::read_to_string(path)
         .with_context(|| format!("cannot read mission {}", path.display()))?;
-    let v =
-        mission::validate(&src).with_context(|| format!("invalid mission {}", path.display()))?;
+    let v = crate::preflight::validate(&src)
+        .with_context(|| format!("invalid mission {}", path.display()))?;
     for w in &v.warnings {
         tracing::warn!("{w}");
     }
@@ -159,7 +160,7 @@ fn run_check(a: &CheckArgs) -> Result<()> {
     let src = fs::read_to_string(&a.mission)
         .with_context(|| format!("cannot read mission {}", a.mission.display()))?;
     let mut out = io::stdout().lock();
-    match mission::validate(&src) {
+    match crate::preflight::validate(&src) {
         Ok(v) => {
             if a.json {
                 writeln!(out, "[]")?;

@@ -347,7 +347,7 @@ pub fn progress_line(wall: Duration, s: &FleetStatus) -> String {
 /// The `demo` subcommand.
 pub fn run(a: &DemoArgs) -> Result<()> {
     if !(a.speedup.is_finite() && a.speedup > 0.0 && a.speedup <= 100.0) {
-        return Err(crate::cli::InvalidInput(format!(
+        return Err(crate::error::InvalidInput(format!(
             "--speedup must be in (0, 100], got {}",
             a.speedup
         ))

@@ -1,10 +1,11 @@
 //! Mission files: the TOML schema, its defaults, and validation.
 //!
 //! A mission is parsed in two stages. Serde reads the file into `Raw*` structs (every table
-//! `deny_unknown_fields`, so a typo is an error, never silently ignored); then [`validate`] checks
+//! `deny_unknown_fields`, so a typo is an error, never silently ignored); then [`parse`] checks
 //! every value against its allowed range, collecting *all* problems as [`MissionIssue`]s with a
-//! field path (`contour.r0`, `vehicle[2].id`), builds the typed [`Mission`], plans it, and checks
-//! what only the plan can show: divergence of the chaotic orbit, the geofence and separation.
+//! field path (`contour.r0`, `vehicle[2].id`), and builds the typed [`Mission`]. What only the
+//! plan can show (divergence of the chaotic orbit, the geofence, separation) is checked by
+//! [`crate::preflight`], which plans the mission.
 //! The schema is documented, field by field, in `docs/mission.md`.
 
 use std::collections::HashMap;
@@ -15,7 +16,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::chaos::{Henon, Lozi, MapKind, Ndmh, State};
 use crate::contour::{Contour, Station};
-use crate::plan::{self, Plan, PlanError, SeparationReport};
 use crate::timing::Limits;
 
 /// A MAVLink system id of a vehicle (1..=255). A newtype so it is never confused with an index.
@@ -197,19 +197,11 @@ pub struct Mission {
     pub vehicles: Vec<VehicleSpec>,
 }
 
-/// A mission that passed every check, with its plans and any warnings (policy `warn`).
-#[derive(Clone, Debug)]
-pub struct Validated {
-    pub mission: Mission,
-    pub plans: Vec<Plan>,
-    pub separation: Option<SeparationReport>,
-    pub warnings: Vec<MissionIssue>,
-}
-
 impl Mission {
-    /// Parses and fully validates a mission (including planning it).
+    /// Parses a mission and checks its fields ([`parse`]; the plan-level checks are
+    /// [`crate::preflight::validate`]'s).
     pub fn from_toml_str(s: &str) -> Result<Mission, MissionErrors> {
-        validate(s).map(|v| v.mission)
+        parse(s)
     }
 
     /// Stations of the mission's contour.
@@ -404,18 +396,19 @@ struct RawVehicle {
 // ---------------------------------------------------------------------------------------------
 // Issue collection helpers.
 
+/// Problems collected while checking a mission (also by [`crate::preflight`]).
 #[derive(Default)]
-struct Issues(Vec<MissionIssue>);
+pub(crate) struct Issues(pub(crate) Vec<MissionIssue>);
 
 impl Issues {
-    fn push(&mut self, path: impl Into<String>, message: impl Into<String>) {
+    pub(crate) fn push(&mut self, path: impl Into<String>, message: impl Into<String>) {
         self.0.push(MissionIssue {
             path: path.into(),
             message: message.into(),
         });
     }
 
-    fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.0.len()
     }
 
@@ -628,32 +621,22 @@ const SAFETY_TAKEOFF_ALT: Field =
 // ---------------------------------------------------------------------------------------------
 // Validation.
 
-/// Parses, validates and plans a mission; returns every problem found.
+/// Parses a mission and checks every field (schema, ranges, consistency); returns every
+/// problem found. The checks that need the plan (divergence, geofence, separation) are
+/// [`crate::preflight::validate`]'s.
 ///
 /// Problems of the file's syntax or types (toml stops at the first) are one issue; range and
-/// consistency problems are all collected; plan-level checks (divergence, geofence, separation)
-/// run only once the fields they depend on are valid.
-pub fn validate(src: &str) -> Result<Validated, MissionErrors> {
+/// consistency problems are all collected.
+pub fn parse(src: &str) -> Result<Mission, MissionErrors> {
     let raw: RawMission = toml::from_str(src).map_err(|e| MissionErrors {
         issues: vec![parse_issue(src, &e)],
     })?;
     let mut is = Issues::default();
     let mission = build(raw, &mut is);
-    let mission = match mission {
-        Some(m) if is.len() == 0 => m,
-        _ => return Err(MissionErrors { issues: is.0 }),
-    };
-    let mut warnings = Vec::new();
-    let (plans, separation) = check_plan(&mission, &mut is, &mut warnings);
-    if is.len() > 0 {
-        return Err(MissionErrors { issues: is.0 });
+    match mission {
+        Some(m) if is.len() == 0 => Ok(m),
+        _ => Err(MissionErrors { issues: is.0 }),
     }
-    Ok(Validated {
-        mission,
-        plans,
-        separation,
-        warnings,
-    })
 }
 
 fn build(raw: RawMission, is: &mut Issues) -> Option<Mission> {
@@ -1137,269 +1120,6 @@ fn build_vehicles(
     out
 }
 
-/// Plans the mission and checks what needs the plan: divergence, geofence, separation.
-fn check_plan(
-    m: &Mission,
-    is: &mut Issues,
-    warnings: &mut Vec<MissionIssue>,
-) -> (Vec<Plan>, Option<SeparationReport>) {
-    let stations = match m.stations() {
-        Ok(s) => s,
-        Err(e) => {
-            is.push("contour", format!("cannot place stations: {e}"));
-            return (Vec::new(), None);
-        }
-    };
-    check_homes_in_fence(m, is);
-    let before = is.len();
-    check_stations_in_fence(m, &stations, is);
-    let mut plans = Vec::with_capacity(m.vehicles.len());
-    for (i, r) in plan::plan_each(m, &stations).into_iter().enumerate() {
-        match r {
-            Ok(p) => plans.push(p),
-            Err(e) => {
-                is.push(plan_error_path(m, i, &e), e.to_string());
-            }
-        }
-    }
-    if plans.len() != m.vehicles.len() {
-        return (plans, None);
-    }
-    if is.len() > before {
-        // The stations are already outside the fence: no point repeating it per waypoint.
-        return (plans, None);
-    }
-    for p in &plans {
-        check_plan_in_fence(m, p, is);
-    }
-    let report = plan::separation(&plans, separation_dt(m));
-    if let Some(r) = &report {
-        if r.min_distance < m.safety.min_separation {
-            let (a, b) = (&m.vehicles[r.a], &m.vehicles[r.b]);
-            let issue = MissionIssue {
-                path: "safety.min_separation".into(),
-                message: format!(
-                    "vehicles {} (vehicle[{}]) and {} (vehicle[{}]) come {:.2} m apart at t = {:.2} s, below the minimum of {} m",
-                    a.id, r.a, b.id, r.b, r.min_distance, r.t, m.safety.min_separation
-                ),
-            };
-            match m.safety.separation_policy {
-                SeparationPolicy::Refuse => is.0.push(issue),
-                SeparationPolicy::Warn => {
-                    tracing::warn!(path = %issue.path, "{}", issue.message);
-                    warnings.push(issue);
-                }
-            }
-        }
-    }
-    (plans, report)
-}
-
-/// Sampling step of the separation check: fine enough that vehicles move a fraction of the
-/// separation between samples (the check refines around near-misses anyway).
-pub fn separation_dt(m: &Mission) -> f64 {
-    let v = m.timing.limits.max_speed.max(0.1);
-    (m.safety.min_separation.max(0.5) / (4.0 * v)).clamp(0.02, 0.5)
-}
-
-/// Names the field an operator should change for a planning error.
-fn plan_error_path(m: &Mission, i: usize, e: &PlanError) -> String {
-    match e {
-        PlanError::Diverged { .. } => {
-            let changed = changed_map_params(&m.map.kind);
-            match changed.first() {
-                Some(name) => format!("map.{name}"),
-                None => format!("vehicle[{i}].initial"),
-            }
-        }
-        PlanError::Timing { .. } => "timing".into(),
-        PlanError::Contour(_) => "contour".into(),
-    }
-}
-
-/// Map parameters that differ from the paper's defaults (the likely cause of a divergence).
-pub fn changed_map_params(kind: &MapKind) -> Vec<&'static str> {
-    let mut out = Vec::new();
-    let mut cmp = |name, v: f64, d: f64| {
-        if v != d {
-            out.push(name);
-        }
-    };
-    match kind {
-        MapKind::Ndmh(p) => {
-            let d = Ndmh::default();
-            cmp("u", p.u, d.u);
-            cmp("c", p.c, d.c);
-            cmp("k", p.k, d.k);
-            cmp("r", p.r, d.r);
-            cmp("d", p.d, d.d);
-        }
-        MapKind::Henon(p) => {
-            let d = Henon::default();
-            cmp("a", p.a, d.a);
-            cmp("b", p.b, d.b);
-        }
-        MapKind::Lozi(p) => {
-            let d = Lozi::default();
-            cmp("a", p.a, d.a);
-            cmp("b", p.b, d.b);
-        }
-    }
-    out
-}
-
-fn horizontal_radius(p: &Vector3<f64>) -> f64 {
-    p.x.hypot(p.y)
-}
-
-/// Fraction of `takeoff_alt` at which the daemon ends the take-off and may start the patrol
-/// (`vehicle.rs`, `State::TakingOff`): the lowest height above home a start can see.
-const TAKEOFF_DONE_FRACTION: f64 = 0.9;
-
-/// With `takeoff = true` the daemon starts each vehicle where its take-off leaves it, straight
-/// above its home, and refuses to start one outside the geofence (`SafetyLimits::contains` in
-/// `vehicle.rs`: horizontal distance from the axis ≤ max_radius, min_alt ≤ z ≤ max_alt). The
-/// same rule here, so that `check` fails what `run` could never start. Without take-off the
-/// vehicle starts wherever the operator flew it, which no file tells.
-fn check_homes_in_fence(m: &Mission, is: &mut Issues) {
-    let s = &m.safety;
-    if !s.takeoff {
-        return;
-    }
-    for (i, v) in m.vehicles.iter().enumerate() {
-        let Some(home) = v.home else { continue };
-        let path = format!("vehicle[{i}].home");
-        // The same expression as the daemon's fence test.
-        let r = (home.x * home.x + home.y * home.y).sqrt();
-        if r > s.max_radius {
-            is.push(
-                &path,
-                format!(
-                    "is {r:.2} m from the axis, outside the geofence radius {} m: the daemon \
-                     starts a vehicle above its home only inside the fence",
-                    s.max_radius
-                ),
-            );
-        }
-        let low = home.z + TAKEOFF_DONE_FRACTION * s.takeoff_alt;
-        let high = home.z + s.takeoff_alt;
-        if low < s.min_alt {
-            is.push(
-                &path,
-                format!(
-                    "take-off from z = {} m ends at z = {low:.2} m ({TAKEOFF_DONE_FRACTION} × \
-                     takeoff_alt {} m up), below the geofence floor {} m",
-                    home.z, s.takeoff_alt, s.min_alt
-                ),
-            );
-        }
-        if high > s.max_alt {
-            is.push(
-                &path,
-                format!(
-                    "take-off from z = {} m climbs to z = {high:.2} m (takeoff_alt {} m up), \
-                     above the geofence ceiling {} m",
-                    home.z, s.takeoff_alt, s.max_alt
-                ),
-            );
-        }
-    }
-}
-
-fn check_stations_in_fence(m: &Mission, stations: &[Station], is: &mut Issues) {
-    let s = &m.safety;
-    if let Some(st) = stations
-        .iter()
-        .find(|st| horizontal_radius(&st.position) > s.max_radius)
-    {
-        is.push(
-            "safety.max_radius",
-            format!(
-                "contour station {} is {:.2} m from the axis, outside the geofence radius {} m",
-                st.index,
-                horizontal_radius(&st.position),
-                s.max_radius
-            ),
-        );
-    }
-    if let Some(st) = stations.iter().find(|st| st.position.z < s.min_alt) {
-        is.push(
-            "safety.min_alt",
-            format!(
-                "contour station {} is at z = {:.2} m, below the geofence floor {} m",
-                st.index, st.position.z, s.min_alt
-            ),
-        );
-    }
-    if let Some(st) = stations.iter().find(|st| st.position.z > s.max_alt) {
-        is.push(
-            "safety.max_alt",
-            format!(
-                "contour station {} is at z = {:.2} m, above the geofence ceiling {} m",
-                st.index, st.position.z, s.max_alt
-            ),
-        );
-    }
-}
-
-/// The planned trajectory (waypoints and the curve between them, sampled at the stream rate)
-/// must stay inside the geofence: the daemon refuses setpoints outside it.
-fn check_plan_in_fence(m: &Mission, p: &Plan, is: &mut Issues) {
-    let s = &m.safety;
-    let dt = 1.0 / m.stream.rate_hz;
-    let n = (p.duration() / dt).ceil() as usize;
-    let mut worst_r: Option<(f64, f64)> = None;
-    let mut worst_lo: Option<(f64, f64)> = None;
-    let mut worst_hi: Option<(f64, f64)> = None;
-    let mut consider = |t: f64, pos: &Vector3<f64>| {
-        let r = horizontal_radius(pos);
-        if r > s.max_radius && worst_r.is_none_or(|(w, _)| r > w) {
-            worst_r = Some((r, t));
-        }
-        if pos.z < s.min_alt && worst_lo.is_none_or(|(w, _)| pos.z < w) {
-            worst_lo = Some((pos.z, t));
-        }
-        if pos.z > s.max_alt && worst_hi.is_none_or(|(w, _)| pos.z > w) {
-            worst_hi = Some((pos.z, t));
-        }
-    };
-    for (wp, &t) in p.waypoints().zip(p.trajectory.waypoint_times()) {
-        consider(t, &wp.pos);
-    }
-    for k in 0..=n {
-        let t = (k as f64 * dt).min(p.duration());
-        consider(t, &p.trajectory.sample(t).pos);
-    }
-    let who = format!("vehicle {}", p.vehicle_id);
-    if let Some((r, t)) = worst_r {
-        is.push(
-            "safety.max_radius",
-            format!(
-                "{who} reaches {r:.2} m from the axis at t = {t:.2} s (contour ± scaled map band), outside the geofence radius {} m",
-                s.max_radius
-            ),
-        );
-    }
-    if let Some((z, t)) = worst_lo {
-        is.push(
-            "safety.min_alt",
-            format!(
-                "{who} goes down to z = {z:.2} m at t = {t:.2} s, below the geofence floor {} m",
-                s.min_alt
-            ),
-        );
-    }
-    if let Some((z, t)) = worst_hi {
-        is.push(
-            "safety.max_alt",
-            format!(
-                "{who} climbs to z = {z:.2} m at t = {t:.2} s, above the geofence ceiling {} m",
-                s.max_alt
-            ),
-        );
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // Parse errors: name the field.
 
@@ -1587,7 +1307,7 @@ home = [0, -40, 0]
 "#;
 
     fn issues(src: &str) -> Vec<MissionIssue> {
-        match validate(src) {
+        match parse(src) {
             Ok(_) => Vec::new(),
             Err(e) => e.issues,
         }
@@ -1595,8 +1315,8 @@ home = [0, -40, 0]
 
     #[test]
     fn minimal_mission_is_valid_with_defaults() {
-        let v = validate(MINIMAL).map_err(|e| e.to_string());
-        let v = v.as_ref().map(|v| &v.mission);
+        let v = parse(MINIMAL).map_err(|e| e.to_string());
+        let v = v.as_ref();
         let m = match v {
             Ok(m) => m,
             Err(e) => panic!("{e}"),
@@ -1674,54 +1394,5 @@ home = [0, -40, 0]
             .flat_map(|m| m.vehicles.iter().map(|v| v.phase))
             .collect();
         assert_eq!(phases, vec![0, 3, 6, 9]);
-    }
-
-    /// `run` takes off above each home and refuses a start outside the fence: `check` must
-    /// fail the same homes, with the distance and the limit in the message.
-    #[test]
-    fn homes_must_be_inside_the_fence_when_the_daemon_takes_off() {
-        let fenced = |safety: &str, home: &str| {
-            MINIMAL.replace(
-                "home = [0, -40, 0]",
-                &format!("home = {home}\n[safety]\n{safety}"),
-            )
-        };
-        let take_off = "takeoff = true\nmax_radius = 30.0\nmax_alt = 40.0";
-        // 40 m from the axis, fence 30 m.
-        let is = issues(&fenced(take_off, "[0, -40, 0]"));
-        assert_eq!(is.len(), 1, "{is:?}");
-        assert_eq!(is[0].path, "vehicle[0].home");
-        assert!(
-            is[0].message.contains("40.00 m") && is[0].message.contains("radius 30 m"),
-            "{}",
-            is[0].message
-        );
-        // On the fence itself is inside, as for the daemon (r <= max_radius).
-        assert!(issues(&fenced(take_off, "[18, -24, 0]")).is_empty());
-        // Take-off from 10 m down ends at 0.9 * 5 - 10 = -5.5 m, below the 2 m floor.
-        let is = issues(&fenced(take_off, "[0, -20, -10]"));
-        assert_eq!(is.len(), 1, "{is:?}");
-        assert_eq!(is[0].path, "vehicle[0].home");
-        assert!(
-            is[0].message.contains("-5.50 m") && is[0].message.contains("floor 2 m"),
-            "{}",
-            is[0].message
-        );
-        // Take-off from a 38 m roof climbs to 43 m, above the 40 m ceiling.
-        let is = issues(&fenced(take_off, "[0, -20, 38]"));
-        assert_eq!(is.len(), 1, "{is:?}");
-        assert!(is[0].message.contains("ceiling 40 m"), "{}", is[0].message);
-        // Without take-off the vehicle starts wherever the operator flew it: no home rule.
-        assert!(issues(&fenced("max_radius = 30.0", "[0, -40, 0]")).is_empty());
-    }
-
-    #[test]
-    fn divergence_names_the_changed_parameter() {
-        let src = MINIMAL
-            .replace("scale = 1.0", "scale = 1.0\nu = 0.99")
-            .replace("transient = 100", "transient = 49000");
-        let is = issues(&src);
-        assert_eq!(is.len(), 1, "{is:?}");
-        assert_eq!(is[0].path, "map.u");
     }
 }

@@ -29,6 +29,9 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::mavio::{Frame, FrameDecoder, RawFrame};
 
+mod sink;
+pub use sink::{FlightLogError, FlightLogs, ROW_BATCH};
+
 /// Errors of recording and reading logs.
 #[derive(Debug, Error)]
 pub enum RecordError {

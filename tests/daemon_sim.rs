@@ -16,7 +16,8 @@ use hyperpatrol::mavio::{encode_v2, FrameDecoder, FrameHeader, MavMessage};
 use hyperpatrol::mavio::{ComponentId, SystemId};
 use hyperpatrol::record::{read_flight_log, read_tlog};
 use hyperpatrol::report::{vehicle_log_file, Source, TLOG_FILE};
-use hyperpatrol::run::{vehicle_config, Finish, StopReason};
+use hyperpatrol::run::{Finish, StopReason};
+use hyperpatrol::vehicle::VehicleConfig;
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
 
@@ -71,7 +72,7 @@ fn bounce_cycle(flavor: Flavor, name: &str) {
     // out on the wire (every SET_POSITION_TARGET_LOCAL_NED of the daemon in the tlog).
     let mut logged = 0;
     for (i, v) in m.vehicles.iter().enumerate() {
-        let fence = vehicle_config(m, i).map(|c| c.safety);
+        let fence = VehicleConfig::from_mission(m, i).map(|c| c.safety);
         let fence = fence.unwrap_or_else(|| panic!("no config for vehicle {i}"));
         let rows = read_flight_log(f.dir.join(vehicle_log_file(&ids, i)))
             .unwrap_or_else(|e| panic!("{e}"));
@@ -96,7 +97,7 @@ fn bounce_cycle(flavor: Flavor, name: &str) {
             .iter()
             .position(|v| v.id.0 == sp.target_system)
             .unwrap_or_else(|| panic!("setpoint for unknown vehicle {}", sp.target_system));
-        let cfg = vehicle_config(m, i).unwrap_or_else(|| panic!("no config for {i}"));
+        let cfg = VehicleConfig::from_mission(m, i).unwrap_or_else(|| panic!("no config for {i}"));
         let ned = Vector3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z));
         let enu = cfg.home_enu + ned_to_enu(ned);
         assert!(cfg.safety.contains(&enu), "sent setpoint {enu:?}");

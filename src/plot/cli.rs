@@ -89,7 +89,7 @@ pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
             let src = std::fs::read_to_string(p)
                 .with_context(|| format!("cannot read mission {}", p.display()))?;
             Some(
-                crate::mission::validate(&src)
+                crate::preflight::validate(&src)
                     .with_context(|| format!("invalid mission {}", p.display()))?,
             )
         }

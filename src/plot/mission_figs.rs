@@ -154,7 +154,7 @@ mod tests {
 
     #[test]
     fn contour_and_fleet_figures_from_a_real_mission() {
-        let v = crate::mission::validate(MISSION).unwrap();
+        let v = crate::preflight::validate(MISSION).unwrap();
         let stations = v.mission.stations().unwrap();
         let contour: Vec<[f64; 3]> = v
             .mission
