@@ -16,7 +16,7 @@ pub mod hub;
 pub mod params;
 
 pub use component::{
-    ComponentAction, DaemonComponent, FleetAction, Target, DAEMON_COMPONENT, DEFAULT_DAEMON_SYSID,
+    ComponentAction, DaemonComponent, FleetAction, Vehicles, DAEMON_COMPONENT, DEFAULT_DAEMON_SYSID,
 };
 pub use hub::HubIo;
 pub use params::{Param, ParamError, Settings, YawMode};
@@ -429,12 +429,12 @@ impl Fleet {
             FleetAction::Start(t) => (t, VehicleCommand::Start),
             FleetAction::Pause(t) => (t, VehicleCommand::Pause),
             FleetAction::Continue(t) => (t, VehicleCommand::Continue),
-            FleetAction::Stop(a) => (Target::All, VehicleCommand::Stop(a)),
+            FleetAction::Stop(a) => (Vehicles::All, VehicleCommand::Stop(a)),
         };
         let ids: Vec<SystemId> = match target {
-            Target::All => self.vehicles.keys().copied().collect(),
-            Target::Vehicle(id) if self.vehicles.contains_key(&id) => vec![id],
-            Target::Vehicle(id) => {
+            Vehicles::All => self.vehicles.keys().copied().collect(),
+            Vehicles::One(id) if self.vehicles.contains_key(&id) => vec![id],
+            Vehicles::One(id) => {
                 self.outputs.push(FleetOutput::Send(statustext(
                     mav::MavSeverity::MAV_SEVERITY_WARNING,
                     &format!("no vehicle {}", id.0),

@@ -11,6 +11,10 @@
 //! - `MAV_CMD_NAV_LAND` (21) / `MAV_CMD_NAV_RETURN_TO_LAUNCH` (20) / `MAV_CMD_NAV_LOITER_UNLIM`
 //!   (17) addressed to the daemon: stop the patrol and land / RTL / hold, on all vehicles.
 //! - Anything else addressed to the daemon: MAV_RESULT_UNSUPPORTED.
+//!
+//! The daemon has no MAVLink FTP server: every FTP request addressed to it gets a NAK with
+//! MAV_FTP_ERR_UNKNOWNCOMMAND at once, so that MAVProxy or QGC fall back to the parameter
+//! protocol instead of waiting for their FTP download to time out.
 
 use super::params::{Param, ParamError, Settings, PARAMS};
 use crate::vehicle::{ComponentId, EndAction, MavMessage, SystemId};
@@ -21,24 +25,25 @@ pub const DAEMON_COMPONENT: ComponentId = ComponentId(191);
 /// The default system id of the daemon: not a vehicle (1..) and not a GCS (255, 245).
 pub const DEFAULT_DAEMON_SYSID: SystemId = SystemId(199);
 
-/// Which vehicles a fleet command addresses.
+/// Which vehicles a fleet command addresses (not to be confused with `mavio::Target`, whom a
+/// frame is addressed to).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Target {
+pub enum Vehicles {
     /// Every vehicle of the mission.
     All,
     /// One vehicle.
-    Vehicle(SystemId),
+    One(SystemId),
 }
 
 /// A command for the fleet, parsed from COMMAND_LONG/COMMAND_INT.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FleetAction {
     /// Start (or explicitly resume) the patrol.
-    Start(Target),
+    Start(Vehicles),
     /// Pause.
-    Pause(Target),
+    Pause(Vehicles),
     /// Continue.
-    Continue(Target),
+    Continue(Vehicles),
     /// Stop and run an end action.
     Stop(EndAction),
 }
@@ -78,11 +83,11 @@ pub struct DaemonComponent {
     shares_vehicle_sysid: bool,
 }
 
-fn vehicle_param(p: f32) -> Target {
+fn vehicle_param(p: f32) -> Vehicles {
     if p.is_finite() && (1.0..=255.0).contains(&p) {
-        Target::Vehicle(SystemId(p.round() as u8))
+        Vehicles::One(SystemId(p.round() as u8))
     } else {
-        Target::All
+        Vehicles::All
     }
 }
 
@@ -94,6 +99,41 @@ fn param_name(id: &mavlink::types::CharArray<16>) -> String {
     let bytes: &[u8] = id.as_ref();
     let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
     String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+/// MAVLink FTP payload header: seq_number (u16 LE), session, opcode, size, req_opcode,
+/// burst_complete, padding, offset (u32 LE); data from byte 12.
+const FTP_HEADER_LEN: usize = 12;
+/// FTP opcodes of the replies (MAV_FTP_OPCODE_ACK, MAV_FTP_OPCODE_NAK).
+const FTP_OPCODE_ACK: u8 = 128;
+const FTP_OPCODE_NAK: u8 = 129;
+/// MAV_FTP_ERR_UNKNOWNCOMMAND: what a component without an FTP server answers.
+const FTP_ERR_UNKNOWN_COMMAND: u8 = 7;
+
+/// The NAK for an FTP request (`None` for a reply, which must never be answered: two
+/// FTP-less components would otherwise NAK each other's NAKs forever).
+fn ftp_nak(to: Requester, request: &[u8]) -> Option<MavMessage> {
+    let header = request.get(..FTP_HEADER_LEN)?;
+    let opcode = header[3];
+    if opcode >= FTP_OPCODE_ACK {
+        return None;
+    }
+    let seq = u16::from_le_bytes([header[0], header[1]]).wrapping_add(1);
+    let mut payload = [0u8; 251];
+    payload[..2].copy_from_slice(&seq.to_le_bytes());
+    payload[2] = header[2]; // session
+    payload[3] = FTP_OPCODE_NAK;
+    payload[4] = 1; // size: the error code only
+    payload[5] = opcode; // req_opcode
+    payload[FTP_HEADER_LEN] = FTP_ERR_UNKNOWN_COMMAND;
+    Some(MavMessage::FILE_TRANSFER_PROTOCOL(
+        mav::FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system: to.0 .0,
+            target_component: to.1 .0,
+            payload,
+        },
+    ))
 }
 
 impl DaemonComponent {
@@ -219,6 +259,13 @@ impl DaemonComponent {
             {
                 self.command(from, c.command, [c.param1, c.param2, c.param3])
             }
+            MavMessage::FILE_TRANSFER_PROTOCOL(f)
+                if self.for_me(f.target_system, f.target_component, false) =>
+            {
+                ftp_nak(from, &f.payload)
+                    .map(|m| vec![ComponentAction::Reply(m)])
+                    .unwrap_or_default()
+            }
             _ => Vec::new(),
         }
     }
@@ -243,7 +290,7 @@ impl DaemonComponent {
             }
             C::MAV_CMD_OVERRIDE_GOTO => {
                 if p[0] == 1.0 {
-                    Some(FleetAction::Continue(Target::All))
+                    Some(FleetAction::Continue(Vehicles::All))
                 } else {
                     Some(FleetAction::Stop(EndAction::Hold))
                 }
@@ -326,7 +373,7 @@ mod tests {
             vec![ComponentAction::Fleet {
                 command: mav::MavCmd::MAV_CMD_MISSION_START,
                 requester: gcs,
-                action: FleetAction::Start(Target::All),
+                action: FleetAction::Start(Vehicles::All),
             }]
         );
         let MavMessage::COMMAND_ACK(a) = DaemonComponent::ack(
@@ -348,5 +395,49 @@ mod tests {
             d.target_component = 1;
         }
         assert!(c.handle((SystemId(255), ComponentId(190)), &msg).is_empty());
+    }
+
+    /// An FTP OpenFileRO (what MAVProxy sends for `@PARAM/param.pck`) gets a NAK at once:
+    /// the same session, seq + 1, req_opcode = OpenFileRO, one data byte UnknownCommand; a
+    /// NAK sent to the daemon is not answered, nor is FTP for another component.
+    #[test]
+    fn ftp_requests_get_a_nak_and_replies_get_nothing() {
+        let mut c = component();
+        let mut payload = [0u8; 251];
+        payload[..2].copy_from_slice(&41u16.to_le_bytes());
+        payload[2] = 3; // session
+        payload[3] = 4; // OpenFileRO
+        let path = b"@PARAM/param.pck";
+        payload[4] = path.len() as u8;
+        payload[12..12 + path.len()].copy_from_slice(path);
+        let request = |payload, target_component| {
+            MavMessage::FILE_TRANSFER_PROTOCOL(mav::FILE_TRANSFER_PROTOCOL_DATA {
+                target_network: 0,
+                target_system: 199,
+                target_component,
+                payload,
+            })
+        };
+        let out = c.handle((SystemId(255), ComponentId(190)), &request(payload, 191));
+        let [ComponentAction::Reply(MavMessage::FILE_TRANSFER_PROTOCOL(nak))] = out.as_slice()
+        else {
+            panic!("expected one FTP reply, got {out:?}");
+        };
+        assert_eq!((nak.target_system, nak.target_component), (255, 190));
+        let p = &nak.payload;
+        assert_eq!(u16::from_le_bytes([p[0], p[1]]), 42);
+        assert_eq!((p[2], p[3], p[4], p[5]), (3, 129, 1, 4));
+        assert_eq!(p[12], 7);
+        // The NAK itself, sent back to the daemon: no answer.
+        assert!(c
+            .handle(
+                (SystemId(255), ComponentId(190)),
+                &request(nak.payload, 191)
+            )
+            .is_empty());
+        // FTP for the autopilot of the same system: not ours.
+        assert!(c
+            .handle((SystemId(255), ComponentId(190)), &request(payload, 1))
+            .is_empty());
     }
 }
