@@ -323,6 +323,8 @@ pub struct VehicleReport {
 pub struct FleetReport {
     /// The clock of `separation.t`.
     pub clock: Clock,
+    /// The first position sample of any vehicle on that clock (mission time 0 of the text).
+    pub start: Option<f64>,
     /// Closest approach of two vehicles (system ids), if two vehicles overlap in time.
     pub separation: Option<Separation<u8>>,
     /// `safety.min_separation`.
@@ -721,9 +723,14 @@ pub fn analyze(
         .collect();
     let refs: Vec<(u8, &Track)> = tracks.iter().map(|(k, v)| (*k, v.as_slice())).collect();
     let separation = min_separation(&refs, opts.dt, opts.max_gap);
+    let start = refs
+        .iter()
+        .filter_map(|(_, tr)| tr.first().map(|s| s.0))
+        .reduce(f64::min);
     let extent = band.as_ref().map(|b| b.extent());
     let fleet = FleetReport {
         clock,
+        start,
         separation,
         required_separation: mission.min_separation,
         separation_ok: separation.map(|s| s.distance >= mission.min_separation),
@@ -742,6 +749,14 @@ pub fn analyze(
         plots: Vec::new(),
         notes: Vec::new(),
     })
+}
+
+/// `HH:MM:SS.ss` of Unix time `t` (UTC): what a person compares with a clock, not 1.8e9 s.
+fn time_of_day(t: f64) -> String {
+    // Whole hundredths first, so that 59.999 s prints as the next minute, never as 60.00.
+    let cs = ((t * 100.0).round() as i64).rem_euclid(8_640_000);
+    let (h, m, s, c) = (cs / 360_000, cs / 6000 % 60, cs / 100 % 60, cs % 100);
+    format!("{h:02}:{m:02}:{s:02}.{c:02}")
 }
 
 /// The pictures' inputs from the logs and the report.
@@ -860,12 +875,13 @@ impl FlightReport {
         }
         let f = &self.fleet;
         let _ = writeln!(s);
-        let clock = match f.clock {
-            Clock::Boot => "vehicle boot clock",
-            Clock::Wall => "wall clock (from the tlog)",
-        };
         match f.separation {
             Some(sep) => {
+                let since = sep.t - f.start.unwrap_or(sep.t);
+                let clock = match f.clock {
+                    Clock::Boot => format!("vehicle boot clock {:.2} s", sep.t),
+                    Clock::Wall => format!("{} UTC", time_of_day(sep.t)),
+                };
                 let verdict = if sep.distance >= f.required_separation {
                     "ok"
                 } else {
@@ -873,8 +889,8 @@ impl FlightReport {
                 };
                 let _ = writeln!(
                     s,
-                    "fleet min separation: {:.3} m between vehicles {} and {} at t = {:.2} s ({clock}); required {:.3} m: {verdict}",
-                    sep.distance, sep.a, sep.b, sep.t, f.required_separation
+                    "fleet min separation: {:.3} m between vehicles {} and {} at t = {since:.2} s into the flight ({clock}); required {:.3} m: {verdict}",
+                    sep.distance, sep.a, sep.b, f.required_separation
                 );
             }
             None => {
@@ -950,4 +966,17 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         print!("{}", report.to_text());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::time_of_day;
+
+    #[test]
+    fn the_time_of_day_of_a_unix_time() {
+        // 1797472197.40 s is 2026-12-17 01:49:57.40 UTC.
+        assert_eq!(time_of_day(1_797_472_197.40), "01:49:57.40");
+        assert_eq!(time_of_day(59.999), "00:01:00.00");
+        assert_eq!(time_of_day(0.0), "00:00:00.00");
+    }
 }
