@@ -2,13 +2,13 @@
 //! through the in-process daemon, and the flown setpoints read back from the tlog.
 #![allow(dead_code)] // each test binary uses its own subset
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Duration;
 
-use hyperpatrol::demo::{simulated_mission, Flavor, SimOptions, SimProcess, SIM_BIN};
+use hyperpatrol::demo::{ensure_sim, simulated_mission, Flavor, SimOptions, SimProcess};
 use hyperpatrol::report::{analyze_dir_with, FlightReport, ReportOptions, TRUTH_FILE};
-use hyperpatrol::run::{run, LoadedMission, RunOptions, RunOutcome};
+use hyperpatrol::run::{run, runtime, LoadedMission, RunOptions, RunOutcome};
 
 /// The built-in mission.
 pub const TOWER: &str = include_str!("../../config/tower.toml");
@@ -32,21 +32,10 @@ pub fn daemon_bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_hyperpatrol"))
 }
 
-/// The simulator binary next to the daemon's, built with cargo if it is missing.
+/// The simulator binary next to the daemon's, built with cargo if it is missing (the one
+/// lookup the demo uses too).
 pub fn sim_bin() -> PathBuf {
-    let dir = daemon_bin()
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_default();
-    let bin = dir.join(SIM_BIN);
-    if !bin.is_file() {
-        let status = std::process::Command::new(env!("CARGO"))
-            .args(["build", "-p", "hyperpatrol-sim", "--bin", SIM_BIN])
-            .status();
-        assert!(status.is_ok_and(|s| s.success()), "cannot build {SIM_BIN}");
-    }
-    assert!(bin.is_file(), "{} missing after the build", bin.display());
-    bin
+    ensure_sim().unwrap_or_else(|e| panic!("{e:#}"))
 }
 
 /// A fresh directory for one test's logs.
@@ -80,11 +69,8 @@ pub fn fly(flavor: Flavor, mission_text: &str, name: &str) -> Flight {
         .unwrap_or_else(|e| panic!("mission: {e:#}"));
     let mission = LoadedMission::from_toml(&text).unwrap_or_else(|e| panic!("mission: {e}"));
     let vehicles = mission.validated.mission.vehicles.len() as u8;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap_or_else(|e| panic!("runtime: {e}"));
+    // The runtime `run` and `demo` fly on, not a test-only one.
+    let rt = runtime().unwrap_or_else(|e| panic!("runtime: {e:#}"));
     let outcome = rt.block_on(async {
         let sim = SimProcess::spawn(&SimOptions {
             bin: sim_bin(),
