@@ -5,7 +5,7 @@
 //! [`MissionErrors`]) anywhere in the chain exits with 2, anything else with 1.
 
 use std::fs;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, IsTerminal as _, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -33,9 +33,10 @@ mod run_cmd;
     about = "Hyperchaotic surveillance patrols for MAVLink quadrotors"
 )]
 pub struct Cli {
-    /// Log level (error, warn, info, debug, trace) or a tracing filter (`hyperpatrol=debug`).
-    #[arg(long, global = true, default_value = "info")]
-    pub log_level: String,
+    /// Log level (error, warn, info, debug, trace) or a tracing filter (`hyperpatrol=debug`);
+    /// default info. `demo` in a terminal logs to its output directory unless this is given.
+    #[arg(long, global = true)]
+    pub log_level: Option<String>,
     /// Logs as JSON lines (on stderr, like all logs).
     #[arg(long, global = true)]
     pub log_json: bool,
@@ -79,9 +80,18 @@ pub fn dispatch(cmd: &Command) -> Result<()> {
 pub fn main() -> ExitCode {
     // clap prints usage errors itself and exits with 2; --help/--version exit 0.
     let cli = Cli::parse();
-    if let Err(e) = init_tracing(&cli.log_level, cli.log_json) {
-        eprintln!("error: {e:#}");
-        return ExitCode::from(EXIT_INVALID);
+    // `demo` in a terminal shows live progress lines and sets up its own log file (see
+    // `demo::run`); everything else logs on stderr from here.
+    let demo_live = matches!(cli.command, Command::Demo(_))
+        && cli.log_level.is_none()
+        && !cli.log_json
+        && io::stdout().is_terminal();
+    if !demo_live {
+        let level = cli.log_level.as_deref().unwrap_or("info");
+        if let Err(e) = init_tracing(level, cli.log_json) {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(EXIT_INVALID);
+        }
     }
     match dispatch(&cli.command) {
         Ok(()) => ExitCode::SUCCESS,

@@ -261,7 +261,8 @@ pub fn ensure_sim() -> Result<PathBuf> {
         args.push("--release");
     }
     eprintln!(
-        "{SIM_BIN} not found next to this executable; running `cargo {}`",
+        "{SIM_BIN} not found next to this executable: building it with `cargo {}` (the first \
+         time this compiles the simulator and its dependencies, which takes minutes)",
         args.join(" ")
     );
     let status = std::process::Command::new("cargo").args(&args).status();
@@ -344,7 +345,74 @@ pub fn progress_line(wall: Duration, s: &FleetStatus) -> String {
     line
 }
 
-/// The `demo` subcommand.
+/// Redraws one line per vehicle in place (a terminal), or prints a plain progress line.
+#[derive(Debug)]
+struct Progress {
+    live: bool,
+    drawn: usize,
+}
+
+impl Progress {
+    fn show(&mut self, wall: Duration, s: &FleetStatus) {
+        use std::io::Write as _;
+        if !self.live {
+            println!("{}", progress_line(wall, s));
+            return;
+        }
+        let mut out = String::new();
+        if self.drawn > 0 {
+            // Back to the first line drawn last time.
+            out.push_str(&format!("\x1b[{}F", self.drawn));
+        }
+        for line in vehicle_lines(wall, s) {
+            out.push_str(&format!("\x1b[2K{line}\n"));
+        }
+        self.drawn = s.vehicles.len();
+        let mut stdout = std::io::stdout().lock();
+        let _ = stdout
+            .write_all(out.as_bytes())
+            .and_then(|()| stdout.flush());
+    }
+}
+
+/// One line per vehicle: `V1  Patrol    station 12/60  err 0.21 m   [ 34.5 s]`.
+pub fn vehicle_lines(wall: Duration, s: &FleetStatus) -> Vec<String> {
+    s.vehicles
+        .iter()
+        .map(|v| {
+            let station = match (v.station, v.stations) {
+                (Some(i), n) if n > 0 => format!("station {:>3}/{n}", i + 1),
+                _ => format!("{:>3.0}%", 100.0 * v.progress()),
+            };
+            let err = v
+                .tracking_error
+                .map_or_else(String::new, |e| format!("  err {e:.2} m"));
+            format!(
+                "V{:<3} {:<14} {station}{err}   [{:5.1} s]",
+                v.sysid,
+                v.state.to_string(),
+                wall.as_secs_f64()
+            )
+        })
+        .collect()
+}
+
+/// Logs into `path` (the demo's output directory) instead of the terminal the progress lines
+/// are drawn on.
+fn log_to_file(path: &Path) -> Result<()> {
+    let f =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::new("info"))
+        .with_ansi(false)
+        .with_writer(std::sync::Mutex::new(f))
+        .try_init()
+        .map_err(|e| anyhow::anyhow!("cannot set up logging: {e}"))
+}
+
+/// The `demo` subcommand. Without a logger set up (the CLI leaves it to the demo in a
+/// terminal), the log goes to `demo.log` in the output directory and the progress is one
+/// line per vehicle, redrawn in place; otherwise plain progress lines.
 pub fn run(a: &DemoArgs) -> Result<()> {
     if !(a.speedup.is_finite() && a.speedup > 0.0 && a.speedup <= 100.0) {
         return Err(crate::error::InvalidInput(format!(
@@ -370,6 +438,10 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("demo-out").join(utc_stamp(SystemTime::now())));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let live = !tracing::dispatcher::has_been_set();
+    if live {
+        log_to_file(&out.join("demo.log"))?;
+    }
     let sim_bin = ensure_sim()?;
     let every = Duration::from_secs_f64(a.progress_every.clamp(0.5, 60.0));
     println!(
@@ -402,12 +474,19 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         };
         let start = std::time::Instant::now();
         let printer = tokio::spawn(async move {
+            let mut progress = Progress { live, drawn: 0 };
+            // Redrawn lines can be frequent; printed ones not.
+            let every = if live {
+                Duration::from_millis(250)
+            } else {
+                every
+            };
             let mut tick = tokio::time::interval(every);
             tick.tick().await;
             loop {
                 tick.tick().await;
                 let s = rx.borrow_and_update().clone();
-                println!("{}", progress_line(start.elapsed(), &s));
+                progress.show(start.elapsed(), &s);
             }
         });
         let outcome = run::run(&mission, opts).await;
@@ -458,5 +537,38 @@ mod tests {
         assert!(m.safety.takeoff);
         assert_eq!(m.safety.end_action, crate::mission::EndAction::Land);
         assert_eq!(m.vehicles.len(), 3);
+    }
+
+    #[test]
+    fn one_progress_line_per_vehicle_with_its_station_and_error() {
+        use crate::run::VehicleStatus;
+        use crate::vehicle::State;
+        let v = |sysid, state, station, err| VehicleStatus {
+            sysid,
+            state,
+            plan_time: 25.0,
+            duration: 100.0,
+            tracking_error: err,
+            station,
+            stations: 60,
+        };
+        let s = FleetStatus {
+            vehicles: vec![
+                v(1, State::Patrol, Some(11), Some(0.214)),
+                v(2, State::Transit, None, None),
+            ],
+            finished: None,
+        };
+        let lines = vehicle_lines(Duration::from_secs_f64(34.5), &s);
+        assert_eq!(lines.len(), 2);
+        assert!(lines[0].starts_with("V1 "), "{}", lines[0]);
+        assert!(lines[0].contains("station  12/60"), "{}", lines[0]);
+        assert!(lines[0].contains("err 0.21 m"), "{}", lines[0]);
+        assert!(lines[0].ends_with("[ 34.5 s]"), "{}", lines[0]);
+        assert!(
+            lines[1].contains(" 25%") && !lines[1].contains("err"),
+            "{}",
+            lines[1]
+        );
     }
 }

@@ -143,6 +143,8 @@ fn fleet(
             plan_time: 0.0,
             duration: p.duration(),
             tracking_error: None,
+            station: None,
+            stations: m.steps,
         });
         machines.push(VehicleMachine::new(cfg, p));
     }

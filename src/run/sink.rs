@@ -26,7 +26,7 @@ impl RunSink {
         Self { logs, plans, board }
     }
 
-    /// The plan's station at `t` (only the flight log needs it: the plan is sampled again).
+    /// The plan's station at the row's time, while patrolling (the plan is sampled again).
     fn station(&self, vehicle: SystemId, row: &TrackRow) -> Option<usize> {
         if row.state != State::Patrol {
             return None;
@@ -38,14 +38,11 @@ impl RunSink {
 
 impl FleetSink for RunSink {
     fn row(&mut self, vehicle: SystemId, row: &TrackRow) -> Result<(), DaemonError> {
-        if self.logs.is_some() {
-            let fr = FlightRow::from_track(row, self.station(vehicle, row));
-            if let Some(logs) = &mut self.logs {
-                logs.push(vehicle, fr);
-            }
+        let station = self.station(vehicle, row);
+        if let Some(logs) = &mut self.logs {
+            logs.push(vehicle, FlightRow::from_track(row, station));
         }
-        self.board
-            .row(vehicle, row.state, row.plan_time, row.tracking_error);
+        self.board.row(vehicle, row, station);
         Ok(())
     }
 
@@ -121,6 +118,8 @@ mod tests {
             plan_time: 0.0,
             duration: 100.0,
             tracking_error: None,
+            station: None,
+            stations: 12,
         }
     }
 

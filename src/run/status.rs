@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
 use crate::daemon;
-use crate::vehicle::{State, SystemId};
+use crate::vehicle::{State, SystemId, TrackRow};
 
 /// Progress (trajectory time, tracking error) is published at most this often; state
 /// changes at once. Every publish clones the fleet's status and wakes its watchers.
@@ -26,6 +26,10 @@ pub struct VehicleStatus {
     pub duration: f64,
     /// Latest tracking error, m.
     pub tracking_error: Option<f64>,
+    /// The contour station (0-based) of the current waypoint, while patrolling.
+    pub station: Option<usize>,
+    /// Stations on the contour.
+    pub stations: usize,
 }
 
 impl VehicleStatus {
@@ -152,12 +156,13 @@ impl StatusBoard {
     }
 
     /// A setpoint row of `id` (published later, see [`Self::publish_if_due`]).
-    pub(crate) fn row(&mut self, id: SystemId, state: State, plan_time: f64, err: Option<f64>) {
+    pub(crate) fn row(&mut self, id: SystemId, row: &TrackRow, station: Option<usize>) {
         if let Some(v) = self.vehicle(id) {
-            let changed = v.state != state;
-            v.state = state;
-            v.plan_time = plan_time;
-            v.tracking_error = err;
+            let changed = v.state != row.state;
+            v.state = row.state;
+            v.plan_time = row.plan_time;
+            v.tracking_error = row.tracking_error;
+            v.station = station;
             self.urgent |= changed;
             self.dirty = true;
         }
