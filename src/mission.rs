@@ -158,14 +158,6 @@ pub struct MapSpec {
     pub bound: f64,
 }
 
-/// Autopilot flavour the operator expects (the daemon still detects it from the heartbeat).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FlavorHint {
-    Ardupilot,
-    Px4,
-}
-
 /// One vehicle of the fleet.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VehicleSpec {
@@ -178,7 +170,6 @@ pub struct VehicleSpec {
     pub home: Option<Vector3<f64>>,
     /// Daemon endpoint for this vehicle, e.g. `udpin:127.0.0.1:14550` (parsed by `link`).
     pub link: Option<String>,
-    pub flavor_hint: Option<FlavorHint>,
 }
 
 /// A validated mission.
@@ -390,7 +381,6 @@ struct RawVehicle {
     phase: Option<i64>,
     home: Option<Vec<f64>>,
     link: Option<String>,
-    flavor_hint: Option<FlavorHint>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -714,26 +704,63 @@ fn build_origin(o: &RawOrigin, is: &mut Issues) -> Option<Origin> {
 
 fn build_contour(c: &RawContour, is: &mut Issues) -> Option<Contour> {
     let before = is.len();
-    let kind_name = match c.kind {
+    let kind = match c.kind {
         ContourKind::Helix => "helix",
         ContourKind::Circle => "circle",
         ContourKind::Ellipse => "ellipse",
         ContourKind::Polyline => "polyline",
     };
-    let why = format!("by contour.kind = \"{kind_name}\"");
-    let required = |name: &str, v: Option<f64>, is: &mut Issues| -> f64 {
-        match v {
-            Some(v) => v,
-            None => {
-                is.push(
-                    format!("contour.{name}"),
-                    format!("is required for contour.kind = \"{kind_name}\""),
-                );
-                f64::NAN
+    check_unused_contour_fields(c, kind, is);
+    let contour = match c.kind {
+        ContourKind::Helix => build_helix(c, kind, is),
+        ContourKind::Circle => {
+            let radius = required(kind, "radius", c.radius, is);
+            if c.radius.is_some() {
+                is.positive("contour.radius", radius, MAX_LENGTH, "m");
             }
+            let z = is.field(&CONTOUR_Z, c.z);
+            Contour::Circle { radius, z }
         }
+        ContourKind::Ellipse => {
+            let a = required(kind, "a", c.a, is);
+            let b = required(kind, "b", c.b, is);
+            if c.a.is_some() {
+                is.positive("contour.a", a, MAX_LENGTH, "m");
+            }
+            if c.b.is_some() {
+                is.positive("contour.b", b, MAX_LENGTH, "m");
+            }
+            let z = is.field(&CONTOUR_Z, c.z);
+            Contour::Ellipse { a, b, z }
+        }
+        ContourKind::Polyline => build_polyline(c, is),
     };
-    // The numbers each kind uses; the others must be absent.
+    if is.len() == before {
+        // Backstop: the contour module's own checks (e.g. a length that overflows).
+        if let Err(e) = contour.validate() {
+            is.push("contour", e.to_string());
+        }
+    }
+    (is.len() == before).then_some(contour)
+}
+
+/// A number the contour kind needs (NaN, with an issue, when it is missing).
+fn required(kind: &str, name: &str, v: Option<f64>, is: &mut Issues) -> f64 {
+    match v {
+        Some(v) => v,
+        None => {
+            is.push(
+                format!("contour.{name}"),
+                format!("is required for contour.kind = \"{kind}\""),
+            );
+            f64::NAN
+        }
+    }
+}
+
+/// The numbers each contour kind uses; the others must be absent.
+fn check_unused_contour_fields(c: &RawContour, kind: &str, is: &mut Issues) {
+    let why = format!("by contour.kind = \"{kind}\"");
     let uses: &[&str] = match c.kind {
         ContourKind::Helix => &["r0", "growth", "pitch", "turns", "z0"],
         ContourKind::Circle => &["radius", "z"],
@@ -758,114 +785,82 @@ fn build_contour(c: &RawContour, is: &mut Issues) -> Option<Contour> {
         is.unused("contour.points", &c.points, &why);
         is.unused("contour.closed", &c.closed, &why);
     }
-    let contour = match c.kind {
-        ContourKind::Helix => {
-            let r0 = required("r0", c.r0, is);
-            let pitch = required("pitch", c.pitch, is);
-            let turns = required("turns", c.turns, is);
-            let n = is.len();
-            if c.r0.is_some() {
-                is.positive("contour.r0", r0, MAX_LENGTH, "m");
-            }
-            let growth = is.field(&CONTOUR_GROWTH, c.growth);
-            if c.pitch.is_some() {
-                is.range(
-                    "contour.pitch",
-                    pitch,
-                    Bound::Closed(-MAX_LENGTH),
-                    Bound::Closed(MAX_LENGTH),
-                    "m/turn",
-                );
-            }
-            if c.turns.is_some() {
-                is.positive("contour.turns", turns, 1000.0, "turns");
-            }
-            let z0 = is.field(&CONTOUR_Z0, c.z0);
-            if is.len() == n && c.r0.is_some() && c.turns.is_some() {
-                let r_end = r0 + growth * std::f64::consts::TAU * turns;
-                if r_end <= 0.0 {
-                    is.push(
-                        "contour.growth",
-                        format!(
-                            "the helix radius must stay > 0 m: r0 + growth·2π·turns = {r_end:.3} m"
-                        ),
-                    );
-                }
-            }
-            Contour::Helix {
-                r0,
-                growth,
-                pitch,
-                turns,
-                z0,
-            }
-        }
-        ContourKind::Circle => {
-            let radius = required("radius", c.radius, is);
-            if c.radius.is_some() {
-                is.positive("contour.radius", radius, MAX_LENGTH, "m");
-            }
-            let z = is.field(&CONTOUR_Z, c.z);
-            Contour::Circle { radius, z }
-        }
-        ContourKind::Ellipse => {
-            let a = required("a", c.a, is);
-            let b = required("b", c.b, is);
-            if c.a.is_some() {
-                is.positive("contour.a", a, MAX_LENGTH, "m");
-            }
-            if c.b.is_some() {
-                is.positive("contour.b", b, MAX_LENGTH, "m");
-            }
-            let z = is.field(&CONTOUR_Z, c.z);
-            Contour::Ellipse { a, b, z }
-        }
-        ContourKind::Polyline => {
-            let closed = c.closed.unwrap_or(false);
-            let mut points: Vec<Vector3<f64>> = Vec::new();
-            match &c.points {
-                None => is.push(
-                    "contour.points",
-                    "is required for contour.kind = \"polyline\"",
-                ),
-                Some(ps) => {
-                    let need = if closed { 3 } else { 2 };
-                    if ps.len() < need {
-                        is.push(
-                            "contour.points",
-                            format!(
-                                "needs at least {need} points for a{} polyline, got {}",
-                                if closed { " closed" } else { "n open" },
-                                ps.len()
-                            ),
-                        );
-                    }
-                    for (i, p) in ps.iter().enumerate() {
-                        if let Some(v) = is.vector::<3>(&format!("contour.points[{i}]"), p) {
-                            let v = Vector3::from(v);
-                            if let Some(prev) = points.last() {
-                                if (v - prev).norm() < 1e-6 {
-                                    is.push(
-                                        format!("contour.points[{i}]"),
-                                        "repeats the previous point",
-                                    );
-                                }
-                            }
-                            points.push(v);
-                        }
-                    }
-                }
-            }
-            Contour::Polyline { points, closed }
-        }
-    };
-    if is.len() == before {
-        // Backstop: the contour module's own checks (e.g. a length that overflows).
-        if let Err(e) = contour.validate() {
-            is.push("contour", e.to_string());
+}
+
+fn build_helix(c: &RawContour, kind: &str, is: &mut Issues) -> Contour {
+    let r0 = required(kind, "r0", c.r0, is);
+    let pitch = required(kind, "pitch", c.pitch, is);
+    let turns = required(kind, "turns", c.turns, is);
+    let n = is.len();
+    if c.r0.is_some() {
+        is.positive("contour.r0", r0, MAX_LENGTH, "m");
+    }
+    let growth = is.field(&CONTOUR_GROWTH, c.growth);
+    if c.pitch.is_some() {
+        is.range(
+            "contour.pitch",
+            pitch,
+            Bound::Closed(-MAX_LENGTH),
+            Bound::Closed(MAX_LENGTH),
+            "m/turn",
+        );
+    }
+    if c.turns.is_some() {
+        is.positive("contour.turns", turns, 1000.0, "turns");
+    }
+    let z0 = is.field(&CONTOUR_Z0, c.z0);
+    if is.len() == n && c.r0.is_some() && c.turns.is_some() {
+        let r_end = r0 + growth * std::f64::consts::TAU * turns;
+        if r_end <= 0.0 {
+            is.push(
+                "contour.growth",
+                format!("the helix radius must stay > 0 m: r0 + growth·2π·turns = {r_end:.3} m"),
+            );
         }
     }
-    (is.len() == before).then_some(contour)
+    Contour::Helix {
+        r0,
+        growth,
+        pitch,
+        turns,
+        z0,
+    }
+}
+
+fn build_polyline(c: &RawContour, is: &mut Issues) -> Contour {
+    let closed = c.closed.unwrap_or(false);
+    let mut points: Vec<Vector3<f64>> = Vec::new();
+    match &c.points {
+        None => is.push(
+            "contour.points",
+            "is required for contour.kind = \"polyline\"",
+        ),
+        Some(ps) => {
+            let need = if closed { 3 } else { 2 };
+            if ps.len() < need {
+                is.push(
+                    "contour.points",
+                    format!(
+                        "needs at least {need} points for a{} polyline, got {}",
+                        if closed { " closed" } else { "n open" },
+                        ps.len()
+                    ),
+                );
+            }
+            for (i, p) in ps.iter().enumerate() {
+                if let Some(v) = is.vector::<3>(&format!("contour.points[{i}]"), p) {
+                    let v = Vector3::from(v);
+                    if let Some(prev) = points.last() {
+                        if (v - prev).norm() < 1e-6 {
+                            is.push(format!("contour.points[{i}]"), "repeats the previous point");
+                        }
+                    }
+                    points.push(v);
+                }
+            }
+        }
+    }
+    Contour::Polyline { points, closed }
 }
 
 /// Returns the map spec and the base initial condition.
@@ -1113,7 +1108,6 @@ fn build_vehicles(
                 phase,
                 home,
                 link: v.link.clone(),
-                flavor_hint: v.flavor_hint,
             });
         }
     }
