@@ -880,7 +880,9 @@ impl FlightReport {
                 let since = sep.t - f.start.unwrap_or(sep.t);
                 let clock = match f.clock {
                     Clock::Boot => format!("vehicle boot clock {:.2} s", sep.t),
-                    Clock::Wall => format!("{} UTC", time_of_day(sep.t)),
+                    // The tlog's wall clock: the time of day on a real flight (a simulator faster than
+                    // real time runs its boot clocks ahead of it).
+                    Clock::Wall => format!("{} UTC by the tlog", time_of_day(sep.t)),
                 };
                 let verdict = if sep.distance >= f.required_separation {
                     "ok"
