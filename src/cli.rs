@@ -5,25 +5,26 @@
 //! [`MissionErrors`]) anywhere in the chain exits with 2, anything else with 1.
 
 use std::fs;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, IsTerminal as _, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::mission::{self, MissionErrors, Validated};
+use crate::mission::MissionErrors;
 use crate::plan::Plan;
+use crate::preflight::Validated;
 
 /// Exit code for invalid input (a bad mission, bad arguments), as clap uses for usage errors.
 pub const EXIT_INVALID: u8 = 2;
 /// Exit code for runtime errors.
 pub const EXIT_RUNTIME: u8 = 1;
 
-/// The user gave something we cannot use: exit code 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct InvalidInput(pub String);
+pub use crate::error::InvalidInput;
+pub use run_cmd::RunArgs;
+
+mod run_cmd;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -32,9 +33,10 @@ pub struct InvalidInput(pub String);
     about = "Hyperchaotic surveillance patrols for MAVLink quadrotors"
 )]
 pub struct Cli {
-    /// Log level (error, warn, info, debug, trace) or a tracing filter (`hyperpatrol=debug`).
-    #[arg(long, global = true, default_value = "info")]
-    pub log_level: String,
+    /// Log level (error, warn, info, debug, trace) or a tracing filter (`hyperpatrol=debug`);
+    /// default info. `demo` in a terminal logs to its output directory unless this is given.
+    #[arg(long, global = true)]
+    pub log_level: Option<String>,
     /// Logs as JSON lines (on stderr, like all logs).
     #[arg(long, global = true)]
     pub log_json: bool,
@@ -55,8 +57,8 @@ pub enum Command {
     /// Report on a flight-log directory: tracking error, separation, coverage, with plots.
     Report(crate::report::ReportArgs),
     /// Run the daemon: fly MISSION through MAVLink links (see `run --help`).
-    #[command(long_about = crate::run::RUN_LONG_ABOUT)]
-    Run(crate::run::RunArgs),
+    #[command(long_about = run_cmd::RUN_LONG_ABOUT)]
+    Run(RunArgs),
     /// The simulator and the daemon on the built-in mission, then the report.
     Demo(crate::demo::DemoArgs),
 }
@@ -69,7 +71,7 @@ pub fn dispatch(cmd: &Command) -> Result<()> {
         Command::Analyze(a) => crate::analyze::run(a),
         Command::Plot(a) => crate::plot::run(a),
         Command::Report(a) => crate::report::run(a),
-        Command::Run(a) => crate::run::cli_run(a),
+        Command::Run(a) => run_cmd::run(a),
         Command::Demo(a) => crate::demo::run(a),
     }
 }
@@ -78,9 +80,18 @@ pub fn dispatch(cmd: &Command) -> Result<()> {
 pub fn main() -> ExitCode {
     // clap prints usage errors itself and exits with 2; --help/--version exit 0.
     let cli = Cli::parse();
-    if let Err(e) = init_tracing(&cli.log_level, cli.log_json) {
-        eprintln!("error: {e:#}");
-        return ExitCode::from(EXIT_INVALID);
+    // `demo` in a terminal shows live progress lines and sets up its own log file (see
+    // `demo::run`); everything else logs on stderr from here.
+    let demo_live = matches!(cli.command, Command::Demo(_))
+        && cli.log_level.is_none()
+        && !cli.log_json
+        && io::stdout().is_terminal();
+    if !demo_live {
+        let level = cli.log_level.as_deref().unwrap_or("info");
+        if let Err(e) = init_tracing(level, cli.log_json) {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(EXIT_INVALID);
+        }
     }
     match dispatch(&cli.command) {
         Ok(()) => ExitCode::SUCCESS,
@@ -125,8 +136,8 @@ fn init_tracing(level: &str, json: bool) -> Result<()> {
 pub fn load_mission(path: &Path) -> Result<Validated> {
     let src = fs::read_to_string(path)
         .with_context(|| format!("cannot read mission {}", path.display()))?;
-    let v =
-        mission::validate(&src).with_context(|| format!("invalid mission {}", path.display()))?;
+    let v = crate::preflight::validate(&src)
+        .with_context(|| format!("invalid mission {}", path.display()))?;
     for w in &v.warnings {
         tracing::warn!("{w}");
     }
@@ -159,7 +170,7 @@ fn run_check(a: &CheckArgs) -> Result<()> {
     let src = fs::read_to_string(&a.mission)
         .with_context(|| format!("cannot read mission {}", a.mission.display()))?;
     let mut out = io::stdout().lock();
-    match mission::validate(&src) {
+    match crate::preflight::validate(&src) {
         Ok(v) => {
             if a.json {
                 writeln!(out, "[]")?;
