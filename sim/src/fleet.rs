@@ -9,8 +9,13 @@
 //!
 //! Clock modes ([`ClockMode`]):
 //! - `RealTime { speedup }`: simulated time runs `speedup` times faster than the wall clock.
-//!   When the host cannot keep up, the simulation runs late rather than skipping ticks.
-//! - `AsFastAsPossible`: no pacing (benchmarks).
+//!   When the host cannot keep up, the simulation runs late rather than skipping ticks. The
+//!   stall limit is in wall time, so any speedup runs (at 200x the clock is simply always a
+//!   little behind, by the wake-up latency).
+//! - `AsFastAsPossible` (`--speedup 0`): no pacing, but time runs in 20 ms slices of simulated
+//!   time with a yield to the link tasks between slices, and telemetry stays on simulated time:
+//!   a client sees what it would see at a very high speedup, and its messages are handled at
+//!   most one slice after they arrive.
 //! - `Lockstep`: time advances only when the control port says `step SECONDS`; messages are
 //!   handled at once at the paused time. A client that waits for a reply to its last command
 //!   before stepping gets bit-identical runs whatever the machine load.
@@ -47,11 +52,13 @@ const MAX_BATCH: u32 = 400;
 /// simulated time on setpoints that are already waiting, unread, in the sockets (PX4's
 /// offboard-loss timeout would fire, and every vehicle would lag its stream).
 const REALTIME_BATCH_US: u64 = 20_000;
-/// In real time, the most simulated time (µs) the fleet may be behind the wall clock before it
-/// gives the lag up and runs late, as SITL does. Catching up a longer stall in a burst would fly
-/// that time on the setpoints of before the stall: the companion computer, which follows the
-/// vehicle's clock, gets no chance to answer in between.
-const MAX_CATCH_UP_US: u64 = 100_000;
+/// In real time, the most wall time (µs) the fleet may be behind the wall clock before it gives
+/// the lag up and runs late, as SITL does. Catching up a longer stall in a burst would fly that
+/// time on the setpoints of before the stall: the companion computer, which follows the
+/// vehicle's clock, gets no chance to answer in between. It is wall time, not simulated time:
+/// at 200x one millisecond of timer slack is already 200 ms of simulated time, and a limit in
+/// simulated time made every wake-up look like a stall (the clock never advanced above ~100x).
+const MAX_CATCH_UP_WALL_US: f64 = 100_000.0;
 
 /// What the fleet needs from a vehicle. [`SimVehicle`] is the real one; tests use doubles.
 pub trait Vehicle {
@@ -494,6 +501,13 @@ impl<V: Vehicle> Fleet<V> {
         }
     }
 
+    /// Ticks per slice between two looks at the channels (REALTIME_BATCH_US of simulated time).
+    fn realtime_batch(&self) -> u32 {
+        u32::try_from((REALTIME_BATCH_US / self.dt_us.max(1)).max(1))
+            .unwrap_or(MAX_BATCH)
+            .min(MAX_BATCH)
+    }
+
     fn drain_inbound(&mut self) {
         while let Ok(inb) = self.inbound_rx.try_recv() {
             self.handle_inbound(inb);
@@ -526,10 +540,10 @@ impl<V: Vehicle> Fleet<V> {
                     let elapsed = anchor.0.elapsed().as_secs_f64();
                     let mut target = anchor.1 + (elapsed * speedup * 1e6) as u64;
                     let lag = target.saturating_sub(self.now_us);
-                    if lag > MAX_CATCH_UP_US {
+                    if lag as f64 / speedup > MAX_CATCH_UP_WALL_US {
                         if !late_warned {
                             warn!(
-                                lag_ms = lag / 1000,
+                                lag_sim_ms = lag / 1000,
                                 "simulation cannot keep up with the wall clock; running late"
                             );
                             late_warned = true;
@@ -537,9 +551,7 @@ impl<V: Vehicle> Fleet<V> {
                         anchor = (Instant::now(), self.now_us);
                         target = self.now_us;
                     }
-                    let batch = u32::try_from((REALTIME_BATCH_US / self.dt_us.max(1)).max(1))
-                        .unwrap_or(MAX_BATCH)
-                        .min(MAX_BATCH);
+                    let batch = self.realtime_batch();
                     let mut n = 0;
                     while self.now_us + self.dt_us <= target && n < batch && !self.finished() {
                         self.tick();
@@ -549,7 +561,10 @@ impl<V: Vehicle> Fleet<V> {
                     busy = n == batch;
                 }
                 ClockMode::AsFastAsPossible => {
-                    for _ in 0..MAX_BATCH {
+                    // The same slice as in real time, then a yield: the link tasks deliver
+                    // what arrived and write what was sent, so a client's reply lands within
+                    // 20 ms of simulated time, as it would at any speedup.
+                    for _ in 0..self.realtime_batch() {
                         if self.finished() {
                             break;
                         }

@@ -526,14 +526,22 @@ fn max_deviation(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
 }
 
 #[test]
-fn speedup_20_flies_the_same_path_as_real_time() {
+fn speedups_50_200_and_as_fast_as_possible_fly_the_same_path_as_real_time() {
+    // All four at once: the real-time flight sets the wall time (~10 s), and the fast ones
+    // run beside it as they would beside any other load.
+    let fast: Vec<_> = ["50", "200", "0"]
+        .into_iter()
+        .map(|s| std::thread::spawn(move || (s, real_time_flight(s, &format!("fast{s}.csv")))))
+        .collect();
     let slow = real_time_flight("1", "slow.csv");
-    let fast = real_time_flight("20", "fast.csv");
-    let dev = max_deviation(&slow, &fast).max(max_deviation(&fast, &slow));
-    assert!(dev < 0.1, "paths differ by {dev:.3} m");
     // And the path did go somewhere.
     let far = slow.iter().map(|p| p[0]).fold(f64::MIN, f64::max);
     assert!(far > 5.9, "{far}");
+    for h in fast {
+        let (speedup, path) = h.join().expect("flight thread");
+        let dev = max_deviation(&slow, &path).max(max_deviation(&path, &slow));
+        assert!(dev < 0.1, "--speedup {speedup}: paths differ by {dev:.3} m");
+    }
 }
 
 #[test]
