@@ -119,6 +119,8 @@ impl SimProcess {
         let mut cmd = Command::new(&o.bin);
         cmd.arg("--flavor")
             .arg(o.flavor.arg())
+            // The daemon does not wait for the autopilot's readiness yet (issue 9).
+            .arg("--instant-ready")
             .arg("--vehicles")
             .arg(o.vehicles.to_string())
             .arg("--speedup")

@@ -5,6 +5,7 @@
 //! [`Autopilot`] and turns its state and [`Event`]s back into messages. Time is the simulated
 //! time since boot (`now_us`), so a sped-up clock behaves exactly like a real-time one.
 
+pub mod boot;
 pub mod geo;
 pub mod mission;
 pub mod modes;
@@ -18,6 +19,7 @@ use crate::control::{ControlLimits, Controller, Setpoint};
 use crate::model::QuadModel;
 use crate::physics::{BodyState, Environment, Quad};
 
+use boot::{BootStage, BootTimes};
 use geo::{GeoPoint, LocalFrame};
 use mission::{MissionItem, MissionRun};
 pub use modes::{Behavior, Mode};
@@ -52,8 +54,8 @@ pub struct AutopilotConfig {
     pub seed: u64,
     /// Home and EKF origin at boot.
     pub home: GeoPoint,
-    /// Simulated seconds from boot until the GPS has a 3-D fix and pre-arm checks pass.
-    pub gps_fix_delay_s: f64,
+    /// When the boot stages (attitude, GPS fix, EKF origin, pre-arm) come good.
+    pub boot: BootTimes,
     /// PX4 offboard proof-of-life rules (refuse OFFBOARD without a stream, offboard-loss
     /// failsafe).
     pub strict_px4_offboard: bool,
@@ -103,6 +105,8 @@ pub enum Event {
     StateChanged,
     /// Home was set or moved: send HOME_POSITION.
     HomeChanged,
+    /// The EKF origin was set (boot): ArduPilot announces it with GPS_GLOBAL_ORIGIN.
+    OriginSet,
     MissionCurrent(u16),
     MissionItemReached(u16),
 }
@@ -298,8 +302,9 @@ pub struct Autopilot {
     flying: bool,
     flew_since_arm: bool,
     now_us: u64,
-    gps_fix_at_us: u64,
-    ready: bool,
+    boot: BootTimes,
+    /// Boot progress (advanced in `step`).
+    stage: BootStage,
     hold_pos: Vector3<f64>,
     yaw_hold: f64,
     guided: Option<GuidedTarget>,
@@ -328,11 +333,6 @@ impl Autopilot {
         let ctrl = Controller::new(&cfg.model);
         let params = ParamTable::for_flavor(cfg.flavor, cfg.sysid);
         let tuning = Tuning::from_params(cfg.flavor, &params);
-        let delay = if cfg.gps_fix_delay_s.is_finite() {
-            cfg.gps_fix_delay_s.max(0.0)
-        } else {
-            0.0
-        };
         let mut ap = Autopilot {
             flavor: cfg.flavor,
             strict_offboard: cfg.strict_px4_offboard,
@@ -347,8 +347,8 @@ impl Autopilot {
             flying: false,
             flew_since_arm: false,
             now_us: 0,
-            gps_fix_at_us: (delay * 1e6) as u64,
-            ready: false,
+            boot: cfg.boot,
+            stage: BootStage::Initialising,
             hold_pos: Vector3::zeros(),
             yaw_hold: 0.0,
             guided: None,
@@ -392,9 +392,17 @@ impl Autopilot {
     pub fn flying(&self) -> bool {
         self.flying
     }
-    /// GPS 3-D fix acquired, EKF origin and home set, pre-arm checks pass.
+    /// Boot finished: GPS 3-D fix, EKF origin and home set, pre-arm checks pass.
     pub fn ready(&self) -> bool {
-        self.ready
+        self.stage == BootStage::Ready
+    }
+    /// How far the boot sequence has got.
+    pub fn boot_stage(&self) -> BootStage {
+        self.stage
+    }
+    /// EKF origin and home set: the vehicle knows where it is.
+    fn has_position(&self) -> bool {
+        self.stage >= BootStage::Origin
     }
     pub fn truth(&self) -> &BodyState {
         &self.quad.state
@@ -555,14 +563,20 @@ impl Autopilot {
         if mode == self.mode {
             return Ok(());
         }
-        if mode.needs_position && !self.ready {
-            let why = match self.flavor {
-                Flavor::ArduPilot => {
-                    format!("Mode change to {} failed: requires position", mode.name)
-                }
-                Flavor::Px4 => format!("Switching to {} is currently not available", mode.name),
+        if mode.needs_position && !self.has_position() {
+            // ArduPilot: GCS_MAVLINK::_set_mode_common answers FAILED when the vehicle refuses
+            // the mode; PX4's commander (printRejectMode) answers TEMPORARILY_REJECTED.
+            let (result, why) = match self.flavor {
+                Flavor::ArduPilot => (
+                    CmdResult::Failed,
+                    format!("Mode change to {} failed: requires position", mode.name),
+                ),
+                Flavor::Px4 => (
+                    CmdResult::TemporarilyRejected,
+                    format!("Switching to {} is currently not available", mode.name),
+                ),
             };
-            return Err(Refusal::new(CmdResult::Denied, why));
+            return Err(Refusal::new(result, why));
         }
         if self.flavor == Flavor::Px4
             && mode.behavior == Behavior::Guided
@@ -642,12 +656,17 @@ impl Autopilot {
         if self.armed {
             return Ok(());
         }
-        if !force && self.tuning.arming_checks && !self.ready {
-            let why = match self.flavor {
-                Flavor::ArduPilot => "PreArm: GPS: waiting for 3D fix",
-                Flavor::Px4 => "Arming denied: GPS fix not yet acquired",
-            };
-            return Err(Refusal::new(CmdResult::Denied, why));
+        if !force && self.tuning.arming_checks {
+            if let Some((result, texts)) = boot::arm_refusal(self.flavor, self.stage) {
+                // Critical, as both stacks send them; out before the ACK (see commands.rs).
+                for t in texts {
+                    self.text(Severity::Critical, *t);
+                }
+                return Err(Refusal {
+                    result,
+                    reason: None,
+                });
+            }
         }
         if !force && matches!(self.mode.behavior, Behavior::Rtl | Behavior::Land) {
             let why = match self.flavor {
@@ -750,9 +769,9 @@ impl Autopilot {
                 Ok(())
             }
             Flavor::Px4 => {
-                if !self.ready {
+                if !self.has_position() {
                     return Err(Refusal::new(
-                        CmdResult::Denied,
+                        CmdResult::TemporarilyRejected,
                         "Takeoff denied: no position",
                     ));
                 }
@@ -835,7 +854,7 @@ impl Autopilot {
         speed: f64,
         change_mode: bool,
     ) -> Result<(), Refusal> {
-        if !self.ready {
+        if !self.has_position() {
             return Err(Refusal::new(CmdResult::Denied, "Reposition: no position"));
         }
         let here = self.frame.to_geo(&self.pos());
@@ -897,7 +916,7 @@ impl Autopilot {
 
     /// MAV_CMD_DO_SET_HOME: `None` = here.
     pub fn set_home(&mut self, at: Option<GeoPoint>) -> Result<(), Refusal> {
-        if !self.ready {
+        if !self.has_position() {
             return Err(Refusal::new(CmdResult::Denied, "Set home: no position"));
         }
         self.home_ned = match at {
@@ -1077,12 +1096,7 @@ impl Autopilot {
     /// Advance the flight stack and physics by `dt` simulated seconds.
     pub fn step(&mut self, now_us: u64, dt: f64) {
         self.now_us = now_us;
-        if !self.ready && now_us >= self.gps_fix_at_us {
-            self.ready = true;
-            self.text(Severity::Info, "GPS 1: detected as u-blox, 3D fix");
-            self.text(Severity::Info, "EKF3 IMU0 origin set");
-            self.events.push(Event::HomeChanged);
-        }
+        self.advance_boot(now_us);
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
@@ -1104,6 +1118,27 @@ impl Autopilot {
         };
         self.quad.step(motors, dt);
         self.after_step(dt);
+    }
+
+    /// Move the boot sequence on to the stage of `now_us`, announcing each stage entered.
+    fn advance_boot(&mut self, now_us: u64) {
+        let target = self.boot.stage_at(now_us);
+        while self.stage < target {
+            self.stage = match self.stage {
+                BootStage::Initialising => BootStage::Attitude,
+                BootStage::Attitude => BootStage::GpsFix,
+                BootStage::GpsFix => BootStage::Origin,
+                BootStage::Origin | BootStage::Ready => BootStage::Ready,
+            };
+            for t in boot::stage_texts(self.flavor, self.stage) {
+                self.text(Severity::Info, *t);
+            }
+            if self.stage == BootStage::Origin {
+                // Home is set where the EKF origin is (flat terrain, vehicle on the ground).
+                self.events.push(Event::OriginSet);
+                self.events.push(Event::HomeChanged);
+            }
+        }
     }
 
     fn start_flying(&mut self) {

@@ -27,7 +27,7 @@ use hyperpatrol_sim::fleet::{self, ClockMode, FleetBuilder, FleetConfig, RecordC
 use hyperpatrol_sim::links::{parse_delay_ms, EndpointKind, EndpointSpec, FaultConfig};
 use hyperpatrol_sim::model::QuadModel;
 use hyperpatrol_sim::physics::Environment;
-use hyperpatrol_sim::protocol::{Flavor, SimVehicle, VehicleConfig};
+use hyperpatrol_sim::protocol::{BootTimes, Flavor, SimVehicle, VehicleConfig};
 
 /// Earth radius used to place the vehicles' homes side by side, m.
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
@@ -107,6 +107,18 @@ struct Cli {
     /// PX4: accept OFFBOARD without a setpoint stream and never fail-safe on its loss.
     #[arg(long)]
     lenient_offboard: bool,
+    /// Skip the boot sequence: GPS fix, EKF origin and pre-arm at t = 0 (fast tests). By
+    /// default the vehicle boots like its SITL (ArduPilot pre-arm ~24 s, PX4 ~35 s simulated).
+    #[arg(long, conflicts_with = "boot_time")]
+    instant_ready: bool,
+    /// Simulated seconds from boot until pre-arm passes; the flavour's stages (attitude, GPS
+    /// fix, EKF origin) scale with it. Default: the flavour's measured boot (24 s / 35 s).
+    #[arg(long, value_name = "SECONDS")]
+    boot_time: Option<f64>,
+    /// The fleet's simulated UTC at boot (SYSTEM_TIME = this + simulated time, the same for
+    /// every vehicle): `now` (default), RFC 3339 (2026-06-01T12:00:00Z) or Unix seconds.
+    #[arg(long, value_name = "UTC", default_value = "now", value_parser = parse_utc_start)]
+    utc_start: UtcStart,
     /// Probability that a frame is lost, every link, both directions.
     #[arg(long, default_value_t = 0.0)]
     loss: f64,
@@ -153,6 +165,47 @@ fn parse_home(s: &str) -> Result<[f64; 3], String> {
         return Err(format!("home {s:?} is not a valid latitude/longitude"));
     }
     Ok(h)
+}
+
+/// `--utc-start`: resolved to Unix µs when the simulator starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum UtcStart {
+    Now,
+    UnixUs(u64),
+}
+
+fn parse_utc_start(s: &str) -> Result<UtcStart, String> {
+    let s = s.trim();
+    if s.eq_ignore_ascii_case("now") {
+        return Ok(UtcStart::Now);
+    }
+    if let Ok(secs) = s.parse::<f64>() {
+        if secs.is_finite() && secs >= 0.0 && secs < 1e11 {
+            return Ok(UtcStart::UnixUs((secs * 1e6).round() as u64));
+        }
+        return Err(format!("{s:?} is not a Unix time in seconds"));
+    }
+    let t = humantime::parse_rfc3339_weak(s)
+        .map_err(|e| format!("{s:?} is neither now, Unix seconds nor RFC 3339: {e}"))?;
+    let us = t
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_err(|_| format!("{s:?} is before 1970"))?
+        .as_micros();
+    u64::try_from(us)
+        .map_err(|_| format!("{s:?} is too far in the future"))
+        .map(UtcStart::UnixUs)
+}
+
+impl UtcStart {
+    fn unix_us(self) -> u64 {
+        match self {
+            UtcStart::UnixUs(us) => us,
+            UtcStart::Now => std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX))
+                .unwrap_or(0),
+        }
+    }
 }
 
 fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
@@ -270,6 +323,19 @@ async fn run(cli: Cli) -> Result<()> {
         gust_std: cli.gust,
         gps_noise_std: cli.gps_noise,
     };
+    let boot = if cli.instant_ready {
+        BootTimes::INSTANT
+    } else {
+        match cli.boot_time {
+            Some(t) if !(t.is_finite() && t >= 0.0) => {
+                bail!("--boot-time must be seconds >= 0, got {t}")
+            }
+            Some(t) => BootTimes::scaled(flavor, t),
+            None => BootTimes::realistic(flavor),
+        }
+    };
+    // One simulated UTC clock for the whole fleet (SYSTEM_TIME), fixed at start.
+    let utc_at_boot_us = cli.utc_start.unix_us();
     let vehicles: Vec<SimVehicle> = (0..u32::from(cli.vehicles))
         .map(|i| {
             let h = home_of(home, cli.spacing, i);
@@ -283,6 +349,8 @@ async fn run(cli: Cli) -> Result<()> {
             cfg.env = env.clone();
             cfg.stream_by_default = cli.stream_default;
             cfg.strict_px4_offboard = !cli.lenient_offboard;
+            cfg.boot = boot;
+            cfg.unix_time_at_boot_us = utc_at_boot_us;
             SimVehicle::new(cfg)
         })
         .collect();
@@ -471,5 +539,28 @@ mod tests {
         assert!(Cli::try_parse_from(["hyperpatrol-sim", "--home", "1,2"]).is_err());
         assert!(Cli::try_parse_from(["hyperpatrol-sim", "--vehicles", "0"]).is_err());
         assert!(Cli::try_parse_from(["hyperpatrol-sim", "--link", "bogus"]).is_err());
+        assert_eq!(cli.utc_start, UtcStart::Now);
+        assert!(!cli.instant_ready);
+    }
+
+    #[test]
+    fn utc_start_and_boot_flags_parse() {
+        assert_eq!(
+            parse_utc_start("2026-06-01T00:00:00Z"),
+            Ok(UtcStart::UnixUs(1_780_272_000_000_000))
+        );
+        assert_eq!(
+            parse_utc_start("1780272000.5"),
+            Ok(UtcStart::UnixUs(1_780_272_000_500_000))
+        );
+        assert!(parse_utc_start("yesterday").is_err());
+        assert!(parse_utc_start("-5").is_err());
+        assert!(UtcStart::Now.unix_us() > 1_700_000_000_000_000);
+        let cli = Cli::try_parse_from(["hyperpatrol-sim", "--instant-ready"]).unwrap();
+        assert!(cli.instant_ready);
+        assert!(
+            Cli::try_parse_from(["hyperpatrol-sim", "--instant-ready", "--boot-time", "5"])
+                .is_err()
+        );
     }
 }

@@ -29,6 +29,7 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::Message;
 use nalgebra::Vector3;
 
+pub use crate::autopilot::boot::{BootStage, BootTimes};
 use crate::autopilot::geo::GeoPoint;
 use crate::autopilot::modes;
 use crate::autopilot::params::{ParamKind, ParamTable};
@@ -65,8 +66,8 @@ pub struct VehicleConfig {
     /// PX4 offboard proof-of-life rules: refuse OFFBOARD without a > 2 Hz setpoint stream,
     /// leave it after COM_OF_LOSS_T without setpoints.
     pub strict_px4_offboard: bool,
-    /// Simulated seconds from boot to GPS 3-D fix / pre-arm OK.
-    pub gps_fix_delay_s: f64,
+    /// When attitude, GPS fix, EKF origin and pre-arm come good (simulated time).
+    pub boot: BootTimes,
     /// Ask for mission items with MISSION_REQUEST_INT (true) or the old MISSION_REQUEST.
     pub mission_request_int: bool,
     /// Unix time at boot, µs (SYSTEM_TIME.time_unix_usec = this + now_us).
@@ -92,7 +93,7 @@ impl VehicleConfig {
             env: Environment::default(),
             stream_by_default: false,
             strict_px4_offboard: true,
-            gps_fix_delay_s: 2.0,
+            boot: BootTimes::realistic(flavor),
             mission_request_int: true,
             // 2026-01-01T00:00:00Z: deterministic unless the I/O layer sets the wall clock.
             unix_time_at_boot_us: 1_767_225_600_000_000,
@@ -161,7 +162,7 @@ impl SimVehicle {
                 lon_deg: cfg.home_lon_deg,
                 alt_m: cfg.home_alt_m,
             },
-            gps_fix_delay_s: cfg.gps_fix_delay_s,
+            boot: cfg.boot,
             strict_px4_offboard: cfg.strict_px4_offboard,
         });
         SimVehicle {
@@ -431,6 +432,16 @@ impl SimVehicle {
                 }),
                 Event::StateChanged => heartbeat = true,
                 Event::HomeChanged => home = true,
+                // ArduPilot announces its new EKF origin; PX4 sends it only on request.
+                Event::OriginSet if self.flavor == Flavor::ArduPilot => {
+                    if let Some(m) = self.build(Telem::GpsGlobalOrigin, now_us) {
+                        out.push(Outgoing {
+                            dest: Dest::All,
+                            msg: m,
+                        });
+                    }
+                }
+                Event::OriginSet => {}
                 Event::MissionCurrent(seq) => out.push(Outgoing {
                     dest: Dest::All,
                     msg: telemetry::mission_current(seq),

@@ -6,7 +6,7 @@
 
 use hyperpatrol_sim::model::QuadModel;
 use hyperpatrol_sim::protocol::{
-    Dest, Flavor, LinkId, MavMessage, Outgoing, SimVehicle, VehicleConfig,
+    BootTimes, Dest, Flavor, LinkId, MavMessage, Outgoing, SimVehicle, VehicleConfig,
 };
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavDataStream, MavFrame, MavLandedState, MavMissionResult, MavMissionType, MavModeFlag,
@@ -46,7 +46,7 @@ impl Sim {
 
     fn with(flavor: Flavor, tweak: impl FnOnce(&mut VehicleConfig)) -> Sim {
         let mut cfg = VehicleConfig::new(1, flavor, QuadModel::default_quad());
-        cfg.gps_fix_delay_s = 1.0;
+        cfg.boot = BootTimes::all_at(1.0);
         tweak(&mut cfg);
         let mut v = SimVehicle::new(cfg);
         v.attach_link(LINK);
@@ -546,17 +546,20 @@ fn unknown_commands_are_unsupported_and_foreign_ones_ignored() {
 
 #[test]
 fn arming_is_refused_with_a_reason_until_the_gps_has_a_fix() {
-    for flavor in [Flavor::ArduPilot, Flavor::Px4] {
+    for (flavor, result, text) in [
+        (Flavor::ArduPilot, MavResult::MAV_RESULT_FAILED, "PreArm: "),
+        (
+            Flavor::Px4,
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            "Arming denied: ",
+        ),
+    ] {
         let mut s = Sim::new(flavor);
         s.run(0.2);
         let out = s.send(arm(true));
-        assert_eq!(
-            ack_result(&out),
-            Some(MavResult::MAV_RESULT_DENIED),
-            "{flavor:?}"
-        );
+        assert_eq!(ack_result(&out), Some(result), "{flavor:?}");
         let texts = statustexts(&out);
-        assert!(texts.iter().any(|t| t.contains("GPS")), "{texts:?}");
+        assert!(texts.iter().any(|t| t.starts_with(text)), "{texts:?}");
         assert!(!s.v.armed());
         // Health in SYS_STATUS says the same: no GPS, no pre-arm.
         s.take();

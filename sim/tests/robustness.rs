@@ -29,6 +29,8 @@ struct Sim {
 impl Sim {
     fn spawn(args: &[&str]) -> Sim {
         let mut child = Command::new(env!("CARGO_BIN_EXE_hyperpatrol-sim"))
+            // These tests are about links, time and determinism, not the boot sequence.
+            .arg("--instant-ready")
             .args(args)
             .env("RUST_LOG", "warn")
             .stdout(Stdio::piped())
@@ -604,6 +606,8 @@ fn bad_command_lines_are_clear_errors() {
         (vec!["--home", "95,0,0"], "latitude"),
         (vec!["--lockstep"], "--control"),
         (vec!["--link-vehicle", "3=tcpin:127.0.0.1:0"], "no vehicle"),
+        (vec!["--utc-start", "yesterday"], "RFC 3339"),
+        (vec!["--boot-time=-3"], "--boot-time must be"),
         (
             vec![
                 "--speedup=-1",

@@ -155,8 +155,9 @@ def sim_factory(tmp_path):
     """Start simulators with `start(*args)`; all are stopped at teardown."""
     sims = []
 
-    def start(*args):
-        sim = Sim(args, tmp_path / f"sim{len(sims)}.log")
+    def start(*args, realistic_boot=False):
+        # --instant-ready until the daemon waits for readiness (issue 9); boot tests opt out.
+        sim = Sim(args if realistic_boot else ("--instant-ready", *args), tmp_path / f"sim{len(sims)}.log")
         sims.append(sim)
         return sim
 

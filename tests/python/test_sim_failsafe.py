@@ -49,6 +49,14 @@ def test_px4_offboard_loss_holds_and_changes_mode(sim_factory):
     t.start()
     try:
         recv_until(m, "GPS_RAW_INT", lambda g: g.fix_type >= 3)
+        # With --instant-ready the fix is there at once: wait for the stream to have started.
+        wait_for(
+            lambda: any(
+                l.startswith("vehicle 1 ") and "setpoints=0 " not in l
+                for l in sim.control("status")
+            ),
+            "a setpoint",
+        )
         assert command(m, M.MAV_CMD_DO_SET_MODE, 29, 6, 0) == M.MAV_RESULT_ACCEPTED
         arm_until(m)
         target[:] = [6.0, 0.0, -5.0]

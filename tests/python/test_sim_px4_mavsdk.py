@@ -139,7 +139,8 @@ def test_pymavlink_offboard_without_a_setpoint_stream_is_denied(sim_factory):
     assert "OFFBOARD" in m.mode_mapping()
     m.set_mode("OFFBOARD")
     ack = recv_until(m, "COMMAND_ACK", lambda a: a.command == M.MAV_CMD_DO_SET_MODE)
-    assert ack.result == M.MAV_RESULT_DENIED
+    # PX4's commander answers a refused mode change TEMPORARILY_REJECTED (MAVSDK: DENIED).
+    assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
     recv_until(m, "HEARTBEAT", lambda h: h.get_srcSystem() == 1)
     assert m.flightmode != "OFFBOARD"
     # The same request with a setpoint stream running (one per LOCAL_POSITION_NED, 10 Hz

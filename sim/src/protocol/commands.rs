@@ -101,6 +101,9 @@ impl SimVehicle {
         let result = match outcome {
             Ok(()) => CmdResult::Accepted,
             Err(Refusal { result, reason }) => {
+                // What the stack said while refusing (PreArm lines) goes out before the ACK,
+                // as the real stacks send it.
+                self.drain_events(now_us, out);
                 if let Some(r) = reason {
                     out.push(Outgoing {
                         dest: Dest::All,

@@ -13,6 +13,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 
 use super::{Dest, Outgoing, SimVehicle};
+use crate::autopilot::boot::BootStage;
 use crate::autopilot::geo::deg_to_e7;
 use crate::autopilot::{Behavior, Flavor, LandedState};
 
@@ -248,6 +249,24 @@ const SENSORS: u32 = 0x1
     | 0x10000000;
 const SENSOR_GPS: u32 = 0x20;
 const SENSOR_PREARM: u32 = 0x1000_0000;
+/// 3-D gyro, accelerometer and magnetometer: healthy once the attitude is aligned.
+const SENSOR_IMU: u32 = 0x1 | 0x2 | 0x4;
+
+/// SYS_STATUS health bits at a boot stage: the IMU once the attitude is aligned, the GPS with
+/// its 3-D fix, the pre-arm bit (what MAVSDK's `is_armable` reads) once pre-arm passes.
+fn sensor_health(stage: BootStage) -> u32 {
+    let mut health = SENSORS & !(SENSOR_GPS | SENSOR_PREARM | SENSOR_IMU);
+    if stage >= BootStage::Attitude {
+        health |= SENSOR_IMU;
+    }
+    if stage >= BootStage::GpsFix {
+        health |= SENSOR_GPS;
+    }
+    if stage == BootStage::Ready {
+        health |= SENSOR_PREARM;
+    }
+    health
+}
 
 pub(super) fn mission_current(seq: u16) -> MavMessage {
     MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
@@ -278,6 +297,16 @@ fn heading_deg(yaw: f64) -> f64 {
 }
 
 impl SimVehicle {
+    /// SYSTEM_TIME.time_unix_usec: the fleet's shared simulated UTC clock. ArduPilot takes its
+    /// UTC from the GPS (AP_RTC), so it reports 0 until the 3-D fix; PX4 SITL has the host's
+    /// clock from boot.
+    pub(super) fn utc_usec(&self, now_us: u64) -> u64 {
+        if self.flavor == Flavor::ArduPilot && self.ap.boot_stage() < BootStage::GpsFix {
+            return 0;
+        }
+        self.unix_time_at_boot_us.saturating_add(now_us)
+    }
+
     pub(super) fn heartbeat(&self) -> MavMessage {
         let mode = self.ap.mode();
         let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
@@ -351,17 +380,14 @@ impl SimVehicle {
     /// yet (no position before the GPS fix, no target when not flying one).
     pub(super) fn build(&mut self, t: Telem, now_us: u64) -> Option<MavMessage> {
         let time_boot_ms = (now_us / 1000) as u32;
-        let ready = self.ap.ready();
+        let stage = self.ap.boot_stage();
+        let positioned = stage >= BootStage::Origin;
         let frame = *self.ap.local_frame();
         let s = self.ap.truth().clone();
         let msg = match t {
             Telem::Heartbeat => self.heartbeat(),
             Telem::SysStatus => {
-                let health = if ready {
-                    SENSORS
-                } else {
-                    SENSORS & !(SENSOR_GPS | SENSOR_PREARM)
-                };
+                let health = sensor_health(stage);
                 let b = self.ap.battery();
                 MavMessage::SYS_STATUS(SYS_STATUS_DATA {
                     onboard_control_sensors_present: MavSysStatusSensor::from_bits_retain(SENSORS),
@@ -375,11 +401,11 @@ impl SimVehicle {
                 })
             }
             Telem::SystemTime => MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
-                time_unix_usec: self.unix_time_at_boot_us.saturating_add(now_us),
+                time_unix_usec: self.utc_usec(now_us),
                 time_boot_ms,
             }),
             Telem::GpsRawInt => {
-                if ready {
+                if stage >= BootStage::GpsFix {
                     let gps = self.ap.gps_position();
                     let g = frame.to_geo(&gps);
                     let speed = s.vel.xy().norm();
@@ -440,7 +466,7 @@ impl SimVehicle {
                 })
             }
             Telem::LocalPositionNed => {
-                if !ready {
+                if !positioned {
                     return None;
                 }
                 MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
@@ -454,7 +480,7 @@ impl SimVehicle {
                 })
             }
             Telem::GlobalPositionInt => {
-                if !ready {
+                if !positioned {
                     return None;
                 }
                 let g = frame.to_geo(&s.pos);
@@ -473,7 +499,7 @@ impl SimVehicle {
             }
             Telem::MissionCurrent => mission_current(self.ap.mission_current()),
             Telem::GpsGlobalOrigin => {
-                if !ready {
+                if !positioned {
                     return None;
                 }
                 let o = frame.origin();
@@ -564,7 +590,9 @@ impl SimVehicle {
                 })
             }
             Telem::EkfStatusReport => {
-                let flags = if ready {
+                let flags = if stage == BootStage::Initialising {
+                    EkfStatusFlags::empty()
+                } else if positioned {
                     EkfStatusFlags::EKF_ATTITUDE
                         | EkfStatusFlags::EKF_VELOCITY_HORIZ
                         | EkfStatusFlags::EKF_VELOCITY_VERT
@@ -590,7 +618,7 @@ impl SimVehicle {
                 })
             }
             Telem::HomePosition => {
-                if !ready {
+                if !positioned {
                     return None;
                 }
                 let h = self.ap.home_ned();
