@@ -954,10 +954,7 @@ impl Autopilot {
         frame: TargetFrame,
         raw: RawTarget,
     ) -> bool {
-        self.now_us = self.now_us.max(now_us);
-        self.setpoints_total += 1;
-        *self.setpoints_by_sender.entry(sender).or_insert(0) += 1;
-        self.last_setpoint_us = Some(now_us);
+        self.count_setpoint(now_us, sender);
         let Some(sp) = self.resolve_target(frame, &raw) else {
             return false;
         };
@@ -984,6 +981,31 @@ impl Autopilot {
                 true
             }
         }
+    }
+
+    fn count_setpoint(&mut self, now_us: u64, sender: (u8, u8)) {
+        self.now_us = self.now_us.max(now_us);
+        self.setpoints_total += 1;
+        *self.setpoints_by_sender.entry(sender).or_insert(0) += 1;
+        self.last_setpoint_us = Some(now_us);
+    }
+
+    /// A setpoint the flavour refuses (PX4: bad frame, force, nothing usable): counted, not
+    /// flown, and no offboard proof of life.
+    pub fn setpoint_refused(&mut self, now_us: u64, sender: (u8, u8)) {
+        self.count_setpoint(now_us, sender);
+    }
+
+    /// ArduPilot's answer to a setpoint it cannot use (`mode_guided.init(true)`): in GUIDED, stop
+    /// and hold where the vehicle is; in any other mode, nothing.
+    pub fn guided_stop(&mut self, now_us: u64, sender: (u8, u8)) {
+        self.count_setpoint(now_us, sender);
+        if self.mode.behavior != Behavior::Guided {
+            return;
+        }
+        self.takeoff = None;
+        self.capture_hold();
+        self.guided = None;
     }
 
     fn resolve_target(&mut self, frame: TargetFrame, raw: &RawTarget) -> Option<Setpoint> {
@@ -1014,6 +1036,14 @@ impl Autopilot {
                 (pos, raw.vel, raw.acc)
             }
         };
+        // PX4 reads targets per axis: an unset position axis holds where the vehicle is, an
+        // unset velocity or acceleration axis has no feed-forward.
+        let fill = |v: Vector3<f64>, with: Vector3<f64>| {
+            v.zip_map(&with, |a, b| if a.is_finite() { a } else { b })
+        };
+        let pos = pos.map(|p| fill(p, here));
+        let vel = vel.map(|v| fill(v, Vector3::zeros()));
+        let acc = acc.map(|a| fill(a, Vector3::zeros()));
         if pos.is_none()
             && vel.is_none()
             && acc.is_none()

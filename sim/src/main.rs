@@ -180,7 +180,7 @@ fn parse_utc_start(s: &str) -> Result<UtcStart, String> {
         return Ok(UtcStart::Now);
     }
     if let Ok(secs) = s.parse::<f64>() {
-        if secs.is_finite() && secs >= 0.0 && secs < 1e11 {
+        if (0.0..1e11).contains(&secs) {
             return Ok(UtcStart::UnixUs((secs * 1e6).round() as u64));
         }
         return Err(format!("{s:?} is not a Unix time in seconds"));

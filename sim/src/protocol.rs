@@ -19,6 +19,7 @@
 
 mod commands;
 mod missions;
+pub mod setpoints;
 mod telemetry;
 
 pub use mavlink::dialects::ardupilotmega::MavMessage;
@@ -27,17 +28,13 @@ use mavlink::dialects::ardupilotmega::{
     SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, TIMESYNC_DATA,
 };
 use mavlink::Message;
-use nalgebra::Vector3;
 
 pub use crate::autopilot::boot::{BootStage, BootTimes};
 use crate::autopilot::geo::GeoPoint;
 use crate::autopilot::modes;
 use crate::autopilot::params::{ParamKind, ParamTable};
 pub use crate::autopilot::Flavor;
-use crate::autopilot::{
-    AltRef, Autopilot, AutopilotConfig, Event, LandedState, RawTarget, Refusal, Severity,
-    TargetFrame,
-};
+use crate::autopilot::{Autopilot, AutopilotConfig, Event, LandedState, Refusal, Severity};
 use crate::model::QuadModel;
 use crate::physics::{BodyState, Environment};
 
@@ -251,8 +248,12 @@ impl SimVehicle {
                     msg: statustext(Severity::Warning, "Unknown mode"),
                 }),
             },
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => self.local_target(now_us, sender, d),
-            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => self.global_target(now_us, sender, d),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+                self.local_target(now_us, sender, d, out)
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
+                self.global_target(now_us, sender, d, out)
+            }
             MavMessage::PARAM_REQUEST_LIST(_) => {
                 for i in 0..self.ap.params().len() {
                     if let Some(m) = self.param_value(i) {
@@ -491,23 +492,10 @@ impl SimVehicle {
         now_us: u64,
         sender: (u8, u8),
         d: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+        out: &mut Vec<Outgoing>,
     ) {
-        let frame = match d.coordinate_frame as u32 {
-            1 => TargetFrame::LocalNed,
-            7 => TargetFrame::LocalOffsetNed,
-            8 => TargetFrame::BodyNed,
-            9 | 12 => TargetFrame::BodyOffsetNed,
-            _ => return,
-        };
-        let raw = decode_mask(
-            d.type_mask.bits(),
-            [d.x, d.y, d.z],
-            [d.vx, d.vy, d.vz],
-            [d.afx, d.afy, d.afz],
-            d.yaw,
-            d.yaw_rate,
-        );
-        self.ap.position_target(now_us, sender, frame, raw);
+        let decoded = setpoints::local_ned(self.flavor, d);
+        self.apply_target(now_us, sender, decoded, out);
     }
 
     fn global_target(
@@ -515,83 +503,33 @@ impl SimVehicle {
         now_us: u64,
         sender: (u8, u8),
         d: &SET_POSITION_TARGET_GLOBAL_INT_DATA,
+        out: &mut Vec<Outgoing>,
     ) {
-        let alt_ref = match d.coordinate_frame as u32 {
-            0 | 5 => AltRef::Amsl,
-            3 | 6 => AltRef::RelHome,
-            10 | 11 => AltRef::Terrain,
-            _ => return,
-        };
-        let mut raw = decode_mask(
-            d.type_mask.bits(),
-            [0.0, 0.0, d.alt],
-            [d.vx, d.vy, d.vz],
-            [d.afx, d.afy, d.afz],
-            d.yaw,
-            d.yaw_rate,
-        );
-        raw.pos = raw.pos.map(|p| {
-            Vector3::new(
-                crate::autopilot::geo::e7_to_deg(d.lat_int),
-                crate::autopilot::geo::e7_to_deg(d.lon_int),
-                p.z,
-            )
-        });
-        self.ap
-            .position_target(now_us, sender, TargetFrame::Global(alt_ref), raw);
+        let decoded = setpoints::global_int(self.flavor, d);
+        self.apply_target(now_us, sender, decoded, out);
     }
-}
 
-/// Decode a POSITION_TARGET_TYPEMASK (bits 0–2 ignore position, 3–5 velocity, 6–8
-/// acceleration, 10 yaw, 11 yaw rate). A vector is used only when all three axes are given
-/// and finite (as ArduPilot requires); NaN fields count as ignored (as PX4 reads them).
-fn decode_mask(
-    mask: u16,
-    pos: [f32; 3],
-    vel: [f32; 3],
-    acc: [f32; 3],
-    yaw: f32,
-    yaw_rate: f32,
-) -> RawTarget {
-    let vec = |bits: u16, v: [f32; 3]| -> Option<Vector3<f64>> {
-        let used = mask & bits == 0;
-        let v = Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]));
-        (used && v.iter().all(|c| c.is_finite())).then_some(v)
-    };
-    let scalar = |bit: u16, v: f32| (mask & bit == 0 && v.is_finite()).then_some(f64::from(v));
-    RawTarget {
-        pos: vec(0b111, pos),
-        vel: vec(0b111 << 3, vel),
-        acc: vec(0b111 << 6, acc),
-        yaw: scalar(1 << 10, yaw),
-        yaw_rate: scalar(1 << 11, yaw_rate),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn type_masks_of_the_contract_decode() {
-        let p = [1.0, 2.0, -3.0];
-        let v = [0.5, 0.0, 0.0];
-        // 2552 = 0x09F8: position + yaw (MAVSDK).
-        let t = decode_mask(2552, p, v, [0.0; 3], 0.7, 0.0);
-        assert!(t.pos.is_some() && t.vel.is_none() && t.acc.is_none());
-        assert_eq!(t.yaw, Some(f64::from(0.7f32)));
-        assert_eq!(t.yaw_rate, None);
-        // 3576 = 0x0DF8: position only.
-        let t = decode_mask(3576, p, v, [0.0; 3], 0.7, 0.0);
-        assert!(t.pos.is_some() && t.yaw.is_none() && t.yaw_rate.is_none());
-        // 0x0DC7: velocity only.
-        let t = decode_mask(0x0DC7, p, v, [0.0; 3], 0.0, 0.0);
-        assert!(t.pos.is_none() && t.vel.is_some() && t.acc.is_none() && t.yaw.is_none());
-        // 2048: everything but yaw rate.
-        let t = decode_mask(2048, p, v, [0.1, 0.2, 0.3], 0.0, 0.0);
-        assert!(t.pos.is_some() && t.vel.is_some() && t.acc.is_some() && t.yaw.is_some());
-        // NaN position with the bits clear counts as ignored.
-        let t = decode_mask(2048, [f32::NAN, 0.0, 0.0], v, [0.0; 3], f32::NAN, 0.0);
-        assert!(t.pos.is_none() && t.yaw.is_none());
+    /// Fly, stop or refuse a decoded setpoint; every one counts as received.
+    fn apply_target(
+        &mut self,
+        now_us: u64,
+        sender: (u8, u8),
+        decoded: setpoints::Decoded,
+        out: &mut Vec<Outgoing>,
+    ) {
+        match decoded {
+            setpoints::Decoded::Fly(frame, raw) => {
+                self.ap.position_target(now_us, sender, frame, raw);
+            }
+            setpoints::Decoded::Stop => self.ap.guided_stop(now_us, sender),
+            setpoints::Decoded::Reject(text) => {
+                self.ap.setpoint_refused(now_us, sender);
+                out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: statustext(Severity::Critical, &text),
+                });
+            }
+            setpoints::Decoded::Ignore => self.ap.setpoint_refused(now_us, sender),
+        }
     }
 }
