@@ -130,6 +130,10 @@ impl SimProcess {
             .arg("tcpin:127.0.0.1:0")
             .arg("--control")
             .arg("tcpin:127.0.0.1:0");
+        if o.flavor == Flavor::Px4 {
+            // Until the daemon's take-off rule follows PX4's (issue 9): PX4 stops 0.8 m short.
+            cmd.arg("--param").arg("NAV_MC_ALT_RAD=0.3");
+        }
         if let Some(r) = &o.record {
             cmd.arg("--record").arg(r);
         }

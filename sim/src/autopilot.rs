@@ -208,6 +208,8 @@ struct Tuning {
     disarm_delay_preflight_s: f64,
     disarm_delay_land_s: f64,
     takeoff_alt: f64,
+    /// How far below its target a take-off counts as complete.
+    takeoff_alt_rad: f64,
     wp_radius: f64,
     arming_checks: bool,
 }
@@ -237,6 +239,7 @@ impl Tuning {
                     disarm_delay_preflight_s: delay,
                     disarm_delay_land_s: delay,
                     takeoff_alt: 2.0,
+                    takeoff_alt_rad: 0.3,
                     wp_radius: p.get_or("WPNAV_RADIUS", 200.0) / 100.0,
                     arming_checks: p.get_or("ARMING_CHECK", 1.0) != 0.0,
                 }
@@ -258,6 +261,7 @@ impl Tuning {
                 disarm_delay_preflight_s: p.get_or("COM_DISARM_PRFLT", 10.0),
                 disarm_delay_land_s: p.get_or("COM_DISARM_LAND", 2.0),
                 takeoff_alt: p.get_or("MIS_TAKEOFF_ALT", 2.5),
+                takeoff_alt_rad: p.get_or("NAV_MC_ALT_RAD", 0.8),
                 wp_radius: p.get_or("NAV_ACC_RAD", 2.0),
                 arming_checks: p.get_or("COM_ARM_WO_GPS", 0.0) == 0.0,
             },
@@ -1382,13 +1386,16 @@ impl Autopilot {
         let on_ground = self.on_ground();
         let p = self.pos();
 
-        // Takeoff completion.
+        // Takeoff completion. PX4 (navigator mission_block.cpp, is_mission_item_reached):
+        // reached within NAV_MC_ALT_RAD below the target; the commander then switches to
+        // AUTO.LOITER, whose loiter point is the current position (loiter.cpp,
+        // set_loiter_position): the vehicle holds short of the target, 4.2-4.3 m of a 5 m
+        // take-off on real SITL.
         if let Some(t) = self.takeoff {
-            if self.flying && p.z <= t.z + 0.3 {
+            if self.flying && p.z <= t.z + self.tuning.takeoff_alt_rad {
                 self.takeoff = None;
                 if self.flavor == Flavor::Px4 && self.mode.behavior == Behavior::Takeoff {
                     self.enter_behavior(Behavior::Hold);
-                    self.hold_pos = t;
                 }
             }
         }

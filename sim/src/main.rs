@@ -119,6 +119,10 @@ struct Cli {
     /// every vehicle): `now` (default), RFC 3339 (2026-06-01T12:00:00Z) or Unix seconds.
     #[arg(long, value_name = "UTC", default_value = "now", value_parser = parse_utc_start)]
     utc_start: UtcStart,
+    /// Set a parameter of every vehicle before boot (repeatable): NAME=VALUE, in the flavour's
+    /// units (e.g. NAV_MC_ALT_RAD=0.3 for PX4, WPNAV_SPEED=500 for ArduPilot).
+    #[arg(long = "param", value_name = "NAME=VALUE", value_parser = parse_param)]
+    params: Vec<(String, f64)>,
     /// Probability that a frame is lost, every link, both directions.
     #[arg(long, default_value_t = 0.0)]
     loss: f64,
@@ -165,6 +169,19 @@ fn parse_home(s: &str) -> Result<[f64; 3], String> {
         return Err(format!("home {s:?} is not a valid latitude/longitude"));
     }
     Ok(h)
+}
+
+fn parse_param(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("expected NAME=VALUE, got {s:?}"))?;
+    let value: f64 = value
+        .trim()
+        .parse()
+        .ok()
+        .filter(|v: &f64| v.is_finite())
+        .ok_or_else(|| format!("{value:?} is not a number (in --param {s})"))?;
+    Ok((name.trim().to_string(), value))
 }
 
 /// `--utc-start`: resolved to Unix µs when the simulator starts.
@@ -354,6 +371,14 @@ async fn run(cli: Cli) -> Result<()> {
             SimVehicle::new(cfg)
         })
         .collect();
+    let mut vehicles = vehicles;
+    for (name, value) in &cli.params {
+        for v in &mut vehicles {
+            if !v.set_param(name, *value) {
+                bail!("--param {name}={value}: the {flavor:?} flavour has no parameter {name}");
+            }
+        }
+    }
     for (sysid, _) in &cli.link_vehicle {
         if *sysid == 0 || *sysid > cli.vehicles {
             bail!("--link-vehicle {sysid}=...: there is no vehicle with system id {sysid}");

@@ -2,91 +2,12 @@
 //! simulated time: GPS fix, EKF origin, LOCAL_POSITION_NED, the pre-arm bit and the refused
 //! arms come when the real autopilots have them.
 
-#![allow(deprecated)] // REQUEST_DATA_STREAM is what ArduPilot clients send.
+mod common;
 
-use hyperpatrol_sim::model::QuadModel;
-use hyperpatrol_sim::protocol::{
-    BootTimes, Flavor, LinkId, MavMessage, Outgoing, SimVehicle, VehicleConfig,
-};
-use mavlink::dialects::ardupilotmega::{
-    GpsFixType, MavCmd, MavDataStream, MavResult, COMMAND_LONG_DATA, REQUEST_DATA_STREAM_DATA,
-};
-
-const GCS: (u8, u8) = (255, 190);
-const LINK: LinkId = LinkId(0);
-const DT: f64 = 1.0 / 400.0;
-const STEP_US: u64 = 2_500;
-/// 2026-06-01T00:00:00Z, µs.
-const UTC0: u64 = 1_780_272_000_000_000;
-
-struct Bench {
-    v: SimVehicle,
-    now_us: u64,
-}
-
-impl Bench {
-    fn new(flavor: Flavor, tweak: impl FnOnce(&mut VehicleConfig)) -> Bench {
-        let mut cfg = VehicleConfig::new(1, flavor, QuadModel::default_quad());
-        tweak(&mut cfg);
-        let mut v = SimVehicle::new(cfg);
-        v.attach_link(LINK);
-        let mut b = Bench { v, now_us: 0 };
-        // What ArduPilot clients do (PX4 streams without being asked and ignores it).
-        b.send(MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
-            req_message_rate: 4,
-            target_system: 1,
-            target_component: 0,
-            req_stream_id: MavDataStream::MAV_DATA_STREAM_ALL,
-            start_stop: 1,
-        }));
-        b
-    }
-
-    fn send(&mut self, msg: MavMessage) -> Vec<Outgoing> {
-        let mut out = Vec::new();
-        self.v.handle(self.now_us, LINK, GCS, &msg, &mut out);
-        out
-    }
-
-    /// Step `secs` of simulated time; everything sent, with the time it was sent.
-    fn run(&mut self, secs: f64) -> Vec<(f64, MavMessage)> {
-        let mut got = Vec::new();
-        for _ in 0..(secs / DT).round() as u64 {
-            self.now_us += STEP_US;
-            self.v.step(self.now_us, DT);
-            let mut out = Vec::new();
-            self.v.poll(self.now_us, &mut out);
-            let t = self.now_us as f64 * 1e-6;
-            got.extend(out.into_iter().map(|o| (t, o.msg)));
-        }
-        got
-    }
-
-    fn arm(&mut self) -> (MavResult, Vec<String>) {
-        let out = self.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            param1: 1.0,
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }));
-        let mut texts = Vec::new();
-        let mut result = None;
-        for o in out {
-            match o.msg {
-                // A refusal's reasons come before the ACK, as the real stacks send them.
-                MavMessage::STATUSTEXT(t) if result.is_none() => {
-                    texts.push(t.text.to_str().unwrap_or("").to_string());
-                }
-                MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-                    result = Some(a.result);
-                }
-                _ => {}
-            }
-        }
-        (result.expect("an ACK"), texts)
-    }
-}
+use common::{Bench, DT, UTC0};
+use hyperpatrol_sim::protocol::MavMessage;
+use hyperpatrol_sim::protocol::{BootTimes, Flavor};
+use mavlink::dialects::ardupilotmega::{GpsFixType, MavResult};
 
 /// First time a message satisfying `pred` was sent.
 fn first(log: &[(f64, MavMessage)], pred: impl Fn(&MavMessage) -> bool) -> Option<f64> {

@@ -965,8 +965,9 @@ fn px4_takeoff_uses_mis_takeoff_alt_then_loiters() {
     assert_eq!(s.v.mode_name(), "AUTO.TAKEOFF");
     assert!(s.run_until(20.0, |s| s.v.mode_name() == "AUTO.LOITER"));
     s.run(3.0);
+    // Reached within NAV_MC_ALT_RAD (0.8 m) of MIS_TAKEOFF_ALT 2.5, then held where it was.
     assert!(
-        (s.alt() - 2.5).abs() < 0.3,
+        (1.6..2.1).contains(&s.alt()),
         "MIS_TAKEOFF_ALT 2.5, at {}",
         s.alt()
     );

@@ -609,6 +609,11 @@ fn bad_command_lines_are_clear_errors() {
         (vec!["--utc-start", "yesterday"], "RFC 3339"),
         (vec!["--boot-time=-3"], "--boot-time must be"),
         (
+            vec!["--param", "NAV_MC_ALT_RAD=0.3"],
+            "has no parameter NAV_MC_ALT_RAD",
+        ),
+        (vec!["--param", "WPNAV_SPEED"], "NAME=VALUE"),
+        (
             vec![
                 "--speedup=-1",
                 "--no-default-links",

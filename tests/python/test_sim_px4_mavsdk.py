@@ -71,7 +71,8 @@ async def mavsdk_flight(api_port):
         await first(tel.subscribe_armed(), lambda a: a, "armed")
         await action.takeoff()
         await first(
-            tel.subscribe_position(), lambda p: p.relative_altitude_m > 2.0, "takeoff"
+            # MIS_TAKEOFF_ALT 2.5 m: PX4 counts it reached 0.8 m short (NAV_MC_ALT_RAD).
+            tel.subscribe_position(), lambda p: p.relative_altitude_m > 1.5, "takeoff"
         )
 
         await offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))

@@ -90,6 +90,8 @@ fn px4_table(sysid: u8) -> Vec<Param> {
         p("MPC_LAND_ALT2", 5.0, Real32, 0.0, 122.0),
         p("MPC_YAWRAUTO_MAX", 45.0, Real32, 5.0, 360.0),
         p("NAV_ACC_RAD", 2.0, Real32, 0.05, 200.0),
+        // Altitude acceptance of a multicopter: the take-off is "reached" this far below.
+        p("NAV_MC_ALT_RAD", 0.8, Real32, 0.05, 200.0),
         p("COM_OF_LOSS_T", 1.0, Real32, 0.0, 60.0),
         p("COM_OBL_ACT", 1.0, Int32, 0.0, 2.0),
         p("COM_DISARM_PRFLT", 10.0, Real32, -1.0, 20.0),
