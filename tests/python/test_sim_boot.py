@@ -146,8 +146,9 @@ def test_mavsdk_health_turns_all_ok_only_after_the_px4_boot(sim_factory):
 
 def standard_pymavlink_flight(m):
     """What a pymavlink script does with ArduCopter SITL: wait until ready (GPS fix, EKF
-    position, pre-arm), GUIDED, arm, take off to 5 m, go 20 m north, land."""
-    request_streams(m, 10)
+    position, pre-arm), GUIDED, arm, take off to 5 m, go 20 m north, land. Streams at 4 Hz
+    of simulated time: at 200x that is already ~10 000 messages per wall second to parse."""
+    request_streams(m, 4)
     recv_until(m, "GPS_RAW_INT", lambda g: g.fix_type >= 3)
     recv_until(m, "SYS_STATUS", lambda s: s.onboard_control_sensors_health & 0x10000000)
     set_mode_until(m, "GUIDED")
