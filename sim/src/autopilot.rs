@@ -5,6 +5,7 @@
 //! [`Autopilot`] and turns its state and [`Event`]s back into messages. Time is the simulated
 //! time since boot (`now_us`), so a sped-up clock behaves exactly like a real-time one.
 
+pub mod boot;
 pub mod geo;
 pub mod mission;
 pub mod modes;
@@ -18,6 +19,7 @@ use crate::control::{ControlLimits, Controller, Setpoint};
 use crate::model::QuadModel;
 use crate::physics::{BodyState, Environment, Quad};
 
+use boot::{BootStage, BootTimes};
 use geo::{GeoPoint, LocalFrame};
 use mission::{MissionItem, MissionRun};
 pub use modes::{Behavior, Mode};
@@ -52,8 +54,8 @@ pub struct AutopilotConfig {
     pub seed: u64,
     /// Home and EKF origin at boot.
     pub home: GeoPoint,
-    /// Simulated seconds from boot until the GPS has a 3-D fix and pre-arm checks pass.
-    pub gps_fix_delay_s: f64,
+    /// When the boot stages (attitude, GPS fix, EKF origin, pre-arm) come good.
+    pub boot: BootTimes,
     /// PX4 offboard proof-of-life rules (refuse OFFBOARD without a stream, offboard-loss
     /// failsafe).
     pub strict_px4_offboard: bool,
@@ -103,6 +105,8 @@ pub enum Event {
     StateChanged,
     /// Home was set or moved: send HOME_POSITION.
     HomeChanged,
+    /// The EKF origin was set (boot): ArduPilot announces it with GPS_GLOBAL_ORIGIN.
+    OriginSet,
     MissionCurrent(u16),
     MissionItemReached(u16),
 }
@@ -204,6 +208,8 @@ struct Tuning {
     disarm_delay_preflight_s: f64,
     disarm_delay_land_s: f64,
     takeoff_alt: f64,
+    /// How far below its target a take-off counts as complete.
+    takeoff_alt_rad: f64,
     wp_radius: f64,
     arming_checks: bool,
 }
@@ -233,6 +239,7 @@ impl Tuning {
                     disarm_delay_preflight_s: delay,
                     disarm_delay_land_s: delay,
                     takeoff_alt: 2.0,
+                    takeoff_alt_rad: 0.3,
                     wp_radius: p.get_or("WPNAV_RADIUS", 200.0) / 100.0,
                     arming_checks: p.get_or("ARMING_CHECK", 1.0) != 0.0,
                 }
@@ -254,6 +261,7 @@ impl Tuning {
                 disarm_delay_preflight_s: p.get_or("COM_DISARM_PRFLT", 10.0),
                 disarm_delay_land_s: p.get_or("COM_DISARM_LAND", 2.0),
                 takeoff_alt: p.get_or("MIS_TAKEOFF_ALT", 2.5),
+                takeoff_alt_rad: p.get_or("NAV_MC_ALT_RAD", 0.8),
                 wp_radius: p.get_or("NAV_ACC_RAD", 2.0),
                 arming_checks: p.get_or("COM_ARM_WO_GPS", 0.0) == 0.0,
             },
@@ -298,8 +306,9 @@ pub struct Autopilot {
     flying: bool,
     flew_since_arm: bool,
     now_us: u64,
-    gps_fix_at_us: u64,
-    ready: bool,
+    boot: BootTimes,
+    /// Boot progress (advanced in `step`).
+    stage: BootStage,
     hold_pos: Vector3<f64>,
     yaw_hold: f64,
     guided: Option<GuidedTarget>,
@@ -328,11 +337,6 @@ impl Autopilot {
         let ctrl = Controller::new(&cfg.model);
         let params = ParamTable::for_flavor(cfg.flavor, cfg.sysid);
         let tuning = Tuning::from_params(cfg.flavor, &params);
-        let delay = if cfg.gps_fix_delay_s.is_finite() {
-            cfg.gps_fix_delay_s.max(0.0)
-        } else {
-            0.0
-        };
         let mut ap = Autopilot {
             flavor: cfg.flavor,
             strict_offboard: cfg.strict_px4_offboard,
@@ -347,8 +351,8 @@ impl Autopilot {
             flying: false,
             flew_since_arm: false,
             now_us: 0,
-            gps_fix_at_us: (delay * 1e6) as u64,
-            ready: false,
+            boot: cfg.boot,
+            stage: BootStage::Initialising,
             hold_pos: Vector3::zeros(),
             yaw_hold: 0.0,
             guided: None,
@@ -392,9 +396,17 @@ impl Autopilot {
     pub fn flying(&self) -> bool {
         self.flying
     }
-    /// GPS 3-D fix acquired, EKF origin and home set, pre-arm checks pass.
+    /// Boot finished: GPS 3-D fix, EKF origin and home set, pre-arm checks pass.
     pub fn ready(&self) -> bool {
-        self.ready
+        self.stage == BootStage::Ready
+    }
+    /// How far the boot sequence has got.
+    pub fn boot_stage(&self) -> BootStage {
+        self.stage
+    }
+    /// EKF origin and home set: the vehicle knows where it is.
+    fn has_position(&self) -> bool {
+        self.stage >= BootStage::Origin
     }
     pub fn truth(&self) -> &BodyState {
         &self.quad.state
@@ -555,14 +567,20 @@ impl Autopilot {
         if mode == self.mode {
             return Ok(());
         }
-        if mode.needs_position && !self.ready {
-            let why = match self.flavor {
-                Flavor::ArduPilot => {
-                    format!("Mode change to {} failed: requires position", mode.name)
-                }
-                Flavor::Px4 => format!("Switching to {} is currently not available", mode.name),
+        if mode.needs_position && !self.has_position() {
+            // ArduPilot: GCS_MAVLINK::_set_mode_common answers FAILED when the vehicle refuses
+            // the mode; PX4's commander (printRejectMode) answers TEMPORARILY_REJECTED.
+            let (result, why) = match self.flavor {
+                Flavor::ArduPilot => (
+                    CmdResult::Failed,
+                    format!("Mode change to {} failed: requires position", mode.name),
+                ),
+                Flavor::Px4 => (
+                    CmdResult::TemporarilyRejected,
+                    format!("Switching to {} is currently not available", mode.name),
+                ),
             };
-            return Err(Refusal::new(CmdResult::Denied, why));
+            return Err(Refusal::new(result, why));
         }
         if self.flavor == Flavor::Px4
             && mode.behavior == Behavior::Guided
@@ -642,12 +660,17 @@ impl Autopilot {
         if self.armed {
             return Ok(());
         }
-        if !force && self.tuning.arming_checks && !self.ready {
-            let why = match self.flavor {
-                Flavor::ArduPilot => "PreArm: GPS: waiting for 3D fix",
-                Flavor::Px4 => "Arming denied: GPS fix not yet acquired",
-            };
-            return Err(Refusal::new(CmdResult::Denied, why));
+        if !force && self.tuning.arming_checks {
+            if let Some((result, texts)) = boot::arm_refusal(self.flavor, self.stage) {
+                // Critical, as both stacks send them; out before the ACK (see commands.rs).
+                for t in texts {
+                    self.text(Severity::Critical, *t);
+                }
+                return Err(Refusal {
+                    result,
+                    reason: None,
+                });
+            }
         }
         if !force && matches!(self.mode.behavior, Behavior::Rtl | Behavior::Land) {
             let why = match self.flavor {
@@ -750,9 +773,9 @@ impl Autopilot {
                 Ok(())
             }
             Flavor::Px4 => {
-                if !self.ready {
+                if !self.has_position() {
                     return Err(Refusal::new(
-                        CmdResult::Denied,
+                        CmdResult::TemporarilyRejected,
                         "Takeoff denied: no position",
                     ));
                 }
@@ -835,7 +858,7 @@ impl Autopilot {
         speed: f64,
         change_mode: bool,
     ) -> Result<(), Refusal> {
-        if !self.ready {
+        if !self.has_position() {
             return Err(Refusal::new(CmdResult::Denied, "Reposition: no position"));
         }
         let here = self.frame.to_geo(&self.pos());
@@ -897,7 +920,7 @@ impl Autopilot {
 
     /// MAV_CMD_DO_SET_HOME: `None` = here.
     pub fn set_home(&mut self, at: Option<GeoPoint>) -> Result<(), Refusal> {
-        if !self.ready {
+        if !self.has_position() {
             return Err(Refusal::new(CmdResult::Denied, "Set home: no position"));
         }
         self.home_ned = match at {
@@ -935,10 +958,7 @@ impl Autopilot {
         frame: TargetFrame,
         raw: RawTarget,
     ) -> bool {
-        self.now_us = self.now_us.max(now_us);
-        self.setpoints_total += 1;
-        *self.setpoints_by_sender.entry(sender).or_insert(0) += 1;
-        self.last_setpoint_us = Some(now_us);
+        self.count_setpoint(now_us, sender);
         let Some(sp) = self.resolve_target(frame, &raw) else {
             return false;
         };
@@ -965,6 +985,31 @@ impl Autopilot {
                 true
             }
         }
+    }
+
+    fn count_setpoint(&mut self, now_us: u64, sender: (u8, u8)) {
+        self.now_us = self.now_us.max(now_us);
+        self.setpoints_total += 1;
+        *self.setpoints_by_sender.entry(sender).or_insert(0) += 1;
+        self.last_setpoint_us = Some(now_us);
+    }
+
+    /// A setpoint the flavour refuses (PX4: bad frame, force, nothing usable): counted, not
+    /// flown, and no offboard proof of life.
+    pub fn setpoint_refused(&mut self, now_us: u64, sender: (u8, u8)) {
+        self.count_setpoint(now_us, sender);
+    }
+
+    /// ArduPilot's answer to a setpoint it cannot use (`mode_guided.init(true)`): in GUIDED, stop
+    /// and hold where the vehicle is; in any other mode, nothing.
+    pub fn guided_stop(&mut self, now_us: u64, sender: (u8, u8)) {
+        self.count_setpoint(now_us, sender);
+        if self.mode.behavior != Behavior::Guided {
+            return;
+        }
+        self.takeoff = None;
+        self.capture_hold();
+        self.guided = None;
     }
 
     fn resolve_target(&mut self, frame: TargetFrame, raw: &RawTarget) -> Option<Setpoint> {
@@ -995,6 +1040,14 @@ impl Autopilot {
                 (pos, raw.vel, raw.acc)
             }
         };
+        // PX4 reads targets per axis: an unset position axis holds where the vehicle is, an
+        // unset velocity or acceleration axis has no feed-forward.
+        let fill = |v: Vector3<f64>, with: Vector3<f64>| {
+            v.zip_map(&with, |a, b| if a.is_finite() { a } else { b })
+        };
+        let pos = pos.map(|p| fill(p, here));
+        let vel = vel.map(|v| fill(v, Vector3::zeros()));
+        let acc = acc.map(|a| fill(a, Vector3::zeros()));
         if pos.is_none()
             && vel.is_none()
             && acc.is_none()
@@ -1077,12 +1130,7 @@ impl Autopilot {
     /// Advance the flight stack and physics by `dt` simulated seconds.
     pub fn step(&mut self, now_us: u64, dt: f64) {
         self.now_us = now_us;
-        if !self.ready && now_us >= self.gps_fix_at_us {
-            self.ready = true;
-            self.text(Severity::Info, "GPS 1: detected as u-blox, 3D fix");
-            self.text(Severity::Info, "EKF3 IMU0 origin set");
-            self.events.push(Event::HomeChanged);
-        }
+        self.advance_boot(now_us);
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
@@ -1104,6 +1152,27 @@ impl Autopilot {
         };
         self.quad.step(motors, dt);
         self.after_step(dt);
+    }
+
+    /// Move the boot sequence on to the stage of `now_us`, announcing each stage entered.
+    fn advance_boot(&mut self, now_us: u64) {
+        let target = self.boot.stage_at(now_us);
+        while self.stage < target {
+            self.stage = match self.stage {
+                BootStage::Initialising => BootStage::Attitude,
+                BootStage::Attitude => BootStage::GpsFix,
+                BootStage::GpsFix => BootStage::Origin,
+                BootStage::Origin | BootStage::Ready => BootStage::Ready,
+            };
+            for t in boot::stage_texts(self.flavor, self.stage) {
+                self.text(Severity::Info, *t);
+            }
+            if self.stage == BootStage::Origin {
+                // Home is set where the EKF origin is (flat terrain, vehicle on the ground).
+                self.events.push(Event::OriginSet);
+                self.events.push(Event::HomeChanged);
+            }
+        }
     }
 
     fn start_flying(&mut self) {
@@ -1317,13 +1386,16 @@ impl Autopilot {
         let on_ground = self.on_ground();
         let p = self.pos();
 
-        // Takeoff completion.
+        // Takeoff completion. PX4 (navigator mission_block.cpp, is_mission_item_reached):
+        // reached within NAV_MC_ALT_RAD below the target; the commander then switches to
+        // AUTO.LOITER, whose loiter point is the current position (loiter.cpp,
+        // set_loiter_position): the vehicle holds short of the target, 4.2-4.3 m of a 5 m
+        // take-off on real SITL.
         if let Some(t) = self.takeoff {
-            if self.flying && p.z <= t.z + 0.3 {
+            if self.flying && p.z <= t.z + self.tuning.takeoff_alt_rad {
                 self.takeoff = None;
                 if self.flavor == Flavor::Px4 && self.mode.behavior == Behavior::Takeoff {
                     self.enter_behavior(Behavior::Hold);
-                    self.hold_pos = t;
                 }
             }
         }

@@ -19,6 +19,7 @@
 
 mod commands;
 mod missions;
+pub mod setpoints;
 mod telemetry;
 
 pub use mavlink::dialects::ardupilotmega::MavMessage;
@@ -27,16 +28,13 @@ use mavlink::dialects::ardupilotmega::{
     SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, TIMESYNC_DATA,
 };
 use mavlink::Message;
-use nalgebra::Vector3;
 
+pub use crate::autopilot::boot::{BootStage, BootTimes};
 use crate::autopilot::geo::GeoPoint;
 use crate::autopilot::modes;
 use crate::autopilot::params::{ParamKind, ParamTable};
 pub use crate::autopilot::Flavor;
-use crate::autopilot::{
-    AltRef, Autopilot, AutopilotConfig, Event, LandedState, RawTarget, Refusal, Severity,
-    TargetFrame,
-};
+use crate::autopilot::{Autopilot, AutopilotConfig, Event, LandedState, Refusal, Severity};
 use crate::model::QuadModel;
 use crate::physics::{BodyState, Environment};
 
@@ -65,8 +63,8 @@ pub struct VehicleConfig {
     /// PX4 offboard proof-of-life rules: refuse OFFBOARD without a > 2 Hz setpoint stream,
     /// leave it after COM_OF_LOSS_T without setpoints.
     pub strict_px4_offboard: bool,
-    /// Simulated seconds from boot to GPS 3-D fix / pre-arm OK.
-    pub gps_fix_delay_s: f64,
+    /// When attitude, GPS fix, EKF origin and pre-arm come good (simulated time).
+    pub boot: BootTimes,
     /// Ask for mission items with MISSION_REQUEST_INT (true) or the old MISSION_REQUEST.
     pub mission_request_int: bool,
     /// Unix time at boot, µs (SYSTEM_TIME.time_unix_usec = this + now_us).
@@ -92,7 +90,7 @@ impl VehicleConfig {
             env: Environment::default(),
             stream_by_default: false,
             strict_px4_offboard: true,
-            gps_fix_delay_s: 2.0,
+            boot: BootTimes::realistic(flavor),
             mission_request_int: true,
             // 2026-01-01T00:00:00Z: deterministic unless the I/O layer sets the wall clock.
             unix_time_at_boot_us: 1_767_225_600_000_000,
@@ -161,7 +159,7 @@ impl SimVehicle {
                 lon_deg: cfg.home_lon_deg,
                 alt_m: cfg.home_alt_m,
             },
-            gps_fix_delay_s: cfg.gps_fix_delay_s,
+            boot: cfg.boot,
             strict_px4_offboard: cfg.strict_px4_offboard,
         });
         SimVehicle {
@@ -250,8 +248,12 @@ impl SimVehicle {
                     msg: statustext(Severity::Warning, "Unknown mode"),
                 }),
             },
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => self.local_target(now_us, sender, d),
-            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => self.global_target(now_us, sender, d),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+                self.local_target(now_us, sender, d, out)
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
+                self.global_target(now_us, sender, d, out)
+            }
             // ArduPilot's handle_setup_signing refuses while armed; otherwise the message goes
             // back to the links, which install the key on all of them (sim/src/links.rs).
             MavMessage::SETUP_SIGNING(_) if self.ap.armed() => out.push(Outgoing {
@@ -441,6 +443,16 @@ impl SimVehicle {
                 }),
                 Event::StateChanged => heartbeat = true,
                 Event::HomeChanged => home = true,
+                // ArduPilot announces its new EKF origin; PX4 sends it only on request.
+                Event::OriginSet if self.flavor == Flavor::ArduPilot => {
+                    if let Some(m) = self.build(Telem::GpsGlobalOrigin, now_us) {
+                        out.push(Outgoing {
+                            dest: Dest::All,
+                            msg: m,
+                        });
+                    }
+                }
+                Event::OriginSet => {}
                 Event::MissionCurrent(seq) => out.push(Outgoing {
                     dest: Dest::All,
                     msg: telemetry::mission_current(seq),
@@ -490,23 +502,10 @@ impl SimVehicle {
         now_us: u64,
         sender: (u8, u8),
         d: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+        out: &mut Vec<Outgoing>,
     ) {
-        let frame = match d.coordinate_frame as u32 {
-            1 => TargetFrame::LocalNed,
-            7 => TargetFrame::LocalOffsetNed,
-            8 => TargetFrame::BodyNed,
-            9 | 12 => TargetFrame::BodyOffsetNed,
-            _ => return,
-        };
-        let raw = decode_mask(
-            d.type_mask.bits(),
-            [d.x, d.y, d.z],
-            [d.vx, d.vy, d.vz],
-            [d.afx, d.afy, d.afz],
-            d.yaw,
-            d.yaw_rate,
-        );
-        self.ap.position_target(now_us, sender, frame, raw);
+        let decoded = setpoints::local_ned(self.flavor, d);
+        self.apply_target(now_us, sender, decoded, out);
     }
 
     fn global_target(
@@ -514,83 +513,33 @@ impl SimVehicle {
         now_us: u64,
         sender: (u8, u8),
         d: &SET_POSITION_TARGET_GLOBAL_INT_DATA,
+        out: &mut Vec<Outgoing>,
     ) {
-        let alt_ref = match d.coordinate_frame as u32 {
-            0 | 5 => AltRef::Amsl,
-            3 | 6 => AltRef::RelHome,
-            10 | 11 => AltRef::Terrain,
-            _ => return,
-        };
-        let mut raw = decode_mask(
-            d.type_mask.bits(),
-            [0.0, 0.0, d.alt],
-            [d.vx, d.vy, d.vz],
-            [d.afx, d.afy, d.afz],
-            d.yaw,
-            d.yaw_rate,
-        );
-        raw.pos = raw.pos.map(|p| {
-            Vector3::new(
-                crate::autopilot::geo::e7_to_deg(d.lat_int),
-                crate::autopilot::geo::e7_to_deg(d.lon_int),
-                p.z,
-            )
-        });
-        self.ap
-            .position_target(now_us, sender, TargetFrame::Global(alt_ref), raw);
+        let decoded = setpoints::global_int(self.flavor, d);
+        self.apply_target(now_us, sender, decoded, out);
     }
-}
 
-/// Decode a POSITION_TARGET_TYPEMASK (bits 0–2 ignore position, 3–5 velocity, 6–8
-/// acceleration, 10 yaw, 11 yaw rate). A vector is used only when all three axes are given
-/// and finite (as ArduPilot requires); NaN fields count as ignored (as PX4 reads them).
-fn decode_mask(
-    mask: u16,
-    pos: [f32; 3],
-    vel: [f32; 3],
-    acc: [f32; 3],
-    yaw: f32,
-    yaw_rate: f32,
-) -> RawTarget {
-    let vec = |bits: u16, v: [f32; 3]| -> Option<Vector3<f64>> {
-        let used = mask & bits == 0;
-        let v = Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]));
-        (used && v.iter().all(|c| c.is_finite())).then_some(v)
-    };
-    let scalar = |bit: u16, v: f32| (mask & bit == 0 && v.is_finite()).then_some(f64::from(v));
-    RawTarget {
-        pos: vec(0b111, pos),
-        vel: vec(0b111 << 3, vel),
-        acc: vec(0b111 << 6, acc),
-        yaw: scalar(1 << 10, yaw),
-        yaw_rate: scalar(1 << 11, yaw_rate),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn type_masks_of_the_contract_decode() {
-        let p = [1.0, 2.0, -3.0];
-        let v = [0.5, 0.0, 0.0];
-        // 2552 = 0x09F8: position + yaw (MAVSDK).
-        let t = decode_mask(2552, p, v, [0.0; 3], 0.7, 0.0);
-        assert!(t.pos.is_some() && t.vel.is_none() && t.acc.is_none());
-        assert_eq!(t.yaw, Some(f64::from(0.7f32)));
-        assert_eq!(t.yaw_rate, None);
-        // 3576 = 0x0DF8: position only.
-        let t = decode_mask(3576, p, v, [0.0; 3], 0.7, 0.0);
-        assert!(t.pos.is_some() && t.yaw.is_none() && t.yaw_rate.is_none());
-        // 0x0DC7: velocity only.
-        let t = decode_mask(0x0DC7, p, v, [0.0; 3], 0.0, 0.0);
-        assert!(t.pos.is_none() && t.vel.is_some() && t.acc.is_none() && t.yaw.is_none());
-        // 2048: everything but yaw rate.
-        let t = decode_mask(2048, p, v, [0.1, 0.2, 0.3], 0.0, 0.0);
-        assert!(t.pos.is_some() && t.vel.is_some() && t.acc.is_some() && t.yaw.is_some());
-        // NaN position with the bits clear counts as ignored.
-        let t = decode_mask(2048, [f32::NAN, 0.0, 0.0], v, [0.0; 3], f32::NAN, 0.0);
-        assert!(t.pos.is_none() && t.yaw.is_none());
+    /// Fly, stop or refuse a decoded setpoint; every one counts as received.
+    fn apply_target(
+        &mut self,
+        now_us: u64,
+        sender: (u8, u8),
+        decoded: setpoints::Decoded,
+        out: &mut Vec<Outgoing>,
+    ) {
+        match decoded {
+            setpoints::Decoded::Fly(frame, raw) => {
+                self.ap.position_target(now_us, sender, frame, raw);
+            }
+            setpoints::Decoded::Stop => self.ap.guided_stop(now_us, sender),
+            setpoints::Decoded::Reject(text) => {
+                self.ap.setpoint_refused(now_us, sender);
+                out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: statustext(Severity::Critical, &text),
+                });
+            }
+            setpoints::Decoded::Ignore => self.ap.setpoint_refused(now_us, sender),
+        }
     }
 }

@@ -155,8 +155,10 @@ def sim_factory(tmp_path):
     """Start simulators with `start(*args)`; all are stopped at teardown."""
     sims = []
 
-    def start(*args):
-        sim = Sim(args, tmp_path / f"sim{len(sims)}.log")
+    def start(*args, realistic_boot=False):
+        # Scripts that arm at once get an autopilot that is ready at once; the daemon's tests
+        # and the boot tests take the realistic boot.
+        sim = Sim(args if realistic_boot else ("--instant-ready", *args), tmp_path / f"sim{len(sims)}.log")
         sims.append(sim)
         return sim
 

@@ -212,6 +212,8 @@ def patrol(sim_factory, daemon_factory):
             "--flavor", flavor, "--vehicles", vehicles, "--no-default-links", *links,
             "--control", "tcpin:127.0.0.1:0", "--speedup", speedup or SPEEDUP, *signed,
             *sim_args,
+            # The autopilots boot as the real ones do (GPS, EKF, pre-arm): the daemon waits.
+            realistic_boot=True,
         )
         specs = [f"tcpout:{h}:{p}" for h, p, _ in sim.endpoints("listening tcp")]
         d = daemon_factory(mission, links=specs, gcs=list(gcs), signing_key=signing_key,

@@ -71,7 +71,8 @@ async def mavsdk_flight(api_port):
         await first(tel.subscribe_armed(), lambda a: a, "armed")
         await action.takeoff()
         await first(
-            tel.subscribe_position(), lambda p: p.relative_altitude_m > 2.0, "takeoff"
+            # MIS_TAKEOFF_ALT 2.5 m: PX4 counts it reached 0.8 m short (NAV_MC_ALT_RAD).
+            tel.subscribe_position(), lambda p: p.relative_altitude_m > 1.5, "takeoff"
         )
 
         await offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
@@ -139,7 +140,8 @@ def test_pymavlink_offboard_without_a_setpoint_stream_is_denied(sim_factory):
     assert "OFFBOARD" in m.mode_mapping()
     m.set_mode("OFFBOARD")
     ack = recv_until(m, "COMMAND_ACK", lambda a: a.command == M.MAV_CMD_DO_SET_MODE)
-    assert ack.result == M.MAV_RESULT_DENIED
+    # PX4's commander answers a refused mode change TEMPORARILY_REJECTED (MAVSDK: DENIED).
+    assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
     recv_until(m, "HEARTBEAT", lambda h: h.get_srcSystem() == 1)
     assert m.flightmode != "OFFBOARD"
     # The same request with a setpoint stream running (one per LOCAL_POSITION_NED, 10 Hz
