@@ -539,6 +539,11 @@ pub trait FleetSink {
     }
     /// Flush everything to disk (on shutdown).
     fn flush(&mut self) -> Result<(), DaemonError>;
+    /// A problem the operator must hear of (e.g. the log disk is full), taken once: the loop
+    /// sends it as a STATUSTEXT and flies on.
+    fn alert(&mut self) -> Option<String> {
+        None
+    }
 }
 
 /// A sink that records nothing.
@@ -623,7 +628,13 @@ async fn flush_outputs<Io: FleetIo, S: FleetSink>(
             FleetOutput::Event(id, e) => sink.event(id, &e)?,
         }
     }
-    sink.batch_done()
+    sink.batch_done()?;
+    if let Some(text) = sink.alert() {
+        io.send(statustext(mav::MavSeverity::MAV_SEVERITY_ERROR, &text))
+            .await?;
+        summary.sent += 1;
+    }
+    Ok(())
 }
 
 /// The daemon loop: feeds incoming messages to the fleet, ticks it when its next setpoint or

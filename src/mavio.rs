@@ -317,7 +317,7 @@ pub fn encode_v1(header: FrameHeader, msg: &MavMessage) -> Result<RawFrame, Mavi
 
 /// Whether the dialect defines `msg_id`. The generated `extra_crc` returns 0 for unknown ids,
 /// so only an id whose CRC_EXTRA really is 0 needs the (dearer) default-message probe.
-fn is_known(msg_id: u32) -> bool {
+pub fn is_known(msg_id: u32) -> bool {
     MavMessage::extra_crc(msg_id) != 0 || MavMessage::default_message_from_id(msg_id).is_some()
 }
 

@@ -8,6 +8,16 @@
 //! Timestamps are made non-decreasing (a wall clock stepping back is clamped), which readers
 //! that seek by time rely on.
 //!
+//! **Only frames a reader can frame go in** ([`tlog_form`]): the router forwards frames of
+//! unknown message ids and whatever else passes its framer, but pymavlink reads a tlog as
+//! "8 bytes of time, then parse one frame", and a frame it cannot decode is a `BAD_DATA`
+//! record (after which it guesses the next timestamp). So an entry is written only if it is one
+//! complete frame of a message id the dialect knows, with a good CRC and a payload that parses;
+//! everything else is left out and counted ([`TlogWriter::skipped`]). A MAVLink 1 frame shorter
+//! than 12 bytes is written as the same message in MAVLink 2 (header fields and payload kept):
+//! pymavlink asks for 12 bytes after every MAVLink 2 frame before it looks at the next header,
+//! and would read a short MAVLink 1 frame together with the next entry's timestamp.
+//!
 //! **Flush policy** (so that a SIGTERM loses nothing): writers buffer in a `BufWriter` and
 //! flush after each batch — the tlog recorder after every drain of its queue (one frame when
 //! traffic is light, many when heavy), the flight log after every row by default
@@ -15,6 +25,7 @@
 //! SIGTERM handler should shut the hub down and then call [`TlogRecorder::finish`] and drop its
 //! [`FlightLogWriter`]s; what had been handed to them is then on disk.
 
+use std::borrow::Cow;
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
@@ -27,7 +38,9 @@ use thiserror::Error;
 use tokio::sync::mpsc::error::TryRecvError;
 use tokio::sync::{mpsc, oneshot};
 
-use crate::mavio::{Frame, FrameDecoder, RawFrame};
+use mavlink::{calculate_crc, MavlinkVersion, Message};
+
+use crate::mavio::{is_known, Frame, FrameDecoder, MavMessage, RawFrame};
 
 /// Errors of recording and reading logs.
 #[derive(Debug, Error)]
@@ -93,6 +106,7 @@ pub struct TlogWriter<W: Write> {
     out: BufWriter<W>,
     last_us: u64,
     frames: u64,
+    skipped: u64,
 }
 
 impl TlogWriter<File> {
@@ -111,18 +125,29 @@ impl<W: Write> TlogWriter<W> {
             out: BufWriter::new(w),
             last_us: 0,
             frames: 0,
+            skipped: 0,
         }
     }
 
-    /// Appends one packet; the timestamp is raised to the previous one if it went back.
-    /// Returns the timestamp written.
-    pub fn write(&mut self, timestamp_us: u64, raw: &[u8]) -> io::Result<u64> {
+    /// Appends one packet in its [`tlog_form`]; the timestamp is raised to the previous one if
+    /// it went back. Returns the timestamp written, or `None` if the frame was left out (not
+    /// one complete, valid frame of a known message: see the module docs).
+    pub fn write(&mut self, timestamp_us: u64, raw: &[u8]) -> io::Result<Option<u64>> {
+        let Some(bytes) = tlog_form(raw) else {
+            self.skipped += 1;
+            return Ok(None);
+        };
         let ts = timestamp_us.max(self.last_us);
         self.out.write_all(&ts.to_be_bytes())?;
-        self.out.write_all(raw)?;
+        self.out.write_all(&bytes)?;
         self.last_us = ts;
         self.frames += 1;
-        Ok(ts)
+        Ok(Some(ts))
+    }
+
+    /// Frames left out so far (not valid frames of known messages).
+    pub fn skipped(&self) -> u64 {
+        self.skipped
     }
 
     /// Pushes buffered bytes to the underlying writer.
@@ -139,6 +164,56 @@ impl<W: Write> TlogWriter<W> {
     pub fn into_inner(self) -> io::Result<W> {
         self.out.into_inner().map_err(|e| e.into_error())
     }
+}
+
+/// Shortest frame pymavlink reads correctly after a MAVLink 2 frame (it asks for a MAVLink 2
+/// header and CRC, 12 bytes, before looking at the next frame's length).
+const MIN_TLOG_FRAME: usize = 12;
+
+/// The bytes a frame is recorded as in a tlog, or `None` if it must be left out: `raw` must be
+/// exactly one frame (length from its header), MAVLink 2 incompatibility flags only "signed",
+/// a message id the dialect knows, a good CRC and a payload that parses. Short MAVLink 1 frames
+/// come back re-encoded as MAVLink 2 (see the module docs); everything else unchanged.
+pub fn tlog_form(raw: &[u8]) -> Option<Cow<'_, [u8]>> {
+    let (&stx, rest) = raw.split_first()?;
+    let &len = rest.first()?;
+    let payload_len = usize::from(len);
+    let (version, header, msg_id, total) = match stx {
+        0xFE => {
+            let id = u32::from(*raw.get(5)?);
+            (MavlinkVersion::V1, 6, id, 6 + payload_len + 2)
+        }
+        0xFD => {
+            let flags = *raw.get(2)?;
+            if flags & !1 != 0 {
+                return None;
+            }
+            let id = u32::from_le_bytes([*raw.get(7)?, *raw.get(8)?, *raw.get(9)?, 0]);
+            let sig = if flags & 1 != 0 { 13 } else { 0 };
+            (MavlinkVersion::V2, 10, id, 10 + payload_len + 2 + sig)
+        }
+        _ => return None,
+    };
+    if raw.len() != total || !is_known(msg_id) {
+        return None;
+    }
+    let body = header + payload_len;
+    let extra = MavMessage::extra_crc(msg_id);
+    let crc = u16::from_le_bytes([raw[body], raw[body + 1]]);
+    if calculate_crc(&raw[1..body], extra) != crc {
+        return None;
+    }
+    MavMessage::parse(version, msg_id, &raw[header..body]).ok()?;
+    if total >= MIN_TLOG_FRAME {
+        return Some(Cow::Borrowed(raw));
+    }
+    // MAVLink 1 (a MAVLink 2 frame is never this short): same sender, sequence and payload.
+    let mut v2 = Vec::with_capacity(10 + payload_len + 2);
+    v2.extend_from_slice(&[0xFD, len, 0, 0, raw[2], raw[3], raw[4], raw[5], 0, 0]);
+    v2.extend_from_slice(&raw[header..body]);
+    let crc = calculate_crc(&v2[1..], extra);
+    v2.extend_from_slice(&crc.to_le_bytes());
+    Some(Cow::Owned(v2))
 }
 
 /// One packet read back from a tlog.
@@ -261,6 +336,7 @@ enum TlogMsg {
 pub struct TlogSink {
     tx: mpsc::Sender<TlogMsg>,
     dropped: Arc<AtomicU64>,
+    failed: Arc<std::sync::Mutex<Option<String>>>,
 }
 
 impl std::fmt::Debug for TlogSink {
@@ -292,6 +368,12 @@ impl TlogSink {
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
     }
+
+    /// Why the recorder stopped writing (disk full, file gone), once it has; it records
+    /// nothing more after that, so the file ends at the last good entry.
+    pub fn failed(&self) -> Option<String> {
+        self.failed.lock().ok().and_then(|g| g.clone())
+    }
 }
 
 /// What a finished recorder wrote.
@@ -301,13 +383,15 @@ pub struct TlogSummary {
     pub frames: u64,
     /// Packets dropped because the queue was full.
     pub dropped: u64,
+    /// Frames left out because a tlog reader could not frame them ([`tlog_form`]).
+    pub skipped: u64,
 }
 
 /// Background `.tlog` recorder: a thread owning the file, fed through [`TlogSink`]s.
 #[derive(Debug)]
 pub struct TlogRecorder {
     sink: TlogSink,
-    done: oneshot::Receiver<Result<u64, RecordError>>,
+    done: oneshot::Receiver<Result<(u64, u64), RecordError>>,
 }
 
 /// Queue length of the recorder (frames): over a second of a 250-vehicle fleet at 50 Hz.
@@ -324,10 +408,12 @@ impl TlogRecorder {
         let (tx, mut rx) = mpsc::channel::<TlogMsg>(TLOG_QUEUE);
         let (done_tx, done) = oneshot::channel();
         let thread_path = path.clone();
+        let failed = Arc::new(std::sync::Mutex::new(None::<String>));
+        let failed_w = failed.clone();
         std::thread::Builder::new()
             .name("tlog".into())
             .spawn(move || {
-                let result = (|| {
+                let result: Result<(u64, u64), RecordError> = (|| {
                     let werr = |source| RecordError::Io {
                         action: "write",
                         path: thread_path.clone(),
@@ -341,8 +427,7 @@ impl TlogRecorder {
                         loop {
                             match rx.try_recv() {
                                 Ok(TlogMsg::Frame(ts, raw)) => {
-                                    writer.write(ts, &raw).map_err(werr)?;
-                                    wrote = true;
+                                    wrote |= writer.write(ts, &raw).map_err(werr)?.is_some();
                                 }
                                 Ok(TlogMsg::Close) | Err(TryRecvError::Disconnected) => {
                                     closing = true;
@@ -359,8 +444,13 @@ impl TlogRecorder {
                         }
                     }
                     writer.flush().map_err(werr)?;
-                    Ok(writer.frames())
+                    Ok((writer.frames(), writer.skipped()))
                 })();
+                if let Err(e) = &result {
+                    if let Ok(mut g) = failed_w.lock() {
+                        *g = Some(e.to_string());
+                    }
+                }
                 let _ = done_tx.send(result);
             })
             .map_err(io_err("start a recorder for", &path))?;
@@ -368,6 +458,7 @@ impl TlogRecorder {
             sink: TlogSink {
                 tx,
                 dropped: Arc::new(AtomicU64::new(0)),
+                failed,
             },
             done,
         })
@@ -383,10 +474,11 @@ impl TlogRecorder {
     pub async fn finish(self) -> Result<TlogSummary, RecordError> {
         // A full queue must not lose the Close: wait for room.
         let _ = self.sink.tx.send(TlogMsg::Close).await;
-        let frames = self.done.await.map_err(|_| RecordError::RecorderGone)??;
+        let (frames, skipped) = self.done.await.map_err(|_| RecordError::RecorderGone)??;
         Ok(TlogSummary {
             frames,
             dropped: self.sink.dropped(),
+            skipped,
         })
     }
 }
@@ -603,6 +695,39 @@ pub fn read_flight_log(path: impl AsRef<Path>) -> Result<Vec<FlightRow>, RecordE
     parse_flight_log(BufReader::new(f), path)
 }
 
+/// A flight log read back, tolerating what a killed daemon leaves: a last row cut short.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightLogRead {
+    /// The complete rows.
+    pub rows: Vec<FlightRow>,
+    /// The file ended inside a row (no newline after it): that row was left out. A daemon
+    /// stopped cleanly always ends the file with a newline.
+    pub torn_tail: bool,
+}
+
+/// Reads a flight log that may have been cut off mid-row (the daemon killed, the disk full):
+/// every complete row, and whether a partial last row was left out. Any other problem is an
+/// error, as in [`read_flight_log`].
+pub fn read_flight_log_tolerant(path: impl AsRef<Path>) -> Result<FlightLogRead, RecordError> {
+    let path = path.as_ref();
+    let mut bytes = std::fs::read(path).map_err(io_err("read", path))?;
+    let torn_tail = !bytes.is_empty() && !bytes.ends_with(b"\n");
+    if torn_tail {
+        let keep = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        bytes.truncate(keep);
+        if keep == 0 {
+            // Not even the header is complete.
+            return Err(RecordError::Csv {
+                path: path.to_path_buf(),
+                line: 1,
+                reason: "the file ends inside the header".into(),
+            });
+        }
+    }
+    let rows = parse_flight_log(&bytes[..], path)?;
+    Ok(FlightLogRead { rows, torn_tail })
+}
+
 /// Parses flight-log CSV text from any buffered reader (`name` appears in errors).
 pub fn parse_flight_log(
     r: impl BufRead,
@@ -784,6 +909,36 @@ mod tests {
             ..FlightRow::default()
         };
         assert!(matches!(w.write_row(&bad), Err(RecordError::BadField(_))));
+    }
+
+    #[test]
+    fn tolerant_reader_leaves_out_a_torn_last_row_only() {
+        let dir = std::env::temp_dir().join(format!("hp-flightlog-torn-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("v1.csv");
+        let mut w =
+            FlightLogWriter::with_policy(Vec::new(), "mem", FlushPolicy::EveryRow).expect("header");
+        w.write_rows(&[row(1), row(2)]).expect("rows");
+        let mut bytes = w.into_inner().expect("bytes");
+        std::fs::write(&path, &bytes).expect("write");
+        let clean = read_flight_log_tolerant(&path).expect("clean");
+        assert_eq!((clean.rows.len(), clean.torn_tail), (2, false));
+        bytes.truncate(bytes.len() - 7); // killed while the last row was being written
+        std::fs::write(&path, &bytes).expect("write");
+        assert!(
+            read_flight_log(&path).is_err(),
+            "the strict reader refuses it"
+        );
+        let torn = read_flight_log_tolerant(&path).expect("torn");
+        assert_eq!((torn.rows.len(), torn.torn_tail), (1, true));
+        assert!(same(&torn.rows[0], &row(1)));
+        std::fs::write(&path, b"t,time_boot").expect("write");
+        assert!(read_flight_log_tolerant(&path).is_err());
+        // A bad row that is not the last is still an error.
+        let header = FLIGHT_LOG_COLUMNS.join(",");
+        std::fs::write(&path, format!("{header}\n1,2\n0,1,S")).expect("write");
+        assert!(read_flight_log_tolerant(&path).is_err());
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

@@ -69,7 +69,7 @@ use thiserror::Error;
 
 use crate::contour::Station;
 use crate::mission::Mission;
-use crate::record::{read_flight_log, FlightRow, RecordError};
+use crate::record::{read_flight_log_tolerant, FlightRow, RecordError};
 
 pub use metrics::{
     boot_s, coverage, error_stats, is_patrol, min_separation, patrol_state, state_durations,
@@ -91,6 +91,10 @@ pub const MISSION_FILE: &str = "mission.toml";
 pub const TLOG_FILE: &str = "traffic.tlog";
 /// Simulator ground truth, when the flight was simulated.
 pub const TRUTH_FILE: &str = "truth.csv";
+/// Written by the daemon once everything else is flushed at a clean stop (signal, duration,
+/// fleet done): a log directory without it was cut short (the daemon killed, crashed, or the
+/// machine lost power).
+pub const END_FILE: &str = "run-end.txt";
 
 /// File name of vehicle `index`'s flight log, given the system ids of the whole mission in
 /// order: `vehicle-<sysid>.csv`, or `vehicle-<sysid>-<index>.csv` when the id is shared by
@@ -480,7 +484,23 @@ pub fn load_logs(
             first_missing.get_or_insert(path);
             continue;
         }
-        let rows = read_flight_log(&path)?;
+        let read = read_flight_log_tolerant(&path)?;
+        let rows = read.rows;
+        if read.torn_tail {
+            notes.push(format!(
+                "vehicle {}: {} ends inside a row (left out): the daemon did not stop cleanly",
+                v.id,
+                path.display()
+            ));
+        }
+        let ended = ld.dir().join(END_FILE).is_file();
+        if let Some(last) = rows.last().filter(|r| !ended && still_flying(&r.state)) {
+            notes.push(format!(
+                "vehicle {}: the flight was cut short: the log ends in {} at t = {:.1} s \
+                 and the daemon never wrote {END_FILE} (killed or crashed mid-flight)",
+                v.id, last.state, last.t
+            ));
+        }
         if rows.is_empty() {
             notes.push(format!("vehicle {}: {} has no rows", v.id, path.display()));
             first_empty.get_or_insert(path);
@@ -547,6 +567,24 @@ pub fn load_logs(
         }
     }
     Ok(logs)
+}
+
+/// Whether a logged state is one in which the daemon was flying the vehicle: a log that ends
+/// there ends mid-flight (a clean end leaves Done, Failed, an override or a release).
+fn still_flying(state: &str) -> bool {
+    const FLYING: [&str; 7] = [
+        "Arming",
+        "TakingOff",
+        "PreStream",
+        "ModeSwitch",
+        "Transit",
+        "Patrol",
+        "Paused",
+    ];
+    FLYING
+        .iter()
+        .any(|s| state == *s || state.starts_with(&format!("{s}(")))
+        || state.starts_with("Ending(")
 }
 
 /// Positions used for separation and coverage: truth when present, else the flight log's

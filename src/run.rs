@@ -29,7 +29,7 @@ use crate::link::{self, Endpoint, EndpointSpec, Hub, HubConfig, LinkError};
 use crate::mission::{self, Mission, MissionErrors, Validated};
 use crate::plan::{self, Plan, PlanInputs};
 use crate::record::{FlightLogWriter, FlightRow, FlushPolicy, RecordError, TlogRecorder};
-use crate::report::{vehicle_log_file, MISSION_FILE, TLOG_FILE};
+use crate::report::{vehicle_log_file, END_FILE, MISSION_FILE, TLOG_FILE};
 use crate::vehicle::{
     frames::GeoPoint, EndAction, Origin, SafetyLimits, SharedTrajectory, State, SystemId, TrackRow,
     TrajSample, Trajectory, VehicleConfig, VehicleEvent, VehicleMachine,
@@ -39,8 +39,9 @@ use crate::vehicle::{
 /// Not a mission field: long enough to ride out a gust, short enough to stop a runaway.
 pub const TRACKING_GRACE_S: f64 = 2.0;
 
-/// Flight logs are flushed to the OS at least this often (and at shutdown).
-const LOG_FLUSH: Duration = Duration::from_millis(500);
+/// Flight logs are flushed to the OS at least this often (and at shutdown): with [`ROW_BATCH`]
+/// this bounds what a `kill -9` loses to under 0.5 s of rows.
+const LOG_FLUSH: Duration = Duration::from_millis(200);
 
 // ---------------------------------------------------------------------------------------------
 // Glue: the plan as the vehicle machine's trajectory.
@@ -236,6 +237,9 @@ impl LogThread {
                             for (id, row) in &rows {
                                 if let Some(w) = writers.get_mut(id) {
                                     if let Err(e) = w.write_row(row) {
+                                        // Written no further: rows after a gap (the disk
+                                        // freed again) would make a log no reader trusts.
+                                        writers.remove(id);
                                         fail(e);
                                     }
                                 }
@@ -275,6 +279,10 @@ struct LogSink {
     /// Rows not yet handed to the flight-log thread.
     pending: Vec<(SystemId, FlightRow)>,
     last_batch: Instant,
+    /// The tlog recorder, to hear of its failure.
+    tlog: Option<crate::record::TlogSink>,
+    /// A recording failure was reported (it is reported once).
+    alerted: bool,
     /// The status changed since it was last published; `urgent`: a state changed.
     dirty: bool,
     urgent: bool,
@@ -307,20 +315,21 @@ impl LogSink {
             tx,
             pending: Vec::new(),
             last_batch: now,
+            tlog: None,
+            alerted: false,
             dirty: false,
             urgent: false,
             last_publish: now,
         }
     }
 
-    /// Hands the pending rows to the flight-log thread (first reporting its failure, if any).
+    /// Hands the pending rows to the flight-log thread. A failed write (disk full, directory
+    /// gone) is not an error of the flight: [`FleetSink::alert`] reports it and the patrol
+    /// flies on.
     fn send_rows(&mut self) -> Result<(), DaemonError> {
         let Some(logs) = &self.logs else {
             return Ok(());
         };
-        if let Some(e) = logs.error() {
-            return Err(DaemonError::Record(e));
-        }
         self.last_batch = Instant::now();
         if self.pending.is_empty() {
             return Ok(());
@@ -424,6 +433,18 @@ impl FleetSink for LogSink {
             }
         }
         Ok(())
+    }
+
+    fn alert(&mut self) -> Option<String> {
+        if self.alerted {
+            return None;
+        }
+        let flight = self.logs.as_ref().and_then(LogThread::error);
+        let tlog = self.tlog.as_ref().and_then(crate::record::TlogSink::failed);
+        let e = flight.or(tlog)?;
+        self.alerted = true;
+        tracing::error!(error = %e, "logging failed; the flight goes on unrecorded");
+        Some(format!("hyperpatrol: logging failed: {e}"))
     }
 
     fn flush(&mut self) -> Result<(), DaemonError> {
@@ -774,7 +795,8 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
     } else {
         Some(LogThread::start(writers)?)
     };
-    let sink = LogSink::new(logs, plans, index, status, tx);
+    let mut sink = LogSink::new(logs, plans, index, status, tx);
+    sink.tlog = recorder.as_ref().map(TlogRecorder::sink);
     let extern_status = opts.status;
     let mut forward_rx = status_rx.clone();
     let forward = extern_status.map(|out| {
@@ -852,6 +874,15 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
     }
     let summary = result?;
     let reason = reason.lock().map_or(StopReason::Signal, |g| *g);
+    if let Some(dir) = &opts.log_dir {
+        // Last, after every log is flushed: its presence says the logs are complete.
+        let path = dir.join(END_FILE);
+        let text = format!(
+            "stopped {reason:?} at {} us\n",
+            crate::record::unix_micros_now()
+        );
+        std::fs::write(&path, text).map_err(|e| log_dir_err(&path, e))?;
+    }
     let status = snapshot
         .lock()
         .ok()
