@@ -107,6 +107,7 @@ pub struct TlogWriter<W: Write> {
     last_us: u64,
     frames: u64,
     skipped: u64,
+    bytes: u64,
 }
 
 impl TlogWriter<File> {
@@ -126,6 +127,7 @@ impl<W: Write> TlogWriter<W> {
             last_us: 0,
             frames: 0,
             skipped: 0,
+            bytes: 0,
         }
     }
 
@@ -142,7 +144,13 @@ impl<W: Write> TlogWriter<W> {
         self.out.write_all(&bytes)?;
         self.last_us = ts;
         self.frames += 1;
+        self.bytes += 8 + bytes.len() as u64;
         Ok(Some(ts))
+    }
+
+    /// Bytes written so far (timestamps and frames).
+    pub fn bytes(&self) -> u64 {
+        self.bytes
     }
 
     /// Frames left out so far (not valid frames of known messages).
@@ -400,9 +408,20 @@ const TLOG_QUEUE: usize = 65_536;
 /// How often the recorder thread drains its queue to the file.
 const TLOG_POLL: Duration = Duration::from_millis(20);
 
+/// Largest tlog the daemon writes ([`TlogRecorder::create`]): about 20 days of one vehicle at
+/// the ~6.6 kB per flight second measured (BENCHMARKS.md "Robustness"), so that a patrol left
+/// running cannot fill the disk with traffic alone.
+pub const TLOG_MAX_BYTES: u64 = 4 << 30;
+
 impl TlogRecorder {
-    /// Creates the file and starts the writer thread.
+    /// Creates the file and starts the writer thread; recording stops at [`TLOG_MAX_BYTES`].
     pub fn create(path: impl AsRef<Path>) -> Result<Self, RecordError> {
+        Self::create_capped(path, TLOG_MAX_BYTES)
+    }
+
+    /// Like [`create`](Self::create) with a size cap of `max_bytes`: the entry that would
+    /// pass it and everything after are dropped, and [`TlogSink::failed`] says so.
+    pub fn create_capped(path: impl AsRef<Path>, max_bytes: u64) -> Result<Self, RecordError> {
         let path = path.as_ref().to_path_buf();
         let mut writer = TlogWriter::create(&path)?;
         let (tx, mut rx) = mpsc::channel::<TlogMsg>(TLOG_QUEUE);
@@ -422,11 +441,25 @@ impl TlogRecorder {
                     // Polled, not woken per frame: a sender never pays for waking this
                     // thread, and the file gets one write per poll instead of one per frame.
                     let mut closing = false;
+                    let mut capped = false;
                     while !closing {
                         let mut wrote = false;
                         loop {
                             match rx.try_recv() {
+                                Ok(TlogMsg::Frame(..)) if capped => {}
                                 Ok(TlogMsg::Frame(ts, raw)) => {
+                                    // + 4: a short MAVLink 1 frame grows into MAVLink 2.
+                                    if writer.bytes() + 8 + raw.len() as u64 + 4 > max_bytes {
+                                        capped = true;
+                                        if let Ok(mut g) = failed_w.lock() {
+                                            *g = Some(format!(
+                                                "{} reached its size cap of {max_bytes} bytes: \
+                                                 traffic no longer recorded",
+                                                thread_path.display()
+                                            ));
+                                        }
+                                        continue;
+                                    }
                                     wrote |= writer.write(ts, &raw).map_err(werr)?.is_some();
                                 }
                                 Ok(TlogMsg::Close) | Err(TryRecvError::Disconnected) => {

@@ -332,3 +332,29 @@ async fn hub_tlog_stays_in_step_after_hostile_datagrams() {
     assert!(entries.iter().all(|e| e.frame.msg.is_some()));
     std::fs::remove_dir_all(path.parent().unwrap()).ok();
 }
+
+#[tokio::test]
+async fn recorder_stops_at_its_size_cap_and_says_so() {
+    let path = temp_path("cap");
+    let frame = encode_v2(hdr(1, 1, 0), &setpoint(2.0));
+    let entry = 8 + frame.len() as u64;
+    let cap = 10 * entry + 4;
+    let recorder = TlogRecorder::create_capped(&path, cap).expect("recorder");
+    let sink = recorder.sink();
+    for _ in 0..25 {
+        sink.record(&frame);
+    }
+    // The recorder thread polls: wait until it has seen the frames.
+    let t0 = std::time::Instant::now();
+    while sink.failed().is_none() && t0.elapsed() < Duration::from_secs(20) {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let why = sink.failed().expect("the cap is reported");
+    assert!(why.contains("size cap"), "{why}");
+    let summary = recorder.finish().await.expect("a cap is not an error");
+    assert_eq!(summary.frames, 10);
+    let size = std::fs::metadata(&path).expect("file").len();
+    assert!(size <= cap, "{size} > {cap}");
+    assert_eq!(read_tlog(&path).expect("clean").len(), 10);
+    std::fs::remove_dir_all(path.parent().unwrap()).ok();
+}
