@@ -244,7 +244,13 @@ pub const DEFAULT_TRANSIENT: u64 = 49_000;
 pub const DEFAULT_BOUND: f64 = 1e3;
 pub const DEFAULT_RATE_HZ: f64 = 20.0;
 const MAX_STEPS: i64 = 1_000_000;
-const MAX_WAYPOINTS: i64 = 10_000_000;
+/// Waypoints per vehicle, and over the whole fleet: planning costs ~10 µs and ~90 bytes per
+/// waypoint, so `check` of the largest mission stays within seconds (1 M waypoints of one
+/// ring-sized vehicle is 28 days of patrol).
+const MAX_WAYPOINTS: i64 = 1_000_000;
+const MAX_FLEET_WAYPOINTS: u64 = 1_000_000;
+/// Map iterations over the whole fleet (each vehicle iterates its own transient).
+const MAX_FLEET_TRANSIENT: u64 = 100_000_000;
 const MAX_TRANSIENT: i64 = 100_000_000;
 const MAX_SPEED: f64 = 50.0;
 const MAX_ACCEL: f64 = 50.0;
@@ -679,6 +685,26 @@ fn build(raw: RawMission, is: &mut Issues) -> Option<Mission> {
     let base = map.as_ref().map_or(DEFAULT_INITIAL, |m| m.1);
     let vehicles = build_vehicles(&raw.vehicle, &origin, base, cycle, closed, is);
     let (map, _) = map?;
+    // Bound the work the planner (and so `check`) does for the whole fleet.
+    let n = vehicles.len().max(1) as u64;
+    if n * map.waypoints as u64 > MAX_FLEET_WAYPOINTS {
+        is.push(
+            "map.waypoints",
+            format!(
+                "{} waypoints × {n} vehicles is more than the {MAX_FLEET_WAYPOINTS} a fleet may plan",
+                map.waypoints
+            ),
+        );
+    }
+    if n * map.transient > MAX_FLEET_TRANSIENT {
+        is.push(
+            "map.transient",
+            format!(
+                "{} iterates × {n} vehicles is more than the {MAX_FLEET_TRANSIENT} a fleet may iterate",
+                map.transient
+            ),
+        );
+    }
     Some(Mission {
         name: raw.name,
         description: raw.description,

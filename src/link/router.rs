@@ -161,7 +161,11 @@ impl Router {
                 ..Decision::default()
             };
         }
-        self.learn(link, header.system, header.component);
+        // Only a registered link is a route: a frame still in flight from a removed link
+        // must not bring it back (later frames would be forwarded into nothing).
+        if self.links.contains(&link) {
+            self.learn(link, header.system, header.component);
+        }
         let local = self.is_local(target);
         let forward = match target {
             // Exactly for us: nobody else needs it.
