@@ -408,8 +408,8 @@ const TLOG_QUEUE: usize = 65_536;
 /// How often the recorder thread drains its queue to the file.
 const TLOG_POLL: Duration = Duration::from_millis(20);
 
-/// Largest tlog the daemon writes ([`TlogRecorder::create`]): about 20 days of one vehicle at
-/// the ~6.6 kB per flight second measured (BENCHMARKS.md "Robustness"), so that a patrol left
+/// Largest tlog the daemon writes ([`TlogRecorder::create`]): about 7 days of one vehicle at
+/// the ~6.8 kB per flight second measured (BENCHMARKS.md "Robustness"), so that a patrol left
 /// running cannot fill the disk with traffic alone.
 pub const TLOG_MAX_BYTES: u64 = 4 << 30;
 
