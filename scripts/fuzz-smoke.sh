@@ -14,6 +14,7 @@ cargo fuzz build -s none -a
 status=0
 for t in $(cargo fuzz list); do
   work=$(mktemp -d)
+  mkdir -p "fuzz/seeds/$t"
   if cargo fuzz run -s none -a "$t" "$work" "fuzz/seeds/$t" -- \
     -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 >"$work/log" 2>&1; then
     echo "fuzz $t: ok ($(grep -oE '#[0-9]+' "$work/log" | tail -1 | tr -d '#') executions in ${secs}s)"
