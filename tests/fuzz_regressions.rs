@@ -35,5 +35,9 @@ fn router_never_forwards_to_a_link_it_does_not_have() {
             d.forward
         );
     }
+    // Nor through `learn` itself (the second input the target found).
+    r.learn(LinkId(2), SystemId(9), ComponentId(1));
+    let d = r.incoming(LinkId(0), &hdr(255, 190), Target::System(SystemId(9)));
+    assert!(d.forward.is_empty(), "forwarded to {:?}", d.forward);
     assert_eq!(r.links(), &[LinkId(0)]);
 }

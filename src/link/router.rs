@@ -75,8 +75,13 @@ impl Router {
         &self.links
     }
 
-    /// Records that (system, component) talks on `link`.
+    /// Records that (system, component) talks on `link`, if the router has that link: a frame
+    /// still in flight from a removed link must not bring it back as a route (later frames
+    /// would be forwarded into nothing).
     pub fn learn(&mut self, link: LinkId, system: SystemId, component: ComponentId) {
+        if !self.links.contains(&link) {
+            return;
+        }
         let links = self
             .seen
             .entry(system)
@@ -161,11 +166,7 @@ impl Router {
                 ..Decision::default()
             };
         }
-        // Only a registered link is a route: a frame still in flight from a removed link
-        // must not bring it back (later frames would be forwarded into nothing).
-        if self.links.contains(&link) {
-            self.learn(link, header.system, header.component);
-        }
+        self.learn(link, header.system, header.component);
         let local = self.is_local(target);
         let forward = match target {
             // Exactly for us: nobody else needs it.
