@@ -202,7 +202,8 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
         requested: opts.stop,
     };
     let shutdown = stop::stop_future(when, status_rx, reason.clone(), snapshot.clone());
-    let sink = RunSink::new(logs, plans, board);
+    let mut sink = RunSink::new(logs, plans, board);
+    sink.tlog = tlog.as_ref().map(|r| r.sink());
     let io = daemon::HubIo::new(hub.handle(), rx);
     let result = daemon::run_fleet(fleet, io, sink, shutdown).await;
     hub.shutdown().await;
@@ -213,7 +214,11 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
     if let Some(f) = forward {
         f.abort();
     }
-    finish(result?, &reason, &snapshot, tlog_frames)
+    let outcome = finish(result?, &reason, &snapshot, tlog_frames)?;
+    if let Some(dir) = &opts.log_dir {
+        logdir::mark_complete(dir, &outcome.reason)?;
+    }
+    Ok(outcome)
 }
 
 /// Copies every published status to the caller's channel.

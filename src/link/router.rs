@@ -100,8 +100,13 @@ impl Router {
         &self.links
     }
 
-    /// Records that (system, component) talks on `link`.
+    /// Records that (system, component) talks on `link`, if the router has that link: a frame
+    /// still in flight from a removed link must not bring it back as a route (later frames
+    /// would be forwarded into nothing).
     pub fn learn(&mut self, link: LinkId, system: SystemId, component: ComponentId) {
+        if !self.links.contains(&link) {
+            return;
+        }
         let links = self
             .seen
             .entry(system)

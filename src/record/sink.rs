@@ -91,6 +91,9 @@ impl FlightLogs {
                             for (id, row) in &rows {
                                 if let Some(w) = writers.get_mut(id) {
                                     if let Err(e) = w.write_row(row) {
+                                        // Written no further: rows after a gap (the disk
+                                        // freed again) would make a log no reader trusts.
+                                        writers.remove(id);
                                         fail(e);
                                     }
                                 }
@@ -114,7 +117,8 @@ impl FlightLogs {
         })
     }
 
-    fn error(&self) -> Option<FlightLogError> {
+    /// The writer thread's failure, if it had one (disk full, directory gone).
+    pub fn error(&self) -> Option<FlightLogError> {
         self.failed
             .lock()
             .ok()
@@ -135,11 +139,9 @@ impl FlightLogs {
         Ok(())
     }
 
-    /// Hands the queued rows to the thread (first reporting its failure, if any).
+    /// Hands the queued rows to the thread. A failed write is not an error of the flight:
+    /// [`FlightLogs::error`] tells it, the run's sink reports it once, the patrol flies on.
     pub fn send(&mut self) -> Result<(), FlightLogError> {
-        if let Some(e) = self.error() {
-            return Err(e);
-        }
         self.last_batch = Instant::now();
         if self.pending.is_empty() {
             return Ok(());

@@ -12,7 +12,8 @@ use crate::vehicle::SystemId;
 use super::{LoadedMission, RunError};
 
 /// Flight logs are flushed to the OS at least this often (and at shutdown).
-const LOG_FLUSH: Duration = Duration::from_millis(500);
+/// With the 50 ms row batch this bounds what a `kill -9` loses to under 0.5 s of rows.
+const LOG_FLUSH: Duration = Duration::from_millis(200);
 
 fn log_dir_err(path: &Path, e: impl std::fmt::Display) -> RunError {
     RunError::LogDir {
@@ -47,4 +48,18 @@ pub(crate) fn open(dir: &Path, mission: &LoadedMission) -> Result<Recording, Run
     let logs = FlightLogs::start(writers)
         .map_err(|e| log_dir_err(dir, format!("cannot start the flight-log thread: {e}")))?;
     Ok(Recording { tlog, logs })
+}
+
+/// Writes the end marker, last, after every log is flushed: its presence says the logs are
+/// complete (`report` says a flight without it was cut short).
+pub(crate) fn mark_complete(dir: &Path, reason: &super::StopReason) -> Result<(), RunError> {
+    let path = dir.join(crate::report::END_FILE);
+    let text = format!(
+        "stopped {reason:?} at {} us\n",
+        crate::record::unix_micros_now()
+    );
+    std::fs::write(&path, text).map_err(|e| RunError::LogDir {
+        path: path.clone(),
+        reason: e.to_string(),
+    })
 }

@@ -15,6 +15,10 @@ pub(crate) struct RunSink {
     logs: Option<FlightLogs>,
     plans: PlanTable,
     board: StatusBoard,
+    /// The tlog recorder, to hear of its failure.
+    pub(crate) tlog: Option<crate::record::TlogSink>,
+    /// A recording failure was reported (it is reported once).
+    alerted: bool,
 }
 
 fn record_err(e: FlightLogError) -> DaemonError {
@@ -23,7 +27,13 @@ fn record_err(e: FlightLogError) -> DaemonError {
 
 impl RunSink {
     pub(crate) fn new(logs: Option<FlightLogs>, plans: PlanTable, board: StatusBoard) -> Self {
-        Self { logs, plans, board }
+        Self {
+            logs,
+            plans,
+            board,
+            tlog: None,
+            alerted: false,
+        }
     }
 
     /// The plan's station at the row's time, while patrolling (the plan is sampled again).
@@ -59,6 +69,22 @@ impl FleetSink for RunSink {
             self.board.transition(vehicle, *to);
         }
         Ok(())
+    }
+
+    fn alert(&mut self) -> Option<String> {
+        if self.alerted {
+            return None;
+        }
+        let flight = self
+            .logs
+            .as_ref()
+            .and_then(FlightLogs::error)
+            .map(|e| e.to_string());
+        let tlog = self.tlog.as_ref().and_then(crate::record::TlogSink::failed);
+        let e = flight.or(tlog.map(|e| e.to_string()))?;
+        self.alerted = true;
+        tracing::error!(error = %e, "logging failed; the flight goes on unrecorded");
+        Some(format!("hyperpatrol: logging failed: {e}"))
     }
 
     fn flush(&mut self) -> Result<(), DaemonError> {
