@@ -202,11 +202,14 @@ impl Fleet {
     }
 
     /// Re-reads one vehicle's next wake-up after anything that may have changed it.
+    /// Only ever earlier: a vehicle whose telemetry arrives every few milliseconds would
+    /// otherwise push its 100 ms timer poll ahead of itself for good and never be ticked
+    /// (its readiness wait, deadlines and link-loss check would never run).
     fn reschedule(&mut self, id: SystemId, wall: Duration) {
         let Some(v) = self.vehicles.get(&id) else {
             return;
         };
-        let wake = v.next_wakeup(wall);
+        let wake = v.next_wakeup(wall).min(self.wake_at[usize::from(id.0)]);
         self.set_wake(id, wake);
     }
 

@@ -811,3 +811,48 @@ fn one_wake_up_serves_every_due_vehicle_and_skips_missed_slots() {
         }
     }
 }
+
+/// A vehicle whose telemetry arrives every few milliseconds is still ticked: its timers (here
+/// the link-loss check once heartbeats stop while positions go on) run at their own pace.
+#[test]
+fn frequent_telemetry_does_not_starve_a_vehicles_timers() {
+    let mut f = fleet(&[1], None);
+    let mut v = Vehicle::new(1);
+    let mut wall = Duration::from_secs(1);
+    for _ in 0..40 {
+        wall += Duration::from_millis(50);
+        v.feed(&mut f, wall);
+        f.tick_due(wall);
+    }
+    assert_eq!(
+        f.vehicle(SystemId(1)).map(|v| v.state()),
+        Some(State::Ready)
+    );
+    // From now on positions every 5 ms, no heartbeat: the link times out after 3 s.
+    for _ in 0..1000 {
+        wall += Duration::from_millis(5);
+        v.boot_ms += 5;
+        let pos = MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
+            time_boot_ms: v.boot_ms,
+            x: v.ned.0,
+            y: v.ned.1,
+            z: v.ned.2,
+            ..Default::default()
+        });
+        f.handle_message(
+            wall,
+            &Incoming {
+                sysid: SystemId(1),
+                compid: ComponentId(1),
+                msg: pos,
+            },
+        );
+        if f.next_wakeup(wall) <= wall {
+            f.tick_due(wall);
+        }
+    }
+    assert_eq!(
+        f.vehicle(SystemId(1)).map(|v| v.state()),
+        Some(State::LinkLost)
+    );
+}

@@ -3,6 +3,7 @@ again by a fleet stop; a GCS "fly here" is a takeover; SIGTERM while the autopil
 vehicle sends it nothing."""
 
 import signal
+import socket
 
 from pymavlink import mavutil
 
@@ -117,3 +118,42 @@ def test_sigterm_while_the_autopilot_lands_sends_nothing(patrol):
         assert modes == [], f"shutdown sent DO_SET_MODE to landing vehicle {i}"
     texts = [statustext(s) for _, s in col.since(0, "STATUSTEXT", DAEMON_SYSID)]
     assert not any("asked the autopilot to hold" in t for t in texts), texts
+
+
+def test_a_pilot_on_a_direct_link_takes_the_vehicle_and_a_stop_leaves_it(patrol):
+    """The pilot's ground station talks to the autopilot directly (its own radio: a second
+    simulator link the daemon never sees), not through the daemon."""
+    from conftest import free_port
+
+    port = free_port(socket.SOCK_DGRAM)
+    p = patrol(MISSION, vehicles=3, flavor="ardupilot", autostart=True,
+               sim_args=("--link", f"udpout:127.0.0.1:{port}"))
+    pilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=254,
+                                       source_component=190)
+    m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
+    col = Collector(m)
+    try:
+        for i in IDS:
+            wait_rows(p.log_dir / f"vehicle-{i}.csv", lambda r: r["state"] == "Patrol",
+                      what=f"vehicle {i} patrolling")
+        hb = pilot.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
+        assert hb is not None, "no heartbeat on the pilot's direct link"
+        pilot.target_system, pilot.target_component = 2, 1
+        mark = col.mark()
+        pilot.mav.command_long_send(2, 1, M.MAV_CMD_DO_SET_MODE, 0,
+                                    M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5, 0, 0, 0, 0, 0)
+        _, taken_at, _ = wait_text(col, r"^V2 PilotOverride: mode changed to LOITER", mark)
+        mark = col.mark()
+        ack = daemon_command(m, col, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        wait_text(col, r"^V1 Ending\(rtl\)", mark)
+        wait_sim_seconds(p.sim, 3.0)
+        v = sim_vehicles(p.sim)
+    finally:
+        col.close()
+        pilot.close()
+    assert v[2]["mode"] == "LOITER", v[2]
+    assert v[1]["mode"] == "RTL" and v[3]["mode"] == "RTL", (v[1], v[3])
+    p.daemon.stop()
+    sent = daemon_commands_to(p.log_dir / "traffic.tlog", 2, taken_at)
+    assert sent == [], f"commands to the pilot's vehicle: {[c.command for _, c in sent]}"
