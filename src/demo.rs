@@ -444,7 +444,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     if let Some(k) = &a.signing_key {
         // Refuse a bad key file before anything starts.
-        crate::mavio::SigningKey::load(k).map_err(|e| crate::cli::InvalidInput(e.to_string()))?;
+        crate::mavio::SigningKey::load(k).map_err(|e| crate::error::InvalidInput(e.to_string()))?;
     }
     let sim_extra: Vec<String> = match &a.signing_key {
         Some(k) => vec!["--signing-key".into(), k.display().to_string()],
