@@ -129,8 +129,7 @@ def test_unsigned_frames_get_no_effect_and_no_answer(patrol, key_file):
         assert read_param(a, acol, "HP_SPEED") == speed
         rows = read_flight_log(p.log_dir / "vehicle-1.csv")
         assert not [r for r in rows if r["state"] == "Patrol"]
-        # (Not `armed == 0`: today the daemon arms and takes off before MISSION_START, issue
-        # 8 item 1, which is the vehicle machine's to fix.)
+        assert all(v["armed"] == 0 for v in sim_vehicles(p.sim).values())
         assert "frames refused by signing" in p.daemon.stderr()
         # Exactly one report for this burst (rate-limited), however many frames it had.
         texts = [statustext(s) for _, s in acol.since(0, "STATUSTEXT", src=DAEMON_SYSID)]
@@ -141,11 +140,18 @@ def test_unsigned_frames_get_no_effect_and_no_answer(patrol, key_file):
         param_set(a, "HP_SPEED", speed + 1.0)
         acol.wait("PARAM_VALUE", lambda v: v.get_srcSystem() == DAEMON_SYSID
                   and v.param_id == "HP_SPEED" and v.param_value == speed + 1.0, since=mark)
+        wait_ready(acol)
         ack = daemon_command(a, acol, M.MAV_CMD_MISSION_START)
         assert ack.result == M.MAV_RESULT_ACCEPTED
     finally:
         for c in (acol, ucol, s2col):
             c.close()
+
+
+def wait_ready(col):
+    """The daemon announced vehicle 1 Ready (discovered: a start is taken from now on)."""
+    col.wait("STATUSTEXT", lambda m: m.get_srcSystem() == DAEMON_SYSID
+             and statustext(m).startswith("V1 Ready:"), what="V1 Ready")
 
 
 def test_replayed_and_wrong_key_frames_are_dropped(patrol, key_file):
@@ -186,9 +192,9 @@ def test_a_mission_flies_signed_end_to_end(patrol, key_file):
     try:
         daemon_heartbeat(acol)
         acol.wait("HEARTBEAT", lambda h: h.get_srcSystem() == 1, what="vehicle heartbeat")
-        # As test_daemon_gcs: the start is taken once the daemon has armed the vehicle (it
-        # does so by itself today, issue 8 item 1) - over signed links both ways.
-        wait_for(lambda: sim_vehicles(p.sim)[1]["armed"] == 1, "vehicle armed by the daemon")
+        # Discovered over signed links both ways, and not armed before the start.
+        wait_ready(acol)
+        assert sim_vehicles(p.sim)[1]["armed"] == 0
         ack = daemon_command(a, acol, M.MAV_CMD_MISSION_START)
         assert ack.result == M.MAV_RESULT_ACCEPTED
         assert p.daemon.wait_exit(timeout=3 * GUARD_S) == 0, p.daemon.stderr()
