@@ -1,7 +1,8 @@
-"""Geographic origin: the same patrol flown through SET_POSITION_TARGET_GLOBAL_INT (a
-global-origin mission whose axis sits where the local mission puts it) matches the
-SET_POSITION_TARGET_LOCAL_NED flight, judged by the simulator's ground truth (which shares
-no conversion with the daemon)."""
+"""Geographic origin: the same patrol flown from a global-origin mission (whose axis sits where
+the local mission puts it) matches the local flight, judged by the simulator's ground truth
+(which shares no conversion with the daemon). On ArduPilot the global mission streams
+LOCAL_NED relative to the EKF origin (GPS_GLOBAL_ORIGIN): ArduCopter, and the simulator with
+it, drops the acceleration of SET_POSITION_TARGET_GLOBAL_INT."""
 
 import csv
 import io
@@ -84,11 +85,13 @@ def test_global_origin_flight_matches_the_local_one(patrol, tmp_path):
             for k in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT")
         }
         frames = {m.coordinate_frame for m in msgs if m.get_type().startswith("SET_POSITION")}
-        assert frames == ({1} if name == "local" else {6}), (name, frames)
-    assert kinds["local"]["SET_POSITION_TARGET_GLOBAL_INT"] == 0 and kinds["local"][
-        "SET_POSITION_TARGET_LOCAL_NED"] > 200, kinds
-    assert kinds["global"]["SET_POSITION_TARGET_LOCAL_NED"] == 0 and kinds["global"][
-        "SET_POSITION_TARGET_GLOBAL_INT"] > 200, kinds
+        assert frames == {1}, (name, frames)
+        # With the acceleration feed-forward ArduCopter honours only in LOCAL_NED.
+        assert any(abs(m.afx) + abs(m.afy) > 0.1 for m in msgs
+                   if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"), name
+    for name in ("local", "global"):
+        assert kinds[name]["SET_POSITION_TARGET_GLOBAL_INT"] == 0 and kinds[name][
+            "SET_POSITION_TARGET_LOCAL_NED"] > 200, kinds
 
     logs = {
         name: [r for r in read_flight_log(p.log_dir / "vehicle-1.csv") if r["state"] == "Patrol"]
