@@ -1310,9 +1310,10 @@ fn key_path_at(src: &str, offset: usize) -> String {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
+    /// The smallest valid mission (also the base of preflight's tests).
     pub(crate) const MINIMAL: &str = r#"
 name = "t"
 [contour]

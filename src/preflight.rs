@@ -320,20 +320,7 @@ fn check_plan_in_fence(m: &Mission, p: &Plan, is: &mut Issues) {
 mod tests {
     use super::*;
 
-    const MINIMAL: &str = r#"
-name = "t"
-[contour]
-kind = "circle"
-radius = 10.0
-z = 10.0
-steps = 12
-[map]
-scale = 1.0
-transient = 100
-[[vehicle]]
-id = 1
-home = [0, -40, 0]
-"#;
+    use crate::mission::tests::MINIMAL;
 
     fn issues(src: &str) -> Vec<MissionIssue> {
         match validate(src) {
