@@ -9,8 +9,8 @@ use fake_autopilot::*;
 use hyperpatrol::vehicle::frames::{enu_to_ned, yaw_enu_to_ned};
 use hyperpatrol::vehicle::modes::px4_custom_mode;
 use hyperpatrol::vehicle::{
-    shared, ComponentId, EndAction, Flavour, HoldReason, MavMessage, ModeTarget, Origin, Output,
-    State, TrajSample, Trajectory, VehicleCommand, VehicleEvent, VehicleMachine,
+    shared, ComponentId, EndAction, Flavour, HoldReason, MavMessage, ModeTarget, State, TrajSample,
+    Trajectory, VehicleCommand, VehicleEvent,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
@@ -516,65 +516,20 @@ fn start_is_refused_when_disarmed_without_takeoff() {
 
 #[test]
 fn global_origin_streams_global_int_relative_to_home() {
-    use hyperpatrol::geo::{GeoPoint, LocalLevelFrame};
-    let origin = GeoPoint::new(47.397742, 8.545594, 490.0);
-    let frame = LocalLevelFrame::new(origin);
-    let mut cfg = config(limits());
-    cfg.origin = Origin::Global(origin);
-    let plan = circle(20.0);
-    let mut m = VehicleMachine::new(cfg, shared(plan));
     // ArduPilot, armed, already in GUIDED; home 500 m AMSL; hovering 5 m above home at
-    // mission ENU (20, 0, 15), i.e. on the circle's first point.
-    let here = frame.enu_to_geodetic(Vector3::new(20.0, 0.0, 15.0));
-    let (lat, lon) = here.to_deg_e7();
-    let mut fake = Fake::new(Flavour::ArduPilot);
-    fake.mode = 4;
-    let mut wall = Duration::from_secs(10);
-    let mut boot_ms = 20_000u32;
-    let mut sent = Vec::new();
-    for i in 0..400u32 {
-        wall += Duration::from_millis(50);
-        boot_ms += 50;
-        if i % 20 == 0 {
-            m.handle_message(wall, ComponentId(1), &fake.heartbeat());
-            m.handle_message(
-                wall,
-                ComponentId(1),
-                &MavMessage::HOME_POSITION(mav::HOME_POSITION_DATA {
-                    altitude: 500_000,
-                    ..Default::default()
-                }),
-            );
-        }
-        m.handle_message(
-            wall,
-            ComponentId(1),
-            &MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
-                time_boot_ms: boot_ms,
-                lat,
-                lon,
-                alt: 505_000,
-                relative_alt: 5_000,
-                vx: 0,
-                vy: 0,
-                vz: 0,
-                hdg: u16::MAX,
-            }),
-        );
-        if i == 30 {
-            assert_eq!(m.state(), State::Ready);
-            m.command(wall, VehicleCommand::Start).expect("start");
-        }
-        m.tick(wall);
-        let (state, t) = (m.state(), m.plan_time());
-        for o in m.drain_outputs() {
-            if let Output::Send(MavMessage::SET_POSITION_TARGET_GLOBAL_INT(sp)) = o {
-                sent.push((state, t, sp));
-            } else if let Output::Send(MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)) = o {
-                panic!("local setpoint with a global origin");
-            }
-        }
-    }
+    // mission ENU (20, 0, 15), i.e. on the circle's first point. No EKF origin reported.
+    let plan = circle(20.0);
+    let (sent, frame, _) = fly_global(Flavour::ArduPilot, false);
+    let (lat, lon) = frame
+        .enu_to_geodetic(Vector3::new(20.0, 0.0, 15.0))
+        .to_deg_e7();
+    let sent: Vec<(State, f64, mav::SET_POSITION_TARGET_GLOBAL_INT_DATA)> = sent
+        .into_iter()
+        .map(|(s, t, m)| match m {
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(sp) => (s, t, sp),
+            other => panic!("{other:?} with a global origin"),
+        })
+        .collect();
     assert!(sent.len() > 300, "{} setpoints", sent.len());
     let (_, _, first) = &sent[0];
     assert_eq!((first.lat_int, first.lon_int), (lat, lon));

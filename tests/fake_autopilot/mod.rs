@@ -2,7 +2,9 @@
 //! vehicle's boot clock are advanced by the test, no sockets, no sleeps.
 #![allow(dead_code, deprecated)]
 
+use hyperpatrol::geo::{GeoPoint, LocalLevelFrame};
 use hyperpatrol::vehicle::modes::px4_custom_mode;
+use hyperpatrol::vehicle::shared;
 use hyperpatrol::vehicle::{
     ComponentId, EndAction, Flavour, MavMessage, ModeTarget, Origin, Output, SafetyLimits,
     SharedTrajectory, State, SystemId, TrajSample, Trajectory, VehicleCommand, VehicleConfig,
@@ -444,4 +446,84 @@ pub fn transitions(f: &Fake) -> Vec<(State, State)> {
             _ => None,
         })
         .collect()
+}
+
+/// Flies the circle with a global origin, the vehicle hovering 5 m above a 500 m AMSL home on
+/// the circle's first point: (state, plan time, setpoint) of every setpoint sent; the EKF
+/// origin (if any) is reported 30 m east and 2 m below the mission's axis base.
+pub fn fly_global(
+    flavour: Flavour,
+    ekf_origin: bool,
+) -> (Vec<(State, f64, MavMessage)>, LocalLevelFrame, GeoPoint) {
+    let origin = GeoPoint::new(47.397742, 8.545594, 490.0);
+    let frame = LocalLevelFrame::new(origin);
+    let ekf = frame.enu_to_geodetic(Vector3::new(30.0, 0.0, -2.0));
+    let mut cfg = config(limits());
+    cfg.origin = Origin::Global(origin);
+    let plan = circle(20.0);
+    let mut m = VehicleMachine::new(cfg, shared(plan));
+    let here = frame.enu_to_geodetic(Vector3::new(20.0, 0.0, 15.0));
+    let (lat, lon) = here.to_deg_e7();
+    let mut fake = Fake::new(flavour);
+    fake.mode = fake
+        .flavour
+        .custom_mode(hyperpatrol::vehicle::ModeTarget::Control);
+    let mut wall = Duration::from_secs(10);
+    let mut boot_ms = 20_000u32;
+    let mut sent = Vec::new();
+    for i in 0..400u32 {
+        wall += Duration::from_millis(50);
+        boot_ms += 50;
+        if i % 20 == 0 {
+            m.handle_message(wall, ComponentId(1), &fake.heartbeat());
+            m.handle_message(
+                wall,
+                ComponentId(1),
+                &MavMessage::HOME_POSITION(mav::HOME_POSITION_DATA {
+                    altitude: 500_000,
+                    ..Default::default()
+                }),
+            );
+            if ekf_origin {
+                let (elat, elon) = ekf.to_deg_e7();
+                m.handle_message(
+                    wall,
+                    ComponentId(1),
+                    &MavMessage::GPS_GLOBAL_ORIGIN(mav::GPS_GLOBAL_ORIGIN_DATA {
+                        latitude: elat,
+                        longitude: elon,
+                        altitude: (ekf.alt_m * 1000.0).round() as i32,
+                        ..Default::default()
+                    }),
+                );
+            }
+        }
+        m.handle_message(
+            wall,
+            ComponentId(1),
+            &MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: boot_ms,
+                lat,
+                lon,
+                alt: 505_000,
+                relative_alt: 5_000,
+                hdg: u16::MAX,
+                ..Default::default()
+            }),
+        );
+        if i == 30 {
+            assert_eq!(m.state(), State::Ready);
+            m.command(wall, VehicleCommand::Start).expect("start");
+        }
+        m.tick(wall);
+        let (state, t) = (m.state(), m.plan_time());
+        for o in m.drain_outputs() {
+            if let Output::Send(msg) = o {
+                if is_setpoint(&msg) {
+                    sent.push((state, t, msg));
+                }
+            }
+        }
+    }
+    (sent, frame, ekf)
 }
