@@ -103,6 +103,9 @@ def test_unsigned_frames_get_no_effect_and_no_answer(patrol, key_file):
         assert hb._header.incompat_flags & 0x01
         acol.wait("HEARTBEAT", lambda h: h.get_srcSystem() == 1, what="vehicle heartbeat")
         speed = read_param(a, acol, "HP_SPEED")
+        # Replies go out on every link: let the answer to that read reach the unsigned peer
+        # too before marking, or it would count as an answer to the unsigned requests below.
+        quiet_period()
 
         mark = acol.mark()
         umark = ucol.mark()
