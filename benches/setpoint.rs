@@ -181,6 +181,7 @@ fn patrolling_as(traj: &Arc<Plan>, sysid: u8) -> (VehicleMachine, Fake) {
         cruise_speed: 5.0,
         max_speed: 8.0,
         max_acc: 3.0,
+        guard: Default::default(),
     };
     let shared: hyperpatrol::vehicle::SharedTrajectory = traj.clone();
     let mut m = VehicleMachine::new(cfg, shared);
@@ -227,6 +228,7 @@ fn patrolling_fleet(traj: &Arc<Plan>, n: u8) -> (Fleet, Fake) {
         speed: 5.0,
         rate_hz: RATE_HZ,
         yaw_mode: YawMode::FaceAxis,
+        start_tow: None,
     };
     // Above the vehicles' ids 1..=250, as `bench/stream/run.sh` runs the daemon.
     let component = DaemonComponent::new(SystemId(254), DAEMON_COMPONENT, settings);

@@ -34,6 +34,8 @@
 pub mod clock;
 mod commands;
 pub mod frames;
+pub mod gps_time;
+pub mod guard;
 pub mod machine;
 pub mod modes;
 mod safety;
@@ -42,6 +44,7 @@ mod telemetry;
 pub mod traj;
 
 pub use clock::VehicleClock;
+pub use guard::{GuardConfig, Neighbour};
 pub use machine::VehicleMachine;
 pub use modes::{Flavour, FlightMode, ModeTarget};
 pub use traj::{SharedTrajectory, TrajSample, Trajectory, Transit};
@@ -140,6 +143,8 @@ pub struct VehicleConfig {
     pub max_speed: f64,
     /// Upper bound on transit acceleration (m/s²).
     pub max_acc: f64,
+    /// The separation guard's settings.
+    pub guard: GuardConfig,
 }
 
 /// Why the vehicle holds in [`State::Paused`].
@@ -341,6 +346,12 @@ pub enum CommandError {
     /// The end action is already with the autopilot.
     #[error("vehicle {0} already ending ({1}): left to the autopilot")]
     AlreadyEnding(u8, State),
+    /// HP_START_TOW is set but the autopilot has not told its GPS time (SYSTEM_TIME) yet.
+    #[error("V{0}: no GPS time yet (SYSTEM_TIME)")]
+    NoGpsTime(u8),
+    /// HP_START_TOW cannot be used now.
+    #[error("V{0}: {1}")]
+    StartTime(u8, String),
 }
 
 /// Convenience: wrap a trajectory for [`VehicleMachine::new`].

@@ -97,6 +97,7 @@ fn run(u: &mut Unstructured<'_>) -> Result<()> {
         cruise_speed: 5.0,
         max_speed: 10.0,
         max_acc: 3.0,
+        guard: Default::default(),
     };
     let mut m = VehicleMachine::new(cfg, shared(Circle));
     // Slack for the f32 of the message: a setpoint on the fence itself is inside.

@@ -1,6 +1,7 @@
 //! Operator commands, and the commands the machine sends the autopilot: tracked until
 //! acknowledged and confirmed, retried when the refusal is transient, given up when it is not.
 
+use super::gps_time;
 use super::machine::{Ending, Join, Launch, Phase};
 use super::setpoint::Motion;
 use super::telemetry::end_mode;
@@ -146,6 +147,9 @@ impl VehicleMachine {
             s => return Err(CommandError::NotReady(id, s)),
         };
         let v = v.ok_or(CommandError::NotReady(id, state))?;
+        if join == Join::Fresh {
+            self.common_start_v = self.latch_common_start(v)?;
+        }
         let airborne = |alt: f64| self.ap.fix.is_some_and(|f| f.rel_alt >= 0.9 * alt);
         match self.cfg.safety.takeoff_alt {
             Some(_) if !self.ap.armed => {
@@ -175,6 +179,35 @@ impl VehicleMachine {
             None if !self.ap.armed => Err(CommandError::NotArmed(id)),
             _ => self.begin_start(v, join),
         }
+    }
+
+    /// The common start (HP_START_TOW) of a fresh start at vehicle time `v`, in vehicle
+    /// time: refused without the autopilot's GPS time, or when it is past or over an hour
+    /// ahead.
+    fn latch_common_start(&self, v: f64) -> Result<Option<f64>, CommandError> {
+        let id = self.cfg.sysid.0;
+        let Some(tow) = self.start_tow else {
+            return Ok(None);
+        };
+        let offset = self.ap.utc_offset.ok_or(CommandError::NoGpsTime(id))?;
+        let unix = gps_time::next_start(v + offset, tow)
+            .map_err(|e| CommandError::StartTime(id, e.to_string()))?;
+        Ok(Some(unix - offset))
+    }
+
+    /// Sets HP_START_TOW for the next fresh start (`None`: start on arrival).
+    pub fn set_start_tow(&mut self, tow: Option<u32>) {
+        self.start_tow = tow;
+    }
+
+    /// The autopilot's UTC (Unix s) at wall time `wall`, once it has told its GPS time.
+    pub fn utc_at(&self, wall: Duration) -> Option<f64> {
+        Some(self.clock.peek(wall)? + self.ap.utc_offset?)
+    }
+
+    /// The common start the vehicle is heading for, in the autopilot's UTC (Unix s).
+    pub fn common_start_utc(&self) -> Option<f64> {
+        Some(self.common_start_v? + self.ap.utc_offset?)
     }
 
     fn stop(&mut self, v: f64, action: EndAction) -> Result<(), CommandError> {

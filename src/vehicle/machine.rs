@@ -1,12 +1,13 @@
 //! The machine's phases (each carrying its own data) and its transitions.
 
 use super::commands::CommandTracker;
+use super::guard::Guard;
 use super::safety::SafetyMonitor;
 use super::setpoint::{Anchor, Blend, Motion, BLEND_MAX_DISTANCE_M, REJOIN_WINDOW_S};
 use super::telemetry::{Autopilot, StreamRequests};
 use super::traj::{self, SharedTrajectory, TrajSample, Transit};
 use super::{
-    EndAction, Flavour, HoldReason, ModeTarget, Output, Severity, State, VehicleClock,
+    frames, EndAction, Flavour, HoldReason, ModeTarget, Output, Severity, State, VehicleClock,
     VehicleConfig, VehicleEvent,
 };
 use crate::mavio::SystemId;
@@ -141,6 +142,13 @@ pub struct VehicleMachine {
     /// Fleet-synchronised start: a fresh transit ends holding the plan's first point until
     /// [`VehicleMachine::release_start`] (the fleet's plans share one clock).
     pub(super) sync_start: bool,
+    /// HP_START_TOW: the GPS time of week (s) at which the plan clock reads 0, for the next
+    /// fresh start (`None`: start on arrival at the first point).
+    pub(super) start_tow: Option<u32>,
+    /// The common start of the fresh start under way, in vehicle time (latched at the start
+    /// command from `start_tow` and the autopilot's GPS time).
+    pub(super) common_start_v: Option<f64>,
+    pub(super) guard: Guard,
     pub(super) outputs: Vec<Output>,
 }
 
@@ -171,6 +179,9 @@ impl VehicleMachine {
             safety: SafetyMonitor::default(),
             streams: StreamRequests::default(),
             sync_start: false,
+            start_tow: None,
+            common_start_v: None,
+            guard: Guard::default(),
             outputs: Vec::new(),
         }
     }
@@ -198,6 +209,17 @@ impl VehicleMachine {
     /// Latest reported position in mission ENU.
     pub fn position(&self) -> Option<Vector3<f64>> {
         self.ap.fix.map(|f| f.enu)
+    }
+
+    /// Where the vehicle's home is, geodetic and in mission ENU (HOME_POSITION): the anchor
+    /// the fleet places its neighbours' reported positions with.
+    pub fn home(&self) -> Option<(frames::GeoPoint, Vector3<f64>)> {
+        self.ap.home.map(|g| (g, self.cfg.home_enu))
+    }
+
+    /// The pace the separation guard allows the plan clock (1 = the plan's own).
+    pub fn guard_pace(&self) -> f64 {
+        self.guard.scale
     }
 
     /// The vehicle clock (for diagnostics and pacing).
@@ -246,29 +268,31 @@ impl VehicleMachine {
 
     /// Whether the vehicle holds at the plan's first point, waiting for the release.
     pub fn waiting_at_start(&self) -> bool {
-        matches!(
-            self.phase,
-            Phase::Transit {
-                to_start: Some(true)
-            }
-        )
+        self.common_start_v.is_none()
+            && matches!(
+                self.phase,
+                Phase::Transit {
+                    to_start: Some(true)
+                }
+            )
     }
 
     /// Whether a start is under way and not yet on the trajectory (arming, taking off,
     /// pre-streaming, switching mode, or flying to the plan's first point): the fleet holds
     /// the synchronised release for it.
     pub fn starting(&self) -> bool {
-        matches!(
-            self.phase,
-            Phase::Preflight(_)
-                | Phase::Arming(_)
-                | Phase::TakingOff(_)
-                | Phase::PreStream { .. }
-                | Phase::ModeSwitch { .. }
-                | Phase::Transit {
-                    to_start: Some(false)
-                }
-        )
+        self.common_start_v.is_none()
+            && matches!(
+                self.phase,
+                Phase::Preflight(_)
+                    | Phase::Arming(_)
+                    | Phase::TakingOff(_)
+                    | Phase::PreStream { .. }
+                    | Phase::ModeSwitch { .. }
+                    | Phase::Transit {
+                        to_start: Some(false)
+                    }
+            )
     }
 
     /// Releases a vehicle waiting at the plan's first point: the patrol starts now.
@@ -276,17 +300,53 @@ impl VehicleMachine {
         if !self.waiting_at_start() {
             return;
         }
-        self.motion = Motion::Follow { blend: None };
-        self.safety.reset_tracking();
         // The plan clock starts at the release, not at the last tick.
         let v = self.clock.now(wall);
         if let Some(v) = v {
             self.last_tick_v = Some(v);
         }
         let v = v.unwrap_or(self.state_since_v);
-        self.set_phase(Phase::Patrol, v, "reached the trajectory", Severity::Info);
+        self.begin_patrol(v, 0.0, "reached the trajectory");
+    }
+
+    /// Starts following the plan at plan time `plan_t`.
+    fn begin_patrol(&mut self, v: f64, plan_t: f64, why: &str) {
+        self.motion = Motion::Follow { blend: None };
+        self.safety.reset_tracking();
+        self.plan_t = plan_t;
+        self.common_start_v = None;
+        self.set_phase(Phase::Patrol, v, why, Severity::Info);
         if let Some((p, speed)) = self.pending_plan.take() {
             self.swap_plan(Some(v), p, speed);
+        }
+    }
+
+    /// A vehicle holding its first point for the common start (HP_START_TOW) starts its plan
+    /// when the vehicle clock reaches it, with the plan clock reading exactly the time since
+    /// (a tick is up to one setpoint period late); one that arrives late starts at once.
+    fn common_start(&mut self, v: f64) {
+        let Some(t0) = self.common_start_v else {
+            return;
+        };
+        let Phase::Transit {
+            to_start: Some(true),
+        } = self.phase
+        else {
+            return;
+        };
+        let since = v - t0;
+        if since < 0.0 {
+            return;
+        }
+        if since > 2.0 / self.cfg.rate_hz {
+            let text = format!(
+                "V{} late for the common start by {since:.1} s: starting now",
+                self.cfg.sysid.0
+            );
+            self.notice(Severity::Warning, text);
+            self.begin_patrol(v, 0.0, "reached the trajectory late");
+        } else {
+            self.begin_patrol(v, since, "common start");
         }
     }
 
@@ -331,7 +391,8 @@ impl VehicleMachine {
             if let Motion::Follow { blend } = &mut self.motion {
                 let step = TIME_SCALE_SLEW * dv;
                 self.time_scale += (self.time_scale_target - self.time_scale).clamp(-step, step);
-                let adv = dv * self.time_scale;
+                self.guard.step(dv);
+                let adv = dv * self.time_scale * self.guard.scale;
                 self.plan_t += adv;
                 if let Some(Blend {
                     from: Anchor::Plan { t, .. },
@@ -370,13 +431,11 @@ impl VehicleMachine {
             self.phase = Phase::Transit {
                 to_start: Some(true),
             };
+            // Checked after the plan clock's advance above: it starts counting from here.
+            self.common_start(v);
         } else {
-            self.motion = Motion::Follow { blend: None };
-            self.safety.reset_tracking();
-            self.set_phase(Phase::Patrol, v, "reached the trajectory", Severity::Info);
-            if let Some((p, speed)) = self.pending_plan.take() {
-                self.swap_plan(Some(v), p, speed);
-            }
+            let t = self.plan_t;
+            self.begin_patrol(v, t, "reached the trajectory");
         }
     }
 
@@ -543,7 +602,8 @@ impl VehicleMachine {
             self.begin_ending(v, EndAction::Hold, "no position to join from");
             return;
         };
-        let to_start = (self.sync_start && join == Join::Fresh).then_some(false);
+        let common = self.common_start_v.is_some();
+        let to_start = ((self.sync_start || common) && join == Join::Fresh).then_some(false);
         let t_star = match join {
             Join::Fresh => 0.0,
             Join::Resume => {

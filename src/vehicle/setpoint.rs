@@ -125,10 +125,13 @@ impl VehicleMachine {
             Motion::Hold(h) => Some(*h),
             Motion::Transit { tr, start_v } => Some(tr.sample(v - start_v)),
             Motion::Follow { blend } => {
-                let k = self.time_scale;
+                // The plan clock runs at k = time scale × guard pace; its change (the
+                // guard's slew) adds dk/dt · v to the acceleration.
+                let k = self.time_scale * self.guard.scale;
+                let dk = self.time_scale * self.guard.rate;
                 let scale = |mut s: TrajSample| {
+                    s.acc = s.acc * (k * k) + s.vel * dk;
                     s.vel *= k;
-                    s.acc *= k * k;
                     s
                 };
                 let target = scale(self.plan.sample(self.plan_t));

@@ -38,6 +38,10 @@ pub(super) struct Autopilot {
     pub landed: Option<mav::MavLandedState>,
     /// ArduPilot's EKF origin (GPS_GLOBAL_ORIGIN): the reference of its LOCAL_NED frame.
     pub ekf_origin: Option<GeoPoint>,
+    /// Home (HOME_POSITION), geodetic: anchors neighbours' positions in a local mission.
+    pub home: Option<GeoPoint>,
+    /// UTC − vehicle clock (s), from SYSTEM_TIME once the autopilot has GPS time.
+    pub utc_offset: Option<f64>,
 }
 
 impl Autopilot {
@@ -105,6 +109,23 @@ impl VehicleMachine {
             }
             MavMessage::HOME_POSITION(h) => {
                 self.ap.home_alt_amsl = Some(f64::from(h.altitude) / 1000.0);
+                let home = GeoPoint {
+                    lat_deg: f64::from(h.latitude) / 1e7,
+                    lon_deg: f64::from(h.longitude) / 1e7,
+                    alt_m: f64::from(h.altitude) / 1000.0,
+                };
+                if home.lat_deg.abs() <= 90.0 && home.lon_deg.abs() <= 180.0 {
+                    self.ap.home = Some(home);
+                }
+            }
+            MavMessage::SYSTEM_TIME(t) => {
+                self.clock.observe(wall, t.time_boot_ms);
+                // 0 until the autopilot has GPS time (ArduPilot); the two fields are sampled
+                // together, so their difference is the offset to the millisecond.
+                if t.time_unix_usec > 0 {
+                    let offset = t.time_unix_usec as f64 / 1e6 - f64::from(t.time_boot_ms) / 1e3;
+                    self.ap.utc_offset = Some(offset);
+                }
             }
             MavMessage::COMMAND_ACK(ack) => {
                 let v = self.clock.now(wall).unwrap_or(self.state_since_v);
@@ -343,6 +364,7 @@ impl VehicleMachine {
             (1.0, 1_000_000.0),   // SYS_STATUS (pre-arm health)
             (24.0, 1_000_000.0),  // GPS_RAW_INT (fix)
             (193.0, 1_000_000.0), // EKF_STATUS_REPORT (ArduPilot)
+            (2.0, 1_000_000.0),   // SYSTEM_TIME (GPS time: the common start)
         ] {
             self.emit_command(cmd, [id, interval, 0.0, 0.0, 0.0, 0.0, 0.0], 0);
         }

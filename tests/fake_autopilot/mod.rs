@@ -76,6 +76,7 @@ pub fn config(safety: SafetyLimits) -> VehicleConfig {
         cruise_speed: 5.0,
         max_speed: 10.0,
         max_acc: 3.0,
+        guard: Default::default(),
     }
 }
 

@@ -1,0 +1,232 @@
+//! A fleet of companions (issue 11), against the scripted fake autopilot: the common start
+//! in GPS time (HP_START_TOW) and the in-flight separation guard.
+#![allow(deprecated)]
+
+mod fake_autopilot;
+
+use fake_autopilot::*;
+use hyperpatrol::vehicle::gps_time::tow_of_unix;
+use hyperpatrol::vehicle::{
+    shared, CommandError, Flavour, MavMessage, Neighbour, State, SystemId, VehicleCommand,
+    VehicleEvent, VehicleMachine,
+};
+use mavlink::dialects::ardupilotmega as mav;
+use nalgebra::Vector3;
+
+/// The fake's UTC at boot 0 (2026-12-17T00:00:00Z).
+const UNIX_AT_BOOT: f64 = 1_797_465_600.0;
+
+fn system_time(f: &Fake) -> MavMessage {
+    MavMessage::SYSTEM_TIME(mav::SYSTEM_TIME_DATA {
+        time_unix_usec: ((UNIX_AT_BOOT + f.boot) * 1e6) as u64,
+        time_boot_ms: (f.boot * 1000.0) as u32,
+    })
+}
+
+fn discovered(f: &mut Fake, m: &mut VehicleMachine, with_time: bool) {
+    f.run(m, 1.5);
+    assert_eq!(m.state(), State::Ready);
+    if with_time {
+        let t = system_time(f);
+        f.deliver(m, &t);
+    }
+}
+
+fn tow_in(f: &Fake, secs: f64) -> u32 {
+    tow_of_unix(UNIX_AT_BOOT + f.boot + secs).ceil() as u32
+}
+
+#[test]
+fn the_plan_clock_reads_zero_at_the_common_start_whatever_the_transit() {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = machine(shared(circle(20.0)), limits());
+    discovered(&mut f, &mut m, true);
+    let tow = tow_in(&f, 20.0);
+    m.set_start_tow(Some(tow));
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    f.collect(&mut m);
+    let t0_unix = m.common_start_utc().expect("a common start was latched");
+    assert!((tow_of_unix(t0_unix) - f64::from(tow)).abs() < 1e-6);
+    let t0 = t0_unix - UNIX_AT_BOOT; // in the fake's boot time
+                                     // The transit (~12 m at 5 m/s) is over long before: the vehicle waits at its first point.
+    while f.boot < t0 - 0.5 {
+        f.run(&mut m, 0.5);
+        assert_ne!(m.state(), State::Patrol, "started before the common start");
+    }
+    f.run(&mut m, 2.0);
+    assert_eq!(m.state(), State::Patrol);
+    let first = f
+        .rows
+        .iter()
+        .find(|r| r.state == State::Patrol)
+        .expect("patrol rows");
+    // Exactly the common start, not the tick that noticed it (one setpoint period late).
+    let zero = first.vehicle_time - first.plan_time;
+    assert!((zero - t0).abs() < 1e-3, "plan clock zero {zero} vs {t0}");
+    assert!(first.plan_time >= 0.0 && first.plan_time < 0.06);
+}
+
+#[test]
+fn a_common_start_in_the_past_too_far_ahead_or_without_gps_time_is_refused() {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = machine(shared(circle(20.0)), limits());
+    discovered(&mut f, &mut m, false);
+    m.set_start_tow(Some(tow_in(&f, 60.0)));
+    let e = m.command(f.wall, VehicleCommand::Start).unwrap_err();
+    assert_eq!(e, CommandError::NoGpsTime(SYSID));
+    let t = system_time(&f);
+    f.deliver(&mut m, &t);
+    m.set_start_tow(Some(tow_in(&f, -30.0)));
+    let e = m.command(f.wall, VehicleCommand::Start).unwrap_err();
+    assert!(e.to_string().contains("s past"), "{e}");
+    m.set_start_tow(Some(tow_in(&f, 4000.0)));
+    let e = m.command(f.wall, VehicleCommand::Start).unwrap_err();
+    assert!(e.to_string().contains("ahead"), "{e}");
+    assert_eq!(m.state(), State::Ready, "a refused start changes nothing");
+    assert!(f.setpoints_after(0.0).is_empty());
+    // Within the hour: accepted.
+    m.set_start_tow(Some(tow_in(&f, 600.0)));
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+}
+
+/// A neighbour standing still on the circle `ahead` rad ahead of the vehicle's plan point.
+fn still_neighbour(m: &VehicleMachine, ahead: f64, rank: Option<u32>) -> Neighbour {
+    let c = circle(20.0);
+    let a = c.omega * m.plan_time() + ahead;
+    Neighbour {
+        sysid: SystemId(1),
+        pos: Vector3::new(c.radius * a.cos(), c.radius * a.sin(), c.z),
+        vel: Vector3::zeros(),
+        age_s: 0.1,
+        rank,
+        plan: None,
+    }
+}
+
+/// Flies `secs` with the neighbour shown every 50 ms; the closest the vehicle came to it.
+fn fly_near(f: &mut Fake, m: &mut VehicleMachine, n: &[Neighbour], secs: f64) -> f64 {
+    let mut closest = f64::INFINITY;
+    for _ in 0..(secs / 0.05).round() as usize {
+        m.observe_neighbours(n);
+        f.run(m, 0.05);
+        for x in n {
+            closest = closest.min((f.pos_enu() - x.pos).norm());
+        }
+    }
+    closest
+}
+
+fn notices(f: &Fake) -> Vec<String> {
+    f.events
+        .iter()
+        .filter_map(|e| match e {
+            VehicleEvent::Notice { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn guarded(enabled: bool) -> (Fake, VehicleMachine) {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut cfg = config(limits());
+    cfg.guard.enabled = enabled;
+    cfg.guard.min_separation = 3.0;
+    let mut m = VehicleMachine::new(cfg, shared(circle(20.0)));
+    to_patrol(&mut f, &mut m);
+    f.run(&mut m, 2.0);
+    (f, m)
+}
+
+#[test]
+fn the_guard_holds_short_of_a_neighbour_in_the_way_and_resumes_without_a_jump() {
+    let (mut f, mut m) = guarded(true);
+    // 8 m ahead along the circle (2 m/s): reached in 4 s without the guard.
+    let n = [still_neighbour(&m, 0.4, Some(1))];
+    let t_before = m.plan_time();
+    let closest = fly_near(&mut f, &mut m, &n, 15.0);
+    assert!(
+        closest >= 3.0,
+        "came within {closest:.2} m (min_separation 3 m)"
+    );
+    assert!(
+        m.guard_pace() < 0.05,
+        "not holding: pace {}",
+        m.guard_pace()
+    );
+    assert!(m.plan_time() - t_before < 6.0, "the plan clock ran on");
+    assert_eq!(m.state(), State::Patrol, "a guard hold is not a pause");
+    let texts = notices(&f);
+    assert!(
+        texts.iter().any(|t| t.starts_with("V3 gives way to V1")),
+        "{texts:?}"
+    );
+    // The neighbour moves off: the vehicle speeds up again, along its own plan.
+    let mark = f.sent.len();
+    fly_near(&mut f, &mut m, &[], 8.0);
+    assert!((m.guard_pace() - 1.0).abs() < 1e-9);
+    assert!(notices(&f).iter().any(|t| t == "V3 clear of V1: resuming"));
+    let sps: Vec<Vector3<f64>> = f.sent[mark..]
+        .iter()
+        .filter(|s| is_setpoint(&s.msg))
+        .map(sp_ned)
+        .collect();
+    let max_step = sps
+        .windows(2)
+        .map(|w| (w[1] - w[0]).norm())
+        .fold(0.0, f64::max);
+    // 2 m/s at 20 Hz is 0.1 m per setpoint: a jump would be metres.
+    assert!(max_step < 0.12, "setpoint jumped {max_step:.2} m");
+}
+
+#[test]
+fn without_the_guard_the_same_encounter_breaks_the_separation() {
+    let (mut f, mut m) = guarded(false);
+    let n = [still_neighbour(&m, 0.4, Some(1))];
+    let closest = fly_near(&mut f, &mut m, &n, 15.0);
+    assert!(closest < 1.0, "closest {closest:.2} m");
+    // Still announced, so an operator sees what the guard would have done.
+    assert!(notices(&f).iter().any(|t| t.contains("guard off")));
+}
+
+#[test]
+fn the_higher_priority_vehicle_keeps_its_pace_and_announces_the_encounter() {
+    let (mut f, mut m) = guarded(true);
+    let c = circle(20.0);
+    let plan = m.plan().clone();
+    // A lower-priority neighbour (rank 9) moving towards us, 6 m away.
+    let a = c.omega * m.plan_time() + 0.3;
+    let pos = Vector3::new(c.radius * a.cos(), c.radius * a.sin(), c.z);
+    let here = plan.sample(m.plan_time()).pos;
+    let n = [Neighbour {
+        sysid: SystemId(9),
+        pos,
+        vel: (here - pos).normalize() * 2.0,
+        age_s: 0.1,
+        rank: Some(9),
+        plan: None,
+    }];
+    let t_before = m.plan_time();
+    m.observe_neighbours(&n);
+    f.run(&mut m, 1.0);
+    assert!((m.guard_pace() - 1.0).abs() < 1e-9);
+    assert!((m.plan_time() - t_before - 1.0).abs() < 0.06);
+    let texts = notices(&f);
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.starts_with("V3 close to V9") && t.ends_with("V9 gives way")),
+        "{texts:?}"
+    );
+}
+
+#[test]
+fn a_stale_neighbour_is_kept_at_a_larger_distance_never_ignored() {
+    let (mut f, mut m) = guarded(true);
+    let mut n = still_neighbour(&m, 0.9, Some(1));
+    n.age_s = 3.0; // 2 s past stale: 10 m more margin at 5 m/s
+    let closest = fly_near(&mut f, &mut m, &[n], 12.0);
+    // A fresh track would have been passed at 3.5 m; this one is kept at 13.5 m, less the
+    // distance the slew takes to stop.
+    assert!(closest >= 11.0, "closest {closest:.2} m to a stale track");
+    assert!(m.guard_pace() < 0.05);
+}
