@@ -13,12 +13,14 @@
 
 pub mod component;
 pub mod hub;
+pub mod neighbours;
 pub mod params;
 
 pub use component::{
     ComponentAction, DaemonComponent, FleetAction, Vehicles, DAEMON_COMPONENT, DEFAULT_DAEMON_SYSID,
 };
 pub use hub::HubIo;
+pub use neighbours::{Known, Neighbours};
 pub use params::{Param, ParamError, Settings, YawMode};
 
 use crate::vehicle::{
@@ -90,6 +92,8 @@ pub struct Fleet {
     due: BTreeSet<(Duration, SystemId)>,
     /// Vehicle ticks made by [`Self::tick_due`] so far.
     served: u64,
+    /// Every system's position reports, for the separation guard.
+    neighbours: Neighbours,
 }
 
 impl std::fmt::Debug for Fleet {
@@ -153,6 +157,7 @@ impl Fleet {
         let synchronized = map.len() > 1;
         for v in map.values_mut() {
             v.set_synchronized_start(synchronized);
+            v.set_start_tow(component.settings().start_tow);
         }
         let mut component = component;
         component.set_shares_vehicle_sysid(map.contains_key(&component.sysid()));
@@ -169,7 +174,19 @@ impl Fleet {
             wake_at: vec![Duration::ZERO; usize::from(u8::MAX) + 1],
             due,
             served: 0,
+            neighbours: Neighbours::default(),
         })
+    }
+
+    /// Tells the fleet what the mission says of vehicle `id` (flown here or by another
+    /// companion): its guard rank and plan.
+    pub fn know_vehicle(&mut self, id: SystemId, known: Known) {
+        self.neighbours.know(id, known);
+    }
+
+    /// The neighbour tracks.
+    pub fn neighbours(&self) -> &Neighbours {
+        &self.neighbours
     }
 
     /// The daemon component.
@@ -243,6 +260,9 @@ impl Fleet {
         if inc.sysid == self.component.sysid() && inc.compid == self.component.compid() {
             return; // our own echo
         }
+        if inc.compid == crate::vehicle::AUTOPILOT_COMPONENT {
+            self.neighbours.observe(wall, inc.sysid, &inc.msg);
+        }
         let own = self.vehicles.get_mut(&inc.sysid).map(|v| {
             v.handle_message(wall, inc.compid, &inc.msg);
         });
@@ -256,6 +276,8 @@ impl Fleet {
                 }
             }
         }
+        let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
+        self.component.set_utc_now(utc);
         let actions = self.component.handle((inc.sysid, inc.compid), &inc.msg);
         if actions.is_empty() {
             if own.is_some() {
@@ -277,6 +299,7 @@ impl Fleet {
     pub fn tick(&mut self, wall: Duration) {
         self.heartbeat(wall);
         for v in self.vehicles.values_mut() {
+            self.neighbours.show(wall, v);
             v.tick(wall);
         }
         self.collect();
@@ -298,6 +321,7 @@ impl Fleet {
                 break;
             }
             if let Some(v) = self.vehicles.get_mut(&id) {
+                self.neighbours.show(wall, v);
                 v.tick(wall);
                 self.served += 1;
             }
@@ -407,6 +431,10 @@ impl Fleet {
                 .vehicles
                 .values_mut()
                 .for_each(|v| v.set_cruise_speed(s.speed)),
+            Param::StartTow => self
+                .vehicles
+                .values_mut()
+                .for_each(|v| v.set_start_tow(s.start_tow)),
             Param::Scale | Param::YawMode => {
                 let Some(rp) = &self.replanner else {
                     self.outputs.push(FleetOutput::Send(statustext(

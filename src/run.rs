@@ -17,12 +17,12 @@ use std::time::Duration;
 
 use tokio::sync::{oneshot, watch};
 
-use crate::daemon::{self, DaemonComponent, DaemonError, Fleet, Settings, DAEMON_COMPONENT};
+use crate::daemon::{self, DaemonComponent, DaemonError, Fleet, Known, Settings, DAEMON_COMPONENT};
 use crate::link::{Hub, HubConfig, LinkError};
 use crate::mission::MissionErrors;
 use crate::preflight::{self, Validated};
 use crate::record::RecordError;
-use crate::vehicle::{State, SystemId, VehicleConfig, VehicleMachine};
+use crate::vehicle::{SharedTrajectory, State, SystemId, VehicleConfig, VehicleMachine};
 
 mod config;
 mod endpoints;
@@ -89,6 +89,11 @@ pub struct RunOptions {
     /// MAVLink 2 signing passphrase file (`--signing-key`): every link signs and requires
     /// signatures (see `link::signing`).
     pub signing_key: Option<PathBuf>,
+    /// Fly only these vehicles of the mission (`--vehicle`; empty: all). The others are
+    /// still planned and known as neighbours; only the flown vehicles' links are opened.
+    pub vehicles: Vec<u8>,
+    /// Turn the separation guard off (`--no-separation-guard`: it still warns).
+    pub no_separation_guard: bool,
 }
 
 /// Errors of [`run`].
@@ -124,18 +129,31 @@ pub enum RunError {
 fn fleet(
     mission: &LoadedMission,
     sysid: SystemId,
-    autostart: bool,
+    opts: &RunOptions,
 ) -> Result<(Fleet, PlanTable, StatusBoard, watch::Receiver<FleetStatus>), RunError> {
     let m = &mission.validated.mission;
     let plans: PlanTable = Arc::new(Mutex::new(BTreeMap::new()));
     let mut machines = Vec::new();
     let mut index = BTreeMap::new();
     let mut status = FleetStatus::default();
+    let mut known = Vec::new();
     for (i, p) in mission.validated.plans.iter().enumerate() {
-        let Some(cfg) = VehicleConfig::from_mission(m, i) else {
+        let Some(mut cfg) = VehicleConfig::from_mission(m, i) else {
             continue;
         };
+        cfg.guard.enabled = !opts.no_separation_guard;
         let p = Arc::new(p.clone());
+        let plan: SharedTrajectory = p.clone();
+        known.push((
+            cfg.sysid,
+            Known {
+                rank: cfg.guard.rank,
+                plan,
+            },
+        ));
+        if !opts.vehicles.is_empty() && !opts.vehicles.contains(&cfg.sysid.0) {
+            continue; // flown by another companion: a neighbour
+        }
         if let Ok(mut t) = plans.lock() {
             t.insert(cfg.sysid, p.clone());
         }
@@ -153,7 +171,15 @@ fn fleet(
     }
     let component = DaemonComponent::new(sysid, DAEMON_COMPONENT, Settings::from(m));
     let replanner = PlanReplanner::new(m, plans.clone())?;
-    let fleet = Fleet::new(component, machines, Some(Box::new(replanner)), autostart)?;
+    let mut fleet = Fleet::new(
+        component,
+        machines,
+        Some(Box::new(replanner)),
+        opts.autostart,
+    )?;
+    for (id, k) in known {
+        fleet.know_vehicle(id, k);
+    }
     let (tx, rx) = watch::channel(status.clone());
     Ok((fleet, plans, StatusBoard::new(status, index, tx), rx))
 }
@@ -163,16 +189,28 @@ fn fleet(
 /// before it returns.
 pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome, RunError> {
     let m = &mission.validated.mission;
-    let (mut specs, roles): (Vec<_>, Vec<_>) = endpoints::endpoints(m, &opts.links, &opts.gcs)?
-        .into_iter()
-        .unzip();
+    selected(m, &opts.vehicles)?;
+    let (mut specs, roles): (Vec<_>, Vec<_>) =
+        endpoints::endpoints(m, &opts.vehicles, &opts.links, &opts.gcs)?
+            .into_iter()
+            .unzip();
     endpoints::sign(&mut specs, opts.signing_key.as_deref())?;
     let recording = match &opts.log_dir {
         Some(dir) => Some(logdir::open(dir, mission)?),
         None => None,
     };
-    let sysid = SystemId(opts.sysid.unwrap_or(daemon::DEFAULT_DAEMON_SYSID.0));
-    let (fleet, plans, board, status_rx) = fleet(mission, sysid, opts.autostart)?;
+    // One vehicle's companion sits inside its vehicle's system (component 191), so that
+    // companions sharing a network never collide.
+    let single = match opts.vehicles[..] {
+        [id] => Some(id),
+        _ => None,
+    };
+    let sysid = SystemId(
+        opts.sysid
+            .or(single)
+            .unwrap_or(daemon::DEFAULT_DAEMON_SYSID.0),
+    );
+    let (fleet, plans, board, status_rx) = fleet(mission, sysid, &opts)?;
 
     let mut hub_cfg = HubConfig::new(sysid);
     hub_cfg.component = DAEMON_COMPONENT;
@@ -219,6 +257,18 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
         logdir::mark_complete(dir, &outcome.reason)?;
     }
     Ok(outcome)
+}
+
+/// Checks that every `--vehicle` is one of the mission's.
+fn selected(m: &crate::mission::Mission, wanted: &[u8]) -> Result<(), RunError> {
+    let ids: Vec<u8> = m.vehicles.iter().map(|v| v.id.0).collect();
+    match wanted.iter().find(|w| !ids.contains(w)) {
+        Some(w) => Err(RunError::BadInput(format!(
+            "--vehicle {w}: the mission has no vehicle {w} (its vehicles: {})",
+            ids.iter().map(u8::to_string).collect::<Vec<_>>().join(", ")
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Copies every published status to the caller's channel.

@@ -22,6 +22,8 @@ and then `ready` are printed on stdout:
   ready
 
 Without --autostart the patrol starts on MAV_CMD_MISSION_START (param1 = vehicle, 0 = all).
+One companion per vehicle: --vehicle ID flies only that vehicle (system ID, component 191);
+HP_START_TOW (GPS time of week) gives every companion's plan clock one common zero.
 SIGINT/SIGTERM: each flying vehicle is asked to hold, logs are flushed, exit 0. An invalid
 mission is refused before any link opens, with `check`'s messages (exit 2). See docs/daemon.md.";
 
@@ -39,10 +41,20 @@ pub struct RunArgs {
     /// Write mission.toml, vehicle-<sysid>.csv and traffic.tlog here (see `report`).
     #[arg(long, value_name = "DIR")]
     pub log_dir: Option<PathBuf>,
-    /// The daemon's own MAVLink system id (a single-vehicle companion may use its vehicle's).
-    #[arg(long, default_value_t = crate::daemon::DEFAULT_DAEMON_SYSID.0,
+    /// Fly only this vehicle of the mission (repeatable): one companion per vehicle. Only
+    /// its `link` is opened; the other vehicles are still planned and known as neighbours.
+    /// With a single --vehicle the daemon's system id defaults to that vehicle's.
+    #[arg(long = "vehicle", value_name = "ID",
           value_parser = clap::value_parser!(u8).range(1..=255))]
-    pub sysid: u8,
+    pub vehicles: Vec<u8>,
+    /// The daemon's own MAVLink system id (default 199, or the vehicle's with a single
+    /// --vehicle; the component is always 191).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=255))]
+    pub sysid: Option<u8>,
+    /// Turn the in-flight separation guard off: encounters are still announced, nothing
+    /// slows down (for tests and for comparing; never in normal flight).
+    #[arg(long)]
+    pub no_separation_guard: bool,
     /// Start the patrol as soon as the vehicles are ready (no MISSION_START needed).
     #[arg(long)]
     pub autostart: bool,
@@ -72,7 +84,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         links: a.links.clone(),
         gcs: a.gcs.clone(),
         log_dir: a.log_dir.clone(),
-        sysid: Some(a.sysid),
+        sysid: a.sysid,
+        vehicles: a.vehicles.clone(),
+        no_separation_guard: a.no_separation_guard,
         autostart: a.autostart,
         exit_when_done: a.exit_when_done,
         duration,

@@ -81,6 +81,9 @@ pub struct DaemonComponent {
     compid: ComponentId,
     settings: Settings,
     shares_vehicle_sysid: bool,
+    /// The vehicles' UTC (Unix s) when the message being handled arrived, if any autopilot
+    /// has told its GPS time: HP_START_TOW is checked against it.
+    utc_now: Option<f64>,
 }
 
 fn vehicle_param(p: f32) -> Vehicles {
@@ -144,6 +147,7 @@ impl DaemonComponent {
             compid,
             settings,
             shares_vehicle_sysid: false,
+            utc_now: None,
         }
     }
 
@@ -152,6 +156,12 @@ impl DaemonComponent {
     /// the autopilot (whose parameter list would otherwise get mixed with ours).
     pub fn set_shares_vehicle_sysid(&mut self, shares: bool) {
         self.shares_vehicle_sysid = shares;
+    }
+
+    /// The vehicles' UTC now (Unix s), for checking HP_START_TOW; `None`: not known yet (a
+    /// start time is then checked at the start).
+    pub fn set_utc_now(&mut self, utc: Option<f64>) {
+        self.utc_now = utc;
     }
 
     /// Own system id.
@@ -199,6 +209,18 @@ impl DaemonComponent {
         })
     }
 
+    /// A start time of week must be within the coming hour of the vehicles' GPS time.
+    fn check_start_tow(&self, p: Param, value: f32) -> Result<(), ParamError> {
+        match (p, self.utc_now) {
+            (Param::StartTow, Some(utc)) if value >= 0.0 && value.fract() == 0.0 => {
+                crate::vehicle::gps_time::next_start(utc, value as u32)
+                    .map(|_| ())
+                    .map_err(ParamError::StartTime)
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// An ACK for `command`, addressed to the requester (MAVLink 2 extension fields; a
     /// MAVLink 1 peer simply does not see them).
     pub fn ack(command: mav::MavCmd, result: mav::MavResult, to: Requester) -> MavMessage {
@@ -240,7 +262,8 @@ impl DaemonComponent {
                     return Vec::new();
                 };
                 let mut out = Vec::new();
-                match self.settings.set(p, s.param_value) {
+                let checked = self.check_start_tow(p, s.param_value);
+                match checked.and_then(|()| self.settings.set(p, s.param_value)) {
                     Ok(true) => out.push(ComponentAction::ParamChanged(p, self.settings)),
                     Ok(false) => {}
                     Err(e) => out.push(ComponentAction::ParamRefused(e)),
@@ -325,6 +348,7 @@ mod tests {
             speed: 5.0,
             rate_hz: 20.0,
             yaw_mode: super::super::params::YawMode::FaceAxis,
+            start_tow: None,
         };
         DaemonComponent::new(DEFAULT_DAEMON_SYSID, DAEMON_COMPONENT, settings)
     }

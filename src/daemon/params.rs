@@ -47,6 +47,9 @@ pub struct Settings {
     pub rate_hz: f64,
     /// HP_YAW_MODE.
     pub yaw_mode: YawMode,
+    /// HP_START_TOW: GPS time of week (whole s) at which every plan clock reads 0; −1: each
+    /// vehicle starts when it reaches its first point.
+    pub start_tow: Option<u32>,
 }
 
 /// One parameter of [`Settings`].
@@ -60,10 +63,18 @@ pub enum Param {
     RateHz,
     /// HP_YAW_MODE.
     YawMode,
+    /// HP_START_TOW.
+    StartTow,
 }
 
 /// All parameters, in PARAM_VALUE index order.
-pub const PARAMS: [Param; 4] = [Param::Scale, Param::Speed, Param::RateHz, Param::YawMode];
+pub const PARAMS: [Param; 5] = [
+    Param::Scale,
+    Param::Speed,
+    Param::RateHz,
+    Param::YawMode,
+    Param::StartTow,
+];
 
 impl Param {
     /// The on-wire name (≤ 16 characters).
@@ -73,6 +84,7 @@ impl Param {
             Self::Speed => "HP_SPEED",
             Self::RateHz => "HP_RATE_HZ",
             Self::YawMode => "HP_YAW_MODE",
+            Self::StartTow => "HP_START_TOW",
         }
     }
 
@@ -92,6 +104,8 @@ impl Param {
             Self::Speed => (0.1, 50.0),
             Self::RateHz => (2.0, 100.0),
             Self::YawMode => (0.0, 2.0),
+            // A GPS week has 604800 s; f32 holds every whole second of it exactly.
+            Self::StartTow => (-1.0, 604_799.0),
         }
     }
 }
@@ -117,6 +131,9 @@ pub enum ParamError {
         /// Highest allowed.
         max: f64,
     },
+    /// HP_START_TOW past, or more than an hour ahead, of the vehicles' GPS time.
+    #[error("HP_START_TOW: {0}")]
+    StartTime(crate::vehicle::gps_time::StartTimeError),
 }
 
 impl Settings {
@@ -127,6 +144,7 @@ impl Settings {
             Param::Speed => self.speed as f32,
             Param::RateHz => self.rate_hz as f32,
             Param::YawMode => f32::from(self.yaw_mode.index()),
+            Param::StartTow => self.start_tow.map_or(-1.0, |t| t as f32),
         }
     }
 
@@ -143,19 +161,22 @@ impl Settings {
             });
         }
         let before = *self;
+        let out_of_range = ParamError::OutOfRange {
+            param: p,
+            value,
+            min,
+            max,
+        };
         match p {
             Param::Scale => self.scale = v,
             Param::Speed => self.speed = v,
             Param::RateHz => self.rate_hz = v,
             Param::YawMode => {
-                self.yaw_mode =
-                    YawMode::from_index(v.round() as u8).ok_or(ParamError::OutOfRange {
-                        param: p,
-                        value,
-                        min,
-                        max,
-                    })?;
+                self.yaw_mode = YawMode::from_index(v.round() as u8).ok_or(out_of_range)?;
             }
+            // Whole seconds, or −1 (off).
+            Param::StartTow if v.fract() != 0.0 => return Err(out_of_range),
+            Param::StartTow => self.start_tow = (v >= 0.0).then_some(v as u32),
         }
         Ok(before != *self)
     }
@@ -171,6 +192,7 @@ mod tests {
             speed: 5.0,
             rate_hz: 20.0,
             yaw_mode: YawMode::FaceAxis,
+            start_tow: None,
         }
     }
 
@@ -195,5 +217,19 @@ mod tests {
         assert_eq!(s.set(Param::RateHz, 50.0), Ok(false));
         assert_eq!(s.set(Param::YawMode, 2.0), Ok(true));
         assert_eq!(s.get(Param::YawMode), 2.0);
+    }
+
+    #[test]
+    fn start_tow_takes_whole_seconds_of_the_week_or_minus_one() {
+        let mut s = settings();
+        assert_eq!(s.get(Param::StartTow), -1.0);
+        assert_eq!(s.set(Param::StartTow, 604_799.0), Ok(true));
+        assert_eq!(s.start_tow, Some(604_799));
+        assert_eq!(s.get(Param::StartTow), 604_799.0);
+        for bad in [0.5, -0.5, 604_800.0, -2.0, f32::INFINITY] {
+            assert!(s.set(Param::StartTow, bad).is_err(), "{bad}");
+        }
+        assert_eq!(s.set(Param::StartTow, -1.0), Ok(true));
+        assert_eq!(s.start_tow, None);
     }
 }

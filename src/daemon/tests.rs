@@ -27,6 +27,7 @@ fn settings() -> Settings {
         speed: 5.0,
         rate_hz: 20.0,
         yaw_mode: YawMode::FaceAxis,
+        start_tow: None,
     }
 }
 
@@ -50,6 +51,7 @@ fn vehicle(id: u8) -> VehicleMachine {
             cruise_speed: 5.0,
             max_speed: 10.0,
             max_acc: 3.0,
+            guard: Default::default(),
         },
         shared(Circle(20.0)),
     )
@@ -204,9 +206,9 @@ fn param_list_read_and_set_follow_the_protocol() {
             _ => None,
         })
         .collect();
-    assert_eq!(values.len(), 4);
+    assert_eq!(values.len(), 5);
     for (i, v) in values.iter().enumerate() {
-        assert_eq!(v.param_count, 4);
+        assert_eq!(v.param_count, 5);
         assert_eq!(usize::from(v.param_index), i);
         assert_eq!(v.param_type, mav::MavParamType::MAV_PARAM_TYPE_REAL32);
     }

@@ -4,7 +4,9 @@
 
 use crate::daemon::{self, Settings};
 use crate::mission::{self, Mission};
-use crate::vehicle::{frames::GeoPoint, EndAction, Origin, SafetyLimits, SystemId, VehicleConfig};
+use crate::vehicle::{
+    frames::GeoPoint, EndAction, GuardConfig, Origin, SafetyLimits, SystemId, VehicleConfig,
+};
 
 /// How long the tracking error may exceed its bound before the vehicle holds (vehicle s).
 /// Not a mission field: long enough to ride out a gust, short enough to stop a runaway.
@@ -22,6 +24,7 @@ impl From<&Mission> for Settings {
                 mission::YawMode::AlongTrack => daemon::YawMode::AlongTrack,
                 mission::YawMode::Fixed(_) => daemon::YawMode::Fixed,
             },
+            start_tow: None,
         }
     }
 }
@@ -77,6 +80,10 @@ impl VehicleConfig {
             cruise_speed: m.timing.limits.cruise_speed,
             max_speed: m.timing.limits.max_speed,
             max_acc: m.timing.limits.max_accel,
+            guard: GuardConfig {
+                min_separation: s.min_separation,
+                ..GuardConfig::default()
+            },
         })
     }
 }

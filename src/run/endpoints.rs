@@ -65,15 +65,19 @@ fn parse(spec: &str, what: &str) -> Result<EndpointSpec, RunError> {
     link::parse_endpoint(spec).map_err(|e| RunError::BadInput(format!("{what}: {e}")))
 }
 
-/// The endpoints to open, in hub order, with their roles: each vehicle's own link (once), the
-/// shared `--link` ones, then the `--gcs` ones.
+/// The endpoints to open, in hub order, with their roles: each flown vehicle's own link
+/// (once; `only` empty: every vehicle), the shared `--link` ones, then the `--gcs` ones.
 pub(crate) fn endpoints(
     m: &Mission,
+    only: &[u8],
     links: &[String],
     gcs: &[String],
 ) -> Result<Vec<(EndpointSpec, Role)>, RunError> {
     let mut vehicle_specs: Vec<&String> = Vec::new();
     for (i, v) in m.vehicles.iter().enumerate() {
+        if !only.is_empty() && !only.contains(&v.id.0) {
+            continue; // another companion's link
+        }
         if let Some(l) = &v.link {
             parse(l, &format!("vehicle[{i}].link"))?;
             if !vehicle_specs.contains(&l) {

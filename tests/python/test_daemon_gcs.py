@@ -125,7 +125,7 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
         values = [v for _, v in col.since(mark, "PARAM_VALUE", DAEMON_SYSID)]
         names = sorted(v.param_id for v in values)
         assert names == ["HP_RATE_HZ", "HP_SCALE", "HP_SPEED", "HP_YAW_MODE"], names
-        assert {v.param_count for v in values} == {4}
+        assert {v.param_count for v in values} == {5}
         assert sorted(v.param_index for v in values) == [0, 1, 2, 3]
         by_name = {v.param_id: v.param_value for v in values}
         assert by_name["HP_SCALE"] == SCALE and by_name["HP_SPEED"] == 5.0
@@ -181,7 +181,7 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
             lambda v: v.get_srcSystem() == DAEMON_SYSID and v.param_id == "HP_SCALE",
             since=mark, what="HP_SCALE echo",
         )
-        assert echo.param_value == SCALE / 2 and echo.param_count == 4
+        assert echo.param_value == SCALE / 2 and echo.param_count == 5
         scaled_ms = {i: boot_ms_after(col, i, mark) for i in IDS}
         wait_sim_seconds(p.sim, 30.0)
 
