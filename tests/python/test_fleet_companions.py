@@ -1,0 +1,304 @@
+"""A fleet of companions (issue 11): one `hyperpatrol run --vehicle N` per vehicle, as on real
+aircraft where every quadrotor carries its own board, on one shared UDP ground-station
+network. A pymavlink ground station sets HP_START_TOW (GPS time of week) on each daemon and
+starts each at a different moment; the plan clocks still start together, and the separation
+guard keeps the vehicles apart when one of them stops.
+
+The shared network is a small UDP relay here (every datagram to every other peer, as a radio
+network or mavlink-router does); nothing in it is specific to the daemons."""
+
+import csv
+import io
+import itertools
+import math
+import socket
+import threading
+import time
+
+from pymavlink import mavutil
+
+from conftest import GUARD_S, wait_for
+from daemon_fixtures import (
+    DAEMON_COMPID,
+    MISSIONS,
+    Collector,
+    home_enu,
+    read_flight_log,
+    statustext,
+    wait_sim_seconds,
+)
+
+mavutil.set_dialect("ardupilotmega")
+M = mavutil.mavlink
+MISSION = MISSIONS / "ring3_fleet.toml"
+VEHICLES = (1, 2, 3)
+MIN_SEPARATION = 2.0
+STATIONS = 16
+SPEEDUP = 5
+# Simulated seconds from setting the start time to the start: take-off and transit of the
+# last vehicle started (2 s of wall time = 10 simulated s after the first) fit well inside.
+LEAD_S = 45
+GPS_EPOCH_UNIX = 315964800
+LEAP_S = 18
+
+
+def gps_tow(unix_s):
+    return (unix_s - GPS_EPOCH_UNIX + LEAP_S) % 604800
+
+
+class Relay:
+    """A shared UDP network on 127.0.0.1: every datagram goes to every other peer seen."""
+
+    def __init__(self):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.peers = set()
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            self.peers.add(addr)
+            for p in list(self.peers):
+                if p != addr:
+                    try:
+                        self.sock.sendto(data, p)
+                    except OSError:
+                        pass
+
+    def close(self):
+        self._stop.set()
+        self._t.join(timeout=2)
+        self.sock.close()
+
+
+class Gcs:
+    """A pymavlink ground station on the shared network, with a 1 Hz heartbeat."""
+
+    def __init__(self, port):
+        self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=250,
+                                            source_component=190)
+        self.col = Collector(self.m)
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._beat, daemon=True)
+        self._t.start()
+
+    def _beat(self):
+        while not self._stop.is_set():
+            self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self._stop.wait(1.0)
+
+    def _request(self, send, mtype, cond, what, attempts=5, wait_s=3.0):
+        """Sends and waits for the answer, resending as ground stations do: on a busy shared
+        network (the relay here, a radio in the field) a frame may be lost either way."""
+        for _ in range(attempts):
+            mark = self.col.mark()
+            send()
+            try:
+                return self.col.wait(mtype, cond, since=mark, timeout=wait_s, what=what)[2]
+            except AssertionError:
+                continue
+        raise AssertionError(f"no {what} after {attempts} attempts")
+
+    def command(self, sysid, command, *params):
+        """COMMAND_LONG to the companion of vehicle `sysid` (sysid, 191): its COMMAND_ACK."""
+        p = list(params) + [0.0] * (7 - len(params))
+        return self._request(
+            lambda: self.m.mav.command_long_send(sysid, DAEMON_COMPID, command, 0, *p),
+            "COMMAND_ACK",
+            lambda a: a.command == command and a.get_srcSystem() == sysid
+            and a.get_srcComponent() == DAEMON_COMPID,
+            f"ACK of {command} from companion {sysid}")
+
+    def set_param(self, sysid, name, value):
+        v = self._request(
+            lambda: self.m.mav.param_set_send(sysid, DAEMON_COMPID, name.encode(), value,
+                                              M.MAV_PARAM_TYPE_REAL32),
+            "PARAM_VALUE",
+            lambda v: v.get_srcSystem() == sysid and v.get_srcComponent() == DAEMON_COMPID
+            and v.param_id == name,
+            f"{name} echo from companion {sysid}")
+        return v.param_value
+
+    def texts(self, src=None):
+        return [(m.get_srcSystem(), statustext(m)) for _, m in self.col.since(0, "STATUSTEXT")
+                if src is None or m.get_srcSystem() == src]
+
+    def close(self):
+        self._stop.set()
+        self.col.close()
+
+
+def read_truth(path):
+    """{sim t: {sysid: mission-ENU position}} from the simulator's truth CSV."""
+    with open(path, newline="") as f:
+        text = f.read()
+    text = text[: text.rfind("\n") + 1]
+    out = {}
+    for r in csv.DictReader(io.StringIO(text, newline="")):
+        i = int(r["sysid"])
+        h = home_enu(i)
+        p = (h[0] + float(r["e"]), h[1] + float(r["n"]), h[2] - float(r["d"]))
+        out.setdefault(float(r["t"]), {})[i] = p
+    return out
+
+
+def min_separation(truth, t_from, t_to):
+    """(distance, t, pair) of the closest true approach of any two vehicles in [t_from, t_to]."""
+    best = (math.inf, None, None)
+    for t, ps in truth.items():
+        if not t_from <= t <= t_to or len(ps) < len(VEHICLES):
+            continue
+        for a, b in itertools.combinations(sorted(ps), 2):
+            d = math.dist(ps[a], ps[b])
+            if d < best[0]:
+                best = (d, t, (a, b))
+    return best
+
+
+class Fleet:
+    def __init__(self, sim, daemons, gcs, relay, truth):
+        self.sim, self.daemons, self.gcs, self.relay, self.truth = sim, daemons, gcs, relay, truth
+
+    def rows(self, i):
+        return read_flight_log(self.daemons[i].log_dir / f"vehicle-{i}.csv")
+
+
+def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True):
+    truth = tmp_path / f"truth-{name}.csv"
+    links = [a for i in VEHICLES for a in ("--link-vehicle", f"{i}=tcpin:127.0.0.1:0")]
+    sim = sim_factory("--flavor", "ardupilot", "--vehicles", len(VEHICLES), "--no-default-links",
+                      *links, "--control", "tcpin:127.0.0.1:0", "--speedup", SPEEDUP,
+                      "--record", truth, "--record-rate", 20)
+    ports = {int(s): p for _, p, s in sim.endpoints("listening tcp") if s.isdigit()}
+    assert sorted(ports) == list(VEHICLES), sim.lines
+    relay = Relay()
+    daemons = {}
+    for i in VEHICLES:
+        extra = ["--vehicle", str(i)] + ([] if guard else ["--no-separation-guard"])
+        daemons[i] = daemon_factory(
+            MISSION, links=[f"tcpout:127.0.0.1:{ports[i]}"],
+            gcs=[f"udpout:127.0.0.1:{relay.port}"], exit_when_done=True,
+            log_dir=tmp_path / f"{name}-log{i}", extra=extra)
+    gcs = Gcs(relay.port)
+    return Fleet(sim, daemons, gcs, relay, truth)
+
+
+def common_start(fleet, stagger_s=1.0):
+    """Sets HP_START_TOW LEAD_S simulated seconds ahead on every companion (from the vehicles'
+    own GPS time), then starts them `stagger_s` wall seconds apart: the TOW set."""
+    g = fleet.gcs
+    for i in VEHICLES:
+        g.col.wait("HEARTBEAT", lambda h, i=i: h.get_srcSystem() == i
+                   and h.get_srcComponent() == DAEMON_COMPID, what=f"companion {i} heartbeat")
+        g.col.wait("SYSTEM_TIME", lambda s, i=i: s.get_srcSystem() == i and s.time_unix_usec > 0,
+                   what=f"vehicle {i} GPS time")
+    _, _, st = g.col.wait("SYSTEM_TIME", lambda s: s.time_unix_usec > 0,
+                          since=g.col.mark(), what="a fresh SYSTEM_TIME")
+    tow = math.ceil(gps_tow(st.time_unix_usec / 1e6) + LEAD_S)
+    for i in VEHICLES:
+        assert g.set_param(i, "HP_START_TOW", tow) == tow
+    for k, i in enumerate(VEHICLES):
+        if k:
+            time.sleep(stagger_s)
+        assert g.command(i, M.MAV_CMD_MISSION_START).result == M.MAV_RESULT_ACCEPTED
+    return tow, st
+
+
+def wait_done(fleet):
+    for i, d in fleet.daemons.items():
+        assert d.wait_exit(timeout=3 * GUARD_S) == 0, (i, d.stderr()[-3000:])
+    fleet.sim.stop()  # flushes the truth file
+    texts = fleet.gcs.texts()
+    fleet.gcs.close()
+    fleet.relay.close()
+    return texts
+
+
+def patrol_window(fleet):
+    """Simulated-time span during which every vehicle patrolled (vehicle time = sim time)."""
+    spans = []
+    for i in VEHICLES:
+        ts = [r["time_boot_ms"] / 1000 for r in fleet.rows(i) if r["state"] == "Patrol"]
+        spans.append((min(ts), max(ts)))
+    return max(a for a, _ in spans), min(b for _, b in spans)
+
+
+def test_three_companions_start_their_plans_together_and_keep_apart(
+        sim_factory, daemon_factory, tmp_path):
+    fleet = start_fleet(sim_factory, daemon_factory, tmp_path, "start")
+    # Starts up to 2 s of wall time (10 simulated s) apart.
+    tow, st = common_start(fleet, stagger_s=1.0)
+    wait_done(fleet)
+
+    # The plan clock's zero of each vehicle, from its own flight log (vehicle time of a
+    # row minus its plan time, before anything could slow it).
+    zeros = {}
+    for i in VEHICLES:
+        first = next(r for r in fleet.rows(i) if r["state"] == "Patrol")
+        zeros[i] = first["time_boot_ms"] / 1000 - first["t"]
+    spread = max(zeros.values()) - min(zeros.values())
+    print(f"plan clock zeros {zeros}, spread {spread * 1000:.1f} ms")
+    assert spread < 0.05, f"plan clocks start {spread * 1000:.0f} ms apart: {zeros}"
+    # ... and that zero is the time of week the ground station set, on the vehicles' clock.
+    utc_minus_boot = st.time_unix_usec / 1e6 - st.time_boot_ms / 1000
+    for i, z in zeros.items():
+        assert abs(gps_tow(z + utc_minus_boot) - tow) < 0.05, (i, z, tow)
+
+    # Every station of the plan visited by every vehicle.
+    for i in VEHICLES:
+        seen = {int(r["station"]) for r in fleet.rows(i)
+                if r["state"] == "Patrol" and not math.isnan(r["station"])}
+        assert seen == set(range(STATIONS)), (i, sorted(seen))
+    # The true separation never below min_separation while they patrol together.
+    a, b = patrol_window(fleet)
+    d, t, pair = min_separation(read_truth(fleet.truth), a, b)
+    print(f"closest true approach {d:.2f} m (vehicles {pair}, t = {t:.1f} s)")
+    assert d >= MIN_SEPARATION, f"vehicles {pair} {d:.2f} m apart at t = {t:.1f} s"
+
+
+def pause_and_measure(fleet):
+    """Starts the fleet, pauses vehicle 2 for 12 simulated s early in the patrol (vehicle 1
+    flies ~20 m behind it on nearly the same circle), continues: the closest true approach
+    of any two vehicles while all patrol, and the STATUSTEXTs seen."""
+    g = fleet.gcs
+    common_start(fleet, stagger_s=0.5)
+    wait_for(lambda: any(r["state"] == "Patrol" for r in fleet.rows(2)), "vehicle 2 patrolling",
+             timeout=3 * GUARD_S)
+    wait_sim_seconds(fleet.sim, 3)
+    assert g.command(2, M.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == M.MAV_RESULT_ACCEPTED
+    wait_sim_seconds(fleet.sim, 12)
+    assert g.command(2, M.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == M.MAV_RESULT_ACCEPTED
+    texts = wait_done(fleet)
+    a, b = patrol_window(fleet)
+    return min_separation(read_truth(fleet.truth), a, b), texts
+
+
+def test_the_separation_guard_keeps_vehicles_apart_when_one_stops(
+        sim_factory, daemon_factory, tmp_path):
+    # Guard off first: the same scenario breaks the separation, so it is the guard that
+    # keeps it below.
+    off = start_fleet(sim_factory, daemon_factory, tmp_path, "off", guard=False)
+    (d_off, t_off, pair_off), texts_off = pause_and_measure(off)
+    assert d_off < MIN_SEPARATION, f"without the guard still {d_off:.2f} m: no test"
+    assert any("guard off" in t for _, t in texts_off), texts_off
+
+    print(f"guard off: closest {d_off:.2f} m (vehicles {pair_off}, t = {t_off:.1f} s)")
+    on = start_fleet(sim_factory, daemon_factory, tmp_path, "on", guard=True)
+    (d_on, t_on, pair_on), texts_on = pause_and_measure(on)
+    print(f"guard on: closest {d_on:.2f} m (vehicles {pair_on}, t = {t_on:.1f} s)")
+    assert d_on >= MIN_SEPARATION - 0.5, (
+        f"with the guard, vehicles {pair_on} came {d_on:.2f} m apart at t = {t_on:.1f} s "
+        f"(without: {d_off:.2f} m)")
+    gave_way = [t for _, t in texts_on if " gives way to V2" in t]
+    assert gave_way, texts_on
+    assert any(" clear of V2: resuming" in t for _, t in texts_on), texts_on
