@@ -250,23 +250,66 @@ pub fn find_sim() -> Option<PathBuf> {
     found
 }
 
-/// The simulator binary, building it with cargo when it is missing and cargo is available.
+/// How `cargo build` must be called to put the simulator next to the executable in `dir`
+/// (a cargo profile directory such as `target/release`, or its `deps`): that profile, that
+/// target directory, this workspace. The workspace's shared dependencies have one feature set
+/// for both binaries (see the root Cargo.toml), so this builds only the simulator's own crates.
+/// `None` when `dir` is not a cargo output directory (an installed binary).
+pub fn sim_build_args(dir: &Path, manifest: &Path) -> Option<Vec<String>> {
+    let dir = if dir.ends_with("deps") {
+        dir.parent()?
+    } else {
+        dir
+    };
+    // Every cargo profile directory has a .fingerprint; the target directory a CACHEDIR.TAG.
+    if !dir.join(".fingerprint").is_dir() {
+        return None;
+    }
+    let profile = match dir.file_name()?.to_str()? {
+        "debug" => "dev",
+        name => name,
+    };
+    let parent = dir.parent()?;
+    let mut args: Vec<String> = ["build", "-p", "hyperpatrol-sim", "--bin", SIM_BIN]
+        .into_iter()
+        .map(String::from)
+        .collect();
+    args.extend(["--profile".into(), profile.into()]);
+    args.extend(["--manifest-path".into(), manifest.display().to_string()]);
+    let target_dir = if parent.join("CACHEDIR.TAG").is_file() {
+        parent
+    } else {
+        // target/<triple>/<profile>: the same triple again.
+        let triple = parent.file_name()?.to_str()?;
+        args.extend(["--target".into(), triple.into()]);
+        parent.parent()?
+    };
+    args.extend(["--target-dir".into(), target_dir.display().to_string()]);
+    Some(args)
+}
+
+/// The simulator binary, building it with cargo when it is missing and this executable is
+/// one cargo built (`cargo run --release -- demo` on a fresh clone).
 pub fn ensure_sim() -> Result<PathBuf> {
     if let Some(p) = find_sim() {
         return Ok(p);
     }
-    let exe = std::env::current_exe().ok();
-    let release = exe
-        .as_deref()
-        .and_then(Path::parent)
-        .is_some_and(|d| d.ends_with("release"));
-    let mut args = vec!["build", "-p", "hyperpatrol-sim", "--bin", SIM_BIN];
-    if release {
-        args.push("--release");
-    }
+    let exe = std::env::current_exe().context("cannot locate this executable")?;
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml");
+    let args = exe
+        .parent()
+        .filter(|_| manifest.is_file())
+        .and_then(|dir| sim_build_args(dir, &manifest))
+        .with_context(|| {
+            format!(
+                "{SIM_BIN} not found next to {}: install it beside this executable (or build \
+                 the workspace: `cargo build --release --workspace`)",
+                exe.display()
+            )
+        })?;
     eprintln!(
-        "{SIM_BIN} not found next to this executable: building it with `cargo {}` (the first \
-         time this compiles the simulator and its dependencies, which takes minutes)",
+        "{SIM_BIN} not found next to this executable: building it with `cargo {}` (the \
+         simulator's own crates only, a minute or two the first time)",
         args.join(" ")
     );
     let status = std::process::Command::new("cargo").args(&args).status();
@@ -538,6 +581,62 @@ mod tests {
         assert_eq!(utc_stamp(UNIX_EPOCH), "19700101-000000");
         let t = UNIX_EPOCH + Duration::from_secs(1_709_210_096); // 2024-02-29 12:34:56
         assert_eq!(utc_stamp(t), "20240229-123456");
+    }
+
+    /// A fake cargo layout under a fresh temporary directory: `target/CACHEDIR.TAG` and each
+    /// `profile_dirs` entry (relative to `target`) with a `.fingerprint`.
+    fn fake_target(name: &str, profile_dirs: &[&str]) -> PathBuf {
+        let root = std::env::temp_dir().join(format!("hp-demo-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let target = root.join("target");
+        for d in profile_dirs {
+            std::fs::create_dir_all(target.join(d).join(".fingerprint")).unwrap();
+        }
+        std::fs::write(target.join("CACHEDIR.TAG"), "").unwrap();
+        target
+    }
+
+    fn arg_after<'a>(args: &'a [String], flag: &str) -> Option<&'a str> {
+        let i = args.iter().position(|a| a == flag)?;
+        args.get(i + 1).map(String::as_str)
+    }
+
+    #[test]
+    fn the_simulator_is_built_in_the_profile_and_target_dir_of_the_executable() {
+        let manifest = Path::new("/src/hyperpatrol/Cargo.toml");
+        let t = fake_target(
+            "profiles",
+            &["release", "debug", "x86_64-unknown-linux-gnu/release"],
+        );
+        std::fs::create_dir_all(t.join("debug").join("deps")).unwrap();
+
+        let a = sim_build_args(&t.join("release"), manifest).unwrap();
+        assert_eq!(arg_after(&a, "--profile"), Some("release"), "{a:?}");
+        assert_eq!(arg_after(&a, "--target-dir"), Some(t.to_str().unwrap()));
+        assert_eq!(
+            arg_after(&a, "--manifest-path"),
+            Some("/src/hyperpatrol/Cargo.toml")
+        );
+        assert_eq!(arg_after(&a, "-p"), Some("hyperpatrol-sim"));
+        assert!(!a.iter().any(|x| x == "--target"), "{a:?}");
+
+        // A test binary in target/debug/deps: the dev profile, the same target directory.
+        let a = sim_build_args(&t.join("debug").join("deps"), manifest).unwrap();
+        assert_eq!(arg_after(&a, "--profile"), Some("dev"), "{a:?}");
+        assert_eq!(arg_after(&a, "--target-dir"), Some(t.to_str().unwrap()));
+
+        // Cross builds keep their triple.
+        let a = sim_build_args(&t.join("x86_64-unknown-linux-gnu/release"), manifest).unwrap();
+        assert_eq!(
+            arg_after(&a, "--target"),
+            Some("x86_64-unknown-linux-gnu"),
+            "{a:?}"
+        );
+        assert_eq!(arg_after(&a, "--target-dir"), Some(t.to_str().unwrap()));
+
+        // An installed binary (no cargo layout around it) is not built.
+        assert!(sim_build_args(&t.parent().unwrap().join("bin"), manifest).is_none());
+        let _ = std::fs::remove_dir_all(t.parent().unwrap());
     }
 
     #[test]
