@@ -118,8 +118,10 @@ fn init_tracing(level: &str, json: bool) -> Result<()> {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_new(level)
         .map_err(|e| InvalidInput(format!("--log-level {level:?}: {e}")))?;
+    // Colours only on a terminal: a log redirected to a file or read by journald stays text.
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(io::stderr().is_terminal())
         .with_writer(io::stderr);
     let res = if json {
         builder.json().try_init()
