@@ -308,8 +308,9 @@ pub fn ensure_sim() -> Result<PathBuf> {
             )
         })?;
     eprintln!(
-        "{SIM_BIN} not found next to this executable: building it with `cargo {}` (the \
-         simulator's own crates only, a minute or two the first time)",
+        "{SIM_BIN} not found next to this executable: building it with `cargo {}` (only the \
+         simulator's own crates, the rest is shared with this build: about 2 min on 2 busy \
+         cores)",
         args.join(" ")
     );
     let status = std::process::Command::new("cargo").args(&args).status();
