@@ -78,9 +78,12 @@ def test_gcs_pymavlink_example_sets_a_parameter_pauses_continues_and_returns_to_
     p.daemon.stop()
 
     # The daemon's own flight log (one row per setpoint it sent): patrol, a pause, then the
-    # patrol again up to the RTL (the autopilot's own mode: no setpoints after it).
+    # patrol again up to the RTL (the autopilot's own mode: no setpoints once it shows it;
+    # until then the ending may stream hold setpoints, rows in Ending(rtl)).
     rows = read_flight_log(p.log_dir / "vehicle-1.csv")
     states = states_in_order(rows)
+    if states[-1] == "Ending(rtl)":
+        states.pop()
     k = states.index("Patrol")
     assert states[k : k + 2] == ["Patrol", "Paused"], states
     # Back on the trajectory (through Transit if the hold drifted off it), nothing else.
