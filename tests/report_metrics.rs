@@ -9,11 +9,14 @@ use nalgebra::Vector3;
 
 use hyperpatrol::contour::{Contour, Station};
 use hyperpatrol::geo::enu_to_ned;
-use hyperpatrol::record::{FlightLogWriter, FlightRow, FlushPolicy, FLIGHT_LOG_COLUMNS};
+use hyperpatrol::record::{
+    parse_state, FlightLogWriter, FlightRow, FlushPolicy, FLIGHT_LOG_COLUMNS,
+};
 use hyperpatrol::report::{
     self, analyze_dir, analyze_dir_with, min_separation, stations_visited, tracking_stats,
     truth_to_mission, truth_tracking_stats, Band, ReportError, ReportOptions, Source, Track,
 };
+use hyperpatrol::vehicle::State;
 
 fn fixture_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/flight")
@@ -44,7 +47,7 @@ fn patrol_row(ms: u32, sp: Vector3<f64>, pos: Vector3<f64>, station: usize) -> F
     FlightRow {
         t: f64::from(ms) / 1000.0,
         time_boot_ms: ms,
-        state: "Patrol".into(),
+        state: State::Patrol,
         sp_pos: sp,
         pos,
         err: (pos - sp).norm(),
@@ -112,7 +115,7 @@ fn stations_visited_counts_distinct_patrol_stations() {
         .collect();
     // Not patrolling: does not count.
     rows.push(FlightRow {
-        state: "Transit".into(),
+        state: State::Transit,
         station: Some(9),
         ..FlightRow::default()
     });
@@ -437,7 +440,7 @@ fn fixture_logs() -> Vec<(String, Vec<u8>)> {
             w.write_row(&FlightRow {
                 t: tp,
                 time_boot_ms: ms,
-                state: state.into(),
+                state: parse_state(state).expect("a state name"),
                 sp_pos: sp,
                 sp_vel: Vector3::zeros(),
                 sp_acc: Vector3::zeros(),

@@ -8,7 +8,8 @@ use crate::analyze::{
     default_bifurcation_param, default_lyapunov_param, MapArgs, Progress, SweepArgs,
     LYAPUNOV_TRANSIENT, SWEEP_ITERATIONS,
 };
-use crate::chaos::{self, BifurcationSpec, BoundingBox};
+use crate::chaos::{self, BifurcationSpec, BoundingBox, MapKind, State};
+use crate::preflight::Validated;
 
 /// Which picture to draw.
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -80,10 +81,6 @@ pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
 pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let ext = match args.format {
-        ImageFormat::Svg => "svg",
-        ImageFormat::Png => "png",
-    };
     let validated = match &args.mission {
         Some(p) => {
             let src = std::fs::read_to_string(p)
@@ -111,9 +108,35 @@ pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
             (m, args.map.init_for(&m))
         }
     };
+    let mut written = chaos_figures(args, &m, init)?;
+    let mission_kind = matches!(args.what, PlotKind::Contour | PlotKind::Trajectories);
+    match &validated {
+        None if mission_kind => anyhow::bail!("`plot {:?}` needs a MISSION file", args.what),
+        None => {}
+        Some(v) => written.extend(mission_figures(args, v)?),
+    }
+    Ok(written)
+}
+
+impl PlotArgs {
+    fn ext(&self) -> &'static str {
+        match self.format {
+            ImageFormat::Svg => "svg",
+            ImageFormat::Png => "png",
+        }
+    }
+
+    fn wants(&self, k: PlotKind) -> bool {
+        self.what == k || self.what == PlotKind::All
+    }
+}
+
+/// The figures of the map alone (attractor, bifurcation, Lyapunov, sensitivity, coverage).
+fn chaos_figures(args: &PlotArgs, m: &MapKind, init: State) -> anyhow::Result<Vec<PathBuf>> {
+    let m = *m;
     let names = m.coordinate_names();
-    let file = |stem: &str| args.out.join(format!("{}-{stem}.{ext}", m.name()));
-    let want = |k: PlotKind| args.what == k || args.what == PlotKind::All;
+    let file = |stem: &str| args.out.join(format!("{}-{stem}.{}", m.name(), args.ext()));
+    let want = |k: PlotKind| args.wants(k);
     let mut written = Vec::new();
 
     if want(PlotKind::Attractor) {
@@ -180,48 +203,49 @@ pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
         )?;
         written.push(f);
     }
-    let mission_kind = matches!(args.what, PlotKind::Contour | PlotKind::Trajectories);
-    match &validated {
-        None if mission_kind => anyhow::bail!("`plot {:?}` needs a MISSION file", args.what),
-        None => {}
-        Some(v) => {
-            let name = &v.mission.name;
-            let mfile = |stem: &str| args.out.join(format!("{name}-{stem}.{ext}"));
-            let contour: Vec<[f64; 3]> = v
-                .mission
-                .contour
-                .polyline(600)?
-                .iter()
-                .map(|p| [p.x, p.y, p.z])
-                .collect();
-            if want(PlotKind::Contour) {
-                let stations = v.mission.stations()?;
-                let scale = v.mission.map.scale;
-                let every = (stations.len() / 20).max(1);
-                let f = mfile("contour");
-                super::contour_frames(
-                    &contour,
-                    &stations,
-                    every,
-                    scale,
-                    1.5 * scale,
-                    &format!("{name}: contour, moving frames and planes"),
-                    &f,
-                )?;
-                written.push(f);
-            }
-            if want(PlotKind::Trajectories) {
-                let f = mfile("trajectories");
-                super::fleet_paths(
-                    &contour,
-                    &v.plans,
-                    0.2,
-                    &format!("{name}: waypoints and trajectories"),
-                    &f,
-                )?;
-                written.push(f);
-            }
-        }
+    Ok(written)
+}
+
+/// The figures of a mission: its contour with the stations' frames, and the fleet's plans.
+fn mission_figures(args: &PlotArgs, v: &Validated) -> anyhow::Result<Vec<PathBuf>> {
+    let ext = args.ext();
+    let want = |k: PlotKind| args.wants(k);
+    let mut written = Vec::new();
+    let name = &v.mission.name;
+    let mfile = |stem: &str| args.out.join(format!("{name}-{stem}.{ext}"));
+    let contour: Vec<[f64; 3]> = v
+        .mission
+        .contour
+        .polyline(600)?
+        .iter()
+        .map(|p| [p.x, p.y, p.z])
+        .collect();
+    if want(PlotKind::Contour) {
+        let stations = v.mission.stations()?;
+        let scale = v.mission.map.scale;
+        let every = (stations.len() / 20).max(1);
+        let f = mfile("contour");
+        super::contour_frames(
+            &contour,
+            &stations,
+            every,
+            scale,
+            1.5 * scale,
+            &format!("{name}: contour, moving frames and planes"),
+            &f,
+        )?;
+        written.push(f);
+    }
+    if want(PlotKind::Trajectories) {
+        let f = mfile("trajectories");
+        super::fleet_paths(
+            &contour,
+            &v.plans,
+            0.2,
+            &format!("{name}: waypoints and trajectories"),
+            &f,
+        )?;
+        written.push(f);
     }
     Ok(written)
 }

@@ -42,7 +42,7 @@ impl FlightRow {
             time_boot_ms: (row.vehicle_time * 1000.0)
                 .round()
                 .clamp(0.0, u32::MAX as f64) as u32,
-            state: row.state.to_string(),
+            state: row.state,
             sp_pos: row.setpoint.pos,
             sp_vel: row.setpoint.vel,
             sp_acc: row.setpoint.acc,

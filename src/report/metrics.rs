@@ -9,18 +9,14 @@ use serde::Serialize;
 
 use crate::contour::Station;
 use crate::record::FlightRow;
-
-/// The state name the vehicle task records while following the trajectory.
-pub fn patrol_state() -> String {
-    crate::vehicle::State::Patrol.to_string()
-}
+use crate::vehicle::State;
 
 /// A time-sorted position track: `(seconds, mission ENU metres)`.
 pub type Track = [(f64, Vector3<f64>)];
 
 /// Whether a row was recorded while patrolling.
 pub fn is_patrol(row: &FlightRow) -> bool {
-    row.state == patrol_state()
+    row.state == State::Patrol
 }
 
 /// Seconds on the vehicle's boot clock (`time_boot_ms`), which always advances, unlike the
@@ -61,19 +57,17 @@ pub fn error_stats(errors: impl IntoIterator<Item = f64>) -> Option<ErrorStats> 
 
 /// Tracking error of the patrol rows from the flight log's own `err` column.
 pub fn tracking_stats(rows: &[FlightRow]) -> Option<ErrorStats> {
-    let patrol = patrol_state();
-    error_stats(rows.iter().filter(|r| r.state == patrol).map(|r| r.err))
+    error_stats(rows.iter().filter(|r| is_patrol(r)).map(|r| r.err))
 }
 
 /// Tracking error of the patrol rows measured against an independent position track (ground
 /// truth in mission ENU, sampled on the same clock as `boot_s`): `|truth(t) − sp_pos(t)|`.
 /// Rows whose time falls outside the track, or in a gap wider than `max_gap`, are skipped.
 pub fn truth_tracking_stats(rows: &[FlightRow], truth: &Track, max_gap: f64) -> Option<ErrorStats> {
-    let patrol = patrol_state();
     let mut cursor = Interpolator::new(truth, max_gap);
     error_stats(
         rows.iter()
-            .filter(|r| r.state == patrol)
+            .filter(|r| is_patrol(r))
             .filter_map(|r| Some((cursor.at(boot_s(r))? - r.sp_pos).norm())),
     )
 }
@@ -84,13 +78,13 @@ pub fn state_durations(rows: &[FlightRow]) -> BTreeMap<String, f64> {
     let mut out = BTreeMap::new();
     for w in rows.windows(2) {
         let dt = boot_s(&w[1]) - boot_s(&w[0]);
-        let slot = out.entry(w[0].state.clone()).or_insert(0.0);
+        let slot = out.entry(w[0].state.to_string()).or_insert(0.0);
         if dt > 0.0 {
             *slot += dt;
         }
     }
     if let Some(last) = rows.last() {
-        out.entry(last.state.clone()).or_insert(0.0);
+        out.entry(last.state.to_string()).or_insert(0.0);
     }
     out
 }
@@ -105,9 +99,8 @@ pub fn total_duration(rows: &[FlightRow]) -> f64 {
 
 /// Distinct station indices recorded while patrolling.
 pub fn stations_visited(rows: &[FlightRow]) -> BTreeSet<usize> {
-    let patrol = patrol_state();
     rows.iter()
-        .filter(|r| r.state == patrol)
+        .filter(|r| is_patrol(r))
         .filter_map(|r| r.station)
         .collect()
 }
@@ -487,7 +480,7 @@ mod tests {
         FlightRow {
             t: f64::from(ms) / 1000.0,
             time_boot_ms: ms,
-            state: state.into(),
+            state: crate::record::parse_state(state).expect("a state name"),
             err,
             station,
             ..FlightRow::default()

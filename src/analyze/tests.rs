@@ -1,0 +1,146 @@
+use super::*;
+use clap::Parser;
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    args: AnalyzeArgs,
+}
+
+fn run_cli(argv: &[&str]) -> anyhow::Result<String> {
+    let cli = Cli::try_parse_from(std::iter::once("analyze").chain(argv.iter().copied()))?;
+    let mut buf = Vec::new();
+    run_to(&cli.args, &mut buf)?;
+    Ok(String::from_utf8(buf)?)
+}
+
+#[test]
+fn lyapunov_without_map_prints_table_1_for_all_three() {
+    let text = run_cli(&["lyapunov", "--iterations", "200000"]).unwrap();
+    assert!(text.contains("NDMH"), "{text}");
+    assert!(text.contains("Hénon"), "{text}");
+    assert!(text.contains("Lozi"), "{text}");
+    assert!(text.contains("0.4112, 0.0625"), "{text}");
+    assert_eq!(text.lines().count(), 5, "{text}");
+}
+
+#[test]
+fn lyapunov_json_for_one_map_has_the_sum_rule() {
+    let text = run_cli(&[
+        "lyapunov",
+        "--map",
+        "henon",
+        "--iterations",
+        "100000",
+        "--json",
+    ])
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let rows = v.as_array().unwrap();
+    assert_eq!(rows.len(), 1);
+    let ex = rows[0]["exponents"].as_array().unwrap();
+    let sum = ex[0].as_f64().unwrap() + ex[1].as_f64().unwrap();
+    assert!((sum - 0.3f64.ln()).abs() < 1e-9);
+}
+
+#[test]
+fn lyapunov_sweep_marks_divergent_values() {
+    let text = run_cli(&[
+        "lyapunov",
+        "--param",
+        "u",
+        "--from",
+        "0.9",
+        "--to",
+        "0.99",
+        "--steps",
+        "2",
+        "--iterations",
+        "20000",
+    ])
+    .unwrap();
+    assert!(text.contains("diverged at iterate"), "{text}");
+    assert!(
+        text.contains("hyperchaotic") || text.contains("chaotic"),
+        "{text}"
+    );
+}
+
+#[test]
+fn bifurcation_json_has_one_column_per_step() {
+    let text = run_cli(&[
+        "bifurcation",
+        "--from",
+        "-1",
+        "--to",
+        "-0.5",
+        "--steps",
+        "5",
+        "--iterations",
+        "30",
+        "--transient",
+        "100",
+        "--json",
+    ])
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["param"], "d");
+    let cols = v["columns"].as_array().unwrap();
+    assert_eq!(cols.len(), 5);
+    assert_eq!(cols[0]["outcome"]["bounded"].as_array().unwrap().len(), 30);
+}
+
+#[test]
+fn sensitivity_table_covers_the_window() {
+    let text = run_cli(&["sensitivity", "--from-n", "10", "--to-n", "19"]).unwrap();
+    // Title, header, 10 rows, summary.
+    assert_eq!(text.lines().count(), 13, "{text}");
+    assert!(text.contains("(0.11, 0.11)"), "{text}");
+}
+
+#[test]
+fn coverage_compares_with_random_points() {
+    let text = run_cli(&[
+        "coverage",
+        "--iterations",
+        "2000",
+        "--json",
+        "--checkpoints",
+        "4",
+    ])
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4);
+    assert_eq!(rows[3]["points"], 2000);
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
+    assert!(f(&rows[3], "orbit") >= f(&rows[0], "orbit"));
+    assert!(f(&rows[3], "random") > 0.0);
+}
+
+#[test]
+fn table_pads_columns_and_appends_notes() {
+    let mut buf = Vec::new();
+    let mut t = Table::new(&mut buf, &[6, 4]).names_first();
+    t.row(&["map", "LE1"], Some("paper"))
+        .and_then(|()| t.row(&["Hénon", "0.42"], None))
+        .unwrap();
+    let text = String::from_utf8(buf).unwrap();
+    assert_eq!(text, "map     LE1  paper\nHénon  0.42\n");
+    let mut buf = Vec::new();
+    Table::new(&mut buf, &[5, 3])
+        .row(&["1.5", "-"], None)
+        .unwrap();
+    assert_eq!(String::from_utf8(buf).unwrap(), "  1.5   -\n");
+}
+
+#[test]
+fn bad_arguments_are_clear_errors() {
+    let e = run_cli(&["lyapunov", "--set", "zz=1", "--map", "ndmh"]).unwrap_err();
+    assert!(e.to_string().contains("no parameter `zz`"), "{e}");
+    assert!(run_cli(&["bifurcation", "--param", "k"]).is_err());
+    assert!(run_cli(&["lyapunov", "--set", "u"]).is_err());
+    assert!(run_cli(&["sensitivity", "--init", "nan,1"]).is_err());
+    let e = run_cli(&["sensitivity", "--set", "u=0.99", "--to-n", "59000"]).unwrap_err();
+    assert!(e.to_string().contains("try u <= 0.95"), "{e}");
+}

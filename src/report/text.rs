@@ -1,0 +1,181 @@
+//! The human-readable report.
+
+use super::*;
+
+/// `HH:MM:SS.ss` of Unix time `t` (UTC): what a person compares with a clock, not 1.8e9 s.
+fn time_of_day(t: f64) -> String {
+    // Whole hundredths first, so that 59.999 s prints as the next minute, never as 60.00.
+    let cs = ((t * 100.0).round() as i64).rem_euclid(8_640_000);
+    let (h, m, s, c) = (cs / 360_000, cs / 6000 % 60, cs / 100 % 60, cs % 100);
+    format!("{h:02}:{m:02}:{s:02}.{c:02}")
+}
+
+fn opt_m(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".into(), |x| format!("{x:.3}"))
+}
+
+fn pct(c: &Option<Coverage>) -> String {
+    c.map_or_else(|| "-".into(), |c| format!("{:.1}%", 100.0 * c.fraction))
+}
+
+impl FlightReport {
+    /// The human-readable report: a table per vehicle, then the fleet lines.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "Flight report: {}  (mission \"{}\")",
+            self.dir.display(),
+            self.mission
+        );
+        let _ = writeln!(s);
+        let _ = writeln!(
+            s,
+            "{:>7} {:>7} {:>9} {:>9} {:>12} {:>8} {:>8} {:>9} {:>8} {:>8} {:>7} {:>7}",
+            "vehicle",
+            "rows",
+            "total s",
+            "patrol s",
+            "error from",
+            "rms m",
+            "max m",
+            "stations",
+            "cover",
+            "planned",
+            "sp out",
+            "pos out"
+        );
+        for v in &self.vehicles {
+            let _ = writeln!(
+                s,
+                "{:>7} {:>7} {:>9.1} {:>9.1} {:>12} {:>8} {:>8} {:>9} {:>8} {:>8} {:>7} {:>7}",
+                v.id,
+                v.rows,
+                v.total_s,
+                v.patrol_s,
+                v.source.label(),
+                opt_m(v.tracking.map(|t| t.rms)),
+                opt_m(v.tracking.map(|t| t.max)),
+                format!("{}/{}", v.stations_visited, v.steps),
+                pct(&v.coverage),
+                pct(&v.planned_coverage),
+                v.setpoints_outside_fence,
+                v.positions_outside_fence,
+            );
+        }
+        let _ = writeln!(s);
+        self.vehicle_lines(&mut s);
+        let _ = writeln!(s);
+        self.fleet.write_separation(&mut s);
+        self.fleet.write_coverage(&mut s);
+        let _ = writeln!(
+            s,
+            "setpoints outside the geofence: {}",
+            self.fleet.setpoints_outside_fence
+        );
+        self.trailer(&mut s);
+        s
+    }
+
+    /// Time per state of each vehicle, and both error sources where there are two.
+    fn vehicle_lines(&self, s: &mut String) {
+        for v in &self.vehicles {
+            let states: Vec<String> = v
+                .states
+                .iter()
+                .map(|(k, t)| format!("{k} {t:.1} s"))
+                .collect();
+            let _ = writeln!(s, "vehicle {} time per state: {}", v.id, states.join(", "));
+            if let (Some(l), Some(t)) = (v.tracking_log, v.tracking_truth) {
+                let _ = writeln!(
+                    s,
+                    "vehicle {} error: truth rms {:.3} m max {:.3} m; flight log rms {:.3} m max {:.3} m",
+                    v.id, t.rms, t.max, l.rms, l.max
+                );
+            }
+        }
+    }
+
+    /// The plots written and the notes.
+    fn trailer(&self, s: &mut String) {
+        if !self.plots.is_empty() {
+            let _ = writeln!(s);
+            let _ = writeln!(s, "plots:");
+            for p in &self.plots {
+                let _ = writeln!(s, "  {}", p.display());
+            }
+        }
+        if !self.notes.is_empty() {
+            let _ = writeln!(s);
+            let _ = writeln!(s, "notes:");
+            for n in &self.notes {
+                let _ = writeln!(s, "  {n}");
+            }
+        }
+    }
+}
+
+impl FleetReport {
+    /// The closest approach, with its time into the flight and on the clock used.
+    fn write_separation(&self, s: &mut String) {
+        let f = self;
+        match f.separation {
+            Some(sep) => {
+                let since = sep.t - f.start.unwrap_or(sep.t);
+                let clock = match f.clock {
+                    Clock::Boot => format!("vehicle boot clock {:.2} s", sep.t),
+                    // The tlog's wall clock: the time of day on a real flight (a simulator faster than
+                    // real time runs its boot clocks ahead of it).
+                    Clock::Wall => format!("{} UTC by the tlog", time_of_day(sep.t)),
+                };
+                let verdict = if sep.distance >= f.required_separation {
+                    "ok"
+                } else {
+                    "VIOLATED"
+                };
+                let _ = writeln!(
+                    s,
+                    "fleet min separation: {:.3} m between vehicles {} and {} at t = {since:.2} s into the flight ({clock}); required {:.3} m: {verdict}",
+                    sep.distance, sep.a, sep.b, f.required_separation
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "fleet min separation: - (fewer than two vehicles overlap in time)"
+                );
+            }
+        }
+    }
+
+    /// The fleet's coverage of the band and the grid it was counted on.
+    fn write_coverage(&self, s: &mut String) {
+        let f = self;
+        if let (Some(c), Some((a0, a1)), Some((b0, b1))) = (f.coverage, f.extent_a, f.extent_b) {
+            let _ = writeln!(
+                s,
+                "fleet coverage: {}/{} cells = {:.1}% (planned {}); grid {g}x{g} per station over E1 [{a0:.3}, {a1:.3}] x E2 [{b0:.3}, {b1:.3}] map units",
+                c.cells,
+                c.total,
+                100.0 * c.fraction,
+                pct(&f.planned_coverage),
+                g = f.grid
+            );
+        } else {
+            let _ = writeln!(s, "fleet coverage: -");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::time_of_day;
+
+    #[test]
+    fn the_time_of_day_of_a_unix_time() {
+        // 1797472197.40 s is 2026-12-17 01:49:57.40 UTC.
+        assert_eq!(time_of_day(1_797_472_197.40), "01:49:57.40");
+        assert_eq!(time_of_day(59.999), "00:01:00.00");
+        assert_eq!(time_of_day(0.0), "00:00:00.00");
+    }
+}
