@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use tokio::sync::mpsc;
 
-use super::stream::SessionEnd;
-use super::{LinkCtx, LinkError, StateLog};
+use super::stream::{self, ByteReader, ByteWriter, Connect, SessionEnd};
+use super::{LinkCtx, LinkError};
 use crate::mavio::RawFrame;
 
 /// Read timeout of the blocking reader: also how soon it notices the link has stopped.
@@ -39,56 +39,50 @@ pub(super) async fn open(path: String, baud: u32) -> Result<Port, LinkError> {
     }
 }
 
+/// Runs the port, and reopens it whenever it is lost ([`stream::keep_connected`]).
 pub(super) async fn run(
     ctx: LinkCtx,
     path: String,
     baud: u32,
     port: Port,
-    mut out: mpsc::Receiver<RawFrame>,
+    out: mpsc::Receiver<RawFrame>,
 ) {
-    let mut log = StateLog::default();
-    let mut port = Some(port);
-    let mut backoff = ctx.reconnect_min;
-    loop {
-        let p = match port.take() {
-            Some(p) => p,
-            None => {
-                if ctx
-                    .dropping_until(tokio::time::sleep(backoff), &mut out)
-                    .await
-                    .is_none()
-                {
-                    return;
-                }
-                backoff = (backoff * 2).min(ctx.reconnect_max);
-                match open(path.clone(), baud).await {
-                    Ok(p) => p,
-                    Err(e) => {
-                        log.err(&ctx.name, "cannot open", &e);
-                        continue;
-                    }
-                }
-            }
-        };
-        log.ok(&ctx.name, "open");
-        ctx.stats.connected();
-        ctx.stats.set_peers(1);
-        backoff = ctx.reconnect_min;
-        let end = session(&ctx, p, &mut out).await;
-        ctx.stats.set_peers(0);
-        match end {
-            SessionEnd::Shutdown => return,
-            SessionEnd::PeerGone(why) => log.err(&ctx.name, "port lost", &why),
-        }
+    stream::keep_connected(ctx, SerialPath { path, baud }, Some(port), out).await;
+}
+
+/// A `serial:` device.
+struct SerialPath {
+    path: String,
+    baud: u32,
+}
+
+impl Connect for SerialPath {
+    type Conn = Port;
+    const WORDS: [&'static str; 3] = ["open", "port lost", "cannot open"];
+
+    async fn connect(&mut self) -> Result<Port, String> {
+        open(self.path.clone(), self.baud)
+            .await
+            .map_err(|e| e.to_string())
+    }
+
+    async fn session(
+        &mut self,
+        ctx: &LinkCtx,
+        port: Port,
+        out: &mut mpsc::Receiver<RawFrame>,
+    ) -> SessionEnd {
+        session(ctx, port, out).await
     }
 }
 
+/// Starts the port's blocking reader and writer threads and runs a session over them.
 async fn session(ctx: &LinkCtx, port: Port, out: &mut mpsc::Receiver<RawFrame>) -> SessionEnd {
     let reader = match port.try_clone() {
         Ok(r) => r,
         Err(e) => return SessionEnd::PeerGone(e.to_string()),
     };
-    let (in_tx, mut in_rx) = mpsc::channel::<io::Result<Vec<u8>>>(64);
+    let (in_tx, in_rx) = mpsc::channel::<io::Result<Vec<u8>>>(64);
     let (wr_tx, wr_rx) = mpsc::channel::<RawFrame>(ctx.queue_len);
     let spawned = std::thread::Builder::new()
         .name("serial-rx".into())
@@ -101,32 +95,44 @@ async fn session(ctx: &LinkCtx, port: Port, out: &mut mpsc::Receiver<RawFrame>) 
     if let Err(e) = spawned {
         return SessionEnd::PeerGone(format!("cannot start serial threads: {e}"));
     }
-    let mut dec = ctx.decoder();
-    loop {
-        tokio::select! {
-            r = in_rx.recv() => match r {
-                None => return SessionEnd::PeerGone("reader stopped".into()),
-                Some(Err(e)) => return SessionEnd::PeerGone(e.to_string()),
-                Some(Ok(bytes)) => {
-                    if !ctx.receive_stream(&mut dec, &bytes).await {
-                        return SessionEnd::Shutdown;
-                    }
-                }
-            },
-            f = out.recv() => match f {
-                None => return SessionEnd::Shutdown,
-                Some(raw) => {
-                    let raw = ctx.outgoing(raw);
-                    let n = raw.len();
-                    match wr_tx.try_send(raw) {
-                        Ok(()) => ctx.stats.sent(n),
-                        Err(mpsc::error::TrySendError::Full(_)) => ctx.stats.dropped(),
-                        Err(mpsc::error::TrySendError::Closed(_)) => {
-                            return SessionEnd::PeerGone("writer stopped".into())
-                        }
-                    }
-                }
-            },
+    let rd = ThreadReader {
+        rx: in_rx,
+        pending: Vec::new(),
+    };
+    stream::session(ctx, rd, ThreadWriter(wr_tx), out).await
+}
+
+/// The reader thread's chunks, as a [`ByteReader`].
+struct ThreadReader {
+    rx: mpsc::Receiver<io::Result<Vec<u8>>>,
+    /// What did not fit the caller's buffer last time.
+    pending: Vec<u8>,
+}
+
+impl ByteReader for ThreadReader {
+    async fn read_some(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        if self.pending.is_empty() {
+            self.pending = match self.rx.recv().await {
+                None => return Err(io::Error::other("reader stopped")),
+                Some(r) => r?,
+            };
+        }
+        let n = self.pending.len().min(buf.len());
+        buf[..n].copy_from_slice(&self.pending[..n]);
+        self.pending.drain(..n);
+        Ok(n)
+    }
+}
+
+/// The writer thread's queue, as a [`ByteWriter`]: a full queue drops the frame.
+struct ThreadWriter(mpsc::Sender<RawFrame>);
+
+impl ByteWriter for ThreadWriter {
+    async fn write_frame(&mut self, raw: RawFrame) -> io::Result<bool> {
+        match self.0.try_send(raw) {
+            Ok(()) => Ok(true),
+            Err(mpsc::error::TrySendError::Full(_)) => Ok(false),
+            Err(mpsc::error::TrySendError::Closed(_)) => Err(io::Error::other("writer stopped")),
         }
     }
 }

@@ -7,7 +7,7 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::mpsc;
 use tokio::task::JoinSet;
 
-use super::stream::{self, SessionEnd};
+use super::stream::{self, Connect, SessionEnd};
 use super::{LinkCtx, StateLog};
 use crate::mavio::RawFrame;
 
@@ -70,43 +70,35 @@ pub(super) async fn run_server(
     }
 }
 
-/// Connects to `addr`, and again whenever the connection drops, with exponential backoff
-/// (`reconnect_min` doubling to `reconnect_max`), forever. Frames queued while disconnected
-/// are dropped and counted: stale setpoints must not arrive in a burst on reconnection.
-pub(super) async fn run_client(ctx: LinkCtx, addr: SocketAddr, mut out: mpsc::Receiver<RawFrame>) {
-    let mut log = StateLog::default();
-    let mut backoff = ctx.reconnect_min;
-    loop {
-        let attempt = tokio::time::timeout(CONNECT_TIMEOUT, TcpStream::connect(addr));
-        let Some(conn) = ctx.dropping_until(attempt, &mut out).await else {
-            return;
-        };
-        match conn {
+/// Connects to `addr`, and again whenever the connection drops ([`stream::keep_connected`]).
+pub(super) async fn run_client(ctx: LinkCtx, addr: SocketAddr, out: mpsc::Receiver<RawFrame>) {
+    stream::keep_connected(ctx, TcpOut(addr), None, out).await;
+}
+
+/// A `tcpout` target.
+struct TcpOut(SocketAddr);
+
+impl Connect for TcpOut {
+    type Conn = TcpStream;
+    const WORDS: [&'static str; 3] = ["connected", "disconnected", "cannot connect"];
+
+    async fn connect(&mut self) -> Result<TcpStream, String> {
+        match tokio::time::timeout(CONNECT_TIMEOUT, TcpStream::connect(self.0)).await {
             Ok(Ok(sock)) => {
                 let _ = sock.set_nodelay(true);
-                log.ok(&ctx.name, "connected");
-                ctx.stats.connected();
-                ctx.stats.set_peers(1);
-                backoff = ctx.reconnect_min;
-                let end = stream::run(&ctx, sock, &mut out).await;
-                ctx.stats.set_peers(0);
-                match end {
-                    SessionEnd::Shutdown => return,
-                    SessionEnd::PeerGone(why) => {
-                        log.err(&ctx.name, "disconnected", &why);
-                    }
-                }
+                Ok(sock)
             }
-            Ok(Err(e)) => log.err(&ctx.name, "cannot connect", &e),
-            Err(_) => log.err(&ctx.name, "cannot connect", &"timed out"),
+            Ok(Err(e)) => Err(e.to_string()),
+            Err(_) => Err("timed out".into()),
         }
-        if ctx
-            .dropping_until(tokio::time::sleep(backoff), &mut out)
-            .await
-            .is_none()
-        {
-            return;
-        }
-        backoff = (backoff * 2).min(ctx.reconnect_max);
+    }
+
+    async fn session(
+        &mut self,
+        ctx: &LinkCtx,
+        sock: TcpStream,
+        out: &mut mpsc::Receiver<RawFrame>,
+    ) -> SessionEnd {
+        stream::run(ctx, sock, out).await
     }
 }
