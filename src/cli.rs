@@ -213,20 +213,71 @@ fn summary(path: &Path, v: &Validated) -> String {
         ),
         None => String::new(),
     };
+    let slip = match &v.slip {
+        Some(r) => format!(
+            ", slip margin {:.2} m at ±{} s (vehicle {} at t = {:.1} s, {} at t = {:.1} s)",
+            r.min_distance, r.slip, v.plans[r.a].vehicle_id, r.t_a, v.plans[r.b].vehicle_id, r.t_b
+        ),
+        None => String::new(),
+    };
     format!(
-        "ok: {} \"{}\": {} vehicle{}, {} waypoints each, {:.1} s{}",
+        "ok: {} \"{}\": {} vehicle{}, {} waypoints each, {:.1} s{}{}",
         path.display(),
         m.name,
         m.vehicles.len(),
         if m.vehicles.len() == 1 { "" } else { "s" },
         m.map.waypoints,
         dur,
-        sep
+        sep,
+        slip
     )
 }
 
 // ---------------------------------------------------------------------------------------------
 // plan
+
+/// `plan --deconflict`: the search runs on the parsed mission (a mission whose plan fails the
+/// separation check can be repaired too), its proposal is checked like `check` would.
+fn run_deconflict(a: &PlanArgs) -> Result<()> {
+    use crate::preflight::deconflict::{deconflict, vehicle_tables, DeconflictOptions};
+    let src = fs::read_to_string(&a.mission)
+        .with_context(|| format!("cannot read mission {}", a.mission.display()))?;
+    let m = crate::mission::parse(&src)
+        .with_context(|| format!("invalid mission {}", a.mission.display()))?;
+    let opts = DeconflictOptions {
+        iterations: a.iterations,
+        seed: a.seed,
+    };
+    let d =
+        deconflict(&m, &opts).map_err(|e| InvalidInput(format!("{}: {e}", a.mission.display())))?;
+    let mut proposed = m.clone();
+    proposed.vehicles = d.vehicles.clone();
+    crate::preflight::validate_mission(proposed)
+        .context("the proposed vehicles do not pass check (please report this)")?;
+    let mut out = open_out(a.out.as_deref())?;
+    let slip = m.safety.timing_slip;
+    writeln!(
+        out,
+        "# hyperpatrol plan --deconflict {} --iterations {} --seed {} ({} change{} kept)",
+        a.mission.display(),
+        a.iterations,
+        a.seed,
+        d.accepted,
+        if d.accepted == 1 { "" } else { "s" }
+    )?;
+    writeln!(
+        out,
+        "# slip margin at ±{slip} s: {:.2} m -> {:.2} m; closest approach on one clock: {:.2} m -> {:.2} m",
+        d.before.min_distance, d.after.min_distance, d.separation_before, d.separation_after
+    )?;
+    writeln!(
+        out,
+        "# replace the mission's [[vehicle]] tables with these:\n"
+    )?;
+    write!(out, "{}", vehicle_tables(&d.vehicles))?;
+    out.flush()?;
+    Ok(())
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Format {
@@ -255,6 +306,17 @@ pub struct PlanArgs {
     /// Write here instead of stdout.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Instead of the plan: search the vehicles' phases and initial states for the largest
+    /// slip margin (closest approach with clocks ±safety.timing_slip off) and print the
+    /// `[[vehicle]]` tables it proposes, with the margins before and after as comments.
+    #[arg(long, conflicts_with_all = ["vehicle", "duration", "rate", "waypoints"])]
+    pub deconflict: bool,
+    /// --deconflict: proposals to try (each re-plans one vehicle).
+    #[arg(long, default_value_t = 300, requires = "deconflict")]
+    pub iterations: usize,
+    /// --deconflict: seed of the search (the result depends only on mission, seed, iterations).
+    #[arg(long, default_value_t = 1, requires = "deconflict")]
+    pub seed: u64,
 }
 
 /// CSV header of the sampled trajectory (ENU m, m/s, m/s², s, rad).
@@ -290,6 +352,9 @@ struct WpRow {
 }
 
 fn run_plan(a: &PlanArgs) -> Result<()> {
+    if a.deconflict {
+        return run_deconflict(a);
+    }
     if let Some(d) = a.duration {
         if !(d.is_finite() && d >= 0.0) {
             return Err(InvalidInput(format!("--duration must be >= 0 s, got {d}")).into());

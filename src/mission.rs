@@ -132,6 +132,9 @@ pub enum EndAction {
 pub struct Safety {
     pub min_separation: f64,
     pub separation_policy: SeparationPolicy,
+    /// Δt, s: `check` also reports the closest approach when any vehicle's plan clock runs up
+    /// to ±Δt from the others' (the slip margin, [`crate::plan::slip_margin`]).
+    pub timing_slip: f64,
     /// Horizontal distance from the axis, m.
     pub max_radius: f64,
     /// Mission ENU z, m.
@@ -369,6 +372,7 @@ struct RawStream {
 struct RawSafety {
     min_separation: Option<f64>,
     separation_policy: Option<SeparationPolicy>,
+    timing_slip: Option<f64>,
     max_radius: Option<f64>,
     min_alt: Option<f64>,
     max_alt: Option<f64>,
@@ -597,6 +601,10 @@ const SAFETY_MIN_SEPARATION: Field = Field::new(
     3.0,
     Accepts::closed(0.0, 1000.0, "m"),
 );
+/// A minute of slip is far beyond any start protocol's error; the bound keeps the margin's
+/// search window (4·Δt wide) meaningful.
+const SAFETY_TIMING_SLIP: Field =
+    Field::new("safety.timing_slip", 2.0, Accepts::closed(0.0, 60.0, "s"));
 const SAFETY_MAX_RADIUS: Field = Field::new(
     "safety.max_radius",
     100.0,
@@ -1020,6 +1028,7 @@ fn build_stream(s: &RawStream, is: &mut Issues) -> Option<StreamSpec> {
 fn build_safety(s: &RawSafety, is: &mut Issues) -> Option<Safety> {
     let before = is.len();
     let min_separation = is.field(&SAFETY_MIN_SEPARATION, s.min_separation);
+    let timing_slip = is.field(&SAFETY_TIMING_SLIP, s.timing_slip);
     let max_radius = is.field(&SAFETY_MAX_RADIUS, s.max_radius);
     let min_alt = is.field(&SAFETY_MIN_ALT, s.min_alt);
     let max_alt = is.field(&SAFETY_MAX_ALT, s.max_alt);
@@ -1043,6 +1052,7 @@ fn build_safety(s: &RawSafety, is: &mut Issues) -> Option<Safety> {
     (is.len() == before).then_some(Safety {
         min_separation,
         separation_policy: s.separation_policy.unwrap_or(SeparationPolicy::Refuse),
+        timing_slip,
         max_radius,
         min_alt,
         max_alt,

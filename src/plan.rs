@@ -7,12 +7,15 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector3;
-use serde::Serialize;
 
 use crate::chaos::{self, ChaosError, MapKind, State};
 use crate::contour::{ContourError, Station};
 use crate::mission::{Mission, TimingMode, TimingSpec, VehicleId, YawMode};
 use crate::timing::{TimingError, Trajectory};
+
+pub(crate) mod separation;
+
+pub use separation::{separation, slip_margin, SeparationReport, SlipReport};
 
 /// Below this horizontal speed (m/s) `along_track` yaw holds the last heading.
 const ALONG_TRACK_MIN_SPEED: f64 = 0.2;
@@ -536,146 +539,6 @@ fn wrap_angle(a: f64) -> f64 {
     } else {
         w
     }
-}
-
-/// The closest approach of two vehicles over the whole mission.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct SeparationReport {
-    /// Metres.
-    pub min_distance: f64,
-    /// Seconds from the common start.
-    pub t: f64,
-    /// Indices into the `plans` slice, `a < b`.
-    pub a: usize,
-    pub b: usize,
-}
-
-/// Minimum pairwise distance between the plans over `[0, longest duration]` (a plan that has
-/// ended holds its last position).
-///
-/// Sampled every `dt` with a sort-and-sweep along x per step (near O(n) per step: the order
-/// from the previous step is re-sorted by insertion), keeping every pair that comes within
-/// `best + v_max·dt` of the best sampled distance (the most the distance can dip between
-/// samples), then refined by a dense search plus golden section around each of them. `None`
-/// with fewer than two plans.
-pub fn separation(plans: &[Plan], dt: f64) -> Option<SeparationReport> {
-    let n = plans.len();
-    if n < 2 {
-        return None;
-    }
-    let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.1 };
-    let t_end = plans.iter().map(Plan::duration).fold(0.0, f64::max);
-    let steps = (t_end / dt).ceil() as usize;
-    let v_max = plans.iter().map(Plan::speed_bound).fold(0.0, f64::max);
-    // Relative speed ≤ 2·v_max; the nearest sample is ≤ dt/2 away. 25 % slack.
-    let margin = 1.25 * v_max * dt;
-
-    let mut pos = vec![Vector3::zeros(); n];
-    let mut order: Vec<usize> = (0..n).collect();
-    let mut best = f64::INFINITY;
-    // (sampled distance, time, a, b)
-    let mut cands: Vec<(f64, f64, usize, usize)> = Vec::new();
-    for step in 0..=steps {
-        let t = (step as f64 * dt).min(t_end);
-        for (p, plan) in pos.iter_mut().zip(plans) {
-            *p = plan.trajectory.sample(t).pos;
-        }
-        insertion_sort_by_x(&mut order, &pos);
-        let mut thr = best + margin;
-        for ii in 0..n {
-            let a = order[ii];
-            for &b in &order[ii + 1..] {
-                if pos[b].x - pos[a].x >= thr {
-                    break;
-                }
-                let d = (pos[b] - pos[a]).norm();
-                if d < thr {
-                    cands.push((d, t, a.min(b), a.max(b)));
-                    if d < best {
-                        best = d;
-                        thr = best + margin;
-                    }
-                }
-            }
-        }
-        if cands.len() > 4096 {
-            cands.retain(|c| c.0 < best + margin);
-        }
-    }
-    cands.retain(|c| c.0 < best + margin);
-    let mut report: Option<SeparationReport> = None;
-    for &(_, t, a, b) in &cands {
-        let (d, tm) = refine_pair(&plans[a], &plans[b], (t - dt).max(0.0), (t + dt).min(t_end));
-        if report.is_none_or(|r| d < r.min_distance) {
-            report = Some(SeparationReport {
-                min_distance: d,
-                t: tm,
-                a,
-                b,
-            });
-        }
-    }
-    report
-}
-
-fn insertion_sort_by_x(order: &mut [usize], pos: &[Vector3<f64>]) {
-    for i in 1..order.len() {
-        let cur = order[i];
-        let x = pos[cur].x;
-        let mut j = i;
-        while j > 0 && pos[order[j - 1]].x > x {
-            order[j] = order[j - 1];
-            j -= 1;
-        }
-        order[j] = cur;
-    }
-}
-
-/// Minimum distance of two plans over `[lo, hi]`: 32 sub-samples, then golden section around
-/// the best one.
-fn refine_pair(a: &Plan, b: &Plan, lo: f64, hi: f64) -> (f64, f64) {
-    let dist = |t: f64| (a.trajectory.sample(t).pos - b.trajectory.sample(t).pos).norm();
-    const SUB: usize = 32;
-    let h = (hi - lo) / SUB as f64;
-    let (mut bt, mut bd) = (lo, dist(lo));
-    for i in 1..=SUB {
-        let t = lo + h * i as f64;
-        let d = dist(t);
-        if d < bd {
-            bd = d;
-            bt = t;
-        }
-    }
-    if h <= 0.0 {
-        return (bd, bt);
-    }
-    let (mut l, mut r) = ((bt - h).max(lo), (bt + h).min(hi));
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let mut x1 = r - g * (r - l);
-    let mut x2 = l + g * (r - l);
-    let (mut f1, mut f2) = (dist(x1), dist(x2));
-    for _ in 0..40 {
-        if f1 < f2 {
-            r = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = r - g * (r - l);
-            f1 = dist(x1);
-        } else {
-            l = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = l + g * (r - l);
-            f2 = dist(x2);
-        }
-    }
-    for (t, d) in [(x1, f1), (x2, f2)] {
-        if d < bd {
-            bd = d;
-            bt = t;
-        }
-    }
-    (bd, bt)
 }
 
 #[cfg(test)]

@@ -5,10 +5,12 @@
 
 use nalgebra::Vector3;
 
+pub mod deconflict;
+
 use crate::chaos::{Henon, Lozi, MapKind, Ndmh};
 use crate::contour::Station;
 use crate::mission::{self, Issues, Mission, MissionErrors, MissionIssue, SeparationPolicy};
-use crate::plan::{self, Plan, PlanError, SeparationReport};
+use crate::plan::{self, Plan, PlanError, SeparationReport, SlipReport};
 
 /// A mission that passed every check, with its plans and any warnings (policy `warn`).
 #[derive(Clone, Debug)]
@@ -16,6 +18,9 @@ pub struct Validated {
     pub mission: Mission,
     pub plans: Vec<Plan>,
     pub separation: Option<SeparationReport>,
+    /// The closest approach with every plan clock ±`safety.timing_slip` off (`None` with one
+    /// vehicle or no slip).
+    pub slip: Option<SlipReport>,
     pub warnings: Vec<MissionIssue>,
 }
 
@@ -25,7 +30,12 @@ pub struct Validated {
 /// consistency problems are all collected; plan-level checks (divergence, geofence, separation)
 /// run only once the fields they depend on are valid.
 pub fn validate(src: &str) -> Result<Validated, MissionErrors> {
-    let mission = mission::parse(src)?;
+    validate_mission(mission::parse(src)?)
+}
+
+/// The plan-level checks of [`validate`] on a parsed mission (e.g. one whose vehicles were
+/// changed by [`deconflict`]).
+pub fn validate_mission(mission: Mission) -> Result<Validated, MissionErrors> {
     let mut is = Issues::default();
     check_links(&mission, &mut is);
     let mut warnings = Vec::new();
@@ -33,10 +43,12 @@ pub fn validate(src: &str) -> Result<Validated, MissionErrors> {
     if is.len() > 0 {
         return Err(MissionErrors { issues: is.0 });
     }
+    let slip = check_slip(&mission, &plans, &mut warnings);
     Ok(Validated {
         mission,
         plans,
         separation,
+        slip,
         warnings,
     })
 }
@@ -109,6 +121,31 @@ fn check_plan(
         }
     }
     (plans, report)
+}
+
+/// The slip margin, and a warning when it is below `min_separation`. A warning whatever the
+/// `separation_policy`: the plan itself keeps the separation (that is what the policy
+/// enforces); the margin says how much start-time error and lateness in flight it tolerates
+/// before the daemon's in-flight guard has to step in, which is the operator's call.
+fn check_slip(m: &Mission, plans: &[Plan], warnings: &mut Vec<MissionIssue>) -> Option<SlipReport> {
+    let slip = m.safety.timing_slip;
+    if slip <= 0.0 {
+        return None;
+    }
+    let r = plan::slip_margin(plans, separation_dt(m), slip)?;
+    if r.min_distance < m.safety.min_separation {
+        let (a, b) = (&m.vehicles[r.a], &m.vehicles[r.b]);
+        let issue = MissionIssue {
+            path: "safety.timing_slip".into(),
+            message: format!(
+                "with plan clocks up to ±{slip} s off, vehicles {} (vehicle[{}]) at t = {:.2} s and {} (vehicle[{}]) at t = {:.2} s come {:.2} m apart, below the minimum of {} m (`hyperpatrol plan --deconflict` searches phases and initial states for more)",
+                a.id, r.a, r.t_a, b.id, r.b, r.t_b, r.min_distance, m.safety.min_separation
+            ),
+        };
+        tracing::warn!(path = %issue.path, "{}", issue.message);
+        warnings.push(issue);
+    }
+    Some(r)
 }
 
 /// Sampling step of the separation check: fine enough that vehicles move a fraction of the

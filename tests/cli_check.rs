@@ -92,12 +92,41 @@ fn every_config_is_valid() {
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );
-        assert!(String::from_utf8_lossy(&out.stdout).starts_with("ok: "));
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        // Warnings (a slip margin below min_separation is one), then the summary.
+        let (ok, warnings): (Vec<&str>, Vec<&str>) =
+            stdout.lines().partition(|l| l.starts_with("ok: "));
+        assert_eq!(ok.len(), 1, "{stdout}");
+        assert!(
+            warnings.iter().all(|w| w.starts_with("warning: ")),
+            "{stdout}"
+        );
+        let stdout = ok[0];
+        // Every shipped mission has a fleet: the closest approach and the slip margin, which
+        // can only be smaller (a slip of 0 is one of the slips allowed).
+        let closest = number_after(stdout, "closest approach ");
+        let slip = number_after(stdout, "slip margin ");
+        assert!(slip <= closest, "{}: {stdout}", f.display());
+        assert!(stdout.contains(" m at ±2 s (vehicle "), "{stdout}");
         let json = check(&["--json"], f);
         assert_eq!(json.status.code(), Some(0));
         let v: serde_json::Value = serde_json::from_slice(&json.stdout).expect("JSON");
         assert_eq!(v, serde_json::json!([]));
     }
+}
+
+/// The number (metres) printed right after `label`.
+fn number_after(text: &str, label: &str) -> f64 {
+    let rest = text
+        .split_once(label)
+        .unwrap_or_else(|| panic!("no {label:?} in {text}"))
+        .1;
+    let num: String = rest
+        .chars()
+        .take_while(|c| c.is_ascii_digit() || *c == '.')
+        .collect();
+    num.parse()
+        .unwrap_or_else(|e| panic!("{label:?} {num:?}: {e}"))
 }
 
 #[test]

@@ -185,3 +185,110 @@ fn invalid_mission_exits_2_with_its_problems() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("stream.rate_hz"));
 }
+
+/// The check summary's slip margin, as printed ("slip margin 1.23 m").
+fn printed_slip_margin(check_stdout: &str) -> String {
+    let rest = check_stdout
+        .split_once("slip margin ")
+        .unwrap_or_else(|| panic!("no slip margin in {check_stdout}"))
+        .1;
+    rest.split_once(" m").expect("metres").0.to_string()
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN)
+        .args(["--log-level", "error"])
+        .args(args)
+        .output()
+        .expect("run the hyperpatrol binary")
+}
+
+fn check(path: &std::path::Path) -> Output {
+    Command::new(BIN)
+        .args(["--log-level", "error", "check"])
+        .arg(path)
+        .output()
+        .expect("run check")
+}
+
+/// `plan --deconflict` on the stadium mission: the margin it starts from is `check`'s, it does
+/// not get worse, the same seed gives the same proposal, and its tables pasted in place of the
+/// mission's pass `check` (policy refuse) with the margin it announced.
+#[test]
+fn deconflict_proposes_vehicles_that_pass_check() {
+    let stadium = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config/stadium.toml");
+    let src = fs::read_to_string(&stadium).expect("read stadium");
+    let before = check(&stadium);
+    assert_eq!(before.status.code(), Some(0));
+    let before = printed_slip_margin(&String::from_utf8_lossy(&before.stdout));
+    let args = ["plan", "--deconflict", "--iterations", "40", "--seed", "7"];
+    let out = run(&[&args[..], &[stadium.to_str().expect("utf-8 path")]].concat());
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let proposal = String::from_utf8_lossy(&out.stdout).to_string();
+    let line = proposal
+        .lines()
+        .find(|l| l.starts_with("# slip margin at ±2 s: "))
+        .unwrap_or_else(|| panic!("no margins line in {proposal}"));
+    let (from, to) = line
+        .trim_start_matches("# slip margin at ±2 s: ")
+        .split_once(';')
+        .expect("margins")
+        .0
+        .split_once(" m -> ")
+        .expect("before -> after");
+    let to = to.trim_end_matches(" m");
+    assert_eq!(from, before, "{line}");
+    let (from_m, to_m): (f64, f64) = (from.parse().expect("m"), to.parse().expect("m"));
+    assert!(to_m >= from_m, "{line}");
+    let again = run(&[&args[..], &[stadium.to_str().expect("utf-8 path")]].concat());
+    assert_eq!(
+        String::from_utf8_lossy(&again.stdout),
+        proposal,
+        "same seed, same result"
+    );
+
+    let head = src
+        .split("[[vehicle]]")
+        .next()
+        .expect("the mission before its vehicles");
+    let pasted = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli_plan_deconflicted.toml");
+    fs::write(&pasted, format!("{head}{proposal}")).expect("write");
+    let after = check(&pasted);
+    let stdout = String::from_utf8_lossy(&after.stdout);
+    assert_eq!(
+        after.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&after.stderr)
+    );
+    assert_eq!(printed_slip_margin(&stdout), to, "{stdout}");
+}
+
+#[test]
+fn deconflict_refuses_a_single_vehicle_and_other_plan_flags() {
+    let p = mission_file("deconflict_one");
+    let one = MISSION
+        .split("[[vehicle]]\nid = 7")
+        .next()
+        .expect("first vehicle");
+    fs::write(&p, one).expect("write");
+    let out = run(&["plan", "--deconflict", p.to_str().expect("utf-8")]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("at least two"));
+    let out = run(&[
+        "plan",
+        "--deconflict",
+        "--waypoints",
+        p.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "--waypoints conflicts with --deconflict"
+    );
+}
