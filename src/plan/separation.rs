@@ -80,6 +80,11 @@ pub(crate) enum Broad {
 
 /// Shortest window, in steps: shorter ones cost more in sorting than they save in pairs.
 const MIN_WINDOW: usize = 32;
+/// Grid points kept, and refined, at most (lowest first). A stretch where two vehicles keep
+/// the same distance (both holding their last points, or following each other) puts every one
+/// of its grid points within the tolerance of the minimum; any of them refines to it.
+const MAX_KEPT: usize = 4096;
+const MAX_REFINED: usize = 64;
 /// Slack on the plans' speed bounds (the timing accepts pieces within 1e-9 of its limits).
 const SLACK: f64 = 1.25;
 
@@ -206,6 +211,13 @@ struct Cand {
     j: usize,
 }
 
+/// Lowest distance first, then a fixed order (so that which grid points are kept does not
+/// depend on the order they were found in).
+fn cand_order(x: &Cand, y: &Cand) -> std::cmp::Ordering {
+    x.d.total_cmp(&y.d)
+        .then((x.a, x.b, x.i, x.j).cmp(&(y.a, y.b, y.i, y.j)))
+}
+
 /// The best distance so far and the grid points that may still be the minimum.
 struct Search<'g> {
     grid: &'g Grid,
@@ -245,9 +257,13 @@ impl<'g> Search<'g> {
             self.best = d;
             self.thr = self.thr.min(d + self.grid.tol);
         }
-        if self.cands.len() > 4096 {
+        if self.cands.len() > MAX_KEPT {
             let thr = self.thr;
             self.cands.retain(|c| c.d < thr);
+            if self.cands.len() > MAX_KEPT / 2 {
+                self.cands.sort_by(cand_order);
+                self.cands.truncate(MAX_KEPT / 2);
+            }
         }
     }
 
@@ -294,10 +310,8 @@ impl<'g> Search<'g> {
     fn finish<'p>(mut self, plan: impl Fn(usize) -> &'p Plan) -> Option<SlipReport> {
         let thr = self.thr;
         self.cands.retain(|c| c.d < thr);
-        self.cands.sort_by(|x, y| {
-            x.d.total_cmp(&y.d)
-                .then((x.a, x.b, x.i, x.j).cmp(&(y.a, y.b, y.i, y.j)))
-        });
+        self.cands.sort_by(cand_order);
+        self.cands.truncate(MAX_REFINED);
         let g = self.grid;
         let mut report: Option<SlipReport> = None;
         for c in &self.cands {
@@ -678,7 +692,7 @@ mod tests {
         }
 
         /// Vehicle by vehicle (as the deconfliction evaluates a change) gives the fleet's
-        /// margin too.
+        /// margin too, within the grid's tolerance.
         #[test]
         fn per_vehicle_margins_give_the_fleet_margin(plans in fleet(), slip in 0.0..2.0f64) {
             let g = Grid::new(&plans, 0.1, slip);
@@ -691,7 +705,9 @@ mod tests {
                 })
                 .map(|r| r.min_distance)
                 .fold(f64::INFINITY, f64::min);
-            prop_assert!((worst - all.min_distance).abs() < 1e-9, "{} vs {:?}", worst, all);
+            // Equal but where a flat stretch has more grid points than are refined (then any
+            // of them is within the grid's tolerance of the minimum).
+            prop_assert!((worst - all.min_distance).abs() <= g.tol, "{} vs {:?}", worst, all);
         }
     }
 }
