@@ -138,6 +138,9 @@ pub enum EndAction {
 pub struct Safety {
     pub min_separation: f64,
     pub separation_policy: SeparationPolicy,
+    /// Δt, s: `check` also reports the closest approach when any vehicle's plan clock runs up
+    /// to ±Δt from the others' (the slip margin, [`crate::plan::slip_margin`]).
+    pub timing_slip: f64,
     /// Horizontal distance from the axis, m.
     pub max_radius: f64,
     /// Mission ENU z, m.

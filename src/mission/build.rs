@@ -153,6 +153,7 @@ fn build_stream(s: &RawStream, is: &mut Issues) -> Option<StreamSpec> {
 fn build_safety(s: &RawSafety, is: &mut Issues) -> Option<Safety> {
     let before = is.len();
     let min_separation = is.field(&SAFETY_MIN_SEPARATION, s.min_separation);
+    let timing_slip = is.field(&SAFETY_TIMING_SLIP, s.timing_slip);
     let max_radius = is.field(&SAFETY_MAX_RADIUS, s.max_radius);
     let min_alt = is.field(&SAFETY_MIN_ALT, s.min_alt);
     let max_alt = is.field(&SAFETY_MAX_ALT, s.max_alt);
@@ -176,6 +177,7 @@ fn build_safety(s: &RawSafety, is: &mut Issues) -> Option<Safety> {
     (is.len() == before).then_some(Safety {
         min_separation,
         separation_policy: s.separation_policy.unwrap_or(SeparationPolicy::Refuse),
+        timing_slip,
         max_radius,
         min_alt,
         max_alt,

@@ -208,6 +208,10 @@ pub(super) const SAFETY_MIN_SEPARATION: Field = Field::new(
     3.0,
     Accepts::closed(0.0, 1000.0, "m"),
 );
+/// A minute of slip is far beyond any start protocol's error; the bound keeps the margin's
+/// search window (4·Δt wide) meaningful.
+pub(super) const SAFETY_TIMING_SLIP: Field =
+    Field::new("safety.timing_slip", 2.0, Accepts::closed(0.0, 60.0, "s"));
 pub(super) const SAFETY_MAX_RADIUS: Field = Field::new(
     "safety.max_radius",
     100.0,

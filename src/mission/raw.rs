@@ -132,6 +132,7 @@ pub(super) struct RawStream {
 pub(super) struct RawSafety {
     pub(super) min_separation: Option<f64>,
     pub(super) separation_policy: Option<SeparationPolicy>,
+    pub(super) timing_slip: Option<f64>,
     pub(super) max_radius: Option<f64>,
     pub(super) min_alt: Option<f64>,
     pub(super) max_alt: Option<f64>,
