@@ -18,6 +18,30 @@ use nalgebra::{Matrix3, Matrix4, Quaternion, Rotation3, UnitQuaternion, Vector3,
 use crate::model::{QuadModel, GRAVITY};
 use crate::physics::BodyState;
 
+mod px4;
+mod shaped;
+
+pub use px4::Px4Gains;
+
+/// Which position law turns a position/velocity target into an acceleration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PositionLaw {
+    /// Square-root position controller with setpoint ramps (ArduPilot-like; `shaped.rs`).
+    #[default]
+    Shaped,
+    /// PX4's `PositionControl`: linear P on position, PID on velocity with the D term on the
+    /// measured acceleration, targets used as they come (`px4.rs`).
+    Px4,
+}
+
+/// The finite parts of a setpoint that the translational loops control.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Target {
+    pos: Option<Vector3<f64>>,
+    vel: Option<Vector3<f64>>,
+    acc: Option<Vector3<f64>>,
+}
+
 /// What the autopilot asks the controller to do. `None` fields are not controlled
 /// (that is how type_mask "ignore" bits arrive here). All NED, metres from home.
 ///
@@ -103,6 +127,13 @@ pub struct Gains {
     pub rate_i_max: Vector3<f64>,
     /// Cut-off of the rate-derivative low-pass, Hz.
     pub rate_d_cutoff_hz: f64,
+    /// Position law.
+    pub law: PositionLaw,
+    /// Velocity D gains on the measured acceleration (PX4 law only), s.
+    pub vel_d_xy: f64,
+    pub vel_d_z: f64,
+    /// Cut-off of the measured-acceleration low-pass, Hz (PX4's MPC_VELD_LP).
+    pub vel_dot_lp_hz: f64,
 }
 
 impl Gains {
@@ -135,6 +166,10 @@ impl Gains {
             rate_d: Vector3::new(0.5, 0.5, 0.0),
             rate_i_max: Vector3::new(30.0, 30.0, 10.0),
             rate_d_cutoff_hz: 30.0,
+            law: PositionLaw::Shaped,
+            vel_d_xy: 0.0,
+            vel_d_z: 0.0,
+            vel_dot_lp_hz: 5.0,
         }
     }
 }
@@ -156,6 +191,9 @@ pub struct Controller {
     yaw_target: Option<f64>,
     hold_pos: Option<Vector3<f64>>,
     vel_sp_prev: Option<Vector3<f64>>,
+    /// Previous velocity and the filtered measured acceleration.
+    vel_prev: Option<Vector3<f64>>,
+    vel_dot: Vector3<f64>,
     /// Direction of the active setpoint ramp (zero when not ramping).
     ramp_dir_xy: nalgebra::Vector2<f64>,
     ramp_dir_z: f64,
@@ -208,6 +246,8 @@ impl Controller {
             yaw_target: None,
             hold_pos: None,
             vel_sp_prev: None,
+            vel_prev: None,
+            vel_dot: Vector3::zeros(),
             ramp_dir_xy: nalgebra::Vector2::zeros(),
             ramp_dir_z: 0.0,
             accel_saturated: [false; 3],
@@ -230,8 +270,6 @@ impl Controller {
         dt: f64,
     ) -> ([f64; 4], ControlDebug) {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
-        let g = self.gains;
-        let lim = self.limits;
         let mut dbg = ControlDebug::default();
 
         if state.landed {
@@ -239,132 +277,9 @@ impl Controller {
             self.vel_int = Vector3::zeros();
             self.rate_int = Vector3::zeros();
         }
+        self.update_vel_dot(state, dt);
 
-        // --- Translational loops -> desired acceleration (NED) ---
-        let finite = |v: &Option<Vector3<f64>>| v.filter(|v| v.iter().all(|c| c.is_finite()));
-        let (sp_pos, sp_vel, sp_acc) = (finite(&sp.pos), finite(&sp.vel), finite(&sp.acc));
-        let hold = sp_pos.is_none() && sp_vel.is_none() && sp_acc.is_none();
-        if hold {
-            if self.hold_pos.is_none() {
-                self.hold_pos = Some(state.pos);
-            }
-        } else {
-            self.hold_pos = None;
-        }
-        let pos_target = sp_pos.or(self.hold_pos);
-
-        let acc_sp = if pos_target.is_some() || sp_vel.is_some() {
-            // Acceleration the position loop's own output implies (derivative of the square-
-            // root curve along the closing speed), fed forward so braking starts on time.
-            let mut pos_ff = Vector3::zeros();
-            let mut vel_sp = match pos_target {
-                Some(p) => {
-                    let e = p - state.pos;
-                    let v_ff = sp_vel.unwrap_or_else(Vector3::zeros);
-                    let v_rel = state.vel - v_ff;
-                    let tilt_acc = GRAVITY * lim.max_tilt.clamp(0.0, 1.4).tan();
-                    let decel_xy = g
-                        .pos_decel_xy
-                        .min(0.6 * lim.max_accel_xy)
-                        .min(0.6 * tilt_acc)
-                        .max(0.1);
-                    let exy = Vector3::new(e.x, e.y, 0.0);
-                    let nxy = exy.norm();
-                    let mut v = Vector3::zeros();
-                    if nxy > 1e-9 {
-                        let dir = exy / nxy;
-                        let (speed, slope) = sqrt_controller(nxy, g.pos_p_xy, decel_xy);
-                        v = dir * speed;
-                        if speed < lim.max_speed_xy {
-                            let closing = v_rel.dot(&dir);
-                            pos_ff = -dir * (slope * closing).clamp(-decel_xy, decel_xy);
-                        }
-                    }
-                    let (vz, slope_z) = sqrt_controller(e.z.abs(), g.pos_p_z, g.pos_decel_z);
-                    v.z = e.z.signum() * vz;
-                    let closing_z = v_rel.z * e.z.signum();
-                    pos_ff.z =
-                        -e.z.signum() * (slope_z * closing_z).clamp(-g.pos_decel_z, g.pos_decel_z);
-                    v + v_ff
-                }
-                None => sp_vel.unwrap_or_else(Vector3::zeros),
-            };
-            let vxy = vel_sp.xy().norm();
-            if vxy > lim.max_speed_xy && vxy > 0.0 {
-                let k = lim.max_speed_xy / vxy;
-                vel_sp.x *= k;
-                vel_sp.y *= k;
-            }
-            vel_sp.z = vel_sp.z.clamp(-lim.max_speed_up, lim.max_speed_down);
-            // Jumps in the setpoint (a new target, a changed speed limit) become a ramp at the
-            // tilt-feasible acceleration that tapers off with a bounded jerk; the ramp's
-            // acceleration is fed forward and the integrator rests meanwhile, so the vehicle
-            // follows the ramp instead of overshooting its end. Smooth setpoints (trajectories
-            // with their own feed-forward) never trigger it.
-            let prev = self.vel_sp_prev.unwrap_or(state.vel);
-            let mut slew_acc = Vector3::zeros();
-            let mut slewing = [false; 3];
-            let tilt_acc = GRAVITY * lim.max_tilt.clamp(0.0, 1.4).tan();
-            let acc_xy = lim.max_accel_xy.min(0.8 * tilt_acc).max(0.1);
-            let (dv_xy, ramp_xy) = ramp(
-                vel_sp.xy() - prev.xy(),
-                &mut self.ramp_dir_xy,
-                acc_xy,
-                g.vel_jerk_xy,
-                dt,
-            );
-            if let Some(a) = ramp_xy {
-                vel_sp.x = prev.x + dv_xy.x;
-                vel_sp.y = prev.y + dv_xy.y;
-                slew_acc.x = a.x;
-                slew_acc.y = a.y;
-                slewing[0] = true;
-                slewing[1] = true;
-            }
-            let mut dir_z = nalgebra::Vector2::new(self.ramp_dir_z, 0.0);
-            let (dv_z, ramp_z) = ramp(
-                nalgebra::Vector2::new(vel_sp.z - prev.z, 0.0),
-                &mut dir_z,
-                g.vel_slew_z,
-                g.vel_jerk_z,
-                dt,
-            );
-            self.ramp_dir_z = dir_z.x;
-            if let Some(a) = ramp_z {
-                vel_sp.z = prev.z + dv_z.x;
-                slew_acc.z = a.x;
-                slewing[2] = true;
-            }
-            self.vel_sp_prev = Some(vel_sp);
-            dbg.vel_sp = vel_sp;
-
-            let ev = vel_sp - state.vel;
-            let kp = Vector3::new(g.vel_p_xy, g.vel_p_xy, g.vel_p_z);
-            let ki = Vector3::new(g.vel_i_xy, g.vel_i_xy, g.vel_i_z);
-            let imax = Vector3::new(g.vel_i_max_xy, g.vel_i_max_xy, g.vel_i_max_z);
-            for k in 0..3 {
-                // Conditional integration: never push further into a saturated output.
-                let pushing = self.accel_saturated[k] && ev[k] * self.vel_int[k] > 0.0;
-                if !pushing && !slewing[k] && !state.landed {
-                    self.vel_int[k] =
-                        (self.vel_int[k] + ki[k] * ev[k] * dt).clamp(-imax[k], imax[k]);
-                }
-            }
-            for k in 0..3 {
-                if slewing[k] {
-                    pos_ff[k] = 0.0;
-                }
-            }
-            kp.component_mul(&ev)
-                + self.vel_int
-                + slew_acc
-                + pos_ff
-                + sp_acc.unwrap_or_else(Vector3::zeros)
-        } else {
-            self.vel_int = Vector3::zeros();
-            self.vel_sp_prev = None;
-            sp_acc.unwrap_or_else(Vector3::zeros)
-        };
+        let acc_sp = self.translational(sp, state, dt, &mut dbg);
 
         // --- Acceleration -> thrust vector (vertical priority, tilt and thrust limits) ---
         let (f, sat) = self.thrust_vector(acc_sp);
@@ -381,7 +296,72 @@ impl Controller {
         let collective = (-f.dot(&body_z)).clamp(0.0, self.max_total_thrust);
         dbg.thrust = collective;
 
-        // --- Yaw target ---
+        let rate_sp = self.rate_setpoint(sp, state, &body_z, &z_des, dt);
+        dbg.rate_sp = rate_sp;
+        let torque = self.rate_pid(&rate_sp, state, dt);
+
+        // --- Mixer ---
+        self.out = self.mix(collective, &torque);
+        (self.out, dbg)
+    }
+
+    /// The measured acceleration (derivative of the velocity through a low-pass of
+    /// `Gains::vel_dot_lp_hz`): PX4's velocity D term acts on it.
+    fn update_vel_dot(&mut self, state: &BodyState, dt: f64) {
+        if let (Some(prev), true) = (self.vel_prev, dt > 0.0) {
+            let raw = (state.vel - prev) / dt;
+            let a = 1.0 - (-2.0 * PI * self.gains.vel_dot_lp_hz.max(0.1) * dt).exp();
+            self.vel_dot += (raw - self.vel_dot) * a;
+        }
+        self.vel_prev = Some(state.vel);
+    }
+
+    /// Translational loops: the desired acceleration (NED) for the setpoint.
+    fn translational(
+        &mut self,
+        sp: &Setpoint,
+        state: &BodyState,
+        dt: f64,
+        dbg: &mut ControlDebug,
+    ) -> Vector3<f64> {
+        let finite = |v: &Option<Vector3<f64>>| v.filter(|v| v.iter().all(|c| c.is_finite()));
+        let (sp_pos, sp_vel, sp_acc) = (finite(&sp.pos), finite(&sp.vel), finite(&sp.acc));
+        let hold = sp_pos.is_none() && sp_vel.is_none() && sp_acc.is_none();
+        if hold {
+            if self.hold_pos.is_none() {
+                self.hold_pos = Some(state.pos);
+            }
+        } else {
+            self.hold_pos = None;
+        }
+        let pos_target = sp_pos.or(self.hold_pos);
+        if pos_target.is_none() && sp_vel.is_none() {
+            self.vel_int = Vector3::zeros();
+            self.vel_sp_prev = None;
+            return sp_acc.unwrap_or_else(Vector3::zeros);
+        }
+        let target = Target {
+            pos: pos_target,
+            vel: sp_vel,
+            acc: sp_acc,
+        };
+        match self.gains.law {
+            PositionLaw::Shaped => self.shaped_acc(&target, state, dt, dbg),
+            PositionLaw::Px4 => self.px4_acc(&target, state, dt, dbg),
+        }
+    }
+
+    /// Yaw target, then the attitude error (tilt before yaw) as a body-rate setpoint.
+    fn rate_setpoint(
+        &mut self,
+        sp: &Setpoint,
+        state: &BodyState,
+        body_z: &Vector3<f64>,
+        z_des: &Vector3<f64>,
+        dt: f64,
+    ) -> Vector3<f64> {
+        let g = self.gains;
+        let lim = self.limits;
         let (_, _, yaw_now) = state.euler();
         let yaw_rate_ff = sp
             .yaw_rate
@@ -394,18 +374,20 @@ impl Controller {
         };
         self.yaw_target = Some(yaw_sp);
 
-        // --- Attitude (quaternion error, tilt before yaw) -> body-rate setpoint ---
-        let q_des = attitude_from_z_yaw(&z_des, yaw_sp);
-        let mut rate_sp = self.attitude_rates(&state.att, &body_z, &z_des, &q_des);
+        let q_des = attitude_from_z_yaw(z_des, yaw_sp);
+        let mut rate_sp = self.attitude_rates(&state.att, body_z, z_des, &q_des);
         if let Some(r) = yaw_rate_ff {
             rate_sp += state.att.inverse() * Vector3::new(0.0, 0.0, r);
         }
         rate_sp.x = rate_sp.x.clamp(-g.max_rate_rp, g.max_rate_rp);
         rate_sp.y = rate_sp.y.clamp(-g.max_rate_rp, g.max_rate_rp);
         rate_sp.z = rate_sp.z.clamp(-lim.max_yaw_rate, lim.max_yaw_rate);
-        dbg.rate_sp = rate_sp;
+        rate_sp
+    }
 
-        // --- Body-rate PID -> torque ---
+    /// Body-rate PID in angular-acceleration units -> body torque (N m).
+    fn rate_pid(&mut self, rate_sp: &Vector3<f64>, state: &BodyState, dt: f64) -> Vector3<f64> {
+        let g = self.gains;
         let er = rate_sp - state.rates;
         let rates_dot = match (self.prev_rates, dt > 0.0) {
             (Some(p), true) => (state.rates - p) / dt,
@@ -430,11 +412,7 @@ impl Controller {
         }
         let alpha_sp = g.rate_p.component_mul(&er) + self.rate_int
             - g.rate_d.component_mul(&self.rate_d_state);
-        let torque = self.inertia * alpha_sp + state.rates.cross(&(self.inertia * state.rates));
-
-        // --- Mixer ---
-        self.out = self.mix(collective, &torque);
-        (self.out, dbg)
+        self.inertia * alpha_sp + state.rates.cross(&(self.inertia * state.rates))
     }
 
     /// Forget integrators (on arming, mode changes).
@@ -446,6 +424,8 @@ impl Controller {
         self.yaw_target = None;
         self.hold_pos = None;
         self.vel_sp_prev = None;
+        self.vel_prev = None;
+        self.vel_dot = Vector3::zeros();
         self.ramp_dir_xy = nalgebra::Vector2::zeros();
         self.ramp_dir_z = 0.0;
         self.accel_saturated = [false; 3];
@@ -587,57 +567,6 @@ impl Controller {
         }
         out
     }
-}
-
-/// ArduPilot's square-root controller for a non-negative error: linear (gain `p`) near zero,
-/// and the speed from which `decel` stops exactly at the target further away. Returns the
-/// speed and its derivative with respect to the error.
-fn sqrt_controller(error: f64, p: f64, decel: f64) -> (f64, f64) {
-    if p <= 0.0 {
-        let v = (2.0 * decel * error).sqrt();
-        return (v, if v > 1e-9 { decel / v } else { 0.0 });
-    }
-    let linear = decel / (p * p);
-    if error > linear {
-        let v = (2.0 * decel * (error - linear / 2.0)).sqrt();
-        (v, decel / v)
-    } else {
-        (p * error, p)
-    }
-}
-
-/// One step of a setpoint ramp. `want` is the jump from the ramp's current value to the raw
-/// setpoint. A ramp starts when the jump exceeds what `acc` allows in one step, moves at `acc`
-/// tapering as sqrt(2 jerk distance), and ends when it arrives or the raw setpoint crosses it.
-/// Returns the change to apply and, while ramping, the ramp's acceleration.
-fn ramp(
-    want: nalgebra::Vector2<f64>,
-    dir: &mut nalgebra::Vector2<f64>,
-    acc: f64,
-    jerk: f64,
-    dt: f64,
-) -> (nalgebra::Vector2<f64>, Option<nalgebra::Vector2<f64>>) {
-    let d = want.norm();
-    if dt <= 0.0 {
-        return (nalgebra::Vector2::zeros(), None);
-    }
-    let ramping = dir.norm_squared() > 0.0;
-    if !ramping && d <= acc * dt {
-        return (want, None);
-    }
-    if ramping && want.dot(dir) <= 0.0 {
-        // The raw setpoint came back across the ramp: follow it directly again.
-        *dir = nalgebra::Vector2::zeros();
-        return (want, None);
-    }
-    let a = acc.min((2.0 * jerk * d).sqrt());
-    if d <= a * dt {
-        *dir = nalgebra::Vector2::zeros();
-        return (want, None);
-    }
-    let u = want / d;
-    *dir = u;
-    (u * (a * dt), Some(u * a))
 }
 
 fn min_max(v: &[f64; 4]) -> (f64, f64) {

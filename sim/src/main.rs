@@ -319,7 +319,7 @@ async fn run(cli: Cli) -> Result<()> {
         FlavorArg::Px4 => Flavor::Px4,
     };
     let model = QuadModel::by_name(&cli.model)
-        .with_context(|| format!("unknown model {:?} (default, paper)", cli.model))?;
+        .with_context(|| format!("unknown model {:?} (default, paper, sih)", cli.model))?;
     let home = cli.home.unwrap_or(match cli.flavor {
         FlavorArg::Ardupilot => [-35.363261, 149.165230, 584.0],
         FlavorArg::Px4 => [47.397742, 8.545594, 488.0],

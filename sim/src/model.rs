@@ -47,7 +47,7 @@ pub struct QuadModel {
 }
 
 /// Every table name, in a stable order (for `--model` help and validation).
-const NAMES: &[&str] = &["default", "paper"];
+const NAMES: &[&str] = &["default", "paper", "sih"];
 
 impl QuadModel {
     /// Look a model up by its table name.
@@ -55,6 +55,7 @@ impl QuadModel {
         match name {
             "default" => Some(Self::default_quad()),
             "paper" => Some(Self::paper_quad()),
+            "sih" => Some(Self::sih_quad()),
             _ => None,
         }
     }
@@ -100,6 +101,28 @@ impl QuadModel {
             drag_quadratic: 0.004,
             frame: Frame::Plus,
             rate_damping: 1.0e-4,
+        }
+    }
+
+    /// PX4 SITL's SIH quadrotor with its default parameters (simulator_sih, sih_params):
+    /// SIH_MASS 1 kg, SIH_IXX/IYY/IZZ 0.025/0.025/0.03, SIH_T_MAX 5 N and SIH_Q_MAX 0.1 N m per
+    /// rotor, SIH_L_ROLL/L_PITCH 0.2 m, SIH_T_TAU 0.05 s, SIH_KDW 0.025 N m per rad/s and a
+    /// linear drag SIH_KDV of 1 N per m/s: 5 m/s^2 of drag at 5 m/s, which is what PX4 SITL
+    /// patrols fight (issue 9 item 5).
+    pub fn sih_quad() -> QuadModel {
+        QuadModel {
+            name: "sih",
+            mass: 1.0,
+            inertia: Matrix3::from_diagonal(&nalgebra::Vector3::new(0.025, 0.025, 0.03)),
+            // Quad X with 0.2 m from the roll and the pitch axis to each rotor.
+            arm_length: 0.2 * std::f64::consts::SQRT_2,
+            max_thrust_per_motor: 5.0,
+            torque_per_thrust: 0.1 / 5.0,
+            motor_time_constant: 0.05,
+            drag_linear: 1.0,
+            drag_quadratic: 0.0,
+            frame: Frame::X,
+            rate_damping: 0.025,
         }
     }
 
