@@ -292,7 +292,9 @@ fn circle_rms(model: &str, radius: f64, speed: f64, alt: f64) -> f64 {
 
 #[test]
 fn circle_at_5ms_tracks_with_rms_under_half_a_metre() {
-    for model in QuadModel::names() {
+    // Not SIH's airframe: its drag (1 N per m/s on 1 kg, 5 m/s^2 at 5 m/s) is what makes PX4
+    // SITL track at metres, and tests/python/test_daemon_px4_tracking.py pins that.
+    for model in QuadModel::names().iter().filter(|m| **m != "sih") {
         for radius in [10.0, 25.0] {
             let rms = circle_rms(model, radius, 5.0, 20.0);
             assert!(rms < 0.5, "{model} r={radius}: RMS {rms}");

@@ -206,153 +206,153 @@ impl SimVehicle {
         msg: &MavMessage,
         out: &mut Vec<Outgoing>,
     ) {
-        let mut reply = |m: MavMessage| {
-            out.push(Outgoing {
-                dest: Dest::Link(link),
-                msg: m,
-            })
-        };
-        match msg {
-            MavMessage::MISSION_COUNT(d) if d.mission_type != PLAN => {
-                let result = if d.count == 0 {
-                    MavMissionResult::MAV_MISSION_ACCEPTED
-                } else {
-                    MavMissionResult::MAV_MISSION_UNSUPPORTED
-                };
-                reply(ack(sender, result, d.mission_type));
-            }
-            MavMessage::MISSION_COUNT(d) => {
-                if d.count == 0 {
-                    self.mission.upload = None;
-                    self.commit_mission(Vec::new());
-                    reply(ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED, PLAN));
-                    return;
-                }
-                let int = self.mission_request_int;
-                self.mission.upload = Some(Upload {
-                    link,
-                    peer: sender,
-                    count: d.count,
-                    next: 0,
-                    items: Vec::with_capacity(usize::from(d.count)),
-                    last_us: now_us,
-                    retries: 0,
-                    int,
-                });
-                reply(request(sender, 0, int));
-            }
-            MavMessage::MISSION_ITEM_INT(_) | MavMessage::MISSION_ITEM(_) => {
-                let item = match msg {
-                    MavMessage::MISSION_ITEM_INT(d) => d.clone(),
-                    MavMessage::MISSION_ITEM(d) => to_int(d),
-                    _ => return,
-                };
-                let Some(up) = self.mission.upload.as_mut() else {
-                    // Not uploading (e.g. an old-style guided "goto" item): ignore.
-                    return;
-                };
-                if up.peer != sender || item.mission_type != PLAN {
-                    return;
-                }
-                if item.seq < up.next {
-                    // A duplicate of an item we have: the request for `next` is already out.
-                    return;
-                }
-                if item.seq > up.next {
-                    let (peer, next, int) = (up.peer, up.next, up.int);
-                    reply(request(peer, next, int));
-                    return;
-                }
-                up.items.push(item);
-                up.next += 1;
-                up.last_us = now_us;
-                up.retries = 0;
-                if up.next < up.count {
-                    let (peer, next, int) = (up.peer, up.next, up.int);
-                    reply(request(peer, next, int));
-                    return;
-                }
-                let done = self.mission.upload.take();
-                if let Some(up) = done {
-                    self.commit_mission(up.items);
-                    out.push(Outgoing {
-                        dest: Dest::Link(link),
-                        msg: ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED, PLAN),
-                    });
-                }
-            }
+        let reply = match msg {
+            MavMessage::MISSION_COUNT(d) => self.upload_start(now_us, link, sender, d),
+            MavMessage::MISSION_ITEM_INT(d) => self.upload_item(now_us, sender, d.clone()),
+            MavMessage::MISSION_ITEM(d) => self.upload_item(now_us, sender, to_int(d)),
             MavMessage::MISSION_REQUEST_LIST(d) => {
                 let count = if d.mission_type == PLAN {
                     self.download_items().len() as u16
                 } else {
                     0
                 };
-                reply(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                Some(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
                     count,
                     target_system: sender.0,
                     target_component: sender.1,
                     mission_type: d.mission_type,
                     ..Default::default()
-                }));
+                }))
             }
             MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
                 seq, mission_type, ..
-            })
-            | MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+            }) => Some(self.download_item(sender, *seq, *mission_type, true)),
+            MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
                 seq, mission_type, ..
-            }) => {
-                let items = if *mission_type == PLAN {
-                    self.download_items()
-                } else {
-                    Vec::new()
-                };
-                match items.get(usize::from(*seq)) {
-                    Some(item) => {
-                        let mut item = item.clone();
-                        item.target_system = sender.0;
-                        item.target_component = sender.1;
-                        item.mission_type = PLAN;
-                        item.current = u8::from(
-                            usize::from(item.seq) == usize::from(self.ap.mission_current()),
-                        );
-                        if matches!(msg, MavMessage::MISSION_REQUEST(_)) {
-                            reply(MavMessage::MISSION_ITEM(to_float(&item)));
-                        } else {
-                            reply(MavMessage::MISSION_ITEM_INT(item));
-                        }
-                    }
-                    None => reply(ack(
-                        sender,
-                        MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                        *mission_type,
-                    )),
-                }
-            }
+            }) => Some(self.download_item(sender, *seq, *mission_type, false)),
             MavMessage::MISSION_CLEAR_ALL(d) => {
                 // MAV_MISSION_TYPE_ALL clears the plan too; fence and rally lists are empty.
                 if matches!(d.mission_type, PLAN | MavMissionType::MAV_MISSION_TYPE_ALL) {
                     self.mission.upload = None;
                     self.commit_mission(Vec::new());
                 }
-                reply(ack(
+                Some(ack(
                     sender,
                     MavMissionResult::MAV_MISSION_ACCEPTED,
                     d.mission_type,
-                ));
+                ))
             }
-            MavMessage::MISSION_SET_CURRENT(d) => {
-                if self.ap.mission_set_current(d.seq) {
-                    // The MISSION_CURRENT event goes out with the other events.
-                } else {
-                    reply(ack(
-                        sender,
-                        MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                        PLAN,
-                    ));
-                }
-            }
+            // Accepted: the MISSION_CURRENT event goes out with the other events.
+            MavMessage::MISSION_SET_CURRENT(d) => (!self.ap.mission_set_current(d.seq))
+                .then(|| ack(sender, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, PLAN)),
             // The client's ACK closes a download; nothing to keep.
-            _ => {}
+            _ => None,
+        };
+        if let Some(m) = reply {
+            out.push(Outgoing {
+                dest: Dest::Link(link),
+                msg: m,
+            });
+        }
+    }
+
+    /// MISSION_COUNT: an empty plan clears it at once, otherwise the upload starts with a
+    /// request for item 0. Other mission types (fence, rally) take only an empty list.
+    fn upload_start(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        sender: (u8, u8),
+        d: &MISSION_COUNT_DATA,
+    ) -> Option<MavMessage> {
+        if d.mission_type != PLAN {
+            let result = if d.count == 0 {
+                MavMissionResult::MAV_MISSION_ACCEPTED
+            } else {
+                MavMissionResult::MAV_MISSION_UNSUPPORTED
+            };
+            return Some(ack(sender, result, d.mission_type));
+        }
+        if d.count == 0 {
+            self.mission.upload = None;
+            self.commit_mission(Vec::new());
+            return Some(ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED, PLAN));
+        }
+        let int = self.mission_request_int;
+        self.mission.upload = Some(Upload {
+            link,
+            peer: sender,
+            count: d.count,
+            next: 0,
+            items: Vec::with_capacity(usize::from(d.count)),
+            last_us: now_us,
+            retries: 0,
+            int,
+        });
+        Some(request(sender, 0, int))
+    }
+
+    /// One uploaded item: the request for the next one, or the final ACK.
+    fn upload_item(
+        &mut self,
+        now_us: u64,
+        sender: (u8, u8),
+        item: MISSION_ITEM_INT_DATA,
+    ) -> Option<MavMessage> {
+        // Not uploading (e.g. an old-style guided "goto" item): ignore.
+        let up = self.mission.upload.as_mut()?;
+        if up.peer != sender || item.mission_type != PLAN {
+            return None;
+        }
+        if item.seq < up.next {
+            // A duplicate of an item we have: the request for `next` is already out.
+            return None;
+        }
+        if item.seq > up.next {
+            return Some(request(up.peer, up.next, up.int));
+        }
+        up.items.push(item);
+        up.next += 1;
+        up.last_us = now_us;
+        up.retries = 0;
+        if up.next < up.count {
+            return Some(request(up.peer, up.next, up.int));
+        }
+        let up = self.mission.upload.take()?;
+        self.commit_mission(up.items);
+        Some(ack(sender, MavMissionResult::MAV_MISSION_ACCEPTED, PLAN))
+    }
+
+    /// The downloaded item `seq` (as MISSION_ITEM_INT when `int`, else MISSION_ITEM), or an
+    /// INVALID_SEQUENCE ack.
+    fn download_item(
+        &self,
+        sender: (u8, u8),
+        seq: u16,
+        mission_type: MavMissionType,
+        int: bool,
+    ) -> MavMessage {
+        let items = if mission_type == PLAN {
+            self.download_items()
+        } else {
+            Vec::new()
+        };
+        let Some(item) = items.get(usize::from(seq)) else {
+            return ack(
+                sender,
+                MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                mission_type,
+            );
+        };
+        let mut item = item.clone();
+        item.target_system = sender.0;
+        item.target_component = sender.1;
+        item.mission_type = PLAN;
+        item.current = u8::from(usize::from(item.seq) == usize::from(self.ap.mission_current()));
+        if int {
+            MavMessage::MISSION_ITEM_INT(item)
+        } else {
+            MavMessage::MISSION_ITEM(to_float(&item))
         }
     }
 

@@ -379,12 +379,36 @@ impl SimVehicle {
     /// Build one telemetry message from the current state; `None` when it has nothing to say
     /// yet (no position before the GPS fix, no target when not flying one).
     pub(super) fn build(&mut self, t: Telem, now_us: u64) -> Option<MavMessage> {
+        match t {
+            Telem::Heartbeat
+            | Telem::SysStatus
+            | Telem::SystemTime
+            | Telem::BatteryStatus
+            | Telem::EkfStatusReport
+            | Telem::ExtendedSysState
+            | Telem::Timesync
+            | Telem::MissionCurrent => self.status_message(t, now_us),
+            Telem::GpsRawInt | Telem::Attitude | Telem::AttitudeQuaternion => {
+                self.sensor_message(t, now_us)
+            }
+            Telem::LocalPositionNed
+            | Telem::GlobalPositionInt
+            | Telem::GpsGlobalOrigin
+            | Telem::VfrHud
+            | Telem::HomePosition => self.position_message(t, now_us),
+            Telem::PositionTargetLocalNed | Telem::PositionTargetGlobalInt => {
+                self.target_message(t, now_us)
+            }
+        }
+    }
+
+    /// Heartbeat, SYS_STATUS, SYSTEM_TIME, battery, EKF and landed state: what says whether the
+    /// vehicle is healthy and ready.
+    fn status_message(&mut self, t: Telem, now_us: u64) -> Option<MavMessage> {
         let time_boot_ms = (now_us / 1000) as u32;
         let stage = self.ap.boot_stage();
-        let positioned = stage >= BootStage::Origin;
-        let frame = *self.ap.local_frame();
-        let s = self.ap.truth().clone();
-        let msg = match t {
+        let positioned = self.ap.boot_stage() >= BootStage::Origin;
+        Some(match t {
             Telem::Heartbeat => self.heartbeat(),
             Telem::SysStatus => {
                 let health = sensor_health(stage);
@@ -404,6 +428,78 @@ impl SimVehicle {
                 time_unix_usec: self.utc_usec(now_us),
                 time_boot_ms,
             }),
+            Telem::BatteryStatus => {
+                let b = self.ap.battery();
+                let cell_mv = sat_u16(b.voltage() / 4.0 * 1000.0);
+                let mut voltages = [u16::MAX; 10];
+                voltages[..4].fill(cell_mv);
+                MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
+                    current_consumed: sat_i32(b.used_mah),
+                    energy_consumed: -1,
+                    temperature: i16::MAX,
+                    voltages,
+                    current_battery: sat_i16(b.current_a * 100.0),
+                    id: 0,
+                    battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+                    mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+                    battery_remaining: b.remaining_pct().round() as i8,
+                    ..Default::default()
+                })
+            }
+            Telem::EkfStatusReport => {
+                let flags = if stage == BootStage::Initialising {
+                    EkfStatusFlags::empty()
+                } else if positioned {
+                    EkfStatusFlags::EKF_ATTITUDE
+                        | EkfStatusFlags::EKF_VELOCITY_HORIZ
+                        | EkfStatusFlags::EKF_VELOCITY_VERT
+                        | EkfStatusFlags::EKF_POS_HORIZ_REL
+                        | EkfStatusFlags::EKF_POS_HORIZ_ABS
+                        | EkfStatusFlags::EKF_POS_VERT_ABS
+                        | EkfStatusFlags::EKF_PRED_POS_HORIZ_REL
+                        | EkfStatusFlags::EKF_PRED_POS_HORIZ_ABS
+                } else {
+                    EkfStatusFlags::EKF_ATTITUDE
+                        | EkfStatusFlags::EKF_VELOCITY_VERT
+                        | EkfStatusFlags::EKF_POS_VERT_ABS
+                        | EkfStatusFlags::EKF_CONST_POS_MODE
+                };
+                MavMessage::EKF_STATUS_REPORT(EKF_STATUS_REPORT_DATA {
+                    velocity_variance: 0.05,
+                    pos_horiz_variance: 0.05,
+                    pos_vert_variance: 0.05,
+                    compass_variance: 0.02,
+                    terrain_alt_variance: 0.0,
+                    flags,
+                    ..Default::default()
+                })
+            }
+            Telem::ExtendedSysState => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                landed_state: match self.ap.landed_state() {
+                    LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                    LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                    LandedState::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+                    LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
+                },
+            }),
+            Telem::Timesync => MavMessage::TIMESYNC(TIMESYNC_DATA {
+                tc1: 0,
+                ts1: (now_us as i64).saturating_mul(1000),
+                ..Default::default()
+            }),
+            Telem::MissionCurrent => mission_current(self.ap.mission_current()),
+            _ => return None,
+        })
+    }
+
+    /// GPS and attitude: raw sensor-like messages.
+    fn sensor_message(&mut self, t: Telem, now_us: u64) -> Option<MavMessage> {
+        let time_boot_ms = (now_us / 1000) as u32;
+        let stage = self.ap.boot_stage();
+        let frame = *self.ap.local_frame();
+        let s = self.ap.truth().clone();
+        Some(match t {
             Telem::GpsRawInt => {
                 if stage >= BootStage::GpsFix {
                     let gps = self.ap.gps_position();
@@ -465,6 +561,17 @@ impl SimVehicle {
                     ..Default::default()
                 })
             }
+            _ => return None,
+        })
+    }
+
+    /// Position estimates, home and origin: nothing before the EKF origin is set.
+    fn position_message(&mut self, t: Telem, now_us: u64) -> Option<MavMessage> {
+        let time_boot_ms = (now_us / 1000) as u32;
+        let positioned = self.ap.boot_stage() >= BootStage::Origin;
+        let frame = *self.ap.local_frame();
+        let s = self.ap.truth().clone();
+        Some(match t {
             Telem::LocalPositionNed => {
                 if !positioned {
                     return None;
@@ -497,7 +604,6 @@ impl SimVehicle {
                     hdg: sat_u16(heading_deg(self.ap.euler().2) * 100.0) % 36000,
                 })
             }
-            Telem::MissionCurrent => mission_current(self.ap.mission_current()),
             Telem::GpsGlobalOrigin => {
                 if !positioned {
                     return None;
@@ -523,6 +629,35 @@ impl SimVehicle {
                     throttle: sat_u16(throttle).min(100),
                 })
             }
+            Telem::HomePosition => {
+                if !positioned {
+                    return None;
+                }
+                let h = self.ap.home_ned();
+                let g = self.ap.home_geo();
+                MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                    latitude: deg_to_e7(g.lat_deg),
+                    longitude: deg_to_e7(g.lon_deg),
+                    altitude: sat_i32(g.alt_m * 1000.0),
+                    x: h.x as f32,
+                    y: h.y as f32,
+                    z: h.z as f32,
+                    q: [1.0, 0.0, 0.0, 0.0],
+                    approach_x: 0.0,
+                    approach_y: 0.0,
+                    approach_z: 0.0,
+                    ..Default::default()
+                })
+            }
+            _ => return None,
+        })
+    }
+
+    /// Echoes of the setpoint flown (nothing when none is).
+    fn target_message(&mut self, t: Telem, now_us: u64) -> Option<MavMessage> {
+        let time_boot_ms = (now_us / 1000) as u32;
+        let frame = *self.ap.local_frame();
+        Some(match t {
             Telem::PositionTargetLocalNed => {
                 let sp = *self.ap.current_setpoint()?;
                 let (mask, p, v, a) = target_fields(&sp);
@@ -566,88 +701,8 @@ impl SimVehicle {
                     coordinate_frame,
                 })
             }
-            Telem::Timesync => MavMessage::TIMESYNC(TIMESYNC_DATA {
-                tc1: 0,
-                ts1: (now_us as i64).saturating_mul(1000),
-                ..Default::default()
-            }),
-            Telem::BatteryStatus => {
-                let b = self.ap.battery();
-                let cell_mv = sat_u16(b.voltage() / 4.0 * 1000.0);
-                let mut voltages = [u16::MAX; 10];
-                voltages[..4].fill(cell_mv);
-                MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
-                    current_consumed: sat_i32(b.used_mah),
-                    energy_consumed: -1,
-                    temperature: i16::MAX,
-                    voltages,
-                    current_battery: sat_i16(b.current_a * 100.0),
-                    id: 0,
-                    battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
-                    mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
-                    battery_remaining: b.remaining_pct().round() as i8,
-                    ..Default::default()
-                })
-            }
-            Telem::EkfStatusReport => {
-                let flags = if stage == BootStage::Initialising {
-                    EkfStatusFlags::empty()
-                } else if positioned {
-                    EkfStatusFlags::EKF_ATTITUDE
-                        | EkfStatusFlags::EKF_VELOCITY_HORIZ
-                        | EkfStatusFlags::EKF_VELOCITY_VERT
-                        | EkfStatusFlags::EKF_POS_HORIZ_REL
-                        | EkfStatusFlags::EKF_POS_HORIZ_ABS
-                        | EkfStatusFlags::EKF_POS_VERT_ABS
-                        | EkfStatusFlags::EKF_PRED_POS_HORIZ_REL
-                        | EkfStatusFlags::EKF_PRED_POS_HORIZ_ABS
-                } else {
-                    EkfStatusFlags::EKF_ATTITUDE
-                        | EkfStatusFlags::EKF_VELOCITY_VERT
-                        | EkfStatusFlags::EKF_POS_VERT_ABS
-                        | EkfStatusFlags::EKF_CONST_POS_MODE
-                };
-                MavMessage::EKF_STATUS_REPORT(EKF_STATUS_REPORT_DATA {
-                    velocity_variance: 0.05,
-                    pos_horiz_variance: 0.05,
-                    pos_vert_variance: 0.05,
-                    compass_variance: 0.02,
-                    terrain_alt_variance: 0.0,
-                    flags,
-                    ..Default::default()
-                })
-            }
-            Telem::HomePosition => {
-                if !positioned {
-                    return None;
-                }
-                let h = self.ap.home_ned();
-                let g = self.ap.home_geo();
-                MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-                    latitude: deg_to_e7(g.lat_deg),
-                    longitude: deg_to_e7(g.lon_deg),
-                    altitude: sat_i32(g.alt_m * 1000.0),
-                    x: h.x as f32,
-                    y: h.y as f32,
-                    z: h.z as f32,
-                    q: [1.0, 0.0, 0.0, 0.0],
-                    approach_x: 0.0,
-                    approach_y: 0.0,
-                    approach_z: 0.0,
-                    ..Default::default()
-                })
-            }
-            Telem::ExtendedSysState => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
-                vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
-                landed_state: match self.ap.landed_state() {
-                    LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
-                    LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
-                    LandedState::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
-                    LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
-                },
-            }),
-        };
-        Some(msg)
+            _ => return None,
+        })
     }
 
     pub(super) fn poll_streams(&mut self, now_us: u64, out: &mut Vec<Outgoing>) {

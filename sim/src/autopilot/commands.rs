@@ -1,0 +1,302 @@
+//! Arming and the commands (COMMAND_LONG/INT) of the stack: take-off, land, RTL, missions,
+//! speed, reposition, home and parameters.
+
+use nalgebra::Vector3;
+
+use super::*;
+
+impl Autopilot {
+    // ----- arming ------------------------------------------------------------------------------
+
+    pub fn arm(&mut self, force: bool) -> Result<(), Refusal> {
+        if self.armed {
+            return Ok(());
+        }
+        if !force && self.tuning.arming_checks {
+            if let Some((result, texts)) = boot::arm_refusal(self.flavor, self.stage) {
+                // Critical, as both stacks send them; out before the ACK (see commands.rs).
+                for t in texts {
+                    self.text(Severity::Critical, *t);
+                }
+                return Err(Refusal {
+                    result,
+                    reason: None,
+                });
+            }
+        }
+        if !force && matches!(self.mode.behavior, Behavior::Rtl | Behavior::Land) {
+            let why = match self.flavor {
+                Flavor::ArduPilot => "Arm: Mode not armable".to_string(),
+                Flavor::Px4 => format!("Arming denied: not possible in {}", self.mode.name),
+            };
+            return Err(Refusal::new(CmdResult::Denied, why));
+        }
+        if !force
+            && self.flavor == Flavor::Px4
+            && self.mode.behavior == Behavior::Guided
+            && self.strict_offboard
+            && !self.offboard_stream_alive()
+        {
+            return Err(Refusal::new(
+                CmdResult::Denied,
+                "Arming denied: no offboard signal",
+            ));
+        }
+        self.armed = true;
+        self.flying = false;
+        self.flew_since_arm = false;
+        self.idle_since_us = Some(self.now_us);
+        self.ctrl.reset();
+        self.capture_hold();
+        // Like both real stacks: home is where the vehicle arms.
+        if self.on_ground() {
+            // The terrain is flat at the origin altitude: home sits on it.
+            let p = self.pos();
+            self.home_ned = Vector3::new(p.x, p.y, 0.0);
+            self.events.push(Event::HomeChanged);
+        }
+        self.text(Severity::Info, "Arming motors");
+        self.events.push(Event::StateChanged);
+        Ok(())
+    }
+
+    pub fn disarm(&mut self, force: bool) -> Result<(), Refusal> {
+        if !self.armed {
+            return Ok(());
+        }
+        if !force && self.flying && !self.on_ground() {
+            let why = match self.flavor {
+                Flavor::ArduPilot => "Disarm: vehicle is flying (use force)",
+                Flavor::Px4 => "Disarming denied: not landed",
+            };
+            return Err(Refusal::new(CmdResult::Denied, why));
+        }
+        self.disarm_now("Disarming motors");
+        Ok(())
+    }
+
+    pub(super) fn disarm_now(&mut self, why: &str) {
+        self.armed = false;
+        self.flying = false;
+        self.takeoff = None;
+        self.speed_override = None;
+        self.idle_since_us = None;
+        self.touchdown_s = 0.0;
+        self.ctrl.reset();
+        self.apply_limits();
+        self.text(Severity::Info, why);
+        self.events.push(Event::StateChanged);
+    }
+
+    // ----- commands ----------------------------------------------------------------------------
+
+    /// MAV_CMD_NAV_TAKEOFF. `alt` is the command's param7: ArduPilot metres above home,
+    /// PX4 metres AMSL (NaN = use MIS_TAKEOFF_ALT).
+    pub fn takeoff(&mut self, alt: f64) -> Result<(), Refusal> {
+        match self.flavor {
+            Flavor::ArduPilot => {
+                if !self.armed || self.mode.behavior != Behavior::Guided {
+                    return Err(Refusal::new(
+                        CmdResult::Failed,
+                        "Takeoff: must be armed and in GUIDED",
+                    ));
+                }
+                if self.flying && !self.on_ground() {
+                    return Err(Refusal::new(CmdResult::Failed, "Takeoff: already flying"));
+                }
+                if !(alt.is_finite() && alt > 0.0) {
+                    return Err(Refusal::new(CmdResult::Failed, "Takeoff: bad altitude"));
+                }
+                let target = self.takeoff_point(alt);
+                self.takeoff = Some(target);
+                self.yaw_hold = self.heading();
+                self.guided = Some(GuidedTarget {
+                    sp: Setpoint {
+                        pos: Some(target),
+                        vel: None,
+                        acc: None,
+                        yaw: Some(self.yaw_hold),
+                        yaw_rate: None,
+                    },
+                    received_us: self.now_us,
+                    expires: false,
+                });
+                self.start_flying();
+                Ok(())
+            }
+            Flavor::Px4 => {
+                if !self.has_position() {
+                    return Err(Refusal::new(
+                        CmdResult::TemporarilyRejected,
+                        "Takeoff denied: no position",
+                    ));
+                }
+                if !self.armed {
+                    return Err(Refusal::new(CmdResult::Denied, "Takeoff denied: disarmed"));
+                }
+                let home_alt = self.home_geo().alt_m;
+                let rel = if alt.is_finite() {
+                    alt - home_alt
+                } else {
+                    f64::NAN
+                };
+                let rel = if rel.is_finite() && rel >= 0.5 {
+                    rel
+                } else {
+                    self.tuning.takeoff_alt.max(0.5)
+                };
+                let mode = modes::for_behavior(self.flavor, Behavior::Takeoff);
+                if self.mode != mode {
+                    self.enter_mode(mode);
+                }
+                self.takeoff = Some(self.takeoff_point(rel));
+                Ok(())
+            }
+        }
+    }
+
+    /// MAV_CMD_NAV_LAND / LAND mode.
+    pub fn land(&mut self) -> Result<(), Refusal> {
+        self.request_mode(modes::for_behavior(self.flavor, Behavior::Land))
+    }
+
+    /// MAV_CMD_NAV_RETURN_TO_LAUNCH / RTL mode.
+    pub fn rtl(&mut self) -> Result<(), Refusal> {
+        self.request_mode(modes::for_behavior(self.flavor, Behavior::Rtl))
+    }
+
+    /// MAV_CMD_NAV_LOITER_UNLIM: hold where we are.
+    pub fn loiter(&mut self) -> Result<(), Refusal> {
+        self.request_mode(modes::for_behavior(self.flavor, Behavior::Hold))
+    }
+
+    /// MAV_CMD_MISSION_START from item `first`.
+    pub fn mission_start(&mut self, first: Option<u16>) -> Result<(), Refusal> {
+        if let Some(seq) = first {
+            self.mission_set_current(seq);
+        }
+        let mode = modes::for_behavior(self.flavor, Behavior::Mission);
+        if self.mode == mode {
+            self.mission_enter();
+            return Ok(());
+        }
+        self.request_mode(mode)
+    }
+
+    /// MAV_CMD_DO_CHANGE_SPEED: `speed` m/s for ground/air speed types (0, 1); climb and
+    /// descent types are accepted and ignored. Negative = back to the parameter.
+    pub fn change_speed(&mut self, speed_type: u32, speed: f64) -> Result<(), Refusal> {
+        if speed_type > 3 || !speed.is_finite() {
+            return Err(Refusal {
+                result: CmdResult::Failed,
+                reason: None,
+            });
+        }
+        if speed_type <= 1 {
+            self.speed_override = (speed > 0.0).then_some(speed.clamp(0.1, 30.0));
+            self.apply_limits();
+        }
+        Ok(())
+    }
+
+    /// MAV_CMD_DO_REPOSITION: fly to a point (NaN fields keep the current value).
+    /// `alt_amsl` metres AMSL; `yaw` rad; `change_mode` = bit 0 of param2.
+    pub fn reposition(
+        &mut self,
+        lat_deg: f64,
+        lon_deg: f64,
+        alt_amsl: f64,
+        yaw: f64,
+        speed: f64,
+        change_mode: bool,
+    ) -> Result<(), Refusal> {
+        if !self.has_position() {
+            return Err(Refusal::new(CmdResult::Denied, "Reposition: no position"));
+        }
+        let here = self.frame.to_geo(&self.pos());
+        let ok = |v: f64| v.is_finite() && v != 0.0;
+        let target_geo = GeoPoint {
+            lat_deg: if ok(lat_deg) { lat_deg } else { here.lat_deg },
+            lon_deg: if ok(lon_deg) { lon_deg } else { here.lon_deg },
+            alt_m: if alt_amsl.is_finite() {
+                alt_amsl
+            } else {
+                here.alt_m
+            },
+        };
+        let target = self.frame.to_ned(&target_geo);
+        if speed.is_finite() && speed > 0.0 {
+            self.speed_override = Some(speed.clamp(0.1, 30.0));
+            self.apply_limits();
+        }
+        match self.flavor {
+            Flavor::ArduPilot => {
+                if self.mode.behavior != Behavior::Guided {
+                    if !change_mode {
+                        return Err(Refusal::new(CmdResult::Failed, "Reposition: not in GUIDED"));
+                    }
+                    self.request_mode(modes::for_behavior(self.flavor, Behavior::Guided))?;
+                }
+                if yaw.is_finite() {
+                    self.yaw_hold = yaw;
+                }
+                self.takeoff = None;
+                self.guided = Some(GuidedTarget {
+                    sp: Setpoint {
+                        pos: Some(target),
+                        vel: None,
+                        acc: None,
+                        yaw: Some(self.yaw_hold),
+                        yaw_rate: None,
+                    },
+                    received_us: self.now_us,
+                    expires: false,
+                });
+            }
+            Flavor::Px4 => {
+                let hold = modes::for_behavior(self.flavor, Behavior::Hold);
+                if self.mode != hold {
+                    self.request_mode(hold)?;
+                }
+                self.hold_pos = target;
+                if yaw.is_finite() {
+                    self.yaw_hold = yaw;
+                }
+                if self.armed && !self.flying && target.z < self.pos().z - 0.3 {
+                    self.start_flying();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// MAV_CMD_DO_SET_HOME: `None` = here.
+    pub fn set_home(&mut self, at: Option<GeoPoint>) -> Result<(), Refusal> {
+        if !self.has_position() {
+            return Err(Refusal::new(CmdResult::Denied, "Set home: no position"));
+        }
+        self.home_ned = match at {
+            Some(g) if g.lat_deg.is_finite() && g.lon_deg.is_finite() && g.alt_m.is_finite() => {
+                self.frame.to_ned(&g)
+            }
+            Some(_) => {
+                return Err(Refusal {
+                    result: CmdResult::Failed,
+                    reason: None,
+                })
+            }
+            None => self.pos(),
+        };
+        self.events.push(Event::HomeChanged);
+        Ok(())
+    }
+
+    /// Set a parameter (already decoded to engineering units) and re-tune. Returns its index.
+    pub fn set_param(&mut self, name: &str, value: f64) -> Option<usize> {
+        let i = self.params.set(name, value)?;
+        self.tuning = Tuning::from_params(self.flavor, &self.params);
+        self.ctrl.gains = controller_gains(self.flavor, &self.quad.model, &self.params);
+        self.apply_limits();
+        Some(i)
+    }
+}

@@ -1,0 +1,345 @@
+//! Stepping the stack: boot progress, failsafes, the setpoint of each behaviour (land, RTL),
+//! touchdown, auto-disarm and the battery.
+
+use nalgebra::Vector3;
+
+use super::*;
+
+impl Autopilot {
+    // ----- stepping ----------------------------------------------------------------------------
+
+    /// Advance the flight stack and physics by `dt` simulated seconds.
+    pub fn step(&mut self, now_us: u64, dt: f64) {
+        self.now_us = now_us;
+        self.advance_boot(now_us);
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        self.failsafes();
+
+        let motors = if self.armed {
+            let sp = self.behavior_setpoint(dt);
+            if self.flying {
+                self.flew_since_arm = true;
+                self.current_sp = Some(sp);
+                self.ctrl.update(&sp, &self.quad.state, dt)
+            } else {
+                self.current_sp = None;
+                [IDLE_THROTTLE; 4]
+            }
+        } else {
+            self.current_sp = None;
+            [0.0; 4]
+        };
+        self.quad.step(motors, dt);
+        self.after_step(dt);
+    }
+
+    /// Move the boot sequence on to the stage of `now_us`, announcing each stage entered.
+    pub(super) fn advance_boot(&mut self, now_us: u64) {
+        let target = self.boot.stage_at(now_us);
+        while self.stage < target {
+            self.stage = match self.stage {
+                BootStage::Initialising => BootStage::Attitude,
+                BootStage::Attitude => BootStage::GpsFix,
+                BootStage::GpsFix => BootStage::Origin,
+                BootStage::Origin | BootStage::Ready => BootStage::Ready,
+            };
+            for t in boot::stage_texts(self.flavor, self.stage) {
+                self.text(Severity::Info, *t);
+            }
+            if self.stage == BootStage::Origin {
+                // Home is set where the EKF origin is (flat terrain, vehicle on the ground).
+                self.events.push(Event::OriginSet);
+                self.events.push(Event::HomeChanged);
+            }
+        }
+    }
+
+    pub(super) fn start_flying(&mut self) {
+        if self.armed && !self.flying {
+            self.flying = true;
+            self.touchdown_s = 0.0;
+            self.idle_since_us = None;
+            self.ctrl.reset();
+        }
+    }
+
+    pub(super) fn failsafes(&mut self) {
+        let now = self.now_us;
+        // PX4: offboard signal lost.
+        if self.flavor == Flavor::Px4
+            && self.strict_offboard
+            && self.mode.behavior == Behavior::Guided
+        {
+            let last = self.offboard.map(|t| t.received_us).unwrap_or(0);
+            let timeout_us = (self.tuning.offboard_loss_s.max(0.0) * 1e6) as u64;
+            if now.saturating_sub(last) > timeout_us {
+                let (b, what) = match self.tuning.offboard_loss_action {
+                    0 => (Behavior::Land, "landing"),
+                    2 => (Behavior::Rtl, "returning"),
+                    _ => (Behavior::Hold, "holding"),
+                };
+                self.text(
+                    Severity::Critical,
+                    format!("Failsafe: offboard signal lost, {what}"),
+                );
+                self.enter_behavior(b);
+            }
+        }
+        // ArduPilot: velocity/acceleration targets time out, position targets persist.
+        if self.flavor == Flavor::ArduPilot && self.mode.behavior == Behavior::Guided {
+            let timeout_us = (self.tuning.guided_timeout_s.max(0.0) * 1e6) as u64;
+            if let Some(t) = self.guided {
+                if t.expires && now.saturating_sub(t.received_us) > timeout_us {
+                    let here = self.pos();
+                    self.guided = Some(GuidedTarget {
+                        sp: Setpoint {
+                            pos: Some(t.sp.pos.unwrap_or(here)),
+                            vel: None,
+                            acc: None,
+                            yaw: Some(self.yaw_hold),
+                            yaw_rate: None,
+                        },
+                        received_us: t.received_us,
+                        expires: false,
+                    });
+                }
+            }
+        }
+    }
+
+    /// The setpoint of the current behaviour (and whether motors should fly: `self.flying`).
+    pub(super) fn behavior_setpoint(&mut self, dt: f64) -> Setpoint {
+        match self.mode.behavior {
+            Behavior::Manual | Behavior::Hold => self.hold_setpoint(),
+            Behavior::Guided => {
+                let target = self
+                    .guided
+                    .map(|t| t.sp)
+                    .unwrap_or_else(|| self.hold_setpoint());
+                if !self.flying && self.flavor == Flavor::Px4 && wants_climb(&target, &self.pos()) {
+                    self.start_flying();
+                }
+                target
+            }
+            Behavior::Takeoff => {
+                let Some(target) = self.takeoff else {
+                    return self.hold_setpoint();
+                };
+                self.start_flying();
+                Setpoint {
+                    pos: Some(target),
+                    vel: None,
+                    acc: None,
+                    yaw: Some(self.yaw_hold),
+                    yaw_rate: None,
+                }
+            }
+            Behavior::Mission => self.mission_setpoint(dt),
+            Behavior::Rtl => {
+                let mut st = self.rtl.unwrap_or_else(|| self.rtl_begin());
+                if !self.flying && !matches!(st.phase, RtlPhase::Land(_)) {
+                    if self.on_ground() {
+                        // On the ground already: nothing to return from.
+                        st.phase = RtlPhase::Land(self.land_here());
+                    } else {
+                        self.start_flying();
+                    }
+                }
+                let sp = self.rtl_step(&mut st, dt);
+                self.rtl = Some(st);
+                sp
+            }
+            Behavior::Land => {
+                let mut st = self.land.unwrap_or_else(|| self.land_here());
+                let sp = self.land_step(&mut st, dt);
+                self.land = Some(st);
+                sp
+            }
+        }
+    }
+
+    pub(super) fn land_here(&self) -> LandState {
+        let p = self.pos();
+        LandState {
+            x: p.x,
+            y: p.y,
+            z: p.z,
+        }
+    }
+
+    pub(super) fn land_step(&self, st: &mut LandState, dt: f64) -> Setpoint {
+        let p = self.pos();
+        let alt = -p.z;
+        let speed = if alt > self.tuning.land_alt_low {
+            self.tuning.speed_dn
+        } else {
+            self.tuning.land_speed
+        }
+        .max(0.1);
+        st.z = (st.z + speed * dt).min(p.z + 2.0).min(1.0);
+        Setpoint {
+            pos: Some(Vector3::new(st.x, st.y, st.z)),
+            vel: Some(Vector3::new(0.0, 0.0, speed)),
+            acc: None,
+            yaw: Some(self.yaw_hold),
+            yaw_rate: None,
+        }
+    }
+
+    pub(super) fn rtl_begin(&self) -> RtlState {
+        let p = self.pos();
+        let z = (self.home_ned.z - self.tuning.rtl_alt).min(p.z);
+        RtlState {
+            phase: RtlPhase::Climb,
+            z,
+        }
+    }
+
+    pub(super) fn rtl_step(&self, st: &mut RtlState, dt: f64) -> Setpoint {
+        let p = self.pos();
+        let home = self.home_ned;
+        if st.phase == RtlPhase::Climb && p.z <= st.z + 0.5 {
+            st.phase = RtlPhase::Return;
+        }
+        if st.phase == RtlPhase::Return {
+            let d = Vector3::new(home.x - p.x, home.y - p.y, 0.0).norm();
+            if d < 1.0 && self.quad.state.vel.xy().norm() < 0.5 {
+                st.phase = RtlPhase::Land(LandState {
+                    x: home.x,
+                    y: home.y,
+                    z: p.z,
+                });
+            }
+        }
+        match &mut st.phase {
+            RtlPhase::Climb => Setpoint {
+                pos: Some(Vector3::new(self.hold_pos.x, self.hold_pos.y, st.z)),
+                vel: None,
+                acc: None,
+                yaw: Some(self.yaw_hold),
+                yaw_rate: None,
+            },
+            RtlPhase::Return => Setpoint {
+                pos: Some(Vector3::new(home.x, home.y, st.z)),
+                vel: None,
+                acc: None,
+                yaw: Some(self.yaw_hold),
+                yaw_rate: None,
+            },
+            RtlPhase::Land(l) => self.land_step(l, dt),
+        }
+    }
+
+    /// Whether the active behaviour is bringing the vehicle down to the ground, and whether
+    /// touching down ends the flight (disarm).
+    pub(super) fn descending(&self) -> (bool, bool) {
+        match self.mode.behavior {
+            Behavior::Land => (true, true),
+            Behavior::Rtl => {
+                let landing = matches!(
+                    self.rtl,
+                    Some(RtlState {
+                        phase: RtlPhase::Land(_),
+                        ..
+                    })
+                );
+                (landing, landing)
+            }
+            Behavior::Mission if self.run.in_landing() => (true, true),
+            _ => {
+                let low = self
+                    .current_sp
+                    .and_then(|sp| sp.pos)
+                    .map(|p| p.z > self.home_ned.z - 0.3)
+                    .unwrap_or(false);
+                let sinking = self
+                    .current_sp
+                    .map(|sp| sp.pos.is_none() && sp.vel.is_some_and(|v| v.z > 0.05))
+                    .unwrap_or(false);
+                (self.takeoff.is_none() && (low || sinking), false)
+            }
+        }
+    }
+
+    pub(super) fn after_step(&mut self, dt: f64) {
+        let on_ground = self.on_ground();
+        let p = self.pos();
+
+        // Takeoff completion. PX4 (navigator mission_block.cpp, is_mission_item_reached):
+        // reached within NAV_MC_ALT_RAD below the target; the commander then switches to
+        // AUTO.LOITER, whose loiter point is the current position (loiter.cpp,
+        // set_loiter_position): the vehicle holds short of the target, 4.2-4.3 m of a 5 m
+        // take-off on real SITL.
+        if let Some(t) = self.takeoff {
+            if self.flying && p.z <= t.z + self.tuning.takeoff_alt_rad {
+                self.takeoff = None;
+                if self.flavor == Flavor::Px4 && self.mode.behavior == Behavior::Takeoff {
+                    self.enter_behavior(Behavior::Hold);
+                }
+            }
+        }
+
+        // Touchdown.
+        if self.flying {
+            let (descending, ends_flight) = self.descending();
+            if on_ground && descending {
+                self.touchdown_s += dt;
+                if self.touchdown_s >= TOUCHDOWN_S {
+                    self.flying = false;
+                    self.touchdown_s = 0.0;
+                    self.capture_hold();
+                    if ends_flight {
+                        if self.mode.behavior == Behavior::Mission {
+                            self.mission_landed();
+                        }
+                        self.land = None;
+                        self.rtl = None;
+                        self.disarm_now("Landed: disarming");
+                    } else {
+                        self.idle_since_us = Some(self.now_us);
+                    }
+                }
+            } else {
+                self.touchdown_s = 0.0;
+            }
+        } else if self.armed && on_ground && self.descending().1 {
+            // LAND/RTL while idling on the ground: nothing to descend, the landing is complete.
+            if self.mode.behavior == Behavior::Mission {
+                self.mission_landed();
+            }
+            self.rtl = None;
+            self.land = None;
+            self.disarm_now("Landed: disarming");
+        }
+
+        // Auto-disarm when armed on the ground and not taking off.
+        if self.armed && !self.flying {
+            let since = *self.idle_since_us.get_or_insert(self.now_us);
+            let delay = if self.flew_since_arm {
+                self.tuning.disarm_delay_land_s
+            } else {
+                self.tuning.disarm_delay_preflight_s
+            };
+            if delay > 0.0 && self.now_us.saturating_sub(since) as f64 >= delay * 1e6 {
+                self.disarm_now("Disarming: auto disarm");
+            }
+        }
+
+        // Battery.
+        let avg = self.quad.state.motors.iter().sum::<f64>() / 4.0;
+        self.battery.current_a = match (self.armed, self.flying) {
+            (false, _) => 0.3,
+            (true, false) => 1.5,
+            (true, true) => 5.0 + 40.0 * avg,
+        };
+        self.battery.used_mah += self.battery.current_a * dt / 3.6;
+    }
+}
+
+/// A PX4 offboard target that asks to leave the ground.
+fn wants_climb(sp: &Setpoint, here: &Vector3<f64>) -> bool {
+    sp.pos.is_some_and(|p| p.z < here.z - 0.3)
+        || (sp.pos.is_none() && sp.vel.is_some_and(|v| v.z < -0.1))
+}
