@@ -124,3 +124,48 @@ def test_global_origin_flight_matches_the_local_one(patrol, tmp_path):
         assert offs[-1] < 0.5, f"{y} flight {offs[-1]:.3f} m from the {x} one"
     print(f"geo: setpoints at equal plan time differ by <= {max(d_sp) * 1000:.1f} mm; true "
           f"flown paths <= {max(offs):.3f} m apart")
+
+
+TOWER_LOCAL = MISSIONS / "tower1.toml"
+TOWER_GLOBAL = MISSIONS / "tower1_global.toml"
+# Truth RMS bound of issue 9 for both frames (real ArduCopter: 0.26-0.29 m local, 1.9-2.0 m
+# global while it was sent GLOBAL_INT).
+TOWER_RMS_M = 0.5
+
+
+def test_tower_global_mission_tracks_as_well_as_the_local_one(patrol, tmp_path):
+    """The climb of the tower helix (3 turns, r = 15 m, 25 m up) from a local and from a
+    global origin against the ArduPilot flavour, which drops the acceleration of
+    SET_POSITION_TARGET_GLOBAL_INT as ArduCopter does: both track within 0.5 m RMS of truth.
+
+    It fails if the daemon sends GLOBAL_INT to ArduPilot: the tlog must hold LOCAL_NED in
+    frame 1 and nothing else (the simulator would fly GLOBAL_INT without the acceleration
+    feed-forward, as ArduCopter does). Only the truth RMS, not the tlog, says the flight was
+    good."""
+    runs = {}
+    for name, mission in (("local", TOWER_LOCAL), ("global", TOWER_GLOBAL)):
+        truth = tmp_path / f"truth-{name}.csv"
+        runs[name] = patrol(mission, vehicles=1, autostart=True, exit_when_done=True,
+                            sim_args=("--record", truth, "--record-rate", 50))
+        runs[name].truth = truth
+    for name, p in runs.items():
+        assert p.daemon.wait_exit() == 0, (name, p.daemon.stderr()[-2000:])
+        p.sim.stop()  # flushes the truth file
+
+    rms = {}
+    for name, p in runs.items():
+        msgs = [m for _, m in tlog_messages(p.log_dir / "traffic.tlog")
+                if m.get_type().startswith("SET_POSITION_TARGET")]
+        assert {m.get_type() for m in msgs} == {"SET_POSITION_TARGET_LOCAL_NED"}, name
+        assert {m.coordinate_frame for m in msgs} == {1}, name
+        rows = [r for r in read_flight_log(p.log_dir / "vehicle-1.csv") if r["state"] == "Patrol"]
+        truth = read_truth(p.truth)
+        errs = [math.dist(sp(r), q) for r in rows
+                if (q := truth_at(truth, r["time_boot_ms"] / 1000.0)) is not None]
+        # ~100 simulated s of patrol at 20 Hz.
+        assert len(errs) > 1500, (name, len(errs))
+        rms[name] = math.sqrt(sum(e * e for e in errs) / len(errs))
+        print(f"tower {name}: truth RMS {rms[name]:.3f} m, max {max(errs):.3f} m "
+              f"over {len(errs)} setpoints")
+    for name, v in rms.items():
+        assert v < TOWER_RMS_M, f"{name} frame tracks at {v:.2f} m RMS: {rms}"
