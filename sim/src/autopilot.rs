@@ -262,7 +262,7 @@ impl Autopilot {
         let params = ParamTable::for_flavor(cfg.flavor, cfg.sysid);
         let ctrl = Controller::with_gains(
             &cfg.model,
-            controller_gains(cfg.flavor, &cfg.model, &params),
+            controller_gains(cfg.flavor, false, &cfg.model, &params),
             ControlLimits::default(),
         );
         let tuning = Tuning::from_params(cfg.flavor, &params);
@@ -454,6 +454,8 @@ impl Autopilot {
     }
 
     fn apply_limits(&mut self) {
+        let offboard = self.mode.behavior == Behavior::Guided;
+        self.ctrl.gains = controller_gains(self.flavor, offboard, &self.quad.model, &self.params);
         let t = &self.tuning;
         let mut xy = t.speed_xy;
         match self.mode.behavior {

@@ -60,8 +60,12 @@ def test_px4_offboard_loss_holds_and_changes_mode(sim_factory):
         assert command(m, M.MAV_CMD_DO_SET_MODE, 29, 6, 0) == M.MAV_RESULT_ACCEPTED
         arm_until(m)
         target[:] = [6.0, 0.0, -5.0]
+        # Settled there: PX4 flies an offboard position step unsmoothed (linear P, no jerk
+        # limit), so it passes the target at speed and swings back before it rests.
         recv_until(
-            m, "LOCAL_POSITION_NED", lambda p: math.dist((p.x, p.y, p.z), target) < 0.5
+            m,
+            "LOCAL_POSITION_NED",
+            lambda p: math.dist((p.x, p.y, p.z), target) < 0.5 and math.hypot(p.vx, p.vy) < 0.2,
         )
         recv_until(m, "HEARTBEAT", lambda h: h.get_srcSystem() == 1)
         assert m.flightmode == "OFFBOARD"

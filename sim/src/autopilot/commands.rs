@@ -295,7 +295,6 @@ impl Autopilot {
     pub fn set_param(&mut self, name: &str, value: f64) -> Option<usize> {
         let i = self.params.set(name, value)?;
         self.tuning = Tuning::from_params(self.flavor, &self.params);
-        self.ctrl.gains = controller_gains(self.flavor, &self.quad.model, &self.params);
         self.apply_limits();
         Some(i)
     }

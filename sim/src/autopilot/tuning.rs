@@ -84,12 +84,18 @@ impl Tuning {
     }
 }
 
-/// The controller gains of a flavour: PX4 flies its own position law with the MPC_* gains
-/// (control/px4.rs); ArduPilot the shaped law tuned to the airframe.
-pub(super) fn controller_gains(flavor: Flavor, model: &QuadModel, p: &ParamTable) -> Gains {
+/// The controller gains of a flavour in a behaviour. PX4 in OFFBOARD flies its position law
+/// with the MPC_* gains on the raw setpoints (control/px4.rs); its own modes feed that
+/// controller jerk-limited trajectories (flight tasks), which the shaped law with its ramps
+/// stands for, as it does for every ArduPilot mode.
+pub(super) fn controller_gains(
+    flavor: Flavor,
+    offboard: bool,
+    model: &QuadModel,
+    p: &ParamTable,
+) -> Gains {
     match flavor {
-        Flavor::ArduPilot => Gains::for_model(model),
-        Flavor::Px4 => {
+        Flavor::Px4 if offboard => {
             let d = Px4Gains::default();
             Gains::px4(
                 model,
@@ -107,5 +113,6 @@ pub(super) fn controller_gains(flavor: Flavor, model: &QuadModel, p: &ParamTable
                 },
             )
         }
+        _ => Gains::for_model(model),
     }
 }
