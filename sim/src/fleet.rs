@@ -25,15 +25,15 @@
 //! goes to every vehicle on the link. A vehicle's `Dest::All` goes to all its links.
 
 pub mod control;
+mod recorder;
+mod router;
+pub mod schedule;
 
-use std::collections::HashMap;
-use std::fs::File;
 use std::future::Future;
-use std::io::{self, BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::io;
+use std::path::PathBuf;
 use std::time::Duration;
 
-use mavlink::Message;
 use tokio::sync::{mpsc, oneshot};
 use tokio::time::Instant;
 use tracing::{info, warn};
@@ -42,6 +42,10 @@ use crate::links::{self, EndpointSpec, FaultConfig, Inbound, LinkError, LinkHand
 use crate::mavio::MavMessage;
 use crate::physics::BodyState;
 use crate::protocol::{Dest, LinkId, Outgoing, SimVehicle};
+
+pub use recorder::{Recorder, TRUTH_HEADER};
+pub use router::Router;
+use schedule::{Action, Schedule};
 
 /// Inbound frames queued for the fleet before links start dropping them.
 const INBOUND_QUEUE: usize = 8192;
@@ -77,6 +81,9 @@ pub trait Vehicle {
     fn step(&mut self, now_us: u64, dt: f64);
     /// Emit whatever is due at `now_us` (telemetry, timeouts).
     fn poll(&mut self, now_us: u64, out: &mut Vec<Outgoing>);
+    /// Restart the autopilot `now_us` after its boot (its own clock); the fleet then runs its
+    /// time from 0 again.
+    fn reboot(&mut self, now_us: u64);
     fn truth(&self) -> &BodyState;
     fn mode_name(&self) -> &str;
     fn armed(&self) -> bool;
@@ -114,6 +121,9 @@ impl Vehicle for SimVehicle {
     fn poll(&mut self, now_us: u64, out: &mut Vec<Outgoing>) {
         SimVehicle::poll(self, now_us, out)
     }
+    fn reboot(&mut self, now_us: u64) {
+        SimVehicle::reboot(self, now_us)
+    }
     fn truth(&self) -> &BodyState {
         SimVehicle::truth(self)
     }
@@ -128,64 +138,6 @@ impl Vehicle for SimVehicle {
     }
     fn last_setpoint_us(&self) -> Option<u64> {
         SimVehicle::last_setpoint_us(self)
-    }
-}
-
-/// Which vehicles hear which links.
-#[derive(Debug, Default, Clone)]
-pub struct Router {
-    by_sysid: HashMap<u8, usize>,
-    link_vehicles: HashMap<LinkId, Vec<usize>>,
-    vehicle_links: Vec<Vec<LinkId>>,
-}
-
-impl Router {
-    /// A router for vehicles with these system ids (index = vehicle index).
-    pub fn new(sysids: &[u8]) -> Router {
-        Router {
-            by_sysid: sysids.iter().enumerate().map(|(i, s)| (*s, i)).collect(),
-            link_vehicles: HashMap::new(),
-            vehicle_links: vec![Vec::new(); sysids.len()],
-        }
-    }
-
-    pub fn attach(&mut self, vehicle: usize, link: LinkId) {
-        let vs = self.link_vehicles.entry(link).or_default();
-        if !vs.contains(&vehicle) {
-            vs.push(vehicle);
-            vs.sort_unstable();
-        }
-        if let Some(ls) = self.vehicle_links.get_mut(vehicle) {
-            if !ls.contains(&link) {
-                ls.push(link);
-            }
-        }
-    }
-
-    /// Vehicles (indices) that must handle `msg` received on `link`.
-    pub fn inbound_targets(&self, link: LinkId, msg: &MavMessage) -> Vec<usize> {
-        let Some(on_link) = self.link_vehicles.get(&link) else {
-            return Vec::new();
-        };
-        match msg.target_system_id() {
-            Some(t) if t != 0 => match self.by_sysid.get(&t) {
-                Some(i) if on_link.contains(i) => vec![*i],
-                _ => Vec::new(),
-            },
-            _ => on_link.clone(),
-        }
-    }
-
-    /// Links of a vehicle (in attachment order).
-    pub fn links_of(&self, vehicle: usize) -> &[LinkId] {
-        self.vehicle_links
-            .get(vehicle)
-            .map(Vec::as_slice)
-            .unwrap_or(&[])
-    }
-
-    pub fn is_attached(&self, vehicle: usize, link: LinkId) -> bool {
-        self.links_of(vehicle).contains(&link)
     }
 }
 
@@ -212,6 +164,8 @@ pub struct FleetConfig {
     pub record: Option<RecordConfig>,
     /// Stop after this much simulated time.
     pub duration_s: Option<f64>,
+    /// Link cuts and reboots at given simulated times (`--cut`, `--reboot`).
+    pub schedule: Schedule,
 }
 
 impl Default for FleetConfig {
@@ -221,6 +175,7 @@ impl Default for FleetConfig {
             clock: ClockMode::RealTime { speedup: 1.0 },
             record: None,
             duration_s: None,
+            schedule: Schedule::default(),
         }
     }
 }
@@ -237,6 +192,10 @@ pub enum FleetError {
     DuplicateSysid(u8),
     #[error("no vehicle {0}")]
     NoSuchVehicle(usize),
+    #[error("the fault schedule names link {0}, but there is no such link")]
+    NoSuchLink(u16),
+    #[error("the fault schedule reboots system id {0}, but there is no such vehicle")]
+    NoSuchSysid(u8),
     #[error("cannot write {path}: {source}")]
     Record { path: PathBuf, source: io::Error },
     #[error(transparent)]
@@ -344,10 +303,28 @@ impl<V: Vehicle> FleetBuilder<V> {
             Some(r) => Some(Recorder::create(&r.path, r.rate_hz)?),
             None => None,
         };
+        for a in cfg.schedule.actions() {
+            match *a {
+                Action::Cut(control::LinkSel::One(n))
+                | Action::Restore(control::LinkSel::One(n))
+                    if usize::from(n) >= self.links.len() =>
+                {
+                    return Err(FleetError::NoSuchLink(n));
+                }
+                Action::Reboot(id) if !self.vehicles.iter().any(|v| v.sysid() == id) => {
+                    return Err(FleetError::NoSuchSysid(id));
+                }
+                _ => {}
+            }
+        }
         let dt_us = (1e6 / cfg.rate_hz).round().max(1.0) as u64;
+        let n = self.vehicles.len();
         let (control_tx, control_rx) = mpsc::channel(64);
         Ok(Fleet {
             vehicles: self.vehicles,
+            boot_us: vec![0; n],
+            boots: vec![0; n],
+            schedule: cfg.schedule,
             router: self.router,
             links: self.links,
             inbound_rx: self.inbound_rx,
@@ -387,6 +364,12 @@ pub struct FleetSummary {
 /// The running simulation. Build it with [`FleetBuilder`], then [`Fleet::run`] it.
 pub struct Fleet<V: Vehicle> {
     vehicles: Vec<V>,
+    /// Fleet time at which each vehicle last booted: a vehicle runs on its own clock,
+    /// `now_us - boot_us[i]`, which a reboot restarts at 0.
+    boot_us: Vec<u64>,
+    /// Reboots of each vehicle so far (the control port's `status`).
+    boots: Vec<u32>,
+    schedule: Schedule,
     router: Router,
     links: Vec<LinkHandle>,
     inbound_rx: mpsc::Receiver<Inbound>,
@@ -423,18 +406,60 @@ impl<V: Vehicle> Fleet<V> {
 
     /// One physics tick for every vehicle, then telemetry at the new time.
     pub fn tick(&mut self) {
+        while let Some(a) = self.schedule.next_due(self.now_us) {
+            // `build` checked that the schedule names only links and vehicles that exist.
+            if let Err(e) = self.apply(a) {
+                warn!("scheduled fault skipped: {e}");
+            }
+        }
         let dt = self.dt_us as f64 * 1e-6;
         let t0 = self.now_us;
-        for v in &mut self.vehicles {
-            v.step(t0, dt);
+        for (v, boot) in self.vehicles.iter_mut().zip(&self.boot_us) {
+            v.step(t0 - boot, dt);
         }
         self.now_us += self.dt_us;
         self.ticks += 1;
         for i in 0..self.vehicles.len() {
-            self.vehicles[i].poll(self.now_us, &mut self.out);
+            let local = self.now_us - self.boot_us[i];
+            self.vehicles[i].poll(local, &mut self.out);
             self.route_out(i);
         }
         self.record();
+    }
+
+    /// Carry out a scheduled (or control-port) fault; an error names what does not exist.
+    fn apply(&mut self, action: Action) -> Result<(), String> {
+        match action {
+            Action::Cut(sel) | Action::Restore(sel) => {
+                let cut = matches!(action, Action::Cut(_));
+                info!(t_us = self.now_us, ?sel, cut, "link cut/restore");
+                match sel {
+                    control::LinkSel::All => self.links.iter().for_each(|l| l.set_cut(cut)),
+                    control::LinkSel::One(n) => match self.links.get(usize::from(n)) {
+                        Some(l) => l.set_cut(cut),
+                        None => return Err(format!("no link {n}")),
+                    },
+                }
+            }
+            Action::Reboot(sysid) => {
+                let i = self
+                    .vehicles
+                    .iter()
+                    .position(|v| v.sysid() == sysid)
+                    .ok_or_else(|| format!("no vehicle with system id {sysid}"))?;
+                let local = self.now_us - self.boot_us[i];
+                info!(
+                    t_us = self.now_us,
+                    sysid,
+                    uptime_us = local,
+                    "autopilot reboot"
+                );
+                self.vehicles[i].reboot(local);
+                self.boot_us[i] = self.now_us;
+                self.boots[i] += 1;
+            }
+        }
+        Ok(())
     }
 
     /// Handle one received message at the current simulated time.
@@ -445,7 +470,8 @@ impl<V: Vehicle> Fleet<V> {
         }
         for i in targets {
             self.handled += 1;
-            self.vehicles[i].handle(self.now_us, inb.link, inb.sender, &inb.msg, &mut self.out);
+            let local = self.now_us - self.boot_us[i];
+            self.vehicles[i].handle(local, inb.link, inb.sender, &inb.msg, &mut self.out);
             self.route_out(i);
         }
     }
@@ -643,6 +669,13 @@ impl<V: Vehicle> Fleet<V> {
         Ok(())
     }
 
+    fn apply_reply(&mut self, action: Action) -> String {
+        match self.apply(action) {
+            Ok(()) => "ok".to_string(),
+            Err(e) => format!("error: {e}"),
+        }
+    }
+
     /// Apply a control request; true means stop.
     fn on_control(
         &mut self,
@@ -650,24 +683,10 @@ impl<V: Vehicle> Fleet<V> {
         step_target: &mut Option<(u64, oneshot::Sender<String>)>,
     ) -> bool {
         use control::Command;
-        let link = |n: u16| self.links.get(usize::from(n));
         let reply = match req.cmd {
-            Command::Cut(sel) | Command::Restore(sel) => {
-                let cut = matches!(req.cmd, Command::Cut(_));
-                match sel {
-                    control::LinkSel::All => {
-                        self.links.iter().for_each(|l| l.set_cut(cut));
-                        "ok".to_string()
-                    }
-                    control::LinkSel::One(n) => match link(n) {
-                        Some(l) => {
-                            l.set_cut(cut);
-                            "ok".to_string()
-                        }
-                        None => format!("error: no link {n}"),
-                    },
-                }
-            }
+            Command::Cut(sel) => self.apply_reply(Action::Cut(sel)),
+            Command::Restore(sel) => self.apply_reply(Action::Restore(sel)),
+            Command::Reboot(sysid) => self.apply_reply(Action::Reboot(sysid)),
             Command::Status => {
                 let mut s = String::new();
                 for l in &self.links {
@@ -679,10 +698,10 @@ impl<V: Vehicle> Fleet<V> {
                         l.counters()
                     ));
                 }
-                for v in &self.vehicles {
+                for (v, boots) in self.vehicles.iter().zip(&self.boots) {
                     let (p, vel) = (v.truth().pos, v.truth().vel);
                     s.push_str(&format!(
-                        "vehicle {} mode={} armed={} n={:.3} e={:.3} d={:.3} vn={:.3} ve={:.3} vd={:.3} landed={} setpoints={} last_sp_us={}\n",
+                        "vehicle {} mode={} armed={} n={:.3} e={:.3} d={:.3} vn={:.3} ve={:.3} vd={:.3} landed={} setpoints={} last_sp_us={} boots={}\n",
                         v.sysid(),
                         v.mode_name(),
                         u8::from(v.armed()),
@@ -695,7 +714,8 @@ impl<V: Vehicle> Fleet<V> {
                         u8::from(v.truth().landed),
                         v.setpoints_received(),
                         v.last_setpoint_us()
-                            .map_or_else(|| "-".to_string(), |t| t.to_string())
+                            .map_or_else(|| "-".to_string(), |t| t.to_string()),
+                        boots
                     ));
                 }
                 s.push_str(&format!("ok t_us={}", self.now_us));
@@ -727,185 +747,5 @@ async fn sleep_until_opt(t: Option<Instant>) {
     match t {
         Some(t) => tokio::time::sleep_until(t).await,
         None => std::future::pending().await,
-    }
-}
-
-/// Writes `t,sysid,n,e,d,vn,ve,vd,roll,pitch,yaw,mode,armed,landed` rows at a fixed simulated
-/// rate. Positions are NED metres from each vehicle's own home (what its LOCAL_POSITION_NED
-/// reports); angles are radians in the Rz*Ry*Rx convention.
-///
-/// Rows are formatted on the simulation thread and written by a thread of their own: a file
-/// write can block for a long time when the disk is busy, and the physics must not stall for
-/// it (at 10x a 100 ms stall is a second of flight on stale setpoints).
-pub struct Recorder {
-    path: PathBuf,
-    tx: std::sync::mpsc::Sender<RecMsg>,
-    failed: std::sync::Arc<std::sync::Mutex<Option<io::Error>>>,
-    batch: String,
-    period_us: u64,
-    next_us: u64,
-}
-
-enum RecMsg {
-    Rows(String),
-    Flush(std::sync::mpsc::Sender<io::Result<()>>),
-}
-
-pub const TRUTH_HEADER: &str = "t,sysid,n,e,d,vn,ve,vd,roll,pitch,yaw,mode,armed,landed";
-
-impl Recorder {
-    pub fn create(path: &Path, rate_hz: f64) -> Result<Recorder, FleetError> {
-        if !(rate_hz.is_finite() && rate_hz > 0.0) {
-            return Err(FleetError::BadRecordRate(rate_hz));
-        }
-        let err = |source| FleetError::Record {
-            path: path.to_path_buf(),
-            source,
-        };
-        let file = File::create(path).map_err(err)?;
-        let mut out = BufWriter::new(file);
-        writeln!(out, "{TRUTH_HEADER}").map_err(err)?;
-        let (tx, rx) = std::sync::mpsc::channel::<RecMsg>();
-        let failed = std::sync::Arc::new(std::sync::Mutex::new(None::<io::Error>));
-        let failed_w = failed.clone();
-        std::thread::Builder::new()
-            .name("truth".into())
-            .spawn(move || {
-                while let Ok(m) = rx.recv() {
-                    match m {
-                        RecMsg::Rows(rows) => {
-                            if let Err(e) = out.write_all(rows.as_bytes()) {
-                                if let Ok(mut g) = failed_w.lock() {
-                                    g.get_or_insert(e);
-                                }
-                            }
-                        }
-                        RecMsg::Flush(reply) => {
-                            let _ = reply.send(out.flush());
-                        }
-                    }
-                }
-                let _ = out.flush();
-            })
-            .map_err(err)?;
-        Ok(Recorder {
-            path: path.to_path_buf(),
-            tx,
-            failed,
-            batch: String::new(),
-            period_us: (1e6 / rate_hz).round().max(1.0) as u64,
-            next_us: 0,
-        })
-    }
-
-    fn error(&self, source: io::Error) -> FleetError {
-        FleetError::Record {
-            path: self.path.clone(),
-            source,
-        }
-    }
-
-    fn check(&self) -> Result<(), FleetError> {
-        let taken = self.failed.lock().ok().and_then(|mut g| g.take());
-        match taken {
-            Some(e) => Err(self.error(e)),
-            None => Ok(()),
-        }
-    }
-
-    fn send(&mut self, m: RecMsg) -> Result<(), FleetError> {
-        self.tx
-            .send(m)
-            .map_err(|_| self.error(io::Error::other("the truth writer thread stopped")))
-    }
-
-    fn maybe_write<V: Vehicle>(&mut self, now_us: u64, vehicles: &[V]) -> Result<(), FleetError> {
-        if now_us < self.next_us {
-            return Ok(());
-        }
-        self.check()?;
-        while self.next_us <= now_us {
-            self.next_us += self.period_us;
-        }
-        self.batch.clear();
-        for v in vehicles {
-            Self::write_row(&mut self.batch, now_us, v);
-        }
-        let rows = std::mem::take(&mut self.batch);
-        self.send(RecMsg::Rows(rows))
-    }
-
-    fn write_row<V: Vehicle>(out: &mut String, now_us: u64, v: &V) {
-        use std::fmt::Write as _;
-        let s = v.truth();
-        let (roll, pitch, yaw) = s.att.euler_angles();
-        let _ = writeln!(
-            out,
-            "{}.{:06},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{},{},{}",
-            now_us / 1_000_000,
-            now_us % 1_000_000,
-            v.sysid(),
-            s.pos.x,
-            s.pos.y,
-            s.pos.z,
-            s.vel.x,
-            s.vel.y,
-            s.vel.z,
-            roll,
-            pitch,
-            yaw,
-            v.mode_name(),
-            u8::from(v.armed()),
-            u8::from(s.landed)
-        );
-    }
-
-    /// Writes everything recorded so far to the file (waits for the writer thread).
-    pub fn flush(&mut self) -> Result<(), FleetError> {
-        let (tx, rx) = std::sync::mpsc::channel();
-        self.send(RecMsg::Flush(tx))?;
-        match rx.recv() {
-            Ok(r) => r.map_err(|e| self.error(e))?,
-            Err(_) => return Err(self.error(io::Error::other("the truth writer thread stopped"))),
-        }
-        self.check()
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use mavlink::dialects::ardupilotmega::{COMMAND_LONG_DATA, HEARTBEAT_DATA};
-
-    fn cmd(target: u8) -> MavMessage {
-        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            target_system: target,
-            ..Default::default()
-        })
-    }
-
-    #[test]
-    fn routing_by_target_system() {
-        let mut r = Router::new(&[1, 2, 3]);
-        let own = [LinkId(0), LinkId(1), LinkId(2)];
-        for (i, l) in own.iter().enumerate() {
-            r.attach(i, *l);
-        }
-        let shared = LinkId(3);
-        for i in 0..3 {
-            r.attach(i, shared);
-        }
-        assert_eq!(r.inbound_targets(shared, &cmd(2)), vec![1]);
-        assert_eq!(r.inbound_targets(shared, &cmd(0)), vec![0, 1, 2]);
-        assert_eq!(
-            r.inbound_targets(shared, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())),
-            vec![0, 1, 2]
-        );
-        // A vehicle's own link does not carry commands for another vehicle.
-        assert!(r.inbound_targets(own[0], &cmd(2)).is_empty());
-        assert_eq!(r.inbound_targets(own[0], &cmd(1)), vec![0]);
-        assert_eq!(r.inbound_targets(own[0], &cmd(0)), vec![0]);
-        assert!(r.inbound_targets(LinkId(9), &cmd(0)).is_empty());
-        assert_eq!(r.links_of(1), &[LinkId(1), shared]);
     }
 }

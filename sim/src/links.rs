@@ -19,8 +19,9 @@
 //! Port 0 binds an OS-chosen port; [`LinkHandle::local_addr`] says which.
 //!
 //! Options after the address, comma-separated, override the global fault flags for that link:
-//! `loss=P`, `dup=P`, `corrupt=P` (probabilities per frame) and `delay=MS` (milliseconds, wall
-//! clock). Loss and delay act in both directions, duplication on both, corruption (one flipped
+//! `loss=P`, `dup=P`, `corrupt=P` (probabilities per frame), `delay=MS` (milliseconds, wall
+//! clock) and `jitter=MS` (up to that much more, uniform per frame or sent batch, order kept).
+//! Loss and delay act in both directions, duplication on both, corruption (one flipped
 //! bit, caught by the receiver's CRC) on what the simulator sends. A link can also be cut and
 //! restored at run time ([`LinkHandle::set_cut`], driven by the control port): while cut it
 //! neither delivers nor sends anything, like a radio out of range, but keeps its sockets.
@@ -36,8 +37,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, UdpSocket};
 use tokio::sync::mpsc;
@@ -48,6 +47,12 @@ use crate::mavio::{
     CounterSnapshot, Decoder, Encoder, Frame, LinkCounters, MavMessage, SimSigning,
 };
 use crate::protocol::LinkId;
+
+mod faults;
+mod pty;
+
+pub use faults::{parse_delay_ms, FaultConfig, FaultOverrides};
+use faults::{parse_prob, Faults};
 
 /// Outgoing frames waiting per link before new ones are dropped (a dead or slow peer must not
 /// stall the simulation).
@@ -85,7 +90,7 @@ pub enum SpecError {
     UnknownKind(String),
     #[error("bad address {0:?} (expected IP:PORT, e.g. 127.0.0.1:14550)")]
     BadAddress(String),
-    #[error("bad link option {0:?} (expected loss=P, dup=P, corrupt=P, delay=MS or, for udpout, from=IP:PORT)")]
+    #[error("bad link option {0:?} (expected loss=P, dup=P, corrupt=P, delay=MS, jitter=MS or, for udpout, from=IP:PORT)")]
     BadOption(String),
     #[error("{name} must be a probability in [0, 1], got {value}")]
     BadProbability { name: &'static str, value: String },
@@ -102,58 +107,6 @@ pub enum LinkError {
     Pty(String),
     #[error("cannot create symlink {path}: {reason}")]
     Symlink { path: PathBuf, reason: String },
-}
-
-/// Fault injection settings of one link.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct FaultConfig {
-    /// Probability that a frame is lost (each direction).
-    pub loss: f64,
-    /// Extra latency (each direction), wall clock.
-    pub delay: Duration,
-    /// Probability that a frame is delivered twice.
-    pub dup: f64,
-    /// Probability that a sent frame has one bit flipped.
-    pub corrupt: f64,
-}
-
-impl FaultConfig {
-    /// Check that the probabilities are probabilities.
-    pub fn validate(&self) -> Result<(), SpecError> {
-        for (name, v) in [
-            ("loss", self.loss),
-            ("dup", self.dup),
-            ("corrupt", self.corrupt),
-        ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(SpecError::BadProbability {
-                    name,
-                    value: v.to_string(),
-                });
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Per-link fault overrides given in a spec; unset fields fall back to the global flags.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct FaultOverrides {
-    pub loss: Option<f64>,
-    pub delay: Option<Duration>,
-    pub dup: Option<f64>,
-    pub corrupt: Option<f64>,
-}
-
-impl FaultOverrides {
-    pub fn over(&self, global: FaultConfig) -> FaultConfig {
-        FaultConfig {
-            loss: self.loss.unwrap_or(global.loss),
-            delay: self.delay.unwrap_or(global.delay),
-            dup: self.dup.unwrap_or(global.dup),
-            corrupt: self.corrupt.unwrap_or(global.corrupt),
-        }
-    }
 }
 
 /// Which transport, and where.
@@ -192,24 +145,6 @@ fn parse_addr(s: &str) -> Result<SocketAddr, SpecError> {
     s2.parse().map_err(|_| SpecError::BadAddress(s.to_string()))
 }
 
-fn parse_prob(name: &'static str, v: &str) -> Result<f64, SpecError> {
-    match v.parse::<f64>() {
-        Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
-        _ => Err(SpecError::BadProbability {
-            name,
-            value: v.to_string(),
-        }),
-    }
-}
-
-/// Milliseconds (fractions allowed) to a duration.
-pub fn parse_delay_ms(v: &str) -> Result<Duration, SpecError> {
-    match v.parse::<f64>() {
-        Ok(ms) if ms.is_finite() && ms >= 0.0 => Ok(Duration::from_secs_f64(ms / 1000.0)),
-        _ => Err(SpecError::BadDelay(v.to_string())),
-    }
-}
-
 impl FromStr for EndpointSpec {
     type Err = SpecError;
 
@@ -227,6 +162,7 @@ impl FromStr for EndpointSpec {
                 "dup" => faults.dup = Some(parse_prob("dup", v.trim())?),
                 "corrupt" => faults.corrupt = Some(parse_prob("corrupt", v.trim())?),
                 "delay" => faults.delay = Some(parse_delay_ms(v.trim())?),
+                "jitter" => faults.jitter = Some(parse_delay_ms(v.trim())?),
                 "from" => from = Some(parse_addr(v.trim())?),
                 _ => return Err(SpecError::BadOption(opt.to_string())),
             }
@@ -337,7 +273,11 @@ impl LinkHandle {
 
     /// Queue a frame; a full queue or a finished task drops it (counted).
     pub fn send(&self, frame: OutFrame) {
-        if self.tx.try_send(frame).is_err() {
+        // A cut loses what the vehicle sends while it lasts, in simulated time: checked here,
+        // not only when the link task gets to the frame (in lockstep it may run far behind).
+        // SETUP_SIGNING is no frame on the wire but the key for every link: it always goes.
+        let key = matches!(frame.msg, MavMessage::SETUP_SIGNING(_));
+        if (self.is_cut() && !key) || self.tx.try_send(frame).is_err() {
             self.counters.add_dropped(1);
         }
     }
@@ -487,46 +427,6 @@ fn make_symlink(target: &Path, link: &Path) -> Result<(), LinkError> {
     std::os::unix::fs::symlink(target, link).map_err(|e| err(e.to_string()))
 }
 
-/// Seeded fault draws.
-#[derive(Debug)]
-struct Faults {
-    cfg: FaultConfig,
-    rng: ChaCha8Rng,
-}
-
-impl Faults {
-    fn new(cfg: FaultConfig, seed: u64, id: LinkId) -> Faults {
-        let mix = seed ^ (u64::from(id.0) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        Faults {
-            cfg,
-            rng: ChaCha8Rng::seed_from_u64(mix),
-        }
-    }
-
-    fn draw(&mut self, p: f64) -> bool {
-        p > 0.0 && (p >= 1.0 || self.rng.gen::<f64>() < p)
-    }
-
-    fn lose(&mut self) -> bool {
-        self.draw(self.cfg.loss)
-    }
-
-    fn dup(&mut self) -> bool {
-        self.draw(self.cfg.dup)
-    }
-
-    /// Flip one bit of `frame` with the corruption probability; true if it did.
-    fn corrupt(&mut self, frame: &mut [u8]) -> bool {
-        if frame.is_empty() || !self.draw(self.cfg.corrupt) {
-            return false;
-        }
-        let i = self.rng.gen_range(0..frame.len());
-        let bit = self.rng.gen_range(0..8);
-        frame[i] ^= 1 << bit;
-        true
-    }
-}
-
 /// Encoded frames ready for the transport; `ends` marks frame boundaries in `bytes`.
 #[derive(Debug, Default)]
 struct Batch {
@@ -600,11 +500,11 @@ impl Core {
         };
         let copies = if self.faults.dup() { 2 } else { 1 };
         for _ in 0..copies {
-            if self.faults.cfg.delay.is_zero() {
-                self.deliver(inb.clone());
+            if self.faults.cfg.delays() {
+                let due = due_after(&self.rx_delayed, self.faults.latency());
+                self.rx_delayed.push_back((due, inb.clone()));
             } else {
-                self.rx_delayed
-                    .push_back((Instant::now() + self.faults.cfg.delay, inb.clone()));
+                self.deliver(inb.clone());
             }
         }
     }
@@ -646,12 +546,12 @@ impl Core {
         if batch.ends.is_empty() {
             return None;
         }
-        if self.faults.cfg.delay.is_zero() {
-            Some(batch)
-        } else {
-            self.tx_delayed
-                .push_back((Instant::now() + self.faults.cfg.delay, batch));
+        if self.faults.cfg.delays() {
+            let due = due_after(&self.tx_delayed, self.faults.latency());
+            self.tx_delayed.push_back((due, batch));
             None
+        } else {
+            Some(batch)
         }
     }
 
@@ -689,6 +589,13 @@ impl Core {
         }
         out
     }
+}
+
+/// When an item delayed by `latency` now falls due: never before the one queued ahead of it,
+/// so that jitter keeps the order of the frames.
+fn due_after<T>(queue: &VecDeque<(Instant, T)>, latency: Duration) -> Instant {
+    let due = Instant::now() + latency;
+    queue.back().map_or(due, |(last, _)| due.max(*last))
 }
 
 async fn sleep_until_opt(t: Option<Instant>) {
@@ -948,135 +855,6 @@ impl Transport for Tcp {
     }
 }
 
-mod pty {
-    //! The pseudo-terminal endpoint.
-    use super::*;
-    use nix::fcntl::{fcntl, FcntlArg, OFlag};
-    use nix::pty::{grantpt, posix_openpt, ptsname_r, unlockpt, PtyMaster};
-    use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
-    use std::io::{Read, Write};
-    use std::os::unix::fs::OpenOptionsExt;
-    use tokio::io::unix::AsyncFd;
-
-    pub(super) struct Pty {
-        master: PtyMaster,
-        /// Held open so that the terminal lives while clients come and go.
-        slave: std::fs::File,
-        path: PathBuf,
-    }
-
-    impl Pty {
-        pub(super) fn open() -> Result<Pty, LinkError> {
-            let e = |what: &str, err: nix::Error| LinkError::Pty(format!("{what}: {err}"));
-            let master =
-                posix_openpt(OFlag::O_RDWR | OFlag::O_NOCTTY).map_err(|x| e("posix_openpt", x))?;
-            grantpt(&master).map_err(|x| e("grantpt", x))?;
-            unlockpt(&master).map_err(|x| e("unlockpt", x))?;
-            let name = ptsname_r(&master).map_err(|x| e("ptsname", x))?;
-            let slave = std::fs::OpenOptions::new()
-                .read(true)
-                .write(true)
-                .custom_flags(libc_o_noctty())
-                .open(&name)
-                .map_err(|x| LinkError::Pty(format!("open {name}: {x}")))?;
-            let mut tio = tcgetattr(&slave).map_err(|x| e("tcgetattr", x))?;
-            cfmakeraw(&mut tio);
-            tcsetattr(&slave, SetArg::TCSANOW, &tio).map_err(|x| e("tcsetattr", x))?;
-            let flags = fcntl(master.as_raw_fd(), FcntlArg::F_GETFL).map_err(|x| e("fcntl", x))?;
-            fcntl(
-                master.as_raw_fd(),
-                FcntlArg::F_SETFL(OFlag::from_bits_retain(flags) | OFlag::O_NONBLOCK),
-            )
-            .map_err(|x| e("fcntl", x))?;
-            Ok(Pty {
-                master,
-                slave,
-                path: PathBuf::from(name),
-            })
-        }
-
-        pub(super) fn slave_path(&self) -> &Path {
-            &self.path
-        }
-    }
-
-    fn libc_o_noctty() -> i32 {
-        OFlag::O_NOCTTY.bits()
-    }
-
-    /// The open terminal as a transport: what is sent waits in `out` until the master is
-    /// writable (nobody reading the slave must not block the link).
-    pub(super) struct PtyLink {
-        fd: AsyncFd<PtyMaster>,
-        /// Held open so that the terminal lives while clients come and go.
-        _slave: std::fs::File,
-        decoder: Decoder,
-        buf: Vec<u8>,
-        out: VecDeque<u8>,
-    }
-
-    impl PtyLink {
-        pub(super) fn new(pty: Pty) -> Result<PtyLink, LinkError> {
-            let Pty { master, slave, .. } = pty;
-            // SAFETY: the PtyMaster owns its descriptor and moves into the AsyncFd, so the
-            // descriptor stays open and unchanged for the AsyncFd's whole life.
-            let fd = unsafe { AsyncFd::register(master) }
-                .map_err(|err| LinkError::Pty(format!("pty cannot be polled: {err}")))?;
-            Ok(PtyLink {
-                fd,
-                _slave: slave,
-                decoder: Decoder::new(),
-                buf: vec![0u8; 16384],
-                out: VecDeque::new(),
-            })
-        }
-    }
-
-    impl Transport for PtyLink {
-        async fn event(&mut self, core: &mut Core) {
-            tokio::select! {
-                r = self.fd.readable() => {
-                    if let Ok(mut guard) = r {
-                        let buf = &mut self.buf;
-                        match guard.try_io(|inner| inner.get_ref().read(buf)) {
-                            Ok(Ok(n)) if n > 0 => core.on_rx(&mut self.decoder, &self.buf[..n], false),
-                            Ok(Ok(_)) => {}
-                            Ok(Err(err)) => {
-                                // EIO while no client holds the slave on some kernels: wait.
-                                debug!(link = core.id.0, "pty read: {err}");
-                                tokio::time::sleep(Duration::from_millis(20)).await;
-                            }
-                            Err(_would_block) => {}
-                        }
-                    }
-                }
-                w = self.fd.writable(), if !self.out.is_empty() => {
-                    if let Ok(mut guard) = w {
-                        let (a, _) = self.out.as_slices();
-                        match guard.try_io(|inner| inner.get_ref().write(a)) {
-                            Ok(Ok(n)) => { self.out.drain(..n); }
-                            Ok(Err(err)) => {
-                                debug!(link = core.id.0, "pty write: {err}");
-                                tokio::time::sleep(Duration::from_millis(20)).await;
-                            }
-                            Err(_would_block) => {}
-                        }
-                    }
-                }
-            }
-        }
-
-        async fn send(&mut self, core: &mut Core, batch: Batch) {
-            if self.out.len() + batch.bytes.len() > PTY_PENDING_MAX {
-                core.counters.add_dropped(batch.frames());
-                return;
-            }
-            core.counters.add_tx(batch.frames(), batch.bytes.len());
-            self.out.extend(batch.bytes.iter());
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1162,6 +940,7 @@ mod tests {
         let g = FaultConfig {
             loss: 0.1,
             delay: Duration::from_millis(5),
+            jitter: Duration::ZERO,
             dup: 0.2,
             corrupt: 0.3,
         };

@@ -24,6 +24,7 @@ use clap::{Parser, ValueEnum};
 use nalgebra::Vector3;
 use tracing::info;
 
+use hyperpatrol_sim::fleet::schedule::{CutSpec, RebootSpec, Schedule};
 use hyperpatrol_sim::fleet::{self, ClockMode, FleetBuilder, FleetConfig, RecordConfig, Scope};
 use hyperpatrol_sim::links::{parse_delay_ms, EndpointKind, EndpointSpec, FaultConfig};
 use hyperpatrol_sim::mavio::{SigningKey, SimSigning};
@@ -137,6 +138,17 @@ struct Cli {
     /// Probability that a sent frame has a bit flipped.
     #[arg(long, default_value_t = 0.0)]
     corrupt: f64,
+    /// Up to this much more latency on every link, milliseconds, uniform per frame (order kept).
+    #[arg(long, default_value = "0", value_parser = parse_delay_ms)]
+    jitter: Duration,
+    /// Cut a link at START simulated seconds for SECONDS, then restore it (repeatable):
+    /// LINK@START+SECONDS, LINK = the link number of the readiness lines or `all`.
+    #[arg(long = "cut", value_name = "LINK@START+SECONDS")]
+    cuts: Vec<CutSpec>,
+    /// Reboot a vehicle's autopilot at this simulated time (repeatable): SYSID@SECONDS. It
+    /// comes back disarmed on the ground at home, `time_boot_ms` from 0, boot sequence again.
+    #[arg(long = "reboot", value_name = "SYSID@SECONDS")]
+    reboots: Vec<RebootSpec>,
     /// Steady wind N,E,D in m/s.
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     wind: Option<[f64; 3]>,
@@ -333,6 +345,7 @@ async fn run(cli: Cli) -> Result<()> {
     let faults = FaultConfig {
         loss: cli.loss,
         delay: cli.delay,
+        jitter: cli.jitter,
         dup: cli.dup,
         corrupt: cli.corrupt,
     };
@@ -448,6 +461,7 @@ async fn run(cli: Cli) -> Result<()> {
             rate_hz: cli.record_rate,
         }),
         duration_s: cli.duration,
+        schedule: Schedule::new(&cli.cuts, &cli.reboots),
     })?;
     if let Some(c) = &cli.control {
         let bind = match c.parse::<EndpointSpec>() {

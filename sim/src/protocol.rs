@@ -115,6 +115,8 @@ pub struct Outgoing {
 /// One simulated vehicle: flight stack + MAVLink protocol state.
 #[derive(Debug, Clone)]
 pub struct SimVehicle {
+    /// What it was built from: a reboot builds it again.
+    cfg: VehicleConfig,
     sysid: u8,
     flavor: Flavor,
     stream_by_default: bool,
@@ -151,8 +153,8 @@ impl SimVehicle {
         let ap = Autopilot::new(&AutopilotConfig {
             sysid: cfg.sysid,
             flavor: cfg.flavor,
-            model: cfg.model,
-            env: cfg.env,
+            model: cfg.model.clone(),
+            env: cfg.env.clone(),
             seed: cfg.seed,
             home: GeoPoint {
                 lat_deg: cfg.home_lat_deg,
@@ -163,6 +165,7 @@ impl SimVehicle {
             strict_px4_offboard: cfg.strict_px4_offboard,
         });
         SimVehicle {
+            cfg: cfg.clone(),
             sysid: cfg.sysid,
             flavor: cfg.flavor,
             stream_by_default: cfg.stream_by_default,
@@ -177,6 +180,26 @@ impl SimVehicle {
 
     pub fn sysid(&self) -> u8 {
         self.sysid
+    }
+
+    /// Restart the autopilot `now_us` after its boot, as a watchdog reset or a power cycle
+    /// does: it comes back disarmed on the ground at home, in the boot mode, with its boot
+    /// sequence (GPS, EKF, pre-arm) to run again, its clock (`time_boot_ms`) counting from 0
+    /// again, no mission and default stream rates. What the flight controller keeps in its
+    /// EEPROM survives: the parameters. The caller restarts this vehicle's time at 0.
+    pub fn reboot(&mut self, now_us: u64) {
+        let params: Vec<(&'static str, f64)> =
+            self.ap.params().iter().map(|p| (p.name, p.value)).collect();
+        let links: Vec<LinkId> = self.links().collect();
+        let mut cfg = self.cfg.clone();
+        cfg.unix_time_at_boot_us = self.unix_time_at_boot_us.saturating_add(now_us);
+        *self = SimVehicle::new(cfg);
+        for (name, value) in params {
+            self.ap.set_param(name, value);
+        }
+        for l in links {
+            self.attach_link(l);
+        }
     }
 
     pub fn flavor(&self) -> Flavor {

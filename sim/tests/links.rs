@@ -96,6 +96,9 @@ impl Vehicle for Fake {
             });
         }
     }
+    fn reboot(&mut self, _now_us: u64) {
+        self.next_hb_us = 0;
+    }
     fn truth(&self) -> &BodyState {
         &self.state
     }

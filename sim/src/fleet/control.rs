@@ -4,9 +4,13 @@
 //! Commands, one per line; every reply ends with a line starting `ok` or `error:`:
 //! - `cut N` / `restore N` (N = link number from the readiness lines, or `all`): the link stops
 //!   (or resumes) carrying frames in both directions, keeping its sockets and clients.
+//! - `reboot SYSID`: the vehicle's autopilot restarts (`time_boot_ms` from 0, disarmed on the
+//!   ground at home, boot sequence again, parameters kept), as `--reboot SYSID@T` does on a
+//!   timetable.
 //! - `status`: one `link ...` line per link (cut flag and counters), one `vehicle ...` line per
 //!   vehicle (mode, armed, NED truth, landed, `setpoints=N` received so far in any mode and
-//!   `last_sp_us=T` of the newest, `-` before the first), then `ok t_us=T`.
+//!   `last_sp_us=T` of the newest, `-` before the first, both since the vehicle's last boot;
+//!   `boots=N` reboots so far), then `ok t_us=T`.
 //! - `time`: `ok t_us=T` (simulated microseconds).
 //! - `step S` (only with `--lockstep`): advance S simulated seconds, reply when done.
 //! - `quit`: stop the simulator cleanly (flushes the truth file).
@@ -31,6 +35,7 @@ pub enum LinkSel {
 pub enum Command {
     Cut(LinkSel),
     Restore(LinkSel),
+    Reboot(u8),
     Status,
     Time,
     Step(f64),
@@ -58,6 +63,11 @@ pub fn parse(line: &str) -> Result<Command, String> {
     match (word, arg) {
         ("cut", a) => Ok(Command::Cut(sel(a)?)),
         ("restore", a) => Ok(Command::Restore(sel(a)?)),
+        ("reboot", Some(n)) => match n.parse::<u8>() {
+            Ok(id) if id > 0 => Ok(Command::Reboot(id)),
+            _ => Err(format!("bad system id {n:?}")),
+        },
+        ("reboot", None) => Err("reboot needs a system id".to_string()),
         ("status", None) => Ok(Command::Status),
         ("time", None) => Ok(Command::Time),
         ("quit", None) => Ok(Command::Quit),
@@ -68,7 +78,7 @@ pub fn parse(line: &str) -> Result<Command, String> {
         ("step", None) => Err("step needs a number of seconds".to_string()),
         ("", _) => Err("empty command".to_string()),
         _ => Err(format!(
-            "unknown command {line:?} (cut N, restore N, status, time, step S, quit)"
+            "unknown command {line:?} (cut N, restore N, reboot SYSID, status, time, step S, quit)"
         )),
     }
 }
@@ -129,6 +139,9 @@ mod tests {
         assert_eq!(parse(" restore all "), Ok(Command::Restore(LinkSel::All)));
         assert_eq!(parse("step 0.5"), Ok(Command::Step(0.5)));
         assert_eq!(parse("status"), Ok(Command::Status));
+        assert_eq!(parse("reboot 2"), Ok(Command::Reboot(2)));
+        assert!(parse("reboot 0").is_err());
+        assert!(parse("reboot").is_err());
         assert!(parse("cut").is_err());
         assert!(parse("cut x").is_err());
         assert!(parse("step -1").is_err());
