@@ -1,0 +1,543 @@
+"""The fault matrix (docs/faults.md): one patrol per row through the daemon, with the
+simulator's fault injection (loss, delay with jitter, duplication, corruption, link cuts,
+autopilot reboots) or a hostile peer (a lossy GCS link, a GCS flood, a second GCS, one
+vehicle on two links). Each row checks the outcome (the patrol completes, or the vehicle
+ends in the documented safe state), the report's figures (tracking error, stations, fence)
+and the logs (every setpoint sent is in traffic.tlog and in the flight CSV, one for one).
+
+The short form (CI) flies tests/python/missions/fault_short.toml (half a lap) on ArduPilot.
+The long form (`HYPERPATROL_FAULT_LONG=1`, scripts/fault-matrix.sh) adds the 60 s cut, the
+full lap and PX4. Every row prints a `ROW ...` line with its figures (`pytest -s`): those
+lines are the table of docs/faults.md.
+
+Delays are wall clock in the simulator; they are given here in vehicle (simulated) time and
+divided by the speedup, so that "200 ms" is 200 ms of the vehicle's flight at any speedup.
+"""
+
+import json
+import math
+import os
+import random
+import re
+import socket
+import threading
+import time
+from collections import Counter
+
+import pytest
+from pymavlink import mavutil
+
+from conftest import GUARD_S, sim_time_s, wait_for
+from daemon_fixtures import (
+    DAEMON_SYSID,
+    MISSIONS,
+    SPEEDUP,
+    Collector,
+    daemon_command,
+    pos,
+    read_flight_log,
+    run_hyperpatrol,
+    sim_vehicles,
+    sp,
+    statustext,
+    tlog_messages,
+    wait_rows,
+)
+
+M = mavutil.mavlink
+SHORT = MISSIONS / "fault_short.toml"
+FULL = MISSIONS / "ring1.toml"
+LONG = bool(os.environ.get("HYPERPATROL_FAULT_LONG"))
+long_only = pytest.mark.skipif(not LONG, reason="long form: HYPERPATROL_FAULT_LONG=1 "
+                                                "(scripts/fault-matrix.sh)")
+
+
+def needs_lead(why):
+    """A row that shows the daemon doing the wrong thing: it fails today, so CI skips it
+    (it would also cost its guard time); scripts/fault-matrix.sh runs it."""
+    return pytest.mark.skipif(not LONG, reason=f"needs lead: {why}")
+# Boot the autopilots in 5 simulated seconds instead of 24 (the boot is tested elsewhere).
+FAST_BOOT = ("--boot-time", "5")
+# Wall-clock guard for one patrol of the short mission at SPEEDUP (never a timing assertion).
+FLIGHT_GUARD_S = 240.0
+# The safe states a vehicle may end in when the patrol cannot complete.
+SAFE_END = {"Done", "Ending(hold)", "LinkLost", "PilotOverride", "Interrupted", "Paused(tracking)"}
+
+
+def flavors():
+    return ["ardupilot", "px4"] if LONG else ["ardupilot"]
+
+
+def wall_ms(sim_ms):
+    """Vehicle-time milliseconds as the simulator's wall-clock delay flag at SPEEDUP."""
+    return f"{sim_ms / SPEEDUP:g}"
+
+
+# ------------------------------------------------------------------------- the checks
+
+
+def setpoints_in_tlog(tlog, sysid):
+    return [(t, m) for t, m in tlog_messages(tlog)
+            if m.get_type().startswith("SET_POSITION_TARGET") and m.target_system == sysid]
+
+
+def report(log_dir):
+    r = run_hyperpatrol("report", log_dir, "--json", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def check_logs(log_dir, sysid=1):
+    """Every setpoint sent is in the tlog and has its row in the CSV: the same count and the
+    same vehicle times, one for one. Returns (rows, tlog setpoints)."""
+    rows = read_flight_log(log_dir / f"vehicle-{sysid}.csv")
+    sps = setpoints_in_tlog(log_dir / "traffic.tlog", sysid)
+    assert len(sps) == len(rows), f"tlog {len(sps)} setpoints, CSV {len(rows)} rows"
+    tlog_ms = Counter(m.time_boot_ms for _, m in sps)
+    csv_ms = Counter(int(r["time_boot_ms"]) for r in rows)
+    # The CSV rounds vehicle time to ms, the message truncates it: match within 1 ms.
+    missing = [t for t in csv_ms if not any(tlog_ms.get(t + d) for d in (-1, 0, 1))]
+    assert not missing, f"{len(missing)} CSV rows without their tlog setpoint: {missing[:5]}"
+    return rows, sps
+
+
+def periods_ms(sps):
+    """(median vehicle-time period, median and p99 of the wall-clock period) of the tlog's
+    setpoints, ms. At SPEEDUP 5 the 20 Hz stream is 50 ms of vehicle time, 10 ms of wall."""
+    boot = sorted(m.time_boot_ms for _, m in sps)
+    steps = sorted(b - a for a, b in zip(boot, boot[1:]))
+    wall = sorted((b - a) * 1000 for (a, _), (b, _) in zip(sps, sps[1:]))
+    return steps[len(steps) // 2], wall[len(wall) // 2], wall[int(len(wall) * 0.99)]
+
+
+def summarize(name, p, rows, sps, extra=""):
+    """Print the row's figures and return the report of the run."""
+    rep = report(p.log_dir)
+    v = rep["vehicles"][0]
+    tr = v["tracking"] or {}
+    med, wmed, p99 = periods_ms(sps) if len(sps) > 2 else (math.nan, math.nan, math.nan)
+    states = [r["state"] for r in rows]
+    runs = [s for k, s in enumerate(states) if k == 0 or states[k - 1] != s]
+    print(f"\nROW {name}: end={runs[-1] if runs else '-'} states={'>'.join(runs)} "
+          f"tracking_rms={tr.get('rms', math.nan):.3f} tracking_max={tr.get('max', math.nan):.3f} "
+          f"stations={v['stations_visited']}/{v['steps']} "
+          f"fence_out={rep['fleet']['setpoints_outside_fence']}+{v['positions_outside_fence']} "
+          f"setpoints={len(sps)} rows={len(rows)} period_med_ms={med} wall_med_ms={wmed:.1f} wall_p99_ms={p99:.1f} "
+          f"{extra}")
+    assert rep["fleet"]["setpoints_outside_fence"] == 0
+    assert v["positions_outside_fence"] == 0
+    return rep
+
+
+class NeverStarted(Exception):
+    """The daemon did not get the vehicle flying within the start guard."""
+
+    def __init__(self, p):
+        super().__init__("never started")
+        self.p = p
+
+
+def fly(patrol, sim_args=(), flavor="ardupilot", mission=SHORT, during=None,
+        start_guard=FLIGHT_GUARD_S, **kw):
+    """Start a patrol that exits when done; run `during(p)` once it patrols; wait for the
+    daemon to exit (or stop it if `during` returns "stop"). Returns (p, rows, tlog setpoints).
+    Raises NeverStarted (daemon stopped) if no patrol began within `start_guard` s."""
+    p = patrol(mission, vehicles=1, flavor=flavor, autostart=True, exit_when_done=True,
+               sim_args=(*FAST_BOOT, *sim_args), **kw)
+    try:
+        wait_rows(p.log_dir / "vehicle-1.csv", lambda r: r["state"] == "Patrol", n=5,
+                  what="patrolling", timeout=start_guard)
+    except AssertionError:
+        if start_guard >= FLIGHT_GUARD_S:
+            raise
+        raise NeverStarted(p) from None
+    what = during(p) if during else None
+    if what == "stop":
+        p.daemon.stop()
+    else:
+        try:
+            p.daemon.wait_exit(timeout=FLIGHT_GUARD_S)
+        except Exception:
+            p.daemon.stop()
+            raise
+    rows, sps = check_logs(p.log_dir)
+    return p, rows, sps
+
+
+def assert_completed(rows, rep):
+    v = rep["vehicles"][0]
+    # The last setpoint is the end action's (hold); `Done` sends none.
+    assert rows[-1]["state"] in ("Ending(hold)", "Done"), [rows[-1]["state"]]
+    assert v["stations_visited"] >= v["steps"] // 2, (v["stations_visited"], v["steps"])
+
+
+# ------------------------------------------------------------------------------ rows
+
+
+@pytest.mark.parametrize("flavor", flavors())
+def test_baseline_no_fault(patrol, flavor):
+    p, rows, sps = fly(patrol, flavor=flavor)
+    rep = summarize(f"baseline {flavor}", p, rows, sps)
+    assert_completed(rows, rep)
+
+
+@pytest.mark.parametrize("loss", [0.05, 0.20, 0.50])
+@pytest.mark.parametrize("flavor", flavors())
+def test_loss_on_the_vehicle_link(patrol, flavor, loss):
+    """Frames lost in both directions on the vehicle link. Up to 20 % the patrol completes;
+    at 50 % it completes or the vehicle ends in a safe state (the link-loss timeout may fire
+    on a run of lost heartbeats)."""
+    try:
+        p, rows, sps = fly(patrol, sim_args=("--loss", loss), flavor=flavor,
+                           start_guard=FLIGHT_GUARD_S if loss <= 0.2 else 60.0)
+    except NeverStarted as e:
+        # Also safe: the vehicle never left the ground. (Seen at 50 %: the daemon waited in
+        # Discovering; a readiness message it needs had been lost.)
+        v = sim_vehicles(e.p.sim)[1]
+        e.p.daemon.stop()
+        print(f"\nROW loss {loss:.0%} vehicle link {flavor}: never started within 60 s; "
+              f"sim armed={v['armed']:.0f} landed={v['landed']:.0f} mode={v['mode']}")
+        assert loss > 0.2 and v["armed"] == 0 and v["landed"] == 1, v
+        return
+    rep = summarize(f"loss {loss:.0%} vehicle link {flavor}", p, rows, sps)
+    if loss <= 0.2:
+        assert_completed(rows, rep)
+    else:
+        assert rows[-1]["state"] in SAFE_END, rows[-1]["state"]
+
+
+class LossyUdpProxy:
+    """A GCS link that loses datagrams: GCS <-> proxy <-> the daemon's `--gcs udpin:`."""
+
+    def __init__(self, target, loss, seed=1):
+        self.target = target
+        self.loss = loss
+        self.rng = random.Random(seed)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.client = None
+        self.passed = self.dropped = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            try:
+                data, src = self.sock.recvfrom(65536)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            if src == self.target:
+                dest = self.client
+            else:
+                self.client, dest = src, self.target
+            if dest is None:
+                continue
+            if self.rng.random() < self.loss:
+                self.dropped += 1
+                continue
+            self.passed += 1
+            self.sock.sendto(data, dest)
+
+    def close(self):
+        self._stop.set()
+        self._t.join(timeout=2)
+        self.sock.close()
+
+
+def retry_command(m, col, command, *params, tries=20):
+    """COMMAND_LONG to the daemon, resent on a lost ACK as a GCS does; (ack, attempts)."""
+    for n in range(1, tries + 1):
+        try:
+            return daemon_command(m, col, command, *params, timeout=1.0), n
+        except AssertionError:
+            continue
+    raise AssertionError(f"no ACK for {command} in {tries} tries")
+
+
+@pytest.mark.parametrize("loss", [0.05, 0.20, 0.50])
+def test_loss_on_the_gcs_link_only(patrol, loss):
+    """The GCS link loses frames both ways; the vehicle link is clean. The GCS starts the
+    patrol (resending on a lost ACK) and sees the vehicle; the patrol itself is unaffected."""
+    p = patrol(SHORT, vehicles=1, exit_when_done=True, sim_args=FAST_BOOT,
+               gcs=("udpin:127.0.0.1:0",))
+    _, _, host, port = p.daemon.endpoints("gcs")[0]
+    proxy = LossyUdpProxy((host, port), loss)
+    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{proxy.port}", source_system=255,
+                                   source_component=0)
+    col = Collector(m)
+    try:
+        # The GCS says hello once a second (the proxy and the daemon learn its address from
+        # it, and it may be lost) until the vehicle's heartbeat comes through the daemon.
+        def vehicle_heard():
+            m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            try:
+                return col.wait("HEARTBEAT", lambda h: h.get_srcSystem() == 1, timeout=1.0)
+            except AssertionError:
+                return None
+        wait_for(vehicle_heard, "the vehicle's heartbeat through the lossy GCS link")
+        deadline = time.monotonic() + FLIGHT_GUARD_S
+        attempts = 0
+        while True:
+            ack, n = retry_command(m, col, M.MAV_CMD_MISSION_START, 0)
+            attempts += n
+            if ack.result == M.MAV_RESULT_ACCEPTED:
+                break
+            assert time.monotonic() < deadline, "start never accepted"
+            time.sleep(0.5)
+        p.daemon.wait_exit(timeout=FLIGHT_GUARD_S)
+    finally:
+        col.close()
+        proxy.close()
+    rows, sps = check_logs(p.log_dir)
+    rep = summarize(f"loss {loss:.0%} GCS link only", p, rows, sps,
+                    f"start_attempts={attempts} gcs_dropped={proxy.dropped}/"
+                    f"{proxy.dropped + proxy.passed}")
+    assert_completed(rows, rep)
+    assert proxy.dropped > 0
+
+
+@pytest.mark.parametrize("flavor", flavors())
+def test_delay_200ms_with_jitter(patrol, flavor):
+    """200 ms (vehicle time) each way plus up to 50 ms jitter: the patrol completes; the
+    daemon flies on the vehicle's clock, so the setpoint period stays 50 ms."""
+    p, rows, sps = fly(patrol, flavor=flavor,
+                       sim_args=("--delay", wall_ms(200), "--jitter", wall_ms(50)))
+    rep = summarize(f"delay 200+50 ms {flavor}", p, rows, sps)
+    assert_completed(rows, rep)
+
+
+@pytest.mark.parametrize("flavor", flavors())
+def test_duplication_10_percent(patrol, flavor):
+    p, rows, sps = fly(patrol, flavor=flavor, sim_args=("--dup", "0.1"))
+    rep = summarize(f"dup 10% {flavor}", p, rows, sps)
+    assert_completed(rows, rep)
+
+
+@pytest.mark.parametrize("flavor", flavors())
+def test_corruption_5_percent(patrol, flavor):
+    """One flipped bit in 5 % of the frames the vehicle sends: the daemon's CRC drops them,
+    nothing corrupt is acted on and the patrol completes."""
+    p, rows, sps = fly(patrol, flavor=flavor, sim_args=("--corrupt", "0.05"))
+    link = sim_link_counters(p.sim)
+    rep = summarize(f"corrupt 5% {flavor}", p, rows, sps, f"sim_link={link}")
+    assert_completed(rows, rep)
+
+
+def sim_link_counters(sim):
+    try:
+        return " ".join(l.split(" ", 4)[-1].replace(" ", ",") for l in sim.control("status")
+                        if l.startswith("link "))
+    except OSError:
+        return "-"
+
+
+def cut_during(seconds, result):
+    def during(p):
+        t0 = sim_time_s(p.sim)
+        wait_for(lambda: sim_time_s(p.sim) >= t0 + 2.0, "2 s of patrol", poll=0.05)
+        assert p.sim.control("cut 0")[-1] == "ok"
+        cut_at = sim_time_s(p.sim)
+        result["cut_wall"] = time.time()
+        wait_for(lambda: sim_time_s(p.sim) >= cut_at + seconds, f"a {seconds} s cut",
+                 timeout=GUARD_S + seconds / SPEEDUP, poll=0.05)
+        result["restore_wall"] = time.time()
+        assert p.sim.control("restore 0")[-1] == "ok"
+    return during
+
+
+def rejoin_figures(rows):
+    """(largest vehicle-time gap between setpoints ms, distance of the first setpoint after
+    it from the vehicle m, fastest setpoint motion in the 3 s after it m/s)."""
+    gaps = [(b["time_boot_ms"] - a["time_boot_ms"], k + 1)
+            for k, (a, b) in enumerate(zip(rows, rows[1:]))]
+    gap, k = max(gaps)
+    first = rows[k]
+    d0 = math.dist(sp(first), pos(first)) if not math.isnan(first["pos_x"]) else math.nan
+    after = [r for r in rows[k:] if r["time_boot_ms"] <= first["time_boot_ms"] + 3000]
+    speeds = [math.dist(sp(a), sp(b)) / max(1e-3, (b["time_boot_ms"] - a["time_boot_ms"]) / 1000)
+              for a, b in zip(after, after[1:])]
+    return gap, d0, max(speeds) if speeds else math.nan
+
+
+@pytest.mark.parametrize("seconds", [2, 10, pytest.param(60, marks=long_only)])
+@pytest.mark.parametrize("flavor", flavors())
+def test_link_cut_then_restore(patrol, flavor, seconds):
+    """A cut shorter than `link_timeout` (3 s) is flown through; a longer one stops the
+    setpoints (LinkLost) and the vehicle holds on its own; after the restore the patrol
+    rejoins where the vehicle is (first setpoint within 1 m, no faster than max_speed)."""
+    res = {}
+    p, rows, sps = fly(patrol, flavor=flavor, during=cut_during(seconds, res))
+    gap, d0, vmax = rejoin_figures(rows)
+    rep = summarize(f"cut {seconds} s {flavor}", p, rows, sps,
+                    f"setpoint_gap_ms={gap:.0f} rejoin_first_m={d0:.3f} rejoin_vmax={vmax:.2f}")
+    assert_completed(rows, rep)
+    states = {r["state"] for r in rows}
+    if seconds < 3:
+        assert "LinkLost" not in states
+    else:
+        # No setpoints while the link was lost; the rejoin does not jump.
+        assert gap >= (seconds - 3.5) * 1000, gap
+        assert d0 < 1.0 and vmax < 8.0, (d0, vmax)
+
+
+def reboot_mid_patrol(patrol, flavor):
+    """Patrol, reboot the autopilot through the simulator's control port, fly 8 s more.
+    Returns (p, rows, tlog setpoints, the simulator's vehicle status after, daemon texts,
+    wall time of the reboot)."""
+    p = patrol(SHORT, vehicles=1, flavor=flavor, autostart=True, sim_args=FAST_BOOT)
+    m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
+    col = Collector(m)
+    try:
+        wait_rows(p.log_dir / "vehicle-1.csv", lambda r: r["state"] == "Patrol", n=40,
+                  what="patrolling", timeout=FLIGHT_GUARD_S)
+        mark = col.mark()
+        assert p.sim.control("reboot 1")[-1] == "ok"
+        rebooted_wall = time.time()
+        t0 = sim_time_s(p.sim)
+        wait_for(lambda: sim_time_s(p.sim) >= t0 + 8.0, "8 s after the reboot", poll=0.05)
+        after = sim_vehicles(p.sim)[1]
+        texts = [statustext(x) for _, x in col.since(mark, "STATUSTEXT", DAEMON_SYSID)]
+    finally:
+        col.close()
+    p.daemon.stop()
+    rows, sps = check_logs(p.log_dir)
+    late = [t for t, _ in sps if t > rebooted_wall + 2.0]
+    summarize(f"reboot {flavor}", p, rows, sps,
+              f"sp_received_after_reboot={after['setpoints']:.0f} sent_2s_after={len(late)} "
+              f"texts={texts!r}")
+    return p, rows, sps, after, texts, late
+
+
+@needs_lead("after a cut shorter than link_timeout the daemon's clock stalls with the "
+            "telemetry (no setpoints for the cut), then resumes on the trajectory: the first "
+            "setpoint is ~2.6 m from the vehicle, a jump; it should blend back as after LinkLost")
+@pytest.mark.parametrize("flavor", flavors())
+def test_short_cut_rejoins_without_a_jump(patrol, flavor):
+    res = {}
+    _, rows, _ = fly(patrol, flavor=flavor, during=cut_during(2, res))
+    gap, d0, vmax = rejoin_figures(rows)
+    assert gap > 1000, gap
+    assert d0 < 1.0, f"first setpoint after the 2 s cut {d0:.2f} m from the vehicle"
+
+
+@pytest.mark.parametrize("flavor", flavors())
+def test_autopilot_reboot_mid_patrol_stops_the_setpoints(patrol, flavor):
+    """The autopilot restarts mid-patrol (time_boot_ms back to 0, disarmed on the ground in
+    its boot mode). The daemon stops streaming to it within 2 s and does not take the
+    rebooted vehicle back by itself."""
+    _, _, _, after, texts, late = reboot_mid_patrol(patrol, flavor)
+    assert after["armed"] == 0 and after["landed"] == 1, after
+    assert len(late) == 0, f"{len(late)} setpoints sent more than 2 s after the reboot"
+    assert after["mode"] in ("STABILIZE", "MANUAL", "POSCTL"), after
+    assert texts, "the daemon said nothing about the vehicle"
+
+
+@needs_lead("the daemon reads a reboot as a pilot's disarm (PilotOverride: vehicle disarmed); "
+            "VehicleClock counts the reset but nothing reports it")
+@pytest.mark.parametrize("flavor", flavors())
+def test_autopilot_reboot_is_reported_as_a_reboot(patrol, flavor):
+    """The daemon notices the reboot from the clock (time_boot_ms went back) and the
+    heartbeat, and says so (a STATUSTEXT naming the reboot)."""
+    _, _, _, _, texts, _ = reboot_mid_patrol(patrol, flavor)
+    assert any(re.search(r"reboot", t, re.I) for t in texts), texts
+
+
+class Flood:
+    """Valid MAVLink at `rate` frames/s on a GCS TCP connection (HEARTBEATs of a GCS with
+    ever-changing sequence numbers), sent in 10 ms bursts."""
+
+    def __init__(self, url, rate):
+        host, port = url.split(":")[1:]
+        self.sock = socket.create_connection((host, int(port)))
+        mav = M.MAVLink(None, srcSystem=250, srcComponent=190)
+        per = max(1, rate // 100)
+        self.burst = b"".join(
+            mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0).pack(mav)
+            for _ in range(per))
+        self.per = per
+        self.sent = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+        self.started = time.monotonic()
+
+    def _run(self):
+        self.sock.setblocking(True)
+        nxt = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.sock.sendall(self.burst)
+            except OSError:
+                return
+            self.sent += self.per
+            nxt += 0.01
+            d = nxt - time.monotonic()
+            if d > 0:
+                time.sleep(d)
+
+    def close(self):
+        self._stop.set()
+        self._t.join(timeout=2)
+        self.sock.close()
+        return self.sent / max(1e-3, time.monotonic() - self.started)
+
+
+def test_gcs_flood_leaves_the_setpoint_stream_alone(patrol):
+    """10,000 valid frames/s arrive on --gcs while the patrol flies: the setpoints keep
+    their 50 ms (vehicle time) period; the wall-clock jitter is printed for the table."""
+    holder = {}
+
+    def during(p):
+        holder["flood"] = Flood(p.daemon.gcs_url(), 10_000)
+
+    try:
+        p, rows, sps = fly(patrol, during=during)
+    finally:
+        rate = holder["flood"].close() if "flood" in holder else 0
+    med, _, _ = periods_ms(sps)
+    rep = summarize("GCS flood 10k/s", p, rows, sps, f"flood_rate={rate:.0f}/s")
+    assert_completed(rows, rep)
+    assert rate > 5_000, f"the flood reached only {rate:.0f} frames/s"
+    assert 45 <= med <= 55, f"median setpoint period {med} ms"
+
+
+def test_a_second_gcs_with_conflicting_commands(patrol):
+    """Two GCSs: A pauses, B continues, A pauses, B continues, each acknowledged to its
+    sender; the daemon acts on the latest and the patrol completes."""
+    p = patrol(SHORT, vehicles=1, autostart=True, exit_when_done=True, sim_args=FAST_BOOT)
+    a = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
+    b = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=254, source_component=0)
+    ca, cb = Collector(a), Collector(b)
+    acks = []
+    try:
+        wait_rows(p.log_dir / "vehicle-1.csv", lambda r: r["state"] == "Patrol", n=20,
+                  what="patrolling", timeout=FLIGHT_GUARD_S)
+        for who, m, col, cont in [("A", a, ca, 0), ("B", b, cb, 1), ("A", a, ca, 0),
+                                  ("B", b, cb, 1)]:
+            ack = daemon_command(m, col, M.MAV_CMD_DO_PAUSE_CONTINUE, cont, 0)
+            acks.append((who, cont, ack.result))
+        p.daemon.wait_exit(timeout=FLIGHT_GUARD_S)
+    finally:
+        ca.close()
+        cb.close()
+    rows, sps = check_logs(p.log_dir)
+    rep = summarize("second GCS conflicting", p, rows, sps, f"acks={acks}")
+    assert all(r == M.MAV_RESULT_ACCEPTED for _, _, r in acks), acks
+    assert any(r["state"].startswith("Paused") for r in rows)
+    assert_completed(rows, rep)
+
+
+def test_one_vehicle_on_two_links(patrol):
+    """The vehicle is reachable on two links (a redundant radio): the daemon flies it as one
+    vehicle, one setpoint stream, one flight log, and the patrol completes."""
+    p, rows, sps = fly(patrol, sim_args=("--link", "tcpin:127.0.0.1:0"))
+    assert len(p.daemon.endpoints("link")) == 2
+    received = sim_vehicles(p.sim)[1]["setpoints"] if p.sim.proc.poll() is None else math.nan
+    rep = summarize("one vehicle on two links", p, rows, sps,
+                    f"sim_received={received:.0f}")
+    assert_completed(rows, rep)
