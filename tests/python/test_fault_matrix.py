@@ -451,7 +451,7 @@ class Flood:
     """Valid MAVLink at `rate` frames/s on a GCS TCP connection (HEARTBEATs of a GCS with
     ever-changing sequence numbers), sent in 10 ms bursts."""
 
-    def __init__(self, url, rate):
+    def __init__(self, url, rate, alive):
         host, port = url.split(":")[1:]
         self.sock = socket.create_connection((host, int(port)))
         mav = M.MAVLink(None, srcSystem=250, srcComponent=190)
@@ -460,31 +460,36 @@ class Flood:
             mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0).pack(mav)
             for _ in range(per))
         self.per = per
+        self.rate = rate
         self.sent = 0
+        self.alive = alive
+        self.started = self.ended = time.monotonic()
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
         self._t.start()
-        self.started = time.monotonic()
 
     def _run(self):
         self.sock.setblocking(True)
-        nxt = time.monotonic()
-        while not self._stop.is_set():
-            try:
-                self.sock.sendall(self.burst)
-            except OSError:
-                return
-            self.sent += self.per
-            nxt += 0.01
-            d = nxt - time.monotonic()
-            if d > 0:
-                time.sleep(d)
+        t0 = self.started
+        while not self._stop.is_set() and self.alive():
+            # Catch up after a late wake-up (a loaded host): send every burst now due.
+            due = int(self.rate * (time.monotonic() - t0)) - self.sent
+            n = min(max(due // self.per, 0), 20)
+            if n:
+                try:
+                    self.sock.sendall(self.burst * n)
+                except OSError:
+                    return
+                self.sent += self.per * n
+            self.ended = time.monotonic()
+            time.sleep(0.01)
 
     def close(self):
+        """Stop; the rate reached while the daemon ran, frames/s."""
         self._stop.set()
         self._t.join(timeout=2)
         self.sock.close()
-        return self.sent / max(1e-3, time.monotonic() - self.started)
+        return self.sent / max(1e-3, self.ended - self.started)
 
 
 def test_gcs_flood_leaves_the_setpoint_stream_alone(patrol):
@@ -493,7 +498,8 @@ def test_gcs_flood_leaves_the_setpoint_stream_alone(patrol):
     holder = {}
 
     def during(p):
-        holder["flood"] = Flood(p.daemon.gcs_url(), 10_000)
+        holder["flood"] = Flood(p.daemon.gcs_url(), 10_000,
+                                alive=lambda: p.daemon.proc.poll() is None)
 
     try:
         p, rows, sps = fly(patrol, during=during)
@@ -502,7 +508,7 @@ def test_gcs_flood_leaves_the_setpoint_stream_alone(patrol):
     med, _, _ = periods_ms(sps)
     rep = summarize("GCS flood 10k/s", p, rows, sps, f"flood_rate={rate:.0f}/s")
     assert_completed(rows, rep)
-    assert rate > 5_000, f"the flood reached only {rate:.0f} frames/s"
+    assert rate > 9_000, f"the flood reached only {rate:.0f} frames/s"
     assert 45 <= med <= 55, f"median setpoint period {med} ms"
 
 
