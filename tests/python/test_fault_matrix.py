@@ -421,6 +421,8 @@ def test_short_cut_rejoins_without_a_jump(patrol, flavor):
     res = {}
     _, rows, _ = fly(patrol, flavor=flavor, during=cut_during(2, res))
     gap, d0, vmax = rejoin_figures(rows)
+    print(f"\nshort cut {flavor}: setpoint gap {gap} ms, first setpoint after it {d0:.3f} m "
+          f"from the vehicle, then <= {vmax:.2f} m/s")
     assert gap > 1000, gap
     assert d0 < 1.0, f"first setpoint after the 2 s cut {d0:.2f} m from the vehicle"
 
