@@ -164,6 +164,23 @@ def fly(patrol, sim_args=(), flavor="ardupilot", mission=SHORT, during=None,
     return p, rows, sps
 
 
+ANSI = re.compile(r"\x1b\[[0-9;]*m")
+TRANSITION = re.compile(r"transition vehicle=(\d+) from=(\S+) to=(\S+)")
+# The autopilots' own hold modes (what a vehicle the daemon let go of flies).
+HOLD_MODES = {"LOITER", "AUTO.LOITER", "BRAKE", "POSCTL"}
+
+
+def last_state(p, sysid=1):
+    """The daemon's last state for `sysid`, from its log (states that send no setpoint never
+    show in the flight CSV)."""
+    last = None
+    for line in ANSI.sub("", p.daemon.stderr()).splitlines():
+        m = TRANSITION.search(line)
+        if m and int(m.group(1)) == sysid:
+            last = m.group(3)
+    return last
+
+
 def assert_completed(rows, rep):
     v = rep["vehicles"][0]
     # The last setpoint is the end action's (hold); `Done` sends none.
@@ -194,10 +211,14 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
         # Also safe: the vehicle never left the ground. (Seen at 50 %: the daemon waited in
         # Discovering; a readiness message it needs had been lost.)
         v = sim_vehicles(e.p.sim)[1]
+        state = last_state(e.p)
         e.p.daemon.stop()
         print(f"\nROW loss {loss:.0%} vehicle link {flavor}: never started within 60 s; "
-              f"sim armed={v['armed']:.0f} landed={v['landed']:.0f} mode={v['mode']}")
-        assert loss > 0.2 and v["armed"] == 0 and v["landed"] == 1, v
+              f"daemon state {state}; sim armed={v['armed']:.0f} "
+              f"landed={v['landed']:.0f} mode={v['mode']}")
+        assert loss > 0.2
+        # On the ground disarmed, or (PX4, a start cut by a link loss) held by the autopilot.
+        assert (v["armed"] == 0 and v["landed"] == 1) or v["mode"] in HOLD_MODES, v
         return
     rep = summarize(f"loss {loss:.0%} vehicle link {flavor}", p, rows, sps)
     if loss <= 0.2:
@@ -373,8 +394,16 @@ def test_link_cut_then_restore(patrol, flavor, seconds):
     res = {}
     p, rows, sps = fly(patrol, flavor=flavor, during=cut_during(seconds, res))
     gap, d0, vmax = rejoin_figures(rows)
+    end = last_state(p)
     rep = summarize(f"cut {seconds} s {flavor}", p, rows, sps,
-                    f"setpoint_gap_ms={gap:.0f} rejoin_first_m={d0:.3f} rejoin_vmax={vmax:.2f}")
+                    f"daemon_end={end} setpoint_gap_ms={gap:.0f} rejoin_first_m={d0:.3f} "
+                    f"rejoin_vmax={vmax:.2f}")
+    if flavor == "px4":
+        # PX4 leaves OFFBOARD after COM_OF_LOSS_T without setpoints and holds: the daemon
+        # must not take it back (Interrupted: wait for a start) and sends nothing after.
+        assert end in ("Interrupted", "PilotOverride"), end
+        assert all(t <= res["restore_wall"] + 1.0 for t, _ in sps[-1:]), "streamed after"
+        return
     assert_completed(rows, rep)
     states = {r["state"] for r in rows}
     if seconds < 3:
@@ -435,7 +464,8 @@ def test_autopilot_reboot_mid_patrol_stops_the_setpoints(patrol, flavor):
     _, _, _, after, texts, late = reboot_mid_patrol(patrol, flavor)
     assert after["armed"] == 0 and after["landed"] == 1, after
     assert len(late) == 0, f"{len(late)} setpoints sent more than 2 s after the reboot"
-    assert after["mode"] in ("STABILIZE", "MANUAL", "POSCTL"), after
+    # The flavour's boot mode (the simulator's PX4 boots in AUTO.LOITER, ArduPilot STABILIZE).
+    assert after["mode"] in ("STABILIZE", "AUTO.LOITER"), after
     assert texts, "the daemon said nothing about the vehicle"
 
 
