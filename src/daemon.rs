@@ -161,6 +161,8 @@ impl Fleet {
         }
         let mut component = component;
         component.set_shares_vehicle_sysid(map.contains_key(&component.sysid()));
+        let mut neighbours = Neighbours::default();
+        neighbours.flown_here(map.keys().copied().collect());
         // Every vehicle is due at once: the first tick learns their real wake-ups.
         let due = map.keys().map(|id| (Duration::ZERO, *id)).collect();
         Ok(Self {
@@ -174,7 +176,7 @@ impl Fleet {
             wake_at: vec![Duration::ZERO; usize::from(u8::MAX) + 1],
             due,
             served: 0,
-            neighbours: Neighbours::default(),
+            neighbours,
         })
     }
 

@@ -141,7 +141,7 @@ fn guarded(enabled: bool) -> (Fake, VehicleMachine) {
 fn the_guard_holds_short_of_a_neighbour_in_the_way_and_resumes_without_a_jump() {
     let (mut f, mut m) = guarded(true);
     // 8 m ahead along the circle (2 m/s): reached in 4 s without the guard.
-    let n = [still_neighbour(&m, 0.4, Some(1))];
+    let n = [still_neighbour(&m, 0.4, Some(0))];
     let t_before = m.plan_time();
     let closest = fly_near(&mut f, &mut m, &n, 15.0);
     assert!(
@@ -181,7 +181,7 @@ fn the_guard_holds_short_of_a_neighbour_in_the_way_and_resumes_without_a_jump() 
 #[test]
 fn without_the_guard_the_same_encounter_breaks_the_separation() {
     let (mut f, mut m) = guarded(false);
-    let n = [still_neighbour(&m, 0.4, Some(1))];
+    let n = [still_neighbour(&m, 0.4, Some(0))];
     let closest = fly_near(&mut f, &mut m, &n, 15.0);
     assert!(closest < 1.0, "closest {closest:.2} m");
     // Still announced, so an operator sees what the guard would have done.
@@ -222,11 +222,53 @@ fn the_higher_priority_vehicle_keeps_its_pace_and_announces_the_encounter() {
 #[test]
 fn a_stale_neighbour_is_kept_at_a_larger_distance_never_ignored() {
     let (mut f, mut m) = guarded(true);
-    let mut n = still_neighbour(&m, 0.9, Some(1));
+    let mut n = still_neighbour(&m, 0.9, Some(0));
     n.age_s = 3.0; // 2 s past stale: 10 m more margin at 5 m/s
     let closest = fly_near(&mut f, &mut m, &[n], 12.0);
-    // A fresh track would have been passed at 3.5 m; this one is kept at 13.5 m, less the
+    // A fresh track would have been passed at 3.25 m; this one is kept at 13.25 m, less the
     // distance the slew takes to stop.
-    assert!(closest >= 11.0, "closest {closest:.2} m to a stale track");
+    assert!(closest >= 10.5, "closest {closest:.2} m to a stale track");
     assert!(m.guard_pace() < 0.05);
+}
+
+#[test]
+fn a_vehicle_being_run_into_keeps_its_pace_the_one_behind_gives_way() {
+    // A neighbour of higher priority (sysid 1) 5 m behind on the circle, catching up at
+    // 3 m/s: slowing would only help it run into us, so we keep our pace and it must give
+    // way (it does, being the one closing in on a vehicle not closing in on it).
+    let (mut f, mut m) = guarded(true);
+    let c = circle(20.0);
+    let a = c.omega * m.plan_time() - 0.25;
+    let pos = Vector3::new(c.radius * a.cos(), c.radius * a.sin(), c.z);
+    let tangent = Vector3::new(-a.sin(), a.cos(), 0.0);
+    let n = [Neighbour {
+        sysid: SystemId(1),
+        pos,
+        vel: tangent * 3.0,
+        age_s: 0.1,
+        rank: Some(0),
+        plan: None,
+    }];
+    let t_before = m.plan_time();
+    m.observe_neighbours(&n);
+    f.run(&mut m, 1.0);
+    assert!(
+        (m.guard_pace() - 1.0).abs() < 1e-9,
+        "slowed for a vehicle behind"
+    );
+    assert!((m.plan_time() - t_before - 1.0).abs() < 0.06);
+}
+
+#[test]
+fn inside_the_clearance_a_vehicle_moves_on_when_that_takes_it_away() {
+    // A higher-priority neighbour 2 m behind on the circle (it stopped there): moving on
+    // opens the distance, so the vehicle is not held next to it.
+    let (mut f, mut m) = guarded(true);
+    let n = [still_neighbour(&m, -0.1, Some(0))];
+    let t_before = m.plan_time();
+    fly_near(&mut f, &mut m, &n, 3.0);
+    assert!(
+        m.plan_time() - t_before > 2.5,
+        "held next to a neighbour behind it"
+    );
 }

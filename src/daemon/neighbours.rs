@@ -38,10 +38,21 @@ pub struct Known {
 pub struct Neighbours {
     tracks: BTreeMap<SystemId, Track>,
     known: BTreeMap<SystemId, Known>,
+    /// The vehicles this daemon flies: not each other's neighbours (see [`Self::flown_here`]).
+    own: Vec<SystemId>,
     scratch: Vec<Neighbour>,
 }
 
 impl Neighbours {
+    /// The vehicles flown by this daemon. They share one plan clock whose separation `check`
+    /// verified, so the guard leaves them to it: measured on the tower mission flown by one
+    /// daemon, its slowdowns among them were slips the plan was not checked for and made the
+    /// closest approach worse (2.35 m → 1.95 m). Between companions, where the clocks are
+    /// only as common as the start protocol makes them, it guards every pair.
+    pub fn flown_here(&mut self, ids: Vec<SystemId>) {
+        self.own = ids;
+    }
+
     /// Adds what the mission says of vehicle `id` (the plan its own daemon flies).
     pub fn know(&mut self, id: SystemId, known: Known) {
         self.known.insert(id, known);
@@ -92,7 +103,7 @@ impl Neighbours {
         let rate = v.clock().rate().max(1e-3);
         self.scratch.clear();
         for (id, t) in &self.tracks {
-            if *id == me {
+            if *id == me || self.own.contains(id) {
                 continue;
             }
             let Some(pos) = v.place(&t.at) else {

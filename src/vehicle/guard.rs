@@ -12,8 +12,15 @@
 //! clock only ever runs slower, so nothing jumps.
 //!
 //! Who gives way: the vehicle of lower priority (the higher rank number; the system id by
-//! default), and any vehicle facing a neighbour that cannot move out of the way (one that
-//! is not moving, or one that is not of the mission).
+//! default), always — a fixed rule both sides agree on without talking, whatever they
+//! measure. And also, as on a road, the vehicle that runs into the other: one whose own
+//! motion closes the distance to a neighbour that is not closing in on it (ahead of it on the
+//! same way, slower or stopped), whatever the priorities. Every vehicle gives way to a
+//! system that is not of the mission (it follows no plan and no rule). "Its own motion" is
+//! its present pace, so a vehicle the guard has stopped closes in on nobody; a neighbour
+//! standing still is predicted standing still (not along its plan). A vehicle already
+//! closer than the clearance is not held where moving on does not bring it closer (the
+//! encounter is behind it). Announcements are per encounter, not per tick.
 
 use super::frames::{self, GeoPoint};
 use super::traj::{self, SharedTrajectory};
@@ -24,8 +31,15 @@ use nalgebra::Vector3;
 const STEP_S: f64 = 0.1;
 /// Candidate speeds along the own trajectory, fastest first (share of the plan's pace).
 const SCALES: [f64; 6] = [1.0, 0.75, 0.5, 0.3, 0.15, 0.0];
-/// A neighbour slower than this is treated as unable to give way (m/s).
+/// Moving on is allowed when it keeps the distance within this of the present one (m).
+const NOT_CLOSER_M: f64 = 0.05;
+/// A speed towards the other above this is closing in (m/s).
+const CLOSING_MPS: f64 = 0.2;
+/// A neighbour slower than this is predicted standing still, not along its plan (m/s).
 const STILL_MPS: f64 = 0.3;
+/// An encounter is over once it has been clear this long (vehicle s): one announcement per
+/// encounter, however the decision flickers at its edges.
+const ANNOUNCE_CLEAR_S: f64 = 1.0;
 /// A neighbour whose plan point is farther than this from its reported position is not
 /// following its plan: only its reported state predicts it (m).
 const ON_PLAN_M: f64 = 2.0;
@@ -65,7 +79,10 @@ impl Default for GuardConfig {
             enabled: true,
             horizon_s: 3.0,
             min_separation: 2.0,
-            margin: 0.5,
+            // GPS-grade positions of two vehicles, each good to ~0.1 m RTK to ~1 m plain:
+            // the missions' own planned approaches (check's closest approach, typically
+            // min_separation + 0.5 m) must not trip the guard.
+            margin: 0.25,
             stale_s: 1.0,
             rank: 0,
         }
@@ -100,8 +117,11 @@ pub(super) struct Guard {
     pub rate: f64,
     /// The neighbour this vehicle gives way to, while it does.
     pub yielding_to: Option<SystemId>,
-    /// Neighbours announced as coming close (the side that does not give way), until clear.
-    pub warned: Vec<SystemId>,
+    /// Since when (vehicle s) nothing needed giving way to, while `yielding_to` is set.
+    pub clear_since: Option<f64>,
+    /// Neighbours announced as coming close (the side that does not give way), with when
+    /// they last were.
+    pub warned: Vec<(SystemId, f64)>,
 }
 
 impl Default for Guard {
@@ -111,6 +131,7 @@ impl Default for Guard {
             target: 1.0,
             rate: 0.0,
             yielding_to: None,
+            clear_since: None,
             warned: Vec::new(),
         }
     }
@@ -191,21 +212,27 @@ impl VehicleMachine {
         if self.phase != super::machine::Phase::Patrol {
             self.guard.target = 1.0;
             self.guard.yielding_to = None;
+            self.guard.clear_since = None;
             self.guard.warned.clear();
             return;
         }
+        let now = self.last_tick_v.unwrap_or(self.state_since_v);
         let g = self.cfg.guard;
         let me = self.cfg.sysid;
-        let here = self.plan.sample(self.plan_t).pos;
+        // Where the vehicle is, not where its plan is: the tracking lag (tenths of a metre)
+        // is of the size of the margin. Its future is its plan's motion from there.
+        let planned = self.plan.sample(self.plan_t).pos;
+        let here = self.ap.fresh_fix(now).map_or(planned, |f| f.enu);
+        let lag = here - planned;
         let pace = self.time_scale;
+        let own_vel = self.plan.sample(self.plan_t).vel * (pace * self.guard.scale);
         let own_speed = self.plan.sample(self.plan_t).vel.norm() * pace;
         let mut worst: Option<(SystemId, f64, f64, f64)> = None; // (who, dist, tau, scale)
-        let mut still_warned = Vec::new();
         let mut allowed = 1.0_f64;
         let (plan, t0, cur_target) = (self.plan.clone(), self.plan_t, self.guard.target);
         let at = |s: f64| {
             let plan = &plan;
-            move |tau: f64| plan.sample(t0 + s * pace * tau).pos
+            move |tau: f64| plan.sample(t0 + s * pace * tau).pos + lag
         };
         for n in neighbours.iter().filter(|n| n.sysid != me) {
             let stale = (n.age_s - g.stale_s).max(0.0) * STALE_SPEED_MPS;
@@ -215,7 +242,8 @@ impl VehicleMachine {
             if (n.pos - here).norm() > reach + clearance + RESUME_HYSTERESIS_M {
                 continue;
             }
-            let plan_t = n.plan.as_ref().and_then(|p| {
+            let moving = n.vel.norm() >= STILL_MPS;
+            let plan_t = n.plan.as_ref().filter(|_| moving).and_then(|p| {
                 let t = traj::nearest_time(p.as_ref(), &n.pos, t0, 30.0);
                 ((p.sample(t).pos - n.pos).norm() <= ON_PLAN_M).then_some(t)
             });
@@ -224,21 +252,30 @@ impl VehicleMachine {
                 plan_t,
                 clearance,
             };
+            let to_n = (n.pos - here)
+                .try_normalize(1e-6)
+                .unwrap_or_else(Vector3::zeros);
+            let me_closing = own_vel.dot(&to_n) > CLOSING_MPS;
+            let n_closing = -n.vel.dot(&to_n) > CLOSING_MPS;
             let gives_way = match n.rank {
                 None => true,
                 // Equal ranks: the higher system id gives way.
-                Some(r) => (r, n.sysid) < (g.rank, me) || n.vel.norm() < STILL_MPS,
+                Some(r) => (r, n.sysid) < (g.rank, me) || (me_closing && !n_closing),
             };
             let (d1, tau1) = pred.min_distance_to(at(1.0), g.horizon_s);
             if !gives_way {
                 if d1 < clearance {
-                    still_warned.push(n.sysid);
-                    if !self.guard.warned.contains(&n.sysid) {
-                        let text = format!(
-                            "V{} close to V{}: {d1:.1} m in {tau1:.1} s, V{} gives way",
-                            me.0, n.sysid.0, n.sysid.0
-                        );
-                        self.notice(Severity::Warning, text);
+                    let known = self.guard.warned.iter_mut().find(|(id, _)| *id == n.sysid);
+                    match known {
+                        Some((_, last)) => *last = now,
+                        None => {
+                            self.guard.warned.push((n.sysid, now));
+                            let text = format!(
+                                "V{} close to V{}: {d1:.1} m in {tau1:.1} s, V{} gives way",
+                                me.0, n.sysid.0, n.sysid.0
+                            );
+                            self.notice(Severity::Warning, text);
+                        }
                     }
                 }
                 continue;
@@ -251,36 +288,47 @@ impl VehicleMachine {
                     pred.clearance
                 }
             };
-            let mut chosen = 0.0;
-            let mut seen = (d1, tau1);
+            let d_now = pred.min_distance_to(at(0.0), 0.0).0;
+            // The fastest pace that keeps the clearance; failing that, the one that keeps the
+            // most (a hold for a vehicle in the way, full pace for one coming from behind).
+            let mut chosen = None;
+            let mut best = (f64::NEG_INFINITY, 0.0);
             for s in SCALES {
-                let (d, tau) = pred.min_distance_to(at(s), g.horizon_s);
-                if s == 1.0 {
-                    seen = (d, tau);
-                }
-                if d >= need(s) {
-                    chosen = s;
+                let (d, _) = pred.min_distance_to(at(s), g.horizon_s);
+                if d >= need(s) || d >= d_now - NOT_CLOSER_M {
+                    chosen = Some(s);
                     break;
                 }
+                if d > best.0 + NOT_CLOSER_M {
+                    best = (d, s);
+                }
             }
+            let chosen = chosen.unwrap_or(best.1);
+            let seen = (d1, tau1);
             if chosen < allowed {
                 allowed = chosen;
                 worst = Some((n.sysid, seen.0, seen.1, chosen));
             }
         }
-        self.guard.warned = still_warned;
-        self.apply_guard(allowed, worst, g.enabled);
+        self.guard
+            .warned
+            .retain(|(_, last)| now - *last < ANNOUNCE_CLEAR_S);
+        self.apply_guard(now, allowed, worst, g.enabled);
     }
 
     fn apply_guard(
         &mut self,
+        now: f64,
         allowed: f64,
         worst: Option<(SystemId, f64, f64, f64)>,
         enabled: bool,
     ) {
         let me = self.cfg.sysid.0;
+        if worst.is_some() {
+            self.guard.clear_since = None;
+        }
         match (worst, self.guard.yielding_to) {
-            (Some((who, d, tau, s)), prev) if prev != Some(who) => {
+            (Some((who, d, tau, s)), None) => {
                 // STATUSTEXT carries 50 characters: terse.
                 let act = if !enabled {
                     "guard off".to_string()
@@ -297,11 +345,15 @@ impl VehicleMachine {
                 self.guard.yielding_to = Some(who);
             }
             (None, Some(who)) => {
-                self.notice(
-                    Severity::Info,
-                    format!("V{me} clear of V{}: resuming", who.0),
-                );
-                self.guard.yielding_to = None;
+                let since = *self.guard.clear_since.get_or_insert(now);
+                if now - since >= ANNOUNCE_CLEAR_S {
+                    self.notice(
+                        Severity::Info,
+                        format!("V{me} clear of V{}: resuming", who.0),
+                    );
+                    self.guard.yielding_to = None;
+                    self.guard.clear_since = None;
+                }
             }
             _ => {}
         }

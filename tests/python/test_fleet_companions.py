@@ -267,17 +267,17 @@ def test_three_companions_start_their_plans_together_and_keep_apart(
 
 
 def pause_and_measure(fleet):
-    """Starts the fleet, pauses vehicle 2 for 12 simulated s early in the patrol (vehicle 1
-    flies ~20 m behind it on nearly the same circle), continues: the closest true approach
-    of any two vehicles while all patrol, and the STATUSTEXTs seen."""
+    """Starts the fleet, pauses vehicle 1 for 12 simulated s early in the patrol (vehicle 3,
+    of lower priority, flies ~20 m behind it on nearly the same circle), continues: the
+    closest true approach of any two vehicles while all patrol, and the STATUSTEXTs seen."""
     g = fleet.gcs
     common_start(fleet, stagger_s=0.5)
-    wait_for(lambda: any(r["state"] == "Patrol" for r in fleet.rows(2)), "vehicle 2 patrolling",
+    wait_for(lambda: any(r["state"] == "Patrol" for r in fleet.rows(1)), "vehicle 1 patrolling",
              timeout=3 * GUARD_S)
     wait_sim_seconds(fleet.sim, 3)
-    assert g.command(2, M.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == M.MAV_RESULT_ACCEPTED
+    assert g.command(1, M.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == M.MAV_RESULT_ACCEPTED
     wait_sim_seconds(fleet.sim, 12)
-    assert g.command(2, M.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == M.MAV_RESULT_ACCEPTED
+    assert g.command(1, M.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == M.MAV_RESULT_ACCEPTED
     texts = wait_done(fleet)
     a, b = patrol_window(fleet)
     return min_separation(read_truth(fleet.truth), a, b), texts
@@ -299,6 +299,6 @@ def test_the_separation_guard_keeps_vehicles_apart_when_one_stops(
     assert d_on >= MIN_SEPARATION - 0.5, (
         f"with the guard, vehicles {pair_on} came {d_on:.2f} m apart at t = {t_on:.1f} s "
         f"(without: {d_off:.2f} m)")
-    gave_way = [t for _, t in texts_on if " gives way to V2" in t]
+    gave_way = [t for _, t in texts_on if t.startswith("V3 gives way to V1")]
     assert gave_way, texts_on
-    assert any(" clear of V2: resuming" in t for _, t in texts_on), texts_on
+    assert any(t == "V3 clear of V1: resuming" for _, t in texts_on), texts_on
