@@ -124,12 +124,13 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
         col.wait("HEARTBEAT", lambda h: h.get_srcSystem() == DAEMON_SYSID, since=hb_mark)
         values = [v for _, v in col.since(mark, "PARAM_VALUE", DAEMON_SYSID)]
         names = sorted(v.param_id for v in values)
-        assert names == ["HP_RATE_HZ", "HP_SCALE", "HP_SPEED", "HP_YAW_MODE"], names
+        assert names == ["HP_RATE_HZ", "HP_SCALE", "HP_SPEED", "HP_START_TOW", "HP_YAW_MODE"], names
         assert {v.param_count for v in values} == {5}
-        assert sorted(v.param_index for v in values) == [0, 1, 2, 3]
+        assert sorted(v.param_index for v in values) == [0, 1, 2, 3, 4]
         by_name = {v.param_id: v.param_value for v in values}
         assert by_name["HP_SCALE"] == SCALE and by_name["HP_SPEED"] == 5.0
         assert by_name["HP_RATE_HZ"] == 20.0 and by_name["HP_YAW_MODE"] == 0.0  # face_axis
+        assert by_name["HP_START_TOW"] == -1.0  # no common start: each on arrival
 
         # --- nothing arms before an explicit start (takeoff = true, no --autostart).
         for i in IDS:
