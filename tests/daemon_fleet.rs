@@ -2,13 +2,15 @@
 //! vehicles' GPS time, and every autopilot's position report kept as a neighbour track.
 #![allow(deprecated)]
 
+mod fake_autopilot;
+
 use hyperpatrol::daemon::{
     DaemonComponent, Fleet, FleetOutput, Incoming, Settings, YawMode, DAEMON_COMPONENT,
 };
 use hyperpatrol::vehicle::gps_time::tow_of_unix;
 use hyperpatrol::vehicle::{
-    shared, ComponentId, EndAction, MavMessage, Origin, SafetyLimits, SystemId, TrajSample,
-    Trajectory, VehicleConfig, VehicleMachine,
+    shared, ComponentId, MavMessage, SystemId, TrajSample, Trajectory, VehicleConfig,
+    VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
@@ -36,25 +38,10 @@ fn companion() -> Fleet {
         yaw_mode: YawMode::FaceAxis,
         start_tow: None,
     };
+    // The scripted-autopilot tests' vehicle, as vehicle 2.
     let cfg = VehicleConfig {
         sysid: SystemId(2),
-        home_enu: Vector3::zeros(),
-        origin: Origin::Local,
-        safety: SafetyLimits {
-            max_radius: 50.0,
-            min_alt: 1.0,
-            max_alt: 50.0,
-            max_tracking_error: 10.0,
-            tracking_grace: 2.0,
-            link_timeout: 3.0,
-            end_action: EndAction::Hold,
-            takeoff_alt: None,
-        },
-        rate_hz: 20.0,
-        cruise_speed: 5.0,
-        max_speed: 10.0,
-        max_acc: 3.0,
-        guard: Default::default(),
+        ..fake_autopilot::config(fake_autopilot::limits())
     };
     let component = DaemonComponent::new(SystemId(2), DAEMON_COMPONENT, settings);
     let machine = VehicleMachine::new(cfg, shared(Still));
