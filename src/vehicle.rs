@@ -28,8 +28,9 @@
 //!
 //! The machine is split by concern: [`machine`] (states and transitions), `telemetry`
 //! (what the autopilot says), `commands` (operator commands and autopilot command
-//! tracking), `safety` (readiness, geofence, tracking and telemetry monitors) and `setpoint`
-//! (motion and the SET_POSITION_TARGET_* stream).
+//! tracking), `safety` (readiness, geofence, tracking and telemetry monitors), `recovery`
+//! (link loss, telemetry gaps and reboots) and `setpoint` (motion and the
+//! SET_POSITION_TARGET_* stream).
 
 pub mod clock;
 mod commands;
@@ -38,6 +39,7 @@ pub mod gps_time;
 pub mod guard;
 pub mod machine;
 pub mod modes;
+mod recovery;
 mod safety;
 mod setpoint;
 mod telemetry;

@@ -39,9 +39,9 @@ impl VehicleClock {
         }
     }
 
-    /// Feeds a telemetry stamp received at wall time `wall`.
-    pub fn observe(&mut self, wall: Duration, time_boot_ms: u32) {
-        let w = wall.as_secs_f64();
+    /// Feeds a telemetry stamp received at wall time `wall`. Returns `true` when the stamp
+    /// went back by more than a second: the vehicle rebooted and the clock starts over.
+    pub fn observe(&mut self, wall: Duration, time_boot_ms: u32) -> bool {
         let b = f64::from(time_boot_ms) / 1000.0;
         if let Some(&(_, last_b)) = self.samples.back() {
             if b + 1.0 < last_b {
@@ -50,11 +50,19 @@ impl VehicleClock {
                 self.last_out = None;
                 self.rate = 1.0;
                 self.resets += 1;
+                self.push(wall, b);
+                return true;
             } else if b < last_b {
                 // Stamps of different messages interleave slightly out of order: ignore.
-                return;
+                return false;
             }
         }
+        self.push(wall, b);
+        false
+    }
+
+    fn push(&mut self, wall: Duration, b: f64) {
+        let w = wall.as_secs_f64();
         if let Some(pred) = self.predict(wall) {
             if (pred - b).abs() > SNAP_S {
                 self.last_out = None;
@@ -191,10 +199,10 @@ mod tests {
         c.observe(ms(1000), 1000);
         let a = c.now(ms(1400)).unwrap_or(f64::NAN);
         // A late stamp (arrived 100 ms after its time) would pull the prediction back.
-        c.observe(ms(1500), 1300);
+        assert!(!c.observe(ms(1500), 1300), "a late stamp is not a reboot");
         let b = c.now(ms(1500)).unwrap_or(f64::NAN);
         assert!(b >= a, "{b} < {a}");
-        c.observe(ms(2000), 10);
+        assert!(c.observe(ms(2000), 10), "a stamp back by 1.5 s is a reboot");
         assert_eq!(c.resets(), 1);
         let r = c.now(ms(2000)).unwrap_or(f64::NAN);
         assert!((r - 0.01).abs() < 1e-9);

@@ -22,6 +22,12 @@ pub(super) const START_DEADLINE_S: f64 = 120.0;
 /// Back-off between refused arming attempts: doubles from the first, up to the last.
 const ARM_BACKOFF_FIRST_S: f64 = 2.0;
 const ARM_BACKOFF_MAX_S: f64 = 10.0;
+/// A takeoff refused on the ground is asked for again after this long (vehicle s), up to
+/// this many requests in all.
+const TAKEOFF_RETRY_S: f64 = 2.0;
+const TAKEOFF_ATTEMPTS: u32 = 3;
+/// Above this (m over home) a takeoff is under way.
+const TAKEOFF_UNDER_WAY_M: f64 = 0.5;
 
 /// What a tracked command is for.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,12 +159,7 @@ impl VehicleMachine {
         let airborne = |alt: f64| self.ap.fix.is_some_and(|f| f.rel_alt >= 0.9 * alt);
         match self.cfg.safety.takeoff_alt {
             Some(_) if !self.ap.armed => {
-                let launch = Launch {
-                    since_v: v,
-                    arms: 0,
-                    next_arm_v: v,
-                    takeoff_mode_seen: false,
-                };
+                let launch = Launch::new(v);
                 self.safety.clear_refusal();
                 let why = "start: waiting for the autopilot to be armable";
                 self.set_phase(Phase::Preflight(launch), v, why, Severity::Info);
@@ -167,12 +168,7 @@ impl VehicleMachine {
             }
             Some(alt) if join == Join::Fresh && !airborne(alt) => {
                 // Armed on the ground (someone armed it): take off first.
-                let launch = Launch {
-                    since_v: v,
-                    arms: 0,
-                    next_arm_v: v,
-                    takeoff_mode_seen: false,
-                };
+                let launch = Launch::new(v);
                 self.send_takeoff(v, launch);
                 Ok(())
             }
@@ -397,7 +393,69 @@ impl VehicleMachine {
         );
     }
 
+    /// Whether the vehicle shows a takeoff under way: off the ground, the autopilot says it
+    /// is in the air, or (PX4) its takeoff mode showed.
+    fn climbing(&self) -> bool {
+        use mav::MavLandedState as L;
+        let Phase::TakingOff(l) = self.phase else {
+            return false;
+        };
+        l.takeoff_mode_seen
+            || self
+                .ap
+                .fix
+                .is_some_and(|f| f.rel_alt >= TAKEOFF_UNDER_WAY_M)
+            || matches!(
+                self.ap.landed,
+                Some(L::MAV_LANDED_STATE_TAKEOFF | L::MAV_LANDED_STATE_IN_AIR)
+            )
+    }
+
+    /// A takeoff was refused. A refusal of a repeat while the vehicle climbs (ArduCopter
+    /// answers "already flying" to a takeoff resent after a lost ACK) changes nothing; on the
+    /// ground it is asked for again after a pause, and the start fails after the last try.
+    fn takeoff_refused(&mut self, v: f64, result: &str) {
+        self.cmd.clear();
+        let id = self.cfg.sysid.0;
+        let Phase::TakingOff(l) = self.phase else {
+            self.notice(Severity::Error, format!("V{id} takeoff {result}"));
+            return;
+        };
+        if self.climbing() {
+            let text = format!("V{id} takeoff under way (repeat {result})");
+            self.notice(Severity::Info, text);
+            return;
+        }
+        if l.takeoffs >= TAKEOFF_ATTEMPTS {
+            let why = format!("takeoff refused {} times ({result})", l.takeoffs);
+            self.fail(v, &why);
+            return;
+        }
+        let text = format!("V{id} takeoff {result}: again in {TAKEOFF_RETRY_S:.0} s");
+        self.notice(Severity::Warning, text);
+        self.phase = Phase::TakingOff(Launch {
+            next_takeoff_v: Some(v + TAKEOFF_RETRY_S),
+            ..l
+        });
+    }
+
+    /// The pause after a refused takeoff is over: ask again unless the climb began anyway.
+    pub(super) fn retry_takeoff(&mut self, v: f64, l: Launch) {
+        let l = Launch {
+            next_takeoff_v: None,
+            ..l
+        };
+        self.phase = Phase::TakingOff(l);
+        if !self.climbing() && self.ap.armed {
+            self.send_takeoff(v, l);
+        }
+    }
+
     fn send_takeoff(&mut self, v: f64, l: Launch) {
+        let l = Launch {
+            takeoffs: l.takeoffs + 1,
+            ..l
+        };
         let alt = self.cfg.safety.takeoff_alt.unwrap_or(2.5) as f32;
         let params = match self.ap.flavour {
             // PX4: NaN = "use current / default"; altitude is AMSL.
@@ -486,6 +544,10 @@ impl VehicleMachine {
             }
             return;
         }
+        if p.purpose == Purpose::Takeoff {
+            self.takeoff_refused(v, result_name(result));
+            return;
+        }
         if transient(result) {
             // The retry timer sends it again, and gives up after the last attempt.
             self.notice(Severity::Warning, format!("V{id} {why}: will retry"));
@@ -514,6 +576,11 @@ impl VehicleMachine {
             return;
         };
         if v - p.sent_v < COMMAND_RETRY_S {
+            return;
+        }
+        if p.purpose == Purpose::Takeoff && self.climbing() {
+            // Its ACK was lost, but the climb shows: a repeat would only be refused.
+            self.cmd.clear();
             return;
         }
         if p.attempts >= COMMAND_ATTEMPTS {

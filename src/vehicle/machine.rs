@@ -44,6 +44,24 @@ pub(super) struct Launch {
     pub next_arm_v: f64,
     /// PX4: the heartbeat has shown AUTO.TAKEOFF since the takeoff was sent.
     pub takeoff_mode_seen: bool,
+    /// Takeoff requests sent so far (each one tracked and retried on its own).
+    pub takeoffs: u32,
+    /// A refused takeoff is asked for again at this vehicle time.
+    pub next_takeoff_v: Option<f64>,
+}
+
+impl Launch {
+    /// A launch starting at vehicle time `v`.
+    pub fn new(v: f64) -> Self {
+        Self {
+            since_v: v,
+            arms: 0,
+            next_arm_v: v,
+            takeoff_mode_seen: false,
+            takeoffs: 0,
+            next_takeoff_v: None,
+        }
+    }
 }
 
 /// An end action under way.
@@ -353,10 +371,14 @@ impl VehicleMachine {
     /// Advances timers and streams the next setpoint when it is due (call often).
     pub fn tick(&mut self, wall: Duration) {
         let Some(v) = self.clock.now(wall) else {
+            // Nothing time-stamped yet: ArduPilot sends only heartbeats until asked, and a
+            // request lost on the way would otherwise never be made again.
+            self.retry_streams(wall);
             return;
         };
         let dv = self.last_tick_v.map_or(0.0, |last| (v - last).max(0.0));
         self.last_tick_v = Some(v);
+        let dv = self.bridge_gap(v, dv);
 
         // Link loss: no heartbeat within the timeout, measured on the vehicle clock (the
         // heartbeat's age is wall time since it arrived, at the measured clock rate).
@@ -638,66 +660,6 @@ impl VehicleMachine {
         self.last_sp_v = None;
     }
 
-    fn enter_link_lost(&mut self, v: f64) {
-        let prior = self.state();
-        self.motion = Motion::Idle;
-        self.cmd.clear();
-        let t = self.cfg.safety.link_timeout;
-        let phase = Phase::LinkLost {
-            prior,
-            back_wall: None,
-        };
-        let why = format!("no heartbeat for {t:.1} s");
-        self.set_phase(phase, v, &why, Severity::Warning);
-    }
-
-    pub(super) fn on_link_restored(&mut self, v: f64, prior: State) {
-        let in_control = self.ap.in_control();
-        match prior {
-            State::Transit | State::Patrol | State::Paused(_) if in_control && self.ap.armed => {
-                if let State::Paused(reason) = prior {
-                    let hold = self.hold_point(true);
-                    self.enter_hold(v, reason, hold, "link back: holding again");
-                } else {
-                    self.join_trajectory(v, Join::Resume, "link back");
-                }
-            }
-            State::Transit | State::Patrol | State::Paused(_) => {
-                self.set_phase(
-                    Phase::Interrupted,
-                    v,
-                    "link back, vehicle left OFFBOARD/GUIDED: send start to resume",
-                    Severity::Warning,
-                );
-            }
-            State::Preflight
-            | State::PreStream
-            | State::ModeSwitch
-            | State::Arming
-            | State::TakingOff => {
-                let why = "link back: start aborted, send start again";
-                self.set_phase(Phase::Ready, v, why, Severity::Warning);
-            }
-            // An end action the autopilot was already flying is left to it.
-            State::Ending(_) if !self.ap.in_control() => {
-                let why = "link back: the end action is the autopilot's";
-                self.set_phase(Phase::Done, v, why, Severity::Info);
-            }
-            State::Ending(action) => self.begin_ending(v, action, "link back: ending again"),
-            State::PilotOverride => {
-                self.set_phase(Phase::PilotOverride, v, "link back", Severity::Info)
-            }
-            State::Interrupted => {
-                self.set_phase(Phase::Interrupted, v, "link back", Severity::Info)
-            }
-            State::Done => self.set_phase(Phase::Done, v, "link back", Severity::Info),
-            State::Failed => self.set_phase(Phase::Failed, v, "link back", Severity::Info),
-            State::Discovering | State::Ready | State::LinkLost => {
-                self.set_phase(Phase::Ready, v, "link back", Severity::Info)
-            }
-        }
-    }
-
     // ----------------------------------------------------------------------------------
     // Timers
     // ----------------------------------------------------------------------------------
@@ -730,6 +692,9 @@ impl VehicleMachine {
                 self.set_phase(Phase::Done, v, why, Severity::Warning);
             }
             Phase::Preflight(l) => self.preflight(v, l),
+            Phase::TakingOff(l) if l.next_takeoff_v.is_some_and(|t| v >= t) => {
+                self.retry_takeoff(v, l)
+            }
             Phase::TakingOff(_) if v - self.state_since_v > TAKEOFF_TIMEOUT_S => {
                 let alt = self.ap.fix.map_or(f64::NAN, |f| f.rel_alt);
                 let want = self.cfg.safety.takeoff_alt.unwrap_or(0.0);

@@ -43,6 +43,14 @@ impl Readiness {
         self.ekf_flags = Some(flags);
     }
 
+    /// Whether every report this flavour sends has been heard (EKF_STATUS_REPORT is
+    /// ArduPilot's); the telemetry request is repeated until then.
+    pub fn complete(&self, flavour: Option<Flavour>) -> bool {
+        self.sys.is_some()
+            && self.gps_fix.is_some()
+            && (self.ekf_flags.is_some() || flavour != Some(Flavour::ArduPilot))
+    }
+
     /// `Ok` when the reports say the vehicle is armable (or none came within the grace
     /// period), else what it is waiting for.
     pub fn verdict(&self, waited: f64) -> Result<(), String> {

@@ -78,7 +78,7 @@ impl VehicleMachine {
         match msg {
             MavMessage::HEARTBEAT(hb) => self.on_heartbeat(wall, hb),
             MavMessage::LOCAL_POSITION_NED(p) => {
-                self.clock.observe(wall, p.time_boot_ms);
+                self.stamp(wall, p.time_boot_ms);
                 if self.cfg.origin == Origin::Local {
                     let ned = Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
                     if ned.iter().all(|c| c.is_finite()) {
@@ -89,7 +89,7 @@ impl VehicleMachine {
             }
             MavMessage::GLOBAL_POSITION_INT(g) => self.on_global_position(wall, g),
             MavMessage::ATTITUDE(a) => {
-                self.clock.observe(wall, a.time_boot_ms);
+                self.stamp(wall, a.time_boot_ms);
                 if a.yaw.is_finite() {
                     self.ap.heading_enu = Some(frames::yaw_ned_to_enu(f64::from(a.yaw)));
                 }
@@ -119,7 +119,7 @@ impl VehicleMachine {
                 }
             }
             MavMessage::SYSTEM_TIME(t) => {
-                self.clock.observe(wall, t.time_boot_ms);
+                self.stamp(wall, t.time_boot_ms);
                 // 0 until the autopilot has GPS time (ArduPilot); the two fields are sampled
                 // together, so their difference is the offset to the millisecond.
                 if t.time_unix_usec > 0 {
@@ -164,7 +164,7 @@ impl VehicleMachine {
     }
 
     fn on_global_position(&mut self, wall: Duration, g: &mav::GLOBAL_POSITION_INT_DATA) {
-        self.clock.observe(wall, g.time_boot_ms);
+        self.stamp(wall, g.time_boot_ms);
         if g.hdg != u16::MAX {
             let hdg_ned = (f64::from(g.hdg) / 100.0).to_radians();
             self.ap.heading_enu = Some(frames::yaw_ned_to_enu(hdg_ned));
@@ -326,6 +326,8 @@ impl VehicleMachine {
                     ..
                 }
             )
+            || (matches!(self.phase, Phase::Preflight(_))
+                && !self.safety.readiness.complete(self.ap.flavour))
             || (matches!(self.cfg.origin, Origin::Global(_))
                 && (self.ap.home_alt_amsl.is_none()
                     || (self.ap.flavour == Some(Flavour::ArduPilot)

@@ -126,6 +126,19 @@ pub struct Fake {
     pub positions_off: bool,
     /// Messages to deliver on the next step (ACKs, texts).
     pub inbox: Vec<MavMessage>,
+    /// The next this many messages to the autopilot are lost on the way (never seen).
+    pub lose_next: u32,
+    /// The ACK of the next command of this kind is lost on the way back.
+    pub lose_ack_of: Option<mav::MavCmd>,
+    /// The first SET_MESSAGE_INTERVAL of each of these message ids is lost.
+    pub lost_intervals: Vec<u32>,
+    /// Sends positions and SYS_STATUS only once asked for them, and HOME_POSITION when
+    /// asked (ArduPilot sends nothing but heartbeats until a ground station asks).
+    pub streams_on_request: bool,
+    /// Message ids asked for (SET_MESSAGE_INTERVAL, or 32 for a REQUEST_DATA_STREAM).
+    pub requested: Vec<u32>,
+    /// The next this many takeoffs on the ground are refused (FAILED).
+    pub refuse_takeoffs: u32,
 }
 
 impl Fake {
@@ -160,7 +173,39 @@ impl Fake {
             deny_mode: None,
             positions_off: false,
             inbox: Vec::new(),
+            lose_next: 0,
+            lose_ack_of: None,
+            lost_intervals: Vec::new(),
+            streams_on_request: false,
+            requested: Vec::new(),
+            refuse_takeoffs: 0,
         }
+    }
+
+    /// The autopilot restarts: its boot clock starts over, it comes back disarmed on the
+    /// ground at home in its boot mode and forgets every stream it was asked for.
+    pub fn reboot(&mut self) {
+        self.boot = 0.2;
+        self.next_hb = 0.2;
+        self.next_pos = 0.2;
+        self.armed = false;
+        self.mode = match self.flavour {
+            Flavour::ArduPilot => 0,
+            Flavour::Px4 => px4_custom_mode(4, 3),
+        };
+        self.pos_ned = Vector3::zeros();
+        self.takeoff_done_at = None;
+        self.touchdown_at = None;
+        self.requested.clear();
+    }
+
+    fn asked_for(&self, id: u32) -> bool {
+        !self.streams_on_request || self.requested.contains(&id)
+    }
+
+    /// Metres climbed above home.
+    pub fn altitude(&self) -> f64 {
+        -self.pos_ned.z
     }
 
     pub fn start_descent_if_landing(&mut self) {
@@ -237,6 +282,10 @@ impl Fake {
     }
 
     fn ack(&mut self, command: mav::MavCmd, result: mav::MavResult) {
+        if self.lose_ack_of == Some(command) {
+            self.lose_ack_of = None;
+            return;
+        }
         if self.acks {
             self.inbox
                 .push(MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA {
@@ -275,6 +324,23 @@ impl Fake {
             return;
         }
         use mav::MavResult as R;
+        if self.lose_next > 0 {
+            self.lose_next -= 1;
+            return;
+        }
+        if let MavMessage::COMMAND_LONG(c) = msg {
+            if c.command == mav::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+                let id = c.param1 as u32;
+                if let Some(k) = self.lost_intervals.iter().position(|&x| x == id) {
+                    self.lost_intervals.remove(k);
+                    return;
+                }
+                self.requested.push(id);
+            }
+        }
+        if let MavMessage::REQUEST_DATA_STREAM(_) = msg {
+            self.requested.push(32);
+        }
         match msg {
             MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_DO_SET_MODE => {
                 let mode = match self.flavour {
@@ -312,6 +378,17 @@ impl Fake {
                 self.ack(c.command, R::MAV_RESULT_ACCEPTED);
             }
             MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_NAV_TAKEOFF => {
+                let climbing = self.takeoff_done_at.is_some() || self.altitude() > 0.1;
+                if self.flavour == Flavour::ArduPilot && climbing {
+                    // ArduCopter: "can't takeoff again" once off the ground.
+                    self.ack(c.command, R::MAV_RESULT_FAILED);
+                    return;
+                }
+                if self.refuse_takeoffs > 0 {
+                    self.refuse_takeoffs -= 1;
+                    self.ack(c.command, R::MAV_RESULT_FAILED);
+                    return;
+                }
                 self.ack(c.command, R::MAV_RESULT_ACCEPTED);
                 if self.flavour == Flavour::Px4 {
                     self.mode = self.flavour.custom_mode(ModeTarget::Takeoff);
@@ -320,6 +397,21 @@ impl Fake {
                 if self.takeoff_done_at.is_none() && self.pos_ned.z > -self.takeoff_stop + 0.1 {
                     self.takeoff_done_at = Some(self.boot + 2.5);
                 }
+            }
+            MavMessage::COMMAND_LONG(c)
+                if c.command == mav::MavCmd::MAV_CMD_REQUEST_MESSAGE
+                    && c.param1 == 242.0
+                    && self.streams_on_request =>
+            {
+                self.ack(c.command, R::MAV_RESULT_ACCEPTED);
+                // Home at 500 m AMSL.
+                self.inbox
+                    .push(MavMessage::HOME_POSITION(mav::HOME_POSITION_DATA {
+                        latitude: 473_977_420,
+                        longitude: 85_455_940,
+                        altitude: 500_000,
+                        ..Default::default()
+                    }));
             }
             MavMessage::COMMAND_LONG(c) => self.ack(c.command, R::MAV_RESULT_ACCEPTED),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)
@@ -343,6 +435,11 @@ impl Fake {
                 self.pos_ned.z = 0.0;
                 self.armed = false;
             }
+            if let Some(t) = self.takeoff_done_at.filter(|&t| self.boot < t) {
+                // A steady climb over the 2.5 s of the takeoff.
+                let done = 1.0 - (t - self.boot) / 2.5;
+                self.pos_ned.z = -self.takeoff_stop * done.clamp(0.0, 1.0);
+            }
             if self.takeoff_done_at.is_some_and(|t| self.boot >= t) {
                 self.takeoff_done_at = None;
                 self.pos_ned.z = -self.takeoff_stop;
@@ -359,12 +456,16 @@ impl Fake {
                 self.next_hb += 1.0;
                 let hb = self.heartbeat();
                 self.deliver(m, &hb);
-                if self.report_status {
+                if self.report_status && self.asked_for(1) {
                     let s = self.sys_status();
                     self.deliver(m, &s);
                 }
             }
-            if self.link_up && !self.positions_off && self.boot >= self.next_pos {
+            if self.link_up
+                && !self.positions_off
+                && self.boot >= self.next_pos
+                && self.asked_for(32)
+            {
                 self.next_pos += 0.05;
                 let p = self.position();
                 self.deliver(m, &p);

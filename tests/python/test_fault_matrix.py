@@ -51,11 +51,6 @@ LONG = bool(os.environ.get("HYPERPATROL_FAULT_LONG"))
 long_only = pytest.mark.skipif(not LONG, reason="long form: HYPERPATROL_FAULT_LONG=1 "
                                                 "(scripts/fault-matrix.sh)")
 
-
-def needs_lead(why):
-    """A row that shows the daemon doing the wrong thing: it fails today, so CI skips it
-    (it would also cost its guard time); scripts/fault-matrix.sh runs it."""
-    return pytest.mark.skipif(not LONG, reason=f"needs lead: {why}")
 # Boot the autopilots in 5 simulated seconds instead of 24 (the boot is tested elsewhere).
 FAST_BOOT = ("--boot-time", "5")
 # Wall-clock guard for one patrol of the short mission at SPEEDUP (never a timing assertion).
@@ -198,9 +193,7 @@ def test_baseline_no_fault(patrol, flavor):
     assert_completed(rows, rep)
 
 
-# 20 %: a takeoff refused under loss fails the start for good in about 1 run of 4 (the start
-# sequence does not retry a refused takeoff yet; issue 10): long form until it does.
-@pytest.mark.parametrize("loss", [0.05, pytest.param(0.20, marks=long_only), 0.50])
+@pytest.mark.parametrize("loss", [0.05, 0.20, 0.50])
 @pytest.mark.parametrize("flavor", flavors())
 def test_loss_on_the_vehicle_link(patrol, flavor, loss):
     """Frames lost in both directions on the vehicle link. Up to 20 % the patrol completes;
@@ -210,8 +203,8 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
         p, rows, sps = fly(patrol, sim_args=("--loss", loss), flavor=flavor,
                            start_guard=FLIGHT_GUARD_S if loss <= 0.2 else 60.0)
     except NeverStarted as e:
-        # Also safe: the vehicle never left the ground. (Seen at 50 %: the daemon waited in
-        # Discovering; a readiness message it needs had been lost.)
+        # Also safe: the vehicle never left the ground (at 50 % a start can still be cut short
+        # by a link loss: three heartbeats in a row lost is 1 in 8).
         v = sim_vehicles(e.p.sim)[1]
         state = last_state(e.p)
         e.p.daemon.stop()
@@ -411,7 +404,9 @@ def test_link_cut_then_restore(patrol, flavor, seconds):
     assert_completed(rows, rep)
     states = {r["state"] for r in rows}
     if seconds < 3:
+        # Flown through, and the rejoin after the gap starts from where the vehicle held.
         assert "LinkLost" not in states
+        assert gap > 1000 and d0 < 1.0, (gap, d0)
     else:
         # No setpoints while the link was lost; the rejoin does not jump.
         assert gap >= (seconds - 3.5) * 1000, gap
@@ -446,41 +441,17 @@ def reboot_mid_patrol(patrol, flavor):
     return p, rows, sps, after, texts, late
 
 
-@needs_lead("after a cut shorter than link_timeout the daemon's clock stalls with the "
-            "telemetry (no setpoints for the cut), then resumes on the trajectory: the first "
-            "setpoint is ~2.6 m from the vehicle, a jump; it should blend back as after LinkLost")
 @pytest.mark.parametrize("flavor", flavors())
-def test_short_cut_rejoins_without_a_jump(patrol, flavor):
-    res = {}
-    _, rows, _ = fly(patrol, flavor=flavor, during=cut_during(2, res))
-    gap, d0, vmax = rejoin_figures(rows)
-    print(f"\nshort cut {flavor}: setpoint gap {gap} ms, first setpoint after it {d0:.3f} m "
-          f"from the vehicle, then <= {vmax:.2f} m/s")
-    assert gap > 1000, gap
-    assert d0 < 1.0, f"first setpoint after the 2 s cut {d0:.2f} m from the vehicle"
-
-
-@pytest.mark.parametrize("flavor", flavors())
-def test_autopilot_reboot_mid_patrol_stops_the_setpoints(patrol, flavor):
+def test_autopilot_reboot_mid_patrol_stops_the_setpoints_and_is_reported(patrol, flavor):
     """The autopilot restarts mid-patrol (time_boot_ms back to 0, disarmed on the ground in
-    its boot mode). The daemon stops streaming to it within 2 s and does not take the
-    rebooted vehicle back by itself."""
+    its boot mode). The daemon stops streaming to it within 2 s, does not take the rebooted
+    vehicle back by itself, and says it rebooted (from the clock going back)."""
     _, _, _, after, texts, late = reboot_mid_patrol(patrol, flavor)
     assert after["armed"] == 0 and after["landed"] == 1, after
     assert len(late) == 0, f"{len(late)} setpoints sent more than 2 s after the reboot"
     # The flavour's boot mode (the simulator's PX4 boots in AUTO.LOITER, ArduPilot STABILIZE).
     assert after["mode"] in ("STABILIZE", "AUTO.LOITER"), after
-    assert texts, "the daemon said nothing about the vehicle"
-
-
-@needs_lead("the daemon reads a reboot as a pilot's disarm (PilotOverride: vehicle disarmed); "
-            "VehicleClock counts the reset but nothing reports it")
-@pytest.mark.parametrize("flavor", flavors())
-def test_autopilot_reboot_is_reported_as_a_reboot(patrol, flavor):
-    """The daemon notices the reboot from the clock (time_boot_ms went back) and the
-    heartbeat, and says so (a STATUSTEXT naming the reboot)."""
-    _, _, _, _, texts, _ = reboot_mid_patrol(patrol, flavor)
-    assert any(re.search(r"reboot", t, re.I) for t in texts), texts
+    assert any(re.search(r"rebooted", t) for t in texts), texts
 
 
 class Flood:

@@ -1,0 +1,170 @@
+//! When the autopilot or its telemetry goes away and comes back: the link lost and restored,
+//! a gap in the telemetry shorter than the link timeout, and a reboot of the autopilot.
+//!
+//! The rule is the same for each: stop commanding what we can no longer see, and when it is
+//! back, rejoin from where the vehicle *is* (never from where the plan clock ran on to), or
+//! wait for an explicit start when the autopilot is no longer in our hands.
+
+use super::machine::{Join, Launch, Phase};
+use super::safety::SafetyMonitor;
+use super::setpoint::Motion;
+use super::telemetry::Autopilot;
+use super::{Flavour, ModeTarget, Severity, State, VehicleMachine};
+use std::time::Duration;
+
+/// A step of the vehicle clock this long (vehicle s) between two ticks is a telemetry gap:
+/// the clock stood still at its newest stamp (a short cut, a stalled link) and then jumped.
+/// Setpoint ticks are 10–500 ms apart; the clock runs at most 0.3 s past its newest stamp.
+pub(super) const CLOCK_GAP_S: f64 = 0.75;
+
+impl VehicleMachine {
+    /// Feeds a telemetry stamp to the vehicle clock; a clock that went back is a reboot.
+    pub(super) fn stamp(&mut self, wall: Duration, time_boot_ms: u32) {
+        if self.clock.observe(wall, time_boot_ms) {
+            self.on_reboot(wall);
+        }
+    }
+
+    /// The autopilot restarted (its boot clock went back): everything the machine knew of it
+    /// in the old boot's time is void. A vehicle that was ours is not commanded again until an
+    /// explicit start; a discovered one is discovered again (readiness, home, positions).
+    fn on_reboot(&mut self, wall: Duration) {
+        let v = self.clock.now(wall).unwrap_or(0.0);
+        let prior = self.state();
+        // What the heartbeat says (flavour, mode, armed) is current; the rest is re-learned.
+        self.ap = Autopilot {
+            flavour: self.ap.flavour,
+            armed: self.ap.armed,
+            mode: self.ap.mode,
+            last_hb_wall: self.ap.last_hb_wall,
+            ..Autopilot::default()
+        };
+        self.safety = SafetyMonitor::default();
+        self.motion = Motion::Idle;
+        self.cmd.clear();
+        self.common_start_v = None;
+        self.last_tick_v = None;
+        self.last_sp_v = None;
+        self.state_since_v = v;
+        // ArduPilot forgets every stream rate it was asked for.
+        self.request_streams(wall);
+        let why = "autopilot rebooted";
+        match prior {
+            State::Discovering => {}
+            State::Ready => self.set_phase(Phase::Discovering, v, why, Severity::Warning),
+            State::Done | State::Failed => {
+                self.notice(Severity::Warning, format!("V{} {why}", self.cfg.sysid.0));
+            }
+            _ => {
+                let why = "autopilot rebooted: send start";
+                self.set_phase(Phase::Interrupted, v, why, Severity::Warning);
+            }
+        }
+    }
+
+    /// The vehicle clock stepped `dv` since the last tick. Over a telemetry gap the vehicle
+    /// held (or drifted on from) the last setpoint while the plan clock would have jumped
+    /// ahead by the gap: a patrol rejoins from the vehicle's position, as after a lost link,
+    /// and a transit resumes where it paused. Returns the step the plan may advance by.
+    pub(super) fn bridge_gap(&mut self, v: f64, dv: f64) -> f64 {
+        if dv <= CLOCK_GAP_S {
+            return dv;
+        }
+        match (&self.phase, &mut self.motion) {
+            (Phase::Patrol, Motion::Follow { .. }) => {
+                let why = format!("telemetry gap of {dv:.1} s");
+                self.notice(Severity::Warning, format!("V{} {why}", self.cfg.sysid.0));
+                self.join_trajectory(v, Join::Resume, &why);
+            }
+            // A transit still under way resumes where it paused.
+            (Phase::Transit { .. }, Motion::Transit { tr, start_v })
+                if v - dv - *start_v < tr.dur =>
+            {
+                *start_v += dv;
+            }
+            _ => {}
+        }
+        0.0
+    }
+
+    /// Whether the autopilot's mode is one our takeoff puts it in (ArduPilot climbs in
+    /// GUIDED; PX4 in AUTO.TAKEOFF, then holds in AUTO.LOITER).
+    fn taking_off_for_us(&self) -> bool {
+        self.ap.in_control()
+            || self.ap.is_mode(ModeTarget::Takeoff)
+            || (self.ap.flavour == Some(Flavour::Px4) && self.ap.is_mode(ModeTarget::Hold))
+    }
+
+    pub(super) fn enter_link_lost(&mut self, v: f64) {
+        let prior = self.state();
+        self.motion = Motion::Idle;
+        self.cmd.clear();
+        let t = self.cfg.safety.link_timeout;
+        let phase = Phase::LinkLost {
+            prior,
+            back_wall: None,
+        };
+        let why = format!("no heartbeat for {t:.1} s");
+        self.set_phase(phase, v, &why, Severity::Warning);
+    }
+
+    pub(super) fn on_link_restored(&mut self, v: f64, prior: State) {
+        let in_control = self.ap.in_control();
+        match prior {
+            State::Transit | State::Patrol | State::Paused(_) if in_control && self.ap.armed => {
+                if let State::Paused(reason) = prior {
+                    let hold = self.hold_point(true);
+                    self.enter_hold(v, reason, hold, "link back: holding again");
+                } else {
+                    self.join_trajectory(v, Join::Resume, "link back");
+                }
+            }
+            State::Transit | State::Patrol | State::Paused(_) => {
+                self.set_phase(
+                    Phase::Interrupted,
+                    v,
+                    "link back, vehicle left OFFBOARD/GUIDED: send start to resume",
+                    Severity::Warning,
+                );
+            }
+            // The takeoff we asked for went on without us: the start goes on with it.
+            State::TakingOff if self.ap.armed && self.taking_off_for_us() => {
+                let px4_hold =
+                    self.ap.flavour == Some(Flavour::Px4) && self.ap.is_mode(ModeTarget::Hold);
+                let l = Launch {
+                    takeoffs: 1,
+                    takeoff_mode_seen: self.ap.is_mode(ModeTarget::Takeoff) || px4_hold,
+                    ..Launch::new(v)
+                };
+                let why = "link back: the takeoff goes on";
+                self.set_phase(Phase::TakingOff(l), v, why, Severity::Info);
+                self.takeoff_progress(v, l);
+            }
+            State::Preflight
+            | State::PreStream
+            | State::ModeSwitch
+            | State::Arming
+            | State::TakingOff => {
+                let why = "link back: start aborted, send start again";
+                self.set_phase(Phase::Ready, v, why, Severity::Warning);
+            }
+            // An end action the autopilot was already flying is left to it.
+            State::Ending(_) if !self.ap.in_control() => {
+                let why = "link back: the end action is the autopilot's";
+                self.set_phase(Phase::Done, v, why, Severity::Info);
+            }
+            State::Ending(action) => self.begin_ending(v, action, "link back: ending again"),
+            State::PilotOverride => {
+                self.set_phase(Phase::PilotOverride, v, "link back", Severity::Info)
+            }
+            State::Interrupted => {
+                self.set_phase(Phase::Interrupted, v, "link back", Severity::Info)
+            }
+            State::Done => self.set_phase(Phase::Done, v, "link back", Severity::Info),
+            State::Failed => self.set_phase(Phase::Failed, v, "link back", Severity::Info),
+            State::Discovering | State::Ready | State::LinkLost => {
+                self.set_phase(Phase::Ready, v, "link back", Severity::Info)
+            }
+        }
+    }
+}

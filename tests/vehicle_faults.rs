@@ -1,0 +1,261 @@
+//! Faults the fault matrix (issue 10) found in the daemon, each replayed against the scripted
+//! fake autopilot: a reboot mid-patrol, a telemetry gap shorter than the link timeout, a
+//! takeoff refused or answered twice, and telemetry requests lost on the way.
+#![allow(deprecated)]
+
+mod fake_autopilot;
+
+use fake_autopilot::*;
+use hyperpatrol::vehicle::{
+    shared, CommandError, Flavour, MavMessage, State, VehicleCommand, VehicleEvent, VehicleMachine,
+};
+use mavlink::dialects::ardupilotmega as mav;
+use nalgebra::Vector3;
+
+fn on_ground(flavour: Flavour) -> Fake {
+    let mut f = Fake::new(flavour);
+    f.armed = false;
+    f.mode = match flavour {
+        Flavour::ArduPilot => 0,
+        Flavour::Px4 => hyperpatrol::vehicle::modes::px4_custom_mode(4, 3),
+    };
+    f.pos_ned = Vector3::zeros();
+    f.acks = true;
+    f
+}
+
+fn takeoff_machine() -> VehicleMachine {
+    let mut safety = limits();
+    safety.takeoff_alt = Some(5.0);
+    safety.min_alt = 1.0;
+    machine(shared(circle(20.0)), safety)
+}
+
+fn commands_since(f: &Fake, mark: usize, cmd: mav::MavCmd) -> usize {
+    f.sent[mark..]
+        .iter()
+        .filter(|s| matches!(&s.msg, MavMessage::COMMAND_LONG(c) if c.command == cmd))
+        .count()
+}
+
+fn texts(f: &Fake) -> Vec<String> {
+    f.events
+        .iter()
+        .filter_map(|e| match e {
+            VehicleEvent::Transition { to, reason, .. } => Some(format!("{to}: {reason}")),
+            VehicleEvent::Notice { text, .. } => Some(text.clone()),
+            VehicleEvent::AutopilotText { .. } => None,
+        })
+        .collect()
+}
+
+/// Starts a vehicle on the ground and runs until it patrols.
+fn launch(f: &mut Fake, m: &mut VehicleMachine) {
+    f.run(m, 2.0);
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    for _ in 0..400 {
+        f.run(m, 0.1);
+        if m.state() == State::Patrol {
+            return;
+        }
+    }
+    panic!("never patrolled: {} ({:?})", m.state(), texts(f));
+}
+
+#[test]
+fn a_reboot_mid_patrol_stops_the_stream_says_so_and_waits_for_a_start() {
+    let mut f = on_ground(Flavour::ArduPilot);
+    let mut m = takeoff_machine();
+    launch(&mut f, &mut m);
+    f.run(&mut m, 3.0);
+    let mark = f.sent.len();
+    let events = f.events.len();
+    f.reboot();
+    f.run(&mut m, 15.0);
+    let after = &f.sent[mark..];
+    assert!(
+        !after.iter().any(|s| is_setpoint(&s.msg)),
+        "setpoints streamed to a rebooted autopilot"
+    );
+    assert_eq!(m.state(), State::Interrupted, "{:?}", texts(&f));
+    let said: Vec<String> = texts(&f)[events..].to_vec();
+    assert!(said.iter().any(|t| t.contains("rebooted")), "{said:?}");
+    // It forgot its streams: asked again. Nothing arms or takes off without a start.
+    assert!(after
+        .iter()
+        .any(|s| matches!(&s.msg, MavMessage::REQUEST_DATA_STREAM(_))));
+    assert_eq!(
+        commands_since(&f, mark, mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM),
+        0
+    );
+    assert_eq!(
+        commands_since(&f, mark, mav::MavCmd::MAV_CMD_NAV_TAKEOFF),
+        0
+    );
+    // An explicit start flies it again, from the ground.
+    launch(&mut f, &mut m);
+    assert!(f.armed && f.altitude() > 4.0);
+}
+
+#[test]
+fn a_reboot_of_a_vehicle_waiting_for_a_start_is_discovered_again() {
+    let mut f = on_ground(Flavour::ArduPilot);
+    let mut m = takeoff_machine();
+    f.run(&mut m, 2.0);
+    assert_eq!(m.state(), State::Ready);
+    let mark = f.events.len();
+    f.reboot();
+    f.run(&mut m, 2.0);
+    // Everything learnt in the old boot is dropped; its first position discovers it again.
+    assert_eq!(m.state(), State::Ready);
+    let said = &texts(&f)[mark..];
+    assert_eq!(said[0], "Discovering: autopilot rebooted", "{said:?}");
+    assert_eq!(said[1], "Ready: discovered", "{said:?}");
+}
+
+#[test]
+fn a_short_telemetry_gap_rejoins_from_where_the_vehicle_is() {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = machine(shared(circle(20.0)), limits());
+    to_patrol(&mut f, &mut m);
+    f.run(&mut m, 6.0);
+    // 2 s without a frame either way, under the 3 s link timeout: the vehicle holds its last
+    // setpoint (it gets no other) while 2 s of plan (4 m at 2 m/s) would pass.
+    f.link_up = false;
+    f.run(&mut m, 2.0);
+    let held = f.pos_ned;
+    let mark = f.sent.len();
+    f.link_up = true;
+    f.run(&mut m, 1.0);
+    let first = f.sent[mark..]
+        .iter()
+        .find(|s| is_setpoint(&s.msg))
+        .expect("setpoints after the gap");
+    let jump = (sp_ned(first) - held).norm();
+    assert!(jump < 0.5, "first setpoint {jump:.2} m from the vehicle");
+    assert!(!transitions(&f).iter().any(|(_, to)| *to == State::LinkLost));
+    assert_eq!(m.state(), State::Patrol);
+    // And the blend is smooth: no step between setpoints above 20 Hz at max speed.
+    let sps: Vec<Vector3<f64>> = f.sent[mark..]
+        .iter()
+        .filter(|s| is_setpoint(&s.msg))
+        .map(sp_ned)
+        .collect();
+    let step = sps
+        .windows(2)
+        .map(|w| (w[1] - w[0]).norm())
+        .fold(0.0, f64::max);
+    assert!(step < 10.0 / 20.0 + 1e-6, "setpoint step {step:.2} m");
+}
+
+#[test]
+fn a_takeoff_answered_already_flying_after_its_ack_was_lost_goes_on() {
+    let mut f = on_ground(Flavour::ArduPilot);
+    f.lose_ack_of = Some(mav::MavCmd::MAV_CMD_NAV_TAKEOFF);
+    let mut m = takeoff_machine();
+    launch(&mut f, &mut m);
+    assert!(!transitions(&f).iter().any(|(_, to)| *to == State::Failed));
+}
+
+#[test]
+fn a_takeoff_refused_on_the_ground_is_asked_for_again() {
+    let mut f = on_ground(Flavour::ArduPilot);
+    f.refuse_takeoffs = 2;
+    let mut m = takeoff_machine();
+    launch(&mut f, &mut m);
+    assert_eq!(commands_since(&f, 0, mav::MavCmd::MAV_CMD_NAV_TAKEOFF), 3);
+    assert!(texts(&f)
+        .iter()
+        .any(|t| t.contains("takeoff FAILED: again")));
+}
+
+#[test]
+fn a_takeoff_refused_every_time_fails_the_start_after_three() {
+    let mut f = on_ground(Flavour::ArduPilot);
+    f.refuse_takeoffs = 100;
+    let mut m = takeoff_machine();
+    f.run(&mut m, 2.0);
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    f.run(&mut m, 20.0);
+    assert_eq!(m.state(), State::Failed);
+    assert_eq!(
+        commands_since(&f, 0, mav::MavCmd::MAV_CMD_NAV_TAKEOFF),
+        3,
+        "{:?}",
+        texts(&f)
+    );
+    assert!(texts(&f)
+        .iter()
+        .any(|t| t.contains("takeoff refused 3 times")));
+}
+
+#[test]
+fn telemetry_requests_lost_before_any_stamp_are_made_again() {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    f.streams_on_request = true;
+    // The whole first request burst is lost: only heartbeats arrive, nothing time-stamped.
+    f.lose_next = 20;
+    let mut m = machine(shared(circle(20.0)), limits());
+    f.run(&mut m, 12.0);
+    assert_eq!(m.state(), State::Ready, "{:?}", texts(&f));
+    assert_eq!(
+        m.command(f.wall, VehicleCommand::Start)
+            .map_err(|e| e.to_string()),
+        Ok(())
+    );
+}
+
+#[test]
+fn a_readiness_report_lost_on_the_way_is_asked_for_again_before_arming() {
+    let mut f = on_ground(Flavour::Px4);
+    f.report_status = true;
+    f.streams_on_request = true;
+    f.lost_intervals = vec![1];
+    let mut m = takeoff_machine();
+    f.run(&mut m, 2.0);
+    assert_eq!(m.state(), State::Ready);
+    f.ready_at = Some(f.boot + 8.0);
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    f.run(&mut m, 15.0);
+    // SYS_STATUS was asked for again, so arming waited for the pre-arm bit: one arm, taken.
+    assert_eq!(
+        commands_since(&f, 0, mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM),
+        1,
+        "{:?}",
+        texts(&f)
+    );
+    assert!(f.armed);
+    assert!(!matches!(
+        m.command(f.wall, VehicleCommand::Start),
+        Err(CommandError::NotReady(..))
+    ));
+}
+
+#[test]
+fn a_link_lost_during_the_takeoff_and_back_lets_the_start_go_on() {
+    for flavour in [Flavour::ArduPilot, Flavour::Px4] {
+        let mut f = on_ground(flavour);
+        let mut m = takeoff_machine();
+        f.run(&mut m, 2.0);
+        m.command(f.wall, VehicleCommand::Start).expect("start");
+        for _ in 0..400 {
+            f.run(&mut m, 0.05);
+            if m.state() == State::TakingOff {
+                break;
+            }
+        }
+        assert_eq!(m.state(), State::TakingOff);
+        // The takeoff completes while nothing gets through, for longer than link_timeout.
+        f.link_up = false;
+        f.run(&mut m, 4.0);
+        assert_eq!(m.state(), State::LinkLost);
+        f.link_up = true;
+        for _ in 0..200 {
+            f.run(&mut m, 0.1);
+            if m.state() == State::Patrol {
+                break;
+            }
+        }
+        assert_eq!(m.state(), State::Patrol, "{flavour:?}: {:?}", texts(&f));
+    }
+}
