@@ -181,7 +181,7 @@ impl Fleet {
     }
 
     /// Tells the fleet what the mission says of vehicle `id` (flown here or by another
-    /// companion): its guard rank and plan.
+    /// companion): its guard priority and plan.
     pub fn know_vehicle(&mut self, id: SystemId, known: Known) {
         self.neighbours.know(id, known);
     }
@@ -303,6 +303,7 @@ impl Fleet {
         for v in self.vehicles.values_mut() {
             self.neighbours.show(wall, v);
             v.tick(wall);
+            self.neighbours.note_clock(v.sysid(), patrol_clock(v));
         }
         self.collect();
         self.fleet_wide(wall);
@@ -325,6 +326,7 @@ impl Fleet {
             if let Some(v) = self.vehicles.get_mut(&id) {
                 self.neighbours.show(wall, v);
                 v.tick(wall);
+                self.neighbours.note_clock(id, patrol_clock(v));
                 self.served += 1;
             }
             self.collect_one(id);
@@ -542,6 +544,11 @@ fn collect_from(id: SystemId, v: &mut VehicleMachine, out: &mut Vec<FleetOutput>
             }
         }
     }
+}
+
+/// A vehicle's plan clock while it patrols.
+fn patrol_clock(v: &VehicleMachine) -> Option<f64> {
+    (v.state() == crate::vehicle::State::Patrol).then(|| v.plan_time())
 }
 
 /// The STATUSTEXT announcing a vehicle event: every transition and every notice; the

@@ -179,6 +179,9 @@ pub struct VehicleSpec {
     pub home: Option<Vector3<f64>>,
     /// Daemon endpoint for this vehicle, e.g. `udpin:127.0.0.1:14550` (parsed by `link`).
     pub link: Option<String>,
+    /// Right of way in the separation guard, 0–255: the lower priority gives way (equal:
+    /// the higher id). Default 0.
+    pub priority: u8,
 }
 
 /// A validated mission.

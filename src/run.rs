@@ -147,7 +147,7 @@ fn fleet(
         known.push((
             cfg.sysid,
             Known {
-                rank: cfg.guard.rank,
+                priority: cfg.guard.priority,
                 plan,
             },
         ));

@@ -90,7 +90,7 @@ fn a_common_start_in_the_past_too_far_ahead_or_without_gps_time_is_refused() {
 }
 
 /// A neighbour standing still on the circle `ahead` rad ahead of the vehicle's plan point.
-fn still_neighbour(m: &VehicleMachine, ahead: f64, rank: Option<u32>) -> Neighbour {
+fn still_neighbour(m: &VehicleMachine, ahead: f64, priority: Option<u8>) -> Neighbour {
     let c = circle(20.0);
     let a = c.omega * m.plan_time() + ahead;
     Neighbour {
@@ -98,7 +98,7 @@ fn still_neighbour(m: &VehicleMachine, ahead: f64, rank: Option<u32>) -> Neighbo
         pos: Vector3::new(c.radius * a.cos(), c.radius * a.sin(), c.z),
         vel: Vector3::zeros(),
         age_s: 0.1,
-        rank,
+        priority,
         plan: None,
     }
 }
@@ -191,20 +191,8 @@ fn without_the_guard_the_same_encounter_breaks_the_separation() {
 #[test]
 fn the_higher_priority_vehicle_keeps_its_pace_and_announces_the_encounter() {
     let (mut f, mut m) = guarded(true);
-    let c = circle(20.0);
-    let plan = m.plan().clone();
-    // A lower-priority neighbour (rank 9) moving towards us, 6 m away.
-    let a = c.omega * m.plan_time() + 0.3;
-    let pos = Vector3::new(c.radius * a.cos(), c.radius * a.sin(), c.z);
-    let here = plan.sample(m.plan_time()).pos;
-    let n = [Neighbour {
-        sysid: SystemId(9),
-        pos,
-        vel: (here - pos).normalize() * 2.0,
-        age_s: 0.1,
-        rank: Some(9),
-        plan: None,
-    }];
+    // A lower-priority neighbour (the same priority, a higher id) coming at us.
+    let n = head_on(&m, 9, Some(0));
     let t_before = m.plan_time();
     m.observe_neighbours(&n);
     f.run(&mut m, 1.0);
@@ -215,6 +203,83 @@ fn the_higher_priority_vehicle_keeps_its_pace_and_announces_the_encounter() {
         texts
             .iter()
             .any(|t| t.starts_with("V3 close to V9") && t.ends_with("V9 gives way")),
+        "{texts:?}"
+    );
+}
+
+/// A neighbour 6 m ahead on the circle, coming straight at the vehicle at 2 m/s.
+fn head_on(m: &VehicleMachine, sysid: u8, priority: Option<u8>) -> [Neighbour; 1] {
+    let c = circle(20.0);
+    let a = c.omega * m.plan_time() + 0.3;
+    let pos = Vector3::new(c.radius * a.cos(), c.radius * a.sin(), c.z);
+    let here = m.plan().sample(m.plan_time()).pos;
+    [Neighbour {
+        sysid: SystemId(sysid),
+        pos,
+        vel: (here - pos).normalize() * 2.0,
+        age_s: 0.1,
+        priority,
+        plan: None,
+    }]
+}
+
+/// A neighbour crossing the vehicle's path at right angles 4 m ahead, due at the crossing
+/// at the same time (2 s): both close in, and slowing lets it pass first.
+fn crossing(m: &VehicleMachine, sysid: u8, priority: Option<u8>) -> [Neighbour; 1] {
+    let plan = m.plan().clone();
+    let s = plan.sample(m.plan_time());
+    let tangent = s.vel.normalize();
+    let outward = Vector3::new(s.pos.x, s.pos.y, 0.0).normalize();
+    let cross = s.pos + tangent * 2.0 * s.vel.norm();
+    [Neighbour {
+        sysid: SystemId(sysid),
+        pos: cross + outward * 4.0,
+        vel: -outward * 2.0,
+        age_s: 0.1,
+        priority,
+        plan: None,
+    }]
+}
+
+/// The guard's pace after the crossing neighbour has been shown for 1 s.
+fn pace_against(f: &mut Fake, m: &mut VehicleMachine, sysid: u8, priority: Option<u8>) -> f64 {
+    let n = crossing(m, sysid, priority);
+    for _ in 0..20 {
+        m.observe_neighbours(&n);
+        f.run(m, 0.05);
+    }
+    m.guard_pace()
+}
+
+#[test]
+fn the_missions_priority_decides_before_the_system_id() {
+    // Equal priorities: the higher id gives way (V3 to V1; V9 to V3).
+    let (mut f, mut m) = guarded(true);
+    assert!(pace_against(&mut f, &mut m, 1, Some(0)) < 0.9);
+    let (mut f, mut m) = guarded(true);
+    assert_eq!(pace_against(&mut f, &mut m, 9, Some(0)), 1.0);
+    // V9 with priority 5 has the right of way over V3 (priority 0).
+    let (mut f, mut m) = guarded(true);
+    let pace = pace_against(&mut f, &mut m, 9, Some(5));
+    assert!(
+        pace < 0.9,
+        "V3 kept its pace {pace} against V9 of priority 5"
+    );
+    assert!(notices(&f)
+        .iter()
+        .any(|t| t.starts_with("V3 gives way to V9")));
+    // And V3 with priority 5 keeps it against V1 (priority 0), which is told to give way.
+    let mut cfg = config(limits());
+    cfg.guard.min_separation = 3.0;
+    cfg.guard.priority = 5;
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = VehicleMachine::new(cfg, shared(circle(20.0)));
+    to_patrol(&mut f, &mut m);
+    f.run(&mut m, 2.0);
+    assert_eq!(pace_against(&mut f, &mut m, 1, Some(0)), 1.0);
+    let texts = notices(&f);
+    assert!(
+        texts.iter().any(|t| t.ends_with("V1 gives way")),
         "{texts:?}"
     );
 }
@@ -246,7 +311,7 @@ fn a_vehicle_being_run_into_keeps_its_pace_the_one_behind_gives_way() {
         pos,
         vel: tangent * 3.0,
         age_s: 0.1,
-        rank: Some(0),
+        priority: Some(0),
         plan: None,
     }];
     let t_before = m.plan_time();

@@ -24,33 +24,51 @@ struct Track {
     wall: Duration,
 }
 
-/// What the mission says of a vehicle: its guard rank and its plan.
+/// What the mission says of a vehicle: its guard priority and its plan.
 #[derive(Debug, Clone)]
 pub struct Known {
-    /// Guard rank (see `GuardConfig::rank`).
-    pub rank: u32,
+    /// Guard priority (see `GuardConfig::priority`).
+    pub priority: u8,
     /// Its plan.
     pub plan: SharedTrajectory,
 }
+
+/// Two of this daemon's vehicles whose plan clocks differ by no more than this (s) fly the
+/// plan `check` verified; the common start puts them within a few ms of each other.
+pub const SHARED_CLOCK_S: f64 = 0.25;
 
 /// The tracks, and the mission's knowledge of each vehicle.
 #[derive(Debug, Default)]
 pub struct Neighbours {
     tracks: BTreeMap<SystemId, Track>,
     known: BTreeMap<SystemId, Known>,
-    /// The vehicles this daemon flies: not each other's neighbours (see [`Self::flown_here`]).
-    own: Vec<SystemId>,
+    /// The vehicles this daemon flies, with their plan clocks while they patrol (see
+    /// [`Self::flown_here`]).
+    own: BTreeMap<SystemId, Option<f64>>,
     scratch: Vec<Neighbour>,
 }
 
 impl Neighbours {
-    /// The vehicles flown by this daemon. They share one plan clock whose separation `check`
-    /// verified, so the guard leaves them to it: measured on the tower mission flown by one
-    /// daemon, its slowdowns among them were slips the plan was not checked for and made the
-    /// closest approach worse (2.35 m → 1.95 m). Between companions, where the clocks are
-    /// only as common as the start protocol makes them, it guards every pair.
+    /// The vehicles flown by this daemon. While two of them patrol on one plan clock (within
+    /// [`SHARED_CLOCK_S`]) the separation `check` verified holds and the guard leaves them
+    /// to it: measured on the tower mission flown by one daemon, guarding those pairs too made
+    /// slips the plan was not checked for and the closest approach worse (2.35 m → 1.95 m).
+    /// Once one of them is off that clock (paused, held, taken over, rejoined late, or not
+    /// patrolling) the pair is guarded as companions' pairs always are.
     pub fn flown_here(&mut self, ids: Vec<SystemId>) {
-        self.own = ids;
+        self.own = ids.into_iter().map(|id| (id, None)).collect();
+    }
+
+    /// Notes an own vehicle's plan clock after its tick (`None`: not patrolling).
+    pub fn note_clock(&mut self, id: SystemId, plan_t: Option<f64>) {
+        if let Some(t) = self.own.get_mut(&id) {
+            *t = plan_t;
+        }
+    }
+
+    /// Whether `other` is one of ours flying on the same plan clock as `me` at `my_t`.
+    fn on_shared_clock(&self, my_t: f64, other: SystemId) -> bool {
+        matches!(self.own.get(&other), Some(Some(t)) if (t - my_t).abs() <= SHARED_CLOCK_S)
     }
 
     /// Adds what the mission says of vehicle `id` (the plan its own daemon flies).
@@ -100,10 +118,11 @@ impl Neighbours {
             return;
         }
         let me = v.sysid();
+        let my_t = v.plan_time();
         let rate = v.clock().rate().max(1e-3);
         self.scratch.clear();
         for (id, t) in &self.tracks {
-            if *id == me || self.own.contains(id) {
+            if *id == me || self.on_shared_clock(my_t, *id) {
                 continue;
             }
             let Some(pos) = v.place(&t.at) else {
@@ -115,10 +134,33 @@ impl Neighbours {
                 pos,
                 vel: t.vel_enu,
                 age_s: wall.saturating_sub(t.wall).as_secs_f64() * rate,
-                rank: known.map(|k| k.rank),
+                priority: known.map(|k| k.priority),
                 plan: known.map(|k| k.plan.clone()),
             });
         }
         v.observe_neighbours(&self.scratch);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn own_vehicles_are_left_to_check_only_while_their_plan_clocks_agree() {
+        let mut n = Neighbours::default();
+        n.flown_here(vec![SystemId(1), SystemId(2)]);
+        // Not patrolling (transit, paused out of Patrol, taken over): guarded.
+        assert!(!n.on_shared_clock(30.0, SystemId(2)));
+        n.note_clock(SystemId(2), Some(30.1));
+        assert!(n.on_shared_clock(30.0, SystemId(2)));
+        // Paused for a while, or slowed by the guard: its clock fell behind.
+        n.note_clock(SystemId(2), Some(29.0));
+        assert!(!n.on_shared_clock(30.0, SystemId(2)));
+        n.note_clock(SystemId(2), None);
+        assert!(!n.on_shared_clock(30.0, SystemId(2)));
+        // A companion's vehicle (not flown here) is always guarded.
+        n.note_clock(SystemId(3), Some(30.0));
+        assert!(!n.on_shared_clock(30.0, SystemId(3)));
     }
 }

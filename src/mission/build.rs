@@ -264,6 +264,9 @@ fn build_vehicles(
                 is.push(p("link"), "must not be empty");
             }
         }
+        let priority = v
+            .priority
+            .map_or(0, |x| is.int(&p("priority"), x, 0, 255) as u8);
         if is.len() == before {
             out.push(VehicleSpec {
                 id: VehicleId(v.id as u8),
@@ -271,6 +274,7 @@ fn build_vehicles(
                 phase,
                 home,
                 link: v.link.clone(),
+                priority,
             });
         }
     }

@@ -151,6 +151,7 @@ pub(super) struct RawVehicle {
     pub(super) phase: Option<i64>,
     pub(super) home: Option<Vec<f64>>,
     pub(super) link: Option<String>,
+    pub(super) priority: Option<i64>,
 }
 
 // ---------------------------------------------------------------------------------------------

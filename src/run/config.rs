@@ -82,6 +82,7 @@ impl VehicleConfig {
             max_acc: m.timing.limits.max_accel,
             guard: GuardConfig {
                 min_separation: s.min_separation,
+                priority: v.priority,
                 ..GuardConfig::default()
             },
         })

@@ -11,8 +11,8 @@
 //! along its own trajectory, down to a hold on it, and speeds up again once clear: the plan
 //! clock only ever runs slower, so nothing jumps.
 //!
-//! Who gives way: the vehicle of lower priority (the higher rank number; the system id by
-//! default), always — a fixed rule both sides agree on without talking, whatever they
+//! Who gives way: the vehicle of lower priority (the mission's `priority`, then the higher
+//! system id), always — a fixed rule both sides agree on without talking, whatever they
 //! measure. And also, as on a road, the vehicle that runs into the other: one whose own
 //! motion closes the distance to a neighbour that is not closing in on it (ahead of it on the
 //! same way, slower or stopped), whatever the priorities. Every vehicle gives way to a
@@ -26,6 +26,7 @@ use super::frames::{self, GeoPoint};
 use super::traj::{self, SharedTrajectory};
 use super::{Origin, Severity, SystemId, VehicleMachine};
 use nalgebra::Vector3;
+use std::cmp::Reverse;
 
 /// Prediction step over the horizon (s).
 const STEP_S: f64 = 0.1;
@@ -68,9 +69,9 @@ pub struct GuardConfig {
     pub margin: f64,
     /// A track older than this (vehicle s) is stale: its margin grows.
     pub stale_s: f64,
-    /// This vehicle's rank: the higher rank gives way; equal ranks (the default, 0): the
-    /// higher system id.
-    pub rank: u32,
+    /// This vehicle's priority (mission `[[vehicle]] priority`): the lower priority gives
+    /// way; equal priorities (the default, 0): the higher system id.
+    pub priority: u8,
 }
 
 impl Default for GuardConfig {
@@ -84,7 +85,7 @@ impl Default for GuardConfig {
             // min_separation + 0.5 m) must not trip the guard.
             margin: 0.25,
             stale_s: 1.0,
-            rank: 0,
+            priority: 0,
         }
     }
 }
@@ -100,8 +101,9 @@ pub struct Neighbour {
     pub vel: Vector3<f64>,
     /// Age of the report (vehicle s of the observing vehicle).
     pub age_s: f64,
-    /// Its rank (as [`GuardConfig::rank`]), `None` for a system that is not of the mission.
-    pub rank: Option<u32>,
+    /// Its priority (as [`GuardConfig::priority`]), `None` for a system that is not of the
+    /// mission.
+    pub priority: Option<u8>,
     /// Its plan, for a vehicle of the mission.
     pub plan: Option<SharedTrajectory>,
 }
@@ -195,9 +197,9 @@ impl VehicleMachine {
         enu.iter().all(|c| c.is_finite()).then_some(enu)
     }
 
-    /// This vehicle's guard rank (see [`GuardConfig::rank`]).
-    pub fn guard_rank(&self) -> u32 {
-        self.cfg.guard.rank
+    /// This vehicle's guard priority (see [`GuardConfig::priority`]).
+    pub fn guard_priority(&self) -> u8 {
+        self.cfg.guard.priority
     }
 
     /// The plan the vehicle flies.
@@ -257,10 +259,12 @@ impl VehicleMachine {
                 .unwrap_or_else(Vector3::zeros);
             let me_closing = own_vel.dot(&to_n) > CLOSING_MPS;
             let n_closing = -n.vel.dot(&to_n) > CLOSING_MPS;
-            let gives_way = match n.rank {
+            let gives_way = match n.priority {
                 None => true,
-                // Equal ranks: the higher system id gives way.
-                Some(r) => (r, n.sysid) < (g.rank, me) || (me_closing && !n_closing),
+                // Equal priorities: the higher system id gives way.
+                Some(p) => {
+                    (p, Reverse(n.sysid)) > (g.priority, Reverse(me)) || (me_closing && !n_closing)
+                }
             };
             let (d1, tau1) = pred.min_distance_to(at(1.0), g.horizon_s);
             if !gives_way {
