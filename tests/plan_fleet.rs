@@ -290,3 +290,30 @@ fn planning_is_deterministic() {
         }
     }
 }
+
+/// `plan --deconflict` never trades the room a flown plan needs for slip margin: on the tower
+/// mission it used to raise the slip margin by taking the one-clock approach from 2.52 m to
+/// 2.16 m, less than the tracking error leaves above `min_separation` (2 m) in flight.
+#[test]
+fn deconflict_keeps_the_flown_allowance_above_min_separation_on_one_clock() {
+    use hyperpatrol::preflight::deconflict::{deconflict, DeconflictOptions, FLOWN_ALLOWANCE_M};
+    let src = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/tower.toml"))
+        .expect("read tower");
+    let m = mission(&src);
+    let floor = m.safety.min_separation + FLOWN_ALLOWANCE_M;
+    for seed in [1, 2] {
+        let opts = DeconflictOptions {
+            iterations: 300,
+            seed,
+        };
+        let d = deconflict(&m, &opts).expect("deconflict");
+        assert!(d.separation_before >= floor);
+        assert!(
+            d.separation_after >= floor,
+            "seed {seed}: one clock {:.2} -> {:.2} m",
+            d.separation_before,
+            d.separation_after
+        );
+        assert!(d.after.min_distance >= d.before.min_distance);
+    }
+}

@@ -5,8 +5,8 @@
 //! worst pair, now and then any vehicle) and keeps it when that vehicle's own margin against
 //! all the others grows: pairs without it are unchanged, so the fleet's margin never shrinks.
 //! The change must also keep the vehicle inside the geofence and its closest approach on one
-//! clock at or above `min_separation` (or no worse than before, if it already was not), so the
-//! result still passes `check`. Only the changed vehicle is sampled again: the others' window
+//! clock at or above `min_separation` + [`FLOWN_ALLOWANCE_M`] (or no worse than before, if it
+//! already was not), so the result still passes `check` and keeps its separation when flown. Only the changed vehicle is sampled again: the others' window
 //! boxes are kept ([`SlipIndex`]).
 
 use rand::{Rng, SeedableRng};
@@ -56,6 +56,10 @@ const INITIAL_STEPS_PER_UNIT: f64 = 10_000.0;
 /// Share of proposals for a random vehicle instead of one of the worst pair (to get out of a
 /// pair that cannot be improved alone).
 const RANDOM_VEHICLE: f64 = 0.2;
+/// Room kept above `min_separation` on one clock for the vehicles' tracking error in flight
+/// (measured 0.23-0.30 m RMS, up to 0.9 m at worst on the tower patrol, both flavours): a plan
+/// whose slip margin grows by giving up one-clock separation below this would lose it flown.
+pub const FLOWN_ALLOWANCE_M: f64 = 0.5;
 
 /// One vehicle's plan with its window boxes on the slip and one-clock grids.
 struct Candidate {
@@ -184,7 +188,7 @@ pub fn deconflict(m: &Mission, opts: &DeconflictOptions) -> Result<Deconflicted,
         let (slip_now, zero_now) = s.margins(v, &now);
         let new = s.candidate(plan);
         let (slip_new, zero_new) = s.margins(v, &new);
-        let floor = zero_now.min(m.safety.min_separation);
+        let floor = zero_now.min(m.safety.min_separation + FLOWN_ALLOWANCE_M);
         if slip_new <= slip_now || zero_new < floor {
             continue;
         }
@@ -219,6 +223,9 @@ pub fn vehicle_tables(vehicles: &[VehicleSpec]) -> String {
         }
         if let Some(l) = &v.link {
             out += &format!("link = {}\n", toml_string(l));
+        }
+        if v.priority != 0 {
+            out += &format!("priority = {}\n", v.priority);
         }
         out.push('\n');
     }
