@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::chaos::{MapKind, State};
 use crate::contour::{Contour, Station};
+use crate::geo::GeoPoint;
 use crate::timing::Limits;
 
 pub(crate) use issues::Issues;
@@ -67,16 +68,15 @@ impl fmt::Display for MissionErrors {
 }
 
 /// Where the mission's ENU frame (origin at the base of the structure's axis) sits in the world.
+/// The vehicle machine uses this type as is (`vehicle::Origin`): local setpoints go out in
+/// MAV_FRAME_LOCAL_NED from the vehicle's home, global ones in
+/// MAV_FRAME_GLOBAL_RELATIVE_ALT_INT anchored at the point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Origin {
     /// Placed relative to each vehicle's home by that vehicle's `home` (ENU metres).
     Local,
     /// Geodetic position of the axis base; the daemon uses the vehicles' reported homes.
-    Global {
-        lat_deg: f64,
-        lon_deg: f64,
-        alt_m: f64,
-    },
+    Global(GeoPoint),
 }
 
 /// How waypoints are joined in time.
@@ -109,6 +109,28 @@ pub enum YawMode {
     Fixed(f64),
 }
 
+impl YawMode {
+    /// The HP_YAW_MODE parameter value of this mode (0 face axis, 1 along track, 2 fixed).
+    pub fn param_index(self) -> u8 {
+        match self {
+            Self::FaceAxis => 0,
+            Self::AlongTrack => 1,
+            Self::Fixed(_) => 2,
+        }
+    }
+
+    /// The mode an HP_YAW_MODE value selects. The parameter carries no heading: `2` gives
+    /// `Fixed(0.0)`, and a re-plan takes the mission's own heading when it has one.
+    pub fn from_param_index(i: u8) -> Option<Self> {
+        match i {
+            0 => Some(Self::FaceAxis),
+            1 => Some(Self::AlongTrack),
+            2 => Some(Self::Fixed(0.0)),
+            _ => None,
+        }
+    }
+}
+
 /// Setpoint streaming parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StreamSpec {
@@ -124,13 +146,28 @@ pub enum SeparationPolicy {
     Warn,
 }
 
-/// What a vehicle does when its patrol ends or is stopped.
+/// What a vehicle does when its patrol ends or is stopped (the vehicle machine's
+/// `vehicle::EndAction` too). `Display` writes the mission file's word, which the flight
+/// log's `Ending(…)` state names use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EndAction {
+    /// Switch to the flavour's hold mode (PX4 AUTO.LOITER, ArduPilot BRAKE).
     Hold,
+    /// Land where the vehicle is (MAV_CMD_NAV_LAND).
     Land,
+    /// Return to launch.
     Rtl,
+}
+
+impl fmt::Display for EndAction {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Hold => "hold",
+            Self::Land => "land",
+            Self::Rtl => "rtl",
+        })
+    }
 }
 
 /// Safety limits, enforced by the planner (check) and by the daemon in flight.

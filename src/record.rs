@@ -131,11 +131,11 @@ mod tests {
     #[test]
     fn every_state_is_read_back_as_written() {
         use crate::vehicle::State;
-        let all: Vec<State> = every_state().collect();
+        let all = State::ALL;
         for s in &all {
             assert_eq!(parse_state(&s.to_string()), Some(*s));
         }
-        // A new state must join `every_state` (this match stops compiling without it).
+        // A new state must join `State::ALL` (this match stops compiling without it).
         let variants = |s: &State| match s {
             State::Discovering
             | State::Preflight

@@ -49,7 +49,6 @@ pub use machine::VehicleMachine;
 pub use modes::{Flavour, FlightMode, ModeTarget};
 pub use traj::{SharedTrajectory, TrajSample, Trajectory, Transit};
 
-use frames::GeoPoint;
 use nalgebra::Vector3;
 use std::fmt;
 use std::sync::Arc;
@@ -62,35 +61,9 @@ pub use crate::mavio::{ComponentId, SystemId};
 /// The autopilot's component id: setpoints and commands always go to (sysid, 1).
 pub const AUTOPILOT_COMPONENT: ComponentId = ComponentId(1);
 
-/// What to do when the patrol ends or is stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EndAction {
-    /// Switch to the flavour's hold mode (PX4 AUTO.LOITER, ArduPilot BRAKE).
-    Hold,
-    /// Land where the vehicle is (MAV_CMD_NAV_LAND).
-    Land,
-    /// Return to launch.
-    Rtl,
-}
-
-impl fmt::Display for EndAction {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Self::Hold => "hold",
-            Self::Land => "land",
-            Self::Rtl => "rtl",
-        })
-    }
-}
-
-/// How mission ENU maps to the vehicle's frames.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Origin {
-    /// Setpoints in MAV_FRAME_LOCAL_NED relative to the vehicle's home (= EKF origin).
-    Local,
-    /// Setpoints in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT; mission ENU is anchored here.
-    Global(GeoPoint),
-}
+/// What to do when the patrol ends or is stopped, and how mission ENU maps to the vehicle's
+/// frames: the mission's own types, so nothing maps one onto the other.
+pub use crate::mission::{EndAction, Origin};
 
 /// Safety limits of one vehicle (mission `[safety]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -200,6 +173,36 @@ pub enum State {
 }
 
 impl State {
+    /// Every state, each hold reason and end action included (the flight log reads its state
+    /// names back against this list; the match in `record`'s test keeps it complete).
+    pub const ALL: [State; 21] = {
+        use EndAction as E;
+        use HoldReason as H;
+        [
+            State::Discovering,
+            State::Preflight,
+            State::Arming,
+            State::TakingOff,
+            State::Ready,
+            State::PreStream,
+            State::ModeSwitch,
+            State::Transit,
+            State::Patrol,
+            State::PilotOverride,
+            State::LinkLost,
+            State::Interrupted,
+            State::Done,
+            State::Failed,
+            State::Paused(H::Commanded),
+            State::Paused(H::Geofence),
+            State::Paused(H::TrackingError),
+            State::Paused(H::Telemetry),
+            State::Ending(E::Hold),
+            State::Ending(E::Land),
+            State::Ending(E::Rtl),
+        ]
+    };
+
     /// Whether setpoints are streamed in this state.
     pub fn streams(self) -> bool {
         matches!(

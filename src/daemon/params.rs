@@ -5,36 +5,9 @@
 
 use std::fmt;
 
-/// Yaw policy selectable at run time (HP_YAW_MODE).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum YawMode {
-    /// 0: the camera looks at the structure's axis.
-    FaceAxis,
-    /// 1: heading along the velocity.
-    AlongTrack,
-    /// 2: a fixed heading.
-    Fixed,
-}
-
-impl YawMode {
-    /// From the parameter value (0, 1, 2).
-    pub fn from_index(i: u8) -> Option<Self> {
-        match i {
-            0 => Some(Self::FaceAxis),
-            1 => Some(Self::AlongTrack),
-            2 => Some(Self::Fixed),
-            _ => None,
-        }
-    }
-
-    fn index(self) -> u8 {
-        match self {
-            Self::FaceAxis => 0,
-            Self::AlongTrack => 1,
-            Self::Fixed => 2,
-        }
-    }
-}
+/// Yaw policy selectable at run time (HP_YAW_MODE): the mission's type, whose
+/// `param_index`/`from_param_index` are the parameter's values.
+pub use crate::mission::YawMode;
 
 /// The settings behind the HP_* parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,7 +116,7 @@ impl Settings {
             Param::Scale => self.scale as f32,
             Param::Speed => self.speed as f32,
             Param::RateHz => self.rate_hz as f32,
-            Param::YawMode => f32::from(self.yaw_mode.index()),
+            Param::YawMode => f32::from(self.yaw_mode.param_index()),
             Param::StartTow => self.start_tow.map_or(-1.0, |t| t as f32),
         }
     }
@@ -172,7 +145,11 @@ impl Settings {
             Param::Speed => self.speed = v,
             Param::RateHz => self.rate_hz = v,
             Param::YawMode => {
-                self.yaw_mode = YawMode::from_index(v.round() as u8).ok_or(out_of_range)?;
+                let i = v.round() as u8;
+                // The same mode again keeps its fixed heading (no change, no re-plan).
+                if i != self.yaw_mode.param_index() {
+                    self.yaw_mode = YawMode::from_param_index(i).ok_or(out_of_range)?;
+                }
             }
             // Whole seconds, or −1 (off).
             Param::StartTow if v.fract() != 0.0 => return Err(out_of_range),
@@ -217,6 +194,24 @@ mod tests {
         assert_eq!(s.set(Param::RateHz, 50.0), Ok(false));
         assert_eq!(s.set(Param::YawMode, 2.0), Ok(true));
         assert_eq!(s.get(Param::YawMode), 2.0);
+    }
+
+    #[test]
+    fn yaw_mode_again_keeps_the_missions_fixed_heading() {
+        let mut s = Settings {
+            yaw_mode: YawMode::Fixed(0.5),
+            ..settings()
+        };
+        assert_eq!(s.get(Param::YawMode), 2.0);
+        assert_eq!(s.set(Param::YawMode, 2.0), Ok(false));
+        assert_eq!(s.yaw_mode, YawMode::Fixed(0.5));
+        assert_eq!(s.set(Param::YawMode, 1.0), Ok(true));
+        assert_eq!(s.yaw_mode, YawMode::AlongTrack);
+        for i in 0..3 {
+            let m = YawMode::from_param_index(i).map(YawMode::param_index);
+            assert_eq!(m, Some(i));
+        }
+        assert_eq!(YawMode::from_param_index(3), None);
     }
 
     #[test]

@@ -94,11 +94,11 @@ fn build_origin(o: &RawOrigin, is: &mut Issues) -> Option<Origin> {
             let lat = get("lat", o.lat, -90.0, 90.0, "deg");
             let lon = get("lon", o.lon, -180.0, 180.0, "deg");
             let alt = get("alt", o.alt, -500.0, 10_000.0, "m");
-            (is.len() == before).then_some(Origin::Global {
+            (is.len() == before).then_some(Origin::Global(GeoPoint {
                 lat_deg: lat,
                 lon_deg: lon,
                 alt_m: alt,
-            })
+            }))
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The per-vehicle CSV flight log
 
 use super::*;
-use crate::vehicle::{EndAction, HoldReason, State};
+use crate::vehicle::State;
 
 /// Column names of the per-vehicle flight log, in order.
 pub const FLIGHT_LOG_COLUMNS: [&str; 21] = [
@@ -342,41 +342,10 @@ pub fn parse_flight_log(
     Ok(rows)
 }
 
-/// Every state of the vehicle machine, for reading the log's state names back.
-pub(super) fn every_state() -> impl Iterator<Item = State> {
-    use State::*;
-    let holds = [
-        HoldReason::Commanded,
-        HoldReason::Geofence,
-        HoldReason::TrackingError,
-        HoldReason::Telemetry,
-    ];
-    let ends = [EndAction::Hold, EndAction::Land, EndAction::Rtl];
-    [
-        Discovering,
-        Preflight,
-        Arming,
-        TakingOff,
-        Ready,
-        PreStream,
-        ModeSwitch,
-        Transit,
-        Patrol,
-        PilotOverride,
-        LinkLost,
-        Interrupted,
-        Done,
-        Failed,
-    ]
-    .into_iter()
-    .chain(holds.map(Paused))
-    .chain(ends.map(Ending))
-}
-
 /// The state a log names (`Patrol`, `Paused(geofence)`, `Ending(rtl)`): the inverse of
 /// `State`'s `Display`, which writes the column.
 pub fn parse_state(name: &str) -> Option<State> {
-    every_state().find(|s| s.to_string() == name)
+    State::ALL.into_iter().find(|s| s.to_string() == name)
 }
 
 /// The state names, made once per log read.
@@ -384,7 +353,7 @@ struct StateNames(Vec<(String, State)>);
 
 impl StateNames {
     fn new() -> Self {
-        StateNames(every_state().map(|s| (s.to_string(), s)).collect())
+        StateNames(State::ALL.into_iter().map(|s| (s.to_string(), s)).collect())
     }
 
     fn parse(&self, name: &str) -> Option<State> {

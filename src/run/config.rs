@@ -2,11 +2,9 @@
 //! HP_* settings. Inherent impls here, beside the run that needs them, because the types live
 //! in `vehicle` and `daemon`, which know nothing of missions.
 
-use crate::daemon::{self, Settings};
-use crate::mission::{self, Mission};
-use crate::vehicle::{
-    frames::GeoPoint, EndAction, GuardConfig, Origin, SafetyLimits, SystemId, VehicleConfig,
-};
+use crate::daemon::Settings;
+use crate::mission::Mission;
+use crate::vehicle::{GuardConfig, SafetyLimits, SystemId, VehicleConfig};
 
 /// How long the tracking error may exceed its bound before the vehicle holds (vehicle s).
 /// Not a mission field: long enough to ride out a gust, short enough to stop a runaway.
@@ -19,39 +17,8 @@ impl From<&Mission> for Settings {
             scale: m.map.scale,
             speed: m.timing.limits.cruise_speed,
             rate_hz: m.stream.rate_hz,
-            yaw_mode: match m.stream.yaw {
-                mission::YawMode::FaceAxis => daemon::YawMode::FaceAxis,
-                mission::YawMode::AlongTrack => daemon::YawMode::AlongTrack,
-                mission::YawMode::Fixed(_) => daemon::YawMode::Fixed,
-            },
+            yaw_mode: m.stream.yaw,
             start_tow: None,
-        }
-    }
-}
-
-impl From<mission::EndAction> for EndAction {
-    fn from(a: mission::EndAction) -> Self {
-        match a {
-            mission::EndAction::Hold => EndAction::Hold,
-            mission::EndAction::Land => EndAction::Land,
-            mission::EndAction::Rtl => EndAction::Rtl,
-        }
-    }
-}
-
-impl From<&mission::Origin> for Origin {
-    fn from(o: &mission::Origin) -> Self {
-        match *o {
-            mission::Origin::Local => Origin::Local,
-            mission::Origin::Global {
-                lat_deg,
-                lon_deg,
-                alt_m,
-            } => Origin::Global(GeoPoint {
-                lat_deg,
-                lon_deg,
-                alt_m,
-            }),
         }
     }
 }
@@ -65,7 +32,7 @@ impl VehicleConfig {
         Some(VehicleConfig {
             sysid: SystemId(v.id.0),
             home_enu: v.home.unwrap_or_else(nalgebra::Vector3::zeros),
-            origin: Origin::from(&m.origin),
+            origin: m.origin,
             safety: SafetyLimits {
                 max_radius: s.max_radius,
                 min_alt: s.min_alt,
@@ -73,7 +40,7 @@ impl VehicleConfig {
                 max_tracking_error: s.max_tracking_error,
                 tracking_grace: TRACKING_GRACE_S,
                 link_timeout: s.link_timeout,
-                end_action: s.end_action.into(),
+                end_action: s.end_action,
                 takeoff_alt: s.takeoff.then_some(s.takeoff_alt),
             },
             rate_hz: m.stream.rate_hz,

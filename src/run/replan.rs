@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 
 use crate::contour::Station;
-use crate::daemon::{self, Replanner, Settings};
+use crate::daemon::{Replanner, Settings};
 use crate::mission::{self, Mission};
 use crate::plan::{self, Plan, PlanInputs};
 use crate::vehicle::{SharedTrajectory, SystemId, TrajSample, Trajectory};
@@ -54,13 +54,9 @@ impl PlanReplanner {
 }
 
 fn yaw_for(settings: &Settings, mission: mission::YawMode) -> mission::YawMode {
-    match settings.yaw_mode {
-        daemon::YawMode::FaceAxis => mission::YawMode::FaceAxis,
-        daemon::YawMode::AlongTrack => mission::YawMode::AlongTrack,
-        daemon::YawMode::Fixed => match mission {
-            mission::YawMode::Fixed(y) => mission::YawMode::Fixed(y),
-            _ => mission::YawMode::Fixed(0.0),
-        },
+    match (settings.yaw_mode, mission) {
+        (mission::YawMode::Fixed(_), mission::YawMode::Fixed(y)) => mission::YawMode::Fixed(y),
+        (mode, _) => mode,
     }
 }
 
