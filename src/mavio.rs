@@ -18,14 +18,18 @@
 //!   their (link id, system, component) stream's last ([`mavframe::Signing`]); unsigned ones
 //!   (and all MAVLink 1) pass only if `allow_unsigned`. Refusals are counted by reason.
 //!
+//! The candidate's shape (v1/v2 header, length, incompatibility flags, CRC via the dialect) is
+//! `mavframe::frame`'s, shared with the simulator; these rules are the daemon's.
+//!
 //! Everything dropped is counted in [`DecodeCounts`]; nothing here panics on any input.
 
 use std::fmt;
 use std::sync::{Arc, Mutex, MutexGuard};
 
+use mavframe::frame::{self, Candidate, Crc};
 use mavframe::Signing;
 pub use mavframe::{SigningKey, Verdict};
-use mavlink::{calculate_crc, MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader, Message};
+use mavlink::{MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader, Message};
 use thiserror::Error;
 
 /// The dialect the daemon speaks (ardupilotmega includes common).
@@ -36,13 +40,6 @@ pub use mavlink::MavlinkVersion;
 
 /// The exact bytes of one MAVLink frame, shared cheaply between link queues and the tlog.
 pub type RawFrame = Arc<[u8]>;
-
-const STX_V1: u8 = 0xFE;
-const STX_V2: u8 = 0xFD;
-const IFLAG_SIGNED: u8 = 0x01;
-const V1_HEADER: usize = 6; // stx len seq sys comp msgid
-const V2_HEADER: usize = 10; // stx len incompat compat seq sys comp msgid[3]
-const SIGNATURE_LEN: usize = mavframe::SIGNATURE_LEN;
 
 /// A MAVLink system id (1..=255; 0 means "all systems" as a target).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
@@ -304,10 +301,9 @@ pub fn encode_v1(header: FrameHeader, msg: &MavMessage) -> Result<RawFrame, Mavi
     Ok(Arc::from(raw.raw_bytes()))
 }
 
-/// Whether the dialect defines `msg_id`. The generated `extra_crc` returns 0 for unknown ids,
-/// so only an id whose CRC_EXTRA really is 0 needs the (dearer) default-message probe.
+/// Whether the dialect defines `msg_id` (its CRC can be checked).
 pub fn is_known(msg_id: u32) -> bool {
-    MavMessage::extra_crc(msg_id) != 0 || MavMessage::default_message_from_id(msg_id).is_some()
+    frame::is_known::<MavMessage>(msg_id)
 }
 
 /// Incremental, sans-IO decoder of MAVLink frames; one per byte stream or datagram socket.
@@ -395,6 +391,8 @@ impl FrameDecoder {
 
 /// Scans `b` for the next frame. Returns how many leading bytes are consumed and the frame.
 /// With `final_input` (a datagram), nothing is left waiting: `(b.len(), None)` at the end.
+/// The shape and CRC of a candidate are `mavframe::frame`'s; the policy (unknown ids kept
+/// raw when plausibly framed, signatures, counts) is the daemon's.
 fn scan(
     counts: &mut DecodeCounts,
     signer: Option<&Signer>,
@@ -403,72 +401,53 @@ fn scan(
 ) -> (usize, Option<Frame>) {
     let mut pos = 0;
     loop {
-        let Some(off) = b[pos..].iter().position(|&x| x == STX_V1 || x == STX_V2) else {
+        let Some(off) = frame::find_marker(&b[pos..]) else {
             counts.garbage_bytes += (b.len() - pos) as u64;
             return (b.len(), None);
         };
         counts.garbage_bytes += off as u64;
         pos += off;
         let c = &b[pos..];
-        let v2 = c[0] == STX_V2;
-        let header = if v2 { V2_HEADER } else { V1_HEADER };
-        let waiting = |counts: &mut DecodeCounts, pos: usize| {
-            if final_input {
-                counts.bad_frames += 1;
-                counts.garbage_bytes += (b.len() - pos) as u64;
-                (b.len(), None)
-            } else {
-                (pos, None)
-            }
-        };
-        if c.len() < 3 {
-            return waiting(counts, pos);
-        }
-        if v2 && c[2] & !IFLAG_SIGNED != 0 {
-            counts.bad_frames += 1;
+        // Every rejected candidate resumes at the next byte, so a marker inside garbage
+        // cannot hide a real frame.
+        let mut skip = |counter: &mut u64| {
+            *counter += 1;
             counts.garbage_bytes += 1;
             pos += 1;
-            continue;
-        }
-        let signed = v2 && c[2] & IFLAG_SIGNED != 0;
-        let payload_len = usize::from(c[1]);
-        let body = header + payload_len;
-        let len = body + 2 + if signed { SIGNATURE_LEN } else { 0 };
-        if c.len() < len {
-            if final_input {
-                // Cut or fake candidate in a datagram: resume at the next byte.
-                counts.bad_frames += 1;
-                counts.garbage_bytes += 1;
-                pos += 1;
-                continue;
-            }
-            return (pos, None);
-        }
-        let msg_id = if v2 {
-            u32::from_le_bytes([c[7], c[8], c[9], 0])
-        } else {
-            u32::from(c[5])
         };
-        let known = is_known(msg_id);
-        if known {
-            let crc = u16::from_le_bytes([c[body], c[body + 1]]);
-            if calculate_crc(&c[1..body], MavMessage::extra_crc(msg_id)) != crc {
-                counts.crc_errors += 1;
-                counts.garbage_bytes += 1;
-                pos += 1;
+        let h = match frame::candidate(c) {
+            // Cut or fake candidate in a datagram.
+            Candidate::Incomplete if final_input => {
+                skip(&mut counts.bad_frames);
                 continue;
             }
-        } else {
-            let ends_input = c.len() == len;
-            let marker_next = c.get(len).is_some_and(|&x| x == STX_V1 || x == STX_V2);
-            if !(ends_input || marker_next) {
-                counts.bad_frames += 1;
-                counts.garbage_bytes += 1;
-                pos += 1;
+            Candidate::Incomplete => return (pos, None),
+            Candidate::BadFlags => {
+                skip(&mut counts.bad_frames);
                 continue;
+            }
+            Candidate::Complete(h) => h,
+        };
+        let len = h.len();
+        let crc = h.crc::<MavMessage>(c);
+        match crc {
+            Crc::Good => {}
+            Crc::Bad => {
+                skip(&mut counts.crc_errors);
+                continue;
+            }
+            Crc::UnknownId => {
+                let ends_input = c.len() == len;
+                let marker_next = c
+                    .get(len)
+                    .is_some_and(|&x| x == frame::STX_V1 || x == frame::STX_V2);
+                if !(ends_input || marker_next) {
+                    skip(&mut counts.bad_frames);
+                    continue;
+                }
             }
         }
-        let raw = &c[..len];
+        let raw = h.bytes(c);
         if let Some(s) = signer {
             if let Err(why) = s.check(raw) {
                 counts.refused(why);
@@ -476,24 +455,10 @@ fn scan(
                 continue;
             }
         }
-        let version = if v2 {
-            MavlinkVersion::V2
-        } else {
-            MavlinkVersion::V1
-        };
-        let (sequence, system, component) = if v2 {
-            (c[4], c[5], c[6])
-        } else {
-            (c[2], c[3], c[4])
-        };
-        let msg = if known {
-            match MavMessage::parse(version, msg_id, &c[header..body]) {
-                Ok(m) => Some(m),
-                Err(_) => {
-                    counts.undecodable += 1;
-                    None
-                }
-            }
+        let msg = if crc == Crc::Good {
+            let msg = h.parse::<MavMessage>(c);
+            counts.undecodable += u64::from(msg.is_none());
+            msg
         } else {
             counts.unknown_ids += 1;
             None
@@ -501,15 +466,15 @@ fn scan(
         counts.frames += 1;
         let frame = Frame {
             header: FrameHeader {
-                system: SystemId(system),
-                component: ComponentId(component),
-                sequence,
+                system: SystemId(h.system),
+                component: ComponentId(h.component),
+                sequence: h.sequence,
             },
-            version,
-            msg_id,
+            version: h.version,
+            msg_id: h.msg_id,
             msg,
             raw: Arc::from(raw),
-            signed,
+            signed: h.signed,
         };
         return (pos + len, Some(frame));
     }
@@ -521,6 +486,9 @@ mod tests {
     use dialect::{
         MavAutopilot, MavModeFlag, MavState, MavType, HEARTBEAT_DATA, PARAM_REQUEST_READ_DATA,
     };
+    use mavframe::frame::STX_V2;
+    use mavframe::SIGNATURE_LEN;
+    use mavlink::calculate_crc;
 
     fn hb() -> MavMessage {
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {

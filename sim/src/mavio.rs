@@ -19,32 +19,25 @@
 //!   unsigned; the simulator has no such port.) Key files, timestamps and the replay table
 //!   are the workspace's `mavframe` crate, shared with the daemon.
 //!
-//! The framing is our own (a few lines) rather than mavlink-core's reader because the reader skips
-//! invalid candidates silently and we must count them.
+//! The framing is our own rather than mavlink-core's reader because the reader skips invalid
+//! candidates silently and we must count them. Its core (header, length, flags, CRC via the
+//! dialect) is the workspace's `mavframe::frame`, shared with the daemon; this file keeps the
+//! simulator's policy: unknown message ids are refused like bad CRCs (ArduPilot and PX4 cannot
+//! check them either), and signing is ArduPilot's.
 
 use std::fmt;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use mavframe::Signing;
+use mavframe::{frame, Signing};
 pub use mavframe::{SigningKey, Verdict};
 
-use mavlink::{calculate_crc, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
+use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion};
 
 pub use mavlink::dialects::ardupilotmega::MavMessage;
 
-/// MAVLink 1 start-of-frame marker.
-const STX_V1: u8 = 0xFE;
-/// MAVLink 2 start-of-frame marker.
-const STX_V2: u8 = 0xFD;
-/// MAVLink 2 incompatibility flag: the frame carries a 13-byte signature.
-const IFLAG_SIGNED: u8 = 0x01;
-const V1_HEADER: usize = 6;
-const V2_HEADER: usize = 10;
-const CHECKSUM: usize = 2;
-const SIGNATURE: usize = 13;
 /// The largest frame (v2, 255-byte payload, signed).
-pub const MAX_FRAME_LEN: usize = V2_HEADER + 255 + CHECKSUM + SIGNATURE;
+pub use mavframe::frame::MAX_FRAME_LEN;
 
 /// Traffic counters of one link. Atomic so that the control port and tests can read them while
 /// the link task updates them (relaxed ordering: they are statistics, not synchronisation).
@@ -204,9 +197,30 @@ impl Decoder {
         counters: &LinkCounters,
         signing: Option<&SimSigning>,
     ) -> Option<Frame> {
+        self.scan(counters, signing, false)
+    }
+
+    /// [`next_frame_signed`](Self::next_frame_signed) for a decoder fed one whole datagram at
+    /// a time: a candidate the datagram's end cuts is rejected like a bad one (its marker
+    /// skipped), so a frame behind a false marker in the same datagram is still found, as the
+    /// daemon's framer does. Nothing is left pending.
+    pub fn next_datagram_frame(
+        &mut self,
+        counters: &LinkCounters,
+        signing: Option<&SimSigning>,
+    ) -> Option<Frame> {
+        self.scan(counters, signing, true)
+    }
+
+    fn scan(
+        &mut self,
+        counters: &LinkCounters,
+        signing: Option<&SimSigning>,
+        datagram: bool,
+    ) -> Option<Frame> {
         loop {
             let avail = &self.buf[self.start..];
-            let Some(offset) = avail.iter().position(|&b| b == STX_V1 || b == STX_V2) else {
+            let Some(offset) = frame::find_marker(avail) else {
                 counters.add_garbage(avail.len());
                 self.buf.clear();
                 self.start = 0;
@@ -215,12 +229,12 @@ impl Decoder {
             counters.add_garbage(offset);
             self.start += offset;
             match self.try_frame_at_start(signing) {
-                Candidate::Incomplete => return None,
+                Candidate::Incomplete if !datagram => return None,
                 Candidate::Refused(len) => {
                     counters.add_signature_reject();
                     self.start += len;
                 }
-                Candidate::Reject => {
+                Candidate::Reject | Candidate::Incomplete => {
                     counters.add_parse_error();
                     counters.add_garbage(1);
                     self.start += 1;
@@ -239,62 +253,39 @@ impl Decoder {
         }
     }
 
+    /// Judges the candidate at `start`. Its shape and CRC are `mavframe::frame`'s (shared
+    /// with the daemon); refusing unknown ids and the signing rule are the simulator's.
     fn try_frame_at_start(&self, signing: Option<&SimSigning>) -> Candidate {
         let c = &self.buf[self.start..];
-        let v2 = c[0] == STX_V2;
-        let header_len = if v2 { V2_HEADER } else { V1_HEADER };
-        if c.len() < header_len {
-            return Candidate::Incomplete;
-        }
-        let payload_len = usize::from(c[1]);
-        let mut frame_len = header_len + payload_len + CHECKSUM;
-        if v2 {
-            let incompat = c[2];
-            if incompat & !IFLAG_SIGNED != 0 {
-                return Candidate::Reject;
-            }
-            if incompat & IFLAG_SIGNED != 0 {
-                frame_len += SIGNATURE;
-            }
-        }
-        if c.len() < frame_len {
-            return Candidate::Incomplete;
-        }
-        let (seq, sysid, compid, msgid) = if v2 {
-            (c[4], c[5], c[6], u32::from_le_bytes([c[7], c[8], c[9], 0]))
-        } else {
-            (c[2], c[3], c[4], u32::from(c[5]))
+        let h = match frame::candidate(c) {
+            frame::Candidate::Incomplete => return Candidate::Incomplete,
+            frame::Candidate::BadFlags => return Candidate::Reject,
+            frame::Candidate::Complete(h) => h,
         };
-        let crc_end = header_len + payload_len;
-        let expected = u16::from_le_bytes([c[crc_end], c[crc_end + 1]]);
-        let actual = calculate_crc(&c[1..crc_end], MavMessage::extra_crc(msgid));
-        if actual != expected {
+        // An unknown id's CRC cannot be checked: as untrustworthy as a bad one.
+        if h.crc::<MavMessage>(c) != frame::Crc::Good {
             return Candidate::Reject;
         }
+        let frame_len = h.len();
         if let Some(sg) = signing {
-            if !sg.accepts(&c[..frame_len], msgid) {
+            if !sg.accepts(h.bytes(c), h.msg_id) {
                 return Candidate::Refused(frame_len);
             }
         }
-        let version = if v2 {
-            MavlinkVersion::V2
-        } else {
-            MavlinkVersion::V1
-        };
-        match MavMessage::parse(version, msgid, &c[header_len..crc_end]) {
-            Ok(msg) => Candidate::Good(
+        match h.parse::<MavMessage>(c) {
+            Some(msg) => Candidate::Good(
                 frame_len,
                 Box::new(Frame {
                     header: MavHeader {
-                        system_id: u32::from(sysid),
-                        component_id: compid,
-                        sequence: seq,
+                        system_id: u32::from(h.system),
+                        component_id: h.component,
+                        sequence: h.sequence,
                     },
-                    version,
+                    version: h.version,
                     msg,
                 }),
             ),
-            Err(_) => Candidate::Unparsable(frame_len),
+            None => Candidate::Unparsable(frame_len),
         }
     }
 }
@@ -460,6 +451,8 @@ pub fn encode_v1(header: MavHeader, msg: &MavMessage, out: &mut Vec<u8>) -> usiz
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mavframe::frame::IFLAG_SIGNED;
+    use mavlink::calculate_crc;
     use mavlink::dialects::ardupilotmega::{
         MavAutopilot, MavModeFlag, MavState, MavType, COMMAND_LONG_DATA, HEARTBEAT_DATA,
     };
@@ -612,8 +605,8 @@ mod tests {
         bytes[last] ^= 0x55; // break the CRC
         let mut unknown = Vec::new();
         enc.encode(1, 1, &heartbeat(2), &mut unknown);
-        // Message id 0x00FFFF is not in the dialect; give it a CRC computed with extra 0 so that
-        // only the parse step can reject it.
+        // Message id 0x00FFFF is not in the dialect: refused whatever its CRC (here one made
+        // with CRC_EXTRA 0, what the generated table answers for unknown ids).
         unknown[7] = 0xFF;
         unknown[8] = 0xFF;
         let end = unknown.len() - 2;

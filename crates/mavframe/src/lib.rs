@@ -12,6 +12,8 @@
 //!   one says *why* a frame is refused ([`Verdict`]), so unsigned, forged and replayed
 //!   frames can be counted apart, and signs any MAVLink 2 frame as bytes.
 //!
+//! The framing core both framers share (header, length, CRC via the dialect) is [`frame`].
+//!
 //! Timestamps are 10 µs units since 2015-01-01 00:00:00 UTC, strictly increasing for every
 //! frame a [`Signing`] signs. A frame is a replay when its timestamp is not newer than the last
 //! one accepted for its (link id, system, component) stream; a stream never seen before is
@@ -26,10 +28,10 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use mavlink::{calculate_crc, MAVLinkV2MessageRaw};
 use sha2::{Digest, Sha256};
 
-const STX_V2: u8 = 0xFD;
-const IFLAG_SIGNED: u8 = 0x01;
-const V2_HEADER: usize = 10;
-const CHECKSUM: usize = 2;
+pub mod frame;
+
+use frame::{CHECKSUM_LEN as CHECKSUM, IFLAG_SIGNED, STX_V2, V2_HEADER};
+
 /// Bytes a signature adds to a frame: link id, 6-byte timestamp, 6-byte HMAC.
 pub const SIGNATURE_LEN: usize = 13;
 /// Unix time of 2015-01-01 00:00:00 UTC, the signing epoch.
