@@ -383,97 +383,113 @@ fn run_plan(a: &PlanArgs) -> Result<()> {
     }
     let rate = a.rate.unwrap_or(v.mission.stream.rate_hz);
     let mut out = open_out(a.out.as_deref())?;
-    match (a.waypoints, a.format) {
-        (true, Format::Csv) => {
-            writeln!(out, "{WAYPOINT_COLUMNS}")?;
-            for p in &plans {
-                for w in p.waypoints() {
-                    writeln!(
-                        out,
-                        "{},{},{},{},{},{}",
-                        p.vehicle_id, w.j, w.station, w.pos.x, w.pos.y, w.pos.z
-                    )?;
-                }
-            }
-        }
-        (true, Format::Json) => {
-            let rows: Vec<WpRow> = plans
-                .iter()
-                .flat_map(|p| {
-                    p.waypoints().map(|w| WpRow {
-                        vehicle: p.vehicle_id.0,
-                        j: w.j,
-                        station: w.station,
-                        x: w.pos.x,
-                        y: w.pos.y,
-                        z: w.pos.z,
-                    })
-                })
-                .collect();
-            serde_json::to_writer(&mut out, &rows)?;
-            writeln!(out)?;
-        }
-        (false, fmt) => {
-            if fmt == Format::Csv {
-                writeln!(out, "{TRAJECTORY_COLUMNS}")?;
-            } else {
-                write!(out, "[")?;
-            }
-            let mut first = true;
-            for p in &plans {
-                let duration = a.duration.unwrap_or_else(|| p.duration());
-                // Samples at i/rate for i = 0..=floor(duration·rate).
-                let n = (duration * rate + 1e-9).floor() as u64;
-                for i in 0..=n {
-                    let s = p.sample(i as f64 / rate);
-                    let t = i as f64 / rate;
-                    let row = TrajRow {
-                        vehicle: p.vehicle_id.0,
-                        t,
-                        station: s.station,
-                        x: s.pos.x,
-                        y: s.pos.y,
-                        z: s.pos.z,
-                        vx: s.vel.x,
-                        vy: s.vel.y,
-                        vz: s.vel.z,
-                        ax: s.acc.x,
-                        ay: s.acc.y,
-                        az: s.acc.z,
-                        yaw: s.yaw,
-                    };
-                    if fmt == Format::Csv {
-                        writeln!(
-                            out,
-                            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                            row.vehicle,
-                            row.t,
-                            row.station,
-                            row.x,
-                            row.y,
-                            row.z,
-                            row.vx,
-                            row.vy,
-                            row.vz,
-                            row.ax,
-                            row.ay,
-                            row.az,
-                            row.yaw
-                        )?;
-                    } else {
-                        if !first {
-                            write!(out, ",")?;
-                        }
-                        serde_json::to_writer(&mut out, &row)?;
-                    }
-                    first = false;
-                }
-            }
-            if fmt == Format::Json {
-                writeln!(out, "]")?;
-            }
-        }
+    if a.waypoints {
+        write_waypoints(&mut out, &plans, a.format)?;
+    } else {
+        write_trajectory(&mut out, &plans, a.format, rate, a.duration)?;
     }
     out.flush()?;
+    Ok(())
+}
+
+/// `plan --waypoints`: every vehicle's waypoints, as CSV rows or one JSON array.
+fn write_waypoints(out: &mut impl Write, plans: &[&Plan], format: Format) -> Result<()> {
+    if format == Format::Csv {
+        writeln!(out, "{WAYPOINT_COLUMNS}")?;
+        for p in plans {
+            for w in p.waypoints() {
+                writeln!(
+                    out,
+                    "{},{},{},{},{},{}",
+                    p.vehicle_id, w.j, w.station, w.pos.x, w.pos.y, w.pos.z
+                )?;
+            }
+        }
+        return Ok(());
+    }
+    let rows: Vec<WpRow> = plans
+        .iter()
+        .flat_map(|p| {
+            p.waypoints().map(|w| WpRow {
+                vehicle: p.vehicle_id.0,
+                j: w.j,
+                station: w.station,
+                x: w.pos.x,
+                y: w.pos.y,
+                z: w.pos.z,
+            })
+        })
+        .collect();
+    serde_json::to_writer(&mut *out, &rows)?;
+    writeln!(out)?;
+    Ok(())
+}
+
+/// `plan`: every vehicle's trajectory sampled at i/rate for i = 0..=floor(duration·rate),
+/// the duration its plan's unless `--duration`, as CSV rows or one JSON array.
+fn write_trajectory(
+    out: &mut impl Write,
+    plans: &[&Plan],
+    fmt: Format,
+    rate: f64,
+    duration: Option<f64>,
+) -> Result<()> {
+    if fmt == Format::Csv {
+        writeln!(out, "{TRAJECTORY_COLUMNS}")?;
+    } else {
+        write!(out, "[")?;
+    }
+    let mut first = true;
+    for p in plans {
+        let duration = duration.unwrap_or_else(|| p.duration());
+        let n = (duration * rate + 1e-9).floor() as u64;
+        for i in 0..=n {
+            let s = p.sample(i as f64 / rate);
+            let t = i as f64 / rate;
+            let row = TrajRow {
+                vehicle: p.vehicle_id.0,
+                t,
+                station: s.station,
+                x: s.pos.x,
+                y: s.pos.y,
+                z: s.pos.z,
+                vx: s.vel.x,
+                vy: s.vel.y,
+                vz: s.vel.z,
+                ax: s.acc.x,
+                ay: s.acc.y,
+                az: s.acc.z,
+                yaw: s.yaw,
+            };
+            if fmt == Format::Csv {
+                writeln!(
+                    out,
+                    "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    row.vehicle,
+                    row.t,
+                    row.station,
+                    row.x,
+                    row.y,
+                    row.z,
+                    row.vx,
+                    row.vy,
+                    row.vz,
+                    row.ax,
+                    row.ay,
+                    row.az,
+                    row.yaw
+                )?;
+            } else {
+                if !first {
+                    write!(out, ",")?;
+                }
+                serde_json::to_writer(&mut *out, &row)?;
+            }
+            first = false;
+        }
+    }
+    if fmt == Format::Json {
+        writeln!(out, "]")?;
+    }
     Ok(())
 }

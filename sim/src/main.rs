@@ -326,6 +326,72 @@ async fn shutdown_signal() {
 }
 
 async fn run(cli: Cli) -> Result<()> {
+    let vehicles = build_vehicles(&cli)?;
+    if cli.lockstep && cli.control.is_none() {
+        bail!("--lockstep needs --control tcpin:IP:PORT to receive `step` commands");
+    }
+    let faults = FaultConfig {
+        loss: cli.loss,
+        delay: cli.delay,
+        jitter: cli.jitter,
+        dup: cli.dup,
+        corrupt: cli.corrupt,
+    };
+    faults.validate()?;
+    for (sysid, _) in &cli.link_vehicle {
+        if *sysid == 0 || *sysid > cli.vehicles {
+            bail!("--link-vehicle {sysid}=...: there is no vehicle with system id {sysid}");
+        }
+    }
+    let mut builder = FleetBuilder::new(vehicles, cli.seed)?;
+    add_links(&mut builder, &cli, faults).await?;
+    let mut out = String::new();
+    for l in builder.links() {
+        out.push_str(&builder.announce(l));
+        out.push('\n');
+    }
+    let fleet = builder.build(FleetConfig {
+        rate_hz: cli.rate,
+        clock: clock_mode(&cli),
+        record: cli.record.clone().map(|path| RecordConfig {
+            path,
+            rate_hz: cli.record_rate,
+        }),
+        duration_s: cli.duration,
+        schedule: Schedule::new(&cli.cuts, &cli.reboots),
+    })?;
+    if let Some(c) = &cli.control {
+        out.push_str(&serve_control(c, &fleet).await?);
+    }
+    out.push_str(&format!(
+        "ready vehicles {} flavor {}\n",
+        cli.vehicles,
+        match cli.flavor {
+            FlavorArg::Ardupilot => "ardupilot",
+            FlavorArg::Px4 => "px4",
+        }
+    ));
+    {
+        use std::io::Write;
+        let mut stdout = std::io::stdout().lock();
+        stdout.write_all(out.as_bytes())?;
+        stdout.flush()?;
+    }
+    let summary = fleet.run(shutdown_signal()).await?;
+    info!(
+        sim_s = summary.sim_time_us as f64 * 1e-6,
+        wall_s = summary.wall.as_secs_f64(),
+        ticks = summary.ticks,
+        handled = summary.handled,
+        unrouted = summary.unrouted,
+        "simulator stopped"
+    );
+    Ok(())
+}
+
+/// The fleet's vehicles from the command line: flavour, model, homes, environment, boot
+/// times, seeds and `--param` values.
+fn build_vehicles(cli: &Cli) -> Result<Vec<SimVehicle>> {
     let flavor = match cli.flavor {
         FlavorArg::Ardupilot => Flavor::ArduPilot,
         FlavorArg::Px4 => Flavor::Px4,
@@ -339,17 +405,6 @@ async fn run(cli: Cli) -> Result<()> {
     if !cli.spacing.is_finite() {
         bail!("--spacing must be a number");
     }
-    if cli.lockstep && cli.control.is_none() {
-        bail!("--lockstep needs --control tcpin:IP:PORT to receive `step` commands");
-    }
-    let faults = FaultConfig {
-        loss: cli.loss,
-        delay: cli.delay,
-        jitter: cli.jitter,
-        dup: cli.dup,
-        corrupt: cli.corrupt,
-    };
-    faults.validate()?;
     for (name, v) in [("--gust", cli.gust), ("--gps-noise", cli.gps_noise)] {
         if !(v.is_finite() && v >= 0.0) {
             bail!("{name} must be a standard deviation >= 0, got {v}");
@@ -374,7 +429,7 @@ async fn run(cli: Cli) -> Result<()> {
     };
     // One simulated UTC clock for the whole fleet (SYSTEM_TIME), fixed at start.
     let utc_at_boot_us = cli.utc_start.unix_us();
-    let vehicles: Vec<SimVehicle> = (0..u32::from(cli.vehicles))
+    let mut vehicles: Vec<SimVehicle> = (0..u32::from(cli.vehicles))
         .map(|i| {
             let h = home_of(home, cli.spacing, i);
             let mut cfg = VehicleConfig::new((i + 1) as u8, flavor, model.clone());
@@ -392,7 +447,6 @@ async fn run(cli: Cli) -> Result<()> {
             SimVehicle::new(cfg)
         })
         .collect();
-    let mut vehicles = vehicles;
     for (name, value) in &cli.params {
         for v in &mut vehicles {
             if !v.set_param(name, *value) {
@@ -400,13 +454,16 @@ async fn run(cli: Cli) -> Result<()> {
             }
         }
     }
-    for (sysid, _) in &cli.link_vehicle {
-        if *sysid == 0 || *sysid > cli.vehicles {
-            bail!("--link-vehicle {sysid}=...: there is no vehicle with system id {sysid}");
-        }
-    }
-    let mut builder = FleetBuilder::new(vehicles, cli.seed)?;
-    // One signing store for every link, as ArduPilot keeps one key for all its channels.
+    Ok(vehicles)
+}
+
+/// Every link: each vehicle's default and `--link-vehicle` links, then the shared `--link`s,
+/// all with one signing store, as ArduPilot keeps one key for all its channels.
+async fn add_links(
+    builder: &mut FleetBuilder<SimVehicle>,
+    cli: &Cli,
+    faults: FaultConfig,
+) -> Result<()> {
     let key = cli
         .signing_key
         .as_deref()
@@ -439,12 +496,11 @@ async fn run(cli: Cli) -> Result<()> {
     if builder.links().is_empty() {
         bail!("no links: drop --no-default-links or add --link");
     }
-    let mut out = String::new();
-    for l in builder.links() {
-        out.push_str(&builder.announce(l));
-        out.push('\n');
-    }
-    let clock = if cli.lockstep {
+    Ok(())
+}
+
+fn clock_mode(cli: &Cli) -> ClockMode {
+    if cli.lockstep {
         ClockMode::Lockstep
     } else if cli.speedup == 0.0 {
         ClockMode::AsFastAsPossible
@@ -452,54 +508,22 @@ async fn run(cli: Cli) -> Result<()> {
         ClockMode::RealTime {
             speedup: cli.speedup,
         }
+    }
+}
+
+/// Opens the `--control` port (tcpin only); returns the line announcing it.
+async fn serve_control(spec: &str, fleet: &fleet::Fleet<SimVehicle>) -> Result<String> {
+    let bind = match spec.parse::<EndpointSpec>() {
+        Ok(EndpointSpec {
+            kind: EndpointKind::TcpIn { bind },
+            ..
+        }) => bind,
+        _ => bail!("--control must be tcpin:IP:PORT, got {spec:?}"),
     };
-    let fleet = builder.build(FleetConfig {
-        rate_hz: cli.rate,
-        clock,
-        record: cli.record.clone().map(|path| RecordConfig {
-            path,
-            rate_hz: cli.record_rate,
-        }),
-        duration_s: cli.duration,
-        schedule: Schedule::new(&cli.cuts, &cli.reboots),
-    })?;
-    if let Some(c) = &cli.control {
-        let bind = match c.parse::<EndpointSpec>() {
-            Ok(EndpointSpec {
-                kind: EndpointKind::TcpIn { bind },
-                ..
-            }) => bind,
-            _ => bail!("--control must be tcpin:IP:PORT, got {c:?}"),
-        };
-        let addr = fleet::control::serve(bind, fleet.control())
-            .await
-            .with_context(|| format!("cannot bind the control port {bind}"))?;
-        out.push_str(&format!("control tcp {addr}\n"));
-    }
-    out.push_str(&format!(
-        "ready vehicles {} flavor {}\n",
-        cli.vehicles,
-        match cli.flavor {
-            FlavorArg::Ardupilot => "ardupilot",
-            FlavorArg::Px4 => "px4",
-        }
-    ));
-    {
-        use std::io::Write;
-        let mut stdout = std::io::stdout().lock();
-        stdout.write_all(out.as_bytes())?;
-        stdout.flush()?;
-    }
-    let summary = fleet.run(shutdown_signal()).await?;
-    info!(
-        sim_s = summary.sim_time_us as f64 * 1e-6,
-        wall_s = summary.wall.as_secs_f64(),
-        ticks = summary.ticks,
-        handled = summary.handled,
-        unrouted = summary.unrouted,
-        "simulator stopped"
-    );
-    Ok(())
+    let addr = fleet::control::serve(bind, fleet.control())
+        .await
+        .with_context(|| format!("cannot bind the control port {bind}"))?;
+    Ok(format!("control tcp {addr}\n"))
 }
 
 fn main() -> ExitCode {

@@ -254,23 +254,7 @@ impl SimVehicle {
                 let c = commands::Cmd::from_int(d);
                 self.handle_command(now_us, link, sender, &c, out);
             }
-            MavMessage::SET_MODE(d) => match modes::by_custom_mode(self.flavor, d.custom_mode) {
-                Some(mode) => {
-                    if let Err(Refusal {
-                        reason: Some(r), ..
-                    }) = self.ap.request_mode(mode)
-                    {
-                        out.push(Outgoing {
-                            dest: Dest::All,
-                            msg: statustext(Severity::Warning, &r),
-                        });
-                    }
-                }
-                None => out.push(Outgoing {
-                    dest: Dest::All,
-                    msg: statustext(Severity::Warning, "Unknown mode"),
-                }),
-            },
+            MavMessage::SET_MODE(d) => self.set_mode(d.custom_mode, out),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
                 self.local_target(now_us, sender, d, out)
             }
@@ -287,6 +271,77 @@ impl SimVehicle {
                 dest: Dest::All,
                 msg: msg.clone(),
             }),
+            MavMessage::PARAM_REQUEST_LIST(_)
+            | MavMessage::PARAM_REQUEST_READ(_)
+            | MavMessage::PARAM_SET(_) => self.handle_param(link, msg, out),
+            // ArduPilot applies stream groups per link; PX4 ignores the message. No ACK.
+            MavMessage::REQUEST_DATA_STREAM(d) if self.flavor == Flavor::ArduPilot => {
+                let rate = if d.start_stop == 0 {
+                    0
+                } else {
+                    d.req_message_rate
+                };
+                if let Some(l) = self.link_mut(link) {
+                    l.request_data_stream(d.req_stream_id as u32, rate, now_us);
+                }
+            }
+            // A TIMESYNC request (tc1 = 0) is answered with our clock in ns.
+            MavMessage::TIMESYNC(d) if d.tc1 == 0 => {
+                out.push(to_link(MavMessage::TIMESYNC(TIMESYNC_DATA {
+                    tc1: (now_us as i64).saturating_mul(1000),
+                    ts1: d.ts1,
+                    target_system: sender.0,
+                    target_component: sender.1,
+                })));
+            }
+            // A PING to everyone is a request; answer it to the sender.
+            MavMessage::PING(d) if d.target_system == 0 => {
+                out.push(to_link(MavMessage::PING(PING_DATA {
+                    time_usec: d.time_usec,
+                    seq: d.seq,
+                    target_system: sender.0,
+                    target_component: sender.1,
+                })));
+            }
+            MavMessage::MISSION_COUNT(_)
+            | MavMessage::MISSION_ITEM_INT(_)
+            | MavMessage::MISSION_ITEM(_)
+            | MavMessage::MISSION_REQUEST_LIST(_)
+            | MavMessage::MISSION_REQUEST_INT(_)
+            | MavMessage::MISSION_REQUEST(_)
+            | MavMessage::MISSION_CLEAR_ALL(_)
+            | MavMessage::MISSION_SET_CURRENT(_)
+            | MavMessage::MISSION_ACK(_) => self.handle_mission(now_us, link, sender, msg, out),
+            _ => {}
+        }
+        self.drain_events(now_us, out);
+    }
+
+    /// SET_MODE: the flavour's custom mode, or a warning why not.
+    fn set_mode(&mut self, custom_mode: u32, out: &mut Vec<Outgoing>) {
+        let warning = match modes::by_custom_mode(self.flavor, custom_mode) {
+            Some(mode) => match self.ap.request_mode(mode) {
+                Err(Refusal {
+                    reason: Some(r), ..
+                }) => r,
+                _ => return,
+            },
+            None => "Unknown mode".to_string(),
+        };
+        out.push(Outgoing {
+            dest: Dest::All,
+            msg: statustext(Severity::Warning, &warning),
+        });
+    }
+
+    /// The parameter protocol: PARAM_REQUEST_LIST and _READ answer on the asking link, a
+    /// PARAM_SET that changed a value is echoed to every link; unknown names get no answer.
+    fn handle_param(&mut self, link: LinkId, msg: &MavMessage, out: &mut Vec<Outgoing>) {
+        let to_link = |msg: MavMessage| Outgoing {
+            dest: Dest::Link(link),
+            msg,
+        };
+        match msg {
             MavMessage::PARAM_REQUEST_LIST(_) => {
                 for i in 0..self.ap.params().len() {
                     if let Some(m) = self.param_value(i) {
@@ -331,47 +386,8 @@ impl SimVehicle {
                     }
                 }
             }
-            // ArduPilot applies stream groups per link; PX4 ignores the message. No ACK.
-            MavMessage::REQUEST_DATA_STREAM(d) if self.flavor == Flavor::ArduPilot => {
-                let rate = if d.start_stop == 0 {
-                    0
-                } else {
-                    d.req_message_rate
-                };
-                if let Some(l) = self.link_mut(link) {
-                    l.request_data_stream(d.req_stream_id as u32, rate, now_us);
-                }
-            }
-            // A TIMESYNC request (tc1 = 0) is answered with our clock in ns.
-            MavMessage::TIMESYNC(d) if d.tc1 == 0 => {
-                out.push(to_link(MavMessage::TIMESYNC(TIMESYNC_DATA {
-                    tc1: (now_us as i64).saturating_mul(1000),
-                    ts1: d.ts1,
-                    target_system: sender.0,
-                    target_component: sender.1,
-                })));
-            }
-            // A PING to everyone is a request; answer it to the sender.
-            MavMessage::PING(d) if d.target_system == 0 => {
-                out.push(to_link(MavMessage::PING(PING_DATA {
-                    time_usec: d.time_usec,
-                    seq: d.seq,
-                    target_system: sender.0,
-                    target_component: sender.1,
-                })));
-            }
-            MavMessage::MISSION_COUNT(_)
-            | MavMessage::MISSION_ITEM_INT(_)
-            | MavMessage::MISSION_ITEM(_)
-            | MavMessage::MISSION_REQUEST_LIST(_)
-            | MavMessage::MISSION_REQUEST_INT(_)
-            | MavMessage::MISSION_REQUEST(_)
-            | MavMessage::MISSION_CLEAR_ALL(_)
-            | MavMessage::MISSION_SET_CURRENT(_)
-            | MavMessage::MISSION_ACK(_) => self.handle_mission(now_us, link, sender, msg, out),
             _ => {}
         }
-        self.drain_events(now_us, out);
     }
 
     /// Advance physics + autopilot by `dt` simulated seconds; `now_us` = time since boot.

@@ -163,102 +163,12 @@ impl SimVehicle {
                     .map(|v| v.min(u32::from(u16::MAX)) as u16);
                 self.ap.mission_start(first)
             }
-            // MAV_CMD_DO_SET_MODE: decode from param2 (+ param3 for PX4) only; param1 is
-            // unreliable across clients.
-            176 => {
-                let custom = match self.flavor {
-                    Flavor::ArduPilot => whole(c.param(1)),
-                    Flavor::Px4 => match (whole(c.param(1)), whole(c.param(2)).or(Some(0))) {
-                        (Some(main), Some(sub)) if main <= 255 && sub <= 255 => {
-                            Some(px4_custom_mode(main as u8, sub as u8))
-                        }
-                        _ => None,
-                    },
-                };
-                match custom.and_then(|cm| modes::by_custom_mode(self.flavor, cm)) {
-                    Some(mode) => self.ap.request_mode(mode),
-                    None => Err(Refusal {
-                        result: CmdResult::Failed,
-                        reason: Some("Unknown flight mode".into()),
-                    }),
-                }
-            }
-            // MAV_CMD_SET_MESSAGE_INTERVAL(msg id, interval µs): per link.
-            511 => {
-                let t = whole(c.param(0))
-                    .and_then(Telem::from_msg_id)
-                    .ok_or(plain(CmdResult::Unsupported))?;
-                let iv = c.param(1);
-                if !iv.is_finite() {
-                    return Err(plain(CmdResult::Failed));
-                }
-                let iv = if iv < 0.0 { -1 } else { iv.round() as i64 };
-                if let Some(l) = self.link_mut(link) {
-                    l.set_interval(t, iv, now_us);
-                }
-                Ok(())
-            }
-            // MAV_CMD_GET_MESSAGE_INTERVAL
-            510 => {
-                let id = whole(c.param(0)).ok_or(plain(CmdResult::Failed))?;
-                let interval_us = match Telem::from_msg_id(id) {
-                    Some(t) => self
-                        .stream_interval_us(link, t.msg_id())
-                        .map(|v| v.min(i32::MAX as u64) as i32)
-                        .unwrap_or(-1),
-                    None => 0,
-                };
-                follow_up.push(MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
-                    interval_us,
-                    message_id: id.min(u32::from(u16::MAX)) as u16,
-                }));
-                Ok(())
-            }
-            // MAV_CMD_REQUEST_MESSAGE(msg id, ...)
-            512 => {
-                let id = whole(c.param(0)).ok_or(plain(CmdResult::Failed))?;
-                match id {
-                    148 => follow_up.push(self.autopilot_version()),
-                    22 => {
-                        let i = whole(c.param(1)).ok_or(plain(CmdResult::Failed))? as usize;
-                        follow_up.push(self.param_value(i).ok_or(plain(CmdResult::Failed))?);
-                    }
-                    _ => {
-                        let t = Telem::from_msg_id(id).ok_or(plain(CmdResult::Unsupported))?;
-                        // Home and origin exist only after the GPS fix; the message follows
-                        // by itself (HomeChanged) once they do.
-                        if let Some(m) = self.build(t, now_us) {
-                            follow_up.push(m);
-                        }
-                    }
-                }
-                Ok(())
-            }
-            // MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-            520 => {
-                follow_up.push(self.autopilot_version());
-                Ok(())
-            }
-            // MAV_CMD_DO_REPOSITION(speed, flags, -, yaw deg, lat, lon, alt)
-            192 => {
-                let (lat, lon) = c.lat_lon();
-                let alt = f64::from(c.z);
-                let home_alt = self.ap.home_geo().alt_m;
-                let alt_amsl = match c.frame {
-                    Some(3) | Some(6) => alt + home_alt,
-                    Some(10) | Some(11) => alt + self.ap.local_frame().origin().alt_m,
-                    _ => alt,
-                };
-                let change_mode = whole(c.param(1)).is_some_and(|f| f & 1 != 0);
-                self.ap.reposition(
-                    lat,
-                    lon,
-                    alt_amsl,
-                    c.param(3).to_radians(),
-                    c.param(0),
-                    change_mode,
-                )
-            }
+            // MAV_CMD_DO_SET_MODE
+            176 => self.set_mode_command(c),
+            // MAV_CMD_GET/SET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES
+            510 | 511 | 512 | 520 => self.message_command(now_us, link, c, follow_up),
+            // MAV_CMD_DO_REPOSITION
+            192 => self.reposition(c),
             // MAV_CMD_DO_CHANGE_SPEED(type, speed, ...)
             178 => self
                 .ap
@@ -278,5 +188,113 @@ impl SimVehicle {
             }
             _ => Err(plain(CmdResult::Unsupported)),
         }
+    }
+
+    /// MAV_CMD_DO_SET_MODE: decoded from param2 (+ param3 for PX4) only; param1 is unreliable
+    /// across clients.
+    fn set_mode_command(&mut self, c: &Cmd) -> Result<(), Refusal> {
+        let custom = match self.flavor {
+            Flavor::ArduPilot => whole(c.param(1)),
+            Flavor::Px4 => match (whole(c.param(1)), whole(c.param(2)).or(Some(0))) {
+                (Some(main), Some(sub)) if main <= 255 && sub <= 255 => {
+                    Some(px4_custom_mode(main as u8, sub as u8))
+                }
+                _ => None,
+            },
+        };
+        match custom.and_then(|cm| modes::by_custom_mode(self.flavor, cm)) {
+            Some(mode) => self.ap.request_mode(mode),
+            None => Err(Refusal {
+                result: CmdResult::Failed,
+                reason: Some("Unknown flight mode".into()),
+            }),
+        }
+    }
+
+    /// The message commands: intervals per link, and messages asked for once.
+    fn message_command(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        c: &Cmd,
+        follow_up: &mut Vec<MavMessage>,
+    ) -> Result<(), Refusal> {
+        match c.id() {
+            // MAV_CMD_SET_MESSAGE_INTERVAL(msg id, interval µs): per link.
+            511 => {
+                let t = whole(c.param(0))
+                    .and_then(Telem::from_msg_id)
+                    .ok_or(plain(CmdResult::Unsupported))?;
+                let iv = c.param(1);
+                if !iv.is_finite() {
+                    return Err(plain(CmdResult::Failed));
+                }
+                let iv = if iv < 0.0 { -1 } else { iv.round() as i64 };
+                if let Some(l) = self.link_mut(link) {
+                    l.set_interval(t, iv, now_us);
+                }
+            }
+            // MAV_CMD_GET_MESSAGE_INTERVAL
+            510 => {
+                let id = whole(c.param(0)).ok_or(plain(CmdResult::Failed))?;
+                let interval_us = match Telem::from_msg_id(id) {
+                    Some(t) => self
+                        .stream_interval_us(link, t.msg_id())
+                        .map(|v| v.min(i32::MAX as u64) as i32)
+                        .unwrap_or(-1),
+                    None => 0,
+                };
+                follow_up.push(MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+                    interval_us,
+                    message_id: id.min(u32::from(u16::MAX)) as u16,
+                }));
+            }
+            // MAV_CMD_REQUEST_MESSAGE(msg id, ...)
+            512 => {
+                let id = whole(c.param(0)).ok_or(plain(CmdResult::Failed))?;
+                match id {
+                    148 => follow_up.push(self.autopilot_version()),
+                    22 => {
+                        let i = whole(c.param(1)).ok_or(plain(CmdResult::Failed))? as usize;
+                        follow_up.push(self.param_value(i).ok_or(plain(CmdResult::Failed))?);
+                    }
+                    _ => {
+                        let t = Telem::from_msg_id(id).ok_or(plain(CmdResult::Unsupported))?;
+                        // Home and origin exist only after the GPS fix; the message follows
+                        // by itself (HomeChanged) once they do.
+                        if let Some(m) = self.build(t, now_us) {
+                            follow_up.push(m);
+                        }
+                    }
+                }
+            }
+            // MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+            520 => follow_up.push(self.autopilot_version()),
+            _ => return Err(plain(CmdResult::Unsupported)),
+        }
+        Ok(())
+    }
+
+    /// MAV_CMD_DO_REPOSITION(speed, flags, -, yaw deg, lat, lon, alt). The altitude is in the
+    /// command's frame: relative to home (3, 6), above terrain (10, 11: the simulator has no
+    /// terrain, so above the local origin), or AMSL.
+    fn reposition(&mut self, c: &Cmd) -> Result<(), Refusal> {
+        let (lat, lon) = c.lat_lon();
+        let alt = f64::from(c.z);
+        let home_alt = self.ap.home_geo().alt_m;
+        let alt_amsl = match c.frame {
+            Some(3) | Some(6) => alt + home_alt,
+            Some(10) | Some(11) => alt + self.ap.local_frame().origin().alt_m,
+            _ => alt,
+        };
+        let change_mode = whole(c.param(1)).is_some_and(|f| f & 1 != 0);
+        self.ap.reposition(
+            lat,
+            lon,
+            alt_amsl,
+            c.param(3).to_radians(),
+            c.param(0),
+            change_mode,
+        )
     }
 }
