@@ -78,7 +78,7 @@ pub use metrics::{
 };
 pub use plots::{write_plots, PlotData, VehicleSeries, PLOT_NAMES};
 pub use sources::{
-    parse_truth, read_clock_pairs, read_truth, truth_to_mission, ClockPairs, TruthTracks,
+    parse_truth, read_clock_pairs, read_truth, truth_to_mission, ClockFit, ClockPairs, TruthTracks,
     TRUTH_COLUMNS,
 };
 
@@ -269,7 +269,8 @@ impl Default for ReportOptions {
 pub enum Clock {
     /// Every vehicle's `time_boot_ms` taken as one clock (exact in the simulator).
     Boot,
-    /// Boot clocks mapped to the tlog's wall clock (Unix seconds).
+    /// Boot clocks aligned by the tlog's wall clock: vehicle seconds from the earliest boot
+    /// ([`FleetReport::wall`] tells them as a time of day).
     Wall,
 }
 
@@ -334,6 +335,9 @@ pub struct VehicleReport {
 pub struct FleetReport {
     /// The clock of `separation.t`.
     pub clock: Clock,
+    /// With [`Clock::Wall`]: the fleet clock against the wall clock (`wall.wall(t)` is Unix
+    /// time of fleet time `t`).
+    pub wall: Option<ClockFit>,
     /// The first position sample of any vehicle on that clock (mission time 0 of the text).
     pub start: Option<f64>,
     /// Closest approach of two vehicles (system ids), if two vehicles overlap in time.
@@ -379,8 +383,8 @@ pub struct VehicleLog {
     pub rows: Vec<FlightRow>,
     /// Ground truth in mission ENU on the boot clock, when available.
     pub truth: Option<TrackBuf>,
-    /// Boot clock → common clock offset, s.
-    pub clock_offset: f64,
+    /// The boot clock against the tlog's wall clock, when the tlog times every vehicle.
+    pub clock: Option<ClockFit>,
 }
 
 /// A log directory's files.

@@ -196,7 +196,8 @@ fn fleet_separation(
     logs: &[VehicleLog],
     opts: &ReportOptions,
 ) -> FleetReport {
-    let clock = if logs.iter().any(|l| l.clock_offset != 0.0) {
+    let wall = fleet_wall_clock(logs);
+    let clock = if wall.is_some() {
         Clock::Wall
     } else {
         Clock::Boot
@@ -204,9 +205,15 @@ fn fleet_separation(
     let tracks: Vec<(u8, TrackBuf)> = logs
         .iter()
         .map(|l| {
+            // Boot seconds to fleet seconds: the vehicle's boot, later than the first's by
+            // that much wall time, at the fleet's pace.
+            let offset = match (l.clock, wall) {
+                (Some(f), Some(w)) => (f.wall_at_boot - w.wall_at_boot) * w.speedup,
+                _ => 0.0,
+            };
             let tr = position_track(l)
                 .into_iter()
-                .map(|(t, p)| (t + l.clock_offset, p))
+                .map(|(t, p)| (t + offset, p))
                 .collect();
             (l.vehicle.id, tr)
         })
@@ -219,6 +226,7 @@ fn fleet_separation(
         .reduce(f64::min);
     FleetReport {
         clock,
+        wall,
         start,
         separation,
         required_separation: mission.min_separation,
@@ -230,6 +238,19 @@ fn fleet_separation(
         extent_b: None,
         setpoints_outside_fence: 0,
     }
+}
+
+/// The fleet clock when the tlog fits every vehicle's boot clock: vehicle seconds from the
+/// earliest boot, at the vehicles' mean speedup (one simulator runs them all at one pace; real
+/// clocks all run at 1), as the wall clock against it.
+fn fleet_wall_clock(logs: &[VehicleLog]) -> Option<ClockFit> {
+    let fits: Vec<ClockFit> = logs.iter().map(|l| l.clock).collect::<Option<_>>()?;
+    let wall_at_boot = fits.iter().map(|f| f.wall_at_boot).reduce(f64::min)?;
+    let speedup = fits.iter().map(|f| f.speedup).sum::<f64>() / fits.len() as f64;
+    Some(ClockFit {
+        wall_at_boot,
+        speedup,
+    })
 }
 
 /// The pictures' inputs from the logs and the report.

@@ -52,7 +52,7 @@ pub fn load_logs(
             path,
             rows,
             truth: None,
-            clock_offset: 0.0,
+            clock: None,
         });
     }
     if logs.is_empty() {
@@ -96,10 +96,10 @@ pub fn load_logs(
         }
         let all_known = logs
             .iter()
-            .all(|l| unique(l.vehicle.id) && pairs.offsets.contains_key(&l.vehicle.id));
+            .all(|l| unique(l.vehicle.id) && pairs.fits.contains_key(&l.vehicle.id));
         if all_known && logs.len() > 1 {
             for log in &mut logs {
-                log.clock_offset = pairs.offsets[&log.vehicle.id];
+                log.clock = pairs.fits.get(&log.vehicle.id).copied();
             }
         } else if logs.len() > 1 {
             notes.push(format!(

@@ -7,6 +7,7 @@ use std::io::{BufRead, BufReader};
 use std::path::Path;
 
 use nalgebra::Vector3;
+use serde::Serialize;
 
 use super::ReportError;
 use crate::geo::local_ned_to_mission;
@@ -109,24 +110,72 @@ pub fn truth_to_mission(
         .collect()
 }
 
+/// How one vehicle's boot clock runs against the tlog's wall clock:
+/// `wall = wall_at_boot + boot / speedup` (seconds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ClockFit {
+    /// Wall-clock (Unix) seconds at boot 0, from the least delayed message.
+    pub wall_at_boot: f64,
+    /// Boot seconds per wall second: the simulator's `--speedup`, 1 on real hardware.
+    pub speedup: f64,
+}
+
+impl ClockFit {
+    /// The wall-clock time of boot time `boot` (s).
+    pub fn wall(&self, boot: f64) -> f64 {
+        self.wall_at_boot + boot / self.speedup
+    }
+
+    /// Fits `pairs` of (boot s, wall s): the slope by least squares (a recording delay that
+    /// does not grow with time does not tilt it), then the intercept through the least
+    /// delayed pair, since a message is recorded after its stamp, never before. Fewer than
+    /// two distinct boot times, or a slope that is no clock, give speedup 1.
+    pub fn fit(pairs: &[(f64, f64)]) -> Option<ClockFit> {
+        let n = pairs.len() as f64;
+        let (mb, mw) = pairs
+            .iter()
+            .fold((0.0, 0.0), |(b, w), p| (b + p.0 / n, w + p.1 / n));
+        let (sbw, sbb) = pairs.iter().fold((0.0, 0.0), |(bw, bb), (b, w)| {
+            (bw + (b - mb) * (w - mw), bb + (b - mb) * (b - mb))
+        });
+        // Wall seconds per boot second.
+        let slope = sbw / sbb;
+        let speedup = if slope.is_finite() && slope > 0.0 {
+            1.0 / slope
+        } else {
+            1.0
+        };
+        let wall_at_boot = pairs
+            .iter()
+            .map(|(b, w)| w - b / speedup)
+            .reduce(f64::min)?;
+        Some(ClockFit {
+            wall_at_boot,
+            speedup,
+        })
+    }
+}
+
 /// What the tlog says about the clocks.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ClockPairs {
-    /// Per system id: wall-clock seconds minus boot seconds, the smallest seen (a message is
-    /// recorded after its stamp, so the smallest difference is the least delayed estimate).
-    pub offsets: BTreeMap<u8, f64>,
+    /// Per system id: its boot clock against the wall clock.
+    pub fits: BTreeMap<u8, ClockFit>,
     /// Frames read.
     pub frames: u64,
     /// The first corrupt entry, if reading stopped early.
     pub stopped: Option<String>,
 }
 
-/// Reads `(recorded at, time_boot_ms)` pairs from a tlog's position and attitude messages, so
-/// that vehicles whose boot clocks differ can be put on one clock. A corrupt tail is not an
+/// Reads `(recorded at, time_boot_ms)` pairs from a tlog's position and attitude messages and
+/// fits each vehicle's boot clock to the wall clock, so that vehicles whose boot clocks differ
+/// can be put on one clock, and a time on it told as a time of day (a simulator faster than
+/// real time runs its boot clocks faster than the wall clock). A corrupt tail is not an
 /// error: what was read before it is used, and the reason is kept.
 pub fn read_clock_pairs(path: &Path) -> Result<ClockPairs, ReportError> {
     let reader = TlogReader::open(path)?;
     let mut out = ClockPairs::default();
+    let mut pairs: BTreeMap<u8, Vec<(f64, f64)>> = BTreeMap::new();
     for entry in reader {
         let entry = match entry {
             Ok(e) => e,
@@ -143,13 +192,15 @@ pub fn read_clock_pairs(path: &Path) -> Result<ClockPairs, ReportError> {
             _ => continue,
         };
         let wall = entry.timestamp_us as f64 / 1e6;
-        let off = wall - f64::from(boot_ms) / 1000.0;
-        let slot = out
-            .offsets
+        pairs
             .entry(entry.frame.header.system.0)
-            .or_insert(off);
-        *slot = slot.min(off);
+            .or_default()
+            .push((f64::from(boot_ms) / 1000.0, wall));
     }
+    out.fits = pairs
+        .into_iter()
+        .filter_map(|(id, p)| Some((id, ClockFit::fit(&p)?)))
+        .collect();
     Ok(out)
 }
 
@@ -192,8 +243,9 @@ mod tests {
         ));
     }
 
-    #[test]
-    fn tlog_clock_pairs_give_the_least_delayed_offset_per_vehicle() {
+    /// A tlog of vehicles 1 and 2 booted at wall 1000 s and 1003.5 s, their boot clocks
+    /// running `speedup` times the wall clock, each message recorded 0..40 ms late.
+    fn synthetic_tlog(speedup: f64, name: &str) -> std::path::PathBuf {
         use crate::mavio::{dialect, encode_v2, ComponentId, FrameHeader, SystemId};
         use crate::record::TlogWriter;
         let frame = |sys: u8, boot_ms: u32| {
@@ -210,42 +262,61 @@ mod tests {
                 &msg,
             )
         };
+        let mut entries = Vec::new();
+        for k in 0..200u32 {
+            let late_us = u64::from(k % 5) * 10_000;
+            let boot_ms = 100 * k;
+            for (sys, booted_s) in [(1, 1000.0), (2, 1003.5)] {
+                let wall_s = booted_s + f64::from(boot_ms) / 1000.0 / speedup;
+                entries.push(((wall_s * 1e6).round() as u64 + late_us, sys, boot_ms));
+            }
+        }
+        // A tlog is in recording order.
+        entries.sort_unstable();
         let mut w = TlogWriter::new(Vec::new());
-        // Vehicle 1 booted at wall 1000 s, vehicle 2 at wall 1003.5 s; deliveries are late by
-        // 0..40 ms, so the smallest difference is the offset to within the best delivery.
-        for k in 0..50u32 {
-            let late = u64::from(k % 5) * 10_000;
-            let boot = 100 * k;
-            w.write(
-                1_000_000_000 + u64::from(boot) * 1000 + late,
-                &frame(1, boot),
-            )
-            .expect("write");
-            w.write(
-                1_003_500_000 + u64::from(boot) * 1000 + late,
-                &frame(2, boot),
-            )
-            .expect("write");
+        for (at, sys, boot_ms) in entries {
+            w.write(at, &frame(sys, boot_ms)).expect("write");
         }
         let mut bytes = w.into_inner().expect("bytes");
         bytes.extend_from_slice(&[0u8; 5]); // a cut tail: reported, not fatal
-        let dir = std::env::temp_dir().join(format!("hp-report-tlog-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("hp-report-{name}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let path = dir.join("traffic.tlog");
         std::fs::write(&path, &bytes).expect("write");
-        let pairs = read_clock_pairs(&path).expect("pairs");
-        assert_eq!(pairs.frames, 100);
-        assert!(pairs.stopped.is_some());
-        assert!(
-            (pairs.offsets[&1] - 1000.0).abs() < 1e-6,
-            "{:?}",
-            pairs.offsets
-        );
-        assert!(
-            (pairs.offsets[&2] - 1003.5).abs() < 1e-6,
-            "{:?}",
-            pairs.offsets
-        );
-        std::fs::remove_dir_all(&dir).ok();
+        path
+    }
+
+    #[test]
+    fn tlog_clock_pairs_fit_boot_to_wall_at_speedup_1_and_10() {
+        for speedup in [1.0, 10.0] {
+            let path = synthetic_tlog(speedup, &format!("tlog{speedup}"));
+            let pairs = read_clock_pairs(&path).expect("pairs");
+            assert_eq!(pairs.frames, 400);
+            assert!(pairs.stopped.is_some());
+            for (id, booted) in [(1, 1000.0), (2, 1003.5)] {
+                let f = pairs.fits[&id];
+                assert!(
+                    (f.speedup - speedup).abs() < 1e-3 * speedup,
+                    "{speedup}: {f:?}"
+                );
+                // The delays tilt the slope by 6e-5 (their pattern correlates a little with
+                // time), which moves the intercept by about a millisecond: well below the
+                // report's hundredths of a second.
+                assert!((f.wall_at_boot - booted).abs() < 5e-3, "{speedup}: {f:?}");
+                // 19.9 boot s later is 19.9/speedup wall s later.
+                let want = booted + 19.9 / speedup;
+                assert!((f.wall(19.9) - want).abs() < 5e-3, "{speedup}: {f:?}");
+            }
+            std::fs::remove_dir_all(path.parent().expect("dir")).ok();
+        }
+    }
+
+    #[test]
+    fn one_pair_or_one_boot_time_fits_speedup_1() {
+        let one = ClockFit::fit(&[(5.0, 105.0)]).expect("fit");
+        assert_eq!((one.speedup, one.wall_at_boot), (1.0, 100.0));
+        let same = ClockFit::fit(&[(5.0, 105.2), (5.0, 105.0)]).expect("fit");
+        assert_eq!((same.speedup, same.wall_at_boot), (1.0, 100.0));
+        assert_eq!(ClockFit::fit(&[]), None);
     }
 }

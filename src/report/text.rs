@@ -122,11 +122,13 @@ impl FleetReport {
         match f.separation {
             Some(sep) => {
                 let since = sep.t - f.start.unwrap_or(sep.t);
-                let clock = match f.clock {
-                    Clock::Boot => format!("vehicle boot clock {:.2} s", sep.t),
-                    // The tlog's wall clock: the time of day on a real flight (a simulator faster than
-                    // real time runs its boot clocks ahead of it).
-                    Clock::Wall => format!("{} UTC by the tlog", time_of_day(sep.t)),
+                let clock = match (f.clock, f.wall) {
+                    // The tlog's wall clock, fitted to the boot clocks (a simulator faster
+                    // than real time runs them faster): the time of day it happened.
+                    (Clock::Wall, Some(w)) => {
+                        format!("{} UTC by the tlog", time_of_day(w.wall(sep.t)))
+                    }
+                    _ => format!("vehicle boot clock {:.2} s", sep.t),
                 };
                 let verdict = if sep.distance >= f.required_separation {
                     "ok"
@@ -170,6 +172,52 @@ impl FleetReport {
 #[cfg(test)]
 mod tests {
     use super::time_of_day;
+    use super::*;
+
+    fn fleet(wall: Option<ClockFit>) -> FleetReport {
+        FleetReport {
+            clock: if wall.is_some() {
+                Clock::Wall
+            } else {
+                Clock::Boot
+            },
+            wall,
+            start: Some(5.0),
+            separation: Some(Separation {
+                distance: 3.25,
+                t: 125.0,
+                a: 1,
+                b: 2,
+            }),
+            required_separation: 2.0,
+            separation_ok: Some(true),
+            coverage: None,
+            planned_coverage: None,
+            grid: 10,
+            extent_a: None,
+            extent_b: None,
+            setpoints_outside_fence: 0,
+        }
+    }
+
+    #[test]
+    fn the_closest_approach_is_told_in_flight_time_and_time_of_day() {
+        // Fleet clock 0 at Unix 1797472000 (01:46:40 UTC); 125 s on it is 12.5 wall s later
+        // at speedup 10, 125 s later at 1.
+        for (speedup, when) in [(10.0, "01:46:52.50"), (1.0, "01:48:45.00")] {
+            let wall = ClockFit {
+                wall_at_boot: 1_797_472_000.0,
+                speedup,
+            };
+            let mut s = String::new();
+            fleet(Some(wall)).write_separation(&mut s);
+            assert!(s.contains("at t = 120.00 s into the flight"), "{s}");
+            assert!(s.contains(&format!("({when} UTC by the tlog)")), "{s}");
+        }
+        let mut s = String::new();
+        fleet(None).write_separation(&mut s);
+        assert!(s.contains("(vehicle boot clock 125.00 s)"), "{s}");
+    }
 
     #[test]
     fn the_time_of_day_of_a_unix_time() {
