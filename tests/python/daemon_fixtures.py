@@ -15,8 +15,10 @@ import io
 import math
 import os
 import queue
+import random
 import re
 import signal
+import socket
 import subprocess
 import threading
 import time
@@ -333,6 +335,53 @@ class Collector:
         self._stop.set()
         self._t.join(timeout=5)
         self.m.close()
+
+
+class UdpRelay:
+    """Forwards UDP datagrams on 127.0.0.1 (a port the OS picks) on its own thread.
+
+    Each datagram received from `src` goes to every address `route(src)` returns (subclasses
+    say where). With `loss` > 0 each forward is lost with that probability (seeded, so a run
+    repeats), counted in `dropped`; the forwarded ones in `passed`."""
+
+    def __init__(self, loss=0.0, seed=1):
+        self.loss = loss
+        self.rng = random.Random(seed)
+        self.passed = self.dropped = 0
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def route(self, src):
+        """Where a datagram from `src` goes (a list of addresses)."""
+        raise NotImplementedError
+
+    def _run(self):
+        while not self._stop.is_set():
+            try:
+                data, src = self.sock.recvfrom(65536)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            for dest in self.route(src):
+                if self.loss > 0 and self.rng.random() < self.loss:
+                    self.dropped += 1
+                    continue
+                try:
+                    self.sock.sendto(data, dest)
+                    self.passed += 1
+                except OSError:
+                    pass
+
+    def close(self):
+        self._stop.set()
+        self._t.join(timeout=2)
+        self.sock.close()
 
 
 def statustext(m):

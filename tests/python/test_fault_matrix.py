@@ -17,7 +17,6 @@ divided by the speedup, so that "200 ms" is 200 ms of the vehicle's flight at an
 import json
 import math
 import os
-import random
 import re
 import socket
 import threading
@@ -33,6 +32,7 @@ from daemon_fixtures import (
     MISSIONS,
     SPEEDUP,
     Collector,
+    UdpRelay,
     daemon_command,
     pos,
     read_flight_log,
@@ -229,47 +229,19 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
         assert rows[-1]["state"] in SAFE_END, rows[-1]["state"]
 
 
-class LossyUdpProxy:
+class LossyUdpProxy(UdpRelay):
     """A GCS link that loses datagrams: GCS <-> proxy <-> the daemon's `--gcs udpin:`."""
 
     def __init__(self, target, loss, seed=1):
         self.target = target
-        self.loss = loss
-        self.rng = random.Random(seed)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.2)
-        self.port = self.sock.getsockname()[1]
         self.client = None
-        self.passed = self.dropped = 0
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
+        super().__init__(loss=loss, seed=seed)
 
-    def _run(self):
-        while not self._stop.is_set():
-            try:
-                data, src = self.sock.recvfrom(65536)
-            except socket.timeout:
-                continue
-            except OSError:
-                return
-            if src == self.target:
-                dest = self.client
-            else:
-                self.client, dest = src, self.target
-            if dest is None:
-                continue
-            if self.rng.random() < self.loss:
-                self.dropped += 1
-                continue
-            self.passed += 1
-            self.sock.sendto(data, dest)
-
-    def close(self):
-        self._stop.set()
-        self._t.join(timeout=2)
-        self.sock.close()
+    def route(self, src):
+        if src == self.target:
+            return [self.client] if self.client is not None else []
+        self.client = src
+        return [self.target]
 
 
 def retry_command(m, col, command, *params, tries=20):

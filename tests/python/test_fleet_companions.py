@@ -11,7 +11,6 @@ import csv
 import io
 import itertools
 import math
-import socket
 import threading
 import time
 
@@ -22,6 +21,7 @@ from daemon_fixtures import (
     DAEMON_COMPID,
     MISSIONS,
     Collector,
+    UdpRelay,
     home_enu,
     read_flight_log,
     statustext,
@@ -46,39 +46,16 @@ def gps_tow(unix_s):
     return (unix_s - GPS_EPOCH_UNIX + LEAP_S) % 604800
 
 
-class Relay:
+class Relay(UdpRelay):
     """A shared UDP network on 127.0.0.1: every datagram goes to every other peer seen."""
 
     def __init__(self):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.2)
-        self.port = self.sock.getsockname()[1]
         self.peers = set()
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
+        super().__init__()
 
-    def _run(self):
-        while not self._stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except socket.timeout:
-                continue
-            except OSError:
-                return
-            self.peers.add(addr)
-            for p in list(self.peers):
-                if p != addr:
-                    try:
-                        self.sock.sendto(data, p)
-                    except OSError:
-                        pass
-
-    def close(self):
-        self._stop.set()
-        self._t.join(timeout=2)
-        self.sock.close()
+    def route(self, src):
+        self.peers.add(src)
+        return [p for p in list(self.peers) if p != src]
 
 
 class Gcs:
