@@ -8,7 +8,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    match hyperpatrol::mission::validate(text) {
+    match hyperpatrol::preflight::validate(text) {
         Ok(v) => {
             assert_eq!(v.plans.len(), v.mission.vehicles.len());
             for p in &v.plans {
