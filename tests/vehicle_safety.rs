@@ -8,29 +8,10 @@ use fake_autopilot::*;
 use hyperpatrol::vehicle::modes::px4_custom_mode;
 use hyperpatrol::vehicle::{
     shared, CommandError, ComponentId, EndAction, Flavour, HoldReason, MavMessage, ModeTarget,
-    State, SystemId, VehicleCommand, VehicleEvent, VehicleMachine,
+    State, SystemId, VehicleCommand, VehicleEvent,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
-
-fn on_ground(flavour: Flavour) -> Fake {
-    let mut f = Fake::new(flavour);
-    f.armed = false;
-    f.mode = match flavour {
-        Flavour::ArduPilot => 0,
-        Flavour::Px4 => px4_custom_mode(4, 3),
-    };
-    f.pos_ned = Vector3::zeros();
-    f.acks = true;
-    f
-}
-
-fn takeoff_machine() -> VehicleMachine {
-    let mut safety = limits();
-    safety.takeoff_alt = Some(5.0);
-    safety.min_alt = 1.0;
-    machine(shared(circle(20.0)), safety)
-}
 
 fn commands(f: &Fake, cmd: mav::MavCmd) -> Vec<&Sent> {
     f.sent

@@ -629,3 +629,24 @@ pub fn fly_global(
     }
     (sent, frame, ekf)
 }
+
+/// A disarmed vehicle on the ground at home in its boot mode, answering commands.
+pub fn on_ground(flavour: Flavour) -> Fake {
+    let mut f = Fake::new(flavour);
+    f.armed = false;
+    f.mode = match flavour {
+        Flavour::ArduPilot => 0,
+        Flavour::Px4 => px4_custom_mode(4, 3),
+    };
+    f.pos_ned = Vector3::zeros();
+    f.acks = true;
+    f
+}
+
+/// A machine whose mission takes off to 5 m (fence floor 1 m) and flies a 20 m circle.
+pub fn takeoff_machine() -> VehicleMachine {
+    let mut safety = limits();
+    safety.takeoff_alt = Some(5.0);
+    safety.min_alt = 1.0;
+    machine(shared(circle(20.0)), safety)
+}
