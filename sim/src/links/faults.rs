@@ -187,4 +187,23 @@ mod tests {
         let ones: u32 = frame.iter().map(|b| b.count_ones()).sum();
         assert_eq!(ones, 1);
     }
+
+    #[test]
+    fn overrides_fall_back_to_globals() {
+        let g = FaultConfig {
+            loss: 0.1,
+            delay: Duration::from_millis(5),
+            jitter: Duration::ZERO,
+            dup: 0.2,
+            corrupt: 0.3,
+        };
+        let o = FaultOverrides {
+            loss: Some(1.0),
+            ..Default::default()
+        };
+        let r = o.over(g);
+        assert_eq!(r.loss, 1.0);
+        assert_eq!(r.dup, 0.2);
+        assert_eq!(r.delay, Duration::from_millis(5));
+    }
 }

@@ -1,5 +1,14 @@
 //! The pseudo-terminal endpoint.
-use super::*;
+use std::collections::VecDeque;
+use std::os::fd::AsRawFd;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use tracing::debug;
+
+use super::core::{Batch, Core};
+use super::{LinkError, Transport, PTY_PENDING_MAX};
+use crate::mavio::Decoder;
 use nix::fcntl::{fcntl, FcntlArg, OFlag};
 use nix::pty::{grantpt, posix_openpt, ptsname_r, unlockpt, PtyMaster};
 use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
