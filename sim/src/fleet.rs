@@ -12,10 +12,11 @@
 //!   When the host cannot keep up, the simulation runs late rather than skipping ticks. The
 //!   stall limit is in wall time, so any speedup runs (at 200x the clock is simply always a
 //!   little behind, by the wake-up latency).
-//! - `AsFastAsPossible` (`--speedup 0`): no pacing, but time runs in 20 ms slices of simulated
-//!   time with a yield to the link tasks between slices, and telemetry stays on simulated time:
-//!   a client sees what it would see at a very high speedup, and its messages are handled at
-//!   most one slice after they arrive.
+//! - `AsFastAsPossible` (`--speedup 0`): no wall-clock pacing; time runs in 20 ms slices of
+//!   simulated time with a yield to the link tasks between slices, and telemetry stays on
+//!   simulated time: a client sees what it would see at a very high speedup, and its messages
+//!   are handled at most one slice after they arrive. The clock does wait for TCP clients that
+//!   fall more than 1 s of simulated time behind in reading ([`pace`]).
 //! - `Lockstep`: time advances only when the control port says `step SECONDS`; messages are
 //!   handled at once at the paused time. A client that waits for a reply to its last command
 //!   before stepping gets bit-identical runs whatever the machine load.
@@ -25,6 +26,7 @@
 //! goes to every vehicle on the link. A vehicle's `Dest::All` goes to all its links.
 
 pub mod control;
+pub mod pace;
 mod recorder;
 mod router;
 pub mod schedule;
@@ -481,6 +483,7 @@ impl<V: Vehicle> Fleet<V> {
             return;
         }
         let sysid = self.vehicles[vehicle].sysid();
+        let now_us = self.now_us;
         let mut out = std::mem::take(&mut self.out);
         for o in out.drain(..) {
             match o.dest {
@@ -491,6 +494,7 @@ impl<V: Vehicle> Fleet<V> {
                                 sysid,
                                 compid: 1,
                                 msg: o.msg,
+                                t_us: now_us,
                             });
                         }
                     }
@@ -503,6 +507,7 @@ impl<V: Vehicle> Fleet<V> {
                                 sysid,
                                 compid: 1,
                                 msg,
+                                t_us: now_us,
                             });
                         }
                     };
@@ -557,10 +562,12 @@ impl<V: Vehicle> Fleet<V> {
         let mut anchor = (wall0, self.now_us);
         let mut late_warned = false;
         let mut step_target: Option<(u64, oneshot::Sender<String>)> = None;
+        let mut waits = pace::Waits::default();
         self.record();
         loop {
             // 1. Run the ticks that are due.
             let mut busy = false;
+            let mut waiting = false;
             match self.clock {
                 ClockMode::RealTime { speedup } => {
                     let elapsed = anchor.0.elapsed().as_secs_f64();
@@ -589,15 +596,22 @@ impl<V: Vehicle> Fleet<V> {
                 ClockMode::AsFastAsPossible => {
                     // The same slice as in real time, then a yield: the link tasks deliver
                     // what arrived and write what was sent, so a client's reply lands within
-                    // 20 ms of simulated time, as it would at any speedup.
-                    for _ in 0..self.realtime_batch() {
-                        if self.finished() {
-                            break;
+                    // 20 ms of simulated time, as it would at any speedup. But not while a
+                    // TCP client is too far behind (pace.rs).
+                    if pace::clients_behind(&self.links, self.now_us) {
+                        waiting = true;
+                        waits.waiting();
+                    } else {
+                        waits.running();
+                        for _ in 0..self.realtime_batch() {
+                            if self.finished() {
+                                break;
+                            }
+                            self.tick();
+                            self.drain_inbound();
                         }
-                        self.tick();
-                        self.drain_inbound();
+                        busy = true;
                     }
-                    busy = true;
                 }
                 ClockMode::Lockstep => {
                     if let Some((t, _)) = &step_target {
@@ -628,6 +642,7 @@ impl<V: Vehicle> Fleet<V> {
                     let next_us = (self.now_us + self.dt_us).saturating_sub(anchor.1);
                     Some(anchor.0 + Duration::from_secs_f64(next_us as f64 / (speedup * 1e6)))
                 }
+                ClockMode::AsFastAsPossible if waiting => Some(Instant::now() + pace::PACE_POLL),
                 _ => None,
             };
             tokio::select! {
@@ -648,6 +663,14 @@ impl<V: Vehicle> Fleet<V> {
         }
         if let Some((_, reply)) = step_target.take() {
             let _ = reply.send(format!("error: stopped at t_us={}", self.now_us));
+        }
+        if self.clock == ClockMode::AsFastAsPossible {
+            waits.running();
+            info!(
+                waits = waits.count,
+                waited_s = waits.total.as_secs_f64(),
+                "as fast as possible: wall time the clock waited for TCP clients to read"
+            );
         }
         self.flush()?;
         Ok(FleetSummary {

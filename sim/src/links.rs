@@ -39,6 +39,7 @@ use tracing::info;
 use crate::mavio::{CounterSnapshot, Encoder, LinkCounters, MavMessage};
 use crate::protocol::LinkId;
 
+mod backlog;
 mod core;
 mod faults;
 mod pty;
@@ -47,6 +48,8 @@ mod tcp;
 mod udp;
 
 use self::core::{sleep_until_opt, Batch, Core};
+use backlog::Backlog;
+pub use backlog::IDLE_RELEASE;
 use faults::Faults;
 pub use faults::{parse_delay_ms, FaultConfig, FaultOverrides};
 pub use spec::{EndpointKind, EndpointSpec, LinkAddr, LinkError, SpecError};
@@ -74,6 +77,8 @@ pub struct OutFrame {
     pub sysid: u8,
     pub compid: u8,
     pub msg: MavMessage,
+    /// Simulated time it was sent at, µs (what `--speedup 0` paces its clients on).
+    pub t_us: u64,
 }
 
 /// The fleet's handle on one running link.
@@ -85,6 +90,8 @@ pub struct LinkHandle {
     cut: Arc<AtomicBool>,
     tx: mpsc::Sender<OutFrame>,
     task: tokio::task::JoinHandle<()>,
+    /// What its TCP clients have not read yet (None for UDP and pty links, which cannot say).
+    backlog: Option<Arc<Backlog>>,
 }
 
 impl LinkHandle {
@@ -115,6 +122,13 @@ impl LinkHandle {
         if (self.is_cut() && !key) || self.tx.try_send(frame).is_err() {
             self.counters.add_dropped(1);
         }
+    }
+
+    /// Simulated time (µs) of the oldest frame one of its TCP clients has not read yet, if
+    /// any client is behind and still reading (see [`IDLE_RELEASE`]). `measure` asks the
+    /// kernel; otherwise the last measurement answers, which can only be older than the truth.
+    pub fn oldest_unread_us(&self, measure: bool) -> Option<u64> {
+        self.backlog.as_ref()?.oldest_unread_us(measure)
     }
 
     /// Cut (true) or restore (false) the link.
@@ -169,6 +183,7 @@ pub async fn open(
         tx_delayed: VecDeque::new(),
         rx_delayed: VecDeque::new(),
     };
+    let mut backlog = None;
     let (addr, task) = match &spec.kind {
         EndpointKind::UdpOut { target, bind } => {
             let bind_addr = bind.unwrap_or_else(|| {
@@ -211,7 +226,9 @@ pub async fn open(
                 addr: *bind,
                 source: e,
             })?;
-            let t = tokio::spawn(run(core, Tcp::new(listener), rx));
+            let b = Arc::new(Backlog::default());
+            backlog = Some(b.clone());
+            let t = tokio::spawn(run(core, Tcp::new(listener, b), rx));
             (LinkAddr::TcpIn { local }, t)
         }
         EndpointKind::SerialPty { symlink } => {
@@ -238,6 +255,7 @@ pub async fn open(
         cut,
         tx,
         task,
+        backlog,
     })
 }
 

@@ -147,8 +147,12 @@ def test_mavsdk_health_turns_all_ok_only_after_the_px4_boot(sim_factory):
 def standard_pymavlink_flight(m):
     """What a pymavlink script does with ArduCopter SITL: wait until ready (GPS fix, EKF
     position, pre-arm), GUIDED, arm, take off to 5 m, go 20 m north, land. Streams at 4 Hz
-    of simulated time: at 200x that is already ~10 000 messages per wall second to parse."""
+    of simulated time: at 200x that is already ~10 000 messages per wall second to parse.
+    Returns (simulated s, wall s) from the first position report to the last, the simulated
+    time read from the vehicle's own time_boot_ms."""
     request_streams(m, 4)
+    first = recv_until(m, "GLOBAL_POSITION_INT")
+    wall0 = time.monotonic()
     recv_until(m, "GPS_RAW_INT", lambda g: g.fix_type >= 3)
     recv_until(m, "SYS_STATUS", lambda s: s.onboard_control_sensors_health & 0x10000000)
     set_mode_until(m, "GUIDED")
@@ -171,7 +175,9 @@ def standard_pymavlink_flight(m):
     recv_until(m, "HEARTBEAT", lambda h: h.get_srcSystem() == m.target_system
                and not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
     p = recv_until(m, "LOCAL_POSITION_NED")
+    wall = time.monotonic() - wall0
     assert math.dist((p.x, p.y), (20, 0)) < 1.0 and p.z > -0.3, p
+    return (p.time_boot_ms - first.time_boot_ms) / 1000.0, wall
 
 
 def test_standard_pymavlink_flight_passes_at_200x_with_the_realistic_boot(sim_factory):
@@ -185,3 +191,22 @@ def test_standard_pymavlink_flight_passes_at_200x_with_the_realistic_boot(sim_fa
     standard_pymavlink_flight(m)
     # The whole boot was flown (on main, 200x never advanced simulated time at all).
     assert sim_time_s(sim) > 24.0
+
+
+def test_standard_pymavlink_flight_passes_as_fast_as_possible_above_200x(sim_factory):
+    """`--speedup 0` runs as fast as the client reads (never more than 1 simulated s ahead of
+    what it has read): the same script flies, and faster than at 200x. The flight's effects
+    are asserted inside (accepted ARM and take-off, 4.5 m reached, at 20 m north, landed,
+    disarmed)."""
+    sim = sim_factory(
+        "--no-default-links", "--link", "tcpin:127.0.0.1:0",
+        "--control", "tcpin:127.0.0.1:0", "--speedup", 0,
+        realistic_boot=True,
+    )
+    (host, port, _), = sim.endpoints("listening tcp")
+    m = mav_connect(f"tcp:{host}:{port}")
+    sim_s, wall_s = standard_pymavlink_flight(m)
+    achieved = sim_s / wall_s
+    print(f"--speedup 0: {sim_s:.1f} simulated s in {wall_s:.2f} wall s = {achieved:.0f}x")
+    assert sim_s > 10.0, sim_s  # take-off, 20 m and the landing were flown, not skipped
+    assert achieved > 200.0, (sim_s, wall_s)

@@ -19,11 +19,29 @@ use crate::protocol::LinkId;
 pub(super) struct Batch {
     pub(super) bytes: Vec<u8>,
     pub(super) ends: Vec<usize>,
+    /// Indices (into `ends`) of the frames a full client queue must not drop: command
+    /// acknowledgements, without which a client retries or gives up.
+    pub(super) keep: Vec<usize>,
+    /// Simulated time of the oldest frame, µs (the fleet's clock when it was sent).
+    pub(super) t_us: u64,
 }
 
 impl Batch {
     pub(super) fn frames(&self) -> usize {
         self.ends.len()
+    }
+
+    /// The bytes of the frames in `keep` (None if there are none).
+    pub(super) fn kept(&self) -> Option<Vec<u8>> {
+        if self.keep.is_empty() {
+            return None;
+        }
+        let mut out = Vec::new();
+        for &i in &self.keep {
+            let start = if i == 0 { 0 } else { self.ends[i - 1] };
+            out.extend_from_slice(&self.bytes[start..self.ends[i]]);
+        }
+        Some(out)
     }
 
     /// Whole frames grouped into chunks of at most `max` bytes (one frame may exceed it).
@@ -105,7 +123,10 @@ impl Core {
     /// Encode queued frames, applying loss, corruption and duplication. Returns the batch to
     /// write now (None if empty or delayed).
     pub(super) fn encode(&mut self, frames: &mut Vec<OutFrame>) -> Option<Batch> {
-        let mut batch = Batch::default();
+        let mut batch = Batch {
+            t_us: frames.first().map_or(0, |f| f.t_us),
+            ..Batch::default()
+        };
         let cut = self.is_cut();
         for f in frames.drain(..) {
             if let MavMessage::SETUP_SIGNING(d) = &f.msg {
@@ -124,6 +145,9 @@ impl Core {
                 .encode(f.sysid, f.compid, &f.msg, &mut batch.bytes);
             let end = batch.bytes.len();
             self.faults.corrupt(&mut batch.bytes[start..end]);
+            if matches!(f.msg, MavMessage::COMMAND_ACK(_)) {
+                batch.keep.push(batch.ends.len());
+            }
             batch.ends.push(end);
             if self.faults.dup() {
                 batch.bytes.extend_from_within(start..end);
@@ -197,10 +221,24 @@ mod tests {
     use super::*;
 
     #[test]
-    pub(super) fn batch_chunks_keep_frames_whole() {
+    fn kept_frames_are_cut_out_whole() {
+        let b = Batch {
+            bytes: (0..30).collect(),
+            ends: vec![10, 20, 30],
+            keep: vec![0, 2],
+            t_us: 0,
+        };
+        let k = b.kept().expect("two kept frames");
+        assert_eq!(k, (0..10).chain(20..30).collect::<Vec<u8>>());
+        assert_eq!(Batch::default().kept(), None);
+    }
+
+    #[test]
+    fn batch_chunks_keep_frames_whole() {
         let b = Batch {
             bytes: vec![0; 30],
             ends: vec![10, 20, 30],
+            ..Batch::default()
         };
         let c = b.chunks(15);
         assert_eq!(

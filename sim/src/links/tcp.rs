@@ -1,7 +1,8 @@
 //! The TCP server endpoint (`tcpin`): every accepted client gets a reader and a writer task.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -10,12 +11,15 @@ use tokio::net::TcpListener;
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 
+use super::backlog::Backlog;
 use super::core::{Batch, Core};
 use super::Transport;
 use crate::mavio::Decoder;
 
 /// Frames handed to a TCP client's writer before that client starts losing frames.
 const CLIENT_QUEUE: usize = 256;
+/// Command acknowledgements kept for a client whose queue is full (the oldest beyond are lost).
+const HELD_MAX: usize = 1024;
 
 pub(super) enum ClientEvent {
     Bytes(u64, Vec<u8>),
@@ -25,6 +29,63 @@ pub(super) enum ClientEvent {
 pub(super) struct Client {
     tx: mpsc::Sender<Arc<Vec<u8>>>,
     decoder: Decoder,
+    /// Acknowledgements (with their simulated time) that found the queue full: they go
+    /// before anything else once there is room, and nothing else goes while they wait.
+    held: VecDeque<(Arc<Vec<u8>>, u64)>,
+}
+
+/// The writer task went away (the client disconnected).
+struct Gone;
+
+impl Client {
+    /// Hands `bytes` (stamped `t_us`) to the writer; true if it took them. On a full queue
+    /// only `kept` (the batch's acknowledgements) is kept for later.
+    fn offer(
+        &mut self,
+        id: u64,
+        backlog: &Backlog,
+        bytes: &Arc<Vec<u8>>,
+        kept: Option<&Arc<Vec<u8>>>,
+        t_us: u64,
+    ) -> Result<bool, Gone> {
+        self.flush_held(id, backlog)?;
+        if self.held.is_empty() {
+            match self.tx.try_send(bytes.clone()) {
+                Ok(()) => {
+                    backlog.queued(id, bytes.len(), t_us);
+                    return Ok(true);
+                }
+                Err(mpsc::error::TrySendError::Full(_)) => {}
+                Err(mpsc::error::TrySendError::Closed(_)) => return Err(Gone),
+            }
+        }
+        debug!(client = id, "tcp client too slow, frames dropped");
+        if let Some(k) = kept {
+            if self.held.len() == HELD_MAX {
+                warn!(
+                    client = id,
+                    "tcp client too slow, a command acknowledgement lost"
+                );
+                self.held.pop_front();
+            }
+            self.held.push_back((k.clone(), t_us));
+        }
+        Ok(false)
+    }
+
+    fn flush_held(&mut self, id: u64, backlog: &Backlog) -> Result<(), Gone> {
+        while let Some((h, t)) = self.held.front() {
+            match self.tx.try_send(h.clone()) {
+                Ok(()) => {
+                    backlog.queued(id, h.len(), *t);
+                    self.held.pop_front();
+                }
+                Err(mpsc::error::TrySendError::Full(_)) => break,
+                Err(mpsc::error::TrySendError::Closed(_)) => return Err(Gone),
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A TCP server: every accepted client gets a reader and a writer task of its own, and
@@ -35,10 +96,11 @@ pub(super) struct Tcp {
     ev_rx: mpsc::Receiver<ClientEvent>,
     clients: HashMap<u64, Client>,
     next_client: u64,
+    backlog: Arc<Backlog>,
 }
 
 impl Tcp {
-    pub(super) fn new(listener: TcpListener) -> Tcp {
+    pub(super) fn new(listener: TcpListener, backlog: Arc<Backlog>) -> Tcp {
         let (ev_tx, ev_rx) = mpsc::channel::<ClientEvent>(256);
         Tcp {
             listener,
@@ -46,6 +108,7 @@ impl Tcp {
             ev_rx,
             clients: HashMap::new(),
             next_client: 0,
+            backlog,
         }
     }
 
@@ -59,6 +122,11 @@ impl Tcp {
         let id = self.next_client;
         self.next_client += 1;
         info!(link = core.id.0, %peer, client = id, "tcp client connected");
+        let written = match stream.local_addr() {
+            Ok(local) => self.backlog.add_client(id, local, peer),
+            // Not measurable, so not waited for.
+            Err(_) => Arc::new(AtomicU64::new(0)),
+        };
         let (mut rd, mut wr) = stream.into_split();
         let (ctx, mut crx) = mpsc::channel::<Arc<Vec<u8>>>(CLIENT_QUEUE);
         let evs = self.ev_tx.clone();
@@ -82,8 +150,15 @@ impl Tcp {
         });
         tokio::spawn(async move {
             while let Some(chunk) = crx.recv().await {
-                if wr.write_all(&chunk).await.is_err() {
-                    break;
+                let mut at = 0;
+                while at < chunk.len() {
+                    match wr.write(&chunk[at..]).await {
+                        Ok(0) | Err(_) => return,
+                        Ok(n) => {
+                            at += n;
+                            written.fetch_add(n as u64, Ordering::Release);
+                        }
+                    }
                 }
             }
         });
@@ -92,6 +167,7 @@ impl Tcp {
             Client {
                 tx: ctx,
                 decoder: Decoder::new(),
+                held: VecDeque::new(),
             },
         );
     }
@@ -116,6 +192,7 @@ impl Transport for Tcp {
                 Some(ClientEvent::Closed(id)) => {
                     info!(link = core.id.0, client = id, "tcp client disconnected");
                     self.clients.remove(&id);
+                    self.backlog.remove_client(id);
                 }
                 // Never: `self` holds a sender.
                 None => {}
@@ -129,20 +206,23 @@ impl Transport for Tcp {
             return;
         }
         let frames = batch.frames();
+        let kept = batch.kept().map(Arc::new);
+        let t_us = batch.t_us;
         let shared = Arc::new(batch.bytes);
         let mut delivered = false;
-        self.clients
-            .retain(|id, c| match c.tx.try_send(shared.clone()) {
-                Ok(()) => {
-                    delivered = true;
+        let backlog = &self.backlog;
+        self.clients.retain(
+            |id, c| match c.offer(*id, backlog, &shared, kept.as_ref(), t_us) {
+                Ok(took) => {
+                    delivered |= took;
                     true
                 }
-                Err(mpsc::error::TrySendError::Full(_)) => {
-                    debug!(client = id, "tcp client too slow, frames dropped");
-                    true
+                Err(Gone) => {
+                    backlog.remove_client(*id);
+                    false
                 }
-                Err(mpsc::error::TrySendError::Closed(_)) => false,
-            });
+            },
+        );
         if delivered {
             core.counters.add_tx(frames, shared.len());
         } else {
