@@ -16,7 +16,7 @@
 //!   simulated time with a yield to the link tasks between slices, and telemetry stays on
 //!   simulated time: a client sees what it would see at a very high speedup, and its messages
 //!   are handled at most one slice after they arrive. The clock does wait for TCP clients that
-//!   fall more than 1 s of simulated time behind in reading ([`pace`]).
+//!   fall more than 2 s of simulated time behind in reading ([`pace`]).
 //! - `Lockstep`: time advances only when the control port says `step SECONDS`; messages are
 //!   handled at once at the paused time. A client that waits for a reply to its last command
 //!   before stepping gets bit-identical runs whatever the machine load.
@@ -539,6 +539,26 @@ impl<V: Vehicle> Fleet<V> {
             .min(MAX_BATCH)
     }
 
+    /// `--speedup 0`: the same slice as in real time, then a yield: the link tasks deliver what
+    /// arrived and write what was sent, so a client's reply lands within 20 ms of simulated
+    /// time, as it would at any speedup. But not while a TCP client is too far behind
+    /// ([`pace`]): false if the clock waits for one.
+    fn fast_slice(&mut self, waits: &mut pace::Waits) -> bool {
+        if pace::clients_behind(&self.links, self.now_us) {
+            waits.waiting();
+            return false;
+        }
+        waits.running();
+        for _ in 0..self.realtime_batch() {
+            if self.finished() {
+                break;
+            }
+            self.tick();
+            self.drain_inbound();
+        }
+        true
+    }
+
     fn drain_inbound(&mut self) {
         while let Ok(inb) = self.inbound_rx.try_recv() {
             self.handle_inbound(inb);
@@ -594,24 +614,8 @@ impl<V: Vehicle> Fleet<V> {
                     busy = n == batch;
                 }
                 ClockMode::AsFastAsPossible => {
-                    // The same slice as in real time, then a yield: the link tasks deliver
-                    // what arrived and write what was sent, so a client's reply lands within
-                    // 20 ms of simulated time, as it would at any speedup. But not while a
-                    // TCP client is too far behind (pace.rs).
-                    if pace::clients_behind(&self.links, self.now_us) {
-                        waiting = true;
-                        waits.waiting();
-                    } else {
-                        waits.running();
-                        for _ in 0..self.realtime_batch() {
-                            if self.finished() {
-                                break;
-                            }
-                            self.tick();
-                            self.drain_inbound();
-                        }
-                        busy = true;
-                    }
+                    busy = self.fast_slice(&mut waits);
+                    waiting = !busy;
                 }
                 ClockMode::Lockstep => {
                     if let Some((t, _)) = &step_target {
@@ -665,12 +669,7 @@ impl<V: Vehicle> Fleet<V> {
             let _ = reply.send(format!("error: stopped at t_us={}", self.now_us));
         }
         if self.clock == ClockMode::AsFastAsPossible {
-            waits.running();
-            info!(
-                waits = waits.count,
-                waited_s = waits.total.as_secs_f64(),
-                "as fast as possible: wall time the clock waited for TCP clients to read"
-            );
+            waits.log();
         }
         self.flush()?;
         Ok(FleetSummary {

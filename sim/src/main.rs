@@ -93,7 +93,7 @@ struct Cli {
     #[arg(long, default_value_t = 10.0)]
     record_rate: f64,
     /// Simulated seconds per wall second. 0: as fast as possible while TCP clients keep up
-    /// (never over 1 simulated s ahead of what a reading client has read; docs/autopilots.md §5).
+    /// (never over 2 simulated s ahead of what a reading client has read; docs/autopilots.md §5).
     #[arg(long, default_value_t = 1.0)]
     speedup: f64,
     /// Advance time only on the control port's `step S` (needs --control).

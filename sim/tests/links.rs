@@ -653,3 +653,62 @@ async fn control_port_speaks_text_over_tcp() {
     let summary = timeout(GUARD, task).await.unwrap().unwrap().unwrap();
     assert_eq!(summary.sim_time_us, 250_000);
 }
+
+/// Simulated µs from the control port's `time`.
+async fn sim_us(sim: &Sim) -> u64 {
+    let r = sim.ctl("time").await;
+    r.strip_prefix("ok t_us=")
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("bad time reply {r:?}"))
+}
+
+/// Read what is waiting on `s` for `ms` of wall time.
+async fn read_for(s: &mut TcpStream, ms: u64) {
+    let mut buf = [0u8; 4096];
+    let end = tokio::time::Instant::now() + Duration::from_millis(ms);
+    while let Ok(Ok(n)) = tokio::time::timeout_at(end, s.read(&mut buf)).await {
+        assert!(n > 0, "simulator closed the connection");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn as_fast_as_possible_waits_for_a_tcp_client_that_reads_and_not_for_one_that_stopped() {
+    let sim = Sim::start(
+        1,
+        &[("tcpin:127.0.0.1:0", None)],
+        ClockMode::AsFastAsPossible,
+    )
+    .await;
+    // No client: nothing holds the clock.
+    let a = sim_us(&sim).await;
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    assert!(sim_us(&sim).await > a + 10_000_000);
+    // A client that reads nothing (yet): one heartbeat per simulated second piles up, and the
+    // clock stops 2 s (plus one slice) after the oldest of them.
+    let mut s = TcpStream::connect(sim.sock(0)).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let t1 = sim_us(&sim).await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let t2 = sim_us(&sim).await;
+    assert_eq!(t1, t2, "the clock ran on while the client read nothing");
+    // It reads: the clock moves, and stops again once it stops reading.
+    read_for(&mut s, 100).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let t3 = sim_us(&sim).await;
+    assert!(t3 > t2, "{t3} <= {t2}");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let t4 = sim_us(&sim).await;
+    assert_eq!(t3, t4);
+    // Not reading for longer than IDLE_RELEASE: no longer waited for.
+    tokio::time::sleep(hyperpatrol_sim::links::IDLE_RELEASE).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let t5 = sim_us(&sim).await;
+    assert!(t5 > t4 + 10_000_000, "{t5} vs {t4}");
+    // Reading again, it is waited for again (once it has read its backlog).
+    read_for(&mut s, 300).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let t6 = sim_us(&sim).await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(sim_us(&sim).await, t6);
+    sim.stop().await;
+}

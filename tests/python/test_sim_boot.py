@@ -194,7 +194,7 @@ def test_standard_pymavlink_flight_passes_at_200x_with_the_realistic_boot(sim_fa
 
 
 def test_standard_pymavlink_flight_passes_as_fast_as_possible_above_200x(sim_factory):
-    """`--speedup 0` runs as fast as the client reads (never more than 1 simulated s ahead of
+    """`--speedup 0` runs as fast as the client reads (never more than 2 simulated s ahead of
     what it has read): the same script flies, and faster than at 200x. The flight's effects
     are asserted inside (accepted ARM and take-off, 4.5 m reached, at 20 m north, landed,
     disarmed)."""

@@ -12,14 +12,18 @@
 
 use std::time::{Duration, Instant};
 
+use tracing::info;
+
 use crate::links::LinkHandle;
 
 /// At most this much simulated time (µs) between the clock and the oldest frame a reading
-/// TCP client has not read. It must exceed what the client reads in one [`PACE_POLL`] (at
-/// 500x, 1 ms is 0.5 s) or the client would wait on the clock, and stay well under the
-/// autopilots' timeouts between a reply and the next command (ArduCopter disarms 10 s after
-/// arming without a take-off).
-pub const MAX_CLIENT_LAG_US: u64 = 1_000_000;
+/// TCP client has not read. It must exceed what the client reads while the clock sleeps one
+/// [`PACE_POLL`] (1-2 ms in practice: at 500x up to 1 s of simulated time), or the client
+/// runs dry and waits on the clock: measured here, 1 s gave a pymavlink reader 16 000
+/// messages per wall second, 2 s gave 31 000 (its parsing limit). And it must stay well under
+/// the autopilots' timeouts between a reply and the next command (ArduCopter disarms 10 s
+/// after arming without a take-off).
+pub const MAX_CLIENT_LAG_US: u64 = 2_000_000;
 
 /// Wall time between two looks at the clients' queues while the clock waits for them.
 pub const PACE_POLL: Duration = Duration::from_millis(1);
@@ -64,5 +68,15 @@ impl Waits {
         if let Some(t) = self.since.take() {
             self.total += t.elapsed();
         }
+    }
+
+    /// At the end of the run.
+    pub fn log(&mut self) {
+        self.running();
+        info!(
+            waits = self.count,
+            waited_s = self.total.as_secs_f64(),
+            "as fast as possible: wall time the clock waited for TCP clients to read"
+        );
     }
 }

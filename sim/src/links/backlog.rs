@@ -29,6 +29,9 @@ use tracing::{info, warn};
 /// Wall time a client may read nothing, with data waiting, before it is no longer waited for.
 pub const IDLE_RELEASE: Duration = Duration::from_secs(1);
 
+/// How often a client that is not waited for is looked at, to see whether it reads again.
+const IDLE_RECHECK: Duration = Duration::from_millis(10);
+
 /// `SOCK_DIAG_BY_FAMILY` (linux/sock_diag.h).
 const SOCK_DIAG_BY_FAMILY: u16 = 20;
 /// `NLMSG_ERROR` (linux/netlink.h).
@@ -191,6 +194,7 @@ struct State {
     diag: Option<SockDiag>,
     /// sock_diag could not be opened: nothing can be measured (warned once).
     blind: bool,
+    last_measure: Option<Instant>,
 }
 
 /// The unread data of a TCP link's clients, shared by the link task (which records what it
@@ -238,10 +242,13 @@ impl Backlog {
 
     /// Simulated time of the oldest batch a client that is waited for has not read. With
     /// `measure`, asks the kernel first; without, answers from the last measurement (which
-    /// only errs on the old side).
+    /// only errs on the old side), except that a client not waited for is looked at every
+    /// IDLE_RECHECK (nothing else would notice that it reads again).
     pub fn oldest_unread_us(&self, measure: bool) -> Option<u64> {
         let mut st = self.lock();
-        if measure {
+        let recheck = st.clients.values().any(|c| c.idle)
+            && st.last_measure.is_none_or(|t| t.elapsed() > IDLE_RECHECK);
+        if measure || recheck {
             st.measure();
         }
         st.clients
@@ -269,6 +276,7 @@ impl State {
             }
         }
         let now = Instant::now();
+        self.last_measure = Some(now);
         for (id, c) in &mut self.clients {
             let consumed = match &mut self.diag {
                 // Read `written` first: bytes written after it only make the client look

@@ -230,3 +230,39 @@ impl Transport for Tcp {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_full_client_queue_holds_acknowledgements_and_sends_them_first() {
+        let (tx, mut rx) = mpsc::channel(1);
+        let mut c = Client {
+            tx,
+            decoder: Decoder::new(),
+            held: VecDeque::new(),
+        };
+        let b = Backlog::default();
+        let bytes = |v: u8| Arc::new(vec![v; 3]);
+        assert!(matches!(c.offer(0, &b, &bytes(1), None, 10), Ok(true)));
+        // Full: telemetry is dropped, the acknowledgement kept.
+        assert!(matches!(c.offer(0, &b, &bytes(2), None, 20), Ok(false)));
+        let ack = bytes(9);
+        assert!(matches!(
+            c.offer(0, &b, &bytes(3), Some(&ack), 30),
+            Ok(false)
+        ));
+        assert_eq!(c.held.len(), 1);
+        assert_eq!(*rx.try_recv().unwrap(), vec![1; 3]);
+        // Room again: the acknowledgement goes first; the frame behind it finds the queue
+        // full and is dropped.
+        assert!(matches!(c.offer(0, &b, &bytes(4), None, 40), Ok(false)));
+        assert_eq!(*rx.try_recv().unwrap(), vec![9; 3]);
+        assert!(c.held.is_empty());
+        assert!(matches!(c.offer(0, &b, &bytes(5), None, 50), Ok(true)));
+        assert_eq!(*rx.try_recv().unwrap(), vec![5; 3]);
+        drop(rx);
+        assert!(matches!(c.offer(0, &b, &bytes(6), None, 60), Err(Gone)));
+    }
+}
