@@ -1,5 +1,10 @@
 """Wall time of a standard pymavlink flight against `hyperpatrol-sim` at several speedups, and
-the simulator's CPU time per simulated second. Run through bench/sim_speedup.sh."""
+the simulator's CPU time per simulated second. Run through bench/sim_speedup.sh.
+
+Wall s, simulated s (control port) and CPU cover connect -> landed; achieved x is the flight's
+own, simulated time from the vehicle's time_boot_ms (first position report -> landed) over
+wall time: at --speedup 0 the simulator runs unpaced until the client connects, which the
+control-port figure includes."""
 
 import os
 import sys
@@ -33,12 +38,12 @@ def one(speedup, log_dir):
         sim0 = sim_time_s(sim)
         wall0 = time.monotonic()
         m = mav_connect(f"tcp:{host}:{port}")
-        standard_pymavlink_flight(m)
+        flight_sim, flight_wall = standard_pymavlink_flight(m)
         wall = time.monotonic() - wall0
         flown = sim_time_s(sim) - sim0
         cpu = cpu_s(sim.proc.pid) - cpu0
         m.close()
-        return wall, flown, cpu
+        return wall, flown, cpu, flight_sim / flight_wall
     finally:
         sim.stop()
 
@@ -47,11 +52,11 @@ def main():
     speedups = sys.argv[1:] or ["1", "10", "50", "100", "200", "0"]
     log_dir = REPO / "target" / "sim-speedup-bench"
     log_dir.mkdir(parents=True, exist_ok=True)
-    print("| --speedup | wall s | simulated s | achieved x | sim CPU s | CPU ms per simulated s |")
+    print("| --speedup | wall s | simulated s | achieved x (flight) | sim CPU s | CPU ms per simulated s |")
     print("|---|---|---|---|---|---|")
     for s in speedups:
-        wall, flown, cpu = one(s, log_dir)
-        print(f"| {s} | {wall:.2f} | {flown:.1f} | {flown / wall:.0f} | {cpu:.2f} | "
+        wall, flown, cpu, achieved = one(s, log_dir)
+        print(f"| {s} | {wall:.2f} | {flown:.1f} | {achieved:.0f} | {cpu:.2f} | "
               f"{1000 * cpu / flown:.1f} |", flush=True)
 
 

@@ -188,7 +188,8 @@ def test_standard_pymavlink_flight_passes_at_200x_with_the_realistic_boot(sim_fa
     )
     (host, port, _), = sim.endpoints("listening tcp")
     m = mav_connect(f"tcp:{host}:{port}")
-    standard_pymavlink_flight(m)
+    sim_s, wall_s = standard_pymavlink_flight(m)
+    print(f"--speedup 200: {sim_s:.1f} simulated s in {wall_s:.2f} wall s = {sim_s / wall_s:.0f}x")
     # The whole boot was flown (on main, 200x never advanced simulated time at all).
     assert sim_time_s(sim) > 24.0
 
