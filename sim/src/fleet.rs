@@ -319,6 +319,9 @@ impl<V: Vehicle> FleetBuilder<V> {
                 _ => {}
             }
         }
+        for l in &self.links {
+            l.set_paced(cfg.clock == ClockMode::AsFastAsPossible);
+        }
         let dt_us = (1e6 / cfg.rate_hz).round().max(1.0) as u64;
         let n = self.vehicles.len();
         let (control_tx, control_rx) = mpsc::channel(64);

@@ -131,6 +131,13 @@ impl LinkHandle {
         self.backlog.as_ref()?.oldest_unread_us(measure)
     }
 
+    /// Whether the link keeps count of what its clients have not read (`--speedup 0` only).
+    pub fn set_paced(&self, on: bool) {
+        if let Some(b) = &self.backlog {
+            b.enable(on);
+        }
+    }
+
     /// Cut (true) or restore (false) the link.
     pub fn set_cut(&self, cut: bool) {
         self.cut.store(cut, Ordering::Relaxed);

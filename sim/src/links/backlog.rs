@@ -17,7 +17,7 @@ use std::collections::{HashMap, VecDeque};
 use std::io;
 use std::net::SocketAddr;
 use std::os::fd::{AsRawFd, OwnedFd};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -29,6 +29,9 @@ use tracing::{info, warn};
 /// Wall time a client may read nothing, with data waiting, before it is no longer waited for.
 pub const IDLE_RELEASE: Duration = Duration::from_secs(1);
 
+/// Batches remembered per client; beyond that the oldest are forgotten (a client this far
+/// behind, ~80 simulated s of telemetry, is one that stopped reading).
+const MAX_UNREAD: usize = 4096;
 /// How often a client that is not waited for is looked at, to see whether it reads again.
 const IDLE_RECHECK: Duration = Duration::from_millis(10);
 
@@ -202,9 +205,16 @@ struct State {
 #[derive(Debug, Default)]
 pub struct Backlog {
     state: Mutex<State>,
+    /// Only `--speedup 0` paces on it; otherwise nothing is recorded.
+    enabled: AtomicBool,
 }
 
 impl Backlog {
+    /// Record what is handed to the writers (the fleet turns this on at `--speedup 0`).
+    pub fn enable(&self, on: bool) {
+        self.enabled.store(on, Ordering::Relaxed);
+    }
+
     /// A new client; returns the counter its writer task adds written bytes to.
     pub fn add_client(&self, id: u64, local: SocketAddr, peer: SocketAddr) -> Arc<AtomicU64> {
         let written = Arc::new(AtomicU64::new(0));
@@ -230,12 +240,18 @@ impl Backlog {
 
     /// `len` bytes stamped `t_us` (simulated) were handed to client `id`'s writer.
     pub fn queued(&self, id: u64, len: usize, t_us: u64) {
+        if !self.enabled.load(Ordering::Relaxed) {
+            return;
+        }
         let mut st = self.lock();
         if let Some(c) = st.clients.get_mut(&id) {
             if c.unread.is_empty() {
                 c.progress = Instant::now();
             }
             c.queued += len as u64;
+            if c.unread.len() == MAX_UNREAD {
+                c.unread.pop_front();
+            }
             c.unread.push_back((c.queued, t_us));
         }
     }
@@ -368,6 +384,7 @@ mod tests {
         let mut client = TcpStream::connect(l.local_addr().unwrap()).unwrap();
         let (mut server, _) = l.accept().unwrap();
         let b = Backlog::default();
+        b.enable(true);
         let written = b.add_client(0, server.local_addr().unwrap(), server.peer_addr().unwrap());
         assert_eq!(b.oldest_unread_us(true), None);
         for (i, t) in [100u64, 200, 300].into_iter().enumerate() {
@@ -392,6 +409,7 @@ mod tests {
         let _client = TcpStream::connect(l.local_addr().unwrap()).unwrap();
         let (mut server, _) = l.accept().unwrap();
         let b = Backlog::default();
+        b.enable(true);
         let written = b.add_client(3, server.local_addr().unwrap(), server.peer_addr().unwrap());
         server.write_all(&[1u8; 100]).unwrap();
         written.fetch_add(100, Ordering::Release);
@@ -399,6 +417,18 @@ mod tests {
         assert_eq!(b.oldest_unread_us(true), Some(42));
         std::thread::sleep(IDLE_RELEASE + Duration::from_millis(50));
         assert_eq!(b.oldest_unread_us(true), None);
+    }
+
+    #[test]
+    fn nothing_is_recorded_unless_enabled() {
+        let b = Backlog::default();
+        let local: SocketAddr = "127.0.0.1:1".parse().unwrap();
+        b.add_client(0, local, local);
+        b.queued(0, 10, 5);
+        assert_eq!(b.oldest_unread_us(false), None);
+        b.enable(true);
+        b.queued(0, 10, 6);
+        assert_eq!(b.oldest_unread_us(false), Some(6));
     }
 
     #[test]
