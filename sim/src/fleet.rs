@@ -15,8 +15,8 @@
 //! - `AsFastAsPossible` (`--speedup 0`): no wall-clock pacing; time runs in 20 ms slices of
 //!   simulated time with a yield to the link tasks between slices, and telemetry stays on
 //!   simulated time: a client sees what it would see at a very high speedup, and its messages
-//!   are handled at most one slice after they arrive. The clock does wait for TCP clients that
-//!   fall more than 2 s of simulated time behind in reading ([`pace`]).
+//!   are handled at most one slice after they arrive. The clock does wait for clients (TCP, or
+//!   UDP on this host) that fall more than 2 s of simulated time behind in reading ([`pace`]).
 //! - `Lockstep`: time advances only when the control port says `step SECONDS`; messages are
 //!   handled at once at the paused time. A client that waits for a reply to its last command
 //!   before stepping gets bit-identical runs whatever the machine load.
@@ -544,7 +544,7 @@ impl<V: Vehicle> Fleet<V> {
 
     /// `--speedup 0`: the same slice as in real time, then a yield: the link tasks deliver what
     /// arrived and write what was sent, so a client's reply lands within 20 ms of simulated
-    /// time, as it would at any speedup. But not while a TCP client is too far behind
+    /// time, as it would at any speedup. But not while a client is too far behind
     /// ([`pace`]): false if the clock waits for one.
     fn fast_slice(&mut self, waits: &mut pace::Waits) -> bool {
         if pace::clients_behind(&self.links, self.now_us) {

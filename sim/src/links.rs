@@ -90,7 +90,7 @@ pub struct LinkHandle {
     cut: Arc<AtomicBool>,
     tx: mpsc::Sender<OutFrame>,
     task: tokio::task::JoinHandle<()>,
-    /// What its TCP clients have not read yet (None for UDP and pty links, which cannot say).
+    /// What its TCP clients or UDP peers have not read yet (None for a pty, which cannot say).
     backlog: Option<Arc<Backlog>>,
 }
 
@@ -124,8 +124,8 @@ impl LinkHandle {
         }
     }
 
-    /// Simulated time (µs) of the oldest frame one of its TCP clients has not read yet, if
-    /// any client is behind and still reading (see [`IDLE_RELEASE`]). `measure` asks the
+    /// Simulated time (µs) of the oldest frame one of its TCP clients or UDP peers has not
+    /// read yet, if any is behind and still reading (see [`IDLE_RELEASE`]). `measure` asks the
     /// kernel; otherwise the last measurement answers, which can only be older than the truth.
     pub fn oldest_unread_us(&self, measure: bool) -> Option<u64> {
         self.backlog.as_ref()?.oldest_unread_us(measure)
@@ -206,7 +206,9 @@ pub async fn open(
                 source: e,
             })?;
             let peers = Peers::new(Some(*target));
-            let t = tokio::spawn(run(core, Udp::new(sock, peers), rx));
+            let b = Arc::new(Backlog::default());
+            backlog = Some(b.clone());
+            let t = tokio::spawn(run(core, Udp::new(sock, local, peers, b), rx));
             (
                 LinkAddr::UdpOut {
                     local,
@@ -221,7 +223,9 @@ pub async fn open(
                 addr: *bind,
                 source: e,
             })?;
-            let t = tokio::spawn(run(core, Udp::new(sock, Peers::new(None)), rx));
+            let b = Arc::new(Backlog::default());
+            backlog = Some(b.clone());
+            let t = tokio::spawn(run(core, Udp::new(sock, local, Peers::new(None), b), rx));
             (LinkAddr::UdpIn { local }, t)
         }
         EndpointKind::TcpIn { bind } => {

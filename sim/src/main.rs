@@ -92,8 +92,8 @@ struct Cli {
     /// Ground-truth rows per simulated second.
     #[arg(long, default_value_t = 10.0)]
     record_rate: f64,
-    /// Simulated seconds per wall second. 0: as fast as possible while TCP clients keep up
-    /// (never over 2 simulated s ahead of what a reading client has read; docs/autopilots.md §5).
+    /// Simulated seconds per wall second. 0: as fast as possible while clients keep up (never
+    /// over 2 simulated s ahead of what a reading TCP/UDP client has read; docs/autopilots.md §5).
     #[arg(long, default_value_t = 1.0)]
     speedup: f64,
     /// Advance time only on the control port's `step S` (needs --control).

@@ -211,3 +211,19 @@ def test_standard_pymavlink_flight_passes_as_fast_as_possible_above_200x(sim_fac
     print(f"--speedup 0: {sim_s:.1f} simulated s in {wall_s:.2f} wall s = {achieved:.0f}x")
     assert sim_s > 10.0, sim_s  # take-off, 20 m and the landing were flown, not skipped
     assert achieved > 200.0, (sim_s, wall_s)
+
+
+def test_standard_pymavlink_flight_passes_as_fast_as_possible_over_udp(sim_factory):
+    """The same over UDP (the simulator pushing to a pymavlink `udpin:` script): at
+    `--speedup 0` it sends one frame per datagram and waits on the script's socket queue. With
+    the simulator of before, this failed 4 runs of 5 ("never armed": the script fell tens of
+    simulated seconds behind, so each ARM was ACKed after the vehicle had disarmed again)."""
+    port = free_port(socket.SOCK_DGRAM)
+    sim_factory(
+        "--no-default-links", "--link", f"udpout:127.0.0.1:{port}",
+        "--speedup", 0, realistic_boot=True,
+    )
+    m = mav_connect(f"udpin:127.0.0.1:{port}")
+    sim_s, wall_s = standard_pymavlink_flight(m)
+    print(f"--speedup 0 over UDP: {sim_s:.1f} simulated s in {wall_s:.2f} wall s = {sim_s / wall_s:.0f}x")
+    assert sim_s > 10.0, sim_s

@@ -1,13 +1,13 @@
-//! `--speedup 0`: as fast as possible while the TCP clients keep up.
+//! `--speedup 0`: as fast as possible while the clients keep up.
 //!
 //! The fleet runs slices of simulated time back to back, but before each slice it checks how
-//! far behind its slowest reading TCP client is: the simulated time of the oldest frame that
-//! client has not read yet (links' [`LinkHandle::oldest_unread_us`], measured by the kernel's
-//! queues). Once that is more than [`MAX_CLIENT_LAG_US`] behind the clock, the clock waits,
+//! far behind its slowest reading client (TCP client or UDP peer on this host) is: the
+//! simulated time of the oldest frame that client has not read yet (links'
+//! [`LinkHandle::oldest_unread_us`], measured by the kernel's queues). Once that is more than [`MAX_CLIENT_LAG_US`] behind the clock, the clock waits,
 //! [`PACE_POLL`] of wall time at a time, until the client has read more. So a script sees
 //! every reply at most that much simulated time after it was sent, and a command it sends in
 //! answer arrives at most about twice that after the event: what a slow radio link would do,
-//! not a flood it cannot parse. With no TCP client (or only UDP and pty links, which cannot
+//! not a flood it cannot parse. With no client on this host (or only pty links, which cannot
 //! show what their peer read) nothing holds the clock.
 
 use std::time::{Duration, Instant};
@@ -17,7 +17,7 @@ use tracing::info;
 use crate::links::LinkHandle;
 
 /// At most this much simulated time (µs) between the clock and the oldest frame a reading
-/// TCP client has not read. It must exceed what the client reads while the clock sleeps one
+/// client has not read. It must exceed what the client reads while the clock sleeps one
 /// [`PACE_POLL`] (1-2 ms in practice: at 500x up to 1 s of simulated time), or the client
 /// runs dry and waits on the clock: measured here, 1 s gave a pymavlink reader 16 000
 /// messages per wall second, 2 s gave 31 000 (its parsing limit). And it must stay well under
@@ -76,7 +76,7 @@ impl Waits {
         info!(
             waits = self.count,
             waited_s = self.total.as_secs_f64(),
-            "as fast as possible: wall time the clock waited for TCP clients to read"
+            "as fast as possible: wall time the clock waited for clients to read"
         );
     }
 }

@@ -1,4 +1,5 @@
-//! What each TCP client has not read yet, in simulated time: the signal `--speedup 0` paces on.
+//! What each TCP client or UDP peer has not read yet, in simulated time: the signal
+//! `--speedup 0` paces on.
 //!
 //! Our own send queue cannot show it: on loopback a byte is acknowledged as soon as it lands in
 //! the client's receive buffer, which the kernel grows to megabytes (`tcp_rmem`), so a client
@@ -8,10 +9,14 @@
 //! client has read; every batch written to it carries its simulated time, so the oldest
 //! unread batch says how far behind the client is.
 //!
+//! A UDP peer on this host is seen through its socket's receive queue alone (what we sent is
+//! delivered at once on loopback): the queue is kernel accounting, not a count of datagrams,
+//! so all it says is "empty" (everything sent so far was read) or "smaller" (it is reading).
+//!
 //! A client that reads nothing for [`IDLE_RELEASE`] of wall time while data waits for it is
 //! stopped being waited for (it may be a test that polls the control port instead, or a hung
-//! script) until it reads again. A client on another host is seen through our send queue
-//! only (its own buffer is invisible).
+//! script) until it reads again. A TCP client on another host is seen through our send queue
+//! only (its own buffer is invisible); a UDP peer on another host not at all.
 
 use std::collections::{HashMap, VecDeque};
 use std::io;
@@ -39,6 +44,8 @@ const IDLE_RECHECK: Duration = Duration::from_millis(10);
 const SOCK_DIAG_BY_FAMILY: u16 = 20;
 /// `NLMSG_ERROR` (linux/netlink.h).
 const NLMSG_ERROR: u16 = 2;
+const IPPROTO_TCP: u8 = 6;
+const IPPROTO_UDP: u8 = 17;
 /// `NLM_F_REQUEST`.
 const NLM_F_REQUEST: u16 = 1;
 /// `INET_DIAG_NOCOOKIE`: look the socket up by address alone.
@@ -84,8 +91,18 @@ impl SockDiag {
         local: SocketAddr,
         remote: SocketAddr,
     ) -> io::Result<Option<Queues>> {
+        self.queues(IPPROTO_TCP, local, remote)
+    }
+
+    /// The queues of the UDP socket that receives what `from` sends to `to` (bound to `to`,
+    /// connected to `from` or to nobody); None if there is none on this host.
+    pub fn udp_queues(&mut self, from: SocketAddr, to: SocketAddr) -> io::Result<Option<Queues>> {
+        self.queues(IPPROTO_UDP, from, to)
+    }
+
+    fn queues(&mut self, proto: u8, a: SocketAddr, b: SocketAddr) -> io::Result<Option<Queues>> {
         self.seq = self.seq.wrapping_add(1);
-        let req = request(local, remote, self.seq)
+        let req = request(proto, a, b, self.seq)
             .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "mixed address families"))?;
         sendto(
             self.fd.as_raw_fd(),
@@ -101,7 +118,12 @@ impl SockDiag {
 }
 
 /// The `SOCK_DIAG_BY_FAMILY` request for one TCP socket (None if the families differ).
-fn request(local: SocketAddr, remote: SocketAddr, seq: u32) -> Option<[u8; REQUEST_LEN]> {
+fn request(
+    proto: u8,
+    local: SocketAddr,
+    remote: SocketAddr,
+    seq: u32,
+) -> Option<[u8; REQUEST_LEN]> {
     let family: u8 = match (local, remote) {
         (SocketAddr::V4(_), SocketAddr::V4(_)) => libc_af(AddressFamily::Inet),
         (SocketAddr::V6(_), SocketAddr::V6(_)) => libc_af(AddressFamily::Inet6),
@@ -114,7 +136,7 @@ fn request(local: SocketAddr, remote: SocketAddr, seq: u32) -> Option<[u8; REQUE
     b[8..12].copy_from_slice(&seq.to_ne_bytes());
     // inet_diag_req_v2: family, protocol (TCP), ext, pad, states (all).
     b[16] = family;
-    b[17] = 6;
+    b[17] = proto;
     b[20..24].copy_from_slice(&u32::MAX.to_ne_bytes());
     // inet_diag_sockid: sport, dport (network order), src[4], dst[4], if, cookie[2].
     let id = &mut b[24..];
@@ -171,19 +193,43 @@ fn parse_reply(b: &[u8]) -> io::Result<Option<Queues>> {
     }
 }
 
-/// One client's stream: what was handed to its writer, what the writer got into the kernel,
-/// and the simulated time of every batch not yet known to be read.
+/// Which client: a TCP connection (by the link's number for it) or a UDP peer address.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Key {
+    Tcp(u64),
+    Udp(SocketAddr),
+}
+
+impl std::fmt::Display for Key {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Key::Tcp(id) => write!(f, "tcp client {id}"),
+            Key::Udp(a) => write!(f, "udp peer {a}"),
+        }
+    }
+}
+
+#[derive(Debug)]
+enum Kind {
+    /// Bytes the writer task has written to the socket (it adds, we read).
+    Tcp { written: Arc<AtomicU64> },
+    /// The peer socket's receive queue at the last look, bytes (kernel accounting, not
+    /// payload: only "empty" and "smaller" can be read from it).
+    Udp { last_recv: u32 },
+}
+
+/// One client: what was handed to it, what it has read, and the simulated time of every
+/// batch (TCP) or datagram (UDP) not yet known to be read.
 #[derive(Debug)]
 struct Client {
+    kind: Kind,
     local: SocketAddr,
     peer: SocketAddr,
-    /// Bytes the writer task has written to the socket (it adds, we read).
-    written: Arc<AtomicU64>,
-    /// Bytes handed to the writer so far.
+    /// Handed to it so far: bytes (TCP) or datagrams (UDP).
     queued: u64,
-    /// Read by the client so far (as last measured).
+    /// Read by the client so far (as last measured), in the same unit.
     consumed: u64,
-    /// (stream offset where the batch ends, simulated time of its oldest frame).
+    /// (`queued` after the item, simulated time of its oldest frame).
     unread: VecDeque<(u64, u64)>,
     /// When the client last read something, or data started waiting for it.
     progress: Instant,
@@ -191,17 +237,69 @@ struct Client {
     idle: bool,
 }
 
+impl Client {
+    fn new(kind: Kind, local: SocketAddr, peer: SocketAddr) -> Client {
+        Client {
+            kind,
+            local,
+            peer,
+            queued: 0,
+            consumed: 0,
+            unread: VecDeque::new(),
+            progress: Instant::now(),
+            idle: false,
+        }
+    }
+
+    fn push(&mut self, amount: u64, t_us: u64) {
+        if self.unread.is_empty() {
+            self.progress = Instant::now();
+        }
+        self.queued += amount;
+        if self.unread.len() == MAX_UNREAD {
+            self.unread.pop_front();
+        }
+        self.unread.push_back((self.queued, t_us));
+    }
+
+    /// What the client has read by now, and whether it read anything since the last look.
+    fn look(&mut self, d: &mut SockDiag) -> io::Result<(u64, bool)> {
+        match &mut self.kind {
+            Kind::Tcp { written } => {
+                // Read `written` first: bytes written after it only make the client look
+                // further behind, never ahead.
+                let w = written.load(Ordering::Acquire);
+                let consumed = w.saturating_sub(unread_in_kernel(d, self.local, self.peer)?);
+                Ok((consumed, consumed > self.consumed))
+            }
+            Kind::Udp { last_recv } => {
+                // No socket there (nobody listens, or not on this host): nothing to wait for.
+                let recv = d.udp_queues(self.local, self.peer)?.map_or(0, |q| q.recv);
+                let progressed = recv < *last_recv || (recv == 0 && !self.unread.is_empty());
+                *last_recv = recv;
+                let consumed = if recv == 0 {
+                    self.queued
+                } else {
+                    self.consumed
+                };
+                Ok((consumed, progressed))
+            }
+        }
+    }
+}
+
 #[derive(Debug, Default)]
 struct State {
-    clients: HashMap<u64, Client>,
+    clients: HashMap<Key, Client>,
     diag: Option<SockDiag>,
     /// sock_diag could not be opened: nothing can be measured (warned once).
     blind: bool,
     last_measure: Option<Instant>,
 }
 
-/// The unread data of a TCP link's clients, shared by the link task (which records what it
-/// hands each writer) and the fleet (which asks how far behind the slowest client is).
+/// The unread data of a link's clients, shared by the link task (which records what it hands
+/// each TCP writer or sends each UDP peer) and the fleet (which asks how far behind the
+/// slowest client is).
 #[derive(Debug, Default)]
 pub struct Backlog {
     state: Mutex<State>,
@@ -210,53 +308,55 @@ pub struct Backlog {
 }
 
 impl Backlog {
-    /// Record what is handed to the writers (the fleet turns this on at `--speedup 0`).
+    /// Record what is handed to the clients (the fleet turns this on at `--speedup 0`).
     pub fn enable(&self, on: bool) {
         self.enabled.store(on, Ordering::Relaxed);
     }
 
-    /// A new client; returns the counter its writer task adds written bytes to.
+    /// Whether the fleet paces on it (`--speedup 0`).
+    pub fn is_enabled(&self) -> bool {
+        self.enabled.load(Ordering::Relaxed)
+    }
+
+    /// A new TCP client; returns the counter its writer task adds written bytes to.
     pub fn add_client(&self, id: u64, local: SocketAddr, peer: SocketAddr) -> Arc<AtomicU64> {
         let written = Arc::new(AtomicU64::new(0));
-        self.lock().clients.insert(
-            id,
-            Client {
-                local,
-                peer,
-                written: written.clone(),
-                queued: 0,
-                consumed: 0,
-                unread: VecDeque::new(),
-                progress: Instant::now(),
-                idle: false,
-            },
-        );
+        let kind = Kind::Tcp {
+            written: written.clone(),
+        };
+        self.lock()
+            .clients
+            .insert(Key::Tcp(id), Client::new(kind, local, peer));
         written
     }
 
     pub fn remove_client(&self, id: u64) {
-        self.lock().clients.remove(&id);
+        self.lock().clients.remove(&Key::Tcp(id));
     }
 
-    /// `len` bytes stamped `t_us` (simulated) were handed to client `id`'s writer.
+    /// `len` bytes stamped `t_us` (simulated) were handed to TCP client `id`'s writer.
     pub fn queued(&self, id: u64, len: usize, t_us: u64) {
-        if !self.enabled.load(Ordering::Relaxed) {
+        if !self.is_enabled() {
             return;
         }
-        let mut st = self.lock();
-        if let Some(c) = st.clients.get_mut(&id) {
-            if c.unread.is_empty() {
-                c.progress = Instant::now();
-            }
-            c.queued += len as u64;
-            if c.unread.len() == MAX_UNREAD {
-                c.unread.pop_front();
-            }
-            c.unread.push_back((c.queued, t_us));
+        if let Some(c) = self.lock().clients.get_mut(&Key::Tcp(id)) {
+            c.push(len as u64, t_us);
         }
     }
 
-    /// Simulated time of the oldest batch a client that is waited for has not read. With
+    /// A datagram stamped `t_us` went from `local` to the UDP peer `peer`.
+    pub fn udp_sent(&self, local: SocketAddr, peer: SocketAddr, t_us: u64) {
+        if !self.is_enabled() {
+            return;
+        }
+        self.lock()
+            .clients
+            .entry(Key::Udp(peer))
+            .or_insert_with(|| Client::new(Kind::Udp { last_recv: 0 }, local, peer))
+            .push(1, t_us);
+    }
+
+    /// Simulated time of the oldest item a client that is waited for has not read. With
     /// `measure`, asks the kernel first; without, answers from the last measurement (which
     /// only errs on the old side), except that a client not waited for is looked at every
     /// IDLE_RECHECK (nothing else would notice that it reads again).
@@ -286,45 +386,37 @@ impl State {
             match SockDiag::open() {
                 Ok(d) => self.diag = Some(d),
                 Err(e) => {
-                    warn!("sock_diag unavailable ({e}): --speedup 0 cannot see its TCP clients and runs unpaced");
+                    warn!("sock_diag unavailable ({e}): --speedup 0 cannot see its clients and runs unpaced");
                     self.blind = true;
                 }
             }
         }
         let now = Instant::now();
         self.last_measure = Some(now);
-        for (id, c) in &mut self.clients {
-            let consumed = match &mut self.diag {
-                // Read `written` first: bytes written after it only make the client look
-                // further behind, never ahead.
-                Some(d) => {
-                    let written = c.written.load(Ordering::Acquire);
-                    match unread_in_kernel(d, c.local, c.peer) {
-                        Ok(k) => written.saturating_sub(k),
-                        Err(e) => {
-                            warn!(client = id, "sock_diag: {e}");
-                            continue;
-                        }
+        for (key, c) in &mut self.clients {
+            let (consumed, progressed) = match &mut self.diag {
+                Some(d) => match c.look(d) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        warn!(%key, "sock_diag: {e}");
+                        continue;
                     }
-                }
-                None => c.queued,
+                },
+                None => (c.queued, true),
             };
-            if consumed > c.consumed {
-                c.consumed = consumed;
+            if progressed {
                 c.progress = now;
                 if c.idle {
-                    info!(client = id, "tcp client reads again: waited for");
+                    info!(%key, "client reads again: waited for");
                     c.idle = false;
                 }
             }
+            c.consumed = c.consumed.max(consumed);
             while c.unread.front().is_some_and(|u| u.0 <= c.consumed) {
                 c.unread.pop_front();
             }
             if !c.idle && !c.unread.is_empty() && now - c.progress > IDLE_RELEASE {
-                info!(
-                    client = id,
-                    "tcp client reads nothing: no longer waited for"
-                );
+                info!(%key, "client reads nothing: no longer waited for");
                 c.idle = true;
             }
         }
@@ -376,6 +468,37 @@ mod tests {
         // A socket that does not exist is None, not an error.
         let gone: SocketAddr = "127.0.0.1:1".parse().unwrap();
         assert_eq!(d.tcp_queues(gone, s_local).unwrap(), None);
+    }
+
+    #[test]
+    fn a_udp_peer_is_behind_until_its_socket_is_empty() {
+        let client = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let server = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let (c, sv) = (client.local_addr().unwrap(), server.local_addr().unwrap());
+        let mut d = SockDiag::open().unwrap();
+        assert_eq!(d.udp_queues(sv, c).unwrap().map(|q| q.recv), Some(0));
+        let b = Backlog::default();
+        b.enable(true);
+        for t in [10u64, 20, 30] {
+            server.send_to(&[1u8; 100], c).unwrap();
+            b.udp_sent(sv, c, t);
+        }
+        assert!(d.udp_queues(sv, c).unwrap().expect("client socket").recv > 0);
+        assert_eq!(b.oldest_unread_us(true), Some(10));
+        // Read but not emptied: still counted from the oldest (the queue is kernel
+        // accounting, not datagrams).
+        let mut buf = [0u8; 200];
+        client.recv(&mut buf).unwrap();
+        assert_eq!(b.oldest_unread_us(true), Some(10));
+        client.recv(&mut buf).unwrap();
+        client.recv(&mut buf).unwrap();
+        assert_eq!(b.oldest_unread_us(true), None);
+        // A peer nobody listens on holds nothing.
+        let gone = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let g = gone.local_addr().unwrap();
+        drop(gone);
+        b.udp_sent(sv, g, 40);
+        assert_eq!(b.oldest_unread_us(true), None);
     }
 
     #[test]

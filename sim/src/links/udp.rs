@@ -1,10 +1,12 @@
 //! The UDP endpoints: `udpout` (a fixed target plus whoever it heard from) and `udpin`.
 
 use std::net::SocketAddr;
+use std::sync::Arc;
 
 use tokio::net::UdpSocket;
 use tracing::debug;
 
+use super::backlog::Backlog;
 use super::core::{Batch, Core};
 use super::Transport;
 use crate::mavio::Decoder;
@@ -54,18 +56,38 @@ impl Peers {
 /// A UDP socket with its peers (udpout's fixed target and whoever it heard from).
 pub(super) struct Udp {
     sock: UdpSocket,
+    /// Our address, for looking up what a peer has not read yet.
+    local: SocketAddr,
     peers: Peers,
     buf: Vec<u8>,
     decoder: Decoder,
+    backlog: Arc<Backlog>,
 }
 
 impl Udp {
-    pub(super) fn new(sock: UdpSocket, peers: Peers) -> Udp {
+    pub(super) fn new(
+        sock: UdpSocket,
+        local: SocketAddr,
+        peers: Peers,
+        backlog: Arc<Backlog>,
+    ) -> Udp {
         Udp {
             sock,
+            local,
             peers,
             buf: vec![0u8; 65536],
             decoder: Decoder::new(),
+            backlog,
+        }
+    }
+
+    /// Where a datagram to `peer` comes from as the peer sees it (a wildcard bind answers
+    /// from the address the peer sent to; on loopback, the peer's own).
+    fn source_for(&self, peer: &SocketAddr) -> SocketAddr {
+        if self.local.ip().is_unspecified() {
+            SocketAddr::new(peer.ip(), self.local.port())
+        } else {
+            self.local
         }
     }
 }
@@ -84,10 +106,22 @@ impl Transport for Udp {
 
     async fn send(&mut self, core: &mut Core, batch: Batch) {
         let mut sent = false;
-        for chunk in batch.chunks(DATAGRAM_PACK) {
+        // Paced (`--speedup 0`): one frame per datagram, so that the peer's socket queue is
+        // what it has not parsed. pymavlink reads a whole datagram per message it returns,
+        // so frames packed together pile up in its own buffer, where the kernel cannot see.
+        let pack = if self.backlog.is_enabled() {
+            0
+        } else {
+            DATAGRAM_PACK
+        };
+        for chunk in batch.chunks(pack) {
             for peer in self.peers.all() {
                 match self.sock.send_to(chunk, peer).await {
-                    Ok(_) => sent = true,
+                    Ok(_) => {
+                        sent = true;
+                        self.backlog
+                            .udp_sent(self.source_for(peer), *peer, batch.t_us);
+                    }
                     Err(e) => debug!(link = core.id.0, %peer, "udp send: {e}"),
                 }
             }
