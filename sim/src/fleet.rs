@@ -12,10 +12,11 @@
 //!   When the host cannot keep up, the simulation runs late rather than skipping ticks. The
 //!   stall limit is in wall time, so any speedup runs (at 200x the clock is simply always a
 //!   little behind, by the wake-up latency).
-//! - `AsFastAsPossible` (`--speedup 0`): no pacing, but time runs in 20 ms slices of simulated
-//!   time with a yield to the link tasks between slices, and telemetry stays on simulated time:
-//!   a client sees what it would see at a very high speedup, and its messages are handled at
-//!   most one slice after they arrive.
+//! - `AsFastAsPossible` (`--speedup 0`): no wall-clock pacing; time runs in 20 ms slices of
+//!   simulated time with a yield to the link tasks between slices, and telemetry stays on
+//!   simulated time: a client sees what it would see at a very high speedup, and its messages
+//!   are handled at most one slice after they arrive. The clock does wait for clients (TCP, or
+//!   UDP on this host) that fall more than 2 s of simulated time behind in reading ([`pace`]).
 //! - `Lockstep`: time advances only when the control port says `step SECONDS`; messages are
 //!   handled at once at the paused time. A client that waits for a reply to its last command
 //!   before stepping gets bit-identical runs whatever the machine load.
@@ -25,6 +26,7 @@
 //! goes to every vehicle on the link. A vehicle's `Dest::All` goes to all its links.
 
 pub mod control;
+pub mod pace;
 mod recorder;
 mod router;
 pub mod schedule;
@@ -317,6 +319,9 @@ impl<V: Vehicle> FleetBuilder<V> {
                 _ => {}
             }
         }
+        for l in &self.links {
+            l.set_paced(cfg.clock == ClockMode::AsFastAsPossible);
+        }
         let dt_us = (1e6 / cfg.rate_hz).round().max(1.0) as u64;
         let n = self.vehicles.len();
         let (control_tx, control_rx) = mpsc::channel(64);
@@ -481,6 +486,7 @@ impl<V: Vehicle> Fleet<V> {
             return;
         }
         let sysid = self.vehicles[vehicle].sysid();
+        let now_us = self.now_us;
         let mut out = std::mem::take(&mut self.out);
         for o in out.drain(..) {
             match o.dest {
@@ -491,6 +497,7 @@ impl<V: Vehicle> Fleet<V> {
                                 sysid,
                                 compid: 1,
                                 msg: o.msg,
+                                t_us: now_us,
                             });
                         }
                     }
@@ -503,6 +510,7 @@ impl<V: Vehicle> Fleet<V> {
                                 sysid,
                                 compid: 1,
                                 msg,
+                                t_us: now_us,
                             });
                         }
                     };
@@ -534,6 +542,26 @@ impl<V: Vehicle> Fleet<V> {
             .min(MAX_BATCH)
     }
 
+    /// `--speedup 0`: the same slice as in real time, then a yield: the link tasks deliver what
+    /// arrived and write what was sent, so a client's reply lands within 20 ms of simulated
+    /// time, as it would at any speedup. But not while a client is too far behind
+    /// ([`pace`]): false if the clock waits for one.
+    fn fast_slice(&mut self, waits: &mut pace::Waits) -> bool {
+        if pace::clients_behind(&self.links, self.now_us) {
+            waits.waiting();
+            return false;
+        }
+        waits.running();
+        for _ in 0..self.realtime_batch() {
+            if self.finished() {
+                break;
+            }
+            self.tick();
+            self.drain_inbound();
+        }
+        true
+    }
+
     fn drain_inbound(&mut self) {
         while let Ok(inb) = self.inbound_rx.try_recv() {
             self.handle_inbound(inb);
@@ -557,10 +585,12 @@ impl<V: Vehicle> Fleet<V> {
         let mut anchor = (wall0, self.now_us);
         let mut late_warned = false;
         let mut step_target: Option<(u64, oneshot::Sender<String>)> = None;
+        let mut waits = pace::Waits::default();
         self.record();
         loop {
             // 1. Run the ticks that are due.
             let mut busy = false;
+            let mut waiting = false;
             match self.clock {
                 ClockMode::RealTime { speedup } => {
                     let elapsed = anchor.0.elapsed().as_secs_f64();
@@ -587,17 +617,8 @@ impl<V: Vehicle> Fleet<V> {
                     busy = n == batch;
                 }
                 ClockMode::AsFastAsPossible => {
-                    // The same slice as in real time, then a yield: the link tasks deliver
-                    // what arrived and write what was sent, so a client's reply lands within
-                    // 20 ms of simulated time, as it would at any speedup.
-                    for _ in 0..self.realtime_batch() {
-                        if self.finished() {
-                            break;
-                        }
-                        self.tick();
-                        self.drain_inbound();
-                    }
-                    busy = true;
+                    busy = self.fast_slice(&mut waits);
+                    waiting = !busy;
                 }
                 ClockMode::Lockstep => {
                     if let Some((t, _)) = &step_target {
@@ -628,6 +649,7 @@ impl<V: Vehicle> Fleet<V> {
                     let next_us = (self.now_us + self.dt_us).saturating_sub(anchor.1);
                     Some(anchor.0 + Duration::from_secs_f64(next_us as f64 / (speedup * 1e6)))
                 }
+                ClockMode::AsFastAsPossible if waiting => Some(Instant::now() + pace::PACE_POLL),
                 _ => None,
             };
             tokio::select! {
@@ -648,6 +670,9 @@ impl<V: Vehicle> Fleet<V> {
         }
         if let Some((_, reply)) = step_target.take() {
             let _ = reply.send(format!("error: stopped at t_us={}", self.now_us));
+        }
+        if self.clock == ClockMode::AsFastAsPossible {
+            waits.log();
         }
         self.flush()?;
         Ok(FleetSummary {
