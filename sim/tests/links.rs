@@ -336,6 +336,20 @@ async fn udpin_is_silent_until_a_peer_speaks() {
     sim.stop().await;
 }
 
+/// A datagram is whole: a false frame marker whose claimed length runs past its end must not
+/// swallow the real frame behind it (it did: the frame waited for bytes that never came).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_frame_behind_a_false_marker_in_one_datagram_is_read() {
+    let sim = Sim::start(1, &[("udpin:127.0.0.1:0", None)], FAST).await;
+    let c = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let mut datagram = vec![0xFD, 200, 0, 0];
+    datagram.extend(encode_gcs(&command(1)));
+    c.send_to(&datagram, sim.sock(0)).await.unwrap();
+    udp_until(&c, is_ack).await;
+    assert_eq!(sim.counter(0, "rx_frames").await, 1);
+    sim.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn target_system_routes_on_a_shared_link() {
     let sim = Sim::start(

@@ -84,7 +84,15 @@ impl Core {
     /// Decode received bytes and deliver (or delay, or drop) what they hold.
     pub(super) fn on_rx(&mut self, decoder: &mut Decoder, bytes: &[u8], datagram: bool) {
         decoder.push(bytes, &self.counters);
-        while let Some(frame) = decoder.next_frame_signed(&self.counters, Some(&self.signing)) {
+        let signing = self.signing.clone();
+        let signing = Some(&*signing);
+        // A datagram is whole: a candidate its end cuts is no frame, and what follows its
+        // marker is scanned on (a frame behind a false marker is still read).
+        while let Some(frame) = if datagram {
+            decoder.next_datagram_frame(&self.counters, signing)
+        } else {
+            decoder.next_frame_signed(&self.counters, signing)
+        } {
             self.on_frame(frame);
         }
         if datagram {
