@@ -215,11 +215,17 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
         # On the ground disarmed, or (PX4, a start cut by a link loss) held by the autopilot.
         assert (v["armed"] == 0 and v["landed"] == 1) or v["mode"] in HOLD_MODES, v
         return
-    rep = summarize(f"loss {loss:.0%} vehicle link {flavor}", p, rows, sps)
-    if loss <= 0.2:
+    end = last_state(p)
+    rep = summarize(f"loss {loss:.0%} vehicle link {flavor}", p, rows, sps, f"daemon_end={end}")
+    if loss <= 0.2 and not (flavor == "px4" and end in ("Interrupted", "PilotOverride")):
         assert_completed(rows, rep)
+    elif loss <= 0.2:
+        # PX4: three heartbeats lost in a row (1 in 125 each second at 20 %) is a LinkLost, the
+        # setpoints stop, PX4 leaves OFFBOARD after COM_OF_LOSS_T and holds, and the daemon
+        # leaves it there (Interrupted) as for a cut: the documented safe end.
+        assert any(r["state"] == "Patrol" for r in rows)
     else:
-        assert rows[-1]["state"] in SAFE_END, rows[-1]["state"]
+        assert rows[-1]["state"] in SAFE_END or end in SAFE_END, (rows[-1]["state"], end)
 
 
 class LossyUdpProxy(UdpRelay):
