@@ -1,23 +1,14 @@
 //! The mission TOML parser, validator and planner (`hyperpatrol check`): never panics, and
 //! (run with `-timeout`) never takes long, whatever the file asks for.
+//!
+//! The body is `fuzz/harness/mission.rs`, which the test suite also replays on the seeds.
 #![no_main]
 
-use libfuzzer_sys::fuzz_target;
+// Not every harness uses the shared message builder.
+#[allow(dead_code)]
+#[path = "../harness/common.rs"]
+mod common;
+#[path = "../harness/mission.rs"]
+mod harness;
 
-fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else {
-        return;
-    };
-    match hyperpatrol::preflight::validate(text) {
-        Ok(v) => {
-            assert_eq!(v.plans.len(), v.mission.vehicles.len());
-            for p in &v.plans {
-                let d = p.duration();
-                assert!(d.is_finite() && d >= 0.0);
-                let s = p.sample(d * 0.5);
-                assert!(s.pos.iter().all(|c| c.is_finite()), "{s:?}");
-            }
-        }
-        Err(e) => assert!(!e.issues.is_empty()),
-    }
-});
+libfuzzer_sys::fuzz_target!(|data: &[u8]| harness::fuzz(data));

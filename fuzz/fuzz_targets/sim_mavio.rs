@@ -1,31 +1,14 @@
 //! The simulator's framer on a byte stream cut at fuzzed points: never panics, every message
 //! came from bytes of the input, counters add up.
+//!
+//! The body is `fuzz/harness/sim_mavio.rs`, which the test suite also replays on the seeds.
 #![no_main]
 
-use hyperpatrol_sim::mavio::{Decoder, LinkCounters};
-use libfuzzer_sys::fuzz_target;
+// Not every harness uses the shared message builder.
+#[allow(dead_code)]
+#[path = "../harness/common.rs"]
+mod common;
+#[path = "../harness/sim_mavio.rs"]
+mod harness;
 
-fuzz_target!(|data: &[u8]| {
-    let Some((&cut, bytes)) = data.split_first() else {
-        return;
-    };
-    let chunk = usize::from(cut).max(1);
-    let counters = LinkCounters::default();
-    let mut dec = Decoder::new();
-    let mut n = 0usize;
-    for piece in bytes.chunks(chunk) {
-        dec.push(piece, &counters);
-        while dec.next_frame(&counters).is_some() {
-            n += 1;
-        }
-        assert!(dec.pending() <= bytes.len());
-        if cut & 1 == 1 {
-            // Datagram mode: what is left of a datagram is garbage.
-            dec.discard_partial(&counters);
-        }
-    }
-    assert!(
-        n * 8 <= bytes.len(),
-        "more frames than the bytes could hold"
-    );
-});
+libfuzzer_sys::fuzz_target!(|data: &[u8]| harness::fuzz(data));
