@@ -240,3 +240,32 @@ fn a_link_lost_during_the_takeoff_and_back_lets_the_start_go_on() {
         assert_eq!(m.state(), State::Patrol, "{flavour:?}: {:?}", texts(&f));
     }
 }
+
+#[test]
+fn a_takeoff_lost_with_the_link_is_sent_again_when_the_link_is_back() {
+    let mut f = on_ground(Flavour::ArduPilot);
+    f.lose_cmd_of = Some(mav::MavCmd::MAV_CMD_NAV_TAKEOFF);
+    let mut m = takeoff_machine();
+    f.run(&mut m, 2.0);
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    for _ in 0..400 {
+        f.run(&mut m, 0.01);
+        if m.state() == State::TakingOff {
+            break;
+        }
+    }
+    assert_eq!(m.state(), State::TakingOff);
+    // The takeoff was lost, and the link goes before its retry.
+    f.link_up = false;
+    f.run(&mut m, 4.0);
+    assert_eq!(m.state(), State::LinkLost);
+    f.link_up = true;
+    for _ in 0..100 {
+        f.run(&mut m, 0.1);
+        if m.state() == State::Patrol {
+            break;
+        }
+    }
+    assert_eq!(m.state(), State::Patrol, "{:?}", texts(&f));
+    assert!(f.altitude() > 4.0);
+}

@@ -395,7 +395,7 @@ impl VehicleMachine {
 
     /// Whether the vehicle shows a takeoff under way: off the ground, the autopilot says it
     /// is in the air, or (PX4) its takeoff mode showed.
-    fn climbing(&self) -> bool {
+    pub(super) fn climbing(&self) -> bool {
         use mav::MavLandedState as L;
         let Phase::TakingOff(l) = self.phase else {
             return false;
@@ -451,7 +451,7 @@ impl VehicleMachine {
         }
     }
 
-    fn send_takeoff(&mut self, v: f64, l: Launch) {
+    pub(super) fn send_takeoff(&mut self, v: f64, l: Launch) {
         let l = Launch {
             takeoffs: l.takeoffs + 1,
             ..l

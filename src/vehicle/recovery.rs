@@ -129,16 +129,22 @@ impl VehicleMachine {
             }
             // The takeoff we asked for went on without us: the start goes on with it.
             State::TakingOff if self.ap.armed && self.taking_off_for_us() => {
-                let px4_hold =
-                    self.ap.flavour == Some(Flavour::Px4) && self.ap.is_mode(ModeTarget::Hold);
+                // PX4 shows its takeoff in the mode (ArduPilot's is GUIDED, which says nothing).
+                let px4_took_off = self.ap.flavour == Some(Flavour::Px4)
+                    && (self.ap.is_mode(ModeTarget::Takeoff) || self.ap.is_mode(ModeTarget::Hold));
                 let l = Launch {
                     takeoffs: 1,
-                    takeoff_mode_seen: self.ap.is_mode(ModeTarget::Takeoff) || px4_hold,
+                    takeoff_mode_seen: px4_took_off,
                     ..Launch::new(v)
                 };
                 let why = "link back: the takeoff goes on";
                 self.set_phase(Phase::TakingOff(l), v, why, Severity::Info);
                 self.takeoff_progress(v, l);
+                // Still on the ground: the takeoff may have been lost with the link (and an
+                // armed ArduCopter disarms by itself 10 s after arming without one).
+                if matches!(self.phase, Phase::TakingOff(_)) && !self.climbing() {
+                    self.send_takeoff(v, l);
+                }
             }
             State::Preflight
             | State::PreStream

@@ -130,6 +130,8 @@ pub struct Fake {
     pub lose_next: u32,
     /// The ACK of the next command of this kind is lost on the way back.
     pub lose_ack_of: Option<mav::MavCmd>,
+    /// The next command of this kind is lost on the way.
+    pub lose_cmd_of: Option<mav::MavCmd>,
     /// The first SET_MESSAGE_INTERVAL of each of these message ids is lost.
     pub lost_intervals: Vec<u32>,
     /// Sends positions and SYS_STATUS only once asked for them, and HOME_POSITION when
@@ -175,6 +177,7 @@ impl Fake {
             inbox: Vec::new(),
             lose_next: 0,
             lose_ack_of: None,
+            lose_cmd_of: None,
             lost_intervals: Vec::new(),
             streams_on_request: false,
             requested: Vec::new(),
@@ -329,6 +332,10 @@ impl Fake {
             return;
         }
         if let MavMessage::COMMAND_LONG(c) = msg {
+            if self.lose_cmd_of == Some(c.command) {
+                self.lose_cmd_of = None;
+                return;
+            }
             if c.command == mav::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
                 let id = c.param1 as u32;
                 if let Some(k) = self.lost_intervals.iter().position(|&x| x == id) {
