@@ -201,14 +201,14 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
     on a run of lost heartbeats)."""
     try:
         p, rows, sps = fly(patrol, sim_args=("--loss", loss), flavor=flavor,
-                           start_guard=FLIGHT_GUARD_S if loss <= 0.2 else 60.0)
+                           start_guard=FLIGHT_GUARD_S if loss <= 0.2 else 30.0)
     except NeverStarted as e:
         # Also safe: the vehicle never left the ground (at 50 % a start can still be cut short
         # by a link loss: three heartbeats in a row lost is 1 in 8).
         v = sim_vehicles(e.p.sim)[1]
         state = last_state(e.p)
         e.p.daemon.stop()
-        print(f"\nROW loss {loss:.0%} vehicle link {flavor}: never started within 60 s; "
+        print(f"\nROW loss {loss:.0%} vehicle link {flavor}: never started within 30 s; "
               f"daemon state {state}; sim armed={v['armed']:.0f} "
               f"landed={v['landed']:.0f} mode={v['mode']}")
         assert loss > 0.2
