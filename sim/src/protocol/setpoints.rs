@@ -206,7 +206,9 @@ pub fn global_int(flavor: Flavor, d: &SET_POSITION_TARGET_GLOBAL_INT_DATA) -> De
                 _ if pos_used => return Decoded::Stop,
                 _ => AltRef::RelHome,
             };
-            let lat_ok = d.lat_int.abs() <= 900_000_000 && d.lon_int.abs() <= 1_800_000_000;
+            // unsigned_abs: i32::MIN has no i32 absolute value (found by fuzzing).
+            let lat_ok = d.lat_int.unsigned_abs() <= 900_000_000
+                && d.lon_int.unsigned_abs() <= 1_800_000_000;
             if pos_used && (!lat_ok || !geo.z.is_finite()) {
                 return Decoded::Stop;
             }
