@@ -30,17 +30,38 @@ fn texts(f: &Fake) -> Vec<String> {
         .collect()
 }
 
-/// Starts a vehicle on the ground and runs until it patrols.
-fn launch(f: &mut Fake, m: &mut VehicleMachine) {
-    f.run(m, 2.0);
-    m.command(f.wall, VehicleCommand::Start).expect("start");
-    for _ in 0..400 {
-        f.run(m, 0.1);
-        if m.state() == State::Patrol {
+/// Runs in steps of `step` vehicle seconds, for at most `secs`, until the machine is in `to`.
+fn run_until(f: &mut Fake, m: &mut VehicleMachine, to: State, step: f64, secs: f64) {
+    for _ in 0..(secs / step).round() as usize {
+        f.run(m, step);
+        if m.state() == to {
             return;
         }
     }
-    panic!("never patrolled: {} ({:?})", m.state(), texts(f));
+    panic!("never reached {to}: {} ({:?})", m.state(), texts(f));
+}
+
+/// Starts a vehicle on the ground (after 2 s of discovery) and runs until it is in `to`.
+fn start_until(f: &mut Fake, m: &mut VehicleMachine, to: State, step: f64) {
+    f.run(m, 2.0);
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    run_until(f, m, to, step, 40.0);
+}
+
+/// Starts a vehicle on the ground and runs until it patrols.
+fn launch(f: &mut Fake, m: &mut VehicleMachine) {
+    start_until(f, m, State::Patrol, 0.1);
+}
+
+/// Starts a vehicle, cuts its link during the takeoff for longer than `link_timeout`, and
+/// restores it: the start must go on to the patrol.
+fn takeoff_through_a_link_loss(f: &mut Fake, m: &mut VehicleMachine) {
+    start_until(f, m, State::TakingOff, 0.01);
+    f.link_up = false;
+    f.run(m, 4.0);
+    assert_eq!(m.state(), State::LinkLost);
+    f.link_up = true;
+    run_until(f, m, State::Patrol, 0.1, 10.0);
 }
 
 #[test]
@@ -215,57 +236,19 @@ fn a_readiness_report_lost_on_the_way_is_asked_for_again_before_arming() {
 #[test]
 fn a_link_lost_during_the_takeoff_and_back_lets_the_start_go_on() {
     for flavour in [Flavour::ArduPilot, Flavour::Px4] {
+        // The takeoff completes while nothing gets through.
         let mut f = on_ground(flavour);
         let mut m = takeoff_machine();
-        f.run(&mut m, 2.0);
-        m.command(f.wall, VehicleCommand::Start).expect("start");
-        for _ in 0..400 {
-            f.run(&mut m, 0.05);
-            if m.state() == State::TakingOff {
-                break;
-            }
-        }
-        assert_eq!(m.state(), State::TakingOff);
-        // The takeoff completes while nothing gets through, for longer than link_timeout.
-        f.link_up = false;
-        f.run(&mut m, 4.0);
-        assert_eq!(m.state(), State::LinkLost);
-        f.link_up = true;
-        for _ in 0..200 {
-            f.run(&mut m, 0.1);
-            if m.state() == State::Patrol {
-                break;
-            }
-        }
-        assert_eq!(m.state(), State::Patrol, "{flavour:?}: {:?}", texts(&f));
+        takeoff_through_a_link_loss(&mut f, &mut m);
     }
 }
 
 #[test]
 fn a_takeoff_lost_with_the_link_is_sent_again_when_the_link_is_back() {
+    // The takeoff is lost, and the link goes before its retry.
     let mut f = on_ground(Flavour::ArduPilot);
     f.lose_cmd_of = Some(mav::MavCmd::MAV_CMD_NAV_TAKEOFF);
     let mut m = takeoff_machine();
-    f.run(&mut m, 2.0);
-    m.command(f.wall, VehicleCommand::Start).expect("start");
-    for _ in 0..400 {
-        f.run(&mut m, 0.01);
-        if m.state() == State::TakingOff {
-            break;
-        }
-    }
-    assert_eq!(m.state(), State::TakingOff);
-    // The takeoff was lost, and the link goes before its retry.
-    f.link_up = false;
-    f.run(&mut m, 4.0);
-    assert_eq!(m.state(), State::LinkLost);
-    f.link_up = true;
-    for _ in 0..100 {
-        f.run(&mut m, 0.1);
-        if m.state() == State::Patrol {
-            break;
-        }
-    }
-    assert_eq!(m.state(), State::Patrol, "{:?}", texts(&f));
+    takeoff_through_a_link_loss(&mut f, &mut m);
     assert!(f.altitude() > 4.0);
 }
