@@ -508,10 +508,17 @@ def test_a_second_gcs_with_conflicting_commands(patrol):
     try:
         wait_rows(p.log_dir / "vehicle-1.csv", lambda r: r["state"] == "Patrol", n=20,
                   what="patrolling", timeout=FLIGHT_GUARD_S)
+        log = p.log_dir / "vehicle-1.csv"
         for who, m, col, cont in [("A", a, ca, 0), ("B", b, cb, 1), ("A", a, ca, 0),
                                   ("B", b, cb, 1)]:
+            held = len([r for r in read_flight_log(log) if r["state"] == "Paused"])
             ack = daemon_command(m, col, M.MAV_CMD_DO_PAUSE_CONTINUE, cont, 0)
             acks.append((who, cont, ack.result))
+            if cont == 0:
+                # The other GCS answers only once the pause shows (a pause shorter than one
+                # setpoint period, the scripts' round trip, leaves no row to see it by).
+                wait_rows(log, lambda r: r["state"] == "Paused", n=held + 1,
+                          what="the pause", timeout=FLIGHT_GUARD_S)
         p.daemon.wait_exit(timeout=FLIGHT_GUARD_S)
     finally:
         ca.close()
