@@ -7,6 +7,7 @@
 #   bench/fuzz.sh 600                  # every target, 10 min each
 #   bench/fuzz.sh 60 mavio_stream      # one target
 #   FUZZ_SANITIZER=address RUSTC_BOOTSTRAP=1 bench/fuzz.sh 600   # with AddressSanitizer
+#   FUZZ_RUNS=10000000 bench/fuzz.sh 7200 mission   # stop at 10 M executions (or 2 h)
 #
 # Needs cargo-fuzz (`cargo install cargo-fuzz`). Without a sanitizer (the default) it builds on
 # the stable toolchain; AddressSanitizer needs RUSTC_BOOTSTRAP=1 (or nightly).
@@ -15,6 +16,8 @@ cd "$(dirname "$0")/.."
 secs=${1:?usage: bench/fuzz.sh SECONDS [TARGET...]}
 shift
 sanitizer=${FUZZ_SANITIZER:-none}
+runs=()
+[ -n "${FUZZ_RUNS:-}" ] && runs=(-runs="$FUZZ_RUNS")
 if [ $# -gt 0 ]; then
   targets=("$@")
 else
@@ -27,7 +30,7 @@ for t in "${targets[@]}"; do
   mkdir -p "fuzz/corpus/$t" "fuzz/seeds/$t"
   set +e
   nice -n 19 cargo fuzz run -s "$sanitizer" -a "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- \
-    -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
+    -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 "${runs[@]}" \
     >"fuzz/logs/$t.log" 2>&1
   rc=$?
   set -e

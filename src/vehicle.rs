@@ -333,7 +333,7 @@ pub enum CommandError {
     /// The vehicle is not discovered or its link is down.
     #[error("vehicle {0} not ready ({1})")]
     NotReady(u8, State),
-    /// Already flying the patrol.
+    /// Ending its patrol: a start waits until the end action is done.
     #[error("vehicle {0} already active ({1})")]
     AlreadyActive(u8, State),
     /// Disarmed and the mission does not ask for a takeoff.

@@ -7,7 +7,8 @@ mod fake_autopilot;
 
 use fake_autopilot::*;
 use hyperpatrol::vehicle::{
-    shared, CommandError, Flavour, MavMessage, State, VehicleCommand, VehicleEvent, VehicleMachine,
+    shared, CommandError, Flavour, HoldReason, MavMessage, State, VehicleCommand, VehicleEvent,
+    VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
@@ -251,4 +252,51 @@ fn a_takeoff_lost_with_the_link_is_sent_again_when_the_link_is_back() {
     let mut m = takeoff_machine();
     takeoff_through_a_link_loss(&mut f, &mut m);
     assert!(f.altitude() > 4.0);
+}
+
+/// A ground station resends a MISSION_START whose ACK was lost (the 50 % GCS-link row): once
+/// the start is under way, the repeat is ACCEPTED and changes nothing, as mavlink.io asks of
+/// commands ("idempotent": an ARM of an armed vehicle is acknowledged ACCEPTED). It was
+/// DENIED ("already active"), so the GCS never heard its start accepted.
+#[test]
+fn a_start_sent_again_after_its_ack_was_lost_is_accepted_and_changes_nothing() {
+    let mut f = on_ground(Flavour::ArduPilot);
+    let mut m = takeoff_machine();
+    start_until(&mut f, &mut m, State::TakingOff, 0.01);
+    let mut seen = Vec::new();
+    for to in [
+        State::TakingOff,
+        State::Transit,
+        State::Patrol,
+        State::Paused(HoldReason::Commanded),
+    ] {
+        if to == State::Paused(HoldReason::Commanded) {
+            m.command(f.wall, VehicleCommand::Pause).expect("pause");
+        }
+        run_until(&mut f, &mut m, to, 0.01, 40.0);
+        let (sent, events) = (f.sent.len(), f.events.len());
+        assert_eq!(
+            m.command(f.wall, VehicleCommand::Start),
+            Ok(()),
+            "start again in {to}"
+        );
+        f.run(&mut m, 0.05);
+        assert_eq!(m.state(), to);
+        for cmd in [
+            mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            mav::MavCmd::MAV_CMD_NAV_TAKEOFF,
+            mav::MavCmd::MAV_CMD_DO_SET_MODE,
+        ] {
+            assert_eq!(
+                commands_since(&f, sent, cmd),
+                0,
+                "{cmd:?} after a repeated start in {to}"
+            );
+        }
+        assert!(!f.events[events..]
+            .iter()
+            .any(|e| matches!(e, VehicleEvent::Transition { .. })));
+        seen.push(to);
+    }
+    assert_eq!(seen.len(), 4);
 }

@@ -388,11 +388,12 @@ def statustext(m):
     return m.text.rstrip("\x00") if isinstance(m.text, str) else m.text.decode(errors="replace")
 
 
-def daemon_command(m, col, command, *params, timeout=GUARD_S):
-    """COMMAND_LONG to the daemon (199/191); returns the COMMAND_ACK from the daemon."""
+def daemon_command(m, col, command, *params, timeout=GUARD_S, confirmation=0):
+    """COMMAND_LONG to the daemon (199/191); returns the COMMAND_ACK from the daemon.
+    `confirmation` counts the resends of one command, as the command protocol asks."""
     mark = col.mark()
     p = list(params) + [0.0] * (7 - len(params))
-    m.mav.command_long_send(DAEMON_SYSID, DAEMON_COMPID, command, 0, *p)
+    m.mav.command_long_send(DAEMON_SYSID, DAEMON_COMPID, command, confirmation, *p)
     _, _, ack = col.wait(
         "COMMAND_ACK",
         lambda a: a.command == command and a.get_srcSystem() == DAEMON_SYSID

@@ -244,18 +244,20 @@ class LossyUdpProxy(UdpRelay):
 
 
 def retry_command(m, col, command, *params, tries=20):
-    """COMMAND_LONG to the daemon, resent on a lost ACK as a GCS does; (ack, attempts)."""
+    """COMMAND_LONG to the daemon, resent on a lost ACK as a GCS does (the confirmation
+    field counting the resends); (ack, attempts)."""
     for n in range(1, tries + 1):
         try:
-            return daemon_command(m, col, command, *params, timeout=1.0), n
+            return daemon_command(m, col, command, *params, timeout=1.0,
+                                  confirmation=min(n - 1, 255)), n
         except AssertionError:
             continue
     raise AssertionError(f"no ACK for {command} in {tries} tries")
 
 
-# 50 % is long form only: in 1 of 4 runs no ACK of MISSION_START came back in 20 tries (0.3 %
-# by chance alone at 50 % each way); not explained yet (docs/faults.md, findings).
-@pytest.mark.parametrize("loss", [0.05, 0.20, pytest.param(0.50, marks=long_only)])
+# At 50 % the ACK of the first start is often lost: the repeats must be ACCEPTED, not DENIED
+# "already active" (docs/faults.md, findings), or the GCS never hears its start accepted.
+@pytest.mark.parametrize("loss", [0.05, 0.20, 0.50])
 def test_loss_on_the_gcs_link_only(patrol, loss):
     """The GCS link loses frames both ways; the vehicle link is clean. The GCS starts the
     patrol (resending on a lost ACK) and sees the vehicle; the patrol itself is unaffected."""
