@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Runs every cargo-fuzz target (or the ones named) for SECONDS each, one after the other, at
 # nice 19, and prints per target: executions, libFuzzer's coverage (cov:, ft:) and whether it
-# found a crash. Logs go to fuzz/logs/TARGET.log, new inputs to fuzz/corpus/TARGET (not checked
-# in), crashes to fuzz/artifacts/TARGET/.
+# found a crash. Logs go to fuzz/logs/TARGET.log (fuzz/logs/SANITIZER/ with a sanitizer), new
+# inputs to fuzz/corpus/TARGET (not checked in), crashes to fuzz/artifacts/TARGET/.
 #
 #   bench/fuzz.sh 600                  # every target, 10 min each
 #   bench/fuzz.sh 60 mavio_stream      # one target
@@ -23,22 +23,30 @@ if [ $# -gt 0 ]; then
 else
   mapfile -t targets < <(cargo fuzz list)
 fi
-mkdir -p fuzz/logs
-nice -n 19 cargo fuzz build -s "$sanitizer" -a >/dev/null
+# A sanitizer build goes to its own target and log directories, so it replaces neither the
+# plain build nor the logs of a plain run.
+dir=()
+logs=fuzz/logs
+if [ "$sanitizer" != none ]; then
+  dir=(--target-dir "fuzz/target/$sanitizer")
+  logs="fuzz/logs/$sanitizer"
+fi
+mkdir -p "$logs"
+nice -n 19 cargo fuzz build -s "$sanitizer" -a "${dir[@]}" >/dev/null
 printf '%-16s %12s %8s %8s %s\n' target executions cov ft result
 for t in "${targets[@]}"; do
   mkdir -p "fuzz/corpus/$t" "fuzz/seeds/$t"
   set +e
-  nice -n 19 cargo fuzz run -s "$sanitizer" -a "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- \
+  nice -n 19 cargo fuzz run -s "$sanitizer" -a "${dir[@]}" "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- \
     -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 "${runs[@]}" \
-    >"fuzz/logs/$t.log" 2>&1
+    >"$logs/$t.log" 2>&1
   rc=$?
   set -e
-  execs=$(grep -o 'stat::number_of_executed_units: [0-9]*' "fuzz/logs/$t.log" | awk '{print $2}' | tail -1)
-  last=$(grep -E '#[0-9]+.*cov: [0-9]+' "fuzz/logs/$t.log" | tail -1)
+  execs=$(grep -o 'stat::number_of_executed_units: [0-9]*' "$logs/$t.log" | awk '{print $2}' | tail -1)
+  last=$(grep -E '#[0-9]+.*cov: [0-9]+' "$logs/$t.log" | tail -1)
   cov=$(sed -n 's/.*cov: \([0-9]*\).*/\1/p' <<<"$last")
   ft=$(sed -n 's/.*ft: \([0-9]*\).*/\1/p' <<<"$last")
   result=ok
-  [ "$rc" -ne 0 ] && result="CRASH (exit $rc, see fuzz/logs/$t.log)"
+  [ "$rc" -ne 0 ] && result="CRASH (exit $rc, see $logs/$t.log)"
   printf '%-16s %12s %8s %8s %s\n' "$t" "${execs:-?}" "${cov:-?}" "${ft:-?}" "$result"
 done

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The whole fault matrix (docs/faults.md): the short rows CI runs plus the long form (the 60 s
-# cut, PX4 for every row where the flavour matters), printing each row's `ROW ...` figures.
+# The whole fault matrix (docs/faults.md): the short rows CI runs plus the long form (PX4 for
+# every row where the flavour matters), printing each row's `ROW ...` figures.
 #
 #   cargo build --workspace --bins && scripts/fault-matrix.sh [PYTEST ARGS...]
 set -euo pipefail

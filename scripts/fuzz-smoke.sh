@@ -1,28 +1,84 @@
 #!/usr/bin/env bash
-# CI smoke form of the fuzzing (issue 10): builds every cargo-fuzz target on the stable
-# toolchain and runs each for FUZZ_SMOKE_SECONDS (default 10) from the checked-in seeds. Fails
-# if a target crashes, hangs (10 s per input) or does not build. The long runs are
-# bench/fuzz.sh; numbers in BENCHMARKS.md "Robustness".
+# The CI smoke form of the fuzzing (issue 10), run by scripts/test.sh: every cargo-fuzz target
+# built on the stable toolchain (libFuzzer coverage, debug assertions and overflow checks, no
+# sanitizer) and run for FUZZ_SMOKE_SECONDS (default 10) from the checked-in seeds, as many at
+# a time as there are cores. Fails if a target does not build, crashes, or hangs on one input
+# for 60 s (the long runs, bench/fuzz.sh, use 10 s; a smoke run may share the machine). The
+# long runs and their numbers: bench/fuzz.sh, BENCHMARKS.md "Robustness".
+#
+#   scripts/fuzz-smoke.sh          # build, then run
+#   scripts/fuzz-smoke.sh build    # only build (scripts/test.sh starts this early)
+#   scripts/fuzz-smoke.sh run      # only run (after a build)
+#
+# Without cargo-fuzz on PATH it installs it into .tools/ (pinned, --locked).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+mode=${1:-all}
 secs=${FUZZ_SMOKE_SECONDS:-10}
-if ! command -v cargo-fuzz >/dev/null; then
-  echo "cargo-fuzz missing: cargo install cargo-fuzz --locked" >&2
-  exit 1
-fi
-cargo fuzz build -s none -a
-status=0
-for t in $(cargo fuzz list); do
+export PATH="$PWD/.tools/bin:$PATH"
+
+build() {
+  if ! command -v cargo-fuzz >/dev/null; then
+    echo "fuzz: installing cargo-fuzz 0.13.2 into .tools/"
+    cargo install cargo-fuzz --version 0.13.2 --locked --root .tools --quiet
+  fi
+  cargo fuzz build -s none -a
+}
+
+# One target: its log in $work/log; prints one line, returns non-zero on a failure.
+run_one() {
+  local t=$1 work
   work=$(mktemp -d)
   mkdir -p "fuzz/seeds/$t"
-  if cargo fuzz run -s none -a "$t" "$work" "fuzz/seeds/$t" -- \
-    -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 >"$work/log" 2>&1; then
-    echo "fuzz $t: ok ($(grep -oE '#[0-9]+' "$work/log" | tail -1 | tr -d '#') executions in ${secs}s)"
+  # The binary `cargo fuzz build` made, run directly: `cargo fuzz run` would build first, and
+  # two at a time wait on each other's build lock.
+  if "$bin_dir/$t" "$work" "fuzz/seeds/$t" -max_total_time="$secs" -timeout=60 \
+    -rss_limit_mb=2048 -print_final_stats=1 >"$work/log" 2>&1; then
+    local n
+    n=$(grep -o 'stat::number_of_executed_units: [0-9]*' "$work/log" | awk '{print $2}')
+    echo "fuzz $t: ok, ${n:-?} executions in ${secs} s"
+    rm -rf "$work"
   else
-    echo "fuzz $t: FAILED" >&2
-    tail -40 "$work/log" >&2
-    status=1
+    echo "fuzz $t: FAILED (log below)"
+    tail -40 "$work/log"
+    rm -rf "$work"
+    return 1
   fi
-  rm -rf "$work"
-done
-exit $status
+}
+
+run() {
+  local status=0 t host
+  host=$(rustc -vV | sed -n 's/^host: //p')
+  bin_dir="fuzz/target/$host/release"
+  local -a pids=() names=()
+  local jobs
+  jobs=$(nproc)
+  for t in $(cargo fuzz list); do
+    run_one "$t" >"fuzz/target/smoke-$t.txt" 2>&1 &
+    pids+=($!)
+    names+=("$t")
+    # At most `jobs` at a time: wait for the oldest before starting another.
+    if [ "${#pids[@]}" -ge "$jobs" ]; then
+      wait "${pids[0]}" || status=1
+      cat "fuzz/target/smoke-${names[0]}.txt"
+      pids=("${pids[@]:1}")
+      names=("${names[@]:1}")
+    fi
+  done
+  local i
+  for i in "${!pids[@]}"; do
+    wait "${pids[$i]}" || status=1
+    cat "fuzz/target/smoke-${names[$i]}.txt"
+  done
+  return $status
+}
+
+case $mode in
+  build) build ;;
+  run) run ;;
+  all) build && run ;;
+  *)
+    echo "usage: scripts/fuzz-smoke.sh [build|run]" >&2
+    exit 2
+    ;;
+esac

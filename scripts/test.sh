@@ -15,6 +15,19 @@ fi
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
+# The fuzz targets (their own workspace, every dependency built again with coverage
+# instrumentation) are built in the background at idle priority: they take only the CPU the
+# steps below leave, and run after pytest.
+step "fuzz smoke: build in the background (log: target/fuzz-build.log)"
+idle=(nice -n 19)
+if command -v chrt >/dev/null && chrt -i 0 true 2>/dev/null; then
+  idle=(chrt -i 0)
+fi
+mkdir -p target
+setsid -w "${idle[@]}" bash scripts/fuzz-smoke.sh build >target/fuzz-build.log 2>&1 &
+fuzz_build=$!
+trap 'kill -- -"$fuzz_build" 2>/dev/null || true' EXIT
+
 step "cargo clippy (all targets, warnings are errors)"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
@@ -36,5 +49,16 @@ set +e
 .venv/bin/python -m pytest -q tests/python
 rc=$?
 set -e
+
+step "fuzz smoke: every target for ${FUZZ_SMOKE_SECONDS:-10} s (scripts/fuzz-smoke.sh)"
+if ! wait "$fuzz_build"; then
+  echo "fuzz: the build failed:" >&2
+  tail -40 target/fuzz-build.log >&2
+  fuzz_rc=1
+else
+  bash scripts/fuzz-smoke.sh run && fuzz_rc=0 || fuzz_rc=1
+fi
+trap - EXIT
 # pytest exits 5 when it collected no tests: that is a failure of this suite, not a pass.
-exit $rc
+[ "$rc" -ne 0 ] && exit "$rc"
+exit "$fuzz_rc"

@@ -6,8 +6,8 @@ ends in the documented safe state), the report's figures (tracking error, statio
 and the logs (every setpoint sent is in traffic.tlog and in the flight CSV, one for one).
 
 The short form (CI) flies tests/python/missions/fault_short.toml (half a lap) on ArduPilot.
-The long form (`HYPERPATROL_FAULT_LONG=1`, scripts/fault-matrix.sh) adds the 60 s cut, the
-full lap and PX4. Every row prints a `ROW ...` line with its figures (`pytest -s`): those
+The long form (`HYPERPATROL_FAULT_LONG=1`, scripts/fault-matrix.sh) adds PX4 to every row
+where the flavour matters. Every row prints a `ROW ...` line with its figures (`pytest -s`): those
 lines are the table of docs/faults.md.
 
 Delays are wall clock in the simulator; they are given here in vehicle (simulated) time and
@@ -46,10 +46,7 @@ from daemon_fixtures import (
 
 M = mavutil.mavlink
 SHORT = MISSIONS / "fault_short.toml"
-FULL = MISSIONS / "ring1.toml"
 LONG = bool(os.environ.get("HYPERPATROL_FAULT_LONG"))
-long_only = pytest.mark.skipif(not LONG, reason="long form: HYPERPATROL_FAULT_LONG=1 "
-                                                "(scripts/fault-matrix.sh)")
 
 # Boot the autopilots in 5 simulated seconds instead of 24 (the boot is tested elsewhere).
 FAST_BOOT = ("--boot-time", "5")
@@ -362,7 +359,7 @@ def rejoin_figures(rows):
     return gap, d0, max(speeds) if speeds else math.nan
 
 
-@pytest.mark.parametrize("seconds", [2, 10, pytest.param(60, marks=long_only)])
+@pytest.mark.parametrize("seconds", [2, 10, 60])
 @pytest.mark.parametrize("flavor", flavors())
 def test_link_cut_then_restore(patrol, flavor, seconds):
     """A cut shorter than `link_timeout` (3 s) is flown through; a longer one stops the
