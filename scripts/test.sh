@@ -15,9 +15,20 @@ fi
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
+step "cargo clippy (all targets, warnings are errors)"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
+step "build binaries"
+cargo build --workspace --bins --locked
+
+step "cargo test (unit, property, integration)"
+cargo test --workspace --locked
+
 # The fuzz targets (their own workspace, every dependency built again with coverage
-# instrumentation) are built in the background at idle priority: they take only the CPU the
-# steps below leave, and run after pytest.
+# instrumentation) are built in the background at idle priority while pytest runs, which
+# leaves most of the CPU idle (its flights are paced by the wall clock), and run after it.
+# Started beside the cargo steps above instead, they took about 150 s longer in one measured
+# run (idle priority yields the CPU, not the caches and memory bandwidth a compile needs).
 step "fuzz smoke: build in the background (log: target/fuzz-build.log)"
 idle=(nice -n 19)
 if command -v chrt >/dev/null && chrt -i 0 true 2>/dev/null; then
@@ -27,15 +38,6 @@ mkdir -p target
 setsid -w "${idle[@]}" bash scripts/fuzz-smoke.sh build >target/fuzz-build.log 2>&1 &
 fuzz_build=$!
 trap 'kill -- -"$fuzz_build" 2>/dev/null || true' EXIT
-
-step "cargo clippy (all targets, warnings are errors)"
-cargo clippy --workspace --all-targets --locked -- -D warnings
-
-step "build binaries"
-cargo build --workspace --bins --locked
-
-step "cargo test (unit, property, integration)"
-cargo test --workspace --locked
 
 step "python venv (pymavlink, mavsdk, pytest)"
 if [ ! -x .venv/bin/python ]; then

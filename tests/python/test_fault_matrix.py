@@ -5,9 +5,10 @@ vehicle on two links). Each row checks the outcome (the patrol completes, or the
 ends in the documented safe state), the report's figures (tracking error, stations, fence)
 and the logs (every setpoint sent is in traffic.tlog and in the flight CSV, one for one).
 
-The short form (CI) flies tests/python/missions/fault_short.toml (half a lap) on ArduPilot.
-The long form (`HYPERPATROL_FAULT_LONG=1`, scripts/fault-matrix.sh) adds PX4 to every row
-where the flavour matters. Every row prints a `ROW ...` line with its figures (`pytest -s`): those
+The short form (CI) flies tests/python/missions/fault_short.toml (one vehicle, half a lap) on
+ArduPilot. The long form (`HYPERPATROL_FAULT_LONG=1`, scripts/fault-matrix.sh) flies the tower
+mission (config/tower.toml: three vehicles, the whole helix) and adds PX4 to every row where
+the flavour matters; every vehicle's logs are checked and the fleet's closest approach too. Every row prints a `ROW ...` line with its figures (`pytest -s`): those
 lines are the table of docs/faults.md.
 
 Delays are wall clock in the simulator; they are given here in vehicle (simulated) time and
@@ -26,7 +27,7 @@ from collections import Counter
 import pytest
 from pymavlink import mavutil
 
-from conftest import GUARD_S, sim_time_s, wait_for
+from conftest import GUARD_S, REPO, sim_time_s, wait_for
 from daemon_fixtures import (
     DAEMON_SYSID,
     MISSIONS,
@@ -47,13 +48,17 @@ from daemon_fixtures import (
 M = mavutil.mavlink
 SHORT = MISSIONS / "fault_short.toml"
 LONG = bool(os.environ.get("HYPERPATROL_FAULT_LONG"))
+# What every row flies: the tower mission in the long form, half a lap of one vehicle in CI.
+MISSION, VEHICLES = (REPO / "config" / "tower.toml", 3) if LONG else (SHORT, 1)
+# The state of the mission's end action (`safety.end_action`): RTL for the tower, hold here.
+ENDING = "Ending(rtl)" if LONG else "Ending(hold)"
 
 # Boot the autopilots in 5 simulated seconds instead of 24 (the boot is tested elsewhere).
 FAST_BOOT = ("--boot-time", "5")
-# Wall-clock guard for one patrol of the short mission at SPEEDUP (never a timing assertion).
-FLIGHT_GUARD_S = 240.0
+# Wall-clock guard for one patrol of MISSION at SPEEDUP (never a timing assertion).
+FLIGHT_GUARD_S = 240.0 if not LONG else 600.0
 # The safe states a vehicle may end in when the patrol cannot complete.
-SAFE_END = {"Done", "Ending(hold)", "LinkLost", "PilotOverride", "Interrupted", "Paused(tracking)"}
+SAFE_END = {"Done", "Ending(hold)", ENDING, "LinkLost", "PilotOverride", "Interrupted", "Paused(tracking)"}
 
 
 def flavors():
@@ -79,7 +84,15 @@ def report(log_dir):
     return json.loads(r.stdout)
 
 
-def check_logs(log_dir, sysid=1):
+def check_logs(log_dir):
+    """check_vehicle_logs for every vehicle of the run; returns vehicle 1's (rows, tlog
+    setpoints), the one the rows' faults and figures are about."""
+    for sysid in range(2, VEHICLES + 1):
+        check_vehicle_logs(log_dir, sysid)
+    return check_vehicle_logs(log_dir, 1)
+
+
+def check_vehicle_logs(log_dir, sysid):
     """Every setpoint sent is in the tlog and has its row in the CSV: the same count and the
     same vehicle times, one for one. Returns (rows, tlog setpoints)."""
     rows = read_flight_log(log_dir / f"vehicle-{sysid}.csv")
@@ -110,14 +123,18 @@ def summarize(name, p, rows, sps, extra=""):
     med, wmed, p99 = periods_ms(sps) if len(sps) > 2 else (math.nan, math.nan, math.nan)
     states = [r["state"] for r in rows]
     runs = [s for k, s in enumerate(states) if k == 0 or states[k - 1] != s]
+    sep = rep["fleet"]["separation"]
+    fleet = (f"vehicles={len(rep['vehicles'])} "
+             f"separation_m={sep['distance']:.2f} " if sep else "")
     print(f"\nROW {name}: end={runs[-1] if runs else '-'} states={'>'.join(runs)} "
           f"tracking_rms={tr.get('rms', math.nan):.3f} tracking_max={tr.get('max', math.nan):.3f} "
           f"stations={v['stations_visited']}/{v['steps']} "
           f"fence_out={rep['fleet']['setpoints_outside_fence']}+{v['positions_outside_fence']} "
           f"setpoints={len(sps)} rows={len(rows)} period_med_ms={med} wall_med_ms={wmed:.1f} wall_p99_ms={p99:.1f} "
-          f"{extra}")
+          f"{fleet}{extra}")
     assert rep["fleet"]["setpoints_outside_fence"] == 0
-    assert v["positions_outside_fence"] == 0
+    assert all(v["positions_outside_fence"] == 0 for v in rep["vehicles"])
+    assert rep["fleet"]["separation_ok"] is not False, sep
     return rep
 
 
@@ -129,12 +146,12 @@ class NeverStarted(Exception):
         self.p = p
 
 
-def fly(patrol, sim_args=(), flavor="ardupilot", mission=SHORT, during=None,
+def fly(patrol, sim_args=(), flavor="ardupilot", mission=MISSION, during=None,
         start_guard=FLIGHT_GUARD_S, **kw):
     """Start a patrol that exits when done; run `during(p)` once it patrols; wait for the
     daemon to exit (or stop it if `during` returns "stop"). Returns (p, rows, tlog setpoints).
     Raises NeverStarted (daemon stopped) if no patrol began within `start_guard` s."""
-    p = patrol(mission, vehicles=1, flavor=flavor, autostart=True, exit_when_done=True,
+    p = patrol(mission, vehicles=VEHICLES, flavor=flavor, autostart=True, exit_when_done=True,
                sim_args=(*FAST_BOOT, *sim_args), **kw)
     try:
         wait_rows(p.log_dir / "vehicle-1.csv", lambda r: r["state"] == "Patrol", n=5,
@@ -174,10 +191,12 @@ def last_state(p, sysid=1):
 
 
 def assert_completed(rows, rep):
-    v = rep["vehicles"][0]
+    """Vehicle 1's patrol ended with the end action, and every vehicle saw at least half of its
+    stations."""
     # The last setpoint is the end action's (hold); `Done` sends none.
-    assert rows[-1]["state"] in ("Ending(hold)", "Done"), [rows[-1]["state"]]
-    assert v["stations_visited"] >= v["steps"] // 2, (v["stations_visited"], v["steps"])
+    assert rows[-1]["state"] in (ENDING, "Done"), [rows[-1]["state"]]
+    for v in rep["vehicles"]:
+        assert v["stations_visited"] >= v["steps"] // 2, (v["stations_visited"], v["steps"])
 
 
 # ------------------------------------------------------------------------------ rows
@@ -258,7 +277,7 @@ def retry_command(m, col, command, *params, tries=20):
 def test_loss_on_the_gcs_link_only(patrol, loss):
     """The GCS link loses frames both ways; the vehicle link is clean. The GCS starts the
     patrol (resending on a lost ACK) and sees the vehicle; the patrol itself is unaffected."""
-    p = patrol(SHORT, vehicles=1, exit_when_done=True, sim_args=FAST_BOOT,
+    p = patrol(MISSION, vehicles=VEHICLES, exit_when_done=True, sim_args=FAST_BOOT,
                gcs=("udpin:127.0.0.1:0",))
     _, _, host, port = p.daemon.endpoints("gcs")[0]
     proxy = LossyUdpProxy((host, port), loss)
@@ -394,7 +413,7 @@ def reboot_mid_patrol(patrol, flavor):
     """Patrol, reboot the autopilot through the simulator's control port, fly 8 s more.
     Returns (p, rows, tlog setpoints, the simulator's vehicle status after, daemon texts,
     wall time of the reboot)."""
-    p = patrol(SHORT, vehicles=1, flavor=flavor, autostart=True, sim_args=FAST_BOOT)
+    p = patrol(MISSION, vehicles=VEHICLES, flavor=flavor, autostart=True, sim_args=FAST_BOOT)
     m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     col = Collector(m)
     try:
@@ -499,7 +518,7 @@ def test_gcs_flood_leaves_the_setpoint_stream_alone(patrol):
 def test_a_second_gcs_with_conflicting_commands(patrol):
     """Two GCSs: A pauses, B continues, A pauses, B continues, each acknowledged to its
     sender; the daemon acts on the latest and the patrol completes."""
-    p = patrol(SHORT, vehicles=1, autostart=True, exit_when_done=True, sim_args=FAST_BOOT)
+    p = patrol(MISSION, vehicles=VEHICLES, autostart=True, exit_when_done=True, sim_args=FAST_BOOT)
     a = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     b = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=254, source_component=0)
     ca, cb = Collector(a), Collector(b)
