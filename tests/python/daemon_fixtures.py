@@ -111,7 +111,8 @@ class Daemon:
         raise ValueError(f"no client URL for a daemon {kind} endpoint")
 
     def stderr(self):
-        self.log.flush()
+        if not self.log.closed:  # closed once the daemon is stopped
+            self.log.flush()
         return Path(self.log_path).read_text()
 
     def wait_exit(self, timeout=GUARD_S):

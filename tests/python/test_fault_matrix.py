@@ -19,10 +19,13 @@ import json
 import math
 import os
 import re
+import shutil
 import socket
+import tempfile
 import threading
 import time
 from collections import Counter
+from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
@@ -48,8 +51,19 @@ from daemon_fixtures import (
 M = mavutil.mavlink
 SHORT = MISSIONS / "fault_short.toml"
 LONG = bool(os.environ.get("HYPERPATROL_FAULT_LONG"))
+
+
+def without_links(path):
+    """A copy of a mission without its vehicles' `link =` lines (config/tower.toml names the
+    SITL ports; the rows give the daemon the simulator's own)."""
+    out = Path(tempfile.mkdtemp(prefix="mission-")) / path.name
+    out.write_text("".join(line for line in path.read_text().splitlines(True)
+                           if not line.startswith("link =")))
+    return out
+
+
 # What every row flies: the tower mission in the long form, half a lap of one vehicle in CI.
-MISSION, VEHICLES = (REPO / "config" / "tower.toml", 3) if LONG else (SHORT, 1)
+MISSION, VEHICLES = (without_links(REPO / "config" / "tower.toml"), 3) if LONG else (SHORT, 1)
 # The state of the mission's end action (`safety.end_action`): RTL for the tower, hold here.
 ENDING = "Ending(rtl)" if LONG else "Ending(hold)"
 
@@ -76,6 +90,35 @@ def wall_ms(sim_ms):
 def setpoints_in_tlog(tlog, sysid):
     return [(t, m) for t, m in tlog_messages(tlog)
             if m.get_type().startswith("SET_POSITION_TARGET") and m.target_system == sysid]
+
+
+def truth_args():
+    """(simulator args, file): in the long form the simulator records its ground truth, so
+    that the report's tracking error and closest approach are of the true positions. The
+    flight log's are as old as the last position that got through, a second and more at 50 %
+    loss. The short form has one vehicle and keeps the flight log's."""
+    if not LONG:
+        return (), None
+    path = Path(tempfile.mkdtemp(prefix="truth-")) / "truth.csv"
+    return ("--record", str(path)), path
+
+
+def with_truth(p, truth):
+    p.truth = truth
+    return p
+
+
+def add_truth(p):
+    """Stop the simulator (`quit` flushes the truth file) and put its truth beside the logs."""
+    truth = getattr(p, "truth", None)
+    if truth is None:
+        return
+    try:
+        p.sim.control("quit")
+        p.sim.proc.wait(timeout=GUARD_S)
+    except OSError:
+        pass  # already gone: what it wrote is there
+    shutil.copy(truth, p.log_dir / "truth.csv")
 
 
 def report(log_dir):
@@ -117,6 +160,7 @@ def periods_ms(sps):
 
 def summarize(name, p, rows, sps, extra=""):
     """Print the row's figures and return the report of the run."""
+    add_truth(p)
     rep = report(p.log_dir)
     v = rep["vehicles"][0]
     tr = v["tracking"] or {}
@@ -124,7 +168,7 @@ def summarize(name, p, rows, sps, extra=""):
     states = [r["state"] for r in rows]
     runs = [s for k, s in enumerate(states) if k == 0 or states[k - 1] != s]
     sep = rep["fleet"]["separation"]
-    fleet = (f"vehicles={len(rep['vehicles'])} "
+    fleet = (f"vehicles={len(rep['vehicles'])} positions={v['source']} "
              f"separation_m={sep['distance']:.2f} " if sep else "")
     print(f"\nROW {name}: end={runs[-1] if runs else '-'} states={'>'.join(runs)} "
           f"tracking_rms={tr.get('rms', math.nan):.3f} tracking_max={tr.get('max', math.nan):.3f} "
@@ -151,8 +195,10 @@ def fly(patrol, sim_args=(), flavor="ardupilot", mission=MISSION, during=None,
     """Start a patrol that exits when done; run `during(p)` once it patrols; wait for the
     daemon to exit (or stop it if `during` returns "stop"). Returns (p, rows, tlog setpoints).
     Raises NeverStarted (daemon stopped) if no patrol began within `start_guard` s."""
-    p = patrol(mission, vehicles=VEHICLES, flavor=flavor, autostart=True, exit_when_done=True,
-               sim_args=(*FAST_BOOT, *sim_args), **kw)
+    rec, truth = truth_args()
+    p = with_truth(patrol(mission, vehicles=VEHICLES, flavor=flavor, autostart=True,
+                          exit_when_done=True, sim_args=(*FAST_BOOT, *rec, *sim_args), **kw),
+                   truth)
     try:
         wait_rows(p.log_dir / "vehicle-1.csv", lambda r: r["state"] == "Patrol", n=5,
                   what="patrolling", timeout=start_guard)
@@ -190,6 +236,21 @@ def last_state(p, sysid=1):
     return last
 
 
+# States a vehicle is left in that the daemon does not leave by itself (Ready: a start cut
+# short by a lost link waits for a start again; Paused(tracking) holds for an operator).
+SETTLED = {"Done", "Ready", "Interrupted", "PilotOverride", "Failed", "LinkLost",
+           "Paused(tracking)"}
+
+
+def until_settled(p):
+    """A `during` for rows where a vehicle may never start or finish: waits until the daemon
+    exits or every vehicle is settled, then has the daemon stopped."""
+    wait_for(lambda: p.daemon.proc.poll() is not None
+             or all(last_state(p, i) in SETTLED for i in range(1, VEHICLES + 1)),
+             "every vehicle done or left in a safe state", timeout=FLIGHT_GUARD_S, poll=1.0)
+    return "stop"
+
+
 def assert_completed(rows, rep):
     """Vehicle 1's patrol ended with the end action, and every vehicle saw at least half of its
     stations."""
@@ -217,7 +278,8 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
     on a run of lost heartbeats)."""
     try:
         p, rows, sps = fly(patrol, sim_args=("--loss", loss), flavor=flavor,
-                           start_guard=FLIGHT_GUARD_S if loss <= 0.2 else 30.0)
+                           start_guard=FLIGHT_GUARD_S if loss <= 0.2 else 30.0,
+                           during=until_settled if loss > 0.2 and VEHICLES > 1 else None)
     except NeverStarted as e:
         # Also safe: the vehicle never left the ground (at 50 % a start can still be cut short
         # by a link loss: three heartbeats in a row lost is 1 in 8).
@@ -277,8 +339,9 @@ def retry_command(m, col, command, *params, tries=20):
 def test_loss_on_the_gcs_link_only(patrol, loss):
     """The GCS link loses frames both ways; the vehicle link is clean. The GCS starts the
     patrol (resending on a lost ACK) and sees the vehicle; the patrol itself is unaffected."""
-    p = patrol(MISSION, vehicles=VEHICLES, exit_when_done=True, sim_args=FAST_BOOT,
-               gcs=("udpin:127.0.0.1:0",))
+    rec, truth = truth_args()
+    p = with_truth(patrol(MISSION, vehicles=VEHICLES, exit_when_done=True,
+                          sim_args=(*FAST_BOOT, *rec), gcs=("udpin:127.0.0.1:0",)), truth)
     _, _, host, port = p.daemon.endpoints("gcs")[0]
     proxy = LossyUdpProxy((host, port), loss)
     m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{proxy.port}", source_system=255,
@@ -413,7 +476,9 @@ def reboot_mid_patrol(patrol, flavor):
     """Patrol, reboot the autopilot through the simulator's control port, fly 8 s more.
     Returns (p, rows, tlog setpoints, the simulator's vehicle status after, daemon texts,
     wall time of the reboot)."""
-    p = patrol(MISSION, vehicles=VEHICLES, flavor=flavor, autostart=True, sim_args=FAST_BOOT)
+    rec, truth = truth_args()
+    p = with_truth(patrol(MISSION, vehicles=VEHICLES, flavor=flavor, autostart=True,
+                          sim_args=(*FAST_BOOT, *rec)), truth)
     m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     col = Collector(m)
     try:
@@ -518,7 +583,9 @@ def test_gcs_flood_leaves_the_setpoint_stream_alone(patrol):
 def test_a_second_gcs_with_conflicting_commands(patrol):
     """Two GCSs: A pauses, B continues, A pauses, B continues, each acknowledged to its
     sender; the daemon acts on the latest and the patrol completes."""
-    p = patrol(MISSION, vehicles=VEHICLES, autostart=True, exit_when_done=True, sim_args=FAST_BOOT)
+    rec, truth = truth_args()
+    p = with_truth(patrol(MISSION, vehicles=VEHICLES, autostart=True, exit_when_done=True,
+                          sim_args=(*FAST_BOOT, *rec)), truth)
     a = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     b = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=254, source_component=0)
     ca, cb = Collector(a), Collector(b)
