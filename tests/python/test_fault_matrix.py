@@ -238,8 +238,8 @@ def last_state(p, sysid=1):
 
 # States a vehicle is left in that the daemon does not leave by itself (Ready: a start cut
 # short by a lost link waits for a start again; Paused(tracking) holds for an operator).
-SETTLED = {"Done", "Ready", "Interrupted", "PilotOverride", "Failed", "LinkLost",
-           "Paused(tracking)"}
+# LinkLost is not one: the link comes back and the patrol rejoins.
+SETTLED = {"Done", "Ready", "Interrupted", "PilotOverride", "Failed", "Paused(tracking)"}
 
 
 def until_settled(p):
