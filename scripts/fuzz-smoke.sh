@@ -46,29 +46,17 @@ run_one() {
   fi
 }
 
+# Every target, as many at a time as there are cores, each into its own file; then the files
+# in order, so the lines of two targets do not interleave.
 run() {
-  local status=0 t host
+  local host status=0 t
   host=$(rustc -vV | sed -n 's/^host: //p')
-  bin_dir="fuzz/target/$host/release"
-  local -a pids=() names=()
-  local jobs
-  jobs=$(nproc)
+  export bin_dir="fuzz/target/$host/release" secs
+  export -f run_one
+  cargo fuzz list | xargs -P "$(nproc)" -I{} bash -c 'run_one "$1" >"fuzz/target/smoke-$1.txt" 2>&1' _ {} ||
+    status=1
   for t in $(cargo fuzz list); do
-    run_one "$t" >"fuzz/target/smoke-$t.txt" 2>&1 &
-    pids+=($!)
-    names+=("$t")
-    # At most `jobs` at a time: wait for the oldest before starting another.
-    if [ "${#pids[@]}" -ge "$jobs" ]; then
-      wait "${pids[0]}" || status=1
-      cat "fuzz/target/smoke-${names[0]}.txt"
-      pids=("${pids[@]:1}")
-      names=("${names[@]:1}")
-    fi
-  done
-  local i
-  for i in "${!pids[@]}"; do
-    wait "${pids[$i]}" || status=1
-    cat "fuzz/target/smoke-${names[$i]}.txt"
+    cat "fuzz/target/smoke-$t.txt"
   done
   return $status
 }

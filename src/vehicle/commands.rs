@@ -143,17 +143,13 @@ impl VehicleMachine {
         let state = self.state();
         let join = match state {
             State::Discovering => return Err(CommandError::NotDiscovered(id)),
-            // Already started: the start goes on, or the patrol flies (paused or not). A
-            // repeat is what a GCS sends when the ACK of its start was lost; MAVLink commands
-            // are idempotent, so it is ACCEPTED and changes nothing.
-            s if s.streams()
-                || matches!(s, State::Preflight | State::Arming | State::TakingOff) =>
-            {
-                return Ok(())
-            }
+            s @ State::Ending(_) => return Err(CommandError::AlreadyActive(id, s)),
+            // Otherwise ours: the start goes on, or the patrol flies (paused or not). A repeat
+            // is what a GCS sends when the ACK of its start was lost; MAVLink commands are
+            // idempotent, so it is ACCEPTED and changes nothing.
+            s if s.in_our_hands() => return Ok(()),
             State::Ready | State::Done | State::Failed => Join::Fresh,
             State::PilotOverride | State::Interrupted => Join::Resume,
-            s @ State::Ending(_) => return Err(CommandError::AlreadyActive(id, s)),
             s => return Err(CommandError::NotReady(id, s)),
         };
         let v = v.ok_or(CommandError::NotReady(id, state))?;

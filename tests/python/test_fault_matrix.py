@@ -92,18 +92,15 @@ def setpoints_in_tlog(tlog, sysid):
             if m.get_type().startswith("SET_POSITION_TARGET") and m.target_system == sysid]
 
 
-def truth_args():
-    """(simulator args, file): in the long form the simulator records its ground truth, so
-    that the report's tracking error and closest approach are of the true positions. The
-    flight log's are as old as the last position that got through, a second and more at 50 %
-    loss. The short form has one vehicle and keeps the flight log's."""
-    if not LONG:
-        return (), None
-    path = Path(tempfile.mkdtemp(prefix="truth-")) / "truth.csv"
-    return ("--record", str(path)), path
-
-
-def with_truth(p, truth):
+def start_row(patrol, sim_args=(), **kw):
+    """`patrol(MISSION, ...)` for one row, with the fast boot. In the long form the simulator
+    also records its ground truth (`p.truth`), so that the report's tracking error and closest
+    approach are of the true positions: the flight log's are as old as the last position that
+    got through, a second and more at 50 % loss. The short form has one vehicle and keeps the
+    flight log's."""
+    truth = Path(tempfile.mkdtemp(prefix="truth-")) / "truth.csv" if LONG else None
+    rec = ("--record", str(truth)) if truth else ()
+    p = patrol(MISSION, vehicles=VEHICLES, sim_args=(*FAST_BOOT, *rec, *sim_args), **kw)
     p.truth = truth
     return p
 
@@ -190,15 +187,12 @@ class NeverStarted(Exception):
         self.p = p
 
 
-def fly(patrol, sim_args=(), flavor="ardupilot", mission=MISSION, during=None,
+def fly(patrol, sim_args=(), flavor="ardupilot", during=None,
         start_guard=FLIGHT_GUARD_S, **kw):
     """Start a patrol that exits when done; run `during(p)` once it patrols; wait for the
     daemon to exit (or stop it if `during` returns "stop"). Returns (p, rows, tlog setpoints).
     Raises NeverStarted (daemon stopped) if no patrol began within `start_guard` s."""
-    rec, truth = truth_args()
-    p = with_truth(patrol(mission, vehicles=VEHICLES, flavor=flavor, autostart=True,
-                          exit_when_done=True, sim_args=(*FAST_BOOT, *rec, *sim_args), **kw),
-                   truth)
+    p = start_row(patrol, sim_args, flavor=flavor, autostart=True, exit_when_done=True, **kw)
     try:
         wait_rows(p.log_dir / "vehicle-1.csv", lambda r: r["state"] == "Patrol", n=5,
                   what="patrolling", timeout=start_guard)
@@ -339,9 +333,7 @@ def retry_command(m, col, command, *params, tries=20):
 def test_loss_on_the_gcs_link_only(patrol, loss):
     """The GCS link loses frames both ways; the vehicle link is clean. The GCS starts the
     patrol (resending on a lost ACK) and sees the vehicle; the patrol itself is unaffected."""
-    rec, truth = truth_args()
-    p = with_truth(patrol(MISSION, vehicles=VEHICLES, exit_when_done=True,
-                          sim_args=(*FAST_BOOT, *rec), gcs=("udpin:127.0.0.1:0",)), truth)
+    p = start_row(patrol, exit_when_done=True, gcs=("udpin:127.0.0.1:0",))
     _, _, host, port = p.daemon.endpoints("gcs")[0]
     proxy = LossyUdpProxy((host, port), loss)
     m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{proxy.port}", source_system=255,
@@ -476,9 +468,7 @@ def reboot_mid_patrol(patrol, flavor):
     """Patrol, reboot the autopilot through the simulator's control port, fly 8 s more.
     Returns (p, rows, tlog setpoints, the simulator's vehicle status after, daemon texts,
     wall time of the reboot)."""
-    rec, truth = truth_args()
-    p = with_truth(patrol(MISSION, vehicles=VEHICLES, flavor=flavor, autostart=True,
-                          sim_args=(*FAST_BOOT, *rec)), truth)
+    p = start_row(patrol, flavor=flavor, autostart=True)
     m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     col = Collector(m)
     try:
@@ -583,9 +573,7 @@ def test_gcs_flood_leaves_the_setpoint_stream_alone(patrol):
 def test_a_second_gcs_with_conflicting_commands(patrol):
     """Two GCSs: A pauses, B continues, A pauses, B continues, each acknowledged to its
     sender; the daemon acts on the latest and the patrol completes."""
-    rec, truth = truth_args()
-    p = with_truth(patrol(MISSION, vehicles=VEHICLES, autostart=True, exit_when_done=True,
-                          sim_args=(*FAST_BOOT, *rec)), truth)
+    p = start_row(patrol, autostart=True, exit_when_done=True)
     a = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     b = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=254, source_component=0)
     ca, cb = Collector(a), Collector(b)
