@@ -246,7 +246,8 @@ impl VehicleMachine {
             }
             let moving = n.vel.norm() >= STILL_MPS;
             let plan_t = n.plan.as_ref().filter(|_| moving).and_then(|p| {
-                let t = traj::nearest_time(p.as_ref(), &n.pos, t0, 30.0);
+                // Its clock is unknown (own plan time is a guess): distance alone.
+                let t = traj::nearest_time(p.as_ref(), &n.pos, t0, 30.0, 0.0);
                 ((p.sample(t).pos - n.pos).norm() <= ON_PLAN_M).then_some(t)
             });
             let pred = Prediction {

@@ -629,7 +629,14 @@ impl VehicleMachine {
         let t_star = match join {
             Join::Fresh => 0.0,
             Join::Resume => {
-                traj::nearest_time(self.plan.as_ref(), &from.pos, self.plan_t, REJOIN_WINDOW_S)
+                let (plan, t0) = (self.plan.as_ref(), self.plan_t);
+                traj::nearest_time(
+                    plan,
+                    &from.pos,
+                    t0,
+                    REJOIN_WINDOW_S,
+                    traj::TIME_COST_M_PER_S,
+                )
             }
         };
         self.plan_t = t_star;

@@ -77,7 +77,7 @@ impl VehicleMachine {
         };
         let here = old.sample(old_t).pos;
         let guess = old_t * ratio;
-        let new_t = traj::nearest_time(self.plan.as_ref(), &here, guess, 30.0);
+        let new_t = traj::nearest_time(self.plan.as_ref(), &here, guess, 30.0, 0.0);
         self.plan_t = if matches!(self.phase, Phase::Ready | Phase::Discovering) {
             0.0
         } else {

@@ -118,26 +118,58 @@ impl Transit {
     }
 }
 
-/// Trajectory time in `[t0 - window, t0 + window]` whose sample is nearest to `p`
-/// (coarse scan, then a golden-section refinement). Ties favour times closer to `t0`.
-pub fn nearest_time(traj: &dyn Trajectory, p: &Vector3<f64>, t0: f64, window: f64) -> f64 {
+/// What a trajectory time away from the expected one costs when matching a position to the
+/// plan (m per trajectory s): a local minimum of the distance `Δt` from `t0` is taken only
+/// if it is more than `TIME_COST_M_PER_S · Δt` nearer. A helix passes close to itself a loop later; matched by
+/// distance alone, a vehicle that held through a lost link (tower mission, 50 % loss) was
+/// rejoined 24 and 37 s ahead, skipping the plan between and leaving the shared plan clock
+/// its separation was checked on. A vehicle flown elsewhere (a pilot's takeover) is still
+/// matched where it is: 12 s of plan away costs 6 m.
+pub const TIME_COST_M_PER_S: f64 = 0.5;
+
+/// Trajectory time in `[t0 - window, t0 + window]` whose sample is nearest to `p`: of the
+/// local minima of the distance (one per loop of a helix), the one nearest once `time_cost`
+/// (m per s, [`TIME_COST_M_PER_S`] where `t0` is the expected time, 0 where it is only a
+/// guess) is charged per second away from `t0`, then refined on the distance alone (coarse
+/// scan, golden-section refinement). Ties favour times closer to `t0`.
+pub fn nearest_time(
+    traj: &dyn Trajectory,
+    p: &Vector3<f64>,
+    t0: f64,
+    window: f64,
+    time_cost: f64,
+) -> f64 {
     let dur = traj.duration().max(0.0);
     let lo = (t0 - window).clamp(0.0, dur);
     let hi = (t0 + window).clamp(0.0, dur);
     let dist = |t: f64| (traj.sample(t).pos - p).norm();
     let step = 0.25;
     let n = (((hi - lo) / step).ceil() as usize).max(1);
-    let mut best_t = t0.clamp(lo, hi);
-    let mut best_d = dist(best_t);
-    for i in 0..=n {
-        let t = (lo + i as f64 * step).min(hi);
-        let d = dist(t);
-        if d < best_d - 1e-9 || ((d - best_d).abs() <= 1e-9 && (t - t0).abs() < (best_t - t0).abs())
-        {
-            best_t = t;
-            best_d = d;
+    let scan: Vec<(f64, f64)> = (0..=n)
+        .map(|i| {
+            let t = (lo + i as f64 * step).min(hi);
+            (t, dist(t))
+        })
+        .collect();
+    let cost = |(t, d): (f64, f64)| d + time_cost * (t - t0).abs();
+    let mut best: Option<(f64, f64)> = None;
+    for (i, &(t, d)) in scan.iter().enumerate() {
+        let before = i.checked_sub(1).map_or(f64::INFINITY, |k| scan[k].1);
+        let after = scan.get(i + 1).map_or(f64::INFINITY, |s| s.1);
+        if d > before || d > after {
+            continue;
+        }
+        let better = best.is_none_or(|b| {
+            let (c, cb) = (cost((t, d)), cost(b));
+            c < cb - 1e-9 || ((c - cb).abs() <= 1e-9 && (t - t0).abs() < (b.0 - t0).abs())
+        });
+        if better {
+            best = Some((t, d));
         }
     }
+    let t_start = t0.clamp(lo, hi);
+    let best = best.unwrap_or((t_start, dist(t_start)));
+    let (best_t, best_d) = best;
     // Golden-section search within one step either side.
     let (mut a, mut b) = ((best_t - step).max(lo), (best_t + step).min(hi));
     let g = 0.618_033_988_75;
@@ -179,9 +211,47 @@ mod tests {
         }
     }
 
+    /// A helix of radius 5 m, one loop every 20 s, climbing 0.5 m a loop.
+    #[derive(Debug)]
+    struct Helix;
+    impl Trajectory for Helix {
+        fn sample(&self, t: f64) -> TrajSample {
+            let w = std::f64::consts::TAU / 20.0;
+            TrajSample {
+                pos: Vector3::new(5.0 * (w * t).cos(), 5.0 * (w * t).sin(), 0.025 * t),
+                vel: Vector3::new(-5.0 * w * (w * t).sin(), 5.0 * w * (w * t).cos(), 0.025),
+                acc: Vector3::zeros(),
+                yaw: 0.0,
+            }
+        }
+        fn duration(&self) -> f64 {
+            200.0
+        }
+    }
+
+    #[test]
+    fn nearest_time_stays_on_the_loop_it_was_on() {
+        // 0.4 m above the point of t = 5 s: the next loop (t = 25 s, 0.1 m away) is nearer.
+        let p = Helix.sample(5.0).pos + Vector3::new(0.0, 0.0, 0.4);
+        let t = nearest_time(&Helix, &p, 5.5, 60.0, TIME_COST_M_PER_S);
+        assert!((t - 5.0).abs() < 0.3, "t = {t}");
+        // Flown 8 s along the plan (a takeover): matched there, not where the clock was.
+        let t = nearest_time(
+            &Helix,
+            &Helix.sample(13.5).pos,
+            5.5,
+            60.0,
+            TIME_COST_M_PER_S,
+        );
+        assert!((t - 13.5).abs() < 0.3, "t = {t}");
+        // Without the cost (a neighbour, whose clock is unknown): the nearest, a loop on.
+        let t = nearest_time(&Helix, &p, 5.5, 60.0, 0.0);
+        assert!((t - 25.0).abs() < 0.3, "t = {t}");
+    }
+
     #[test]
     fn nearest_time_finds_the_foot_of_the_perpendicular() {
-        let t = nearest_time(&Line, &Vector3::new(42.3, 5.0, 10.0), 40.0, 30.0);
+        let t = nearest_time(&Line, &Vector3::new(42.3, 5.0, 10.0), 40.0, 30.0, 0.0);
         assert!((t - 42.3).abs() < 1e-3, "t {t}");
     }
 
