@@ -337,3 +337,26 @@ fn inside_the_clearance_a_vehicle_moves_on_when_that_takes_it_away() {
         "held next to a neighbour behind it"
     );
 }
+
+/// A neighbour of lower priority standing still in the path (held for its link, tower
+/// mission at 50 % loss: it cannot give way). The vehicle gave way while its own motion
+/// closed in, and stopped giving way once the guard had slowed it below the closing speed
+/// (0.2 m/s): it crept on, and on the tower came 1.41 m from the held vehicle.
+#[test]
+fn a_vehicle_gives_way_to_a_standing_neighbour_of_lower_priority_in_its_path() {
+    let (mut f, mut m) = guarded(true);
+    let n = [Neighbour {
+        sysid: SystemId(5),
+        ..still_neighbour(&m, 0.4, Some(0))
+    }];
+    let closest = fly_near(&mut f, &mut m, &n, 30.0);
+    assert!(
+        closest >= 2.7,
+        "came within {closest:.2} m (min_separation 3 m)"
+    );
+    assert!(
+        m.guard_pace() < 0.05,
+        "not holding: pace {}",
+        m.guard_pace()
+    );
+}

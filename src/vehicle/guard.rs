@@ -17,8 +17,9 @@
 //! motion closes the distance to a neighbour that is not closing in on it (ahead of it on the
 //! same way, slower or stopped), whatever the priorities. Every vehicle gives way to a
 //! system that is not of the mission (it follows no plan and no rule). "Its own motion" is
-//! its present pace, so a vehicle the guard has stopped closes in on nobody; a neighbour
-//! standing still is predicted standing still (not along its plan). A vehicle already
+//! its present pace, so a vehicle the guard has stopped closes in on nobody moving; towards
+//! a neighbour standing still (predicted standing still, not along its plan) it is the
+//! plan's pace, so a vehicle slowed for it keeps giving way instead of creeping on. A vehicle already
 //! closer than the clearance is not held where moving on does not bring it closer (the
 //! encounter is behind it). Announcements are per encounter, not per tick.
 
@@ -227,7 +228,8 @@ impl VehicleMachine {
         let here = self.ap.fresh_fix(now).map_or(planned, |f| f.enu);
         let lag = here - planned;
         let pace = self.time_scale;
-        let own_vel = self.plan.sample(self.plan_t).vel * (pace * self.guard.scale);
+        let plan_vel = self.plan.sample(self.plan_t).vel * pace;
+        let own_vel = plan_vel * self.guard.scale;
         let own_speed = self.plan.sample(self.plan_t).vel.norm() * pace;
         let mut worst: Option<(SystemId, f64, f64, f64)> = None; // (who, dist, tau, scale)
         let mut allowed = 1.0_f64;
@@ -258,7 +260,12 @@ impl VehicleMachine {
             let to_n = (n.pos - here)
                 .try_normalize(1e-6)
                 .unwrap_or_else(Vector3::zeros);
-            let me_closing = own_vel.dot(&to_n) > CLOSING_MPS;
+            // Against a neighbour standing still (one that cannot give way: held, landed,
+            // hovering) the own motion is the plan's, not the pace the guard has slowed it
+            // to: slowed below the closing speed, it would stop giving way and creep on (it
+            // drove into such a neighbour).
+            let my_motion = if moving { own_vel } else { plan_vel };
+            let me_closing = my_motion.dot(&to_n) > CLOSING_MPS;
             let n_closing = -n.vel.dot(&to_n) > CLOSING_MPS;
             let gives_way = match n.priority {
                 None => true,
