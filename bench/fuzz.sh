@@ -8,6 +8,8 @@
 #   bench/fuzz.sh 60 mavio_stream      # one target
 #   FUZZ_SANITIZER=address RUSTC_BOOTSTRAP=1 bench/fuzz.sh 600   # with AddressSanitizer
 #   FUZZ_RUNS=10000000 bench/fuzz.sh 7200 mission   # stop at 10 M executions (or 2 h)
+#   FUZZ_TIMEOUT=120 bench/fuzz.sh 3600 router        # one input may take 120 s (default 10;
+#                                                    # raise it beside other load: it is wall time)
 #
 # Needs cargo-fuzz (`cargo install cargo-fuzz`). Without a sanitizer (the default) it builds on
 # the stable toolchain; AddressSanitizer needs RUSTC_BOOTSTRAP=1 (or nightly).
@@ -38,7 +40,7 @@ for t in "${targets[@]}"; do
   mkdir -p "fuzz/corpus/$t" "fuzz/seeds/$t"
   set +e
   nice -n 19 cargo fuzz run -s "$sanitizer" -a "${dir[@]}" "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- \
-    -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 "${runs[@]}" \
+    -max_total_time="$secs" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb=2048 -print_final_stats=1 "${runs[@]}" \
     >"$logs/$t.log" 2>&1
   rc=$?
   set -e

@@ -156,7 +156,7 @@ mod tests {
         };
         let kinds: std::collections::HashSet<_> = all.iter().map(variants).collect();
         assert_eq!(kinds.len(), 16);
-        assert_eq!(all.len(), 16 - 2 + 4 + 3);
+        assert_eq!(all.len(), 16 - 2 + 5 + 3);
     }
 
     fn same(a: &FlightRow, b: &FlightRow) -> bool {

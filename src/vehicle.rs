@@ -15,8 +15,9 @@
 //!  ModeSwitch ──(heartbeat shows OFFBOARD/GUIDED)──> Transit ──(arrived)──> Patrol
 //!  Patrol ──pause / geofence / tracking error / telemetry lost──> Paused ──continue──> Patrol
 //!  ours ──(another mode, disarmed, or someone else's position target)──> PilotOverride
-//!  any but Discovering ──(no heartbeat for link_timeout)──> LinkLost
+//!  any but Discovering ──(no heartbeat for link_timeout)──> LinkLost (a stop setpoint first)
 //!  LinkLost ──(heartbeat back, still OFFBOARD/GUIDED)──> Patrol/Paused (rejoin, no jump)
+//!  LinkLost ──(back, but lost 4 times within 60 s in flight)──> Paused(link) (hold)
 //!  LinkLost ──(heartbeat back, mode changed by the failsafe)──> Interrupted (wait for start)
 //!  Patrol ──(end of plan) / stop──> Ending ──(hold shows; land/RTL: touchdown)──> Done
 //! ```
@@ -133,6 +134,9 @@ pub enum HoldReason {
     TrackingError,
     /// Positions stopped arriving while the heartbeat goes on.
     Telemetry,
+    /// The link was lost too often to rejoin the patrol (see the safety monitor's
+    /// `LINK_LOSSES_MAX`): held until an operator's continue.
+    Link,
 }
 
 /// The machine's states (payload-light, for events and tests; the machine's own phases
@@ -177,7 +181,7 @@ pub enum State {
 impl State {
     /// Every state, each hold reason and end action included (the flight log reads its state
     /// names back against this list; the match in `record`'s test keeps it complete).
-    pub const ALL: [State; 21] = {
+    pub const ALL: [State; 22] = {
         use EndAction as E;
         use HoldReason as H;
         [
@@ -199,6 +203,7 @@ impl State {
             State::Paused(H::Geofence),
             State::Paused(H::TrackingError),
             State::Paused(H::Telemetry),
+            State::Paused(H::Link),
             State::Ending(E::Hold),
             State::Ending(E::Land),
             State::Ending(E::Rtl),
@@ -236,6 +241,7 @@ impl fmt::Display for State {
             Self::Paused(HoldReason::Geofence) => f.write_str("Paused(geofence)"),
             Self::Paused(HoldReason::TrackingError) => f.write_str("Paused(tracking)"),
             Self::Paused(HoldReason::Telemetry) => f.write_str("Paused(telemetry)"),
+            Self::Paused(HoldReason::Link) => f.write_str("Paused(link)"),
             Self::Ending(a) => write!(f, "Ending({a})"),
             other => write!(f, "{other:?}"),
         }

@@ -300,3 +300,108 @@ fn a_start_sent_again_after_its_ack_was_lost_is_accepted_and_changes_nothing() {
     }
     assert_eq!(seen.len(), 4);
 }
+
+/// Heartbeats lost while positions still get through (a lossy link: three heartbeats in a row
+/// lost is 1 in 8 at 50 % loss) until the link is declared lost; then heartbeats again.
+fn lose_heartbeats_until_link_lost(f: &mut Fake, m: &mut VehicleMachine) -> f64 {
+    f.next_hb = f64::INFINITY;
+    run_until(f, m, State::LinkLost, 0.01, 5.0);
+    let t_lost = f.boot;
+    f.run(m, 1.5);
+    f.next_hb = f.boot;
+    t_lost
+}
+
+/// The stop a lost link sends: stationary (no velocity, no acceleration) at the vehicle.
+fn assert_stop_at(s: &fake_autopilot::Sent, at: Vector3<f64>) {
+    let sp = local(&s.msg).expect("LOCAL_NED setpoint");
+    assert_eq!((sp.vx, sp.vy, sp.vz), (0.0, 0.0, 0.0), "{sp:?}");
+    assert_eq!((sp.afx, sp.afy, sp.afz), (0.0, 0.0, 0.0), "{sp:?}");
+    assert!(
+        (sp_ned(s) - at).norm() < 0.2,
+        "stop at {} vs vehicle {at}",
+        sp_ned(s)
+    );
+}
+
+/// A lost link stops the stream, and the autopilot flies our last target on: ArduCopter a
+/// moving one for GUID_TIMEOUT (3 s). On the tower at 50 % loss a vehicle flew 2.3 m past its
+/// last setpoint into its neighbour. The last setpoints are now a stop where the vehicle is.
+#[test]
+fn a_link_lost_in_flight_is_sent_a_stop_where_the_vehicle_is_then_nothing() {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = machine(shared(circle(20.0)), limits());
+    to_patrol(&mut f, &mut m);
+    f.run(&mut m, 5.0);
+    let moving = f.setpoints_after(f.boot - 0.2);
+    assert!(local(&moving[0].msg).is_some_and(|sp| sp.vx != 0.0 || sp.vy != 0.0));
+    let t_lost = lose_heartbeats_until_link_lost(&mut f, &mut m);
+    let at = f.pos_ned;
+    let stops: Vec<_> = f
+        .setpoints_after(t_lost - 0.011)
+        .into_iter()
+        .filter(|s| s.state == State::LinkLost)
+        .collect();
+    // Streamed at 20 Hz for a second while the clock runs (positions arrive), then silence.
+    assert!((15..=22).contains(&stops.len()), "{} stops", stops.len());
+    for s in &stops {
+        assert_stop_at(s, at);
+    }
+    assert!(stops.iter().all(|s| s.vt <= t_lost + 1.05));
+    // The link is back: the patrol rejoins from where the vehicle is.
+    run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
+}
+
+/// Four losses of the link in flight within a minute (the tower at 50 % loss lost it every
+/// 10 s or so): the vehicle is not rejoined but held, until an operator's continue.
+#[test]
+fn a_link_lost_four_times_in_a_minute_holds_instead_of_rejoining() {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = machine(shared(circle(20.0)), limits());
+    to_patrol(&mut f, &mut m);
+    for _ in 0..3 {
+        f.run(&mut m, 5.0);
+        lose_heartbeats_until_link_lost(&mut f, &mut m);
+        run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
+    }
+    f.run(&mut m, 5.0);
+    let t = lose_heartbeats_until_link_lost(&mut f, &mut m);
+    run_until(&mut f, &mut m, State::Paused(HoldReason::Link), 0.1, 5.0);
+    assert!(
+        texts(&f)
+            .iter()
+            .any(|t| t == "Paused(link): link lost 4 times in 60 s"),
+        "{:?}",
+        texts(&f)
+    );
+    // Held where it is, in our hands (the hold streams): not a metre of patrol more.
+    let at = f.pos_ned;
+    f.run(&mut m, 20.0);
+    assert_eq!(m.state(), State::Paused(HoldReason::Link));
+    let held = f.setpoints_after(t + 1.5);
+    assert!(held.len() > 300);
+    for s in held {
+        assert_stop_at(s, at);
+    }
+    // The operator goes on: the patrol rejoins, and the link's record is forgiven.
+    m.command(f.wall, VehicleCommand::Continue)
+        .expect("continue");
+    run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
+    f.run(&mut m, 5.0);
+    lose_heartbeats_until_link_lost(&mut f, &mut m);
+    run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
+}
+
+/// Losses spread out (three in any minute, one every 20 s or so) are each rejoined.
+#[test]
+fn link_losses_a_minute_apart_are_each_rejoined() {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = machine(shared(circle(20.0)), limits());
+    to_patrol(&mut f, &mut m);
+    for _ in 0..6 {
+        lose_heartbeats_until_link_lost(&mut f, &mut m);
+        run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
+        f.run(&mut m, 17.0);
+    }
+    assert_eq!(m.state(), State::Patrol);
+}

@@ -128,6 +128,8 @@ impl VehicleMachine {
             VehicleCommand::Continue => match state {
                 State::Paused(_) => {
                     let v = v.unwrap_or(self.state_since_v);
+                    // The operator has seen the link's record (Paused(link)) and goes on.
+                    self.safety.forget_link_losses();
                     self.join_trajectory(v, Join::Resume, "operator continue");
                     Ok(())
                 }
@@ -153,6 +155,7 @@ impl VehicleMachine {
             s => return Err(CommandError::NotReady(id, s)),
         };
         let v = v.ok_or(CommandError::NotReady(id, state))?;
+        self.safety.forget_link_losses();
         if join == Join::Fresh {
             self.common_start_v = self.latch_common_start(v)?;
         }

@@ -387,7 +387,7 @@ impl VehicleMachine {
             if !matches!(self.phase, Phase::Discovering | Phase::LinkLost { .. })
                 && age_v > self.cfg.safety.link_timeout
             {
-                self.enter_link_lost(v);
+                self.enter_link_lost(v, wall);
                 return;
             }
         }
@@ -397,7 +397,7 @@ impl VehicleMachine {
         self.watch(v, wall);
         self.advance_plan(v, dv);
 
-        if self.state().streams() || self.ending_holds() {
+        if self.state().streams() || self.ending_holds() || self.braking(v) {
             let due = self
                 .last_sp_v
                 .is_none_or(|last| v - last >= 1.0 / self.cfg.rate_hz - 1e-9);

@@ -6,16 +6,19 @@
 //! wait for an explicit start when the autopilot is no longer in our hands.
 
 use super::machine::{Join, Launch, Phase};
-use super::safety::SafetyMonitor;
+use super::safety::{SafetyMonitor, LINK_LOSSES_MAX, LINK_LOSS_WINDOW_S};
 use super::setpoint::Motion;
-use super::telemetry::Autopilot;
-use super::{Flavour, ModeTarget, Severity, State, VehicleMachine};
+use super::telemetry::{Autopilot, POSITION_FRESH_S};
+use super::traj::TrajSample;
+use super::{Flavour, HoldReason, ModeTarget, Severity, State, VehicleMachine};
 use std::time::Duration;
 
 /// A step of the vehicle clock this long (vehicle s) between two ticks is a telemetry gap:
 /// the clock stood still at its newest stamp (a short cut, a stalled link) and then jumped.
 /// Setpoint ticks are 10–500 ms apart; the clock runs at most 0.3 s past its newest stamp.
 pub(super) const CLOCK_GAP_S: f64 = 0.75;
+/// How long (vehicle s) the stop of a lost link is streamed.
+pub(super) const BRAKE_S: f64 = 1.0;
 
 impl VehicleMachine {
     /// Feeds a telemetry stamp to the vehicle clock; a clock that went back is a reboot.
@@ -87,6 +90,14 @@ impl VehicleMachine {
         0.0
     }
 
+    /// Whether the stop of a lost link is still being streamed (see
+    /// [`VehicleMachine::enter_link_lost`]).
+    pub(super) fn braking(&self, v: f64) -> bool {
+        matches!(self.phase, Phase::LinkLost { .. })
+            && matches!(self.motion, Motion::Hold(_))
+            && v - self.state_since_v < BRAKE_S
+    }
+
     /// Whether the autopilot's mode is one our takeoff puts it in (ArduPilot climbs in
     /// GUIDED; PX4 in AUTO.TAKEOFF, then holds in AUTO.LOITER).
     fn taking_off_for_us(&self) -> bool {
@@ -95,9 +106,35 @@ impl VehicleMachine {
             || (self.ap.flavour == Some(Flavour::Px4) && self.ap.is_mode(ModeTarget::Hold))
     }
 
-    pub(super) fn enter_link_lost(&mut self, v: f64) {
+    /// No heartbeat for `link_timeout`: stop commanding. The autopilot would fly our last
+    /// target on (ArduPilot keeps a moving one for GUID_TIMEOUT, 3 s; PX4 until
+    /// COM_OF_LOSS_T), so a vehicle in flight whose positions still arrive (a link that is
+    /// lossy rather than cut) is first sent a stop where it is, for [`BRAKE_S`]. Over a cut
+    /// link (no position for a second of wall time) nothing more is sent.
+    pub(super) fn enter_link_lost(&mut self, v: f64, wall: Duration) {
         let prior = self.state();
-        self.motion = Motion::Idle;
+        let flying = matches!(prior, State::Transit | State::Patrol | State::Paused(_));
+        if flying {
+            self.safety.link_lost(v);
+        }
+        let held = matches!(prior, State::Paused(_)) && matches!(self.motion, Motion::Hold(_));
+        if !held {
+            let yaw = self.current_yaw();
+            let rate = self.clock.rate();
+            let live = self
+                .ap
+                .fresh_fix(v)
+                .filter(|f| wall.saturating_sub(f.wall).as_secs_f64() * rate <= POSITION_FRESH_S);
+            self.motion = match live {
+                Some(f) if flying && self.cfg.safety.contains(&f.enu) => {
+                    Motion::Hold(TrajSample::hold(f.enu, yaw))
+                }
+                _ => Motion::Idle,
+            };
+        }
+        if matches!(self.motion, Motion::Hold(_)) {
+            self.last_sp_v = None;
+        }
         self.cmd.clear();
         let t = self.cfg.safety.link_timeout;
         let phase = Phase::LinkLost {
@@ -112,9 +149,16 @@ impl VehicleMachine {
         let in_control = self.ap.in_control();
         match prior {
             State::Transit | State::Patrol | State::Paused(_) if in_control && self.ap.armed => {
+                let losses = self.safety.link_losses(v);
                 if let State::Paused(reason) = prior {
                     let hold = self.hold_point(true);
                     self.enter_hold(v, reason, hold, "link back: holding again");
+                } else if losses >= LINK_LOSSES_MAX {
+                    // A link that keeps dropping cannot carry the patrol: each rejoin starts
+                    // the separation guard over. Hold for an operator.
+                    let hold = self.hold_point(true);
+                    let why = format!("link lost {losses} times in {LINK_LOSS_WINDOW_S:.0} s");
+                    self.enter_hold(v, HoldReason::Link, hold, &why);
                 } else {
                     self.join_trajectory(v, Join::Resume, "link back");
                 }

@@ -1,5 +1,6 @@
 //! Safety monitors beside the machine: the autopilot's readiness to arm, the tracking
-//! error, the fence checked on the vehicle's *reported* position, and telemetry loss.
+//! error, the fence checked on the vehicle's *reported* position, telemetry loss, and a
+//! link that keeps dropping.
 
 use super::machine::Phase;
 use super::telemetry::POSITION_FRESH_S;
@@ -18,6 +19,16 @@ const PREARM_CHECK: u32 = 0x1000_0000;
 /// EKF_STATUS_REPORT flags a position-controlled takeoff needs: attitude, horizontal and
 /// vertical velocity, absolute horizontal and vertical position.
 const EKF_NEEDED: u16 = 0x01 | 0x02 | 0x04 | 0x10 | 0x20;
+/// A vehicle whose link was lost this many times in flight within [`LINK_LOSS_WINDOW_S`]
+/// is not rejoined to its patrol but held. On the tower mission at 50 % frame loss a link
+/// was lost every 10 s or so: the vehicle stopped, rejoined and stopped again, each time
+/// with the separation guard starting over, and two vehicles came 1.0 m apart
+/// (`min_separation` 2 m). At 20 % loss it was lost 4 times in 3 vehicle-patrols of 250 s
+/// (0.005 /s a vehicle): four in a minute is then about 1 in 3,000 a minute, while at 50 %
+/// it comes within a minute.
+pub(super) const LINK_LOSSES_MAX: usize = 4;
+/// The window of [`LINK_LOSSES_MAX`] (vehicle s).
+pub(super) const LINK_LOSS_WINDOW_S: f64 = 60.0;
 /// EKF flags that make it unusable: constant-position mode, uninitialised, GPS glitching.
 const EKF_BAD: u16 = 0x80 | 0x400 | 0x8000;
 
@@ -90,11 +101,34 @@ pub(super) struct SafetyMonitor {
     refusal: Option<String>,
     /// What the readiness wait is waiting for.
     waiting: Option<String>,
+    /// When (vehicle s) the link was lost in flight, within the last window.
+    link_losses: Vec<f64>,
 }
 
 impl SafetyMonitor {
     pub fn reset_tracking(&mut self) {
         self.track_err_since = None;
+    }
+
+    /// Notes a link lost in flight at `v`; returns how many there were in the last
+    /// [`LINK_LOSS_WINDOW_S`], this one included.
+    pub fn link_lost(&mut self, v: f64) -> usize {
+        self.link_losses.retain(|&t| v - t < LINK_LOSS_WINDOW_S);
+        self.link_losses.push(v);
+        self.link_losses.len()
+    }
+
+    /// Losses in the window ending at `v`.
+    pub fn link_losses(&self, v: f64) -> usize {
+        self.link_losses
+            .iter()
+            .filter(|&&t| v - t < LINK_LOSS_WINDOW_S)
+            .count()
+    }
+
+    /// An explicit start forgives the link's past.
+    pub fn forget_link_losses(&mut self) {
+        self.link_losses.clear();
     }
 
     pub fn reset_breach(&mut self) {

@@ -72,7 +72,8 @@ FAST_BOOT = ("--boot-time", "5")
 # Wall-clock guard for one patrol of MISSION at SPEEDUP (never a timing assertion).
 FLIGHT_GUARD_S = 240.0 if not LONG else 600.0
 # The safe states a vehicle may end in when the patrol cannot complete.
-SAFE_END = {"Done", "Ending(hold)", ENDING, "LinkLost", "PilotOverride", "Interrupted", "Paused(tracking)"}
+SAFE_END = {"Done", "Ending(hold)", ENDING, "LinkLost", "PilotOverride", "Interrupted",
+            "Paused(tracking)", "Paused(link)"}
 
 
 def flavors():
@@ -231,9 +232,11 @@ def last_state(p, sysid=1):
 
 
 # States a vehicle is left in that the daemon does not leave by itself (Ready: a start cut
-# short by a lost link waits for a start again; Paused(tracking) holds for an operator).
-# LinkLost is not one: the link comes back and the patrol rejoins.
-SETTLED = {"Done", "Ready", "Interrupted", "PilotOverride", "Failed", "Paused(tracking)"}
+# short by a lost link waits for a start again; Paused(tracking) and Paused(link), a link
+# lost four times in a minute, hold for an operator). LinkLost is not one: the link comes
+# back and the patrol rejoins.
+SETTLED = {"Done", "Ready", "Interrupted", "PilotOverride", "Failed", "Paused(tracking)",
+           "Paused(link)"}
 
 
 def until_settled(p):
@@ -273,7 +276,7 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
     try:
         p, rows, sps = fly(patrol, sim_args=("--loss", loss), flavor=flavor,
                            start_guard=FLIGHT_GUARD_S if loss <= 0.2 else 30.0,
-                           during=until_settled if loss > 0.2 and VEHICLES > 1 else None)
+                           during=until_settled if loss > 0.2 else None)
     except NeverStarted as e:
         # Also safe: the vehicle never left the ground (at 50 % a start can still be cut short
         # by a link loss: three heartbeats in a row lost is 1 in 8).
