@@ -18,6 +18,7 @@
 //!  any but Discovering ──(no heartbeat for link_timeout)──> LinkLost (a stop setpoint first)
 //!  LinkLost ──(heartbeat back, still OFFBOARD/GUIDED)──> Patrol/Paused (rejoin, no jump)
 //!  LinkLost ──(back, but lost 4 times within 60 s in flight)──> Paused(link) (hold)
+//!  any ──(boot clock back 3 times in 10 s: two autopilots as one id)──> Failed (start refused)
 //!  LinkLost ──(heartbeat back, mode changed by the failsafe)──> Interrupted (wait for start)
 //!  Patrol ──(end of plan) / stop──> Ending ──(hold shows; land/RTL: touchdown)──> Done
 //! ```
@@ -363,6 +364,9 @@ pub enum CommandError {
     /// HP_START_TOW cannot be used now.
     #[error("V{0}: {1}")]
     StartTime(u8, String),
+    /// Two autopilots send as this system id (their boot clocks interleave).
+    #[error("V{0}: two autopilots answer as system {0}")]
+    TwoAutopilots(u8),
 }
 
 /// Convenience: wrap a trajectory for [`VehicleMachine::new`].

@@ -405,3 +405,60 @@ fn link_losses_a_minute_apart_are_each_rejoined() {
     }
     assert_eq!(m.state(), State::Patrol);
 }
+
+/// A second autopilot, booted `younger_by` s after `f`'s, sends as the same system id for
+/// `secs` (its positions interleave with `f`'s, one every 50 ms).
+fn second_autopilot_for(f: &mut Fake, m: &mut VehicleMachine, younger_by: f64, secs: f64) {
+    let mut g = on_ground(Flavour::ArduPilot);
+    for _ in 0..(secs / 0.05).round() as usize {
+        f.run(m, 0.05);
+        g.wall = f.wall;
+        g.boot = f.boot - younger_by;
+        let p = g.position();
+        g.deliver(m, &p);
+        f.collect(m);
+    }
+}
+
+/// Two vehicles given one system id (on one link or two): every command would reach both.
+/// Their boot clocks interleave, which is told from a reboot: the vehicle is Failed, nothing
+/// is commanded and a start is refused while the second one is heard.
+#[test]
+fn two_autopilots_with_one_system_id_are_never_started() {
+    for discovered_first in [true, false] {
+        let mut f = on_ground(Flavour::ArduPilot);
+        let mut m = takeoff_machine();
+        f.run(&mut m, if discovered_first { 2.0 } else { 0.01 });
+        assert_eq!(
+            m.state() == State::Ready,
+            discovered_first,
+            "{:?}",
+            texts(&f)
+        );
+        let mark = f.sent.len();
+        second_autopilot_for(&mut f, &mut m, 20.0, 1.0);
+        assert_eq!(m.state(), State::Failed, "{:?}", texts(&f));
+        assert!(
+            texts(&f)
+                .iter()
+                .any(|t| t == "Failed: two autopilots answer as system 3"),
+            "{:?}",
+            texts(&f)
+        );
+        assert!(matches!(
+            m.command(f.wall, VehicleCommand::Start),
+            Err(CommandError::TwoAutopilots(3))
+        ));
+        second_autopilot_for(&mut f, &mut m, 20.0, 5.0);
+        assert_eq!(
+            commands_since(&f, mark, mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM),
+            0
+        );
+        assert!(f.setpoints_after(0.0).is_empty());
+        assert!(!f.armed);
+        // The second one is switched off: after 10 s of one clock a start is taken again.
+        f.run(&mut m, 11.0);
+        m.command(f.wall, VehicleCommand::Start)
+            .expect("one autopilot again");
+    }
+}

@@ -21,6 +21,13 @@ const SNAP_S: f64 = 0.5;
 /// have stopped too, and setpoints raced ahead of it would be flown as a jump once it resumes.
 const MAX_AHEAD_S: f64 = 0.3;
 
+/// Resets this close together (wall s) are no reboots but two boot clocks interleaving: two
+/// autopilots sending as one system id (see [`VehicleClock::interleaved`]).
+const INTERLEAVE_WINDOW_S: f64 = 10.0;
+/// Resets within [`INTERLEAVE_WINDOW_S`] that make two clocks (one reboot is one reset; a
+/// frame of the old boot delivered late after it, a second).
+const INTERLEAVE_RESETS: usize = 3;
+
 /// Estimates vehicle time (seconds since boot) at any wall time.
 #[derive(Debug, Clone, Default)]
 pub struct VehicleClock {
@@ -28,6 +35,10 @@ pub struct VehicleClock {
     rate: f64,
     last_out: Option<f64>,
     resets: u32,
+    /// Wall times (s) of the recent resets.
+    reset_walls: VecDeque<f64>,
+    /// Stamps taken since the first of this boot.
+    stamps: u32,
 }
 
 impl VehicleClock {
@@ -50,6 +61,10 @@ impl VehicleClock {
                 self.last_out = None;
                 self.rate = 1.0;
                 self.resets += 1;
+                let w = wall.as_secs_f64();
+                self.reset_walls.retain(|&r| w - r < INTERLEAVE_WINDOW_S);
+                self.reset_walls.push_back(w);
+                self.stamps = 0;
                 self.push(wall, b);
                 return true;
             } else if b < last_b {
@@ -63,6 +78,7 @@ impl VehicleClock {
 
     fn push(&mut self, wall: Duration, b: f64) {
         let w = wall.as_secs_f64();
+        self.stamps = self.stamps.saturating_add(1);
         if let Some(pred) = self.predict(wall) {
             if (pred - b).abs() > SNAP_S {
                 self.last_out = None;
@@ -136,6 +152,25 @@ impl VehicleClock {
     pub fn resets(&self) -> u32 {
         self.resets
     }
+
+    /// Stamps taken since the first of this boot (or the last reset): a clock that has
+    /// taken a few without going back is one autopilot's.
+    pub fn steady_stamps(&self) -> u32 {
+        self.stamps
+    }
+
+    /// Whether the stamps went back [`INTERLEAVE_RESETS`] times within the last
+    /// [`INTERLEAVE_WINDOW_S`] of `wall`: not an autopilot rebooting but two of them, booted
+    /// over a second apart, whose stamps interleave (two vehicles given one system id, on one
+    /// link or two). Two booted within a second of each other look like jitter.
+    pub fn interleaved(&self, wall: Duration) -> bool {
+        let w = wall.as_secs_f64();
+        self.reset_walls
+            .iter()
+            .filter(|&&r| w - r < INTERLEAVE_WINDOW_S)
+            .count()
+            >= INTERLEAVE_RESETS
+    }
 }
 
 #[cfg(test)]
@@ -206,5 +241,27 @@ mod tests {
         assert_eq!(c.resets(), 1);
         let r = c.now(ms(2000)).unwrap_or(f64::NAN);
         assert!((r - 0.01).abs() < 1e-9);
+        assert!(!c.interleaved(ms(2000)), "one reboot is not two clocks");
+    }
+
+    #[test]
+    fn two_boot_clocks_interleaving_are_told_from_a_reboot() {
+        // Autopilot A booted 40 s before B; their stamps alternate every 50 ms.
+        let mut c = VehicleClock::new();
+        let mut resets = 0;
+        for i in 0..20u64 {
+            let w = 1000 + 50 * i;
+            let boot = if i % 2 == 0 { 40_000 + w } else { w };
+            resets += u32::from(c.observe(ms(w), boot as u32));
+            if resets >= 3 {
+                assert!(c.interleaved(ms(w)));
+                assert!(c.steady_stamps() < 3);
+                // Once B is gone the window runs out: a reboot later is a reboot again.
+                assert!(!c.interleaved(ms(w + 10_001)));
+                return;
+            }
+            assert!(!c.interleaved(ms(w)), "after {resets} resets");
+        }
+        panic!("never told ({resets} resets)");
     }
 }

@@ -114,6 +114,10 @@ impl VehicleMachine {
         let state = self.state();
         let v = self.clock.now(wall);
         match cmd {
+            // Two autopilots as one system id: a start would arm both.
+            VehicleCommand::Start if self.clock.interleaved(wall) => {
+                Err(CommandError::TwoAutopilots(id))
+            }
             VehicleCommand::Start => self.start(v),
             VehicleCommand::Pause => match state {
                 State::Transit | State::Patrol => {

@@ -21,11 +21,28 @@ pub(super) const CLOCK_GAP_S: f64 = 0.75;
 pub(super) const BRAKE_S: f64 = 1.0;
 
 impl VehicleMachine {
-    /// Feeds a telemetry stamp to the vehicle clock; a clock that went back is a reboot.
+    /// Feeds a telemetry stamp to the vehicle clock; a clock that went back is a reboot, or,
+    /// going back again and again, two autopilots.
     pub(super) fn stamp(&mut self, wall: Duration, time_boot_ms: u32) {
         if self.clock.observe(wall, time_boot_ms) {
-            self.on_reboot(wall);
+            if self.clock.interleaved(wall) {
+                self.on_two_autopilots(wall);
+            } else {
+                self.on_reboot(wall);
+            }
         }
+    }
+
+    /// Two autopilots send as this system id (their boot clocks interleave): every command
+    /// and setpoint reaches both and nothing tells whose telemetry is whose. Nothing more is
+    /// commanded, and a start is refused while it lasts.
+    fn on_two_autopilots(&mut self, wall: Duration) {
+        let v = self.clock.now(wall).unwrap_or(0.0);
+        self.motion = Motion::Idle;
+        self.cmd.clear();
+        self.common_start_v = None;
+        let why = format!("two autopilots answer as system {}", self.cfg.sysid.0);
+        self.set_phase(Phase::Failed, v, &why, Severity::Error);
     }
 
     /// The autopilot restarted (its boot clock went back): everything the machine knew of it

@@ -13,6 +13,9 @@ use std::time::Duration;
 
 /// A position older than this (vehicle seconds) is not used for decisions.
 pub(super) const POSITION_FRESH_S: f64 = 1.0;
+/// A vehicle is discovered once its boot clock has taken this many stamps without going
+/// back (two interleaving clocks go back every other stamp or so).
+const STEADY_STAMPS: u32 = 5;
 /// Telemetry requests are repeated this often while data is missing.
 const STREAM_RETRY_S: f64 = 2.0;
 
@@ -197,7 +200,11 @@ impl VehicleMachine {
         });
         let v = vtime;
         match self.phase {
-            Phase::Discovering if self.ap.flavour.is_some() => {
+            // Discovered once its clock has run steadily for a moment: two autopilots with
+            // one system id (their clocks interleave) never are, so no start can arm both.
+            Phase::Discovering
+                if self.ap.flavour.is_some() && self.clock.steady_stamps() >= STEADY_STAMPS =>
+            {
                 self.streams.wanted = self.ap.home_alt_amsl.is_none();
                 // Discovered: ready for a start. Nothing arms before an explicit start.
                 self.set_phase(Phase::Ready, v, "discovered", Severity::Info);

@@ -26,6 +26,7 @@ import threading
 import time
 from collections import Counter
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from pymavlink import mavutil
@@ -615,3 +616,41 @@ def test_one_vehicle_on_two_links(patrol):
     rep = summarize("one vehicle on two links", p, rows, sps,
                     f"sim_received={received:.0f}")
     assert_completed(rows, rep)
+
+
+def test_two_vehicles_with_one_system_id_on_two_links(sim_factory, daemon_factory):
+    """Two simulators, each with a vehicle of system id 1 (a configuration error), one link
+    each. Every command to system 1 reaches both, so the daemon must never start it: their
+    boot clocks interleave (the second booted seconds later), the vehicle is Failed ("two
+    autopilots answer as system 1"), a GCS start is DENIED, and neither autopilot is armed
+    or sent a setpoint."""
+    def sim():
+        return sim_factory("--flavor", "ardupilot", "--vehicles", 1, "--no-default-links",
+                           "--link", "tcpin:127.0.0.1:0", "--control", "tcpin:127.0.0.1:0",
+                           "--speedup", SPEEDUP, *FAST_BOOT, realistic_boot=True)
+    a = sim()
+    wait_for(lambda: sim_time_s(a) >= 10.0, "10 s of the first simulator", poll=0.05)
+    b = sim()
+    links = [f"tcpout:{h}:{port}" for s in (a, b) for h, port, _ in s.endpoints("listening tcp")]
+    d = daemon_factory(MISSION, links=links, gcs=["tcpin:127.0.0.1:0"], autostart=True)
+    m = mavutil.mavlink_connection(d.gcs_url(), source_system=255, source_component=0)
+    col = Collector(m)
+    try:
+        _, _, said = col.wait("STATUSTEXT",
+                              lambda t: "two autopilots answer as system 1" in statustext(t),
+                              what="the daemon telling two autopilots apart")
+        ack = daemon_command(m, col, M.MAV_CMD_MISSION_START, 0)
+        # Long enough for an autostart or a start to have armed them (arming takes < 1 s).
+        wait_for(lambda: sim_time_s(b) >= 30.0, "30 s of the second simulator", poll=0.1)
+    finally:
+        col.close()
+    vs = [sim_vehicles(s)[1] for s in (a, b)]
+    end = last_state(SimpleNamespace(daemon=d))
+    d.stop()
+    print(f"\nROW two vehicles one sysid: said {statustext(said)!r} start_ack={ack.result} "
+          f"armed={[v['armed'] for v in vs]} setpoints={[v['setpoints'] for v in vs]} "
+          f"daemon_end={end}")
+    assert ack.result == M.MAV_RESULT_DENIED
+    assert end == "Failed"
+    for v in vs:
+        assert v["armed"] == 0 and v["landed"] == 1 and v["setpoints"] == 0, v
