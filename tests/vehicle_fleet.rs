@@ -360,3 +360,32 @@ fn a_vehicle_gives_way_to_a_standing_neighbour_of_lower_priority_in_its_path() {
         m.guard_pace()
     );
 }
+
+/// At 4.5 m/s (the tower after a rejoin) the guard still stops a vehicle short of a standing
+/// neighbour it sees 3 s ahead: its pace takes 2 s to come down, 4.5 m of the 14.
+#[test]
+fn a_fast_vehicle_stops_short_of_a_standing_neighbour_in_its_path() {
+    let fast = Circle {
+        omega: 0.225,
+        ..circle(20.0)
+    };
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut cfg = config(limits());
+    cfg.guard.min_separation = 3.0;
+    cfg.cruise_speed = 4.5;
+    let mut m = VehicleMachine::new(cfg, shared(fast));
+    to_patrol(&mut f, &mut m);
+    f.run(&mut m, 2.0);
+    // 14 m ahead on the circle: 3 s at full pace.
+    let a = fast.omega * m.plan_time() + 0.7;
+    let n = [Neighbour {
+        sysid: SystemId(5),
+        pos: Vector3::new(fast.radius * a.cos(), fast.radius * a.sin(), fast.z),
+        ..still_neighbour(&m, 0.0, Some(0))
+    }];
+    let closest = fly_near(&mut f, &mut m, &n, 20.0);
+    assert!(
+        closest >= 3.0,
+        "came within {closest:.2} m (min_separation 3 m)"
+    );
+}

@@ -275,6 +275,18 @@ impl VehicleMachine {
                 }
             };
             let (d1, tau1) = pred.min_distance_to(at(1.0), g.horizon_s);
+            tracing::debug!(
+                vehicle = me.0,
+                neighbour = n.sysid.0,
+                dist = (n.pos - here).norm(),
+                d1,
+                tau1,
+                age = n.age_s,
+                gives_way,
+                me_closing,
+                n_closing,
+                "guard look"
+            );
             if !gives_way {
                 if d1 < clearance {
                     let known = self.guard.warned.iter_mut().find(|(id, _)| *id == n.sysid);
