@@ -191,8 +191,9 @@ fn without_the_guard_the_same_encounter_breaks_the_separation() {
 #[test]
 fn the_higher_priority_vehicle_keeps_its_pace_and_announces_the_encounter() {
     let (mut f, mut m) = guarded(true);
-    // A lower-priority neighbour (the same priority, a higher id) coming at us.
-    let n = head_on(&m, 9, Some(0));
+    // A lower-priority neighbour (the same priority, a higher id) crossing ahead: by slowing
+    // it lets this vehicle pass.
+    let n = crossing(&m, 9, Some(0));
     let t_before = m.plan_time();
     m.observe_neighbours(&n);
     f.run(&mut m, 1.0);
@@ -204,6 +205,28 @@ fn the_higher_priority_vehicle_keeps_its_pace_and_announces_the_encounter() {
             .iter()
             .any(|t| t.starts_with("V3 close to V9") && t.ends_with("V9 gives way")),
         "{texts:?}"
+    );
+}
+
+/// Head-on, the neighbour of lower priority can only slow along its path, and stopped where it
+/// is it still stands in this vehicle's way: this one gives way too (on the tower at 50 % loss
+/// the one of higher priority kept its pace into one that had stopped for it, 1.91 m and
+/// 1.71 m; the rule was that the lower priority gives way alone).
+#[test]
+fn head_on_the_higher_priority_vehicle_gives_way_too() {
+    let (mut f, mut m) = guarded(true);
+    let n = head_on(&m, 9, Some(0));
+    for _ in 0..20 {
+        m.observe_neighbours(&n);
+        f.run(&mut m, 0.05);
+    }
+    assert!(m.guard_pace() < 0.6, "kept its pace {}", m.guard_pace());
+    assert!(
+        notices(&f)
+            .iter()
+            .any(|t| t.starts_with("V3 gives way to V9")),
+        "{:?}",
+        notices(&f)
     );
 }
 

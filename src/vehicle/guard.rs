@@ -267,13 +267,32 @@ impl VehicleMachine {
             let my_motion = if moving { own_vel } else { plan_vel };
             let me_closing = my_motion.dot(&to_n) > CLOSING_MPS;
             let n_closing = -n.vel.dot(&to_n) > CLOSING_MPS;
-            let gives_way = match n.priority {
-                None => true,
-                // Equal priorities: the higher system id gives way.
-                Some(p) => {
-                    (p, Reverse(n.sysid)) > (g.priority, Reverse(me)) || (me_closing && !n_closing)
-                }
+            // The other can only slow along its own path: if this vehicle would run into it
+            // even where it stands now, its giving way cannot keep them apart, and this one
+            // gives way too, whatever the priorities (as the stand-on vessel must once the
+            // give-way one alone cannot avoid it: COLREGs rule 17 b). Head-on on the tower,
+            // the one of higher priority kept its pace into one that had stopped for it.
+            // It then gives way to where the other will have stopped.
+            let standing = Neighbour {
+                vel: Vector3::zeros(),
+                plan: None,
+                ..n.clone()
             };
+            let at_rest = Prediction {
+                n: &standing,
+                plan_t: None,
+                clearance,
+            };
+            let blocked = me_closing && at_rest.min_distance_to(at(1.0), g.horizon_s).0 < clearance;
+            let gives_way = blocked
+                || match n.priority {
+                    None => true,
+                    // Equal priorities: the higher system id gives way.
+                    Some(p) => {
+                        (p, Reverse(n.sysid)) > (g.priority, Reverse(me))
+                            || (me_closing && !n_closing)
+                    }
+                };
             let (d1, tau1) = pred.min_distance_to(at(1.0), g.horizon_s);
             tracing::debug!(
                 vehicle = me.0,
@@ -304,6 +323,7 @@ impl VehicleMachine {
                 }
                 continue;
             }
+            let pred = if blocked { at_rest } else { pred };
             // Speeding up again needs the hysteresis on top.
             let need = |s: f64| {
                 if s > cur_target {
