@@ -412,3 +412,80 @@ fn a_fast_vehicle_stops_short_of_a_standing_neighbour_in_its_path() {
         "came within {closest:.2} m (min_separation 3 m)"
     );
 }
+
+/// The guard acts in a transit too: on the tower at 50 % loss, two starts desynchronised by
+/// the loss sent one vehicle's straight transit past another climbing at its home, 1.95 m.
+/// Here a neighbour stands in the middle of the transit's line.
+#[test]
+fn a_transit_stops_short_of_a_neighbour_on_its_line() {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut cfg = config(limits());
+    cfg.guard.min_separation = 3.0;
+    let mut m = VehicleMachine::new(cfg, shared(circle(20.0)));
+    f.run(&mut m, 1.5);
+    let from = f.pos_enu();
+    let to = m.plan().sample(0.0).pos;
+    let n = [Neighbour {
+        sysid: SystemId(5),
+        pos: (from + to) / 2.0,
+        ..still_neighbour(&m, 0.0, Some(0))
+    }];
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    let mut closest = f64::INFINITY;
+    let mut transit = false;
+    for _ in 0..400 {
+        m.observe_neighbours(&n);
+        f.run(&mut m, 0.05);
+        transit |= m.state() == State::Transit;
+        closest = closest.min((f.pos_enu() - n[0].pos).norm());
+    }
+    assert!(transit, "never in transit: {:?}", m.state());
+    assert!(
+        closest >= 3.0,
+        "came within {closest:.2} m (min_separation 3 m)"
+    );
+    assert_eq!(m.state(), State::Transit, "held in the transit");
+    assert!(
+        m.guard_pace() < 0.05,
+        "not holding: pace {}",
+        m.guard_pace()
+    );
+}
+
+/// A rejoin blends from where the vehicle is to its plan over a second or two. The blend ran
+/// on its own clock, so a guard holding the vehicle still let it slide the blend's way: on
+/// the tower at 50 % loss, 0.9 m on towards a held neighbour after the guard stopped the plan
+/// (1.87 m). The blend now runs at the guard's pace (which takes 2 s to come down: a few
+/// tenths of a metre of blend go by meanwhile; before, all 2 m of it).
+#[test]
+fn a_rejoin_blend_stops_with_the_guard() {
+    let (mut f, mut m) = guarded(true);
+    m.command(f.wall, VehicleCommand::Pause).expect("pause");
+    f.run(&mut m, 1.0);
+    // Pushed 1.5 m outwards while held (wind): the continue blends back in.
+    let out = Vector3::new(f.pos_ned.x, f.pos_ned.y, 0.0).normalize() * 1.5;
+    f.pos_ned += out;
+    f.run(&mut m, 0.2);
+    // A neighbour on the plan 3 m ahead: inside the 3.25 m clearance from the plan, so the
+    // guard holds, and the blend would bring the vehicle closer.
+    let n = [Neighbour {
+        sysid: SystemId(5),
+        ..still_neighbour(&m, 0.15, Some(0))
+    }];
+    m.observe_neighbours(&n);
+    m.command(f.wall, VehicleCommand::Continue)
+        .expect("continue");
+    let before = f.pos_enu();
+    let before_d = (before - n[0].pos).norm();
+    let closest = fly_near(&mut f, &mut m, &n, 3.0);
+    assert!(
+        m.guard_pace() < 0.05,
+        "not holding: pace {}",
+        m.guard_pace()
+    );
+    let moved = (f.pos_enu() - before).norm();
+    assert!(
+        closest >= before_d - 0.5 && moved < 0.6,
+        "slid {moved:.2} m, from {before_d:.2} m to {closest:.2} m of the neighbour"
+    );
+}

@@ -111,14 +111,20 @@ impl Neighbours {
     }
 
     /// Lets vehicle `v` look at every other tracked system (its guard acts while it
-    /// patrols).
+    /// patrols or flies a transit).
     pub fn show(&mut self, wall: Duration, v: &mut VehicleMachine) {
-        if v.state() != crate::vehicle::State::Patrol {
+        use crate::vehicle::State;
+        if !matches!(v.state(), State::Patrol | State::Transit) {
             v.observe_neighbours(&[]);
             return;
         }
         let me = v.sysid();
-        let my_t = v.plan_time();
+        // Off the plan (a transit) no clock is shared: every pair is guarded.
+        let my_t = if v.state() == State::Patrol {
+            v.plan_time()
+        } else {
+            f64::NAN
+        };
         let rate = v.clock().rate().max(1e-3);
         self.scratch.clear();
         for (id, t) in &self.tracks {

@@ -183,6 +183,37 @@ impl Prediction<'_> {
     }
 }
 
+/// The vehicle's own path ahead, at a share `s` of its pace.
+enum OwnPath {
+    Plan {
+        plan: SharedTrajectory,
+        t0: f64,
+        pace: f64,
+    },
+    Transit {
+        tr: traj::Transit,
+        elapsed: f64,
+    },
+}
+
+impl OwnPath {
+    /// Where the vehicle is `tau` s ahead at `s` of its pace.
+    fn sample(&self, s: f64, tau: f64) -> traj::TrajSample {
+        match self {
+            Self::Plan { plan, t0, pace } => plan.sample(t0 + s * pace * tau),
+            Self::Transit { tr, elapsed } => tr.sample(elapsed + s * tau),
+        }
+    }
+
+    /// Its velocity now at full pace.
+    fn velocity(&self) -> Vector3<f64> {
+        match self {
+            Self::Plan { plan, t0, pace } => plan.sample(*t0).vel * *pace,
+            Self::Transit { tr, elapsed } => tr.sample(*elapsed).vel,
+        }
+    }
+}
+
 impl VehicleMachine {
     /// A neighbour's reported geodetic position in this vehicle's mission ENU: through the
     /// mission's origin (global missions) or this vehicle's home (local missions; `None`
@@ -208,35 +239,57 @@ impl VehicleMachine {
         &self.plan
     }
 
-    /// Looks at the neighbours (call before [`VehicleMachine::tick`]): while patrolling,
-    /// sets the pace the guard allows and announces encounters. Outside the patrol it
-    /// lets the pace recover (a hold or transit has its own rules).
+    /// Where the vehicle is going: along its plan while it patrols, along its transit while
+    /// it flies one (`None` otherwise: held, or waiting at the plan's start).
+    fn own_path(&self, now: f64) -> Option<OwnPath> {
+        use super::machine::Phase;
+        use super::setpoint::Motion;
+        match (&self.phase, &self.motion) {
+            (Phase::Patrol, _) => Some(OwnPath::Plan {
+                plan: self.plan.clone(),
+                t0: self.plan_t,
+                pace: self.time_scale,
+            }),
+            (Phase::Transit { to_start }, Motion::Transit { tr, start_v })
+                if *to_start != Some(true) =>
+            {
+                Some(OwnPath::Transit {
+                    tr: *tr,
+                    elapsed: (now - start_v).max(0.0),
+                })
+            }
+            _ => None,
+        }
+    }
+
+    /// Looks at the neighbours (call before [`VehicleMachine::tick`]): while patrolling or in
+    /// transit, sets the pace the guard allows and announces encounters. Otherwise it lets
+    /// the pace recover (a hold has its own rules).
     pub fn observe_neighbours(&mut self, neighbours: &[Neighbour]) {
-        if self.phase != super::machine::Phase::Patrol {
+        let now = self.last_tick_v.unwrap_or(self.state_since_v);
+        let Some(own) = self.own_path(now) else {
             self.guard.target = 1.0;
             self.guard.yielding_to = None;
             self.guard.clear_since = None;
             self.guard.warned.clear();
             return;
-        }
-        let now = self.last_tick_v.unwrap_or(self.state_since_v);
+        };
         let g = self.cfg.guard;
         let me = self.cfg.sysid;
         // Where the vehicle is, not where its plan is: the tracking lag (tenths of a metre)
-        // is of the size of the margin. Its future is its plan's motion from there.
-        let planned = self.plan.sample(self.plan_t).pos;
+        // is of the size of the margin. Its future is its path's motion from there.
+        let planned = own.sample(1.0, 0.0).pos;
         let here = self.ap.fresh_fix(now).map_or(planned, |f| f.enu);
         let lag = here - planned;
-        let pace = self.time_scale;
-        let plan_vel = self.plan.sample(self.plan_t).vel * pace;
+        let plan_vel = own.velocity();
         let own_vel = plan_vel * self.guard.scale;
-        let own_speed = self.plan.sample(self.plan_t).vel.norm() * pace;
+        let own_speed = plan_vel.norm();
         let mut worst: Option<(SystemId, f64, f64, f64)> = None; // (who, dist, tau, scale)
         let mut allowed = 1.0_f64;
-        let (plan, t0, cur_target) = (self.plan.clone(), self.plan_t, self.guard.target);
+        let (t0, cur_target) = (self.plan_t, self.guard.target);
         let at = |s: f64| {
-            let plan = &plan;
-            move |tau: f64| plan.sample(t0 + s * pace * tau).pos + lag
+            let own = &own;
+            move |tau: f64| own.sample(s, tau).pos + lag
         };
         for n in neighbours.iter().filter(|n| n.sysid != me) {
             let stale = (n.age_s - g.stale_s).max(0.0) * STALE_SPEED_MPS;

@@ -424,6 +424,8 @@ impl VehicleMachine {
                     *t += adv;
                 }
                 if let Some(b) = blend {
+                    // The blend runs at the guard's pace too: a held vehicle stays held.
+                    b.start_v += dv * (1.0 - self.guard.scale);
                     if v - b.start_v >= b.dur {
                         *blend = None;
                     }
@@ -442,6 +444,15 @@ impl VehicleMachine {
         let Phase::Transit { to_start } = self.phase else {
             return;
         };
+        if to_start != Some(true) && matches!(self.motion, Motion::Transit { .. }) {
+            // The separation guard slows a transit as it slows the patrol: its clock runs
+            // at the guard's pace.
+            self.guard.step(dv);
+            let k = self.guard.scale;
+            if let Motion::Transit { start_v, .. } = &mut self.motion {
+                *start_v += dv * (1.0 - k);
+            }
+        }
         let Motion::Transit { tr, start_v } = &self.motion else {
             return;
         };

@@ -123,7 +123,14 @@ impl VehicleMachine {
         match &self.motion {
             Motion::Idle => None,
             Motion::Hold(h) => Some(*h),
-            Motion::Transit { tr, start_v } => Some(tr.sample(v - start_v)),
+            Motion::Transit { tr, start_v } => {
+                // At the guard's pace k (1 unless it slows the transit), as the patrol's.
+                let (k, dk) = (self.guard.scale, self.guard.rate);
+                let mut s = tr.sample(v - start_v);
+                s.acc = s.acc * (k * k) + s.vel * dk;
+                s.vel *= k;
+                Some(s)
+            }
             Motion::Follow { blend } => {
                 // The plan clock runs at k = time scale × guard pace; its change (the
                 // guard's slew) adds dk/dt · v to the acceleration.
@@ -142,7 +149,9 @@ impl VehicleMachine {
                             Anchor::Point(p) => *p,
                             Anchor::Plan { traj, t } => scale(traj.sample(*t)),
                         };
-                        traj::mix(&from, &target, (v - b.start_v) / b.dur, b.dur)
+                        // On the guard's clock: its motion runs at k of the blend's.
+                        let dur = b.dur / self.guard.scale.max(1e-6);
+                        traj::mix(&from, &target, (v - b.start_v) / b.dur, dur)
                     }
                 })
             }
