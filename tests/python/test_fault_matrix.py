@@ -283,10 +283,21 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
         # by a link loss: three heartbeats in a row lost is 1 in 8).
         v = sim_vehicles(e.p.sim)[1]
         state = last_state(e.p)
+        # The others may fly (the long form): until they settle, then their separation.
+        sep = None
+        if VEHICLES > 1:
+            until_settled(e.p)
         e.p.daemon.stop()
+        if VEHICLES > 1:
+            add_truth(e.p)
+            r = run_hyperpatrol("report", e.p.log_dir, "--json", "--no-plots")
+            fleet = json.loads(r.stdout)["fleet"] if r.returncode == 0 else {}
+            sep = fleet.get("separation")
+            assert fleet.get("separation_ok") is not False, sep
         print(f"\nROW loss {loss:.0%} vehicle link {flavor}: never started within 30 s; "
               f"daemon state {state}; sim armed={v['armed']:.0f} "
-              f"landed={v['landed']:.0f} mode={v['mode']}")
+              f"landed={v['landed']:.0f} mode={v['mode']}"
+              + (f"; the others' separation_m={sep['distance']:.2f}" if sep else ""))
         assert loss > 0.2
         # On the ground disarmed, or (PX4, a start cut by a link loss) held by the autopilot.
         assert (v["armed"] == 0 and v["landed"] == 1) or v["mode"] in HOLD_MODES, v
