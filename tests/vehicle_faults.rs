@@ -118,9 +118,7 @@ fn a_reboot_of_a_vehicle_waiting_for_a_start_is_discovered_again() {
 
 #[test]
 fn a_short_telemetry_gap_rejoins_from_where_the_vehicle_is() {
-    let mut f = Fake::new(Flavour::ArduPilot);
-    let mut m = machine(shared(circle(20.0)), limits());
-    to_patrol(&mut f, &mut m);
+    let (mut f, mut m) = patrolling();
     f.run(&mut m, 6.0);
     // 2 s without a frame either way, under the 3 s link timeout: the vehicle holds its last
     // setpoint (it gets no other) while 2 s of plan (4 m at 2 m/s) would pass.
@@ -312,6 +310,20 @@ fn lose_heartbeats_until_link_lost(f: &mut Fake, m: &mut VehicleMachine) -> f64 
     t_lost
 }
 
+/// A vehicle flying the 20 m circle, patrolling.
+fn patrolling() -> (Fake, VehicleMachine) {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = machine(shared(circle(20.0)), limits());
+    to_patrol(&mut f, &mut m);
+    (f, m)
+}
+
+/// A lost link (heartbeats only), and the patrol rejoined once they are back.
+fn lose_link_and_rejoin(f: &mut Fake, m: &mut VehicleMachine) {
+    lose_heartbeats_until_link_lost(f, m);
+    run_until(f, m, State::Patrol, 0.1, 5.0);
+}
+
 /// The stop a lost link sends: stationary (no velocity, no acceleration) at the vehicle.
 fn assert_stop_at(s: &fake_autopilot::Sent, at: Vector3<f64>) {
     let sp = local(&s.msg).expect("LOCAL_NED setpoint");
@@ -329,9 +341,7 @@ fn assert_stop_at(s: &fake_autopilot::Sent, at: Vector3<f64>) {
 /// last setpoint into its neighbour. The last setpoints are now a stop where the vehicle is.
 #[test]
 fn a_link_lost_in_flight_is_sent_a_stop_where_the_vehicle_is_then_nothing() {
-    let mut f = Fake::new(Flavour::ArduPilot);
-    let mut m = machine(shared(circle(20.0)), limits());
-    to_patrol(&mut f, &mut m);
+    let (mut f, mut m) = patrolling();
     f.run(&mut m, 5.0);
     let moving = f.setpoints_after(f.boot - 0.2);
     assert!(local(&moving[0].msg).is_some_and(|sp| sp.vx != 0.0 || sp.vy != 0.0));
@@ -356,13 +366,10 @@ fn a_link_lost_in_flight_is_sent_a_stop_where_the_vehicle_is_then_nothing() {
 /// 10 s or so): the vehicle is not rejoined but held, until an operator's continue.
 #[test]
 fn a_link_lost_four_times_in_a_minute_holds_instead_of_rejoining() {
-    let mut f = Fake::new(Flavour::ArduPilot);
-    let mut m = machine(shared(circle(20.0)), limits());
-    to_patrol(&mut f, &mut m);
+    let (mut f, mut m) = patrolling();
     for _ in 0..3 {
         f.run(&mut m, 5.0);
-        lose_heartbeats_until_link_lost(&mut f, &mut m);
-        run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
+        lose_link_and_rejoin(&mut f, &mut m);
     }
     f.run(&mut m, 5.0);
     let t = lose_heartbeats_until_link_lost(&mut f, &mut m);
@@ -388,19 +395,15 @@ fn a_link_lost_four_times_in_a_minute_holds_instead_of_rejoining() {
         .expect("continue");
     run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
     f.run(&mut m, 5.0);
-    lose_heartbeats_until_link_lost(&mut f, &mut m);
-    run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
+    lose_link_and_rejoin(&mut f, &mut m);
 }
 
 /// Losses spread out (three in any minute, one every 20 s or so) are each rejoined.
 #[test]
-fn link_losses_a_minute_apart_are_each_rejoined() {
-    let mut f = Fake::new(Flavour::ArduPilot);
-    let mut m = machine(shared(circle(20.0)), limits());
-    to_patrol(&mut f, &mut m);
+fn link_losses_three_in_any_minute_are_each_rejoined() {
+    let (mut f, mut m) = patrolling();
     for _ in 0..6 {
-        lose_heartbeats_until_link_lost(&mut f, &mut m);
-        run_until(&mut f, &mut m, State::Patrol, 0.1, 5.0);
+        lose_link_and_rejoin(&mut f, &mut m);
         f.run(&mut m, 17.0);
     }
     assert_eq!(m.state(), State::Patrol);

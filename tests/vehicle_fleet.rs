@@ -7,8 +7,8 @@ mod fake_autopilot;
 use fake_autopilot::*;
 use hyperpatrol::vehicle::gps_time::tow_of_unix;
 use hyperpatrol::vehicle::{
-    shared, CommandError, Flavour, MavMessage, Neighbour, State, SystemId, VehicleCommand,
-    VehicleEvent, VehicleMachine,
+    shared, CommandError, Flavour, MavMessage, Neighbour, SharedTrajectory, State, SystemId,
+    VehicleCommand, VehicleConfig, VehicleEvent, VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
@@ -126,15 +126,26 @@ fn notices(f: &Fake) -> Vec<String> {
         .collect()
 }
 
-fn guarded(enabled: bool) -> (Fake, VehicleMachine) {
-    let mut f = Fake::new(Flavour::ArduPilot);
+/// The guard's tests fly with a 3 m `min_separation` (clearance 3.25 m).
+fn guard_config() -> VehicleConfig {
     let mut cfg = config(limits());
-    cfg.guard.enabled = enabled;
     cfg.guard.min_separation = 3.0;
-    let mut m = VehicleMachine::new(cfg, shared(circle(20.0)));
+    cfg
+}
+
+/// A vehicle flying `plan` with `cfg`, 2 s into its patrol.
+fn patrolling_with(cfg: VehicleConfig, plan: SharedTrajectory) -> (Fake, VehicleMachine) {
+    let mut f = Fake::new(Flavour::ArduPilot);
+    let mut m = VehicleMachine::new(cfg, plan);
     to_patrol(&mut f, &mut m);
     f.run(&mut m, 2.0);
     (f, m)
+}
+
+fn guarded(enabled: bool) -> (Fake, VehicleMachine) {
+    let mut cfg = guard_config();
+    cfg.guard.enabled = enabled;
+    patrolling_with(cfg, shared(circle(20.0)))
 }
 
 #[test]
@@ -292,13 +303,9 @@ fn the_missions_priority_decides_before_the_system_id() {
         .iter()
         .any(|t| t.starts_with("V3 gives way to V9")));
     // And V3 with priority 5 keeps it against V1 (priority 0), which is told to give way.
-    let mut cfg = config(limits());
-    cfg.guard.min_separation = 3.0;
+    let mut cfg = guard_config();
     cfg.guard.priority = 5;
-    let mut f = Fake::new(Flavour::ArduPilot);
-    let mut m = VehicleMachine::new(cfg, shared(circle(20.0)));
-    to_patrol(&mut f, &mut m);
-    f.run(&mut m, 2.0);
+    let (mut f, mut m) = patrolling_with(cfg, shared(circle(20.0)));
     assert_eq!(pace_against(&mut f, &mut m, 1, Some(0)), 1.0);
     let texts = notices(&f);
     assert!(
@@ -392,13 +399,9 @@ fn a_fast_vehicle_stops_short_of_a_standing_neighbour_in_its_path() {
         omega: 0.225,
         ..circle(20.0)
     };
-    let mut f = Fake::new(Flavour::ArduPilot);
-    let mut cfg = config(limits());
-    cfg.guard.min_separation = 3.0;
+    let mut cfg = guard_config();
     cfg.cruise_speed = 4.5;
-    let mut m = VehicleMachine::new(cfg, shared(fast));
-    to_patrol(&mut f, &mut m);
-    f.run(&mut m, 2.0);
+    let (mut f, mut m) = patrolling_with(cfg, shared(fast));
     // 14 m ahead on the circle: 3 s at full pace.
     let a = fast.omega * m.plan_time() + 0.7;
     let n = [Neighbour {
@@ -419,9 +422,7 @@ fn a_fast_vehicle_stops_short_of_a_standing_neighbour_in_its_path() {
 #[test]
 fn a_transit_stops_short_of_a_neighbour_on_its_line() {
     let mut f = Fake::new(Flavour::ArduPilot);
-    let mut cfg = config(limits());
-    cfg.guard.min_separation = 3.0;
-    let mut m = VehicleMachine::new(cfg, shared(circle(20.0)));
+    let mut m = VehicleMachine::new(guard_config(), shared(circle(20.0)));
     f.run(&mut m, 1.5);
     let from = f.pos_enu();
     let to = m.plan().sample(0.0).pos;

@@ -19,7 +19,10 @@
 //! system that is not of the mission (it follows no plan and no rule). "Its own motion" is
 //! its present pace, so a vehicle the guard has stopped closes in on nobody moving; towards
 //! a neighbour standing still (predicted standing still, not along its plan) it is the
-//! plan's pace, so a vehicle slowed for it keeps giving way instead of creeping on. A vehicle already
+//! plan's pace, so a vehicle slowed for it keeps giving way instead of creeping on. And a
+//! vehicle that would come within the clearance of a neighbour even where that one stands
+//! gives way too, whatever the priorities: the other, slowing along its path, cannot keep
+//! them apart (head-on). The guard acts in a transit as in the patrol. A vehicle already
 //! closer than the clearance is not held where moving on does not bring it closer (the
 //! encounter is behind it). Announcements are per encounter, not per tick.
 
@@ -327,9 +330,12 @@ impl VehicleMachine {
             // the one of higher priority kept its pace into one that had stopped for it.
             // It then gives way to where the other will have stopped.
             let standing = Neighbour {
+                sysid: n.sysid,
+                pos: n.pos,
                 vel: Vector3::zeros(),
+                age_s: n.age_s,
+                priority: n.priority,
                 plan: None,
-                ..n.clone()
             };
             let at_rest = Prediction {
                 n: &standing,

@@ -110,12 +110,10 @@ impl SafetyMonitor {
         self.track_err_since = None;
     }
 
-    /// Notes a link lost in flight at `v`; returns how many there were in the last
-    /// [`LINK_LOSS_WINDOW_S`], this one included.
-    pub fn link_lost(&mut self, v: f64) -> usize {
+    /// Notes a link lost in flight at `v` (older losses than the window are dropped).
+    pub fn link_lost(&mut self, v: f64) {
         self.link_losses.retain(|&t| v - t < LINK_LOSS_WINDOW_S);
         self.link_losses.push(v);
-        self.link_losses.len()
     }
 
     /// Losses in the window ending at `v`.
