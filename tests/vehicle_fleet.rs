@@ -490,3 +490,39 @@ fn a_rejoin_blend_stops_with_the_guard() {
         "slid {moved:.2} m, from {before_d:.2} m to {closest:.2} m of the neighbour"
     );
 }
+
+/// A rejoin blends from the vehicle at rest to its plan point, which runs on meanwhile: the
+/// vehicle falls metres behind it and then catches up. The guard predicted the plan shifted
+/// back by that lag, which misses what lies ahead on the plan: on the tower at 50 % loss it
+/// missed a held neighbour by 2.5 m that the blend then flew into at 4 m/s (0.97 m). It now
+/// predicts the blend itself.
+#[test]
+fn a_rejoin_blend_from_rest_stops_short_of_a_neighbour_on_the_plan_ahead() {
+    let fast = Circle {
+        omega: 0.225,
+        ..circle(20.0)
+    };
+    let mut cfg = guard_config();
+    cfg.cruise_speed = 4.5;
+    let (mut f, mut m) = patrolling_with(cfg, shared(fast));
+    m.command(f.wall, VehicleCommand::Pause).expect("pause");
+    f.run(&mut m, 4.0);
+    // 20 m ahead along the plan of where the vehicle stopped (1 rad on the circle): the
+    // blend gets there at about 1.7 times the plan's pace (before: 1.43 m; with neighbours
+    // 12 to 26 m ahead, 0.80 to 1.90 m).
+    let here = f.pos_enu();
+    let a = here.y.atan2(here.x) + 1.0;
+    let n = [Neighbour {
+        sysid: SystemId(5),
+        pos: Vector3::new(fast.radius * a.cos(), fast.radius * a.sin(), fast.z),
+        ..still_neighbour(&m, 0.0, Some(0))
+    }];
+    m.observe_neighbours(&n);
+    m.command(f.wall, VehicleCommand::Continue)
+        .expect("continue");
+    let closest = fly_near(&mut f, &mut m, &n, 15.0);
+    assert!(
+        closest >= 3.0,
+        "came within {closest:.2} m (min_separation 3 m)"
+    );
+}

@@ -27,6 +27,7 @@
 //! encounter is behind it). Announcements are per encounter, not per tick.
 
 use super::frames::{self, GeoPoint};
+use super::setpoint::Blend;
 use super::traj::{self, SharedTrajectory};
 use super::{Origin, Severity, SystemId, VehicleMachine};
 use nalgebra::Vector3;
@@ -186,12 +187,15 @@ impl Prediction<'_> {
     }
 }
 
-/// The vehicle's own path ahead, at a share `s` of its pace.
+/// The vehicle's own path ahead, at a share `s` of its pace: what its setpoints will be.
 enum OwnPath {
+    /// The plan, through a blend while one runs (a rejoin or a replaced plan: the blend
+    /// starts from where the vehicle was, and `elapsed` blend seconds of it have gone).
     Plan {
         plan: SharedTrajectory,
         t0: f64,
         pace: f64,
+        blend: Option<(Blend, f64)>,
     },
     Transit {
         tr: traj::Transit,
@@ -200,18 +204,36 @@ enum OwnPath {
 }
 
 impl OwnPath {
-    /// Where the vehicle is `tau` s ahead at `s` of its pace.
+    /// Where the vehicle is sent `tau` s ahead at `s` of its pace (velocity at full pace).
     fn sample(&self, s: f64, tau: f64) -> traj::TrajSample {
         match self {
-            Self::Plan { plan, t0, pace } => plan.sample(t0 + s * pace * tau),
+            Self::Plan {
+                plan,
+                t0,
+                pace,
+                blend,
+            } => {
+                let ahead = s * pace * tau;
+                let scale = |mut x: traj::TrajSample| {
+                    x.vel *= *pace;
+                    x
+                };
+                let target = scale(plan.sample(t0 + ahead));
+                match blend {
+                    // A blend runs at the guard's pace too (machine.rs `advance_plan`).
+                    Some((b, elapsed)) => b.sample(&target, elapsed + s * tau, ahead, scale, b.dur),
+                    None => target,
+                }
+            }
             Self::Transit { tr, elapsed } => tr.sample(elapsed + s * tau),
         }
     }
 
-    /// Its velocity now at full pace.
+    /// Its velocity now at full pace: the plan's, also in a blend (a blend from rest has none
+    /// yet, but that is the way it is about to go).
     fn velocity(&self) -> Vector3<f64> {
         match self {
-            Self::Plan { plan, t0, pace } => plan.sample(*t0).vel * *pace,
+            Self::Plan { plan, t0, pace, .. } => plan.sample(*t0).vel * *pace,
             Self::Transit { tr, elapsed } => tr.sample(*elapsed).vel,
         }
     }
@@ -248,10 +270,19 @@ impl VehicleMachine {
         use super::machine::Phase;
         use super::setpoint::Motion;
         match (&self.phase, &self.motion) {
+            (Phase::Patrol, Motion::Follow { blend }) => Some(OwnPath::Plan {
+                plan: self.plan.clone(),
+                t0: self.plan_t,
+                pace: self.time_scale,
+                blend: blend
+                    .as_ref()
+                    .map(|b| (b.clone(), (now - b.start_v).max(0.0))),
+            }),
             (Phase::Patrol, _) => Some(OwnPath::Plan {
                 plan: self.plan.clone(),
                 t0: self.plan_t,
                 pace: self.time_scale,
+                blend: None,
             }),
             (Phase::Transit { to_start }, Motion::Transit { tr, start_v })
                 if *to_start != Some(true) =>
@@ -279,8 +310,12 @@ impl VehicleMachine {
         };
         let g = self.cfg.guard;
         let me = self.cfg.sysid;
-        // Where the vehicle is, not where its plan is: the tracking lag (tenths of a metre)
-        // is of the size of the margin. Its future is its path's motion from there.
+        // Where the vehicle is, not where it is sent: the tracking lag (tenths of a metre)
+        // is of the size of the margin. Its future is its path's motion from there. "Its
+        // path" is the blend while one runs: a blend starts from the vehicle at rest while
+        // its plan point runs on, metres ahead, and the plan shifted by that lag is not where
+        // it goes (on the tower at 50 % loss the prediction missed a held neighbour by 2.5 m
+        // that the blend then flew into at 4 m/s, 0.97 m).
         let planned = own.sample(1.0, 0.0).pos;
         let here = self.ap.fresh_fix(now).map_or(planned, |f| f.enu);
         let lag = here - planned;
@@ -355,6 +390,10 @@ impl VehicleMachine {
             let (d1, tau1) = pred.min_distance_to(at(1.0), g.horizon_s);
             tracing::debug!(
                 vehicle = me.0,
+                t = now,
+                plan_t = t0,
+                scale = self.guard.scale,
+                lag = lag.norm(),
                 neighbour = n.sysid.0,
                 dist = (n.pos - here).norm(),
                 d1,

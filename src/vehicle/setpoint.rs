@@ -35,6 +35,28 @@ pub(super) struct Blend {
     pub dur: f64,
 }
 
+impl Blend {
+    /// The blended sample `elapsed` blend seconds in, towards `target` (the plan's sample,
+    /// `ahead` plan seconds past the present plan time; `scale` applies the plan clock's pace
+    /// to an anchor on a plan). `dur` is the blend's length on the clock the derivatives are
+    /// taken on. The setpoint stream and the separation guard's prediction both sample here,
+    /// so the guard predicts the path the vehicle is sent along.
+    pub(super) fn sample(
+        &self,
+        target: &TrajSample,
+        elapsed: f64,
+        ahead: f64,
+        scale: impl Fn(TrajSample) -> TrajSample,
+        dur: f64,
+    ) -> TrajSample {
+        let from = match &self.from {
+            Anchor::Point(p) => *p,
+            Anchor::Plan { traj, t } => scale(traj.sample(t + ahead)),
+        };
+        traj::mix(&from, target, elapsed / self.dur, dur)
+    }
+}
+
 /// What the setpoints describe.
 #[derive(Debug, Clone)]
 pub(super) enum Motion {
@@ -144,15 +166,14 @@ impl VehicleMachine {
                 let target = scale(self.plan.sample(self.plan_t));
                 Some(match blend {
                     None => target,
-                    Some(b) => {
-                        let from = match &b.from {
-                            Anchor::Point(p) => *p,
-                            Anchor::Plan { traj, t } => scale(traj.sample(*t)),
-                        };
-                        // On the guard's clock: its motion runs at k of the blend's.
-                        let dur = b.dur / self.guard.scale.max(1e-6);
-                        traj::mix(&from, &target, (v - b.start_v) / b.dur, dur)
-                    }
+                    // On the guard's clock: its motion runs at k of the blend's.
+                    Some(b) => b.sample(
+                        &target,
+                        v - b.start_v,
+                        0.0,
+                        scale,
+                        b.dur / self.guard.scale.max(1e-6),
+                    ),
                 })
             }
         }
