@@ -60,9 +60,6 @@ const RESUME_SLEW: f64 = 0.25;
 const STALE_SPEED_MPS: f64 = 5.0;
 /// Cap on the stale margin (m): beyond it the neighbour is anywhere nearby anyway.
 const STALE_MARGIN_MAX_M: f64 = 20.0;
-/// How long a neighbour's present acceleration is predicted to last (s): a transit's or a
-/// blend's speeding up takes a second or two.
-const ACC_LASTS_S: f64 = 1.5;
 
 /// The guard's settings (mission `[safety]` and the daemon's flags).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,8 +104,6 @@ pub struct Neighbour {
     pub pos: Vector3<f64>,
     /// Reported velocity, ENU (m/s).
     pub vel: Vector3<f64>,
-    /// Its acceleration as estimated from its reports, ENU (m/s²; zero when unknown).
-    pub acc: Vector3<f64>,
     /// Age of the report (vehicle s of the observing vehicle).
     pub age_s: f64,
     /// Its priority (as [`GuardConfig::priority`]), `None` for a system that is not of the
@@ -179,13 +174,8 @@ impl Prediction<'_> {
         for i in 0..=steps {
             let tau = i as f64 * STEP_S;
             let me = own(tau);
-            let t = self.n.age_s + tau;
-            let cv = self.n.pos + self.n.vel * t;
-            // A neighbour speeding up (a transit starting, a rejoin) is farther along than
-            // its velocity says; its acceleration is taken to last ACC_LASTS_S.
-            let ta = t.min(ACC_LASTS_S);
-            let ca = cv + self.n.acc * (ta * (0.5 * ta + (t - ta)));
-            let mut d = (me - cv).norm().min((me - ca).norm());
+            let cv = self.n.pos + self.n.vel * (self.n.age_s + tau);
+            let mut d = (me - cv).norm();
             if let (Some(t), Some(p)) = (self.plan_t, &self.n.plan) {
                 d = d.min((me - p.sample(t + self.n.age_s + tau).pos).norm());
             }
@@ -378,7 +368,6 @@ impl VehicleMachine {
                 sysid: n.sysid,
                 pos: n.pos,
                 vel: Vector3::zeros(),
-                acc: Vector3::zeros(),
                 age_s: n.age_s,
                 priority: n.priority,
                 plan: None,
