@@ -97,6 +97,7 @@ fn still_neighbour(m: &VehicleMachine, ahead: f64, priority: Option<u8>) -> Neig
         sysid: SystemId(1),
         pos: Vector3::new(c.radius * a.cos(), c.radius * a.sin(), c.z),
         vel: Vector3::zeros(),
+        acc: Vector3::zeros(),
         age_s: 0.1,
         priority,
         plan: None,
@@ -251,6 +252,7 @@ fn head_on(m: &VehicleMachine, sysid: u8, priority: Option<u8>) -> [Neighbour; 1
         sysid: SystemId(sysid),
         pos,
         vel: (here - pos).normalize() * 2.0,
+        acc: Vector3::zeros(),
         age_s: 0.1,
         priority,
         plan: None,
@@ -269,6 +271,7 @@ fn crossing(m: &VehicleMachine, sysid: u8, priority: Option<u8>) -> [Neighbour; 
         sysid: SystemId(sysid),
         pos: cross + outward * 4.0,
         vel: -outward * 2.0,
+        acc: Vector3::zeros(),
         age_s: 0.1,
         priority,
         plan: None,
@@ -340,6 +343,7 @@ fn a_vehicle_being_run_into_keeps_its_pace_the_one_behind_gives_way() {
         sysid: SystemId(1),
         pos,
         vel: tangent * 3.0,
+        acc: Vector3::zeros(),
         age_s: 0.1,
         priority: Some(0),
         plan: None,
@@ -525,4 +529,35 @@ fn a_rejoin_blend_from_rest_stops_short_of_a_neighbour_on_the_plan_ahead() {
         closest >= 3.0,
         "came within {closest:.2} m (min_separation 3 m)"
     );
+}
+
+/// A neighbour that has just started moving (a transit from its home, a rejoin) is farther
+/// along than its velocity says. On the tower at 50 % loss, a vehicle in transit saw one
+/// climbing from its home, 3.7 m in 1.4 s by its velocity, give way only 1 s before they
+/// passed, at 1.89 m: the other sped up into its path. Here a neighbour at rest 6 m off the
+/// plan ahead, speeding up towards it at 2 m/s². Only towards a neighbour that outranks it:
+/// counted towards every neighbour, the accelerations of three transits started together
+/// made all three give way to each other and hold for good (PX4 fleet start of
+/// tests/python/test_daemon_safety.py).
+#[test]
+fn a_neighbour_of_higher_rank_speeding_up_towards_the_path_is_given_way_to() {
+    let look = |sysid: u8, acc: f64| {
+        let (mut f, mut m) = guarded(true);
+        let s = m.plan().sample(m.plan_time() + 2.0);
+        let outward = Vector3::new(s.pos.x, s.pos.y, 0.0).normalize();
+        let n = [Neighbour {
+            sysid: SystemId(sysid),
+            pos: s.pos + outward * 6.0,
+            vel: -outward * 0.5,
+            acc: -outward * acc,
+            ..still_neighbour(&m, 0.0, Some(0))
+        }];
+        fly_near(&mut f, &mut m, &n, 0.5);
+        m.guard_pace()
+    };
+    // By its velocity alone it stays 5 m off: full pace.
+    assert!((look(1, 0.0) - 1.0).abs() < 1e-9, "pace {}", look(1, 0.0));
+    assert!(look(1, 2.0) < 0.9, "kept its pace: {}", look(1, 2.0));
+    // Of lower rank (system 5 against this vehicle's 3), it gives way itself.
+    assert!((look(5, 2.0) - 1.0).abs() < 1e-9, "pace {}", look(5, 2.0));
 }

@@ -21,8 +21,20 @@ use crate::vehicle::{Neighbour, SharedTrajectory, SystemId, VehicleMachine};
 struct Track {
     at: GeoPoint,
     vel_enu: Vector3<f64>,
+    /// Acceleration from the velocities of its last two reports (zero when unknown).
+    acc_enu: Vector3<f64>,
+    /// The report's own `time_boot_ms` (the sender's clock, which the acceleration is over).
+    boot_ms: u32,
     wall: Duration,
 }
+
+/// Two reports this far apart (the sender's s) or closer give an acceleration: nearer ones
+/// are duplicates (one report over two links), farther ones are too old to say what it does
+/// now.
+const ACC_DT_MIN_S: f64 = 0.02;
+const ACC_DT_MAX_S: f64 = 1.0;
+/// An estimate above this is noise or a collision, not a manoeuvre (m/s²).
+const ACC_MAX_MPS2: f64 = 5.0;
 
 /// What the mission says of a vehicle: its guard priority and its plan.
 #[derive(Debug, Clone)]
@@ -90,11 +102,28 @@ impl Neighbours {
             return;
         }
         let ned = Vector3::new(f64::from(g.vx), f64::from(g.vy), f64::from(g.vz)) / 100.0;
+        let vel_enu = frames::ned_to_enu(&ned);
+        let acc_enu = match self.tracks.get(&id) {
+            Some(prev) => {
+                let dt = f64::from(g.time_boot_ms.wrapping_sub(prev.boot_ms) as i32) / 1000.0;
+                if dt < ACC_DT_MIN_S && dt > -ACC_DT_MIN_S {
+                    prev.acc_enu
+                } else if (ACC_DT_MIN_S..=ACC_DT_MAX_S).contains(&dt) {
+                    let a = (vel_enu - prev.vel_enu) / dt;
+                    a.cap_magnitude(ACC_MAX_MPS2)
+                } else {
+                    Vector3::zeros()
+                }
+            }
+            None => Vector3::zeros(),
+        };
         self.tracks.insert(
             id,
             Track {
                 at,
-                vel_enu: frames::ned_to_enu(&ned),
+                vel_enu,
+                acc_enu,
+                boot_ms: g.time_boot_ms,
                 wall,
             },
         );
@@ -139,6 +168,7 @@ impl Neighbours {
                 sysid: *id,
                 pos,
                 vel: t.vel_enu,
+                acc: t.acc_enu,
                 age_s: wall.saturating_sub(t.wall).as_secs_f64() * rate,
                 priority: known.map(|k| k.priority),
                 plan: known.map(|k| k.plan.clone()),
@@ -168,5 +198,45 @@ mod tests {
         // A companion's vehicle (not flown here) is always guarded.
         n.note_clock(SystemId(3), Some(30.0));
         assert!(!n.on_shared_clock(30.0, SystemId(3)));
+    }
+
+    fn report(boot_ms: u32, vx_cm: i16) -> mav::MavMessage {
+        mav::MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: boot_ms,
+            lat: 473_977_420,
+            lon: 85_455_940,
+            alt: 500_000,
+            vx: vx_cm,
+            ..Default::default()
+        })
+    }
+
+    fn acc(n: &Neighbours) -> Vector3<f64> {
+        n.tracks[&SystemId(2)].acc_enu
+    }
+
+    #[test]
+    fn a_track_knows_its_acceleration_from_its_last_two_reports() {
+        let mut n = Neighbours::default();
+        let id = SystemId(2);
+        n.observe(Duration::ZERO, id, &report(10_000, 0));
+        assert_eq!(acc(&n), Vector3::zeros());
+        // North (NED x) 0 → 0.4 m/s in 0.2 s: 2 m/s² north, which is ENU y.
+        n.observe(Duration::from_millis(200), id, &report(10_200, 40));
+        assert!(
+            (acc(&n) - Vector3::new(0.0, 2.0, 0.0)).norm() < 1e-9,
+            "{}",
+            acc(&n)
+        );
+        // The same report again (a second link): the estimate is kept.
+        n.observe(Duration::from_millis(210), id, &report(10_200, 40));
+        assert!((acc(&n).y - 2.0).abs() < 1e-9);
+        // Out of order, older: a duplicate-sized step back is kept too; a report after a gap
+        // of two seconds says nothing of the acceleration now.
+        n.observe(Duration::from_millis(2300), id, &report(12_300, 40));
+        assert_eq!(acc(&n), Vector3::zeros());
+        // A jump of 20 m/s in 0.1 s is capped.
+        n.observe(Duration::from_millis(2400), id, &report(12_400, 2040));
+        assert!((acc(&n).norm() - ACC_MAX_MPS2).abs() < 1e-9);
     }
 }

@@ -60,6 +60,9 @@ const RESUME_SLEW: f64 = 0.25;
 const STALE_SPEED_MPS: f64 = 5.0;
 /// Cap on the stale margin (m): beyond it the neighbour is anywhere nearby anyway.
 const STALE_MARGIN_MAX_M: f64 = 20.0;
+/// How long a neighbour's present acceleration is predicted to last (s): a transit's or a
+/// blend's speeding up takes a second or two.
+const ACC_LASTS_S: f64 = 1.5;
 
 /// The guard's settings (mission `[safety]` and the daemon's flags).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -104,6 +107,8 @@ pub struct Neighbour {
     pub pos: Vector3<f64>,
     /// Reported velocity, ENU (m/s).
     pub vel: Vector3<f64>,
+    /// Its acceleration as estimated from its reports, ENU (m/s²; zero when unknown).
+    pub acc: Vector3<f64>,
     /// Age of the report (vehicle s of the observing vehicle).
     pub age_s: f64,
     /// Its priority (as [`GuardConfig::priority`]), `None` for a system that is not of the
@@ -159,12 +164,14 @@ impl Guard {
     }
 }
 
-/// One neighbour's predicted position τ seconds ahead: by its reported state, and along its
-/// plan when it is on it (plan time `t_plan`).
+/// One neighbour's predicted position τ seconds ahead: by its reported state (with its
+/// acceleration too, when `speeding_up` counts), and along its plan when it is on it (plan
+/// time `t_plan`).
 struct Prediction<'a> {
     n: &'a Neighbour,
     plan_t: Option<f64>,
     clearance: f64,
+    speeding_up: bool,
 }
 
 impl Prediction<'_> {
@@ -174,8 +181,16 @@ impl Prediction<'_> {
         for i in 0..=steps {
             let tau = i as f64 * STEP_S;
             let me = own(tau);
-            let cv = self.n.pos + self.n.vel * (self.n.age_s + tau);
+            let t = self.n.age_s + tau;
+            let cv = self.n.pos + self.n.vel * t;
+            // A neighbour speeding up (a transit starting, a rejoin) is farther along than
+            // its velocity says; its acceleration is taken to last ACC_LASTS_S.
             let mut d = (me - cv).norm();
+            if self.speeding_up {
+                let ta = t.min(ACC_LASTS_S);
+                let ca = cv + self.n.acc * (ta * (0.5 * ta + (t - ta)));
+                d = d.min((me - ca).norm());
+            }
             if let (Some(t), Some(p)) = (self.plan_t, &self.n.plan) {
                 d = d.min((me - p.sample(t + self.n.age_s + tau).pos).norm());
             }
@@ -343,10 +358,21 @@ impl VehicleMachine {
                 let t = traj::nearest_time(p.as_ref(), &n.pos, t0, 30.0, 0.0);
                 ((p.sample(t).pos - n.pos).norm() <= ON_PLAN_M).then_some(t)
             });
+            // Who gives way by rank: the lower priority, or any vehicle to a system not of the
+            // mission (equal priorities: the higher system id).
+            let outranked = match n.priority {
+                None => true,
+                Some(p) => (p, Reverse(n.sysid)) > (g.priority, Reverse(me)),
+            };
+            // A neighbour's acceleration counts only towards one that outranks this vehicle:
+            // carried on for 1.5 s, the accelerations of transits starting together made three
+            // vehicles give way to each other and hold in Transit for good. Among ranks one
+            // always goes first.
             let pred = Prediction {
                 n,
                 plan_t,
                 clearance,
+                speeding_up: outranked,
             };
             let to_n = (n.pos - here)
                 .try_normalize(1e-6)
@@ -368,6 +394,7 @@ impl VehicleMachine {
                 sysid: n.sysid,
                 pos: n.pos,
                 vel: Vector3::zeros(),
+                acc: Vector3::zeros(),
                 age_s: n.age_s,
                 priority: n.priority,
                 plan: None,
@@ -376,17 +403,10 @@ impl VehicleMachine {
                 n: &standing,
                 plan_t: None,
                 clearance,
+                speeding_up: false,
             };
             let blocked = me_closing && at_rest.min_distance_to(at(1.0), g.horizon_s).0 < clearance;
-            let gives_way = blocked
-                || match n.priority {
-                    None => true,
-                    // Equal priorities: the higher system id gives way.
-                    Some(p) => {
-                        (p, Reverse(n.sysid)) > (g.priority, Reverse(me))
-                            || (me_closing && !n_closing)
-                    }
-                };
+            let gives_way = blocked || outranked || (me_closing && !n_closing);
             let (d1, tau1) = pred.min_distance_to(at(1.0), g.horizon_s);
             tracing::debug!(
                 vehicle = me.0,
