@@ -395,24 +395,34 @@ fn a_vehicle_gives_way_to_a_standing_neighbour_of_lower_priority_in_its_path() {
     );
 }
 
-/// At 4.5 m/s (the tower after a rejoin) the guard still stops a vehicle short of a standing
-/// neighbour it sees 3 s ahead: its pace takes 2 s to come down, 4.5 m of the 14.
-#[test]
-fn a_fast_vehicle_stops_short_of_a_standing_neighbour_in_its_path() {
+/// A vehicle patrolling a 20 m circle at 4.5 m/s (the tower's pace after a rejoin).
+fn fast_patrol() -> (Circle, Fake, VehicleMachine) {
     let fast = Circle {
         omega: 0.225,
         ..circle(20.0)
     };
     let mut cfg = guard_config();
     cfg.cruise_speed = 4.5;
-    let (mut f, mut m) = patrolling_with(cfg, shared(fast));
-    // 14 m ahead on the circle: 3 s at full pace.
-    let a = fast.omega * m.plan_time() + 0.7;
-    let n = [Neighbour {
+    let (f, m) = patrolling_with(cfg, shared(fast));
+    (fast, f, m)
+}
+
+/// System 5, standing on the circle `c` at angle `a` (rad).
+fn standing_on(c: &Circle, m: &VehicleMachine, a: f64) -> Neighbour {
+    Neighbour {
         sysid: SystemId(5),
-        pos: Vector3::new(fast.radius * a.cos(), fast.radius * a.sin(), fast.z),
-        ..still_neighbour(&m, 0.0, Some(0))
-    }];
+        pos: Vector3::new(c.radius * a.cos(), c.radius * a.sin(), c.z),
+        ..still_neighbour(m, 0.0, Some(0))
+    }
+}
+
+/// At 4.5 m/s (the tower after a rejoin) the guard still stops a vehicle short of a standing
+/// neighbour it sees 3 s ahead: its pace takes 2 s to come down, 4.5 m of the 14.
+#[test]
+fn a_fast_vehicle_stops_short_of_a_standing_neighbour_in_its_path() {
+    let (fast, mut f, mut m) = fast_patrol();
+    // 14 m ahead on the circle: 3 s at full pace.
+    let n = [standing_on(&fast, &m, fast.omega * m.plan_time() + 0.7)];
     let closest = fly_near(&mut f, &mut m, &n, 20.0);
     assert!(
         closest >= 3.0,
@@ -502,25 +512,14 @@ fn a_rejoin_blend_stops_with_the_guard() {
 /// predicts the blend itself.
 #[test]
 fn a_rejoin_blend_from_rest_stops_short_of_a_neighbour_on_the_plan_ahead() {
-    let fast = Circle {
-        omega: 0.225,
-        ..circle(20.0)
-    };
-    let mut cfg = guard_config();
-    cfg.cruise_speed = 4.5;
-    let (mut f, mut m) = patrolling_with(cfg, shared(fast));
+    let (fast, mut f, mut m) = fast_patrol();
     m.command(f.wall, VehicleCommand::Pause).expect("pause");
     f.run(&mut m, 4.0);
     // 20 m ahead along the plan of where the vehicle stopped (1 rad on the circle): the
     // blend gets there at about 1.7 times the plan's pace (before: 1.43 m; with neighbours
     // 12 to 26 m ahead, 0.80 to 1.90 m).
     let here = f.pos_enu();
-    let a = here.y.atan2(here.x) + 1.0;
-    let n = [Neighbour {
-        sysid: SystemId(5),
-        pos: Vector3::new(fast.radius * a.cos(), fast.radius * a.sin(), fast.z),
-        ..still_neighbour(&m, 0.0, Some(0))
-    }];
+    let n = [standing_on(&fast, &m, here.y.atan2(here.x) + 1.0)];
     m.observe_neighbours(&n);
     m.command(f.wall, VehicleCommand::Continue)
         .expect("continue");
@@ -556,8 +555,11 @@ fn a_neighbour_of_higher_rank_speeding_up_towards_the_path_is_given_way_to() {
         m.guard_pace()
     };
     // By its velocity alone it stays 5 m off: full pace.
-    assert!((look(1, 0.0) - 1.0).abs() < 1e-9, "pace {}", look(1, 0.0));
-    assert!(look(1, 2.0) < 0.9, "kept its pace: {}", look(1, 2.0));
+    let pace = look(1, 0.0);
+    assert!((pace - 1.0).abs() < 1e-9, "pace {pace}");
+    let pace = look(1, 2.0);
+    assert!(pace < 0.9, "kept its pace: {pace}");
     // Of lower rank (system 5 against this vehicle's 3), it gives way itself.
-    assert!((look(5, 2.0) - 1.0).abs() < 1e-9, "pace {}", look(5, 2.0));
+    let pace = look(5, 2.0);
+    assert!((pace - 1.0).abs() < 1e-9, "pace {pace}");
 }

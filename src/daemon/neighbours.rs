@@ -106,7 +106,7 @@ impl Neighbours {
         let acc_enu = match self.tracks.get(&id) {
             Some(prev) => {
                 let dt = f64::from(g.time_boot_ms.wrapping_sub(prev.boot_ms) as i32) / 1000.0;
-                if dt < ACC_DT_MIN_S && dt > -ACC_DT_MIN_S {
+                if dt.abs() < ACC_DT_MIN_S {
                     prev.acc_enu
                 } else if (ACC_DT_MIN_S..=ACC_DT_MAX_S).contains(&dt) {
                     let a = (vel_enu - prev.vel_enu) / dt;
@@ -231,8 +231,7 @@ mod tests {
         // The same report again (a second link): the estimate is kept.
         n.observe(Duration::from_millis(210), id, &report(10_200, 40));
         assert!((acc(&n).y - 2.0).abs() < 1e-9);
-        // Out of order, older: a duplicate-sized step back is kept too; a report after a gap
-        // of two seconds says nothing of the acceleration now.
+        // A report after a gap of two seconds says nothing of the acceleration now.
         n.observe(Duration::from_millis(2300), id, &report(12_300, 40));
         assert_eq!(acc(&n), Vector3::zeros());
         // A jump of 20 m/s in 0.1 s is capped.

@@ -183,9 +183,9 @@ impl Prediction<'_> {
             let me = own(tau);
             let t = self.n.age_s + tau;
             let cv = self.n.pos + self.n.vel * t;
+            let mut d = (me - cv).norm();
             // A neighbour speeding up (a transit starting, a rejoin) is farther along than
             // its velocity says; its acceleration is taken to last ACC_LASTS_S.
-            let mut d = (me - cv).norm();
             if self.speeding_up {
                 let ta = t.min(ACC_LASTS_S);
                 let ca = cv + self.n.acc * (ta * (0.5 * ta + (t - ta)));
@@ -285,19 +285,16 @@ impl VehicleMachine {
         use super::machine::Phase;
         use super::setpoint::Motion;
         match (&self.phase, &self.motion) {
-            (Phase::Patrol, Motion::Follow { blend }) => Some(OwnPath::Plan {
+            (Phase::Patrol, motion) => Some(OwnPath::Plan {
                 plan: self.plan.clone(),
                 t0: self.plan_t,
                 pace: self.time_scale,
-                blend: blend
-                    .as_ref()
-                    .map(|b| (b.clone(), (now - b.start_v).max(0.0))),
-            }),
-            (Phase::Patrol, _) => Some(OwnPath::Plan {
-                plan: self.plan.clone(),
-                t0: self.plan_t,
-                pace: self.time_scale,
-                blend: None,
+                blend: match motion {
+                    Motion::Follow { blend: Some(b) } => {
+                        Some((b.clone(), (now - b.start_v).max(0.0)))
+                    }
+                    _ => None,
+                },
             }),
             (Phase::Transit { to_start }, Motion::Transit { tr, start_v })
                 if *to_start != Some(true) =>
