@@ -64,6 +64,8 @@ pub struct AutopilotConfig {
     /// PX4 offboard proof-of-life rules (refuse OFFBOARD without a stream, offboard-loss
     /// failsafe).
     pub strict_px4_offboard: bool,
+    /// Amplitude of the altitude estimate's wander while disarmed on the ground (m).
+    pub home_wander_m: f64,
 }
 
 /// Outcome class of a refused command (maps onto MAV_RESULT).
@@ -225,6 +227,11 @@ pub struct Autopilot {
     frame: LocalFrame,
     /// Home, NED from the origin.
     home_ned: Vector3<f64>,
+    /// Amplitude and phase of the altitude estimate's wander while disarmed, about the boot
+    /// origin's altitude (`flight.rs`, `wander_altitude`).
+    home_wander_m: f64,
+    wander_phase: f64,
+    boot_alt_m: f64,
     mode: Mode,
     armed: bool,
     /// Motors are flying the vehicle (as opposed to idling on the ground).
@@ -266,6 +273,17 @@ impl Autopilot {
             ControlLimits::default(),
         );
         let tuning = Tuning::from_params(cfg.flavor, &params);
+        let wander_m = if cfg.home_wander_m.is_finite() {
+            cfg.home_wander_m.abs()
+        } else {
+            0.0
+        };
+        let wander_phase = f64::from(cfg.sysid) * 1.3 + (cfg.seed % 97) as f64 * 0.1;
+        // Home is first set where the estimate is at boot.
+        let first_home = GeoPoint {
+            alt_m: cfg.home.alt_m + wander_m * flight::wander(0.0, wander_phase),
+            ..cfg.home
+        };
         let mut ap = Autopilot {
             flavor: cfg.flavor,
             strict_offboard: cfg.strict_px4_offboard,
@@ -273,8 +291,11 @@ impl Autopilot {
             ctrl,
             params,
             tuning,
-            frame: LocalFrame::new(cfg.home),
+            frame: LocalFrame::new(first_home),
             home_ned: Vector3::zeros(),
+            home_wander_m: wander_m,
+            wander_phase,
+            boot_alt_m: cfg.home.alt_m,
             mode: modes::boot_mode(cfg.flavor),
             armed: false,
             flying: false,

@@ -47,7 +47,7 @@ use crate::protocol::{Dest, LinkId, Outgoing, SimVehicle};
 
 pub use recorder::{Recorder, TRUTH_HEADER};
 pub use router::Router;
-use schedule::{Action, Schedule};
+use schedule::{Action, RebootSpec, Schedule};
 
 /// Inbound frames queued for the fleet before links start dropping them.
 const INBOUND_QUEUE: usize = 8192;
@@ -168,6 +168,9 @@ pub struct FleetConfig {
     pub duration_s: Option<f64>,
     /// Link cuts and reboots at given simulated times (`--cut`, `--reboot`).
     pub schedule: Schedule,
+    /// Vehicles powered on late (`--power-on SYSID@SECONDS`): silent until then, then booting
+    /// from `time_boot_ms` 0, as a vehicle switched on after the others.
+    pub power_on: Vec<RebootSpec>,
 }
 
 impl Default for FleetConfig {
@@ -178,6 +181,7 @@ impl Default for FleetConfig {
             record: None,
             duration_s: None,
             schedule: Schedule::default(),
+            power_on: Vec::new(),
         }
     }
 }
@@ -319,6 +323,15 @@ impl<V: Vehicle> FleetBuilder<V> {
                 _ => {}
             }
         }
+        let mut boot_us = vec![0; self.vehicles.len()];
+        for p in &cfg.power_on {
+            let i = self
+                .vehicles
+                .iter()
+                .position(|v| v.sysid() == p.sysid)
+                .ok_or(FleetError::NoSuchSysid(p.sysid))?;
+            boot_us[i] = (p.at_s * 1e6).round() as u64;
+        }
         for l in &self.links {
             l.set_paced(cfg.clock == ClockMode::AsFastAsPossible);
         }
@@ -327,7 +340,7 @@ impl<V: Vehicle> FleetBuilder<V> {
         let (control_tx, control_rx) = mpsc::channel(64);
         Ok(Fleet {
             vehicles: self.vehicles,
-            boot_us: vec![0; n],
+            boot_us,
             boots: vec![0; n],
             schedule: cfg.schedule,
             router: self.router,
@@ -370,7 +383,8 @@ pub struct FleetSummary {
 pub struct Fleet<V: Vehicle> {
     vehicles: Vec<V>,
     /// Fleet time at which each vehicle last booted: a vehicle runs on its own clock,
-    /// `now_us - boot_us[i]`, which a reboot restarts at 0.
+    /// `now_us - boot_us[i]`, which a reboot restarts at 0. Before its first boot
+    /// (`--power-on`) a vehicle is off: no physics, no telemetry, deaf.
     boot_us: Vec<u64>,
     /// Reboots of each vehicle so far (the control port's `status`).
     boots: Vec<u32>,
@@ -420,12 +434,16 @@ impl<V: Vehicle> Fleet<V> {
         let dt = self.dt_us as f64 * 1e-6;
         let t0 = self.now_us;
         for (v, boot) in self.vehicles.iter_mut().zip(&self.boot_us) {
-            v.step(t0 - boot, dt);
+            if let Some(local) = t0.checked_sub(*boot) {
+                v.step(local, dt);
+            }
         }
         self.now_us += self.dt_us;
         self.ticks += 1;
         for i in 0..self.vehicles.len() {
-            let local = self.now_us - self.boot_us[i];
+            let Some(local) = self.local_us(i) else {
+                continue;
+            };
             self.vehicles[i].poll(local, &mut self.out);
             self.route_out(i);
         }
@@ -452,7 +470,7 @@ impl<V: Vehicle> Fleet<V> {
                     .iter()
                     .position(|v| v.sysid() == sysid)
                     .ok_or_else(|| format!("no vehicle with system id {sysid}"))?;
-                let local = self.now_us - self.boot_us[i];
+                let local = self.local_us(i).unwrap_or(0);
                 info!(
                     t_us = self.now_us,
                     sysid,
@@ -467,6 +485,11 @@ impl<V: Vehicle> Fleet<V> {
         Ok(())
     }
 
+    /// Vehicle `i`'s own clock now; `None` while it is not powered on yet.
+    fn local_us(&self, i: usize) -> Option<u64> {
+        self.now_us.checked_sub(self.boot_us[i])
+    }
+
     /// Handle one received message at the current simulated time.
     pub fn handle_inbound(&mut self, inb: Inbound) {
         let targets = self.router.inbound_targets(inb.link, &inb.msg);
@@ -474,8 +497,10 @@ impl<V: Vehicle> Fleet<V> {
             self.unrouted += 1;
         }
         for i in targets {
+            let Some(local) = self.local_us(i) else {
+                continue;
+            };
             self.handled += 1;
-            let local = self.now_us - self.boot_us[i];
             self.vehicles[i].handle(local, inb.link, inb.sender, &inb.msg, &mut self.out);
             self.route_out(i);
         }

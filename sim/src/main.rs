@@ -150,6 +150,15 @@ struct Cli {
     /// comes back disarmed on the ground at home, `time_boot_ms` from 0, boot sequence again.
     #[arg(long = "reboot", value_name = "SYSID@SECONDS")]
     reboots: Vec<RebootSpec>,
+    /// Power a vehicle on only at this simulated time (repeatable): SYSID@SECONDS. Until then
+    /// it is silent (no heartbeat); then it boots, `time_boot_ms` from 0.
+    #[arg(long = "power-on", value_name = "SYSID@SECONDS")]
+    power_ons: Vec<RebootSpec>,
+    /// How far the altitude estimate wanders while a vehicle sits disarmed, metres (home
+    /// follows in steps, arming sets it again). Default: 0.5 for PX4 (as SIH's), 0 for
+    /// ArduPilot.
+    #[arg(long, value_name = "METRES")]
+    home_wander: Option<f64>,
     /// Steady wind N,E,D in m/s.
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     wind: Option<[f64; 3]>,
@@ -360,6 +369,7 @@ async fn run(cli: Cli) -> Result<()> {
         }),
         duration_s: cli.duration,
         schedule: Schedule::new(&cli.cuts, &cli.reboots),
+        power_on: cli.power_ons.clone(),
     })?;
     if let Some(c) = &cli.control {
         out.push_str(&serve_control(c, &fleet).await?);
@@ -411,6 +421,11 @@ fn build_vehicles(cli: &Cli) -> Result<Vec<SimVehicle>> {
             bail!("{name} must be a standard deviation >= 0, got {v}");
         }
     }
+    if let Some(w) = cli.home_wander {
+        if !(w.is_finite() && w >= 0.0) {
+            bail!("--home-wander must be metres >= 0, got {w}");
+        }
+    }
     let w = cli.wind.unwrap_or([0.0; 3]);
     let env = Environment {
         wind: Vector3::new(w[0], w[1], w[2]),
@@ -445,6 +460,9 @@ fn build_vehicles(cli: &Cli) -> Result<Vec<SimVehicle>> {
             cfg.strict_px4_offboard = !cli.lenient_offboard;
             cfg.boot = boot;
             cfg.unix_time_at_boot_us = utc_at_boot_us;
+            if let Some(w) = cli.home_wander {
+                cfg.home_wander_m = w;
+            }
             SimVehicle::new(cfg)
         })
         .collect();

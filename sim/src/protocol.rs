@@ -46,6 +46,10 @@ pub use telemetry::Telem;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct LinkId(pub u16);
 
+/// PX4 v1.15.4 SIH, disarmed for a minute: the altitude estimate spanned 31.85-32.83 m and
+/// 31.59-32.43 m in two runs (std 0.27 and 0.17 m); ±0.5 m spans 1 m (docs/autopilots.md 4a).
+pub const DEFAULT_PX4_HOME_WANDER_M: f64 = 0.5;
+
 /// How to build one vehicle.
 #[derive(Debug, Clone)]
 pub struct VehicleConfig {
@@ -69,6 +73,9 @@ pub struct VehicleConfig {
     pub mission_request_int: bool,
     /// Unix time at boot, µs (SYSTEM_TIME.time_unix_usec = this + now_us).
     pub unix_time_at_boot_us: u64,
+    /// How far the altitude estimate wanders while the vehicle sits disarmed (m; 0: it stays).
+    /// PX4 on SIH: it drifts, home follows in steps, and arming sets home again.
+    pub home_wander_m: f64,
 }
 
 impl VehicleConfig {
@@ -94,6 +101,10 @@ impl VehicleConfig {
             mission_request_int: true,
             // 2026-01-01T00:00:00Z: deterministic unless the I/O layer sets the wall clock.
             unix_time_at_boot_us: 1_767_225_600_000_000,
+            home_wander_m: match flavor {
+                Flavor::ArduPilot => 0.0,
+                Flavor::Px4 => DEFAULT_PX4_HOME_WANDER_M,
+            },
         }
     }
 }
@@ -163,6 +174,7 @@ impl SimVehicle {
             },
             boot: cfg.boot,
             strict_px4_offboard: cfg.strict_px4_offboard,
+            home_wander_m: cfg.home_wander_m,
         });
         SimVehicle {
             cfg: cfg.clone(),

@@ -124,6 +124,63 @@ def test_mavsdk_takeoff_offboard_position_velocity_land(sim_factory):
     asyncio.run(mavsdk_flight(api))
 
 
+async def mavsdk_takeoff_and_hold(api_port, alt, hold_s):
+    """The script that passed on real PX4 v1.15.4 SIH (issue 20): set_takeoff_altitude, arm,
+    takeoff, wait for the altitude; then the relative altitudes over `hold_s` seconds."""
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(cfg) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{api_port}")
+        system = await m.first_autopilot(timeout_s=GUARD_S)
+        assert system is not None, "no autopilot"
+        tel = TelemetryAsync(system)
+        action = ActionAsync(system)
+        await first(
+            tel.subscribe_health(),
+            lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable,
+            "health",
+        )
+        await action.set_takeoff_altitude(alt)
+        await action.arm()
+        await first(tel.subscribe_armed(), lambda a: a, "armed")
+        await action.takeoff()
+        reached = await first(
+            tel.subscribe_position(), lambda p: p.relative_altitude_m >= alt - 0.2, f"{alt - 0.2} m"
+        )
+        held = []
+        loop = asyncio.get_running_loop()
+
+        async def sample():
+            async for p in tel.subscribe_position():
+                held.append(p.relative_altitude_m)
+
+        task = loop.create_task(sample())
+        await asyncio.sleep(hold_s)
+        task.cancel()
+        mode = await first(tel.subscribe_flight_mode(), lambda f: True, "flight mode")
+        return reached.relative_altitude_m, held, mode.name
+
+
+def test_mavsdk_takeoff_to_5_m_reaches_and_holds_it_as_px4_does(sim_factory):
+    api = free_port(socket.SOCK_DGRAM)
+    sim_factory(
+        "--flavor",
+        "px4",
+        "--no-default-links",
+        "--link-vehicle",
+        f"1=udpout:127.0.0.1:{api}",
+        "--speedup",
+        5,
+    )
+    # 10 wall s at 5x: 50 simulated s in AUTO.LOITER after the take-off.
+    reached, held, mode = asyncio.run(mavsdk_takeoff_and_hold(api, 5.0, 10.0))
+    assert reached >= 4.8
+    assert len(held) > 20, held
+    # PX4 loiters at the take-off target (real SIH: 4.8-5.2 m), not where its mode switched
+    # (~4.2 m, 0.8 m short: NAV_MC_ALT_RAD).
+    assert min(held) >= 4.8 and max(held) <= 5.2, (min(held), max(held))
+    assert mode == "HOLD"  # AUTO.LOITER, in MAVSDK's names
+
+
 def test_pymavlink_offboard_without_a_setpoint_stream_is_denied(sim_factory):
     port = free_port(socket.SOCK_DGRAM)
     sim_factory(

@@ -266,17 +266,24 @@ impl Autopilot {
     pub(super) fn after_step(&mut self, dt: f64) {
         let on_ground = self.on_ground();
         let p = self.pos();
+        if !self.armed && on_ground {
+            self.wander_altitude();
+        }
 
         // Takeoff completion. PX4 (navigator mission_block.cpp, is_mission_item_reached):
         // reached within NAV_MC_ALT_RAD below the target; the commander then switches to
-        // AUTO.LOITER, whose loiter point is the current position (loiter.cpp,
-        // set_loiter_position): the vehicle holds short of the target, 4.2-4.3 m of a 5 m
-        // take-off on real SITL.
+        // AUTO.LOITER. Its loiter point is the take-off's position setpoint, not where the
+        // switch happened (takeoff.cpp on_active: setLoiterItemFromCurrentPositionSetpoint;
+        // loiter.cpp set_loiter_position keeps a loiter it is already on): the vehicle climbs
+        // on to the target and holds there, 4.8-5.2 m of a 5 m take-off on real SITL.
         if let Some(t) = self.takeoff {
             if self.flying && p.z <= t.z + self.tuning.takeoff_alt_rad {
                 self.takeoff = None;
                 if self.flavor == Flavor::Px4 && self.mode.behavior == Behavior::Takeoff {
+                    let yaw = self.yaw_hold;
                     self.enter_behavior(Behavior::Hold);
+                    self.hold_pos = t;
+                    self.yaw_hold = yaw;
                 }
             }
         }
@@ -336,6 +343,44 @@ impl Autopilot {
         };
         self.battery.used_mah += self.battery.current_a * dt / 3.6;
     }
+}
+
+/// How far PX4's altitude estimate may drift from home before the commander sets home
+/// again while disarmed: 2·epv, epv ≈ 0.28 m on SIH (measured: home steps of 0.07-0.56 m
+/// every 15-30 s).
+const HOME_RESET_DRIFT_M: f64 = 0.56;
+
+impl Autopilot {
+    /// While disarmed on the ground the altitude estimate wanders (PX4 v1.15.4 SIH, measured:
+    /// over 1 m in a minute, ~0.07 m/s rms) and home stays put until the estimate is more than
+    /// 2·epv from it, then jumps to it; arming freezes the estimate and sets home where the
+    /// vehicle is (`arm`). The estimate is modelled as the frame's origin altitude: every
+    /// AMSL figure (GLOBAL_POSITION_INT.alt, a NAV_TAKEOFF or GLOBAL_INT target in AMSL)
+    /// moves with it, while home keeps its AMSL altitude, so relative_alt on the ground shows
+    /// the drift since home was last set, and a take-off aimed from a home heard before
+    /// arming misses by it. Two slow sines, phased per vehicle: bounded, smooth, repeatable.
+    fn wander_altitude(&mut self) {
+        if self.home_wander_m <= 0.0 {
+            return;
+        }
+        let t = self.now_us as f64 * 1e-6;
+        let alt = self.boot_alt_m + self.home_wander_m * wander(t, self.wander_phase);
+        let moved = alt - self.frame.origin().alt_m;
+        self.frame = self.frame.with_alt(alt);
+        // Home keeps its altitude AMSL in the moved frame, until the drift resets it.
+        self.home_ned.z += moved;
+        if (self.home_ned.z - self.pos().z).abs() > HOME_RESET_DRIFT_M {
+            self.home_ned.z = self.pos().z;
+            self.events.push(Event::HomeChanged);
+        }
+    }
+}
+
+/// The estimate's drift at `t` s in units of its amplitude: two slow sines (40 and 13 s),
+/// ~0.15 amplitudes/s rms, like SIH's baro-driven drift.
+pub(super) fn wander(t: f64, phase: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    0.6 * (tau * t / 40.0 + phase).sin() + 0.4 * (tau * t / 13.0 + 1.7 * phase).sin()
 }
 
 /// A PX4 offboard target that asks to leave the ground.

@@ -50,6 +50,19 @@ impl LocalFrame {
         self.origin
     }
 
+    /// The same frame with its origin at another altitude: a drifting altitude estimate moves
+    /// every AMSL figure, never latitude or longitude (the scales stay those of the first
+    /// origin; a metre of altitude changes them by 2e-7).
+    pub fn with_alt(&self, alt_m: f64) -> LocalFrame {
+        LocalFrame {
+            origin: GeoPoint {
+                alt_m,
+                ..self.origin
+            },
+            ..*self
+        }
+    }
+
     /// NED metres from the origin -> geodetic point.
     pub fn to_geo(&self, ned: &Vector3<f64>) -> GeoPoint {
         GeoPoint {

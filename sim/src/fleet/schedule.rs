@@ -21,7 +21,7 @@ pub enum ScheduleError {
         "bad --cut {0:?} (expected LINK@START+SECONDS, LINK a link number or `all`, e.g. 1@30+10)"
     )]
     BadCut(String),
-    #[error("bad --reboot {0:?} (expected SYSID@SECONDS, e.g. 1@40)")]
+    #[error("bad vehicle time {0:?} (expected SYSID@SECONDS, e.g. 1@40)")]
     BadReboot(String),
 }
 
@@ -33,7 +33,7 @@ pub struct CutSpec {
     pub for_s: f64,
 }
 
-/// `--reboot SYSID@SECONDS`.
+/// `--reboot SYSID@SECONDS` (and `--power-on`, the same form).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RebootSpec {
     pub sysid: u8,
