@@ -149,10 +149,38 @@ fn an_arm_refused_for_good_gives_up_with_the_autopilots_reason() {
     }
 }
 
+/// PX4 sets home again at arming, and on SIH its altitude estimate wanders while disarmed: a
+/// take-off target from the HOME_POSITION heard before arming (500.0 m) would climb 0.6 m
+/// short of takeoff_alt. The target is the vehicle's own altitude (500.6 m) + takeoff_alt.
+#[test]
+fn px4_takeoff_is_aimed_from_the_vehicles_altitude_not_a_stale_home() {
+    let mut f = on_ground(Flavour::Px4);
+    f.home_amsl = Some(500.0);
+    f.ground_amsl = 500.6;
+    let mut m = takeoff_machine();
+    f.run(&mut m, 3.0);
+    // The home PX4 sets at arming is not heard before the take-off goes out.
+    f.next_home = f64::INFINITY;
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    f.run(&mut m, 3.0);
+    let takeoffs = commands(&f, mav::MavCmd::MAV_CMD_NAV_TAKEOFF);
+    let first = takeoffs.first().expect("a takeoff was sent");
+    let MavMessage::COMMAND_LONG(c) = &first.msg else {
+        panic!("not a COMMAND_LONG");
+    };
+    assert!(
+        (f64::from(c.param7) - 505.6).abs() < 0.01,
+        "param7 {}",
+        c.param7
+    );
+}
+
 #[test]
 fn px4_takeoff_that_stops_short_completes_by_the_autopilots_word() {
     let mut f = on_ground(Flavour::Px4);
-    f.takeoff_stop = 4.25; // PX4 v1.15 SIH stops 0.7-0.8 m short of 5 m and holds
+    // PX4 ends its take-off within NAV_MC_ALT_RAD of its own target, which can lie below
+    // takeoff_alt (a target from a stale home): the daemon goes on by the mode change.
+    f.takeoff_stop = 4.25;
     let mut m = takeoff_machine();
     f.run(&mut m, 2.0);
     m.command(f.wall, VehicleCommand::Start).expect("start");

@@ -4,7 +4,7 @@
 use super::gps_time;
 use super::machine::{Ending, Join, Launch, Phase};
 use super::setpoint::Motion;
-use super::telemetry::end_mode;
+use super::telemetry::{end_mode, POSITION_FRESH_S};
 use super::{
     CommandError, EndAction, Flavour, MavMessage, ModeTarget, Severity, State, SystemId,
     VehicleCommand, VehicleMachine, AUTOPILOT_COMPONENT,
@@ -144,7 +144,18 @@ impl VehicleMachine {
         }
     }
 
-    fn start(&mut self, v: Option<f64>) -> Result<(), CommandError> {
+    /// Why a start at wall time `wall` would be refused, without starting anything: a start
+    /// for the whole fleet asks every vehicle first, and is carried out only if none refuses.
+    pub fn start_refusal(&self, wall: Duration) -> Option<CommandError> {
+        if self.clock.interleaved(wall) {
+            return Some(CommandError::TwoAutopilots(self.cfg.sysid.0));
+        }
+        self.start_join(self.clock.peek(wall)).err()
+    }
+
+    /// How a start at vehicle time `v` joins the plan, or why it is refused; `Ok(None)`: the
+    /// vehicle is ours already. No side effects.
+    fn start_join(&self, v: Option<f64>) -> Result<Option<(f64, Join)>, CommandError> {
         let id = self.cfg.sysid.0;
         let state = self.state();
         let join = match state {
@@ -153,12 +164,25 @@ impl VehicleMachine {
             // Otherwise ours: the start goes on, or the patrol flies (paused or not). A repeat
             // is what a GCS sends when the ACK of its start was lost; MAVLink commands are
             // idempotent, so it is ACCEPTED and changes nothing.
-            s if s.in_our_hands() => return Ok(()),
+            s if s.in_our_hands() => return Ok(None),
             State::Ready | State::Done | State::Failed => Join::Fresh,
             State::PilotOverride | State::Interrupted => Join::Resume,
             s => return Err(CommandError::NotReady(id, s)),
         };
         let v = v.ok_or(CommandError::NotReady(id, state))?;
+        if join == Join::Fresh {
+            self.latch_common_start(v)?;
+        }
+        if self.cfg.safety.takeoff_alt.is_none() && !self.ap.armed {
+            return Err(CommandError::NotArmed(id));
+        }
+        Ok(Some((v, join)))
+    }
+
+    fn start(&mut self, v: Option<f64>) -> Result<(), CommandError> {
+        let Some((v, join)) = self.start_join(v)? else {
+            return Ok(());
+        };
         self.safety.forget_link_losses();
         if join == Join::Fresh {
             self.common_start_v = self.latch_common_start(v)?;
@@ -179,7 +203,6 @@ impl VehicleMachine {
                 self.send_takeoff(v, launch);
                 Ok(())
             }
-            None if !self.ap.armed => Err(CommandError::NotArmed(id)),
             _ => self.begin_start(v, join),
         }
     }
@@ -463,16 +486,15 @@ impl VehicleMachine {
             takeoffs: l.takeoffs + 1,
             ..l
         };
-        let alt = self.cfg.safety.takeoff_alt.unwrap_or(2.5) as f32;
+        let alt = self.cfg.safety.takeoff_alt.unwrap_or(2.5);
         let params = match self.ap.flavour {
             // PX4: NaN = "use current / default"; altitude is AMSL.
             Some(Flavour::Px4) => {
-                let amsl = self.ap.home_alt_amsl.map_or(f32::NAN, |h| h as f32 + alt);
                 let mut p = [f32::NAN; 7];
-                p[6] = amsl;
+                p[6] = self.px4_takeoff_amsl(v, alt).map_or(f32::NAN, |a| a as f32);
                 p
             }
-            _ => [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alt],
+            _ => [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alt as f32],
         };
         self.send_tracked(
             Purpose::Takeoff,
@@ -481,6 +503,23 @@ impl VehicleMachine {
             v,
         );
         self.set_phase(Phase::TakingOff(l), v, "armed", Severity::Info);
+    }
+
+    /// PX4's take-off target (NAV_TAKEOFF param 7, AMSL) `alt` above where the vehicle
+    /// stands: from its own altitude, as PX4 does for a NaN target (takeoff.cpp,
+    /// set_takeoff_position), not from the HOME_POSITION heard before arming, which PX4 sets
+    /// again at arming (on SIH 0.1-0.8 m off). A home only when no altitude is fresh; `None`
+    /// (NaN: PX4's MIS_TAKEOFF_ALT) without either.
+    fn px4_takeoff_amsl(&self, v: f64, alt: f64) -> Option<f64> {
+        let fresh = self
+            .ap
+            .alt_amsl
+            .filter(|&(a, at)| a.is_finite() && (v - at).abs() <= POSITION_FRESH_S);
+        match (fresh, self.ap.home_alt_amsl) {
+            (Some((here, _)), _) => Some(here + alt),
+            (None, Some(home)) => Some(home + alt),
+            (None, None) => None,
+        }
     }
 
     pub(super) fn send_set_mode(&mut self, target: ModeTarget, v: f64) {

@@ -37,6 +37,9 @@ pub(super) struct Autopilot {
     pub last_hb_wall: Option<Duration>,
     pub fix: Option<Fix>,
     pub home_alt_amsl: Option<f64>,
+    /// The vehicle's own altitude AMSL (GLOBAL_POSITION_INT.alt, m) and the vehicle time it
+    /// was heard: what PX4 aims a take-off from (its home moves at arming).
+    pub alt_amsl: Option<(f64, f64)>,
     pub heading_enu: Option<f64>,
     pub landed: Option<mav::MavLandedState>,
     /// ArduPilot's EKF origin (GPS_GLOBAL_ORIGIN): the reference of its LOCAL_NED frame.
@@ -168,6 +171,10 @@ impl VehicleMachine {
 
     fn on_global_position(&mut self, wall: Duration, g: &mav::GLOBAL_POSITION_INT_DATA) {
         self.stamp(wall, g.time_boot_ms);
+        let alt = f64::from(g.alt) / 1000.0;
+        if let Some(v) = self.clock.now(wall) {
+            self.ap.alt_amsl = Some((alt, v));
+        }
         if g.hdg != u16::MAX {
             let hdg_ned = (f64::from(g.hdg) / 100.0).to_radians();
             self.ap.heading_enu = Some(frames::yaw_ned_to_enu(hdg_ned));

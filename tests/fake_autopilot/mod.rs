@@ -141,6 +141,12 @@ pub struct Fake {
     pub requested: Vec<u32>,
     /// The next this many takeoffs on the ground are refused (FAILED).
     pub refuse_takeoffs: u32,
+    /// PX4-like altitudes AMSL: `Some(home)` sends HOME_POSITION at this altitude every 2 s
+    /// and GLOBAL_POSITION_INT with each position; arming sets home to `ground_amsl`.
+    pub home_amsl: Option<f64>,
+    /// The altitude estimate AMSL of the ground the vehicle stands on.
+    pub ground_amsl: f64,
+    pub next_home: f64,
 }
 
 impl Fake {
@@ -182,6 +188,9 @@ impl Fake {
             streams_on_request: false,
             requested: Vec::new(),
             refuse_takeoffs: 0,
+            home_amsl: None,
+            ground_amsl: 500.0,
+            next_home: 50.0,
         }
     }
 
@@ -250,6 +259,23 @@ impl Fake {
             vy: 0.0,
             vz: 0.0,
         })
+    }
+
+    /// GLOBAL_POSITION_INT beside each position when altitudes AMSL are on (`home_amsl`).
+    pub fn global_position(&self) -> Option<MavMessage> {
+        let home = self.home_amsl?;
+        let alt = self.ground_amsl - self.pos_ned.z;
+        Some(MavMessage::GLOBAL_POSITION_INT(
+            mav::GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: (self.boot * 1000.0) as u32,
+                lat: 473_977_420,
+                lon: 85_455_940,
+                alt: (alt * 1000.0).round() as i32,
+                relative_alt: ((alt - home) * 1000.0).round() as i32,
+                hdg: u16::MAX,
+                ..Default::default()
+            },
+        ))
     }
 
     pub fn pos_enu(&self) -> Vector3<f64> {
@@ -382,6 +408,10 @@ impl Fake {
                     return;
                 }
                 self.armed = c.param1 == 1.0;
+                if self.armed && self.home_amsl.is_some() {
+                    // PX4 sets home where it arms (heard at the next HOME_POSITION).
+                    self.home_amsl = Some(self.ground_amsl);
+                }
                 self.ack(c.command, R::MAV_RESULT_ACCEPTED);
             }
             MavMessage::COMMAND_LONG(c) if c.command == mav::MavCmd::MAV_CMD_NAV_TAKEOFF => {
@@ -476,6 +506,22 @@ impl Fake {
                 self.next_pos += 0.05;
                 let p = self.position();
                 self.deliver(m, &p);
+                if let Some(g) = self.global_position() {
+                    self.deliver(m, &g);
+                }
+            }
+            if let Some(home) = self
+                .home_amsl
+                .filter(|_| self.link_up && self.boot >= self.next_home)
+            {
+                self.next_home += 2.0;
+                let h = MavMessage::HOME_POSITION(mav::HOME_POSITION_DATA {
+                    latitude: 473_977_420,
+                    longitude: 85_455_940,
+                    altitude: (home * 1000.0).round() as i32,
+                    ..Default::default()
+                });
+                self.deliver(m, &h);
             }
             m.tick(self.wall);
             self.collect(m);
