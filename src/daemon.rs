@@ -82,7 +82,10 @@ pub struct Fleet {
     vehicles: BTreeMap<SystemId, VehicleMachine>,
     replanner: Option<Box<dyn Replanner>>,
     autostart: bool,
-    autostarted: Vec<SystemId>,
+    /// The autostart has been carried out (or refused for good): it happens once.
+    autostarted: bool,
+    /// What the autostart waited for when last logged (logged again when it changes).
+    autostart_waiting: String,
     last_heartbeat: Option<Duration>,
     outputs: Vec<FleetOutput>,
     /// Each vehicle's next wake-up (wall), by sysid: the key of its entry in `due`.
@@ -170,7 +173,8 @@ impl Fleet {
             vehicles: map,
             replanner,
             autostart,
-            autostarted: Vec::new(),
+            autostarted: false,
+            autostart_waiting: String::new(),
             last_heartbeat: None,
             outputs: Vec::new(),
             wake_at: vec![Duration::ZERO; usize::from(u8::MAX) + 1],
@@ -349,32 +353,53 @@ impl Fleet {
     /// Autostart and the synchronised plan start: decisions that look at the whole fleet
     /// (plain state reads; the vehicles they act on are collected and rescheduled).
     fn fleet_wide(&mut self, wall: Duration) {
-        if self.autostart {
-            let ready: Vec<SystemId> = self
-                .vehicles
-                .iter()
-                .filter(|(id, v)| v.state() == State::Ready && !self.autostarted.contains(id))
-                .map(|(id, _)| *id)
-                .collect();
-            for id in ready {
-                self.autostarted.push(id);
-                if let Some(v) = self.vehicles.get_mut(&id) {
-                    if let Err(e) = v.command(wall, VehicleCommand::Start) {
-                        let text = format!("autostart: {e}");
-                        self.outputs.push(FleetOutput::Send(statustext(
-                            mav::MavSeverity::MAV_SEVERITY_WARNING,
-                            &text,
-                        )));
-                    }
-                }
-                self.collect_one(id);
-                self.reschedule(id, wall);
-            }
+        if self.autostart && !self.autostarted {
+            self.autostart(wall);
         }
         if self.release_synchronized_start(wall) {
             self.collect();
             self.reschedule_all(wall);
         }
+    }
+
+    /// `--autostart` is a start for all: carried out once every vehicle can start (until then
+    /// it waits, and logs what for when that changes), or refused for good with the reasons
+    /// when one cannot start however long it waits (e.g. disarmed with no take-off asked).
+    fn autostart(&mut self, wall: Duration) {
+        // Only vehicles found Ready: an autostart never takes back one someone else flies.
+        let waiting: Vec<String> = self
+            .vehicles
+            .iter()
+            .filter_map(|(id, v)| match (v.state(), v.start_refusal(wall)) {
+                (_, Some(e)) if e.is_temporary() => Some(format!("V{} {}", id.0, e.waits_for())),
+                (State::Ready, _) | (_, Some(_)) => None,
+                (s, None) => Some(format!("V{} not Ready ({s})", id.0)),
+            })
+            .collect();
+        if !waiting.is_empty() {
+            let now = waiting.join("; ");
+            if now != self.autostart_waiting {
+                tracing::info!(waiting = %now, "autostart waits for every vehicle");
+                self.autostart_waiting = now;
+            }
+            return;
+        }
+        self.autostarted = true;
+        if self.refuse_partial_start(wall, "autostart").is_some() {
+            return;
+        }
+        tracing::info!(
+            vehicles = self.vehicles.len(),
+            "autostart: starting every vehicle"
+        );
+        for v in self.vehicles.values_mut() {
+            if let Err(e) = v.command(wall, VehicleCommand::Start) {
+                // Checked just before: only a change within this call could get here.
+                tracing::warn!(error = %e, "autostart refused");
+            }
+        }
+        self.collect();
+        self.reschedule_all(wall);
     }
 
     /// Starts the plans of the vehicles waiting at their first point together, once no other
@@ -464,8 +489,14 @@ impl Fleet {
     }
 
     /// Runs a fleet command; ACCEPTED when at least one addressed vehicle accepted it,
-    /// DENIED when none did (each refusal is also announced by STATUSTEXT).
+    /// DENIED when none did (each refusal is also announced by STATUSTEXT). A start for all
+    /// is carried out for all or refused: while any vehicle would refuse it, nobody starts.
     fn fleet_command(&mut self, wall: Duration, action: FleetAction) -> mav::MavResult {
+        if action == FleetAction::Start(Vehicles::All) {
+            if let Some(result) = self.refuse_partial_start(wall, "start") {
+                return result;
+            }
+        }
         let (target, cmd) = match action {
             FleetAction::Start(t) => (t, VehicleCommand::Start),
             FleetAction::Pause(t) => (t, VehicleCommand::Pause),
@@ -498,6 +529,38 @@ impl Fleet {
         } else {
             mav::MavResult::MAV_RESULT_DENIED
         }
+    }
+
+    /// The vehicles a start for all would leave behind, each with what it waits for; `None`
+    /// when every vehicle can start. Otherwise one STATUSTEXT naming them, one per vehicle
+    /// with its reason, and TEMPORARILY_REJECTED (DENIED if waiting cannot cure one).
+    fn refuse_partial_start(&mut self, wall: Duration, what: &str) -> Option<mav::MavResult> {
+        let waiting: Vec<(SystemId, CommandError)> = self
+            .vehicles
+            .iter()
+            .filter_map(|(id, v)| v.start_refusal(wall).map(|e| (*id, e)))
+            .collect();
+        if waiting.is_empty() {
+            return None;
+        }
+        let names: Vec<String> = waiting.iter().map(|(id, _)| format!("V{}", id.0)).collect();
+        let summary = format!("{what} for all refused: waiting for {}", names.join(", "));
+        let detail: Vec<String> = waiting
+            .iter()
+            .map(|(id, e)| format!("V{} {}", id.0, e.waits_for()))
+            .collect();
+        tracing::warn!(waiting = %detail.join("; "), "{summary}");
+        let sev = mav::MavSeverity::MAV_SEVERITY_WARNING;
+        self.outputs
+            .push(FleetOutput::Send(statustext(sev, &summary)));
+        for d in &detail {
+            self.outputs.push(FleetOutput::Send(statustext(sev, d)));
+        }
+        Some(if waiting.iter().all(|(_, e)| e.is_temporary()) {
+            mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        } else {
+            mav::MavResult::MAV_RESULT_DENIED
+        })
     }
 
     fn refused(&mut self, e: &CommandError) {

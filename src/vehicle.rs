@@ -369,6 +369,33 @@ pub enum CommandError {
     TwoAutopilots(u8),
 }
 
+impl CommandError {
+    /// What a refused start waits for, short enough to follow "V2 " in one STATUSTEXT.
+    pub fn waits_for(&self) -> String {
+        match self {
+            Self::NotDiscovered(_) => "not discovered (heartbeat, position)".into(),
+            Self::NotReady(_, s) => format!("not ready ({s})"),
+            Self::AlreadyActive(_, s) => format!("still {s}"),
+            Self::NotArmed(_) => "not armed, no takeoff_alt".into(),
+            Self::NoGpsTime(_) => "no GPS time yet (SYSTEM_TIME)".into(),
+            Self::StartTime(_, why) => why.clone(),
+            Self::TwoAutopilots(_) => "two autopilots as one id".into(),
+            other => other.to_string(),
+        }
+    }
+
+    /// Whether waiting cures the refusal (TEMPORARILY_REJECTED) or someone must act (DENIED).
+    pub fn is_temporary(&self) -> bool {
+        matches!(
+            self,
+            Self::NotDiscovered(_)
+                | Self::NotReady(..)
+                | Self::AlreadyActive(..)
+                | Self::NoGpsTime(_)
+        )
+    }
+}
+
 /// Convenience: wrap a trajectory for [`VehicleMachine::new`].
 pub fn shared<T: Trajectory + 'static>(t: T) -> SharedTrajectory {
     Arc::new(t)

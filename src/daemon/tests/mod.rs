@@ -269,10 +269,13 @@ fn mission_start_pause_continue_are_acked_by_outcome() {
     let start = mav::MavCmd::MAV_CMD_MISSION_START;
     let pause = mav::MavCmd::MAV_CMD_DO_PAUSE_CONTINUE;
     let comp = DAEMON_COMPONENT.0;
-    // Nobody discovered yet: denied, with a reason by STATUSTEXT.
+    // Nobody discovered yet: refused for now, with a reason by STATUSTEXT.
     f.handle_message(Duration::from_secs(1), &command(start, 0.0, 0.0, comp));
     let got = sends(&mut f);
-    assert_eq!(acks(&got), vec![(start, mav::MavResult::MAV_RESULT_DENIED)]);
+    assert_eq!(
+        acks(&got),
+        vec![(start, mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED)]
+    );
     assert!(got.iter().any(|m| matches!(m, MavMessage::STATUSTEXT(_))));
 
     let mut v1 = Vehicle::new(1);
@@ -581,4 +584,5 @@ fn fleet_plans_start_together_after_transits_of_different_lengths() {
     assert_eq!(t1, t2);
 }
 
+mod fleet_start;
 mod pacing;

@@ -1,0 +1,127 @@
+//! A start for the whole fleet is carried out for every vehicle or refused with the reason,
+//! never for whichever vehicles happened to be ready (issue 20: a start for all sent while
+//! one of two vehicles was still 6 ms from discovery started only the first).
+
+use super::*;
+
+fn statustexts(msgs: &[MavMessage]) -> Vec<String> {
+    msgs.iter()
+        .filter_map(|m| match m {
+            MavMessage::STATUSTEXT(s) => Some(
+                String::from_utf8_lossy(s.text.as_ref())
+                    .trim_end_matches('\0')
+                    .to_string(),
+            ),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Feeds the given vehicles' telemetry for `n` steps of 50 ms.
+fn feed(f: &mut Fleet, vs: &mut [&mut Vehicle], wall: &mut Duration, n: usize) {
+    for _ in 0..n {
+        *wall += Duration::from_millis(50);
+        for v in vs.iter_mut() {
+            v.feed(f, *wall);
+        }
+        f.tick(*wall);
+    }
+}
+
+fn state(f: &Fleet, id: u8) -> Option<State> {
+    f.vehicle(SystemId(id)).map(|v| v.state())
+}
+
+#[test]
+fn a_start_for_all_waits_for_every_vehicle_and_names_the_missing_ones() {
+    let mut f = fleet(&[1, 2, 3], None);
+    let start = mav::MavCmd::MAV_CMD_MISSION_START;
+    let comp = DAEMON_COMPONENT.0;
+    let (mut v1, mut v2, mut v3) = (Vehicle::new(1), Vehicle::new(2), Vehicle::new(3));
+    let mut wall = Duration::from_secs(2);
+    // Vehicle 1 is discovered; 2 and 3 are not heard yet.
+    feed(&mut f, &mut [&mut v1], &mut wall, 10);
+    assert_eq!(state(&f, 1), Some(State::Ready));
+    let _ = sends(&mut f);
+    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
+    let got = sends(&mut f);
+    assert_eq!(
+        acks(&got),
+        vec![(start, mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED)]
+    );
+    let texts = statustexts(&got);
+    assert!(
+        texts
+            .iter()
+            .any(|t| t == "start for all refused: waiting for V2, V3"),
+        "{texts:?}"
+    );
+    assert!(
+        texts.iter().any(|t| t.starts_with("V2 not discovered")),
+        "{texts:?}"
+    );
+    // Nobody was started, not even the vehicle that was ready.
+    assert_eq!(state(&f, 1), Some(State::Ready));
+    assert!(!got.iter().any(|m| matches!(m, MavMessage::COMMAND_LONG(_))));
+
+    // Vehicle 2 shows up: still one missing.
+    feed(&mut f, &mut [&mut v1, &mut v2], &mut wall, 10);
+    let _ = sends(&mut f);
+    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
+    let got = sends(&mut f);
+    assert_eq!(
+        acks(&got),
+        vec![(start, mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED)]
+    );
+    assert!(statustexts(&got)
+        .iter()
+        .any(|t| t == "start for all refused: waiting for V3"));
+    assert_eq!(state(&f, 2), Some(State::Ready));
+
+    // All three: the start is carried out for all.
+    feed(&mut f, &mut [&mut v1, &mut v2, &mut v3], &mut wall, 10);
+    let _ = sends(&mut f);
+    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
+    assert_eq!(
+        acks(&sends(&mut f)),
+        vec![(start, mav::MavResult::MAV_RESULT_ACCEPTED)]
+    );
+    for id in [1, 2, 3] {
+        assert_eq!(state(&f, id), Some(State::PreStream), "vehicle {id}");
+    }
+}
+
+#[test]
+fn a_start_for_one_vehicle_stays_possible_while_others_are_missing() {
+    let mut f = fleet(&[1, 2], None);
+    let start = mav::MavCmd::MAV_CMD_MISSION_START;
+    let mut v1 = Vehicle::new(1);
+    let mut wall = Duration::from_secs(2);
+    feed(&mut f, &mut [&mut v1], &mut wall, 10);
+    let _ = sends(&mut f);
+    f.handle_message(wall, &command(start, 1.0, 0.0, DAEMON_COMPONENT.0));
+    assert_eq!(
+        acks(&sends(&mut f)),
+        vec![(start, mav::MavResult::MAV_RESULT_ACCEPTED)]
+    );
+    assert_eq!(state(&f, 1), Some(State::PreStream));
+    assert_eq!(state(&f, 2), Some(State::Discovering));
+}
+
+#[test]
+fn an_autostart_starts_every_vehicle_together_once_all_are_ready() {
+    let comp = DaemonComponent::new(DEFAULT_DAEMON_SYSID, DAEMON_COMPONENT, settings());
+    let mut f = match Fleet::new(comp, vec![vehicle(1), vehicle(2)], None, true) {
+        Ok(f) => f,
+        Err(e) => panic!("fleet: {e}"),
+    };
+    let (mut v1, mut v2) = (Vehicle::new(1), Vehicle::new(2));
+    let mut wall = Duration::from_secs(2);
+    feed(&mut f, &mut [&mut v1], &mut wall, 20);
+    // Vehicle 1 alone is ready: the autostart waits rather than start half the fleet.
+    assert_eq!(state(&f, 1), Some(State::Ready));
+    feed(&mut f, &mut [&mut v1, &mut v2], &mut wall, 7);
+    assert_ne!(state(&f, 1), Some(State::Ready));
+    assert_ne!(state(&f, 2), Some(State::Ready));
+    assert_eq!(state(&f, 1), state(&f, 2));
+}
