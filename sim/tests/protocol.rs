@@ -964,10 +964,12 @@ fn px4_takeoff_uses_mis_takeoff_alt_then_loiters() {
     assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
     assert_eq!(s.v.mode_name(), "AUTO.TAKEOFF");
     assert!(s.run_until(20.0, |s| s.v.mode_name() == "AUTO.LOITER"));
-    s.run(3.0);
-    // Reached within NAV_MC_ALT_RAD (0.8 m) of MIS_TAKEOFF_ALT 2.5, then held where it was.
+    // Reached within NAV_MC_ALT_RAD (0.8 m) of MIS_TAKEOFF_ALT 2.5: the mode switched below
+    // the target, and the loiter holds the target (navigator takeoff.cpp, on_active).
+    assert!(s.alt() < 2.3, "switched at {}", s.alt());
+    s.run(8.0);
     assert!(
-        (1.6..2.1).contains(&s.alt()),
+        (2.3..2.7).contains(&s.alt()),
         "MIS_TAKEOFF_ALT 2.5, at {}",
         s.alt()
     );

@@ -125,3 +125,64 @@ fn an_autostart_starts_every_vehicle_together_once_all_are_ready() {
     assert_ne!(state(&f, 2), Some(State::Ready));
     assert_eq!(state(&f, 1), state(&f, 2));
 }
+
+/// SYSTEM_TIME of vehicle `v` at its current boot clock: its GPS time is known.
+fn gps_time(f: &mut Fleet, v: &Vehicle, wall: Duration) {
+    f.handle_message(
+        wall,
+        &Incoming {
+            sysid: SystemId(v.id),
+            compid: ComponentId(1),
+            msg: MavMessage::SYSTEM_TIME(mav::SYSTEM_TIME_DATA {
+                time_unix_usec: 1_797_465_600_000_000 + u64::from(v.boot_ms) * 1000,
+                time_boot_ms: v.boot_ms,
+            }),
+        },
+    );
+}
+
+#[test]
+fn a_common_start_for_all_waits_for_every_vehicles_gps_time() {
+    let mut f = fleet(&[1, 2], None);
+    let start = mav::MavCmd::MAV_CMD_MISSION_START;
+    let comp = DAEMON_COMPONENT.0;
+    let (mut v1, mut v2) = (Vehicle::new(1), Vehicle::new(2));
+    let mut wall = Duration::from_secs(2);
+    feed(&mut f, &mut [&mut v1, &mut v2], &mut wall, 10);
+    gps_time(&mut f, &v1, wall);
+    // HP_START_TOW two minutes ahead of vehicle 1's GPS time.
+    let tow = crate::vehicle::gps_time::tow_of_unix(1_797_465_600.0 + f64::from(v1.boot_ms) / 1e3);
+    f.handle_message(
+        wall,
+        &from_gcs(MavMessage::PARAM_SET(mav::PARAM_SET_DATA {
+            param_value: (tow + 120.0).round() as f32,
+            target_system: DEFAULT_DAEMON_SYSID.0,
+            target_component: comp,
+            param_id: "HP_START_TOW".into(),
+            param_type: mav::MavParamType::MAV_PARAM_TYPE_REAL32,
+        })),
+    );
+    assert!(f.component().settings().start_tow.is_some());
+    let _ = sends(&mut f);
+    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
+    let got = sends(&mut f);
+    assert_eq!(
+        acks(&got),
+        vec![(start, mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED)]
+    );
+    let texts = statustexts(&got);
+    assert!(
+        texts.iter().any(|t| t.starts_with("V2 no GPS time")),
+        "{texts:?}"
+    );
+    assert_eq!(state(&f, 1), Some(State::Ready));
+    // Vehicle 2's GPS time arrives: the common start is taken by both.
+    gps_time(&mut f, &v2, wall);
+    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
+    assert_eq!(
+        acks(&sends(&mut f)),
+        vec![(start, mav::MavResult::MAV_RESULT_ACCEPTED)]
+    );
+    assert_eq!(state(&f, 1), Some(State::PreStream));
+    assert_eq!(state(&f, 2), Some(State::PreStream));
+}
