@@ -965,9 +965,10 @@ fn px4_takeoff_uses_mis_takeoff_alt_then_loiters() {
     assert_eq!(s.v.mode_name(), "AUTO.TAKEOFF");
     assert!(s.run_until(20.0, |s| s.v.mode_name() == "AUTO.LOITER"));
     s.run(3.0);
-    // Reached within NAV_MC_ALT_RAD (0.8 m) of MIS_TAKEOFF_ALT 2.5, then held where it was.
+    // Reached within NAV_MC_ALT_RAD (0.8 m) of MIS_TAKEOFF_ALT 2.5, then held at the
+    // take-off target (takeoff.cpp: the loiter item is the take-off setpoint).
     assert!(
-        (1.6..2.1).contains(&s.alt()),
+        (2.3..2.7).contains(&s.alt()),
         "MIS_TAKEOFF_ALT 2.5, at {}",
         s.alt()
     );
