@@ -248,6 +248,9 @@ pub struct Autopilot {
     offboard: Option<GuidedTarget>,
     /// Takeoff in progress: target point (NED).
     takeoff: Option<Vector3<f64>>,
+    /// PX4: the NAV_TAKEOFF param 7 (AMSL, NaN = MIS_TAKEOFF_ALT) the navigator has not used
+    /// yet; it turns into the target when AUTO.TAKEOFF runs armed (`px4_takeoff_point`).
+    takeoff_request: Option<f64>,
     land: Option<LandState>,
     rtl: Option<RtlState>,
     pub(crate) mission_items: Vec<MissionItem>,
@@ -308,6 +311,7 @@ impl Autopilot {
             guided: None,
             offboard: None,
             takeoff: None,
+            takeoff_request: None,
             land: None,
             rtl: None,
             mission_items: Vec::new(),
@@ -575,10 +579,16 @@ impl Autopilot {
                     Flavor::Px4 => self.offboard,
                 };
             }
-            Behavior::Takeoff => {
-                let alt = self.tuning.takeoff_alt.max(0.5);
-                self.takeoff = Some(self.takeoff_point(alt));
-            }
+            Behavior::Takeoff => match self.flavor {
+                Flavor::ArduPilot => {
+                    let alt = self.tuning.takeoff_alt.max(0.5);
+                    self.takeoff = Some(self.takeoff_point(alt));
+                }
+                Flavor::Px4 => {
+                    self.takeoff_request = None;
+                    self.takeoff = Some(self.px4_takeoff_point());
+                }
+            },
             Behavior::Mission => self.mission_enter(),
             Behavior::Rtl => self.rtl = Some(self.rtl_begin()),
             Behavior::Land => {
@@ -599,6 +609,24 @@ impl Autopilot {
 
     fn enter_behavior(&mut self, b: Behavior) {
         self.enter_mode(modes::for_behavior(self.flavor, b));
+    }
+
+    /// PX4's take-off target (navigator takeoff.cpp, set_takeoff_position): param 7 AMSL if
+    /// given, else MIS_TAKEOFF_ALT above where the vehicle is (not above home), and never
+    /// below where it is ("Already higher than takeoff altitude"). Uses up the request.
+    fn px4_takeoff_point(&mut self) -> Vector3<f64> {
+        let p = self.pos();
+        let here_amsl = self.frame.to_geo(&p).alt_m;
+        let asked = self.takeoff_request.take().unwrap_or(f64::NAN);
+        let target_amsl = if asked.is_finite() {
+            asked
+        } else {
+            here_amsl + self.tuning.takeoff_alt.max(0.5)
+        };
+        if target_amsl < here_amsl {
+            self.text(Severity::Critical, "Already higher than takeoff altitude");
+        }
+        Vector3::new(p.x, p.y, p.z - (target_amsl - here_amsl).max(0.0))
     }
 
     fn takeoff_point(&self, alt_rel_home: f64) -> Vector3<f64> {

@@ -1196,12 +1196,12 @@ fn px4_streams_by_default_and_set_message_interval_changes_a_rate_per_link() {
     s.run(2.0);
     let n = on(&s.take(), LINK, "ATTITUDE");
     assert!((19..=21).contains(&n), "{n}");
-    // Messages the sim cannot stream are refused.
+    // Messages without a stream are refused: FAILED, as PX4's set_message_interval does.
     let r = s.send(cmd_long(
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         [9999.0, 1000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     ));
-    assert_eq!(ack_result(&r), Some(MavResult::MAV_RESULT_UNSUPPORTED));
+    assert_eq!(ack_result(&r), Some(MavResult::MAV_RESULT_FAILED));
 }
 
 #[test]

@@ -24,23 +24,27 @@ impl Autopilot {
                 });
             }
         }
-        if !force && matches!(self.mode.behavior, Behavior::Rtl | Behavior::Land) {
-            let why = match self.flavor {
-                Flavor::ArduPilot => "Arm: Mode not armable".to_string(),
-                Flavor::Px4 => format!("Arming denied: not possible in {}", self.mode.name),
-            };
-            return Err(Refusal::new(CmdResult::Denied, why));
+        // PX4: HealthAndArmingChecks/checks/modeCheck.cpp, checkArmingRequirement: AUTO.RTL and
+        // AUTO.LAND carry mode_req_prevent_arming (ModeUtil/mode_requirements.cpp), OFFBOARD
+        // needs a live offboard signal; the reason goes out as an event only, and
+        // Commander::arm says "Resolve system health failures first" (TRANSITION_DENIED, which
+        // Commander::handle_command ACKs TEMPORARILY_REJECTED).
+        let px4_mode_refuses = self.flavor == Flavor::Px4
+            && (matches!(self.mode.behavior, Behavior::Rtl | Behavior::Land)
+                || (self.mode.behavior == Behavior::Guided
+                    && self.strict_offboard
+                    && !self.offboard_stream_alive()));
+        if !force && px4_mode_refuses {
+            return Err(Refusal::new(
+                CmdResult::TemporarilyRejected,
+                "Arming denied: Resolve system health failures first",
+            ));
         }
         if !force
-            && self.flavor == Flavor::Px4
-            && self.mode.behavior == Behavior::Guided
-            && self.strict_offboard
-            && !self.offboard_stream_alive()
+            && self.flavor == Flavor::ArduPilot
+            && matches!(self.mode.behavior, Behavior::Rtl | Behavior::Land)
         {
-            return Err(Refusal::new(
-                CmdResult::Denied,
-                "Arming denied: no offboard signal",
-            ));
+            return Err(Refusal::new(CmdResult::Denied, "Arm: Mode not armable"));
         }
         self.armed = true;
         self.flying = false;
@@ -55,6 +59,11 @@ impl Autopilot {
             self.home_ned = Vector3::new(p.x, p.y, 0.0);
             self.events.push(Event::HomeChanged);
         }
+        // PX4: the navigator runs no mode while disarmed (navigator_main.cpp), so a take-off
+        // chosen on the ground is aimed when arming activates it (takeoff.cpp on_activation).
+        if self.flavor == Flavor::Px4 && self.mode.behavior == Behavior::Takeoff {
+            self.takeoff = Some(self.px4_takeoff_point());
+        }
         self.text(Severity::Info, "Arming motors");
         self.events.push(Event::StateChanged);
         Ok(())
@@ -65,11 +74,16 @@ impl Autopilot {
             return Ok(());
         }
         if !force && self.flying && !self.on_ground() {
-            let why = match self.flavor {
-                Flavor::ArduPilot => "Disarm: vehicle is flying (use force)",
-                Flavor::Px4 => "Disarming denied: not landed",
+            // PX4: Commander::disarm refuses with "Disarming denied: not landed"
+            // (TRANSITION_DENIED → TEMPORARILY_REJECTED in Commander::handle_command).
+            let (result, why) = match self.flavor {
+                Flavor::ArduPilot => (CmdResult::Denied, "Disarm: vehicle is flying (use force)"),
+                Flavor::Px4 => (
+                    CmdResult::TemporarilyRejected,
+                    "Disarming denied: not landed",
+                ),
             };
-            return Err(Refusal::new(CmdResult::Denied, why));
+            return Err(Refusal::new(result, why));
         }
         self.disarm_now("Disarming motors");
         Ok(())
@@ -125,31 +139,15 @@ impl Autopilot {
                 Ok(())
             }
             Flavor::Px4 => {
-                if !self.has_position() {
-                    return Err(Refusal::new(
-                        CmdResult::TemporarilyRejected,
-                        "Takeoff denied: no position",
-                    ));
-                }
-                if !self.armed {
-                    return Err(Refusal::new(CmdResult::Denied, "Takeoff denied: disarmed"));
-                }
-                let home_alt = self.home_geo().alt_m;
-                let rel = if alt.is_finite() {
-                    alt - home_alt
-                } else {
-                    f64::NAN
-                };
-                let rel = if rel.is_finite() && rel >= 0.5 {
-                    rel
-                } else {
-                    self.tuning.takeoff_alt.max(0.5)
-                };
+                // PX4: Commander.cpp, handle_command(VEHICLE_CMD_NAV_TAKEOFF): nothing but a
+                // change of the user's mode to AUTO.TAKEOFF (accepted disarmed too; arming then
+                // takes off); refused as any mode change is (TEMPORARILY_REJECTED).
                 let mode = modes::for_behavior(self.flavor, Behavior::Takeoff);
-                if self.mode != mode {
-                    self.enter_mode(mode);
+                self.request_mode(mode)?;
+                self.takeoff_request = Some(alt);
+                if self.armed {
+                    self.takeoff = Some(self.px4_takeoff_point());
                 }
-                self.takeoff = Some(self.takeoff_point(rel));
                 Ok(())
             }
         }

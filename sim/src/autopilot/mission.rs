@@ -146,6 +146,37 @@ impl Autopilot {
         }
     }
 
+    /// Whether a navigation item's position counts as reached. PX4: mission_block.cpp,
+    /// is_mission_item_reached_or_completed: a multicopter is there when within the acceptance
+    /// radius horizontally (param 2, else NAV_ACC_RAD) and within NAV_MC_ALT_RAD vertically.
+    fn waypoint_reached(&self, here: Vector3<f64>, target: Vector3<f64>, radius: f64) -> bool {
+        match self.flavor {
+            Flavor::ArduPilot => (here - target).norm() <= radius,
+            Flavor::Px4 => {
+                (here.xy() - target.xy()).norm() <= radius
+                    && (here.z - target.z).abs() <= self.tuning.takeoff_alt_rad
+            }
+        }
+    }
+
+    /// How far below its target a mission take-off counts as reached. PX4: mission_block.cpp,
+    /// is_mission_item_reached_or_completed (NAV_CMD_TAKEOFF, rotary wing): NAV_MC_ALT_RAD, or
+    /// half the take-off height when that is smaller; altitude only.
+    fn takeoff_item_alt_rad(&self, target: Vector3<f64>) -> f64 {
+        match self.flavor {
+            Flavor::ArduPilot => 0.5,
+            Flavor::Px4 => {
+                let rad = self.tuning.takeoff_alt_rad;
+                let height = self.home_ned.z - target.z;
+                if height > 0.0 && height < rad {
+                    height / 2.0
+                } else {
+                    rad
+                }
+            }
+        }
+    }
+
     fn mission_reached(&mut self, idx: usize) {
         self.events.push(Event::MissionItemReached(idx as u16));
         self.mission_advance();
@@ -306,7 +337,7 @@ impl Autopilot {
                     forever,
                 } => {
                     self.start_flying();
-                    if (here - target).norm() > radius {
+                    if !self.waypoint_reached(here, target, radius) {
                         return pos_sp(target, yaw);
                     }
                     if forever || hold_s > 0.0 {
@@ -326,7 +357,7 @@ impl Autopilot {
                 }
                 Phase::Takeoff { target } => {
                     self.start_flying();
-                    if here.z > target.z + 0.5 {
+                    if here.z > target.z + self.takeoff_item_alt_rad(target) {
                         return pos_sp(target, yaw);
                     }
                     self.mission_reached(idx);

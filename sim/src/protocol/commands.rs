@@ -222,9 +222,18 @@ impl SimVehicle {
         match c.id() {
             // MAV_CMD_SET_MESSAGE_INTERVAL(msg id, interval µs): per link.
             511 => {
+                // PX4: mavlink_receiver.cpp, set_message_interval: HEARTBEAT's rate is not
+                // settable and an id with no stream is an error; both are ACKed FAILED.
+                let refused = match self.flavor {
+                    Flavor::Px4 => CmdResult::Failed,
+                    Flavor::ArduPilot => CmdResult::Unsupported,
+                };
+                if self.flavor == Flavor::Px4 && whole(c.param(0)) == Some(0) {
+                    return Err(plain(CmdResult::Failed));
+                }
                 let t = whole(c.param(0))
                     .and_then(Telem::from_msg_id)
-                    .ok_or(plain(CmdResult::Unsupported))?;
+                    .ok_or(plain(refused))?;
                 let iv = c.param(1);
                 if !iv.is_finite() {
                     return Err(plain(CmdResult::Failed));
