@@ -43,9 +43,6 @@ const GRAVITY: f64 = 9.80665;
 const IDLE_THROTTLE: f64 = 0.05;
 /// How long the vehicle must rest on the ground before a descent counts as a touchdown.
 const TOUCHDOWN_S: f64 = 0.5;
-/// PX4 offboard proof of life: the newest setpoint must be this fresh (a > 2 Hz stream). Like
-/// PX4's commander, only its age counts: MAVSDK sends one setpoint and asks for OFFBOARD at once.
-const OFFBOARD_FRESH_US: u64 = 500_000;
 /// Battery capacity, mAh.
 const BATTERY_CAPACITY_MAH: f64 = 5000.0;
 
@@ -509,11 +506,16 @@ impl Autopilot {
         };
     }
 
+    /// PX4's offboard proof of life. PX4: commander HealthAndArmingChecks/checks/
+    /// offboardCheck.cpp, checkAndReport: the newest offboard_control_mode (published with each
+    /// accepted setpoint) younger than COM_OF_LOSS_T; only its age counts (MAVSDK sends one
+    /// setpoint and asks for OFFBOARD at once). The same age ends OFFBOARD (`failsafes`).
     fn offboard_stream_alive(&self) -> bool {
         let Some(last) = self.offboard.map(|t| t.received_us) else {
             return false;
         };
-        self.now_us.saturating_sub(last) <= OFFBOARD_FRESH_US
+        let fresh_us = (self.tuning.offboard_loss_s.max(0.0) * 1e6) as u64;
+        self.now_us.saturating_sub(last) < fresh_us
     }
 
     // ----- mode changes ------------------------------------------------------------------------

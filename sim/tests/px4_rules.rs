@@ -267,3 +267,37 @@ fn mission_waypoint_needs_nav_mc_alt_rad_vertically_not_a_3d_radius() {
         .expect("the waypoint is reached");
     assert!(at >= 5.69, "waypoint reached at {at:.2} m");
 }
+
+fn ned_setpoint(z: f32) -> MavMessage {
+    use mavlink::dialects::ardupilotmega::{
+        PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    };
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        z,
+        // Position only (velocity, acceleration, yaw rate ignored).
+        type_mask: PositionTargetTypemask::from_bits_retain(0b1101_1111_1000),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn offboard_signal_is_a_setpoint_younger_than_com_of_loss_t() {
+    let mut b = px4();
+    airborne(&mut b, 5.0);
+    // One setpoint 0.7 s old: inside COM_OF_LOSS_T (1 s), so OFFBOARD is available.
+    b.send(ned_setpoint(-5.0));
+    b.run(0.7);
+    assert_eq!(set_mode(&mut b, 6.0, 0.0), MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(b.v.mode_name(), "OFFBOARD");
+    // 1.2 s old: lost; OFFBOARD is refused.
+    assert_eq!(set_mode(&mut b, 4.0, 3.0), MavResult::MAV_RESULT_ACCEPTED);
+    b.send(ned_setpoint(-5.0));
+    b.run(1.2);
+    assert_eq!(
+        set_mode(&mut b, 6.0, 0.0),
+        MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+    );
+}
