@@ -525,6 +525,9 @@ impl Autopilot {
         if mode == self.mode {
             return Ok(());
         }
+        // PX4: commander UserModeIntention.cpp, change: always allowed while disarmed, canRun
+        // (ModeUtil/mode_requirements.cpp) only when armed; the simulator also refuses disarmed
+        // (docs/autopilots.md §7, "differs").
         if mode.needs_position && !self.has_position() {
             // ArduPilot: GCS_MAVLINK::_set_mode_common answers FAILED when the vehicle refuses
             // the mode; PX4's commander (printRejectMode) answers TEMPORARILY_REJECTED.
@@ -540,6 +543,8 @@ impl Autopilot {
             };
             return Err(Refusal::new(result, why));
         }
+        // PX4: ModeUtil/mode_requirements.cpp: OFFBOARD has mode_req_offboard_signal; modeCheck.cpp
+        // clears its can-run bit without a signal.
         if self.flavor == Flavor::Px4
             && mode.behavior == Behavior::Guided
             && self.strict_offboard
@@ -577,7 +582,8 @@ impl Autopilot {
                 self.guided = match self.flavor {
                     // ArduPilot enters GUIDED holding where it is.
                     Flavor::ArduPilot => None,
-                    // PX4 flies the setpoint that is already streaming.
+                    // PX4 flies the setpoint that is already streaming (mc_pos_control takes the
+                    // newest trajectory_setpoint as it is in OFFBOARD; control/px4.rs).
                     Flavor::Px4 => self.offboard,
                 };
             }
@@ -661,7 +667,8 @@ impl Autopilot {
     }
 
     fn first_mission_item(&self) -> usize {
-        // ArduPilot keeps home in item 0.
+        // ArduPilot keeps home in item 0. PX4: mission items are numbered from 0, no home item
+        // (navigator mission_base.cpp).
         match self.flavor {
             Flavor::ArduPilot => 1,
             Flavor::Px4 => 0,

@@ -296,6 +296,7 @@ fn default_links(flavor: FlavorArg, base: Option<u16>, i: u32) -> Result<Vec<End
         FlavorArg::Px4 => {
             let b = base.unwrap_or(14540);
             // Keep PX4's offsets: API 14540+i from 14580+i, GCS 14550 from 18570+i.
+            // PX4: ROMFS/px4fmu_common/init.d-posix/px4-rc.mavlink (udp_offboard/gcs ports).
             vec![
                 spec(EndpointKind::UdpOut {
                     target: loopback(port(b, i)?),
@@ -411,6 +412,7 @@ fn build_vehicles(cli: &Cli) -> Result<Vec<SimVehicle>> {
         .with_context(|| format!("unknown model {:?} (default, paper, sih)", cli.model))?;
     let home = cli.home.unwrap_or(match cli.flavor {
         FlavorArg::Ardupilot => [-35.363261, 149.165230, 584.0],
+        // PX4: SITL's default PX4_HOME_LAT/LON/ALT (Zurich).
         FlavorArg::Px4 => [47.397742, 8.545594, 488.0],
     });
     if !cli.spacing.is_finite() {

@@ -224,6 +224,7 @@ impl SimVehicle {
         if self.links.iter().any(|l| l.id == link) {
             return;
         }
+        // PX4: mavlink_main.cpp configure_streams: every instance streams its mode's set at once.
         let defaults = self.flavor == Flavor::Px4 || self.stream_by_default;
         self.links
             .push(LinkStreams::new(link, self.flavor, defaults));
@@ -287,6 +288,7 @@ impl SimVehicle {
             | MavMessage::PARAM_REQUEST_READ(_)
             | MavMessage::PARAM_SET(_) => self.handle_param(link, msg, out),
             // ArduPilot applies stream groups per link; PX4 ignores the message. No ACK.
+            // PX4: mavlink_receiver.cpp handle_message has no REQUEST_DATA_STREAM case.
             MavMessage::REQUEST_DATA_STREAM(d) if self.flavor == Flavor::ArduPilot => {
                 let rate = if d.start_stop == 0 {
                     0

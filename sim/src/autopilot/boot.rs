@@ -122,6 +122,8 @@ pub fn arm_refusal(
         (Flavor::ArduPilot, Initialising) => &["PreArm: EKF attitude is bad"],
         (Flavor::ArduPilot, Attitude) => &["PreArm: Need 3D Fix"],
         (Flavor::ArduPilot, GpsFix | Origin) => &["PreArm: Need Position Estimate"],
+        // PX4: Commander::arm, "Arming denied: Resolve system health failures first" after the
+        // HealthAndArmingChecks report ("Preflight Fail: ..."); TEMPORARILY_REJECTED.
         (Flavor::Px4, Initialising) => &[
             "Preflight Fail: ekf2 missing data",
             "Arming denied: Resolve system health failures first",

@@ -52,7 +52,8 @@ impl Autopilot {
         self.idle_since_us = Some(self.now_us);
         self.ctrl.reset();
         self.capture_hold();
-        // Like both real stacks: home is where the vehicle arms.
+        // Like both real stacks: home is where the vehicle arms. PX4: commander HomePosition.cpp,
+        // setOnArming (it sets home again when it detects the take-off; the sim does not, §4a).
         if self.on_ground() {
             // The terrain is flat at the origin altitude: home sits on it.
             let p = self.pos();
@@ -252,6 +253,9 @@ impl Autopilot {
                 });
             }
             Flavor::Px4 => {
+                // PX4: Commander.cpp DO_REPOSITION: AUTO.LOITER only with param2 bit 0 (else
+                // UNSUPPORTED); navigator_main.cpp moves the loiter point, armed only, NaN keeps.
+                // The sim always switches and reads 0 as "keep" (differs, §7).
                 let hold = modes::for_behavior(self.flavor, Behavior::Hold);
                 if self.mode != hold {
                     self.request_mode(hold)?;

@@ -67,7 +67,9 @@ impl Autopilot {
 
     pub(super) fn failsafes(&mut self) {
         let now = self.now_us;
-        // PX4: offboard signal lost.
+        // PX4: offboard signal lost (offboardCheck.cpp: no setpoint for COM_OF_LOSS_T), action from
+        // failsafe/failsafe.cpp fromOffboardLossActParam; v1.15 names it COM_OBL_RC_ACT (0 Position,
+        // ... 5 Hold), the sim keeps the older COM_OBL_ACT 0 Land/1 Hold/2 Return (differs, §7).
         if self.flavor == Flavor::Px4
             && self.strict_offboard
             && self.mode.behavior == Behavior::Guided
@@ -118,6 +120,8 @@ impl Autopilot {
                     .guided
                     .map(|t| t.sp)
                     .unwrap_or_else(|| self.hold_setpoint());
+                // PX4: mc_pos_control Takeoff/Takeoff.cpp, updateTakeoffState: leaves the ground
+                // when the setpoint asks to climb.
                 if !self.flying && self.flavor == Flavor::Px4 && wants_climb(&target, &self.pos()) {
                     self.start_flying();
                 }
@@ -169,6 +173,9 @@ impl Autopilot {
         }
     }
 
+    /// PX4: flight_mode_manager FlightTaskAuto.cpp, _prepareLandSetpoints: MPC_LAND_SPEED near the
+    /// ground, interpolated up to MPC_Z_VEL_MAX_DN between MPC_LAND_ALT2 and MPC_LAND_ALT1; the
+    /// sim steps at MPC_LAND_ALT2 (differs, §7; not re-read today).
     pub(super) fn land_step(&self, st: &mut LandState, dt: f64) -> Setpoint {
         let p = self.pos();
         let alt = -p.z;
@@ -188,6 +195,9 @@ impl Autopilot {
         }
     }
 
+    /// PX4: navigator rtl_direct.cpp: climb to RTL_RETURN_ALT (lowered near home by
+    /// RTL_CONE_ANG), return, descend to RTL_DESCEND_ALT, land; the sim has no cone and no
+    /// descend stop (differs, §7).
     pub(super) fn rtl_begin(&self) -> RtlState {
         let p = self.pos();
         let z = (self.home_ned.z - self.tuning.rtl_alt).min(p.z);
@@ -321,7 +331,8 @@ impl Autopilot {
             self.disarm_now("Landed: disarming");
         }
 
-        // Auto-disarm when armed on the ground and not taking off.
+        // Auto-disarm when armed on the ground and not taking off. PX4: commander
+        // Commander.cpp auto-disarm: COM_DISARM_PRFLT before take-off, COM_DISARM_LAND after.
         if self.armed && !self.flying {
             let since = *self.idle_since_us.get_or_insert(self.now_us);
             let delay = if self.flew_since_arm {
@@ -347,7 +358,8 @@ impl Autopilot {
 
 /// How far PX4's altitude estimate may drift from home before the commander sets home
 /// again while disarmed: 2·epv, epv ≈ 0.28 m on SIH (measured: home steps of 0.07-0.56 m
-/// every 15-30 s).
+/// every 15-30 s). PX4: commander HomePosition.cpp, update: re-set when disarmed and the
+/// estimate is > 2·eph / 2·epv away (the sim models the vertical test only).
 const HOME_RESET_DRIFT_M: f64 = 0.56;
 
 impl Autopilot {

@@ -205,6 +205,8 @@ impl Autopilot {
         self.run.finished = true;
         self.text(Severity::Info, "Mission: complete");
         let target = self.run.last_target;
+        // PX4: the navigator loiters at the end of a mission; whether v1.15 also leaves
+        // AUTO.MISSION for AUTO.LOITER was not checked (§7).
         if self.flavor == Flavor::Px4 {
             self.enter_behavior(Behavior::Hold);
         }

@@ -44,6 +44,7 @@ const fn m(name: &'static str, custom_mode: u32, behavior: Behavior, needs_posit
 }
 
 /// PX4 custom_mode: main mode in byte 2, sub mode in byte 3.
+// PX4: src/modules/commander/px4_custom_mode.h: union px4_custom_mode (main_mode, sub_mode).
 pub const fn px4_custom_mode(main: u8, sub: u8) -> u32 {
     ((main as u32) << 16) | ((sub as u32) << 24)
 }
@@ -134,6 +135,8 @@ pub fn for_behavior(flavor: Flavor, b: Behavior) -> Mode {
 pub fn boot_mode(flavor: Flavor) -> Mode {
     match flavor {
         Flavor::ArduPilot => for_behavior(flavor, Manual),
+        // PX4: commander boots in AUTO.LOITER (Hold) on a multicopter without RC (what SITL's
+        // heartbeat shows; contract notes).
         Flavor::Px4 => for_behavior(flavor, Hold),
     }
 }

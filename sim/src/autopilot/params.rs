@@ -75,6 +75,10 @@ fn ardupilot_table(sysid: u8) -> Vec<Param> {
     ]
 }
 
+// PX4: defaults of v1.15's module params (mc_pos_control/multicopter_*_params.c,
+// navigator/navigator_params.c, mission_params.c, rtl_params.c, commander_params.c); checked
+// today: MIS_TAKEOFF_ALT 2.5, NAV_MC_ALT_RAD 0.8, COM_OF_LOSS_T 1.0. COM_OBL_ACT is the
+// pre-1.14 name (v1.15: COM_OBL_RC_ACT), RTL_RETURN_ALT's default was not checked (§7).
 fn px4_table(sysid: u8) -> Vec<Param> {
     vec![
         p("MAV_SYS_ID", f64::from(sysid), Int32, 1.0, 250.0),
@@ -175,6 +179,7 @@ impl ParamTable {
     /// field, ArduPilot casts them (C cast).
     pub fn encode(flavor: Flavor, param: &Param) -> f32 {
         match (flavor, param.kind.is_int()) {
+            // PX4: mavlink_parameters.cpp sends INT32 bytewise (capability PARAM_ENCODE_BYTEWISE).
             (Flavor::Px4, true) => f32::from_bits((param.value as i32) as u32),
             _ => param.value as f32,
         }

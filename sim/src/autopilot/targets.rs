@@ -29,6 +29,8 @@ impl Autopilot {
         };
         match self.flavor {
             Flavor::Px4 => {
+                // PX4: mavlink_receiver.cpp publishes trajectory_setpoint and
+                // offboard_control_mode for every accepted setpoint, in any mode.
                 self.offboard = Some(target);
                 if self.mode.behavior == Behavior::Guided {
                     self.guided = Some(target);

@@ -195,6 +195,8 @@ impl SimVehicle {
     fn set_mode_command(&mut self, c: &Cmd) -> Result<(), Refusal> {
         let custom = match self.flavor {
             Flavor::ArduPilot => whole(c.param(1)),
+            // PX4: Commander.cpp handle_command(VEHICLE_CMD_DO_SET_MODE): param2 main mode,
+            // param3 sub mode.
             Flavor::Px4 => match (whole(c.param(1)), whole(c.param(2)).or(Some(0))) {
                 (Some(main), Some(sub)) if main <= 255 && sub <= 255 => {
                     Some(px4_custom_mode(main as u8, sub as u8))

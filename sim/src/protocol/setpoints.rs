@@ -135,6 +135,7 @@ pub fn local_ned(flavor: Flavor, d: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> Deco
                 None => Decoded::Stop,
             }
         }
+        // PX4: mavlink_receiver.cpp handle_message_set_position_target_local_ned.
         Flavor::Px4 => {
             let (frame, raw) = match frame_no {
                 1 => (
@@ -228,6 +229,7 @@ pub fn global_int(flavor: Flavor, d: &SET_POSITION_TARGET_GLOBAL_INT_DATA) -> De
                 None => Decoded::Stop,
             }
         }
+        // PX4: mavlink_receiver.cpp handle_message_set_position_target_global_int.
         Flavor::Px4 => {
             let alt_ref = match frame_no {
                 5 => AltRef::Amsl,

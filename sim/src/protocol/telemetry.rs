@@ -128,6 +128,7 @@ impl Telem {
         match self {
             Telem::GpsGlobalOrigin => false,
             Telem::EkfStatusReport => flavor == Flavor::ArduPilot,
+            // PX4: mavlink_main.cpp configure_streams: HOME_POSITION at 0.5 Hz in the default set.
             Telem::HomePosition => flavor == Flavor::Px4,
             _ => true,
         }
@@ -321,6 +322,8 @@ impl SimVehicle {
             _ => {
                 base |= MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                     | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+                // PX4: commander get_mavlink_mode_and_state (mavlink streams/HEARTBEAT.hpp):
+                // AUTO_ENABLED in auto and offboard states.
                 if self.flavor == Flavor::Px4 {
                     base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
                 }
@@ -345,6 +348,7 @@ impl SimVehicle {
 
     pub(super) fn autopilot_version(&self) -> MavMessage {
         let encoding = match self.flavor {
+            // PX4: mavlink_main.cpp send_autopilot_capabilities: PARAM_ENCODE_BYTEWISE.
             Flavor::Px4 => MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
             Flavor::ArduPilot => MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
         };
