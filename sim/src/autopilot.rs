@@ -43,9 +43,6 @@ const GRAVITY: f64 = 9.80665;
 const IDLE_THROTTLE: f64 = 0.05;
 /// How long the vehicle must rest on the ground before a descent counts as a touchdown.
 const TOUCHDOWN_S: f64 = 0.5;
-/// PX4 offboard proof of life: the newest setpoint must be this fresh (a > 2 Hz stream). Like
-/// PX4's commander, only its age counts: MAVSDK sends one setpoint and asks for OFFBOARD at once.
-const OFFBOARD_FRESH_US: u64 = 500_000;
 /// Battery capacity, mAh.
 const BATTERY_CAPACITY_MAH: f64 = 5000.0;
 
@@ -248,6 +245,9 @@ pub struct Autopilot {
     offboard: Option<GuidedTarget>,
     /// Takeoff in progress: target point (NED).
     takeoff: Option<Vector3<f64>>,
+    /// PX4: the NAV_TAKEOFF param 7 (AMSL, NaN = MIS_TAKEOFF_ALT) the navigator has not used
+    /// yet; it turns into the target when AUTO.TAKEOFF runs armed (`px4_takeoff_point`).
+    takeoff_request: Option<f64>,
     land: Option<LandState>,
     rtl: Option<RtlState>,
     pub(crate) mission_items: Vec<MissionItem>,
@@ -308,6 +308,7 @@ impl Autopilot {
             guided: None,
             offboard: None,
             takeoff: None,
+            takeoff_request: None,
             land: None,
             rtl: None,
             mission_items: Vec::new(),
@@ -505,11 +506,16 @@ impl Autopilot {
         };
     }
 
+    /// PX4's offboard proof of life. PX4: commander HealthAndArmingChecks/checks/
+    /// offboardCheck.cpp, checkAndReport: the newest offboard_control_mode (published with each
+    /// accepted setpoint) younger than COM_OF_LOSS_T; only its age counts (MAVSDK sends one
+    /// setpoint and asks for OFFBOARD at once). The same age ends OFFBOARD (`failsafes`).
     fn offboard_stream_alive(&self) -> bool {
         let Some(last) = self.offboard.map(|t| t.received_us) else {
             return false;
         };
-        self.now_us.saturating_sub(last) <= OFFBOARD_FRESH_US
+        let fresh_us = (self.tuning.offboard_loss_s.max(0.0) * 1e6) as u64;
+        self.now_us.saturating_sub(last) < fresh_us
     }
 
     // ----- mode changes ------------------------------------------------------------------------
@@ -519,6 +525,9 @@ impl Autopilot {
         if mode == self.mode {
             return Ok(());
         }
+        // PX4: commander UserModeIntention.cpp, change: always allowed while disarmed, canRun
+        // (ModeUtil/mode_requirements.cpp) only when armed; the simulator also refuses disarmed
+        // (docs/autopilots.md §7, "differs").
         if mode.needs_position && !self.has_position() {
             // ArduPilot: GCS_MAVLINK::_set_mode_common answers FAILED when the vehicle refuses
             // the mode; PX4's commander (printRejectMode) answers TEMPORARILY_REJECTED.
@@ -534,6 +543,8 @@ impl Autopilot {
             };
             return Err(Refusal::new(result, why));
         }
+        // PX4: ModeUtil/mode_requirements.cpp: OFFBOARD has mode_req_offboard_signal; modeCheck.cpp
+        // clears its can-run bit without a signal.
         if self.flavor == Flavor::Px4
             && mode.behavior == Behavior::Guided
             && self.strict_offboard
@@ -571,14 +582,21 @@ impl Autopilot {
                 self.guided = match self.flavor {
                     // ArduPilot enters GUIDED holding where it is.
                     Flavor::ArduPilot => None,
-                    // PX4 flies the setpoint that is already streaming.
+                    // PX4 flies the setpoint that is already streaming (mc_pos_control takes the
+                    // newest trajectory_setpoint as it is in OFFBOARD; control/px4.rs).
                     Flavor::Px4 => self.offboard,
                 };
             }
-            Behavior::Takeoff => {
-                let alt = self.tuning.takeoff_alt.max(0.5);
-                self.takeoff = Some(self.takeoff_point(alt));
-            }
+            Behavior::Takeoff => match self.flavor {
+                Flavor::ArduPilot => {
+                    let alt = self.tuning.takeoff_alt.max(0.5);
+                    self.takeoff = Some(self.takeoff_point(alt));
+                }
+                Flavor::Px4 => {
+                    self.takeoff_request = None;
+                    self.takeoff = Some(self.px4_takeoff_point());
+                }
+            },
             Behavior::Mission => self.mission_enter(),
             Behavior::Rtl => self.rtl = Some(self.rtl_begin()),
             Behavior::Land => {
@@ -599,6 +617,24 @@ impl Autopilot {
 
     fn enter_behavior(&mut self, b: Behavior) {
         self.enter_mode(modes::for_behavior(self.flavor, b));
+    }
+
+    /// PX4's take-off target (navigator takeoff.cpp, set_takeoff_position): param 7 AMSL if
+    /// given, else MIS_TAKEOFF_ALT above where the vehicle is (not above home), and never
+    /// below where it is ("Already higher than takeoff altitude"). Uses up the request.
+    fn px4_takeoff_point(&mut self) -> Vector3<f64> {
+        let p = self.pos();
+        let here_amsl = self.frame.to_geo(&p).alt_m;
+        let asked = self.takeoff_request.take().unwrap_or(f64::NAN);
+        let target_amsl = if asked.is_finite() {
+            asked
+        } else {
+            here_amsl + self.tuning.takeoff_alt.max(0.5)
+        };
+        if target_amsl < here_amsl {
+            self.text(Severity::Critical, "Already higher than takeoff altitude");
+        }
+        Vector3::new(p.x, p.y, p.z - (target_amsl - here_amsl).max(0.0))
     }
 
     fn takeoff_point(&self, alt_rel_home: f64) -> Vector3<f64> {
@@ -631,7 +667,8 @@ impl Autopilot {
     }
 
     fn first_mission_item(&self) -> usize {
-        // ArduPilot keeps home in item 0.
+        // ArduPilot keeps home in item 0. PX4: mission items are numbered from 0, no home item
+        // (navigator mission_base.cpp).
         match self.flavor {
             Flavor::ArduPilot => 1,
             Flavor::Px4 => 0,

@@ -195,6 +195,8 @@ impl SimVehicle {
     fn set_mode_command(&mut self, c: &Cmd) -> Result<(), Refusal> {
         let custom = match self.flavor {
             Flavor::ArduPilot => whole(c.param(1)),
+            // PX4: Commander.cpp handle_command(VEHICLE_CMD_DO_SET_MODE): param2 main mode,
+            // param3 sub mode.
             Flavor::Px4 => match (whole(c.param(1)), whole(c.param(2)).or(Some(0))) {
                 (Some(main), Some(sub)) if main <= 255 && sub <= 255 => {
                     Some(px4_custom_mode(main as u8, sub as u8))
@@ -222,9 +224,18 @@ impl SimVehicle {
         match c.id() {
             // MAV_CMD_SET_MESSAGE_INTERVAL(msg id, interval µs): per link.
             511 => {
+                // PX4: mavlink_receiver.cpp, set_message_interval: HEARTBEAT's rate is not
+                // settable and an id with no stream is an error; both are ACKed FAILED.
+                let refused = match self.flavor {
+                    Flavor::Px4 => CmdResult::Failed,
+                    Flavor::ArduPilot => CmdResult::Unsupported,
+                };
+                if self.flavor == Flavor::Px4 && whole(c.param(0)) == Some(0) {
+                    return Err(plain(CmdResult::Failed));
+                }
                 let t = whole(c.param(0))
                     .and_then(Telem::from_msg_id)
-                    .ok_or(plain(CmdResult::Unsupported))?;
+                    .ok_or(plain(refused))?;
                 let iv = c.param(1);
                 if !iv.is_finite() {
                     return Err(plain(CmdResult::Failed));
