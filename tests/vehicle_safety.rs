@@ -175,6 +175,49 @@ fn px4_takeoff_is_aimed_from_the_vehicles_altitude_not_a_stale_home() {
     );
 }
 
+/// PX4 ends AUTO.TAKEOFF 0.8 m short (NAV_MC_ALT_RAD) and climbs on to the target in
+/// AUTO.LOITER: the start waits until the vehicle is within 0.2 m of the target (in AMSL, as
+/// PX4 sets home again during the climb) before it takes over; on real SITL it handed over at
+/// 4.6-4.7 m of a 5 m take-off.
+#[test]
+fn px4_takeoff_hands_over_once_the_loiter_has_climbed_to_the_target() {
+    let mut f = on_ground(Flavour::Px4);
+    f.home_amsl = Some(500.0);
+    f.ground_amsl = 500.0;
+    f.takeoff_stop = 4.2;
+    f.loiter_climb_to = Some(5.0);
+    let mut m = takeoff_machine();
+    f.run(&mut m, 3.0);
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    let mut handed_over_at = None;
+    for _ in 0..400 {
+        f.run(&mut m, 0.05);
+        if !f.set_mode_requests(ModeTarget::Control).is_empty() {
+            handed_over_at = Some(-f.pos_ned.z);
+            break;
+        }
+    }
+    let alt = handed_over_at.expect("the daemon took over");
+    assert!(alt >= 4.8, "took over at {alt:.2} m");
+}
+
+/// If PX4's loiter never reaches the target, the start goes on after a while all the same.
+#[test]
+fn px4_takeoff_that_never_settles_goes_on_after_the_settle_time() {
+    let mut f = on_ground(Flavour::Px4);
+    f.home_amsl = Some(500.0);
+    f.takeoff_stop = 4.2;
+    let mut m = takeoff_machine();
+    f.run(&mut m, 3.0);
+    m.command(f.wall, VehicleCommand::Start).expect("start");
+    f.run(&mut m, 12.0);
+    assert!(f.set_mode_requests(ModeTarget::Control).is_empty());
+    f.run(&mut m, 12.0);
+    assert!(!f.set_mode_requests(ModeTarget::Control).is_empty());
+    assert!(f.events.iter().any(|e| matches!(e,
+        VehicleEvent::Notice { text, .. } if text.contains("takeoff complete by the autopilot"))));
+}
+
 #[test]
 fn px4_takeoff_that_stops_short_completes_by_the_autopilots_word() {
     let mut f = on_ground(Flavour::Px4);

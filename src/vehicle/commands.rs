@@ -28,6 +28,12 @@ const TAKEOFF_RETRY_S: f64 = 2.0;
 const TAKEOFF_ATTEMPTS: u32 = 3;
 /// Above this (m over home) a takeoff is under way.
 const TAKEOFF_UNDER_WAY_M: f64 = 0.5;
+/// A take-off counts as reached this close below its target (PX4: in m AMSL).
+const TAKEOFF_REACHED_M: f64 = 0.2;
+/// PX4 ends AUTO.TAKEOFF NAV_MC_ALT_RAD (0.8 m) short and climbs on to the target in
+/// AUTO.LOITER, slowly at the end (real SITL: within 0.2 m 5-15 s later); the start waits for
+/// that at most this long, then goes on from wherever the vehicle is.
+const PX4_TAKEOFF_SETTLE_S: f64 = 15.0;
 
 /// What a tracked command is for.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -329,7 +335,11 @@ impl VehicleMachine {
         if v < l.next_arm_v {
             return;
         }
-        if let Err(why) = self.safety.readiness.verdict(v - l.since_v) {
+        if let Err(why) = self
+            .safety
+            .readiness
+            .verdict(self.ap.flavour, v - l.since_v)
+        {
             self.safety.waiting_for(why);
             return;
         }
@@ -390,14 +400,31 @@ impl VehicleMachine {
         let Some(rel) = self.ap.fix.map(|f| f.rel_alt) else {
             return;
         };
-        let reached = rel >= 0.9 * alt;
+        // PX4 measures relative_alt from a home it sets again during the climb: where the
+        // target is known in AMSL, the altitude AMSL tells whether it was reached.
+        let here_amsl = self.fresh_alt_amsl(v);
+        let reached = match (l.target_amsl, here_amsl) {
+            (Some(target), Some(here)) => here >= target - TAKEOFF_REACHED_M,
+            _ => rel >= 0.9 * alt,
+        };
         // PX4 ends its takeoff short of the target (its acceptance radius) and switches to
-        // AUTO.LOITER: that switch, well above the ground, is its own "takeoff done".
+        // AUTO.LOITER: that switch, well above the ground, is its own "takeoff done". Its
+        // loiter climbs on to the target; with the target known, the start waits for it.
         let px4_done = self.ap.flavour == Some(Flavour::Px4)
             && l.takeoff_mode_seen
             && self.ap.is_mode(ModeTarget::Hold)
             && self.ap.armed
             && rel >= 0.5 * alt;
+        if px4_done && !reached && l.target_amsl.is_some() && here_amsl.is_some() {
+            let since = l.loiter_since_v.unwrap_or(v);
+            if v - since < PX4_TAKEOFF_SETTLE_S {
+                self.phase = Phase::TakingOff(Launch {
+                    loiter_since_v: Some(since),
+                    ..l
+                });
+                return;
+            }
+        }
         if !(reached || px4_done) {
             return;
         }
@@ -482,7 +509,7 @@ impl VehicleMachine {
     }
 
     pub(super) fn send_takeoff(&mut self, v: f64, l: Launch) {
-        let l = Launch {
+        let mut l = Launch {
             takeoffs: l.takeoffs + 1,
             ..l
         };
@@ -490,8 +517,10 @@ impl VehicleMachine {
         let params = match self.ap.flavour {
             // PX4: NaN = "use current / default"; altitude is AMSL.
             Some(Flavour::Px4) => {
+                let target = self.px4_takeoff_amsl(v, alt);
+                l.target_amsl = target.or(l.target_amsl);
                 let mut p = [f32::NAN; 7];
-                p[6] = self.px4_takeoff_amsl(v, alt).map_or(f32::NAN, |a| a as f32);
+                p[6] = target.map_or(f32::NAN, |a| a as f32);
                 p
             }
             _ => [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, alt as f32],
@@ -511,15 +540,19 @@ impl VehicleMachine {
     /// again at arming (on SIH 0.1-0.8 m off). A home only when no altitude is fresh; `None`
     /// (NaN: PX4's MIS_TAKEOFF_ALT) without either.
     fn px4_takeoff_amsl(&self, v: f64, alt: f64) -> Option<f64> {
-        let fresh = self
-            .ap
-            .alt_amsl
-            .filter(|&(a, at)| a.is_finite() && (v - at).abs() <= POSITION_FRESH_S);
-        match (fresh, self.ap.home_alt_amsl) {
-            (Some((here, _)), _) => Some(here + alt),
+        match (self.fresh_alt_amsl(v), self.ap.home_alt_amsl) {
+            (Some(here), _) => Some(here + alt),
             (None, Some(home)) => Some(home + alt),
             (None, None) => None,
         }
+    }
+
+    /// The vehicle's altitude AMSL if heard within the last second.
+    fn fresh_alt_amsl(&self, v: f64) -> Option<f64> {
+        self.ap
+            .alt_amsl
+            .filter(|&(a, at)| a.is_finite() && (v - at).abs() <= POSITION_FRESH_S)
+            .map(|(a, _)| a)
     }
 
     pub(super) fn send_set_mode(&mut self, target: ModeTarget, v: f64) {

@@ -48,6 +48,10 @@ pub(super) struct Launch {
     pub takeoffs: u32,
     /// A refused takeoff is asked for again at this vehicle time.
     pub next_takeoff_v: Option<f64>,
+    /// PX4: the take-off target sent (NAV_TAKEOFF param 7, m AMSL).
+    pub target_amsl: Option<f64>,
+    /// PX4: vehicle time its take-off ended short of the target (AUTO.LOITER seen, climbing on).
+    pub loiter_since_v: Option<f64>,
 }
 
 impl Launch {
@@ -60,6 +64,8 @@ impl Launch {
             takeoff_mode_seen: false,
             takeoffs: 0,
             next_takeoff_v: None,
+            target_amsl: None,
+            loiter_since_v: None,
         }
     }
 }

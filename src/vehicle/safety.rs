@@ -64,7 +64,7 @@ impl Readiness {
 
     /// `Ok` when the reports say the vehicle is armable (or none came within the grace
     /// period), else what it is waiting for.
-    pub fn verdict(&self, waited: f64) -> Result<(), String> {
+    pub fn verdict(&self, flavour: Option<Flavour>, waited: f64) -> Result<(), String> {
         if self.sys.is_none() && self.gps_fix.is_none() && self.ekf_flags.is_none() {
             return if waited >= READINESS_GRACE_S {
                 Ok(())
@@ -81,7 +81,11 @@ impl Readiness {
             }
         }
         if let Some((present, health)) = self.sys {
-            if present & PREARM_CHECK != 0 && health & PREARM_CHECK == 0 {
+            // ArduPilot declares the pre-arm bit present and sets its health when the checks
+            // pass; PX4 sets it in health only (its SYS_STATUS stream; what MAVSDK's
+            // is_armable reads), so there an unset health bit is "not yet", not "not used".
+            let declared = present & PREARM_CHECK != 0 || flavour == Some(Flavour::Px4);
+            if declared && health & PREARM_CHECK == 0 {
                 return Err("pre-arm checks not passing".into());
             }
         }
@@ -159,7 +163,7 @@ impl SafetyMonitor {
         if let Some(t) = &self.arm_text {
             return t.clone();
         }
-        if let Err(w) = self.readiness.verdict(waited) {
+        if let Err(w) = self.readiness.verdict(flavour, waited) {
             return w;
         }
         match (&self.refusal, &self.waiting, flavour) {

@@ -147,6 +147,9 @@ pub struct Fake {
     /// The altitude estimate AMSL of the ground the vehicle stands on.
     pub ground_amsl: f64,
     pub next_home: f64,
+    /// PX4-like: after a take-off that ended at `takeoff_stop`, the loiter climbs on to this
+    /// height (m above the ground) at 0.2 m/s.
+    pub loiter_climb_to: Option<f64>,
 }
 
 impl Fake {
@@ -191,6 +194,7 @@ impl Fake {
             home_amsl: None,
             ground_amsl: 500.0,
             next_home: 50.0,
+            loiter_climb_to: None,
         }
     }
 
@@ -336,9 +340,15 @@ impl Fake {
 
     pub fn sys_status(&self) -> MavMessage {
         let prearm = mav::MavSysStatusSensor::from_bits_truncate(0x1000_0000);
+        // PX4 v1.15.4 sets the pre-arm bit in health only, never in present or enabled
+        // (measured on its SITL, 2026-12-23); ArduPilot in all three.
+        let declared = match self.flavour {
+            Flavour::Px4 => mav::MavSysStatusSensor::empty(),
+            Flavour::ArduPilot => prearm,
+        };
         MavMessage::SYS_STATUS(mav::SYS_STATUS_DATA {
-            onboard_control_sensors_present: prearm,
-            onboard_control_sensors_enabled: prearm,
+            onboard_control_sensors_present: declared,
+            onboard_control_sensors_enabled: declared,
             onboard_control_sensors_health: if self.ready() {
                 prearm
             } else {
@@ -482,6 +492,13 @@ impl Fake {
                 self.pos_ned.z = -self.takeoff_stop;
                 if self.flavour == Flavour::Px4 {
                     self.mode = self.flavour.custom_mode(ModeTarget::Hold);
+                }
+            }
+            if let Some(to) = self.loiter_climb_to.filter(|_| {
+                self.armed && self.takeoff_done_at.is_none() && self.mode != self.control_mode()
+            }) {
+                if -self.pos_ned.z >= self.takeoff_stop - 0.01 && -self.pos_ned.z < to {
+                    self.pos_ned.z = (self.pos_ned.z - 0.2 * dt).max(-to);
                 }
             }
             for msg in std::mem::take(&mut self.inbox) {

@@ -417,9 +417,15 @@ impl SimVehicle {
             Telem::SysStatus => {
                 let health = sensor_health(stage);
                 let b = self.ap.battery();
+                // PX4: mavlink streams/SYS_STATUS.hpp: the pre-arm bit is set in health only
+                // (v1.15.4 SITL, measured 2026-12-23); ArduPilot declares it present too.
+                let declared = match self.flavor {
+                    Flavor::Px4 => SENSORS & !SENSOR_PREARM,
+                    Flavor::ArduPilot => SENSORS,
+                };
                 MavMessage::SYS_STATUS(SYS_STATUS_DATA {
-                    onboard_control_sensors_present: MavSysStatusSensor::from_bits_retain(SENSORS),
-                    onboard_control_sensors_enabled: MavSysStatusSensor::from_bits_retain(SENSORS),
+                    onboard_control_sensors_present: MavSysStatusSensor::from_bits_retain(declared),
+                    onboard_control_sensors_enabled: MavSysStatusSensor::from_bits_retain(declared),
                     onboard_control_sensors_health: MavSysStatusSensor::from_bits_retain(health),
                     load: 200,
                     voltage_battery: sat_u16(b.voltage() * 1000.0),
