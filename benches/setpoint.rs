@@ -229,6 +229,7 @@ fn patrolling_fleet(traj: &Arc<Plan>, n: u8) -> (Fleet, Fake) {
         rate_hz: RATE_HZ,
         yaw_mode: YawMode::FaceAxis,
         start_tow: None,
+        feedforward: true,
     };
     // Above the vehicles' ids 1..=250, as `bench/stream/run.sh` runs the daemon.
     let component = DaemonComponent::new(SystemId(254), DAEMON_COMPONENT, settings);

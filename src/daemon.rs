@@ -158,6 +158,7 @@ impl Fleet {
         for v in map.values_mut() {
             v.set_synchronized_start(synchronized);
             v.set_start_tow(component.settings().start_tow);
+            v.set_feedforward(component.settings().feedforward);
         }
         let mut component = component;
         component.set_shares_vehicle_sysid(map.contains_key(&component.sysid()));
@@ -439,6 +440,10 @@ impl Fleet {
                 .vehicles
                 .values_mut()
                 .for_each(|v| v.set_start_tow(s.start_tow)),
+            Param::FeedForward => self
+                .vehicles
+                .values_mut()
+                .for_each(|v| v.set_feedforward(s.feedforward)),
             Param::Scale | Param::YawMode => {
                 let Some(rp) = &self.replanner else {
                     self.outputs.push(FleetOutput::Send(statustext(

@@ -125,6 +125,10 @@ mod tests {
             vel: Vector3::new(1.0, 2.0, f64::NAN),
             err: 0.123_456_789,
             station: i.is_multiple_of(2).then_some(i),
+            ff_drag: 0.01 * f,
+            ff_lag: if i == 3 { f64::NAN } else { 0.2 },
+            ff_advance: 0.1,
+            ff_acc: Vector3::new(f, -0.5, 1e-7),
         }
     }
 
@@ -174,6 +178,10 @@ mod tests {
             && eq3(&a.vel, &b.vel)
             && eq(a.err, b.err)
             && a.station == b.station
+            && eq(a.ff_drag, b.ff_drag)
+            && eq(a.ff_lag, b.ff_lag)
+            && eq(a.ff_advance, b.ff_advance)
+            && eq3(&a.ff_acc, &b.ff_acc)
     }
 
     #[test]
@@ -199,15 +207,16 @@ mod tests {
         }
         assert!(same(&back[50], &FlightRow::default()));
         let text = std::fs::read_to_string(&path).expect("read");
-        assert!(text.starts_with("t,time_boot_ms,state,sp_x,sp_y,sp_z,sp_vx,sp_vy,sp_vz,sp_ax,sp_ay,sp_az,sp_yaw,pos_x,pos_y,pos_z,vel_x,vel_y,vel_z,err,station\n"));
+        assert!(text.starts_with("t,time_boot_ms,state,sp_x,sp_y,sp_z,sp_vx,sp_vy,sp_vz,sp_ax,sp_ay,sp_az,sp_yaw,pos_x,pos_y,pos_z,vel_x,vel_y,vel_z,err,station,ff_c,ff_tau,ff_adv,ff_ax,ff_ay,ff_az\n"));
         std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
     fn flight_log_errors_name_the_line() {
         let header = FLIGHT_LOG_COLUMNS.join(",");
-        let text =
-            format!("{header}\n0,1,Patrol,,,,,,,,,,,,,,,,,,\n0,x,Patrol,,,,,,,,,,,,,,,,,,\n");
+        let text = format!(
+            "{header}\n0,1,Patrol,,,,,,,,,,,,,,,,,,,,,,,,\n0,x,Patrol,,,,,,,,,,,,,,,,,,,,,,,,\n"
+        );
         match parse_flight_log(text.as_bytes(), "mem.csv") {
             Err(RecordError::Csv { line, reason, .. }) => {
                 assert_eq!(line, 3);
@@ -227,7 +236,7 @@ mod tests {
         let unknown = format!(
             "{}\n1,2,Hovering{}\n",
             FLIGHT_LOG_COLUMNS.join(","),
-            ",".repeat(18)
+            ",".repeat(24)
         );
         assert!(matches!(
             parse_flight_log(unknown.as_bytes(), "m"),
@@ -247,7 +256,7 @@ mod tests {
         std::fs::write(&path, &bytes).expect("write");
         let clean = read_flight_log_tolerant(&path).expect("clean");
         assert_eq!((clean.rows.len(), clean.torn_tail), (2, false));
-        bytes.truncate(bytes.len() - 7); // killed while the last row was being written
+        bytes.truncate(bytes.len() - 20); // killed while the last row was being written
         std::fs::write(&path, &bytes).expect("write");
         assert!(
             read_flight_log(&path).is_err(),

@@ -94,6 +94,8 @@ pub struct RunOptions {
     pub vehicles: Vec<u8>,
     /// Turn the separation guard off (`--no-separation-guard`: it still warns).
     pub no_separation_guard: bool,
+    /// Start with HP_FF = 0: no adaptive feed-forward (`--no-feedforward`).
+    pub no_feedforward: bool,
 }
 
 /// Errors of [`run`].
@@ -169,7 +171,9 @@ fn fleet(
         });
         machines.push(VehicleMachine::new(cfg, p));
     }
-    let component = DaemonComponent::new(sysid, DAEMON_COMPONENT, Settings::from(m));
+    let mut settings = Settings::from(m);
+    settings.feedforward = !opts.no_feedforward;
+    let component = DaemonComponent::new(sysid, DAEMON_COMPONENT, settings);
     let replanner = PlanReplanner::new(m, plans.clone())?;
     let mut fleet = Fleet::new(
         component,

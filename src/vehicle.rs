@@ -36,6 +36,7 @@
 
 pub mod clock;
 mod commands;
+pub mod feedforward;
 pub mod frames;
 pub mod gps_time;
 pub mod guard;
@@ -299,12 +300,30 @@ pub struct TrackRow {
     pub plan_time: f64,
     /// State when sent.
     pub state: State,
-    /// The setpoint, mission ENU.
+    /// The plan's setpoint, mission ENU (the feed-forward's correction is not in it).
     pub setpoint: TrajSample,
     /// The latest reported position, mission ENU.
     pub position: Option<Vector3<f64>>,
+    /// The latest reported velocity, mission ENU.
+    pub velocity: Option<Vector3<f64>>,
     /// |setpoint − position| (m).
     pub tracking_error: Option<f64>,
+    /// The adaptive feed-forward: what it has learnt and what it changed on the wire.
+    pub feedforward: FeedForwardRow,
+}
+
+/// The adaptive feed-forward in a flight-log row. The row's setpoint is the plan's; what
+/// was sent differs from it by these.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FeedForwardRow {
+    /// Learnt drag (1/s).
+    pub drag: f64,
+    /// Learnt lag (s).
+    pub lag: f64,
+    /// How far ahead of the plan the setpoint was sampled (s).
+    pub advance: f64,
+    /// The acceleration sent minus the plan's (m/s², mission ENU).
+    pub acc: Vector3<f64>,
 }
 
 /// What the machine asks its driver to do.

@@ -37,6 +37,7 @@ fn companion() -> Fleet {
         rate_hz: 20.0,
         yaw_mode: YawMode::FaceAxis,
         start_tow: None,
+        feedforward: true,
     };
     // The scripted-autopilot tests' vehicle, as vehicle 2.
     let cfg = VehicleConfig {

@@ -449,6 +449,7 @@ fn fixture_logs() -> Vec<(String, Vec<u8>)> {
                 vel: Vector3::zeros(),
                 err: (pos - sp).norm(),
                 station: (state == "Patrol").then_some(station),
+                ..FlightRow::default()
             })
             .expect("row");
         }

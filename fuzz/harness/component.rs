@@ -26,6 +26,7 @@ fn run(u: &mut Unstructured<'_>) -> Result<()> {
         rate_hz: 20.0,
         yaw_mode: YawMode::FaceAxis,
         start_tow: None,
+        feedforward: true,
     };
     let mut c = DaemonComponent::new(SYSID, DAEMON_COMPONENT, settings);
     c.set_shares_vehicle_sysid(u.arbitrary()?);

@@ -55,6 +55,10 @@ pub struct RunArgs {
     /// slows down (for tests and for comparing; never in normal flight).
     #[arg(long)]
     pub no_separation_guard: bool,
+    /// Start with the adaptive feed-forward off (HP_FF = 0; a PARAM_SET turns it on): the
+    /// setpoints are the plan's alone, as for comparing with and without it.
+    #[arg(long)]
+    pub no_feedforward: bool,
     /// Start the patrol as soon as the vehicles are ready (no MISSION_START needed).
     #[arg(long)]
     pub autostart: bool,
@@ -87,6 +91,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         sysid: a.sysid,
         vehicles: a.vehicles.clone(),
         no_separation_guard: a.no_separation_guard,
+        no_feedforward: a.no_feedforward,
         autostart: a.autostart,
         exit_when_done: a.exit_when_done,
         duration,

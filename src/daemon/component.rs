@@ -349,6 +349,7 @@ mod tests {
             rate_hz: 20.0,
             yaw_mode: super::super::params::YawMode::FaceAxis,
             start_tow: None,
+            feedforward: true,
         };
         DaemonComponent::new(DEFAULT_DAEMON_SYSID, DAEMON_COMPONENT, settings)
     }

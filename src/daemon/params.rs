@@ -23,6 +23,8 @@ pub struct Settings {
     /// HP_START_TOW: GPS time of week (whole s) at which every plan clock reads 0; −1: each
     /// vehicle starts when it reaches its first point.
     pub start_tow: Option<u32>,
+    /// HP_FF: send the adaptive feed-forward's correction (1, default) or not (0).
+    pub feedforward: bool,
 }
 
 /// One parameter of [`Settings`].
@@ -38,15 +40,18 @@ pub enum Param {
     YawMode,
     /// HP_START_TOW.
     StartTow,
+    /// HP_FF.
+    FeedForward,
 }
 
 /// All parameters, in PARAM_VALUE index order.
-pub const PARAMS: [Param; 5] = [
+pub const PARAMS: [Param; 6] = [
     Param::Scale,
     Param::Speed,
     Param::RateHz,
     Param::YawMode,
     Param::StartTow,
+    Param::FeedForward,
 ];
 
 impl Param {
@@ -58,6 +63,7 @@ impl Param {
             Self::RateHz => "HP_RATE_HZ",
             Self::YawMode => "HP_YAW_MODE",
             Self::StartTow => "HP_START_TOW",
+            Self::FeedForward => "HP_FF",
         }
     }
 
@@ -79,6 +85,7 @@ impl Param {
             Self::YawMode => (0.0, 2.0),
             // A GPS week has 604800 s; f32 holds every whole second of it exactly.
             Self::StartTow => (-1.0, 604_799.0),
+            Self::FeedForward => (0.0, 1.0),
         }
     }
 }
@@ -118,6 +125,7 @@ impl Settings {
             Param::RateHz => self.rate_hz as f32,
             Param::YawMode => f32::from(self.yaw_mode.param_index()),
             Param::StartTow => self.start_tow.map_or(-1.0, |t| t as f32),
+            Param::FeedForward => f32::from(u8::from(self.feedforward)),
         }
     }
 
@@ -154,6 +162,9 @@ impl Settings {
             // Whole seconds, or −1 (off).
             Param::StartTow if v.fract() != 0.0 => return Err(out_of_range),
             Param::StartTow => self.start_tow = (v >= 0.0).then_some(v as u32),
+            // 0 or 1.
+            Param::FeedForward if v.fract() != 0.0 => return Err(out_of_range),
+            Param::FeedForward => self.feedforward = v == 1.0,
         }
         Ok(before != *self)
     }
@@ -170,6 +181,7 @@ mod tests {
             rate_hz: 20.0,
             yaw_mode: YawMode::FaceAxis,
             start_tow: None,
+            feedforward: true,
         }
     }
 
@@ -226,5 +238,20 @@ mod tests {
         }
         assert_eq!(s.set(Param::StartTow, -1.0), Ok(true));
         assert_eq!(s.start_tow, None);
+    }
+
+    #[test]
+    fn feedforward_is_on_or_off() {
+        let mut s = settings();
+        assert_eq!(s.get(Param::FeedForward), 1.0);
+        assert_eq!(Param::from_name("HP_FF"), Some(Param::FeedForward));
+        for bad in [0.5, -1.0, 2.0, f32::NAN] {
+            assert!(s.set(Param::FeedForward, bad).is_err(), "{bad}");
+        }
+        assert_eq!(s.set(Param::FeedForward, 0.0), Ok(true));
+        assert!(!s.feedforward);
+        assert_eq!(s.get(Param::FeedForward), 0.0);
+        assert_eq!(s.set(Param::FeedForward, 1.0), Ok(true));
+        assert!(s.feedforward);
     }
 }

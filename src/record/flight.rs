@@ -4,7 +4,7 @@ use super::*;
 use crate::vehicle::State;
 
 /// Column names of the per-vehicle flight log, in order.
-pub const FLIGHT_LOG_COLUMNS: [&str; 21] = [
+pub const FLIGHT_LOG_COLUMNS: [&str; 27] = [
     "t",
     "time_boot_ms",
     "state",
@@ -26,6 +26,12 @@ pub const FLIGHT_LOG_COLUMNS: [&str; 21] = [
     "vel_z",
     "err",
     "station",
+    "ff_c",
+    "ff_tau",
+    "ff_adv",
+    "ff_ax",
+    "ff_ay",
+    "ff_az",
 ];
 
 /// One flight-log row. Everything in the **mission frame** (ENU metres, m/s, m/s², yaw in ENU
@@ -54,6 +60,14 @@ pub struct FlightRow {
     pub err: f64,
     /// Station index of the current waypoint, if patrolling.
     pub station: Option<usize>,
+    /// The adaptive feed-forward's learnt drag (1/s); the setpoint columns are the plan's.
+    pub ff_drag: f64,
+    /// Its learnt lag (s).
+    pub ff_lag: f64,
+    /// How far ahead of the plan the sent setpoint was sampled (s).
+    pub ff_advance: f64,
+    /// The acceleration sent minus the plan's (`sp_a*`).
+    pub ff_acc: Vector3<f64>,
 }
 
 impl Default for FlightRow {
@@ -71,6 +85,10 @@ impl Default for FlightRow {
             vel: nan3,
             err: f64::NAN,
             station: None,
+            ff_drag: f64::NAN,
+            ff_lag: f64::NAN,
+            ff_advance: f64::NAN,
+            ff_acc: nan3,
         }
     }
 }
@@ -156,6 +174,12 @@ impl<W: Write> FlightLogWriter<W> {
         line.push(',');
         if let Some(s) = row.station {
             let _ = write!(line, "{s}");
+        }
+        for v in [row.ff_drag, row.ff_lag, row.ff_advance] {
+            push_f64(line, v);
+        }
+        for c in row.ff_acc.iter() {
+            push_f64(line, *c);
         }
         line.push('\n');
         Ok(())
@@ -334,6 +358,10 @@ pub fn parse_flight_log(
             vel: v3(16)?,
             err: num(19)?,
             station,
+            ff_drag: num(21)?,
+            ff_lag: num(22)?,
+            ff_advance: num(23)?,
+            ff_acc: v3(24)?,
         });
     }
     if !header_seen {

@@ -48,9 +48,13 @@ impl FlightRow {
             sp_acc: row.setpoint.acc,
             sp_yaw: row.setpoint.yaw,
             pos: row.position.unwrap_or(nan3),
-            vel: nan3,
+            vel: row.velocity.unwrap_or(nan3),
             err: row.tracking_error.unwrap_or(f64::NAN),
             station,
+            ff_drag: row.feedforward.drag,
+            ff_lag: row.feedforward.lag,
+            ff_advance: row.feedforward.advance,
+            ff_acc: row.feedforward.acc,
         }
     }
 }

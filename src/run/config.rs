@@ -19,6 +19,7 @@ impl From<&Mission> for Settings {
             rate_hz: m.stream.rate_hz,
             yaw_mode: m.stream.yaw,
             start_tow: None,
+            feedforward: true,
         }
     }
 }

@@ -117,7 +117,9 @@ mod tests {
             state,
             setpoint: TrajSample::hold(Vector3::new(i as f64, 2.0, 15.0), 0.0),
             position: None,
+            velocity: None,
             tracking_error: None,
+            feedforward: Default::default(),
         }
     }
 

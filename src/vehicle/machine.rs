@@ -1,6 +1,7 @@
 //! The machine's phases (each carrying its own data) and its transitions.
 
 use super::commands::CommandTracker;
+use super::feedforward::FeedForward;
 use super::guard::Guard;
 use super::safety::SafetyMonitor;
 use super::setpoint::{Anchor, Blend, Motion, BLEND_MAX_DISTANCE_M, REJOIN_WINDOW_S};
@@ -167,6 +168,8 @@ pub struct VehicleMachine {
     /// command from `start_tow` and the autopilot's GPS time).
     pub(super) common_start_v: Option<f64>,
     pub(super) guard: Guard,
+    /// The adaptive feed-forward (drag and lag the autopilot leaves out).
+    pub(super) ff: FeedForward,
     pub(super) outputs: Vec<Output>,
 }
 
@@ -176,6 +179,7 @@ impl VehicleMachine {
         let plan_speed = cfg.cruise_speed;
         let mut cfg = cfg;
         cfg.rate_hz = cfg.rate_hz.clamp(2.0, 100.0);
+        let ff = FeedForward::new(cfg.sysid.0);
         Self {
             cruise: plan_speed,
             cfg,
@@ -200,6 +204,7 @@ impl VehicleMachine {
             start_tow: None,
             common_start_v: None,
             guard: Guard::default(),
+            ff,
             outputs: Vec::new(),
         }
     }

@@ -1,11 +1,12 @@
 //! Motion (hold, transit, follow with blends) and the SET_POSITION_TARGET_* stream.
 
+use super::feedforward::{Applied, Estimate, Gate, Observation, DRAG_ACC_MAX};
 use super::frames;
 use super::machine::Phase;
 use super::traj::{self, SharedTrajectory, TrajSample, Transit};
 use super::{
-    EndAction, Flavour, HoldReason, MavMessage, Origin, Output, Severity, TrackRow, VehicleMachine,
-    AUTOPILOT_COMPONENT,
+    EndAction, FeedForwardRow, Flavour, HoldReason, MavMessage, Origin, Output, Severity, TrackRow,
+    VehicleMachine, AUTOPILOT_COMPONENT,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
@@ -20,6 +21,10 @@ const BLEND_SPEED_SHARE: f64 = 0.5;
 const BLEND_ACC_SHARE: f64 = 0.8;
 /// Window searched for the nearest trajectory time when rejoining (trajectory seconds).
 pub(super) const REJOIN_WINDOW_S: f64 = 60.0;
+/// The feed-forward learns from, and is sent with, reports at most this old (vehicle s) …
+const FF_FIX_AGE_S: f64 = 0.3;
+/// … and takes the thrust axis of an attitude report this close to the position's.
+const FF_ATTITUDE_AGE_S: f64 = 0.2;
 
 /// Where a blend starts from.
 #[derive(Debug, Clone)]
@@ -142,6 +147,12 @@ impl VehicleMachine {
     }
 
     fn desired(&self, v: f64) -> Option<TrajSample> {
+        self.desired_ahead(v, 0.0)
+    }
+
+    /// The setpoint `tau` vehicle seconds ahead of now on the plan (a blend included), the
+    /// feed-forward's time advance; holds and transits are not advanced.
+    pub(super) fn desired_ahead(&self, v: f64, tau: f64) -> Option<TrajSample> {
         match &self.motion {
             Motion::Idle => None,
             Motion::Hold(h) => Some(*h),
@@ -163,14 +174,15 @@ impl VehicleMachine {
                     s.vel *= k;
                     s
                 };
-                let target = scale(self.plan.sample(self.plan_t));
+                let ahead = k * tau;
+                let target = scale(self.plan.sample(self.plan_t + ahead));
                 Some(match blend {
                     None => target,
                     // On the guard's clock: its motion runs at k of the blend's.
                     Some(b) => b.sample(
                         &target,
-                        v - b.start_v,
-                        0.0,
+                        v - b.start_v + self.guard.scale * tau,
+                        ahead,
                         scale,
                         b.dur / self.guard.scale.max(1e-6),
                     ),
@@ -226,7 +238,8 @@ impl VehicleMachine {
                 }
             }
         }
-        let Some(msg) = self.setpoint_message(&sp, v) else {
+        let (wire, ff) = self.compensated(v, &sp, fix);
+        let Some(msg) = self.setpoint_message(&wire, v) else {
             return;
         };
         self.outputs.push(Output::Send(msg));
@@ -252,8 +265,88 @@ impl VehicleMachine {
             state: self.state(),
             setpoint: sp,
             position: fix.map(|f| f.enu),
+            velocity: fix.and_then(|f| f.vel),
             tracking_error: err,
+            feedforward: ff,
         }));
+    }
+
+    /// HP_FF: sends the adaptive feed-forward's correction (on) or fades it out (off).
+    pub fn set_feedforward(&mut self, on: bool) {
+        self.ff.set_enabled(on);
+    }
+
+    /// What the adaptive feed-forward has learnt of this vehicle so far.
+    pub fn feedforward(&self) -> Estimate {
+        self.ff.estimate()
+    }
+
+    /// Feeds the feed-forward this tick's report and returns what goes on the wire for the
+    /// plan's setpoint `sp`: sampled the learnt lag ahead, plus the learnt drag on its
+    /// velocity, or `sp` itself when that would leave the geofence.
+    ///
+    /// It learns only while the vehicle steadily follows its plan (Patrol, no blend, the
+    /// guard not slowing it, no re-timing, a fresh report), when its reports are the plan's
+    /// tracking and nothing else; the correction stays on through blends and the guard's
+    /// slowing (drag is physics, and the plan's velocity there is the one flown) and fades
+    /// out in any other state and on stale telemetry.
+    fn compensated(
+        &mut self,
+        v: f64,
+        sp: &TrajSample,
+        fix: Option<super::telemetry::Fix>,
+    ) -> (TrajSample, FeedForwardRow) {
+        let following = self.phase == Phase::Patrol && matches!(self.motion, Motion::Follow { .. });
+        let steady = following
+            && matches!(self.motion, Motion::Follow { blend: None })
+            && self.guard.scale >= 1.0 - 1e-9
+            && (self.time_scale - self.time_scale_target).abs() < 1e-9;
+        let fresh = fix.filter(|f| v - f.vtime <= FF_FIX_AGE_S);
+        let obs = fresh.and_then(|f| {
+            Some(Observation {
+                t: f.vtime,
+                pos: f.enu,
+                vel: f.vel?,
+                axis: self
+                    .ap
+                    .thrust_axis
+                    .filter(|(_, t)| (f.vtime - t).abs() <= FF_ATTITUDE_AGE_S)
+                    .map(|(a, _)| a),
+            })
+        });
+        let gate = Gate {
+            learn: steady && obs.is_some(),
+            apply: following && fresh.is_some(),
+        };
+        self.ff.step(v, gate, sp.vel, sp.pos, obs.as_ref());
+        let a = self.ff.applied();
+        let est = self.ff.estimate();
+        let mut row = FeedForwardRow {
+            drag: est.drag,
+            lag: est.lag,
+            ..FeedForwardRow::default()
+        };
+        if a == Applied::default() {
+            return (*sp, row);
+        }
+        let mut wire = if a.advance > 0.0 {
+            self.desired_ahead(v, a.advance).unwrap_or(*sp)
+        } else {
+            *sp
+        };
+        let drag = wire.vel * a.drag;
+        wire.acc += drag * (DRAG_ACC_MAX / drag.norm().max(DRAG_ACC_MAX));
+        let mut parts = wire
+            .pos
+            .iter()
+            .chain(wire.vel.iter())
+            .chain(wire.acc.iter());
+        if !(self.cfg.safety.contains(&wire.pos) && parts.all(|c| c.is_finite())) {
+            return (*sp, row);
+        }
+        row.advance = a.advance;
+        row.acc = wire.acc - sp.acc;
+        (wire, row)
     }
 
     // Frame 6 (GLOBAL_RELATIVE_ALT_INT) is deprecated in favour of 3, but it is what

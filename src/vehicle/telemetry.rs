@@ -1,6 +1,7 @@
 //! What the autopilot tells the machine: heartbeats, positions, acks, texts, and the
 //! telemetry requests that make it talk (ArduPilot sends nothing until asked).
 
+use super::feedforward;
 use super::frames::{self, GeoPoint};
 use super::machine::{Join, Phase};
 use super::{
@@ -23,6 +24,8 @@ const STREAM_RETRY_S: f64 = 2.0;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Fix {
     pub enu: Vector3<f64>,
+    /// Velocity, mission ENU (`None`: the report had none usable).
+    pub vel: Option<Vector3<f64>>,
     pub rel_alt: f64,
     pub vtime: f64,
     pub wall: Duration,
@@ -38,6 +41,8 @@ pub(super) struct Autopilot {
     pub fix: Option<Fix>,
     pub home_alt_amsl: Option<f64>,
     pub heading_enu: Option<f64>,
+    /// The thrust axis (mission ENU) of the latest ATTITUDE, and its vehicle time.
+    pub thrust_axis: Option<(Vector3<f64>, f64)>,
     pub landed: Option<mav::MavLandedState>,
     /// ArduPilot's EKF origin (GPS_GLOBAL_ORIGIN): the reference of its LOCAL_NED frame.
     pub ekf_origin: Option<GeoPoint>,
@@ -84,9 +89,11 @@ impl VehicleMachine {
                 self.stamp(wall, p.time_boot_ms);
                 if self.cfg.origin == Origin::Local {
                     let ned = Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
+                    let vel = Vector3::new(f64::from(p.vx), f64::from(p.vy), f64::from(p.vz));
+                    let vel = finite(vel).map(|v| frames::ned_to_enu(&v));
                     if ned.iter().all(|c| c.is_finite()) {
                         let enu = self.cfg.home_enu + frames::ned_to_enu(&ned);
-                        self.on_fix(wall, enu, -ned.z);
+                        self.on_fix(wall, enu, vel, -ned.z);
                     }
                 }
             }
@@ -96,6 +103,10 @@ impl VehicleMachine {
                 if a.yaw.is_finite() {
                     self.ap.heading_enu = Some(frames::yaw_ned_to_enu(f64::from(a.yaw)));
                 }
+                let (r, p, y) = (f64::from(a.roll), f64::from(a.pitch), f64::from(a.yaw));
+                let axis = feedforward::thrust_axis_enu(r, p, y);
+                let v = self.clock.now(wall);
+                self.ap.thrust_axis = finite(axis).zip(v);
             }
             MavMessage::GPS_GLOBAL_ORIGIN(o) => {
                 let p = GeoPoint {
@@ -185,15 +196,24 @@ impl VehicleMachine {
             alt_m: home_alt + rel_alt,
         };
         let enu = frames::geodetic_to_enu(&origin, &p);
+        // cm/s, NED.
+        let ned = Vector3::new(f64::from(g.vx), f64::from(g.vy), f64::from(g.vz)) / 100.0;
         if enu.iter().all(|c| c.is_finite()) {
-            self.on_fix(wall, enu, rel_alt);
+            self.on_fix(wall, enu, Some(frames::ned_to_enu(&ned)), rel_alt);
         }
     }
 
-    fn on_fix(&mut self, wall: Duration, enu: Vector3<f64>, rel_alt: f64) {
+    fn on_fix(
+        &mut self,
+        wall: Duration,
+        enu: Vector3<f64>,
+        vel: Option<Vector3<f64>>,
+        rel_alt: f64,
+    ) {
         let vtime = self.clock.now(wall).unwrap_or(0.0);
         self.ap.fix = Some(Fix {
             enu,
+            vel,
             rel_alt,
             vtime,
             wall,
@@ -417,6 +437,10 @@ impl VehicleMachine {
     pub(super) fn positions_back(&mut self, v: f64) {
         self.join_trajectory(v, Join::Resume, "positions back");
     }
+}
+
+fn finite(v: Vector3<f64>) -> Option<Vector3<f64>> {
+    v.iter().all(|c| c.is_finite()).then_some(v)
 }
 
 /// The mode that shows an end action is with the autopilot.

@@ -124,13 +124,15 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
         col.wait("HEARTBEAT", lambda h: h.get_srcSystem() == DAEMON_SYSID, since=hb_mark)
         values = [v for _, v in col.since(mark, "PARAM_VALUE", DAEMON_SYSID)]
         names = sorted(v.param_id for v in values)
-        assert names == ["HP_RATE_HZ", "HP_SCALE", "HP_SPEED", "HP_START_TOW", "HP_YAW_MODE"], names
-        assert {v.param_count for v in values} == {5}
-        assert sorted(v.param_index for v in values) == [0, 1, 2, 3, 4]
+        assert names == ["HP_FF", "HP_RATE_HZ", "HP_SCALE", "HP_SPEED", "HP_START_TOW",
+                         "HP_YAW_MODE"], names
+        assert {v.param_count for v in values} == {6}
+        assert sorted(v.param_index for v in values) == [0, 1, 2, 3, 4, 5]
         by_name = {v.param_id: v.param_value for v in values}
         assert by_name["HP_SCALE"] == SCALE and by_name["HP_SPEED"] == 5.0
         assert by_name["HP_RATE_HZ"] == 20.0 and by_name["HP_YAW_MODE"] == 0.0  # face_axis
         assert by_name["HP_START_TOW"] == -1.0  # no common start: each on arrival
+        assert by_name["HP_FF"] == 1.0  # the adaptive feed-forward, on by default
 
         # --- nothing arms before an explicit start (takeoff = true, no --autostart).
         for i in IDS:
@@ -182,7 +184,7 @@ def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
             lambda v: v.get_srcSystem() == DAEMON_SYSID and v.param_id == "HP_SCALE",
             since=mark, what="HP_SCALE echo",
         )
-        assert echo.param_value == SCALE / 2 and echo.param_count == 5
+        assert echo.param_value == SCALE / 2 and echo.param_count == 6
         scaled_ms = {i: boot_ms_after(col, i, mark) for i in IDS}
         wait_sim_seconds(p.sim, 30.0)
 

@@ -2,6 +2,9 @@
 mission, three vehicles) flown through the daemon against the simulator's PX4 flavour on PX4
 SITL's SIH airframe (`--model sih`) tracks as PX4 SITL v1.15.4 did on the same setpoints:
 1.34 m RMS over the patrol (the daemon's flight log, `err` column), accepted within 30 %.
+The daemon's adaptive feed-forward is off here (`--no-feedforward`, as PX4 SITL was flown),
+so that this checks the simulator against PX4 and nothing of ours; with it, see
+test_daemon_feedforward.py.
 
 What makes it so is PX4's, not the daemon's: the offboard setpoint reaches PX4's position
 controller unsmoothed, whose soft default gains (MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8,
@@ -24,7 +27,7 @@ def patrol_errors(log_dir, sysid):
 
 def test_px4_flavour_tracks_the_tower_patrol_like_px4_sitl(patrol):
     p = patrol(TOWER, vehicles=3, flavor="px4", autostart=True, exit_when_done=True,
-               sim_args=("--model", "sih"))
+               sim_args=("--model", "sih"), extra=("--no-feedforward",))
     # ~210 simulated s of patrol plus boot, take-off and RTL: ~60 s of wall time at 5x.
     assert p.daemon.wait_exit(timeout=240) == 0, p.daemon.stderr()[-2000:]
     errs = {i: patrol_errors(p.log_dir, i) for i in (1, 2, 3)}

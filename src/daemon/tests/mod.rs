@@ -28,6 +28,7 @@ fn settings() -> Settings {
         rate_hz: 20.0,
         yaw_mode: YawMode::FaceAxis,
         start_tow: None,
+        feedforward: true,
     }
 }
 
@@ -206,9 +207,9 @@ fn param_list_read_and_set_follow_the_protocol() {
             _ => None,
         })
         .collect();
-    assert_eq!(values.len(), 5);
+    assert_eq!(values.len(), 6);
     for (i, v) in values.iter().enumerate() {
-        assert_eq!(v.param_count, 5);
+        assert_eq!(v.param_count, 6);
         assert_eq!(usize::from(v.param_index), i);
         assert_eq!(v.param_type, mav::MavParamType::MAV_PARAM_TYPE_REAL32);
     }

@@ -1,0 +1,76 @@
+"""The daemon's adaptive feed-forward (src/vehicle/feedforward.rs, docs/daemon.md "PX4:
+getting the best tracking") on the full tower patrol (tests/python/missions/tower3.toml,
+three vehicles, one bounce cycle) against the simulator.
+
+* PX4 flavour on SIH's airframe (`--model sih`) at PX4's default gains: 1.27-1.34 m RMS
+  without it (test_daemon_px4_tracking.py flies that, feed-forward off); with it the daemon
+  learns SIH's drag (1 N per m/s on 1 kg: 1 /s) and the lag that is left, and the patrol
+  tracks within 0.5 m RMS.
+* ArduPilot flavour: flown without and then with it in the same test; with it the patrol is
+  not worse (within the run-to-run noise of this shared host).
+
+The figures printed (`-s`) are those of BENCHMARKS.md ("Adaptive feed-forward")."""
+
+import math
+
+from daemon_fixtures import MISSIONS, read_flight_log
+
+TOWER = MISSIONS / "tower3.toml"
+IDS = (1, 2, 3)
+
+
+def fly(patrol, flavor, feedforward, sim_args=()):
+    """One tower patrol; {sysid: Patrol rows of its flight log}."""
+    extra = () if feedforward else ("--no-feedforward",)
+    p = patrol(TOWER, vehicles=3, flavor=flavor, autostart=True, exit_when_done=True,
+               sim_args=sim_args, extra=extra)
+    # ~210 simulated s of patrol plus boot, take-off and RTL: ~60 s of wall time at 5x.
+    assert p.daemon.wait_exit(timeout=240) == 0, p.daemon.stderr()[-2000:]
+    rows = {}
+    for i in IDS:
+        rs = [r for r in read_flight_log(p.log_dir / f"vehicle-{i}.csv") if r["state"] == "Patrol"]
+        # One bounce cycle, ~200 simulated s at 20 Hz.
+        assert len(rs) > 3000, (i, len(rs))
+        rows[i] = rs
+    return rows
+
+
+def errors(rows):
+    return [r["err"] for r in rows if math.isfinite(r["err"])]
+
+
+def rms(xs):
+    return math.sqrt(sum(x * x for x in xs) / len(xs))
+
+
+def report(label, rows):
+    """Prints per-vehicle RMS and max and the fleet's RMS (the benchmark's lines)."""
+    for i, rs in rows.items():
+        e = errors(rs)
+        last = rs[-1]
+        print(f"{label} vehicle {i}: RMS {rms(e):.3f} m, max {max(e):.2f} m, "
+              f"learnt drag {last['ff_c']:.3f} /s, lag {last['ff_tau']:.3f} s")
+    fleet = rms([x for rs in rows.values() for x in errors(rs)])
+    print(f"{label} fleet: RMS {fleet:.3f} m")
+    return fleet
+
+
+def test_feedforward_tracks_px4_at_default_gains_within_half_a_metre(patrol):
+    rows = fly(patrol, "px4", True, sim_args=("--model", "sih"))
+    fleet = report("px4 sih ff on", rows)
+    for i, rs in rows.items():
+        # It learnt SIH's drag, and sent it: the acceleration added along the velocity.
+        drag = [r["ff_c"] for r in rs[len(rs) // 2:]]
+        assert all(0.9 <= c <= 1.1 for c in drag), (i, min(drag), max(drag))
+        added = [r for r in rs if math.hypot(r["ff_ax"], r["ff_ay"], r["ff_az"]) > 1.0]
+        assert len(added) > len(rs) // 2, (i, len(added))
+        # The plan's setpoint is logged, not the one sent: err is against the plan.
+        assert all(math.isfinite(r["sp_x"]) for r in rs)
+    assert fleet <= 0.5, f"RMS {fleet:.3f} m"
+
+
+def test_feedforward_does_not_make_ardupilot_worse(patrol):
+    without = report("ardupilot ff off", fly(patrol, "ardupilot", False))
+    with_ff = report("ardupilot ff on", fly(patrol, "ardupilot", True))
+    # Run-to-run noise on the loaded 2-core host is a few centimetres.
+    assert with_ff <= without + 0.05, f"RMS {with_ff:.3f} m with, {without:.3f} m without"
