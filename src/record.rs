@@ -245,6 +245,19 @@ mod tests {
     }
 
     #[test]
+    fn a_log_from_before_the_feedforward_columns_still_reads() {
+        let header = FLIGHT_LOG_COLUMNS[..21].join(",");
+        let text = format!("{header}\n1.5,1500,Patrol,1,2,3,,,,,,,,1,2,3.5,,,,0.5,4\n");
+        let rows = parse_flight_log(text.as_bytes(), "old.csv").expect("old log");
+        assert_eq!(rows.len(), 1);
+        assert_eq!((rows[0].err, rows[0].station), (0.5, Some(4)));
+        assert!(rows[0].ff_drag.is_nan() && rows[0].ff_acc.x.is_nan());
+        // But not a row of the other width.
+        let mixed = format!("{header}\n1.5,1500,Patrol{}\n", ",".repeat(24));
+        assert!(parse_flight_log(mixed.as_bytes(), "mixed.csv").is_err());
+    }
+
+    #[test]
     fn tolerant_reader_leaves_out_a_torn_last_row_only() {
         let dir = std::env::temp_dir().join(format!("hp-flightlog-torn-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");

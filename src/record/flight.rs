@@ -34,6 +34,10 @@ pub const FLIGHT_LOG_COLUMNS: [&str; 27] = [
     "ff_az",
 ];
 
+/// Logs written before the feed-forward's columns have only the first this many; they are
+/// still read.
+const LEGACY_COLUMNS: usize = 21;
+
 /// One flight-log row. Everything in the **mission frame** (ENU metres, m/s, m/s², yaw in ENU
 /// radians). Unknown values are NaN (written as empty fields, which pandas reads as NaN).
 #[derive(Debug, Clone, PartialEq)]
@@ -283,13 +287,18 @@ pub fn parse_flight_log(
     let names = StateNames::new();
     let mut rows = Vec::new();
     let mut header_seen = false;
+    // Columns in this file: all, or the first LEGACY_COLUMNS of a log written before the
+    // feed-forward's (its columns then read as NaN).
+    let mut columns = FLIGHT_LOG_COLUMNS.len();
     for (i, line) in r.lines().enumerate() {
         let n = i + 1;
         let line = line.map_err(io_err("read", path))?;
         let line = line.trim_end_matches('\r');
         if !header_seen {
             let want = FLIGHT_LOG_COLUMNS.join(",");
-            if line != want {
+            if line == FLIGHT_LOG_COLUMNS[..LEGACY_COLUMNS].join(",") {
+                columns = LEGACY_COLUMNS;
+            } else if line != want {
                 return Err(csv_err(n, format!("header must be `{want}`")));
             }
             header_seen = true;
@@ -299,18 +308,16 @@ pub fn parse_flight_log(
             continue;
         }
         let fields: Vec<&str> = line.split(',').collect();
-        if fields.len() != FLIGHT_LOG_COLUMNS.len() {
+        if fields.len() != columns {
             return Err(csv_err(
                 n,
-                format!(
-                    "{} fields, expected {}",
-                    fields.len(),
-                    FLIGHT_LOG_COLUMNS.len()
-                ),
+                format!("{} fields, expected {}", fields.len(), columns),
             ));
         }
         let num = |k: usize| -> Result<f64, RecordError> {
-            let s = fields[k].trim();
+            let Some(s) = fields.get(k).map(|s| s.trim()) else {
+                return Ok(f64::NAN); // a column the file predates
+            };
             if s.is_empty() {
                 return Ok(f64::NAN);
             }
