@@ -46,8 +46,13 @@ const SPEED_MIN: f64 = 1.0;
 const SPEED_SANE: f64 = 50.0;
 const ACC_SANE: f64 = 30.0;
 const ERROR_SANE: f64 = 10.0;
-/// Samples needed before an estimate may count as converged.
-const MIN_SAMPLES: u32 = 100;
+/// Samples needed before an estimate may count as converged: the drag fit sees the physics
+/// directly and settles in a couple of seconds; the lag fit averages a tracking error.
+const DRAG_MIN_SAMPLES: u32 = 40;
+const LAG_MIN_SAMPLES: u32 = 100;
+/// A drag fit that has not converged after this many samples (no clear drag, a noisy
+/// vehicle) no longer holds the lag fit back.
+const DRAG_PENDING_SAMPLES: u32 = 600;
 /// Converged when the estimate's standard error is below the first bound; no longer
 /// converged above the second (hysteresis: no flapping, no flood of log lines).
 const DRAG_SE: (f64, f64) = (0.03, 0.08);
@@ -107,8 +112,10 @@ pub struct Estimate {
 struct DragFit {
     theta: Vector3<f64>,
     p: Matrix3<f64>,
-    /// Forgetting-weighted mean squared residual (m²/s⁴).
-    noise: f64,
+    /// Forgetting-weighted sum of squared residuals (m²/s⁴) and of the weights: their
+    /// ratio is the residual variance, from the first sample on.
+    rss: f64,
+    weights: f64,
     samples: u32,
     converged: bool,
 }
@@ -118,7 +125,8 @@ impl DragFit {
         Self {
             theta: Vector3::zeros(),
             p: Matrix3::identity() * P0,
-            noise: 1.0,
+            rss: 0.0,
+            weights: 0.0,
             samples: 0,
             converged: false,
         }
@@ -144,13 +152,15 @@ impl DragFit {
             }
             let k = pphi / denom;
             // A sample far off the fit (a bump, a glitch) moves it by a bounded amount.
-            let clip = 5.0 * self.noise.sqrt().max(0.1);
+            let clip = 5.0 * self.noise().sqrt().max(0.1);
             let r = (y[i] - phi.dot(&self.theta)).clamp(-clip, clip);
             r2 += r * r;
             self.theta += k * r;
             self.p = (self.p - k * pphi.transpose()) / lam;
         }
-        self.noise = lambda * self.noise + (1.0 - lambda) * r2 / 2.0;
+        // Two of the three rows carry information (the third is along the thrust axis).
+        self.rss = lambda * self.rss + r2 / 2.0;
+        self.weights = lambda * self.weights + 1.0;
         self.bound();
         self.samples = self.samples.saturating_add(1);
     }
@@ -173,8 +183,17 @@ impl DragFit {
         self.p = (self.p + self.p.transpose()) * 0.5;
     }
 
+    /// The residual variance (m²/s⁴); a generous 4 before any sample.
+    fn noise(&self) -> f64 {
+        if self.weights > 0.0 {
+            self.rss / self.weights
+        } else {
+            4.0
+        }
+    }
+
     fn std_error(&self) -> f64 {
-        (self.p[(0, 0)].max(0.0) * self.noise).sqrt()
+        (self.p[(0, 0)].max(0.0) * self.noise()).sqrt()
     }
 }
 
@@ -242,6 +261,8 @@ pub struct FeedForward {
     last_v: Option<f64>,
     w_drag: f64,
     w_lag: f64,
+    /// The drag correction in force when the lag fit began.
+    lag_basis: f64,
 }
 
 impl FeedForward {
@@ -259,6 +280,7 @@ impl FeedForward {
             last_v: None,
             w_drag: 0.0,
             w_lag: 0.0,
+            lag_basis: 0.0,
         }
     }
 
@@ -311,11 +333,18 @@ impl FeedForward {
             self.remember(f);
             if gate.learn {
                 self.learn_drag();
-                // The lag is what is left with the drag correction in force: while that
-                // changes, what was learnt of it no longer holds.
-                if self.w_drag > 0.0 && self.w_drag < 1.0 {
+                // The lag is what is left with the drag correction in force: once that has
+                // changed, what was learnt of it no longer holds. And while the drag fit is
+                // young and about to be sent, the lag is not worth learning yet.
+                let basis = self.applied().drag;
+                if (basis - self.lag_basis).abs() > 0.05 + 0.1 * self.lag_basis {
                     self.lag = LagFit::default();
-                } else {
+                    self.lag_basis = basis;
+                }
+                let drag_pending = self.drag.samples > 0
+                    && !self.drag.converged
+                    && self.drag.samples < DRAG_PENDING_SAMPLES;
+                if !drag_pending {
                     self.learn_lag(v, f, plan_vel, plan_pos);
                 }
             }
@@ -408,7 +437,7 @@ impl FeedForward {
     fn converge(&mut self) {
         let id = self.sysid;
         let se = self.drag.std_error();
-        if !self.drag.converged && self.drag.samples >= MIN_SAMPLES && se < DRAG_SE.0 {
+        if !self.drag.converged && self.drag.samples >= DRAG_MIN_SAMPLES && se < DRAG_SE.0 {
             self.drag.converged = true;
             tracing::info!(
                 vehicle = id,
@@ -421,7 +450,7 @@ impl FeedForward {
             tracing::debug!(vehicle = id, std_error = se, "feed-forward: drag unsettled");
         }
         let se = self.lag.std_error();
-        if !self.lag.converged && self.lag.samples >= MIN_SAMPLES && se < LAG_SE.0 {
+        if !self.lag.converged && self.lag.samples >= LAG_MIN_SAMPLES && se < LAG_SE.0 {
             self.lag.converged = true;
             tracing::info!(
                 vehicle = id,

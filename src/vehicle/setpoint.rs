@@ -21,7 +21,7 @@ const BLEND_SPEED_SHARE: f64 = 0.5;
 const BLEND_ACC_SHARE: f64 = 0.8;
 /// Window searched for the nearest trajectory time when rejoining (trajectory seconds).
 pub(super) const REJOIN_WINDOW_S: f64 = 60.0;
-/// The feed-forward learns from, and is sent with, reports at most this old (vehicle s) …
+/// The feed-forward learns from reports at most this old (vehicle s) …
 const FF_FIX_AGE_S: f64 = 0.3;
 /// … and takes the thrust axis of an attitude report this close to the position's.
 const FF_ATTITUDE_AGE_S: f64 = 0.2;
@@ -302,6 +302,9 @@ impl VehicleMachine {
             && self.guard.scale >= 1.0 - 1e-9
             && (self.time_scale - self.time_scale_target).abs() < 1e-9;
         let fresh = fix.filter(|f| v - f.vtime <= FF_FIX_AGE_S);
+        // A stall of a tenth of a second is no reason to fade the correction; a report as
+        // old as the safety monitor's limit is.
+        let current = fix.is_some_and(|f| v - f.vtime <= super::telemetry::POSITION_FRESH_S);
         let obs = fresh.and_then(|f| {
             Some(Observation {
                 t: f.vtime,
@@ -316,7 +319,7 @@ impl VehicleMachine {
         });
         let gate = Gate {
             learn: steady && obs.is_some(),
-            apply: following && fresh.is_some(),
+            apply: following && current,
         };
         self.ff.step(v, gate, sp.vel, sp.pos, obs.as_ref());
         let a = self.ff.applied();
