@@ -31,8 +31,9 @@
 //! The machine is split by concern: [`machine`] (states and transitions), `telemetry`
 //! (what the autopilot says), `commands` (operator commands and autopilot command
 //! tracking), `safety` (readiness, geofence, tracking and telemetry monitors), `recovery`
-//! (link loss, telemetry gaps and reboots) and `setpoint` (motion and the
-//! SET_POSITION_TARGET_* stream).
+//! (link loss, telemetry gaps and reboots), `setpoint` (motion and the
+//! SET_POSITION_TARGET_* stream) and [`feedforward`] (what the autopilot leaves out of it:
+//! drag and lag, learnt and added on the wire).
 
 pub mod clock;
 mod commands;
