@@ -128,6 +128,9 @@ fn patrol_setpoints_are_the_plan_in_local_ned() {
     let plan = circle(20.0);
     let mut f = Fake::new(Flavour::Px4);
     let mut m = machine(shared(plan), limits());
+    // The plan itself on the wire: with the feed-forward on, the setpoints run ahead by the
+    // lag it learns of this fake (a setpoint period); tests/vehicle_feedforward.rs.
+    m.set_feedforward(false);
     to_patrol(&mut f, &mut m);
     let t0 = f.boot;
     f.run(&mut m, 5.0);

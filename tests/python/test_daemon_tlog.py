@@ -41,6 +41,10 @@ def test_tlog_opens_with_pymavlink_and_holds_the_setpoints(patrol):
         assert m.type_mask == 2048  # position + velocity + acceleration + yaw; yaw rate ignored
         # The CSV rounds the vehicle time to ms, the message truncates it.
         assert abs(m.time_boot_ms - r["time_boot_ms"]) <= 1
-        # NED relative to the vehicle's home = the CSV's mission-ENU setpoint.
+        # NED relative to the vehicle's home = the CSV's mission-ENU setpoint (the plan's),
+        # sampled ahead by the feed-forward's advance `ff_adv` (to first order: ½·τ²·a is a
+        # few mm).
         enu = (h[0] + m.y, h[1] + m.x, h[2] - m.z)
-        assert math.dist(enu, sp(r)) < 1e-3, (enu, sp(r))
+        adv = r["ff_adv"] if math.isfinite(r["ff_adv"]) else 0.0
+        want = tuple(x + adv * v for x, v in zip(sp(r), (r["sp_vx"], r["sp_vy"], r["sp_vz"])))
+        assert math.dist(enu, want) < 1e-2, (enu, want, adv)
