@@ -276,6 +276,11 @@ impl VehicleMachine {
         self.ff.set_enabled(on);
     }
 
+    /// Whether the feed-forward's correction is switched on (HP_FF).
+    pub fn feedforward_on(&self) -> bool {
+        self.ff.enabled()
+    }
+
     /// What the adaptive feed-forward has learnt of this vehicle so far.
     pub fn feedforward(&self) -> Estimate {
         self.ff.estimate()

@@ -426,6 +426,41 @@ fn scale_parameter_replans_every_vehicle() {
 }
 
 #[test]
+fn feedforward_parameter_reaches_every_vehicle() {
+    let comp = DaemonComponent::new(
+        DEFAULT_DAEMON_SYSID,
+        DAEMON_COMPONENT,
+        Settings {
+            feedforward: false,
+            ..settings()
+        },
+    );
+    let mut f = match Fleet::new(comp, vec![vehicle(1), vehicle(2)], None, false) {
+        Ok(f) => f,
+        Err(e) => panic!("fleet: {e}"),
+    };
+    // --no-feedforward: the initial setting reaches the machines.
+    assert!(f.vehicles.values().all(|v| !v.feedforward_on()));
+    for (value, on) in [(1.0, true), (0.5, true), (0.0, false)] {
+        f.handle_message(
+            Duration::from_secs(1),
+            &from_gcs(MavMessage::PARAM_SET(mav::PARAM_SET_DATA {
+                param_value: value,
+                target_system: DEFAULT_DAEMON_SYSID.0,
+                target_component: DAEMON_COMPONENT.0,
+                param_id: "HP_FF".into(),
+                param_type: mav::MavParamType::MAV_PARAM_TYPE_REAL32,
+            })),
+        );
+        // 0.5 is refused: the last good value stays.
+        assert!(
+            f.vehicles.values().all(|v| v.feedforward_on() == on),
+            "HP_FF {value}"
+        );
+    }
+}
+
+#[test]
 fn sharing_a_sysid_is_only_for_one_vehicle() {
     let comp = DaemonComponent::new(SystemId(1), DAEMON_COMPONENT, settings());
     assert!(Fleet::new(comp.clone(), vec![vehicle(1), vehicle(2)], None, false).is_err());
