@@ -313,8 +313,9 @@ impl FeedForward {
         }
     }
 
-    /// One setpoint tick at vehicle time `v`: `plan` is the plan's setpoint now, `fix` the
-    /// latest report (a report already seen is not used twice).
+    /// One setpoint tick at vehicle time `v`: `plan_vel` and `plan_pos` are the plan's
+    /// setpoint now (not the corrected one), `fix` the latest report (a report already seen
+    /// is not used twice).
     pub fn step(
         &mut self,
         v: f64,
