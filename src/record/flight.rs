@@ -4,7 +4,7 @@ use super::*;
 use crate::vehicle::State;
 
 /// Column names of the per-vehicle flight log, in order.
-pub const FLIGHT_LOG_COLUMNS: [&str; 21] = [
+pub const FLIGHT_LOG_COLUMNS: [&str; 27] = [
     "t",
     "time_boot_ms",
     "state",
@@ -26,7 +26,17 @@ pub const FLIGHT_LOG_COLUMNS: [&str; 21] = [
     "vel_z",
     "err",
     "station",
+    "ff_c",
+    "ff_tau",
+    "ff_adv",
+    "ff_ax",
+    "ff_ay",
+    "ff_az",
 ];
+
+/// Logs written before the feed-forward's columns have only the first this many; they are
+/// still read.
+const LEGACY_COLUMNS: usize = 21;
 
 /// One flight-log row. Everything in the **mission frame** (ENU metres, m/s, m/s², yaw in ENU
 /// radians). Unknown values are NaN (written as empty fields, which pandas reads as NaN).
@@ -54,6 +64,14 @@ pub struct FlightRow {
     pub err: f64,
     /// Station index of the current waypoint, if patrolling.
     pub station: Option<usize>,
+    /// The adaptive feed-forward's learnt drag (1/s); the setpoint columns are the plan's.
+    pub ff_drag: f64,
+    /// Its learnt lag (s).
+    pub ff_lag: f64,
+    /// How far ahead of the plan the sent setpoint was sampled (s).
+    pub ff_advance: f64,
+    /// The acceleration sent minus the plan's (`sp_a*`).
+    pub ff_acc: Vector3<f64>,
 }
 
 impl Default for FlightRow {
@@ -71,6 +89,10 @@ impl Default for FlightRow {
             vel: nan3,
             err: f64::NAN,
             station: None,
+            ff_drag: f64::NAN,
+            ff_lag: f64::NAN,
+            ff_advance: f64::NAN,
+            ff_acc: nan3,
         }
     }
 }
@@ -156,6 +178,12 @@ impl<W: Write> FlightLogWriter<W> {
         line.push(',');
         if let Some(s) = row.station {
             let _ = write!(line, "{s}");
+        }
+        for v in [row.ff_drag, row.ff_lag, row.ff_advance] {
+            push_f64(line, v);
+        }
+        for c in row.ff_acc.iter() {
+            push_f64(line, *c);
         }
         line.push('\n');
         Ok(())
@@ -259,13 +287,18 @@ pub fn parse_flight_log(
     let names = StateNames::new();
     let mut rows = Vec::new();
     let mut header_seen = false;
+    // Columns in this file: all, or the first LEGACY_COLUMNS of a log written before the
+    // feed-forward's (its columns then read as NaN).
+    let mut columns = FLIGHT_LOG_COLUMNS.len();
     for (i, line) in r.lines().enumerate() {
         let n = i + 1;
         let line = line.map_err(io_err("read", path))?;
         let line = line.trim_end_matches('\r');
         if !header_seen {
             let want = FLIGHT_LOG_COLUMNS.join(",");
-            if line != want {
+            if line == FLIGHT_LOG_COLUMNS[..LEGACY_COLUMNS].join(",") {
+                columns = LEGACY_COLUMNS;
+            } else if line != want {
                 return Err(csv_err(n, format!("header must be `{want}`")));
             }
             header_seen = true;
@@ -275,18 +308,16 @@ pub fn parse_flight_log(
             continue;
         }
         let fields: Vec<&str> = line.split(',').collect();
-        if fields.len() != FLIGHT_LOG_COLUMNS.len() {
+        if fields.len() != columns {
             return Err(csv_err(
                 n,
-                format!(
-                    "{} fields, expected {}",
-                    fields.len(),
-                    FLIGHT_LOG_COLUMNS.len()
-                ),
+                format!("{} fields, expected {}", fields.len(), columns),
             ));
         }
         let num = |k: usize| -> Result<f64, RecordError> {
-            let s = fields[k].trim();
+            let Some(s) = fields.get(k).map(|s| s.trim()) else {
+                return Ok(f64::NAN); // a column the file predates
+            };
             if s.is_empty() {
                 return Ok(f64::NAN);
             }
@@ -334,6 +365,10 @@ pub fn parse_flight_log(
             vel: v3(16)?,
             err: num(19)?,
             station,
+            ff_drag: num(21)?,
+            ff_lag: num(22)?,
+            ff_advance: num(23)?,
+            ff_acc: v3(24)?,
         });
     }
     if !header_seen {
