@@ -16,6 +16,17 @@ fn px4_mode(main: u32, sub: u32) -> u32 {
     (main << 16) | (sub << 24)
 }
 
+/// Climbs until the mode leaves AUTO.TAKEOFF (20 s at most); the altitude there.
+fn climb_until_the_mode_switches(b: &mut Bench) -> f64 {
+    for _ in 0..4000 {
+        b.run(0.005);
+        if b.v.mode_name() != "AUTO.TAKEOFF" {
+            return -b.v.truth().pos.z;
+        }
+    }
+    panic!("the take-off never completed");
+}
+
 #[test]
 fn px4_takeoff_to_5_m_switches_within_nav_mc_alt_rad_and_loiters_at_the_target() {
     let mut b = Bench::new(Flavor::Px4, |c| c.boot = BootTimes::INSTANT);
@@ -37,16 +48,7 @@ fn px4_takeoff_to_5_m_switches_within_nav_mc_alt_rad_and_loiters_at_the_target()
     );
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(b.v.mode_name(), "AUTO.TAKEOFF");
-    // Climb until the mode leaves AUTO.TAKEOFF; note the altitude there.
-    let mut switched_at = None;
-    for _ in 0..4000 {
-        b.run(0.005);
-        if b.v.mode_name() != "AUTO.TAKEOFF" {
-            switched_at = Some(-b.v.truth().pos.z);
-            break;
-        }
-    }
-    let alt = switched_at.expect("the take-off completed");
+    let alt = climb_until_the_mode_switches(&mut b);
     assert_eq!(b.v.mode_name(), "AUTO.LOITER");
     assert!((4.15..=4.3).contains(&alt), "switched at {alt:.2} m");
     // And it climbs on to the take-off target and holds there, in the air.
@@ -83,15 +85,7 @@ fn nav_mc_alt_rad_sets_where_the_mode_switches_not_where_it_holds() {
         [nan, nan, nan, nan, nan, nan, target],
     );
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
-    let mut switched_at = None;
-    for _ in 0..4000 {
-        b.run(0.005);
-        if b.v.mode_name() != "AUTO.TAKEOFF" {
-            switched_at = Some(-b.v.truth().pos.z);
-            break;
-        }
-    }
-    let alt = switched_at.expect("the take-off completed");
+    let alt = climb_until_the_mode_switches(&mut b);
     assert!((4.75..=5.0).contains(&alt), "switched at {alt:.2} m");
     b.run(10.0);
     assert_eq!(b.v.mode_name(), "AUTO.LOITER");

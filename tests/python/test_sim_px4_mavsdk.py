@@ -2,6 +2,7 @@
 PX4's offboard rules."""
 
 import asyncio
+import contextlib
 import math
 import socket
 
@@ -52,21 +53,26 @@ def dist_ned(pv, target):
     return math.dist((p.north_m, p.east_m, p.down_m), target)
 
 
-async def mavsdk_flight(api_port):
+@contextlib.asynccontextmanager
+async def healthy_autopilot(api_port):
+    """MAVSDK on the API link, once the autopilot is healthy: (system, telemetry, action)."""
     cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(cfg) as m:
         await m.add_any_connection(f"udpin://127.0.0.1:{api_port}")
         system = await m.first_autopilot(timeout_s=GUARD_S)
         assert system is not None, "no autopilot"
         tel = TelemetryAsync(system)
-        action = ActionAsync(system)
-        offboard = OffboardAsync(system)
-
         await first(
             tel.subscribe_health(),
             lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable,
             "health",
         )
+        yield system, tel, ActionAsync(system)
+
+
+async def mavsdk_flight(api_port):
+    async with healthy_autopilot(api_port) as (system, tel, action):
+        offboard = OffboardAsync(system)
         await action.arm()
         await first(tel.subscribe_armed(), lambda a: a, "armed")
         await action.takeoff()
@@ -127,18 +133,7 @@ def test_mavsdk_takeoff_offboard_position_velocity_land(sim_factory):
 async def mavsdk_takeoff_and_hold(api_port, alt, hold_s):
     """The script that passed on real PX4 v1.15.4 SIH (issue 20): set_takeoff_altitude, arm,
     takeoff, wait for the altitude; then the relative altitudes over `hold_s` seconds."""
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(cfg) as m:
-        await m.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await m.first_autopilot(timeout_s=GUARD_S)
-        assert system is not None, "no autopilot"
-        tel = TelemetryAsync(system)
-        action = ActionAsync(system)
-        await first(
-            tel.subscribe_health(),
-            lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable,
-            "health",
-        )
+    async with healthy_autopilot(api_port) as (_, tel, action):
         await action.set_takeoff_altitude(alt)
         await action.arm()
         await first(tel.subscribe_armed(), lambda a: a, "armed")

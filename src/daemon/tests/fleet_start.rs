@@ -28,6 +28,21 @@ fn feed(f: &mut Fleet, vs: &mut [&mut Vehicle], wall: &mut Duration, n: usize) {
     }
 }
 
+/// A MISSION_START for all at `wall`: the ACK's result, the daemon's texts, all it sent.
+fn start_all(f: &mut Fleet, wall: Duration) -> (mav::MavResult, Vec<String>, Vec<MavMessage>) {
+    let start = mav::MavCmd::MAV_CMD_MISSION_START;
+    let _ = sends(f);
+    f.handle_message(wall, &command(start, 0.0, 0.0, DAEMON_COMPONENT.0));
+    let got = sends(f);
+    let acks = acks(&got);
+    assert_eq!(acks.len(), 1, "one ACK: {acks:?}");
+    assert_eq!(acks[0].0, start);
+    (acks[0].1, statustexts(&got), got)
+}
+
+const REJECTED: mav::MavResult = mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+const ACCEPTED: mav::MavResult = mav::MavResult::MAV_RESULT_ACCEPTED;
+
 fn state(f: &Fleet, id: u8) -> Option<State> {
     f.vehicle(SystemId(id)).map(|v| v.state())
 }
@@ -35,21 +50,13 @@ fn state(f: &Fleet, id: u8) -> Option<State> {
 #[test]
 fn a_start_for_all_waits_for_every_vehicle_and_names_the_missing_ones() {
     let mut f = fleet(&[1, 2, 3], None);
-    let start = mav::MavCmd::MAV_CMD_MISSION_START;
-    let comp = DAEMON_COMPONENT.0;
     let (mut v1, mut v2, mut v3) = (Vehicle::new(1), Vehicle::new(2), Vehicle::new(3));
     let mut wall = Duration::from_secs(2);
     // Vehicle 1 is discovered; 2 and 3 are not heard yet.
     feed(&mut f, &mut [&mut v1], &mut wall, 10);
     assert_eq!(state(&f, 1), Some(State::Ready));
-    let _ = sends(&mut f);
-    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
-    let got = sends(&mut f);
-    assert_eq!(
-        acks(&got),
-        vec![(start, mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED)]
-    );
-    let texts = statustexts(&got);
+    let (result, texts, got) = start_all(&mut f, wall);
+    assert_eq!(result, REJECTED);
     assert!(
         texts
             .iter()
@@ -66,26 +73,16 @@ fn a_start_for_all_waits_for_every_vehicle_and_names_the_missing_ones() {
 
     // Vehicle 2 shows up: still one missing.
     feed(&mut f, &mut [&mut v1, &mut v2], &mut wall, 10);
-    let _ = sends(&mut f);
-    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
-    let got = sends(&mut f);
-    assert_eq!(
-        acks(&got),
-        vec![(start, mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED)]
-    );
-    assert!(statustexts(&got)
+    let (result, texts, _) = start_all(&mut f, wall);
+    assert_eq!(result, REJECTED);
+    assert!(texts
         .iter()
         .any(|t| t == "start for all refused: waiting for V3"));
     assert_eq!(state(&f, 2), Some(State::Ready));
 
     // All three: the start is carried out for all.
     feed(&mut f, &mut [&mut v1, &mut v2, &mut v3], &mut wall, 10);
-    let _ = sends(&mut f);
-    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
-    assert_eq!(
-        acks(&sends(&mut f)),
-        vec![(start, mav::MavResult::MAV_RESULT_ACCEPTED)]
-    );
+    assert_eq!(start_all(&mut f, wall).0, ACCEPTED);
     for id in [1, 2, 3] {
         assert_eq!(state(&f, id), Some(State::PreStream), "vehicle {id}");
     }
@@ -144,8 +141,6 @@ fn gps_time(f: &mut Fleet, v: &Vehicle, wall: Duration) {
 #[test]
 fn a_common_start_for_all_waits_for_every_vehicles_gps_time() {
     let mut f = fleet(&[1, 2], None);
-    let start = mav::MavCmd::MAV_CMD_MISSION_START;
-    let comp = DAEMON_COMPONENT.0;
     let (mut v1, mut v2) = (Vehicle::new(1), Vehicle::new(2));
     let mut wall = Duration::from_secs(2);
     feed(&mut f, &mut [&mut v1, &mut v2], &mut wall, 10);
@@ -157,20 +152,14 @@ fn a_common_start_for_all_waits_for_every_vehicles_gps_time() {
         &from_gcs(MavMessage::PARAM_SET(mav::PARAM_SET_DATA {
             param_value: (tow + 120.0).round() as f32,
             target_system: DEFAULT_DAEMON_SYSID.0,
-            target_component: comp,
+            target_component: DAEMON_COMPONENT.0,
             param_id: "HP_START_TOW".into(),
             param_type: mav::MavParamType::MAV_PARAM_TYPE_REAL32,
         })),
     );
     assert!(f.component().settings().start_tow.is_some());
-    let _ = sends(&mut f);
-    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
-    let got = sends(&mut f);
-    assert_eq!(
-        acks(&got),
-        vec![(start, mav::MavResult::MAV_RESULT_TEMPORARILY_REJECTED)]
-    );
-    let texts = statustexts(&got);
+    let (result, texts, _) = start_all(&mut f, wall);
+    assert_eq!(result, REJECTED);
     assert!(
         texts.iter().any(|t| t.starts_with("V2 no GPS time")),
         "{texts:?}"
@@ -178,11 +167,7 @@ fn a_common_start_for_all_waits_for_every_vehicles_gps_time() {
     assert_eq!(state(&f, 1), Some(State::Ready));
     // Vehicle 2's GPS time arrives: the common start is taken by both.
     gps_time(&mut f, &v2, wall);
-    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
-    assert_eq!(
-        acks(&sends(&mut f)),
-        vec![(start, mav::MavResult::MAV_RESULT_ACCEPTED)]
-    );
+    assert_eq!(start_all(&mut f, wall).0, ACCEPTED);
     assert_eq!(state(&f, 1), Some(State::PreStream));
     assert_eq!(state(&f, 2), Some(State::PreStream));
 }
