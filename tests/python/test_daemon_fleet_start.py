@@ -90,7 +90,8 @@ def test_px4_takeoff_is_aimed_from_the_home_px4_sets_at_arming(patrol):
     """The simulator's PX4 estimate wanders before arming, and home steps after it (as on
     SIH); the start is sent once the estimate is 0.35 m off the last home heard, so a target
     from that home would be as far off. The climb asked for is the target less the home PX4
-    set at arming: takeoff_alt (5 m) within 0.2 m."""
+    set at arming: takeoff_alt (5 m) within 0.2 m, and the vehicle is there when the daemon
+    takes over."""
     p = patrol(MISSIONS / "ring1.toml", vehicles=1, flavor="px4", sim_args=("--boot-time", "5"))
     col = gcs(p)
     try:
@@ -118,5 +119,13 @@ def test_px4_takeoff_is_aimed_from_the_home_px4_sets_at_arming(patrol):
                    if m.get_type() == "HOME_POSITION" and m.get_srcSystem() == 1 and t > t0]
     assert homes_after, "no HOME_POSITION after the take-off"
     climb = cmd.param7 - homes_after[0]
-    print(f"estimate {drifted:+.2f} m off home at start; climb asked {climb:.2f} m")
+    # And the daemon takes over (OFFBOARD) only once the vehicle is within 0.2 m of the target.
+    offboard = [t for t, m in msgs if t > t0 and m.get_type() == "COMMAND_LONG"
+                and m.command == M.MAV_CMD_DO_SET_MODE and int(m.param2) == 6]
+    assert offboard, "no OFFBOARD after the take-off"
+    highest = max(m.alt / 1000.0 for t, m in msgs if t0 < t <= offboard[0]
+                  and m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1)
+    print(f"estimate {drifted:+.2f} m off home at start; climb asked {climb:.2f} m; taken over "
+          f"at {highest - homes_after[0]:.2f} m")
     assert abs(climb - 5.0) <= 0.2, f"climb {climb:.2f} m (drift {drifted:+.2f} m)"
+    assert highest >= cmd.param7 - 0.2, f"taken over at {highest - homes_after[0]:.2f} m"
