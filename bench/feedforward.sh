@@ -2,7 +2,7 @@
 # The adaptive feed-forward on the full tower patrol (tests/python/missions/tower3.toml,
 # three vehicles, one bounce cycle, speedup 5): PX4 flavour on SIH's airframe at PX4's default
 # gains with the feed-forward off (the PX4-SITL parity test) and on, and the ArduPilot flavour
-# off and on in one test. Prints per-vehicle patrol RMS and max of the flight log's `err` (the
+# off and on in one test (one vehicle on the tower's climb, tests/python/missions/tower1.toml). Prints per-vehicle patrol RMS and max of the flight log's `err` (the
 # distance from the plan's setpoint) and what was learnt; BENCHMARKS.md "Adaptive
 # feed-forward" holds the figures.
 #

@@ -6,8 +6,9 @@ three vehicles, one bounce cycle) against the simulator.
   without it (test_daemon_px4_tracking.py flies that, feed-forward off); with it the daemon
   learns SIH's drag (1 N per m/s on 1 kg: 1 /s) and the lag that is left, and the patrol
   tracks within 0.5 m RMS.
-* ArduPilot flavour: flown without and then with it in the same test; with it the patrol is
-  not worse (within the run-to-run noise of this shared host).
+* ArduPilot flavour: flown without and then with it in the same test, one vehicle on the
+  tower's climb (tower1.toml, half the cycle: the suite's time); with it the patrol is not
+  worse (within the run-to-run noise of this shared host).
 
 The figures printed (`-s`) are those of BENCHMARKS.md ("Adaptive feed-forward")."""
 
@@ -16,21 +17,21 @@ import math
 from daemon_fixtures import MISSIONS, read_flight_log
 
 TOWER = MISSIONS / "tower3.toml"
-IDS = (1, 2, 3)
+CLIMB = MISSIONS / "tower1.toml"
 
 
-def fly(patrol, flavor, feedforward, sim_args=()):
-    """One tower patrol; {sysid: Patrol rows of its flight log}."""
+def fly(patrol, flavor, feedforward, sim_args=(), mission=TOWER, vehicles=3, min_rows=3000):
+    """One patrol; {sysid: Patrol rows of its flight log}. The tower: ~210 simulated s of
+    patrol plus boot, take-off and RTL, ~60 s of wall time at 5x; its climb about half."""
     extra = () if feedforward else ("--no-feedforward",)
-    p = patrol(TOWER, vehicles=3, flavor=flavor, autostart=True, exit_when_done=True,
+    p = patrol(mission, vehicles=vehicles, flavor=flavor, autostart=True, exit_when_done=True,
                sim_args=sim_args, extra=extra)
-    # ~210 simulated s of patrol plus boot, take-off and RTL: ~60 s of wall time at 5x.
     assert p.daemon.wait_exit(timeout=240) == 0, p.daemon.stderr()[-2000:]
     rows = {}
-    for i in IDS:
+    for i in range(1, vehicles + 1):
         rs = [r for r in read_flight_log(p.log_dir / f"vehicle-{i}.csv") if r["state"] == "Patrol"]
-        # One bounce cycle, ~200 simulated s at 20 Hz.
-        assert len(rs) > 3000, (i, len(rs))
+        # The whole plan at 20 Hz.
+        assert len(rs) > min_rows, (i, len(rs))
         rows[i] = rs
     return rows
 
@@ -70,7 +71,8 @@ def test_feedforward_tracks_px4_at_default_gains_within_half_a_metre(patrol):
 
 
 def test_feedforward_does_not_make_ardupilot_worse(patrol):
-    without = report("ardupilot ff off", fly(patrol, "ardupilot", False))
-    with_ff = report("ardupilot ff on", fly(patrol, "ardupilot", True))
+    climb = dict(mission=CLIMB, vehicles=1, min_rows=1800)
+    without = report("ardupilot ff off", fly(patrol, "ardupilot", False, **climb))
+    with_ff = report("ardupilot ff on", fly(patrol, "ardupilot", True, **climb))
     # Run-to-run noise on the loaded 2-core host is a few centimetres.
     assert with_ff <= without + 0.05, f"RMS {with_ff:.3f} m with, {without:.3f} m without"
