@@ -30,6 +30,7 @@ pub mod pace;
 mod recorder;
 mod router;
 pub mod schedule;
+mod sim_vehicle;
 
 use std::future::Future;
 use std::io;
@@ -43,7 +44,7 @@ use tracing::{info, warn};
 use crate::links::{self, EndpointSpec, FaultConfig, Inbound, LinkError, LinkHandle, OutFrame};
 use crate::mavio::MavMessage;
 use crate::physics::BodyState;
-use crate::protocol::{Dest, LinkId, Outgoing, SimVehicle};
+use crate::protocol::{Dest, LinkId, Outgoing};
 
 pub use recorder::{Recorder, TRUTH_HEADER};
 pub use router::Router;
@@ -66,7 +67,8 @@ const REALTIME_BATCH_US: u64 = 20_000;
 /// simulated time made every wake-up look like a stall (the clock never advanced above ~100x).
 const MAX_CATCH_UP_WALL_US: f64 = 100_000.0;
 
-/// What the fleet needs from a vehicle. [`SimVehicle`] is the real one; tests use doubles.
+/// What the fleet needs from a vehicle. [`crate::protocol::SimVehicle`] is the real one; tests
+/// use doubles.
 pub trait Vehicle {
     fn sysid(&self) -> u8;
     fn attach_link(&mut self, link: LinkId);
@@ -97,49 +99,6 @@ pub trait Vehicle {
     /// Simulated time of the newest setpoint received.
     fn last_setpoint_us(&self) -> Option<u64> {
         None
-    }
-}
-
-impl Vehicle for SimVehicle {
-    fn sysid(&self) -> u8 {
-        SimVehicle::sysid(self)
-    }
-    fn attach_link(&mut self, link: LinkId) {
-        SimVehicle::attach_link(self, link)
-    }
-    fn handle(
-        &mut self,
-        now_us: u64,
-        link: LinkId,
-        sender: (u8, u8),
-        msg: &MavMessage,
-        out: &mut Vec<Outgoing>,
-    ) {
-        SimVehicle::handle(self, now_us, link, sender, msg, out)
-    }
-    fn step(&mut self, now_us: u64, dt: f64) {
-        SimVehicle::step(self, now_us, dt)
-    }
-    fn poll(&mut self, now_us: u64, out: &mut Vec<Outgoing>) {
-        SimVehicle::poll(self, now_us, out)
-    }
-    fn reboot(&mut self, now_us: u64) {
-        SimVehicle::reboot(self, now_us)
-    }
-    fn truth(&self) -> &BodyState {
-        SimVehicle::truth(self)
-    }
-    fn mode_name(&self) -> &str {
-        SimVehicle::mode_name(self)
-    }
-    fn armed(&self) -> bool {
-        SimVehicle::armed(self)
-    }
-    fn setpoints_received(&self) -> u64 {
-        SimVehicle::setpoints_received(self)
-    }
-    fn last_setpoint_us(&self) -> Option<u64> {
-        SimVehicle::last_setpoint_us(self)
     }
 }
 

@@ -41,27 +41,6 @@ fn set_mode(b: &mut Bench, main: f32, sub: f32) -> MavResult {
     )
 }
 
-/// ARM_DISARM(0): the ACK's result and the STATUSTEXTs before it.
-fn disarm(b: &mut Bench) -> (MavResult, Vec<String>) {
-    let out = b.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        param1: 0.0,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    }));
-    let mut texts = Vec::new();
-    let mut result = None;
-    for o in out {
-        match o.msg {
-            MavMessage::STATUSTEXT(t) => texts.push(t.text.to_str().unwrap_or("").to_string()),
-            MavMessage::COMMAND_ACK(a) => result = Some(a.result),
-            _ => {}
-        }
-    }
-    (result.expect("an ACK"), texts)
-}
-
 fn texts(log: &[(f64, MavMessage)]) -> Vec<String> {
     log.iter()
         .filter_map(|(_, m)| match m {
@@ -131,7 +110,7 @@ fn arming_in_a_mode_that_prevents_it_is_temporarily_rejected() {
 fn disarming_in_the_air_is_temporarily_rejected() {
     let mut b = px4();
     airborne(&mut b, 5.0);
-    let (r, texts) = disarm(&mut b);
+    let (r, texts) = b.arm_disarm(false);
     assert_eq!(r, MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
     assert!(texts.iter().any(|t| t == "Disarming denied: not landed"));
     assert!(b.v.armed());

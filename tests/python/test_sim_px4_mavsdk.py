@@ -116,17 +116,16 @@ async def mavsdk_flight(api_port):
         assert pos.relative_altitude_m < 0.3
 
 
-def test_mavsdk_takeoff_offboard_position_velocity_land(sim_factory):
+def px4_on_api_port(sim_factory):
+    """One PX4-flavour vehicle at 5x pushing its API link to a free UDP port; the port."""
     api = free_port(socket.SOCK_DGRAM)
-    sim_factory(
-        "--flavor",
-        "px4",
-        "--no-default-links",
-        "--link-vehicle",
-        f"1=udpout:127.0.0.1:{api}",
-        "--speedup",
-        5,
-    )
+    sim_factory("--flavor", "px4", "--no-default-links", "--link-vehicle",
+                f"1=udpout:127.0.0.1:{api}", "--speedup", 5)
+    return api
+
+
+def test_mavsdk_takeoff_offboard_position_velocity_land(sim_factory):
+    api = px4_on_api_port(sim_factory)
     asyncio.run(mavsdk_flight(api))
 
 
@@ -156,16 +155,7 @@ async def mavsdk_takeoff_and_hold(api_port, alt, hold_s):
 
 
 def test_mavsdk_takeoff_to_5_m_reaches_and_holds_it_as_px4_does(sim_factory):
-    api = free_port(socket.SOCK_DGRAM)
-    sim_factory(
-        "--flavor",
-        "px4",
-        "--no-default-links",
-        "--link-vehicle",
-        f"1=udpout:127.0.0.1:{api}",
-        "--speedup",
-        5,
-    )
+    api = px4_on_api_port(sim_factory)
     # 10 wall s at 5x: 50 simulated s in AUTO.LOITER after the take-off.
     reached, held, mode = asyncio.run(mavsdk_takeoff_and_hold(api, 5.0, 10.0))
     assert reached >= 4.8

@@ -61,9 +61,14 @@ impl Bench {
     }
 
     pub fn arm(&mut self) -> (MavResult, Vec<String>) {
+        self.arm_disarm(true)
+    }
+
+    /// ARM_DISARM(1 or 0): the ACK's result and the STATUSTEXTs before it.
+    pub fn arm_disarm(&mut self, arm: bool) -> (MavResult, Vec<String>) {
         let out = self.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            param1: 1.0,
+            param1: if arm { 1.0 } else { 0.0 },
             target_system: 1,
             target_component: 1,
             ..Default::default()
