@@ -26,6 +26,16 @@
 //! middle of the first and last segments, whose positions are unknowns of the same
 //! tridiagonal system (the classic "virtual points" construction); the system stays
 //! tridiagonal and diagonally dominant.
+//!
+//! [`Trajectory::smooth_from`] starts from a given moving state instead, so that a patrol
+//! planned cycle by cycle continues C2 across the hand-over: the start acceleration is the first
+//! moment, and the start velocity fixes the first extra knot's base value. Rest is the special
+//! case (same code, same bits). A moving start does not scale with the durations: the part of
+//! the spline due to the start acceleration has speed growing with the durations, so
+//! stretching may make things worse, and uniform scaling is no longer exact. Some starts within
+//! the limits are then out of reach of this knot layout (measured: about 0.5 % of states
+//! sampled on a previous trajectory, 8 % of random starts up to 0.6 of the limits), which
+//! gives [`TimingError::StartNotReachable`] rather than a trajectory over the limits.
 
 use nalgebra::Vector3;
 use thiserror::Error;
@@ -50,6 +60,9 @@ const MIN_SEGMENT_SECONDS: f64 = 1e-3;
 const PRESIZE_GAIN: f64 = 1.2;
 /// Subdivision budget of the tight speed bound on one piece.
 const SPEED_SPLITS: usize = 256;
+/// How far, metres, the start state of [`Trajectory::smooth_from`] may be from the first
+/// waypoint (rounding of a sampled trajectory).
+pub const START_POS_TOLERANCE: f64 = 1e-6;
 
 /// Position, velocity and acceleration at one instant (ENU metres, m/s, m/s²).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,6 +115,24 @@ pub enum TimingError {
          limits too extreme"
     )]
     NonFiniteResult,
+    #[error("the start state (position, velocity or acceleration) is not finite")]
+    NonFiniteStart,
+    #[error(
+        "the start position is {distance} m from the first waypoint (at most \
+         {START_POS_TOLERANCE} m)"
+    )]
+    StartOffWaypoint { distance: f64 },
+    #[error("the start {quantity} {value} is above its limit {max}")]
+    StartOverLimit {
+        quantity: &'static str,
+        value: f64,
+        max: f64,
+    },
+    #[error(
+        "no segment durations found within {iterations} stretch rounds that keep the limits \
+         from this start state (e.g. at full speed and still speeding up)"
+    )]
+    StartNotReachable { iterations: usize },
 }
 
 fn positive(field: &'static str, value: f64) -> Result<(), TimingError> {
@@ -110,6 +141,40 @@ fn positive(field: &'static str, value: f64) -> Result<(), TimingError> {
     } else {
         Err(TimingError::NotPositive { field, value })
     }
+}
+
+/// The start's velocity and acceleration, or `None` at rest (exact zeros, so that rest takes
+/// the rest path bit for bit), once checked against the first waypoint and the limits.
+fn check_start(
+    start: &Kinematics,
+    first: Vector3<f64>,
+    limits: &Limits,
+) -> Result<Option<Start>, TimingError> {
+    let finite = |v: &Vector3<f64>| v.iter().all(|c| c.is_finite());
+    if !(finite(&start.pos) && finite(&start.vel) && finite(&start.acc)) {
+        return Err(TimingError::NonFiniteStart);
+    }
+    let distance = (start.pos - first).norm();
+    if distance > START_POS_TOLERANCE {
+        return Err(TimingError::StartOffWaypoint { distance });
+    }
+    for (quantity, value, max) in [
+        ("speed", start.vel.norm(), limits.max_speed),
+        ("acceleration", start.acc.norm(), limits.max_accel),
+    ] {
+        if value > max {
+            return Err(TimingError::StartOverLimit {
+                quantity,
+                value,
+                max,
+            });
+        }
+    }
+    let rest = start.vel == Vector3::zeros() && start.acc == Vector3::zeros();
+    Ok((!rest).then_some(Start {
+        vel: start.vel,
+        acc: start.acc,
+    }))
 }
 
 fn check_waypoints(waypoints: &[Vector3<f64>]) -> Result<(), TimingError> {
@@ -192,27 +257,57 @@ impl Trajectory {
         knots.push(waypoints[0]);
         knots.extend_from_slice(waypoints);
         knots.push(waypoints[n - 1]);
-        Self::smooth_knots(knots, limits)
+        Self::smooth_knots(knots, None, limits)
     }
 
     /// [`Trajectory::smooth`] keeping the waypoints' buffer: no copy when it has room for two
     /// more (`Vec::with_capacity(n + 2)`), for the extra knots.
     pub fn smooth_owned(
+        waypoints: Vec<Vector3<f64>>,
+        limits: &Limits,
+    ) -> Result<Self, TimingError> {
+        Self::smooth_owned_start(None, waypoints, limits)
+    }
+
+    /// [`Trajectory::smooth_owned`] starting from `start` (its `pos` must equal `waypoints[0]`
+    /// to [`START_POS_TOLERANCE`]; velocity and acceleration within the limits) instead of
+    /// rest; still at rest at the end. For planning cycle by cycle: a trajectory from a state
+    /// sampled on the previous one continues it C2. From rest, bit-identical to `smooth_owned`.
+    pub fn smooth_from(
+        start: &Kinematics,
+        waypoints: Vec<Vector3<f64>>,
+        limits: &Limits,
+    ) -> Result<Self, TimingError> {
+        Self::smooth_owned_start(Some(start), waypoints, limits)
+    }
+
+    /// `smooth_owned` and `smooth_from` (`start` unchecked yet), validating once.
+    fn smooth_owned_start(
+        start: Option<&Kinematics>,
         mut waypoints: Vec<Vector3<f64>>,
         limits: &Limits,
     ) -> Result<Self, TimingError> {
         check_waypoints(&waypoints)?;
         limits.validate()?;
+        let start = match start {
+            Some(s) => check_start(s, waypoints[0], limits)?,
+            None => None,
+        };
         let (first, last) = (waypoints[0], waypoints[waypoints.len() - 1]);
         waypoints.reserve_exact(2);
         waypoints.insert(0, first);
         waypoints.push(last);
-        Self::smooth_knots(waypoints, limits)
+        Self::smooth_knots(waypoints, start, limits)
     }
 
     /// The smooth timing of the waypoints `knots[1..knots.len() - 1]` (checked), the first and
-    /// last repeated at both ends as the extra knots' starting values.
-    fn smooth_knots(knots: Vec<Vector3<f64>>, limits: &Limits) -> Result<Self, TimingError> {
+    /// last repeated at both ends as the extra knots' starting values, from a checked moving
+    /// `start` (`None`: rest).
+    fn smooth_knots(
+        knots: Vec<Vector3<f64>>,
+        start: Option<Start>,
+        limits: &Limits,
+    ) -> Result<Self, TimingError> {
         let n = knots.len() - 2;
         let waypoints = &knots[1..=n];
         let floor =
@@ -223,20 +318,24 @@ impl Trajectory {
             .collect();
         presize(waypoints, &mut durations, limits.max_accel * AIM);
         let mut spline = Spline::new(knots);
+        spline.start = start;
         let mut factors = vec![1.0; n - 1];
         let mut iterations = 0;
         loop {
             spline.solve(&durations);
-            let worst = spline
-                .violations(limits, &mut factors)
-                .ok_or(TimingError::NonFiniteResult)?;
+            let worst = spline.violations(limits, &mut factors).ok_or(match start {
+                // The first round was finite: stretching against the start state overflowed.
+                Some(_) if iterations > 0 => TimingError::StartNotReachable { iterations },
+                _ => TimingError::NonFiniteResult,
+            })?;
             if worst <= 1.0 {
                 break;
             }
             iterations += 1;
             if iterations >= MAX_STRETCH_ITERATIONS {
-                // Uniform scaling is exact for the spline; the small extra margin absorbs the
-                // rounding of the re-solve, and the loop re-checks anyway.
+                // Uniform scaling is exact for the spline from rest (not from a moving start:
+                // its state does not scale); the small extra margin absorbs the rounding of the
+                // re-solve, and the loop re-checks anyway.
                 let scale = worst * (1.0 + 1e-6);
                 durations.iter_mut().for_each(|h| *h *= scale);
             } else {
@@ -247,8 +346,12 @@ impl Trajectory {
                 }
             }
             if iterations > MAX_STRETCH_ITERATIONS + 8 {
-                // Cannot happen short of floating-point overflow; never loop forever.
-                return Err(TimingError::NonFiniteResult);
+                // From rest this cannot happen short of floating-point overflow; never loop
+                // forever.
+                return Err(match start {
+                    Some(_) => TimingError::StartNotReachable { iterations },
+                    None => TimingError::NonFiniteResult,
+                });
             }
         }
         Ok(spline.into_trajectory(iterations))

@@ -80,6 +80,13 @@ pub(super) fn stretch_for(h: &mut f64, accel: f64, target: f64) {
     }
 }
 
+/// A moving start of [`Trajectory::smooth_from`], checked.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Start {
+    pub(super) vel: Vector3<f64>,
+    pub(super) acc: Vector3<f64>,
+}
+
 /// The C2 cubic spline through the waypoints with the two extra knots, in moment form: knot
 /// times, knot positions and accelerations ("moments") `m`. Buffers are reused between stretch
 /// rounds.
@@ -92,6 +99,8 @@ pub(super) struct Spline {
     m: Vec<Vector3<f64>>,
     /// Thomas-algorithm scratch (the other half of the forward sweep lives in `m`).
     cp: Vec<f64>,
+    /// Velocity and acceleration at the first knot; `None` is rest.
+    pub(super) start: Option<Start>,
 }
 
 impl Spline {
@@ -109,6 +118,7 @@ impl Spline {
             y,
             m: vec![Vector3::zeros(); knots],
             cp: vec![0.0; knots - 2],
+            start: None,
         }
     }
 
@@ -149,25 +159,38 @@ impl Spline {
             self.knots[n] = 0.5 * (self.times[n - 2] + self.times[n - 1]);
             self.knots[n + 1] = self.times[n - 1];
         }
-        // Extra knots back to their base positions: their offsets are the unknowns.
-        self.y[1] = self.y[0];
-        self.y[big_n - 1] = self.y[big_n];
         let h_first = self.knots[1] - self.knots[0];
         let h_last = self.knots[big_n] - self.knots[big_n - 1];
         let c_start = h_first * h_first / 6.0;
         let c_end = h_last * h_last / 6.0;
+        // Extra knots back to their base positions: their offsets are the unknowns. From a
+        // moving start, v(0) = (y[1] - y[0])/h - (2 a0 + M[1]) h/6 = v0 moves the base by
+        // h v0 + h² a0/3.
+        let (base_start, start_acc) = match self.start {
+            None => (self.y[0], Vector3::zeros()),
+            Some(s) => (
+                self.y[0] + s.vel * h_first + s.acc * (h_first * h_first / 3.0),
+                s.acc,
+            ),
+        };
+        self.y[1] = base_start;
+        self.y[big_n - 1] = self.y[big_n];
 
         // Row i (knot i = 1..N-1): continuity of velocity,
         //   hl M[i-1] + 2(hl + hr) M[i] + hr M[i+1] = 6 (y[i+1]-y[i])/hr - 6 (y[i]-y[i-1])/hl,
-        // with M[0] = M[N] = 0 (rest: zero acceleration) and y[1] = y[0] + c_start M[1],
-        // y[N-1] = y[N] + c_end M[N-1] (zero velocity); the extra-knot terms move to the left.
+        // with M[0] = a0 (0 at rest), M[N] = 0 (zero acceleration) and y[1] = base_start +
+        // c_start M[1], y[N-1] = y[N] + c_end M[N-1] (the end velocities); the extra-knot terms
+        // move to the left, the known h_first M[0] of row 1 to the right (through `chord_l`).
         // Forward sweep of the Thomas algorithm fused with the assembly.
         let mut prev_cp = 0.0;
         let mut prev_dp = Vector3::zeros();
         let mut hl = h_first;
         let mut al = 6.0 / hl;
-        // 6 × the velocity of the chord left of knot i.
+        // 6 × the velocity of the chord left of knot i (plus h_first a0 for row 1).
         let mut chord_l = (self.y[1] - self.y[0]) * al;
+        if let Some(s) = self.start {
+            chord_l += s.acc * h_first;
+        }
         for i in 1..big_n {
             let hr = self.knots[i + 1] - self.knots[i];
             let ar = 6.0 / hr;
@@ -201,13 +224,13 @@ impl Spline {
             chord_l = chord_r;
         }
         // Back substitution in place.
-        self.m[0] = Vector3::zeros();
+        self.m[0] = start_acc;
         self.m[big_n] = Vector3::zeros();
         for i in (1..big_n - 1).rev() {
             let next = self.m[i + 1];
             self.m[i] -= next * self.cp[i - 1];
         }
-        self.y[1] = self.y[0] + self.m[1] * c_start;
+        self.y[1] = base_start + self.m[1] * c_start;
         self.y[big_n - 1] = self.y[big_n] + self.m[big_n - 1] * c_end;
     }
 
@@ -231,10 +254,23 @@ impl Spline {
         // Sum of every norm below: NaN and infinity propagate through it (`max` drops NaN).
         let mut sentinel = 0.0;
         // Velocity and |acceleration|² at the start of the piece, carried from the end of the
-        // previous one (C1: they agree to rounding). The trajectory starts at rest.
-        let mut v0: Vector3<f64> = Vector3::zeros();
-        let mut nv0: f64 = 0.0;
-        let mut nm0: f64 = 0.0;
+        // previous one (C1: they agree to rounding). At the first knot, the start state: it was
+        // checked against the hard limits and cannot change, so it is capped at the acceptance
+        // limits (a start at exactly a limit would otherwise never be accepted). The capped
+        // velocity moves the Bézier by at most 1e-9 of the limit; the cap is a hair under the
+        // acceptance limit so that its rounded norm is not above it.
+        let (mut v0, mut nv0, mut nm0) = match self.start {
+            None => (Vector3::zeros(), 0.0, 0.0),
+            Some(s) => {
+                let nv = s.vel.norm_squared();
+                let vel = if nv > v_lim2 {
+                    s.vel * (v_lim * (1.0 - 1e-12) / nv.sqrt())
+                } else {
+                    s.vel
+                };
+                (vel, vel.norm_squared(), s.acc.norm_squared().min(a_lim2))
+            }
+        };
         // Non-NaN max in one instruction: a NaN anywhere makes the sentinel NaN and the result
         // `None`, so what `larger` does with NaN never matters.
         let larger = |a: f64, b: f64| if a > b { a } else { b };

@@ -346,3 +346,321 @@ fn speed_bound_is_exact_enough() {
     // An end over the limit is reported as such.
     assert_eq!(speed_over_limit(c1, c0, c2, 1.0), Some(1.2));
 }
+
+/// Speed and acceleration within the limits (to rounding), sampled at 1 kHz.
+fn assert_within_limits(traj: &Trajectory, lim: &Limits) {
+    let mut hint = 0;
+    let samples = (traj.duration() * 1000.0).ceil() as usize;
+    for k in 0..=samples {
+        let t = k as f64 / 1000.0;
+        let s = traj.sample_hinted(t, &mut hint);
+        assert!(
+            s.vel.norm() <= lim.max_speed * (1.0 + 1e-9),
+            "|v| = {} > {} at t = {t}",
+            s.vel.norm(),
+            lim.max_speed
+        );
+        assert!(
+            s.acc.norm() <= lim.max_accel * (1.0 + 1e-9),
+            "|a| = {} > {} at t = {t}",
+            s.acc.norm(),
+            lim.max_accel
+        );
+    }
+}
+
+/// `a` and `b` agree to 1e-9 relative (absolute below 1).
+fn assert_close(a: Vector3<f64>, b: Vector3<f64>, what: &str) {
+    assert!(
+        (a - b).norm() <= 1e-9 * a.norm().max(1.0),
+        "{what}: {a} vs {b}"
+    );
+}
+
+fn assert_same_bits(a: &Trajectory, b: &Trajectory) {
+    let bits = |ts: &[f64]| ts.iter().map(|t| t.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(a.waypoint_times()), bits(b.waypoint_times()));
+    let kin_bits = |k: Kinematics| {
+        [k.pos, k.vel, k.acc]
+            .iter()
+            .flat_map(|v| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>())
+            .collect::<Vec<_>>()
+    };
+    for k in 0..=200 {
+        let t = a.duration() * k as f64 / 200.0;
+        assert_eq!(kin_bits(a.sample(t)), kin_bits(b.sample(t)), "t = {t}");
+    }
+}
+
+/// A start velocity or acceleration of norm `fraction × limit`, along the first leg
+/// (`along`) or in the direction `(heading, elev)`.
+fn start_vector(
+    waypoints: &[Vector3<f64>],
+    along: bool,
+    heading: f64,
+    elev: f64,
+    norm: f64,
+) -> Vector3<f64> {
+    let leg = waypoints[1] - waypoints[0];
+    let dir = if along && leg.norm() > 0.0 {
+        leg.normalize()
+    } else {
+        Vector3::new(
+            heading.cos() * elev.cos(),
+            heading.sin() * elev.cos(),
+            elev.sin(),
+        )
+    };
+    dir * norm
+}
+
+/// One start vector: along the first leg?, heading, elevation, fraction of the limit.
+type StartVector = (bool, f64, f64, f64);
+
+/// Start velocity and acceleration as fractions of the limits, each along the first leg or
+/// in a random direction.
+fn start_set() -> impl Strategy<Value = (StartVector, StartVector)> {
+    let one = || {
+        (
+            prop::bool::ANY,
+            0.0f64..std::f64::consts::TAU,
+            -1.5f64..1.5,
+            0.0f64..0.6,
+        )
+    };
+    (one(), one())
+}
+
+fn moving_start(
+    waypoints: &[Vector3<f64>],
+    lim: &Limits,
+    (vel, acc): (StartVector, StartVector),
+) -> Kinematics {
+    Kinematics {
+        pos: waypoints[0],
+        vel: start_vector(waypoints, vel.0, vel.1, vel.2, vel.3 * lim.max_speed),
+        acc: start_vector(waypoints, acc.0, acc.1, acc.2, acc.3 * lim.max_accel),
+    }
+}
+
+/// The trajectory, or the case rejected when the start is not reachable (a known limit of the
+/// stretch-only search, a few % of random starts; proptest fails if rejections pile up).
+/// Any other error fails the test.
+fn reachable(r: Result<Trajectory, TimingError>) -> Result<Trajectory, TestCaseError> {
+    match r {
+        Err(TimingError::StartNotReachable { .. }) => {
+            Err(TestCaseError::reject("start not reachable"))
+        }
+        r => Ok(r.unwrap()),
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn smooth_from_rest_is_smooth_owned_bit_for_bit(waypoints in walk(), lim in limit_set(), nudge in -1e-7f64..1e-7) {
+        let owned = Trajectory::smooth_owned(waypoints.clone(), &lim).unwrap();
+        // A negative zero and a position off by rounding are still rest at the waypoint.
+        let rest = Kinematics {
+            pos: waypoints[0] + Vector3::new(nudge, 0.0, 0.0),
+            vel: Vector3::new(-0.0, 0.0, 0.0),
+            acc: Vector3::zeros(),
+        };
+        let from = Trajectory::smooth_from(&rest, waypoints.clone(), &lim).unwrap();
+        assert_same_bits(&owned, &from);
+        prop_assert_eq!(owned.stretch_iterations(), from.stretch_iterations());
+    }
+
+    #[test]
+    fn smooth_from_a_moving_start(waypoints in walk(), lim in limit_set(), start in start_set()) {
+        let start = moving_start(&waypoints, &lim, start);
+        let traj = reachable(Trajectory::smooth_from(&start, waypoints.clone(), &lim))?;
+        assert_passes_through(&traj, &waypoints);
+        assert_c2(&traj);
+        let s = traj.sample(0.0);
+        prop_assert_eq!(s.pos, waypoints[0]);
+        assert_close(s.vel, start.vel, "start velocity");
+        assert_close(s.acc, start.acc, "start acceleration");
+        assert_at_rest(traj.sample(traj.duration()));
+        assert_within_limits(&traj, &lim);
+        prop_assert!(traj.waypoint_times().windows(2).all(|w| w[1] > w[0]));
+    }
+
+    /// Planning cycle by cycle: A looks `ghosts` waypoints past the hand-over waypoint `n`,
+    /// B continues from A's state there through the rest of the walk and a further one.
+    #[test]
+    fn hand_over_is_c2(
+        w in walk(),
+        tail in walk(),
+        lim in limit_set(),
+        cut in 0.0f64..1.0,
+        ghosts in 1usize..4,
+    ) {
+        let n = ((cut * (w.len() - 1) as f64) as usize).min(w.len() - 2);
+        let a = Trajectory::smooth(&w[..(n + ghosts).min(w.len() - 1) + 1], &lim).unwrap();
+        let t_n = a.waypoint_times()[n];
+        let state = a.sample(t_n);
+        let mut later = w[n..].to_vec();
+        let shift = w[w.len() - 1] - tail[0];
+        later.extend(tail[1..].iter().map(|p| p + shift));
+        let b = reachable(Trajectory::smooth_from(&state, later.clone(), &lim))?;
+        // A's left limit at t_n (the piece ending there) against B's start.
+        let left = if n == 0 { a.sample(0.0) } else { a.eval(a.piece_at(t_n) - 1, t_n) };
+        let right = b.sample(0.0);
+        assert_close(left.pos, right.pos, "join position");
+        assert_close(left.vel, right.vel, "join velocity");
+        assert_close(left.acc, right.acc, "join acceleration");
+        assert_passes_through(&b, &later);
+        assert_c2(&b);
+        assert_at_rest(b.sample(b.duration()));
+        assert_within_limits(&b, &lim);
+    }
+
+    #[test]
+    fn any_start_is_a_result_not_a_panic(
+        waypoints in walk(),
+        v in prop::array::uniform3(prop::num::f64::ANY),
+        a in prop::array::uniform3(prop::num::f64::ANY),
+        scale in prop::sample::select(vec![1e-300, 1e-3, 1.0, 1e3, 1e300]),
+    ) {
+        let start = Kinematics {
+            pos: waypoints[0],
+            vel: Vector3::from(v).map(|c| c * scale),
+            acc: Vector3::from(a).map(|c| c * scale),
+        };
+        let _ = Trajectory::smooth_from(&start, waypoints, &limits(5.0, 8.0, 3.0));
+    }
+}
+
+#[test]
+fn smooth_from_two_waypoints_and_limit_states() {
+    let w = vec![Vector3::zeros(), Vector3::new(10.0, 0.0, 0.0)];
+    let lim = limits(4.0, 6.0, 2.0);
+    for (vel, acc) in [
+        (Vector3::new(3.0, 0.0, 0.0), Vector3::new(-1.0, 0.5, 0.0)),
+        (Vector3::new(-3.0, 2.0, 1.0), Vector3::new(1.0, 1.0, 0.0)),
+        // At exactly the speed and acceleration limits, braking.
+        (Vector3::new(6.0, 0.0, 0.0), Vector3::new(-2.0, 0.0, 0.0)),
+    ] {
+        let start = Kinematics {
+            pos: w[0],
+            vel,
+            acc,
+        };
+        let traj = Trajectory::smooth_from(&start, w.clone(), &lim).unwrap();
+        assert_passes_through(&traj, &w);
+        assert_c2(&traj);
+        let s = traj.sample(0.0);
+        assert_close(s.vel, vel, "start velocity");
+        assert_close(s.acc, acc, "start acceleration");
+        assert_at_rest(traj.sample(traj.duration()));
+        assert_within_limits(&traj, &lim);
+    }
+}
+
+#[test]
+fn bad_starts_are_errors() {
+    let w = vec![Vector3::new(1.0, 2.0, 3.0), Vector3::new(11.0, 2.0, 3.0)];
+    let lim = limits(5.0, 8.0, 3.0);
+    let ok = Kinematics {
+        pos: w[0],
+        vel: Vector3::new(2.0, 0.0, 0.0),
+        acc: Vector3::new(0.0, 1.0, 0.0),
+    };
+    let from = |k: Kinematics| Trajectory::smooth_from(&k, w.clone(), &lim);
+    assert!(from(ok).is_ok());
+    let nan = Vector3::new(f64::NAN, 0.0, 0.0);
+    let inf = Vector3::new(0.0, f64::INFINITY, 0.0);
+    for bad in [
+        Kinematics { pos: nan, ..ok },
+        Kinematics { vel: nan, ..ok },
+        Kinematics { acc: inf, ..ok },
+    ] {
+        assert_eq!(from(bad).unwrap_err(), TimingError::NonFiniteStart);
+    }
+    assert!(matches!(
+        from(Kinematics {
+            vel: Vector3::new(8.1, 0.0, 0.0),
+            ..ok
+        }),
+        Err(TimingError::StartOverLimit {
+            quantity: "speed",
+            ..
+        })
+    ));
+    assert!(matches!(
+        from(Kinematics {
+            acc: Vector3::new(0.0, 0.0, -3.1),
+            ..ok
+        }),
+        Err(TimingError::StartOverLimit {
+            quantity: "acceleration",
+            ..
+        })
+    ));
+    let off = Kinematics {
+        pos: w[0] + Vector3::new(0.0, 1e-3, 0.0),
+        ..ok
+    };
+    assert!(matches!(
+        from(off),
+        Err(TimingError::StartOffWaypoint { distance }) if (distance - 1e-3).abs() < 1e-12
+    ));
+    let near = Kinematics {
+        pos: w[0] + Vector3::new(0.0, 5e-7, 0.0),
+        ..ok
+    };
+    assert_eq!(from(near).unwrap().waypoint(0), Some(w[0]));
+    // Waypoint and limit errors come first.
+    assert_eq!(
+        Trajectory::smooth_from(&ok, w[..1].to_vec(), &lim).unwrap_err(),
+        TimingError::TooFewWaypoints { got: 1 }
+    );
+    assert!(matches!(
+        Trajectory::smooth_from(&ok, w.clone(), &limits(5.0, 8.0, 0.0)),
+        Err(TimingError::NotPositive {
+            field: "max_accel",
+            ..
+        })
+    ));
+    // At full speed and still speeding up: the speed limit is broken at once, however long
+    // the segments.
+    let flooring_it = Kinematics {
+        vel: Vector3::new(8.0, 0.0, 0.0),
+        acc: Vector3::new(3.0, 0.0, 0.0),
+        ..ok
+    };
+    assert!(matches!(
+        from(flooring_it),
+        Err(TimingError::StartNotReachable { .. })
+    ));
+}
+
+/// Three planning cycles over a patrol, each looking two waypoints ahead: every hand-over is
+/// reachable and C2.
+#[test]
+fn patrol_planned_cycle_by_cycle() {
+    let w: Vec<_> = (0..15)
+        .map(|i| {
+            let a = 0.7 * i as f64;
+            Vector3::new(15.0 * a.cos(), 15.0 * a.sin(), 10.0 + (i % 3) as f64)
+        })
+        .collect();
+    let lim = limits(5.0, 7.0, 2.5);
+    let mut state = Kinematics {
+        pos: w[0],
+        vel: Vector3::zeros(),
+        acc: Vector3::zeros(),
+    };
+    for first in [0, 4, 8] {
+        let cycle = Trajectory::smooth_from(&state, w[first..first + 7].to_vec(), &lim).unwrap();
+        assert_c2(&cycle);
+        assert_within_limits(&cycle, &lim);
+        let s = cycle.sample(0.0);
+        assert_close(s.vel, state.vel, "hand-over velocity");
+        assert_close(s.acc, state.acc, "hand-over acceleration");
+        state = cycle.sample(cycle.waypoint_times()[4]);
+        assert!(state.vel.norm() > 0.5, "still moving at the hand-over");
+    }
+}
