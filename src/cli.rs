@@ -136,9 +136,14 @@ fn init_tracing(level: &str, json: bool) -> Result<()> {
 
 /// Reads and validates a mission file. Unreadable file: runtime error; invalid: [`MissionErrors`].
 pub fn load_mission(path: &Path) -> Result<Validated> {
+    load_mission_cycles(path, None)
+}
+
+/// [`load_mission`] planning `cycles` cycles of a mission of `map.cycles`.
+fn load_mission_cycles(path: &Path, cycles: Option<usize>) -> Result<Validated> {
     let src = fs::read_to_string(path)
         .with_context(|| format!("cannot read mission {}", path.display()))?;
-    let v = crate::preflight::validate(&src)
+    let v = crate::preflight::validate_cycles(&src, cycles)
         .with_context(|| format!("invalid mission {}", path.display()))?;
     for w in &v.warnings {
         tracing::warn!("{w}");
@@ -166,13 +171,18 @@ pub struct CheckArgs {
     /// Print the problems as a JSON list of {path, message} (and `[]` when valid).
     #[arg(long)]
     pub json: bool,
+    /// A mission of `map.cycles`: plan and check this many cycles (default: all of a count,
+    /// 3 of an endless patrol) and print each one's margins.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub cycles: Option<u64>,
 }
 
 fn run_check(a: &CheckArgs) -> Result<()> {
     let src = fs::read_to_string(&a.mission)
         .with_context(|| format!("cannot read mission {}", a.mission.display()))?;
     let mut out = io::stdout().lock();
-    match crate::preflight::validate(&src) {
+    let cycles = a.cycles.map(|n| n as usize);
+    match crate::preflight::validate_cycles(&src, cycles) {
         Ok(v) => {
             if a.json {
                 writeln!(out, "[]")?;
@@ -181,6 +191,9 @@ fn run_check(a: &CheckArgs) -> Result<()> {
                     writeln!(out, "warning: {w}")?;
                 }
                 writeln!(out, "{}", summary(&a.mission, &v))?;
+                if let Some(c) = &v.cycles {
+                    write!(out, "{}", cycle_table(&v, &c.reports))?;
+                }
             }
             Ok(())
         }
@@ -222,17 +235,59 @@ fn summary(path: &Path, v: &Validated) -> String {
         ),
         None => String::new(),
     };
+    let waypoints = v.plans.iter().map(Plan::waypoint_count).max().unwrap_or(0);
+    let cycles = match (&v.cycles, m.map.cycles) {
+        (Some(c), crate::mission::Cycles::Endless) => {
+            format!(", {} cycles of an endless patrol checked", c.reports.len())
+        }
+        (Some(c), _) => format!(", {} cycles", c.reports.len()),
+        (None, _) => String::new(),
+    };
     format!(
-        "ok: {} \"{}\": {} vehicle{}, {} waypoints each, {:.1} s{}{}",
+        "ok: {} \"{}\": {} vehicle{}, {} waypoints each{}, {:.1} s{}{}",
         path.display(),
         m.name,
         m.vehicles.len(),
         if m.vehicles.len() == 1 { "" } else { "s" },
-        m.map.waypoints,
+        waypoints,
+        cycles,
         dur,
         sep,
         slip
     )
+}
+
+/// One line per planned cycle: when it flies, its closest approaches and the search's work.
+fn cycle_table(v: &Validated, reports: &[crate::plan::cycles::CycleReport]) -> String {
+    use std::fmt::Write as _;
+    let id = |i: usize| v.plans.get(i).map_or(0, |p| p.vehicle_id.0);
+    let approach = |a: &Option<crate::plan::cycles::Approach>| match a {
+        Some(a) => format!(
+            "{:>7.2} m ({}-{} at {:>7.1} s)",
+            a.distance,
+            id(a.a),
+            id(a.b),
+            a.t
+        ),
+        None => format!("{:>29}", "-"),
+    };
+    let mut out = String::from(
+        "cycle    start s      end s   closest on one clock          with slipped clocks           candidates (most)\n",
+    );
+    for r in reports {
+        let _ = writeln!(
+            out,
+            "{:>5} {:>10.1} {:>10.1}   {}   {}   {:>5} ({})",
+            r.cycle,
+            r.start,
+            r.end,
+            approach(&r.one_clock),
+            approach(&r.slip),
+            r.tried,
+            r.most
+        );
+    }
+    out
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -319,6 +374,10 @@ pub struct PlanArgs {
     /// --deconflict: seed of the search (the result depends only on mission, seed, iterations).
     #[arg(long, default_value_t = 1, requires = "deconflict")]
     pub seed: u64,
+    /// A mission of `map.cycles`: plan this many cycles (default: all of a count, 3 of an
+    /// endless patrol); each one's margins go to stderr.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub cycles: Option<u64>,
 }
 
 /// CSV header of the sampled trajectory (ENU m, m/s, m/s², s, rad).
@@ -367,7 +426,10 @@ fn run_plan(a: &PlanArgs) -> Result<()> {
             return Err(InvalidInput(format!("--rate must be in (0, 10000] Hz, got {r}")).into());
         }
     }
-    let v = load_mission(&a.mission)?;
+    let v = load_mission_cycles(&a.mission, a.cycles.map(|n| n as usize))?;
+    if let Some(c) = &v.cycles {
+        eprint!("{}", cycle_table(&v, &c.reports));
+    }
     let plans: Vec<&Plan> = v
         .plans
         .iter()

@@ -198,10 +198,34 @@ pub struct MapSpec {
     pub scale: f64,
     /// N0: waypoint j uses iterate N0 + j (iterates count from 1).
     pub transient: u64,
-    /// Waypoints per vehicle.
+    /// Waypoints per vehicle; with `cycles`, those of one cycle (its length + 1).
     pub waypoints: usize,
     /// |state| beyond this (map units) is divergence.
     pub bound: f64,
+    /// How many bounce cycles the patrol flies, each planned and checked on its own.
+    pub cycles: Cycles,
+    /// Patrol time after which the end action runs (s); `None`: none.
+    pub max_duration: Option<f64>,
+    /// Seed of the per-cycle candidate search (`plan::cycles`).
+    pub search_seed: u64,
+}
+
+/// The length of a patrol in cycles (`map.cycles`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cycles {
+    /// No `cycles`: one plan of `map.waypoints` waypoints, as before cycles existed.
+    Single,
+    /// `cycles = N`: N bounce cycles, each searched and checked before it is flown.
+    Count(usize),
+    /// `cycles = "endless"`: until `max_duration`, a GCS end or a failed search.
+    Endless,
+}
+
+impl Cycles {
+    /// True when the plan is made of searched cycles (not the single legacy plan).
+    pub fn searched(self) -> bool {
+        !matches!(self, Cycles::Single)
+    }
 }
 
 /// One vehicle of the fleet.
@@ -280,6 +304,10 @@ const MAX_STEPS: i64 = 1_000_000;
 /// waypoint, so `check` of the largest mission stays within seconds (1 M waypoints of one
 /// ring-sized vehicle is 28 days of patrol).
 const MAX_WAYPOINTS: i64 = 1_000_000;
+/// `map.cycles = N` at most (10⁴ tower cycles are 24 days); longer patrols say "endless".
+const MAX_CYCLES: i64 = 10_000;
+/// `map.max_duration` at most, s (30 days).
+const MAX_DURATION_S: f64 = 30.0 * 86_400.0;
 const MAX_FLEET_WAYPOINTS: u64 = 1_000_000;
 /// Map iterations over the whole fleet (each vehicle iterates its own transient).
 const MAX_FLEET_TRANSIENT: u64 = 100_000_000;
@@ -545,5 +573,47 @@ home = [0, -40, 0]
             .flat_map(|m| m.vehicles.iter().map(|v| v.phase))
             .collect();
         assert_eq!(phases, vec![0, 3, 6, 9]);
+    }
+
+    #[test]
+    fn cycles_are_a_count_or_endless_and_exclusive_with_waypoints() {
+        let with = |lines: &str| {
+            MINIMAL.replace("transient = 100\n", &format!("transient = 100\n{lines}\n"))
+        };
+        let m = parse(&with("cycles = 5")).expect("count");
+        assert_eq!(m.map.cycles, Cycles::Count(5));
+        assert_eq!(m.map.waypoints, m.cycle_len() + 1);
+        let m = parse(&with(
+            "cycles = \"endless\"\nmax_duration = 600\nsearch_seed = 7",
+        ))
+        .expect("endless");
+        assert_eq!(m.map.cycles, Cycles::Endless);
+        assert_eq!(m.map.max_duration, Some(600.0));
+        assert_eq!(m.map.search_seed, 7);
+        assert_eq!(parse(MINIMAL).expect("none").map.cycles, Cycles::Single);
+        for (lines, path, says) in [
+            (
+                "cycles = 3\nwaypoints = 20",
+                "map.waypoints",
+                "cannot be given with map.cycles",
+            ),
+            ("cycles = \"forever\"", "map.cycles", "\"endless\""),
+            ("cycles = 0", "map.cycles", ""),
+            ("cycles = 100000", "map.cycles", ""),
+            ("max_duration = 60", "map.max_duration", "needs map.cycles"),
+            (
+                "cycles = \"endless\"\nmax_duration = -1",
+                "map.max_duration",
+                "",
+            ),
+            ("cycles = 2\nsearch_seed = -3", "map.search_seed", ""),
+        ] {
+            let is = issues(&with(lines));
+            assert!(
+                is.iter()
+                    .any(|i| i.path == path && i.message.contains(says)),
+                "{lines}: {is:?}"
+            );
+        }
     }
 }

@@ -13,12 +13,17 @@ use crate::contour::{ContourError, Station};
 use crate::mission::{Mission, TimingMode, TimingSpec, VehicleId, YawMode};
 use crate::timing::{TimingError, Trajectory};
 
+pub mod cycles;
+mod patrol;
 pub(crate) mod separation;
+
+pub(crate) use patrol::Leg;
+pub use patrol::{Plan, SampleHint};
 
 pub use separation::{separation, slip_margin, SeparationReport, SlipReport};
 
 /// Below this horizontal speed (m/s) `along_track` yaw holds the last heading.
-const ALONG_TRACK_MIN_SPEED: f64 = 0.2;
+pub(crate) const ALONG_TRACK_MIN_SPEED: f64 = 0.2;
 
 /// Why a vehicle could not be planned.
 #[derive(Debug, thiserror::Error)]
@@ -73,28 +78,6 @@ pub struct PlanSample {
     pub waypoint: usize,
     /// Station of that waypoint.
     pub station: usize,
-}
-
-/// The patrol of one vehicle.
-///
-/// Compact, because a fleet's plans are large (SPEC §7 plans 10⁷ waypoints): the waypoints
-/// live only in the trajectory, and [`Plan::waypoint`] rebuilds each one's index and station.
-#[derive(Clone, Debug)]
-pub struct Plan {
-    /// Position of the vehicle in the mission's list.
-    pub vehicle_index: usize,
-    pub vehicle_id: VehicleId,
-    pub trajectory: Trajectory,
-    pub yaw: YawMode,
-    /// The bounce sequence: [`station_of`]`(j, phase, steps, closed)`.
-    phase: usize,
-    steps: usize,
-    closed: bool,
-    /// `along_track`: the heading held when (nearly) stopped at each waypoint, i.e. the
-    /// direction of the last horizontal leg arriving there.
-    held_yaw: Vec<f64>,
-    /// Upper bound of the speed along the trajectory (m/s), for the separation check.
-    speed_bound: f64,
 }
 
 /// Everything needed to plan one vehicle; built from a mission by [`PlanInputs::for_vehicle`]
@@ -266,12 +249,17 @@ fn plan_from_waypoints(inp: &PlanInputs, positions: Vec<Vector3<f64>>) -> Result
     Ok(Plan {
         vehicle_index: inp.vehicle_index,
         vehicle_id: inp.vehicle_id,
-        trajectory,
+        legs: vec![Leg {
+            t0: 0.0,
+            j0: 0,
+            flown: trajectory.waypoint_count(),
+            trajectory,
+            held_yaw,
+        }],
         yaw: inp.yaw,
         phase: inp.phase,
         steps: inp.stations.len(),
         closed: inp.closed,
-        held_yaw,
         speed_bound,
     })
 }
@@ -279,7 +267,7 @@ fn plan_from_waypoints(inp: &PlanInputs, positions: Vec<Vector3<f64>>) -> Result
 /// Position of waypoint `j`, from the orbit state at iterate N0 + j:
 /// W[j] = P[s] + S·(q·E1[s] + x·E2[s]), s the station of waypoint j.
 #[inline]
-fn waypoint(inp: &PlanInputs, j: usize, s: &State) -> Vector3<f64> {
+pub(crate) fn waypoint(inp: &PlanInputs, j: usize, s: &State) -> Vector3<f64> {
     let station = station_of(j, inp.phase, inp.stations.len(), inp.closed);
     let st = &inp.stations[station];
     st.position + (st.e1 * s[1] + st.e2 * s[0]) * inp.scale
@@ -294,7 +282,7 @@ fn waypoints_of(inp: &PlanInputs, states: &[State]) -> Vec<Vector3<f64>> {
 
 /// The trajectory through the waypoints in the mission's timing mode, with an upper bound of
 /// its speed.
-fn time_path(
+pub(crate) fn time_path(
     inp: &PlanInputs,
     positions: Vec<Vector3<f64>>,
 ) -> Result<(Trajectory, f64), TimingError> {
@@ -317,7 +305,7 @@ fn time_path(
 
 /// Heading of the last horizontal leg arriving at each waypoint (the first waypoint takes the
 /// first leg's heading); legs shorter than 1 mm horizontally keep the previous heading.
-fn held_headings(p: &[Vector3<f64>]) -> Vec<f64> {
+pub(crate) fn held_headings(p: &[Vector3<f64>]) -> Vec<f64> {
     let heading = |a: &Vector3<f64>, b: &Vector3<f64>| {
         let d = b - a;
         (d.x.hypot(d.y) > 1e-3).then(|| d.y.atan2(d.x))
@@ -430,109 +418,7 @@ pub fn plan_fleet(
     by_batch.into_iter().flatten().flatten().collect()
 }
 
-impl Plan {
-    /// Number of waypoints.
-    pub fn waypoint_count(&self) -> usize {
-        self.trajectory.waypoint_count()
-    }
-
-    /// Waypoint `j` (index, station, position); `None` past the last.
-    pub fn waypoint(&self, j: usize) -> Option<Waypoint> {
-        Some(Waypoint {
-            j,
-            station: self.station_of(j),
-            pos: self.trajectory.waypoint(j)?,
-        })
-    }
-
-    /// The waypoints, in order.
-    pub fn waypoints(&self) -> impl ExactSizeIterator<Item = Waypoint> + '_ {
-        self.trajectory
-            .waypoints()
-            .enumerate()
-            .map(|(j, pos)| Waypoint {
-                j,
-                station: self.station_of(j),
-                pos,
-            })
-    }
-
-    /// Contour station of waypoint `j`.
-    fn station_of(&self, j: usize) -> usize {
-        station_of(j, self.phase, self.steps, self.closed)
-    }
-
-    /// Duration of the patrol, s.
-    pub fn duration(&self) -> f64 {
-        self.trajectory.duration()
-    }
-
-    /// Upper bound of the speed along the trajectory, m/s.
-    pub fn speed_bound(&self) -> f64 {
-        self.speed_bound
-    }
-
-    /// Segment containing `t` (clamped to the plan).
-    fn segment_at(&self, t: f64) -> usize {
-        let times = self.trajectory.waypoint_times();
-        let last = times.len().saturating_sub(2);
-        times
-            .partition_point(|&w| w <= t)
-            .saturating_sub(1)
-            .min(last)
-    }
-
-    /// Position, velocity, acceleration and yaw at `t` (clamped to `[0, duration]`).
-    /// No allocation: a binary search and a polynomial evaluation.
-    pub fn sample(&self, t: f64) -> PlanSample {
-        let t = t.clamp(0.0, self.duration());
-        let k = self.trajectory.sample(t);
-        let seg = self.segment_at(t);
-        let times = self.trajectory.waypoint_times();
-        let (t0, t1) = (
-            times.get(seg).copied().unwrap_or(0.0),
-            times.get(seg + 1).copied().unwrap_or(0.0),
-        );
-        let nearer = if t - t0 <= t1 - t { seg } else { seg + 1 };
-        let nearer = nearer.min(self.waypoint_count().saturating_sub(1));
-        let yaw = match self.yaw {
-            YawMode::Fixed(y) => wrap_angle(y),
-            YawMode::FaceAxis => {
-                if k.pos.x.hypot(k.pos.y) > 1e-6 {
-                    (-k.pos.y).atan2(-k.pos.x)
-                } else {
-                    // On the axis itself: look at the axis from the station instead.
-                    let p = self
-                        .trajectory
-                        .waypoint(nearer)
-                        .unwrap_or_else(Vector3::zeros);
-                    (-p.y).atan2(-p.x)
-                }
-            }
-            YawMode::AlongTrack => {
-                if k.vel.x.hypot(k.vel.y) >= ALONG_TRACK_MIN_SPEED {
-                    k.vel.y.atan2(k.vel.x)
-                } else {
-                    // Leaving waypoint `seg`: keep the heading we arrived with; arriving at
-                    // `seg + 1`: keep the heading of this leg.
-                    self.held_yaw.get(nearer).copied().unwrap_or(0.0)
-                }
-            }
-        };
-        PlanSample {
-            t,
-            pos: k.pos,
-            vel: k.vel,
-            acc: k.acc,
-            yaw,
-            segment: seg,
-            waypoint: nearer,
-            station: self.station_of(nearer),
-        }
-    }
-}
-
-fn wrap_angle(a: f64) -> f64 {
+pub(crate) fn wrap_angle(a: f64) -> f64 {
     let w = a.rem_euclid(std::f64::consts::TAU);
     if w > std::f64::consts::PI {
         w - std::f64::consts::TAU
@@ -609,7 +495,7 @@ home = [0, -40, 0]
                     assert_eq!(q.vehicle_index, i);
                     assert!(q.waypoints().eq(alone.waypoints()), "{map}: vehicle {i}");
                     assert!(
-                        q.trajectory.waypoint_times() == alone.trajectory.waypoint_times(),
+                        q.waypoint_times().eq(alone.waypoint_times()),
                         "{map}: vehicle {i} timing"
                     );
                 }
@@ -621,10 +507,7 @@ home = [0, -40, 0]
     fn assert_same_plan(a: &Plan, b: &Plan, what: &str) {
         assert_eq!(a.vehicle_index, b.vehicle_index, "{what}");
         assert!(a.waypoints().eq(b.waypoints()), "{what}: waypoints");
-        assert!(
-            a.trajectory.waypoint_times() == b.trajectory.waypoint_times(),
-            "{what}: times"
-        );
+        assert!(a.waypoint_times().eq(b.waypoint_times()), "{what}: times");
         for k in 0..=50 {
             let t = a.duration() * k as f64 / 50.0;
             assert_eq!(a.sample(t), b.sample(t), "{what}: sample at {t}");

@@ -10,7 +10,11 @@ pub mod deconflict;
 use crate::chaos::{Henon, Lozi, MapKind, Ndmh};
 use crate::contour::Station;
 use crate::mission::{self, Issues, Mission, MissionErrors, MissionIssue, SeparationPolicy};
+use crate::plan::cycles::{CycleError, CyclePlanner, CycleReport};
 use crate::plan::{self, Plan, PlanError, SeparationReport, SlipReport};
+
+/// Cycles `check` plans of an endless mission unless told (`check --cycles N`).
+pub const DEFAULT_CHECK_CYCLES: usize = 3;
 
 /// A mission that passed every check, with its plans and any warnings (policy `warn`).
 #[derive(Clone, Debug)]
@@ -22,6 +26,16 @@ pub struct Validated {
     /// vehicle or no slip).
     pub slip: Option<SlipReport>,
     pub warnings: Vec<MissionIssue>,
+    /// A mission of `map.cycles`: what the search did per cycle, and the search itself, to
+    /// plan further cycles of an endless patrol in flight.
+    pub cycles: Option<Cycled>,
+}
+
+/// The cycles planned by [`validate`] and the search that planned them.
+#[derive(Clone, Debug)]
+pub struct Cycled {
+    pub reports: Vec<CycleReport>,
+    pub planner: CyclePlanner,
 }
 
 /// Parses, validates and plans a mission; returns every problem found.
@@ -33,13 +47,34 @@ pub fn validate(src: &str) -> Result<Validated, MissionErrors> {
     validate_mission(mission::parse(src)?)
 }
 
+/// [`validate`] planning `cycles` cycles of a mission of `map.cycles` (at most its count;
+/// `None`: all of a count, [`DEFAULT_CHECK_CYCLES`] of an endless patrol).
+pub fn validate_cycles(src: &str, cycles: Option<usize>) -> Result<Validated, MissionErrors> {
+    validate_mission_cycles(mission::parse(src)?, cycles)
+}
+
 /// The plan-level checks of [`validate`] on a parsed mission (e.g. one whose vehicles were
 /// changed by [`deconflict`]).
 pub fn validate_mission(mission: Mission) -> Result<Validated, MissionErrors> {
+    validate_mission_cycles(mission, None)
+}
+
+/// [`validate_mission`] with [`validate_cycles`]'s count of cycles.
+pub fn validate_mission_cycles(
+    mission: Mission,
+    cycles: Option<usize>,
+) -> Result<Validated, MissionErrors> {
     let mut is = Issues::default();
     check_links(&mission, &mut is);
+    if cycles.is_some() && !mission.map.cycles.searched() {
+        is.push(
+            "map.cycles",
+            "is not set: --cycles needs a mission of cycles (map.cycles = N or \"endless\")",
+        );
+    }
     let mut warnings = Vec::new();
-    let (plans, separation) = check_plan(&mission, &mut is, &mut warnings);
+    let mut cycled = None;
+    let (plans, separation) = check_plan(&mission, cycles, &mut cycled, &mut is, &mut warnings);
     if is.len() > 0 {
         return Err(MissionErrors { issues: is.0 });
     }
@@ -50,7 +85,50 @@ pub fn validate_mission(mission: Mission) -> Result<Validated, MissionErrors> {
         separation,
         slip,
         warnings,
+        cycles: cycled,
     })
+}
+
+/// How many cycles to plan: `asked` (at most the mission's count), else all of a count and
+/// [`DEFAULT_CHECK_CYCLES`] of an endless patrol.
+fn cycles_to_plan(m: &Mission, asked: Option<usize>) -> usize {
+    match (m.map.cycles, asked) {
+        (mission::Cycles::Count(n), Some(a)) => a.clamp(1, n),
+        (mission::Cycles::Count(n), None) => n,
+        (mission::Cycles::Endless, Some(a)) => a.max(1),
+        (mission::Cycles::Endless, None) => DEFAULT_CHECK_CYCLES,
+        (mission::Cycles::Single, _) => 1,
+    }
+}
+
+/// The plans of a mission of cycles, by the search; its failures as issues.
+fn plan_cycles(m: &Mission, asked: Option<usize>, is: &mut Issues) -> Option<(Vec<Plan>, Cycled)> {
+    let mut planner = match CyclePlanner::new(m) {
+        Ok(p) => p,
+        Err(e) => {
+            is.push("contour", e.to_string());
+            return None;
+        }
+    };
+    let mut reports = Vec::new();
+    for _ in 0..cycles_to_plan(m, asked) {
+        match planner.next_cycle() {
+            Ok(r) => reports.push(r),
+            Err(CycleError::Plan(e)) => {
+                let i = match &e {
+                    PlanError::Diverged { index, .. } => *index,
+                    _ => 0,
+                };
+                is.push(plan_error_path(m, i, &e), e.to_string());
+                return None;
+            }
+            Err(e) => {
+                is.push("map.cycles", e.to_string());
+                return None;
+            }
+        }
+    }
+    Some((planner.plans(), Cycled { reports, planner }))
 }
 
 /// Every vehicle `link` must be an endpoint `run` can open: `check` fails what `run` would
@@ -68,6 +146,8 @@ fn check_links(m: &Mission, is: &mut Issues) {
 /// Plans the mission and checks what needs the plan: divergence, geofence, separation.
 fn check_plan(
     m: &Mission,
+    cycles: Option<usize>,
+    cycled: &mut Option<Cycled>,
     is: &mut Issues,
     warnings: &mut Vec<MissionIssue>,
 ) -> (Vec<Plan>, Option<SeparationReport>) {
@@ -82,12 +162,19 @@ fn check_plan(
     let before = is.len();
     check_stations_in_fence(m, &stations, is);
     let mut plans = Vec::with_capacity(m.vehicles.len());
-    for (i, r) in plan::plan_each(m, &stations).into_iter().enumerate() {
-        match r {
-            Ok(p) => plans.push(p),
-            Err(e) => {
-                is.push(plan_error_path(m, i, &e), e.to_string());
+    if !m.map.cycles.searched() {
+        for (i, r) in plan::plan_each(m, &stations).into_iter().enumerate() {
+            match r {
+                Ok(p) => plans.push(p),
+                Err(e) => {
+                    is.push(plan_error_path(m, i, &e), e.to_string());
+                }
             }
+        }
+    } else if is.len() == before {
+        if let Some((p, c)) = plan_cycles(m, cycles, is) {
+            plans = p;
+            *cycled = Some(c);
         }
     }
     if plans.len() != m.vehicles.len() {
@@ -316,12 +403,12 @@ fn check_plan_in_fence(m: &Mission, p: &Plan, is: &mut Issues) {
             worst_hi = Some((pos.z, t));
         }
     };
-    for (wp, &t) in p.waypoints().zip(p.trajectory.waypoint_times()) {
+    for (wp, t) in p.waypoints().zip(p.waypoint_times()) {
         consider(t, &wp.pos);
     }
     for k in 0..=n {
         let t = (k as f64 * dt).min(p.duration());
-        consider(t, &p.trajectory.sample(t).pos);
+        consider(t, &p.kinematics(t).pos);
     }
     let who = format!("vehicle {}", p.vehicle_id);
     if let Some((r, t)) = worst_r {

@@ -25,6 +25,7 @@ use crate::record::RecordError;
 use crate::vehicle::{SharedTrajectory, State, SystemId, VehicleConfig, VehicleMachine};
 
 mod config;
+mod cycling;
 mod endpoints;
 mod logdir;
 mod replan;
@@ -128,13 +129,45 @@ pub enum RunError {
 
 /// The fleet of a mission: one vehicle machine per planned vehicle, the daemon component, the
 /// re-planner; with the plans the recorder looks stations up in and the initial status.
+/// The fleet's parts that [`run`] drives, from [`fleet`].
+type FleetParts = (
+    Fleet,
+    PlanTable,
+    StatusBoard,
+    watch::Receiver<FleetStatus>,
+    Option<CyclePlanning>,
+);
+
+/// The planner thread of an endless patrol; stopped when dropped.
+struct CyclePlanning {
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    fleet: Arc<cycling::FleetCycles>,
+}
+
+impl Drop for CyclePlanning {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(why) = self.fleet.reason() {
+            tracing::info!("endless patrol: planning stopped: {why}");
+        }
+    }
+}
+
 fn fleet(
     mission: &LoadedMission,
     sysid: SystemId,
     opts: &RunOptions,
-) -> Result<(Fleet, PlanTable, StatusBoard, watch::Receiver<FleetStatus>), RunError> {
+) -> Result<FleetParts, RunError> {
     let m = &mission.validated.mission;
     let plans: PlanTable = Arc::new(Mutex::new(BTreeMap::new()));
+    // An endless patrol flies views of plans the planner thread extends.
+    let endless = match (&mission.validated.cycles, m.map.cycles) {
+        (Some(c), crate::mission::Cycles::Endless) => Some((
+            cycling::FleetCycles::new(&c.planner, m.map.max_duration),
+            c.planner.clone(),
+        )),
+        _ => None,
+    };
     let mut machines = Vec::new();
     let mut index = BTreeMap::new();
     let mut status = FleetStatus::default();
@@ -145,12 +178,15 @@ fn fleet(
         };
         cfg.guard.enabled = !opts.no_separation_guard;
         let p = Arc::new(p.clone());
-        let plan: SharedTrajectory = p.clone();
+        let plan: SharedTrajectory = match &endless {
+            Some((f, _)) => Arc::new(f.plan_of(i)),
+            None => p.clone(),
+        };
         known.push((
             cfg.sysid,
             Known {
                 priority: cfg.guard.priority,
-                plan,
+                plan: plan.clone(),
             },
         ));
         if !opts.vehicles.is_empty() && !opts.vehicles.contains(&cfg.sysid.0) {
@@ -164,13 +200,23 @@ fn fleet(
             sysid: cfg.sysid.0,
             state: State::Discovering,
             plan_time: 0.0,
-            duration: p.duration(),
+            duration: plan.duration(),
             tracking_error: None,
             station: None,
             stations: m.steps,
         });
-        machines.push(VehicleMachine::new(cfg, p));
+        machines.push(VehicleMachine::new(cfg, plan));
     }
+    let planning = match endless {
+        Some((f, planner)) => {
+            let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let ids = m.vehicles.iter().map(|v| SystemId(v.id.0)).collect();
+            cycling::spawn_planner(f.clone(), planner, plans.clone(), ids, stop.clone())
+                .map_err(|e| RunError::Plan(format!("cannot start the cycle planner: {e}")))?;
+            Some(CyclePlanning { stop, fleet: f })
+        }
+        None => None,
+    };
     let mut settings = Settings::from(m);
     settings.feedforward = !opts.no_feedforward;
     let component = DaemonComponent::new(sysid, DAEMON_COMPONENT, settings);
@@ -185,7 +231,13 @@ fn fleet(
         fleet.know_vehicle(id, k);
     }
     let (tx, rx) = watch::channel(status.clone());
-    Ok((fleet, plans, StatusBoard::new(status, index, tx), rx))
+    Ok((
+        fleet,
+        plans,
+        StatusBoard::new(status, index, tx),
+        rx,
+        planning,
+    ))
 }
 
 /// Runs the daemon on a validated mission until a signal, `duration`, or (with
@@ -214,7 +266,7 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
             .or(single)
             .unwrap_or(daemon::DEFAULT_DAEMON_SYSID.0),
     );
-    let (fleet, plans, board, status_rx) = fleet(mission, sysid, &opts)?;
+    let (fleet, plans, board, status_rx, _planning) = fleet(mission, sysid, &opts)?;
 
     let mut hub_cfg = HubConfig::new(sysid);
     hub_cfg.component = DAEMON_COMPONENT;

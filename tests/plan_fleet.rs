@@ -269,8 +269,7 @@ fn samples_clamp_and_name_their_station() {
     assert_eq!(start.station, first.station);
     assert!((start.pos - first.pos).norm() < 1e-6);
     // At each waypoint time the sample sits on that waypoint and names its station.
-    let times = p.trajectory.waypoint_times();
-    for (w, &t) in p.waypoints().zip(times) {
+    for (w, t) in p.waypoints().zip(p.waypoint_times()) {
         let s = p.sample(t);
         assert!((s.pos - w.pos).norm() < 1e-6);
         assert_eq!(s.station, w.station);

@@ -234,12 +234,23 @@ pub(super) fn build_map(
         1,
         MAX_TRANSIENT,
     );
+    let cycles = build_cycles(m, cycle, is);
     let waypoints = match (m.waypoints, cycle) {
         (Some(w), _) => is.int("map.waypoints", w, 2, MAX_WAYPOINTS) as usize,
         // One full cycle, ending where it started.
         (None, Some(c)) => c + 1,
         (None, None) => 2,
     };
+    let max_duration = m.max_duration.map(|d| is.field(&MAP_MAX_DURATION, Some(d)));
+    if max_duration.is_some() && !cycles.searched() {
+        is.push(
+            "map.max_duration",
+            "needs map.cycles (a count or \"endless\"): without cycles the plan's own length ends the patrol",
+        );
+    }
+    let search_seed = m
+        .search_seed
+        .map_or(0, |s| is.int("map.search_seed", s, 0, i64::MAX) as u64);
     let bound = is.field(&MAP_BOUND, m.bound);
     (is.len() == before).then_some((
         MapSpec {
@@ -248,7 +259,38 @@ pub(super) fn build_map(
             transient: transient as u64,
             waypoints,
             bound,
+            cycles,
+            max_duration,
+            search_seed,
         },
         initial?,
     ))
+}
+
+/// `map.cycles`: a count or "endless", exclusive with `map.waypoints` (a cycle's waypoints
+/// follow from the contour).
+fn build_cycles(m: &RawMap, cycle: Option<usize>, is: &mut Issues) -> Cycles {
+    let Some(raw) = &m.cycles else {
+        return Cycles::Single;
+    };
+    if m.waypoints.is_some() {
+        is.push(
+            "map.waypoints",
+            "cannot be given with map.cycles: a cycle is one bounce cycle of the contour's stations",
+        );
+    }
+    if cycle.is_none() {
+        is.push("map.cycles", "needs a contour with at least 2 stations");
+    }
+    match raw {
+        RawCycles::Count(n) => Cycles::Count(is.int("map.cycles", *n, 1, MAX_CYCLES) as usize),
+        RawCycles::Word(w) if w == "endless" => Cycles::Endless,
+        RawCycles::Word(w) => {
+            is.push(
+                "map.cycles",
+                format!("must be a whole number of cycles or \"endless\" (got \"{w}\")"),
+            );
+            Cycles::Single
+        }
+    }
 }

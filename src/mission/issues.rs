@@ -1,7 +1,9 @@
 //! Collecting a mission's problems, and the simple numeric fields with their defaults and the
 //! ranges they accept.
 
-use super::{MissionIssue, DEFAULT_BOUND, DEFAULT_RATE_HZ, MAX_ACCEL, MAX_LENGTH, MAX_SPEED};
+use super::{
+    MissionIssue, DEFAULT_BOUND, DEFAULT_RATE_HZ, MAX_ACCEL, MAX_DURATION_S, MAX_LENGTH, MAX_SPEED,
+};
 
 /// Problems collected while checking a mission (also by [`crate::preflight`]).
 #[derive(Default)]
@@ -174,6 +176,11 @@ pub(super) const MAP_BOUND: Field = Field::new(
     "map.bound",
     DEFAULT_BOUND,
     Accepts::positive(1e12, "map units"),
+);
+pub(super) const MAP_MAX_DURATION: Field = Field::new(
+    "map.max_duration",
+    0.0,
+    Accepts::positive(MAX_DURATION_S, "s"),
 );
 pub(super) const TIMING_SEGMENT_DURATION: Field = Field::new(
     "timing.segment_duration",

@@ -97,7 +97,18 @@ pub(super) struct RawMap {
     pub(super) scale: Option<f64>,
     pub(super) transient: Option<i64>,
     pub(super) waypoints: Option<i64>,
+    pub(super) cycles: Option<RawCycles>,
+    pub(super) max_duration: Option<f64>,
+    pub(super) search_seed: Option<i64>,
     pub(super) bound: Option<f64>,
+}
+
+/// `map.cycles`: a count, or the word "endless".
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[serde(untagged)]
+pub(super) enum RawCycles {
+    Count(i64),
+    Word(String),
 }
 
 #[derive(Deserialize, Default)]

@@ -21,7 +21,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use super::Plan;
+use super::{Plan, SampleHint};
 
 /// The closest approach of two vehicles over the whole mission.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -163,10 +163,10 @@ impl Grid {
     }
 
     /// Positions of `plan` over window `k`, into `out` (cleared).
-    fn sample(&self, plan: &Plan, k: usize, hint: &mut usize, out: &mut Vec<Vector3<f64>>) {
+    fn sample(&self, plan: &Plan, k: usize, hint: &mut SampleHint, out: &mut Vec<Vector3<f64>>) {
         let (lo, hi) = self.range(k);
         out.clear();
-        out.extend((lo..=hi).map(|i| plan.trajectory.sample_hinted(self.t(i), hint).pos));
+        out.extend((lo..=hi).map(|i| plan.position_hinted(self.t(i), hint)));
     }
 }
 
@@ -359,7 +359,7 @@ pub(crate) fn margin_all(plans: &[Plan], grid: &Grid, broad: Broad) -> Option<Sl
     }
     let span = grid.span();
     let mut samples: Vec<Vec<Vector3<f64>>> = vec![Vec::with_capacity(span); n];
-    let mut hints = vec![0usize; n];
+    let mut hints = vec![SampleHint::default(); n];
     let mut boxes = vec![
         Aabb {
             lo: Vector3::zeros(),
@@ -430,7 +430,7 @@ impl SlipIndex {
         };
         let mut buf = Vec::with_capacity(grid.span());
         for p in plans {
-            let mut hint = 0;
+            let mut hint = SampleHint::default();
             for k in 0..windows {
                 grid.sample(p, k, &mut hint, &mut buf);
                 idx.boxes.push(Aabb::of(&buf));
@@ -446,7 +446,7 @@ impl SlipIndex {
     /// Window boxes of a plan (for [`SlipIndex::set`] or [`SlipIndex::margin_of`]).
     pub(crate) fn boxes_of(&self, plan: &Plan) -> Vec<Aabb> {
         let mut buf = Vec::with_capacity(self.grid.span());
-        let mut hint = 0;
+        let mut hint = SampleHint::default();
         (0..self.windows)
             .map(|k| {
                 self.grid.sample(plan, k, &mut hint, &mut buf);
@@ -480,7 +480,7 @@ impl SlipIndex {
         let (mut pv, mut pb) = (Vec::new(), Vec::new());
         for (k, own) in boxes.iter().enumerate().take(w) {
             let mut sampled = false;
-            let mut hint = 0;
+            let mut hint = SampleHint::default();
             for u in (0..plans.len()).filter(|&u| u != v) {
                 if own.distance(&self.boxes[u * w + k]) >= search.thr {
                     continue;
@@ -489,7 +489,7 @@ impl SlipIndex {
                     g.sample(plan, k, &mut hint, &mut pv);
                     sampled = true;
                 }
-                let mut hu = 0;
+                let mut hu = SampleHint::default();
                 g.sample(&plans[u], k, &mut hu, &mut pb);
                 let speeds = (plan.speed_bound(), plans[u].speed_bound());
                 search.narrow((v, u), speeds, (&pv, &pb), k);
@@ -503,7 +503,7 @@ impl SlipIndex {
 /// each, `|u − w| ≤ 2Δt`: the nearest grid point of any such pair is in that band too): golden sections along `u = w` without slip, else alternately in `u` and in `w`.
 /// Returns the distance and the two times, never worse than the grid point itself.
 fn refine(a: &Plan, b: &Plan, u0: f64, w0: f64, g: &Grid) -> (f64, f64, f64) {
-    let f = |u: f64, w: f64| (a.trajectory.sample(u).pos - b.trajectory.sample(w).pos).norm();
+    let f = |u: f64, w: f64| (a.kinematics(u).pos - b.kinematics(w).pos).norm();
     let (mut u, mut w, mut best) = (u0, w0, f(u0, w0));
     let r = 0.5 * g.h;
     if g.band == 0.0 {
@@ -571,6 +571,7 @@ fn golden(f: impl Fn(f64) -> f64, lo: f64, hi: f64) -> (f64, f64) {
 mod tests {
     use super::*;
     use crate::mission::{VehicleId, YawMode};
+    use crate::plan::Leg;
     use crate::timing::Trajectory;
     use proptest::prelude::*;
 
@@ -584,12 +585,17 @@ mod tests {
         Plan {
             vehicle_index: 0,
             vehicle_id: VehicleId(1),
-            trajectory: Trajectory::paper(&pos, seg).expect("trajectory"),
+            legs: vec![Leg {
+                t0: 0.0,
+                j0: 0,
+                flown: pos.len(),
+                trajectory: Trajectory::paper(&pos, seg).expect("trajectory"),
+                held_yaw: Vec::new(),
+            }],
             yaw: YawMode::FaceAxis,
             phase: 0,
             steps: 1,
             closed: false,
-            held_yaw: Vec::new(),
             speed_bound: 1.875 * longest / seg,
         }
     }
@@ -645,10 +651,10 @@ mod tests {
         for a in 0..plans.len() {
             for b in a + 1..plans.len() {
                 for i in 0..=g.n {
-                    let pa = plans[a].trajectory.sample(g.t(i)).pos;
+                    let pa = plans[a].kinematics(g.t(i)).pos;
                     let lo = i.saturating_sub(g.d);
                     for j in lo..=(i + g.d).min(g.n) {
-                        let pb = plans[b].trajectory.sample(g.t(j)).pos;
+                        let pb = plans[b].kinematics(g.t(j)).pos;
                         best = best.min((pa - pb).norm());
                     }
                 }
@@ -685,8 +691,8 @@ mod tests {
             prop_assert!(sweep.min_distance <= brute + 1e-9, "{:?} vs grid {}", sweep, brute);
             prop_assert!(sweep.min_distance >= brute - g.tol - 1e-9, "{:?} vs grid {}", sweep, brute);
             prop_assert!((sweep.t_a - sweep.t_b).abs() <= 2.0 * slip + 1e-9, "{:?}", sweep);
-            let at = (plans[sweep.a].trajectory.sample(sweep.t_a).pos
-                - plans[sweep.b].trajectory.sample(sweep.t_b).pos)
+            let at = (plans[sweep.a].kinematics(sweep.t_a).pos
+                - plans[sweep.b].kinematics(sweep.t_b).pos)
                 .norm();
             prop_assert!((at - sweep.min_distance).abs() < 1e-12, "{:?}: {}", sweep, at);
         }

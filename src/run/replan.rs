@@ -62,6 +62,14 @@ fn yaw_for(settings: &Settings, mission: mission::YawMode) -> mission::YawMode {
 
 impl Replanner for PlanReplanner {
     fn replan(&self, sysid: SystemId, settings: &Settings) -> Result<SharedTrajectory, String> {
+        if self.mission.map.cycles.searched() {
+            // One vehicle re-planned alone would leave the cycles the fleet's search checked.
+            return Err(
+                "a mission of map.cycles is planned for the whole fleet by the cycle search: \
+                 it cannot be re-planned for one vehicle in flight"
+                    .into(),
+            );
+        }
         let i = self
             .mission
             .vehicles

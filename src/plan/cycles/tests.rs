@@ -1,0 +1,208 @@
+use super::*;
+use crate::plan::separation;
+use proptest::prelude::*;
+
+/// A helix mission of `vehicles` vehicles with `cycles` (TOML value) and extra `[map]` lines.
+fn mission(vehicles: usize, steps: usize, cycles: &str, map: &str, min_sep: f64) -> Mission {
+    let mut src = format!(
+        r#"
+name = "t"
+[contour]
+kind = "helix"
+r0 = 15.0
+pitch = 8.0
+turns = 2.0
+z0 = 5.0
+steps = {steps}
+[map]
+scale = 2.5
+transient = 2000
+cycles = {cycles}
+{map}
+[safety]
+min_separation = {min_sep}
+max_radius = 25.0
+max_alt = 40.0
+"#
+    );
+    for i in 0..vehicles {
+        src.push_str(&format!(
+            "[[vehicle]]\nid = {}\nphase = {}\ninitial = [{}, {}]\nhome = [{}, -20, 0]\n",
+            i + 1,
+            (i * (2 * steps - 2)) / vehicles,
+            0.1 + 0.013 * i as f64,
+            0.12 - 0.007 * i as f64,
+            5 * i
+        ));
+    }
+    Mission::from_toml_str(&src).expect("mission")
+}
+
+/// Plans `n` cycles, or the error.
+fn plan(m: &Mission, n: usize) -> Result<(CyclePlanner, Vec<CycleReport>), CycleError> {
+    let mut p = CyclePlanner::new(m).expect("planner");
+    let mut reports = Vec::new();
+    for _ in 0..n {
+        reports.push(p.next_cycle()?);
+    }
+    Ok((p, reports))
+}
+
+/// Left and right limits of the plan at every hand-over agree (C²).
+fn assert_joins_c2(p: &Plan) {
+    for w in p.legs.windows(2) {
+        let (prev, next) = (&w[0], &w[1]);
+        let t_local = prev.trajectory.waypoint_times()[prev.flown - 1];
+        let left = prev.trajectory.sample(t_local);
+        let right = next.trajectory.sample(0.0);
+        assert!((prev.t0 + t_local - next.t0).abs() < 1e-9, "hand-over time");
+        for (what, a, b) in [
+            ("position", left.pos, right.pos),
+            ("velocity", left.vel, right.vel),
+            ("acceleration", left.acc, right.acc),
+        ] {
+            assert!(
+                (a - b).norm() <= 1e-6 * (1.0 + a.norm()),
+                "{what} jumps at the hand-over at t = {}: {a} vs {b}",
+                next.t0
+            );
+        }
+    }
+}
+
+#[test]
+fn one_cycle_is_the_plan_of_a_one_cycle_mission_until_its_tail() {
+    // Cycle 0 of a mission of cycles starts like the mission without them: same waypoints.
+    let m = mission(2, 12, "3", "", 1.0);
+    let (p, _) = plan(&m, 1).expect("cycle 0");
+    let mut single = m.clone();
+    single.map.cycles = crate::mission::Cycles::Single;
+    let plans = crate::plan::plan_mission(&single).expect("single");
+    for (a, b) in p.plans().iter().zip(&plans) {
+        let l = m.cycle_len();
+        assert!(a.waypoints().take(l + 1).eq(b.waypoints()));
+        // Then the ghosts, to rest: more waypoints than the single plan.
+        assert_eq!(a.waypoint_count(), l + 1 + GHOSTS);
+    }
+}
+
+#[test]
+fn cycles_hand_over_without_a_jump_and_keep_every_station() {
+    let m = mission(3, 12, "4", "", 1.5);
+    let (p, reports) = plan(&m, 4).expect("4 cycles");
+    assert_eq!(reports.len(), 4);
+    let l = m.cycle_len();
+    for plan in p.plans() {
+        assert_eq!(plan.cycles(), 4);
+        // The last cycle ends at rest on its own last waypoint.
+        assert_eq!(plan.waypoint_count(), 4 * l + 1);
+        let end = plan.kinematics(plan.duration());
+        assert!(end.vel.norm() < 1e-9 && end.acc.norm() < 1e-9);
+        assert_joins_c2(&plan);
+        for k in 0..4 {
+            let mut seen = vec![false; m.steps];
+            for j in k * l..=(k + 1) * l {
+                seen[plan.waypoint(j).expect("waypoint").station] = true;
+            }
+            assert!(seen.iter().all(|&s| s), "cycle {k} visits every station");
+        }
+    }
+    for r in &reports {
+        let a = r.one_clock.expect("closest");
+        assert!(a.distance >= m.safety.min_separation, "{r:?}");
+    }
+}
+
+#[test]
+fn the_search_is_deterministic_and_seeded() {
+    let m = mission(3, 12, "4", "", 1.5);
+    let (a, _) = plan(&m, 4).expect("a");
+    let (b, _) = plan(&m, 4).expect("b");
+    for (pa, pb) in a.plans().iter().zip(&b.plans()) {
+        assert!(pa.waypoints().eq(pb.waypoints()));
+        assert!(pa.waypoint_times().eq(pb.waypoint_times()));
+    }
+    assert_ne!(candidate_seed(0, 1, 0, 1), candidate_seed(1, 1, 0, 1));
+    assert_ne!(candidate_seed(0, 1, 0, 1), candidate_seed(0, 2, 0, 1));
+    assert_ne!(candidate_seed(0, 1, 0, 1), candidate_seed(0, 1, 1, 1));
+}
+
+#[test]
+fn a_separation_no_candidate_can_keep_fails_with_the_reason() {
+    // 12 m apart is more than the offsets can ever give vehicles that pass each other.
+    let m = mission(2, 12, "3", "", 12.0);
+    match plan(&m, 3) {
+        Err(CycleError::NoCandidate {
+            best,
+            needed,
+            tried,
+            ..
+        }) => {
+            assert!(best < needed);
+            assert!(tried >= 1);
+        }
+        other => panic!("expected NoCandidate, got {:?}", other.map(|_| ())),
+    }
+}
+
+#[test]
+fn a_failed_cycle_keeps_the_cycles_before() {
+    let m = mission(2, 12, "\"endless\"", "", 1.0);
+    let (mut p, _) = plan(&m, 2).expect("2 cycles");
+    let before: Vec<usize> = p.plans().iter().map(Plan::waypoint_count).collect();
+    p.candidates = 1;
+    p.m.safety.min_separation = 50.0;
+    assert!(p.next_cycle().is_err());
+    let after: Vec<usize> = p.plans().iter().map(Plan::waypoint_count).collect();
+    assert_eq!(before, after);
+    assert_eq!(p.cycles_done(), 2);
+    // The last cycle still runs on along its tail to rest.
+    for plan in p.plans() {
+        let end = plan.kinematics(plan.duration());
+        assert!(end.vel.norm() < 1e-9);
+    }
+}
+
+#[test]
+fn endless_patrols_extend_cycle_by_cycle() {
+    let m = mission(2, 10, "\"endless\"", "max_duration = 600", 1.0);
+    let (p, _) = plan(&m, 5).expect("5 cycles");
+    assert!(!p.finished());
+    for plan in p.plans() {
+        assert_eq!(plan.cycles(), 5);
+        assert_joins_c2(&plan);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
+
+    /// Every cycle the search accepts passes the brute-force separation check of the whole
+    /// plan, and the hand-overs are C².
+    #[test]
+    fn accepted_cycles_pass_the_brute_force_check(
+        vehicles in 2usize..4,
+        steps in 8usize..16,
+        seed in 0u64..1000,
+        scale in 1.5f64..3.0,
+        min_sep in 0.5f64..1.5,
+    ) {
+        let mut m = mission(vehicles, steps, "3", &format!("search_seed = {seed}"), min_sep);
+        m.map.scale = scale;
+        let planned = plan(&m, 3);
+        // A refusal is an answer (another case is drawn); what is accepted must be right.
+        prop_assume!(planned.is_ok());
+        let (p, reports) = planned.map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let plans = p.plans();
+        let dt = crate::preflight::separation_dt(&m);
+        let brute = separation(&plans, dt).expect("a fleet");
+        prop_assert!(
+            brute.min_distance >= min_sep - 1e-3,
+            "brute force {} m at t = {} < {min_sep}; search: {:?}",
+            brute.min_distance, brute.t, reports
+        );
+        for plan in &plans {
+            assert_joins_c2(plan);
+        }
+    }
+}

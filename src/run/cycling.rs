@@ -1,0 +1,213 @@
+//! Endless patrols in flight: the fleet's plans grow a cycle at a time, planned by the cycle
+//! search on a thread of its own while the fleet flies the cycles before.
+//!
+//! Every vehicle machine (and every neighbour track) flies a [`CyclingPlan`], a view of one
+//! vehicle's plan in the shared [`FleetCycles`]. Sampling it notes how far the fleet's plan
+//! clock has got; once it is into the last planned cycle, the planner thread plans the next one
+//! for the whole fleet, so the plan always reaches at least one cycle past the flown time. The
+//! search is deterministic, so every companion of a fleet extends its plans the same way.
+//!
+//! When the search cannot keep the separation (or `max_duration` is reached), planning stops:
+//! each vehicle flies its last planned cycle on along its checked tail to rest, and the machine's
+//! end of plan runs the mission's end action, with the reason in the log.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, RwLock};
+use std::time::Duration;
+
+use crate::plan::cycles::CyclePlanner;
+use crate::plan::Plan;
+use crate::vehicle::{SystemId, TrajSample, Trajectory};
+
+use super::replan::PlanTable;
+
+/// How often the planner thread looks at the fleet's plan clock.
+const POLL: Duration = Duration::from_millis(200);
+
+/// The fleet's plans of an endless patrol, extended as it flies.
+#[derive(Debug)]
+pub(crate) struct FleetCycles {
+    plans: RwLock<Vec<Arc<Plan>>>,
+    /// The furthest plan time sampled (f64 bits; times are ≥ 0, so the bits order as the
+    /// numbers do).
+    flown: AtomicU64,
+    /// Planning has stopped (failed search or `max_duration` covered).
+    ended: AtomicBool,
+    max_duration: Option<f64>,
+    /// Why planning stopped, for the log.
+    reason: Mutex<Option<String>>,
+}
+
+impl FleetCycles {
+    pub(crate) fn new(planner: &CyclePlanner, max_duration: Option<f64>) -> Arc<Self> {
+        let plans = planner.plans().into_iter().map(Arc::new).collect();
+        Arc::new(FleetCycles {
+            plans: RwLock::new(plans),
+            flown: AtomicU64::new(0),
+            ended: AtomicBool::new(false),
+            max_duration,
+            reason: Mutex::new(None),
+        })
+    }
+
+    /// Vehicle `index`'s view.
+    pub(crate) fn plan_of(self: &Arc<Self>, index: usize) -> CyclingPlan {
+        CyclingPlan {
+            fleet: self.clone(),
+            index,
+        }
+    }
+
+    fn note(&self, t: f64) {
+        if t.is_finite() && t > 0.0 {
+            self.flown.fetch_max(t.to_bits(), Ordering::Relaxed);
+        }
+    }
+
+    fn flown(&self) -> f64 {
+        f64::from_bits(self.flown.load(Ordering::Relaxed))
+    }
+
+    /// Vehicle `index`'s plan as it stands.
+    fn plan(&self, index: usize) -> Option<Arc<Plan>> {
+        self.plans.read().ok()?.get(index).cloned()
+    }
+
+    /// Why planning stopped, once it has.
+    pub(crate) fn reason(&self) -> Option<String> {
+        self.reason.lock().ok()?.clone()
+    }
+
+    fn stop(&self, why: String) {
+        if let Ok(mut r) = self.reason.lock() {
+            *r = Some(why);
+        }
+        self.ended.store(true, Ordering::Release);
+    }
+
+    /// The start of the last planned cycle of the fleet (the latest over its vehicles).
+    fn last_cycle_start(&self) -> f64 {
+        let Ok(plans) = self.plans.read() else {
+            return f64::INFINITY;
+        };
+        plans
+            .iter()
+            .filter_map(|p| p.cycle_start(p.cycles() - 1))
+            .fold(0.0, f64::max)
+    }
+
+    /// The earliest end of the planned cycles over the fleet.
+    fn horizon(&self) -> f64 {
+        let Ok(plans) = self.plans.read() else {
+            return 0.0;
+        };
+        plans
+            .iter()
+            .map(|p| p.duration())
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// One vehicle's endless plan.
+#[derive(Debug, Clone)]
+pub(crate) struct CyclingPlan {
+    fleet: Arc<FleetCycles>,
+    index: usize,
+}
+
+impl Trajectory for CyclingPlan {
+    fn sample(&self, t: f64) -> TrajSample {
+        self.fleet.note(t);
+        match self.fleet.plan(self.index) {
+            Some(p) => {
+                let s = p.sample(t);
+                TrajSample {
+                    pos: s.pos,
+                    vel: s.vel,
+                    acc: s.acc,
+                    yaw: s.yaw,
+                }
+            }
+            None => TrajSample::hold(nalgebra::Vector3::zeros(), 0.0),
+        }
+    }
+
+    /// `max_duration` (or never) while planning goes on; once it has stopped, the end of the
+    /// last planned cycle's tail (or `max_duration`, if sooner).
+    fn duration(&self) -> f64 {
+        let cap = self.fleet.max_duration.unwrap_or(f64::INFINITY);
+        if !self.fleet.ended.load(Ordering::Acquire) {
+            return cap;
+        }
+        self.fleet
+            .plan(self.index)
+            .map_or(0.0, |p| p.duration().min(cap))
+    }
+}
+
+/// Plans cycles ahead of the fleet until `stop` is set, planning has ended, or the plans reach
+/// past `max_duration`. New plans also go into `table` (the recorder's station lookups).
+pub(crate) fn spawn_planner(
+    fleet: Arc<FleetCycles>,
+    mut planner: CyclePlanner,
+    table: PlanTable,
+    ids: Vec<SystemId>,
+    stop: Arc<AtomicBool>,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name("cycle-planner".into())
+        .spawn(move || {
+            while !stop.load(Ordering::Relaxed) && !fleet.ended.load(Ordering::Acquire) {
+                if fleet.max_duration.is_some_and(|m| fleet.horizon() >= m) {
+                    fleet.stop(format!(
+                        "the plan covers max_duration ({} s) in {} cycles",
+                        fleet.max_duration.unwrap_or(0.0),
+                        planner.cycles_done()
+                    ));
+                    break;
+                }
+                if fleet.flown() < fleet.last_cycle_start() {
+                    std::thread::sleep(POLL);
+                    continue;
+                }
+                extend(&fleet, &mut planner, &table, &ids);
+            }
+        })
+}
+
+/// Plans one more cycle and publishes it, or stops planning with the reason.
+fn extend(fleet: &FleetCycles, planner: &mut CyclePlanner, table: &PlanTable, ids: &[SystemId]) {
+    let started = std::time::Instant::now();
+    match planner.next_cycle() {
+        Ok(r) => {
+            let plans: Vec<Arc<Plan>> = planner.plans().into_iter().map(Arc::new).collect();
+            if let Ok(mut t) = table.lock() {
+                for (id, p) in ids.iter().zip(&plans) {
+                    if t.contains_key(id) {
+                        t.insert(*id, p.clone());
+                    }
+                }
+            }
+            if let Ok(mut w) = fleet.plans.write() {
+                *w = plans;
+            }
+            tracing::info!(
+                cycle = r.cycle,
+                candidates = r.tried,
+                closest_m = r.one_clock.map(|a| a.distance),
+                slip_m = r.slip.map(|a| a.distance),
+                ms = started.elapsed().as_secs_f64() * 1e3,
+                "planned cycle {} ({:.0}..{:.0} s)",
+                r.cycle,
+                r.start,
+                r.end
+            );
+        }
+        Err(e) => {
+            tracing::warn!(
+                "endless patrol: {e}; each vehicle flies its last cycle to rest, then the end action"
+            );
+            fleet.stop(e.to_string());
+        }
+    }
+}
