@@ -52,15 +52,21 @@ pub struct LoadedMission {
 }
 
 impl LoadedMission {
-    /// Validates mission text (`check` semantics).
+    /// Validates mission text (`check` semantics). An endless patrol is planned
+    /// [`RUN_AHEAD_CYCLES`] cycles ahead; the planner thread plans the rest in flight.
     pub fn from_toml(text: &str) -> Result<Self, MissionErrors> {
-        let validated = preflight::validate(text)?;
+        let m = crate::mission::parse(text)?;
+        let ahead = (m.map.cycles == crate::mission::Cycles::Endless).then_some(RUN_AHEAD_CYCLES);
+        let validated = preflight::validate_mission_cycles(m, ahead)?;
         Ok(Self {
             text: text.to_string(),
             validated,
         })
     }
 }
+
+/// Cycles of an endless patrol planned before it starts: the first, and one ahead of it.
+pub const RUN_AHEAD_CYCLES: usize = 2;
 
 /// Options of [`run`] (the CLI flags, plus hooks for in-process callers).
 #[derive(Debug, Default)]

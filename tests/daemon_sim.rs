@@ -1,5 +1,6 @@
-//! `hyperpatrol run` against `hyperpatrol-sim`: a three-vehicle fleet flies one bounce cycle
-//! of the tower mission for each autopilot flavour, measured on the simulator's ground truth;
+//! `hyperpatrol run` against `hyperpatrol-sim`: a three-vehicle fleet flies five bounce cycles
+//! of the tower mission for each autopilot flavour (ArduPilot's as an endless patrol ended by
+//! `max_duration`), measured on the simulator's ground truth;
 //! the CLI's readiness lines, GCS forwarding, signal handling and refusal of a bad mission.
 
 mod common;
@@ -21,9 +22,19 @@ use hyperpatrol::vehicle::VehicleConfig;
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
 
-/// Every claim of SPEC §4/§7 a flight must show, for one flavour.
-fn bounce_cycle(flavor: Flavor, name: &str) {
-    let f = fly(flavor, TOWER, name);
+/// The tower mission patrolling `n` cycles.
+fn tower_cycles(n: usize) -> String {
+    TOWER.replace(
+        "# waypoints: default = one bounce cycle",
+        &format!("cycles = {n}\n# waypoints: default = one bounce cycle"),
+    )
+}
+
+/// Flies `mission` and checks what a flight must show; `cycles`: every station is visited in
+/// each of them (on the flight log's stations: every station seen in at least that many
+/// separate visits, which the bounce gives only cycle by cycle).
+fn fly_and_check(flavor: Flavor, mission: &str, name: &str, cycles: usize) -> common::Flight {
+    let f = fly(flavor, mission, name);
     let m = &f.mission.validated.mission;
     assert_eq!(
         f.outcome.reason,
@@ -76,6 +87,24 @@ fn bounce_cycle(flavor: Flavor, name: &str) {
         let fence = fence.unwrap_or_else(|| panic!("no config for vehicle {i}"));
         let rows = read_flight_log(f.dir.join(vehicle_log_file(&ids, i)))
             .unwrap_or_else(|e| panic!("{e}"));
+        let mut visits = vec![0usize; m.steps];
+        let mut last = None;
+        for s in rows.iter().filter_map(|r| r.station) {
+            if last != Some(s) {
+                visits[s] += 1;
+                last = Some(s);
+            }
+        }
+        let fewest = visits.iter().copied().min().unwrap_or(0);
+        println!(
+            "vehicle {}: every station visited at least {fewest} times",
+            v.id
+        );
+        assert!(
+            fewest >= cycles,
+            "vehicle {}: a station was visited {fewest} times in {cycles} cycles: {visits:?}",
+            v.id
+        );
         for r in &rows {
             assert!(
                 fence.contains(&r.sp_pos),
@@ -108,16 +137,38 @@ fn bounce_cycle(flavor: Flavor, name: &str) {
         "{sent} setpoints on the wire, {logged} logged"
     );
     assert_eq!(f.report.fleet.setpoints_outside_fence, 0);
+    f
 }
 
+/// Issue 23: the tower patrolled endlessly, each cycle planned by the cycle search (the third
+/// on in flight), until `max_duration` (just past five cycles) ends it with the end action.
 #[test]
-fn ardupilot_fleet_flies_one_bounce_cycle() {
-    bounce_cycle(Flavor::Ardupilot, "daemon-sim-ardupilot");
+fn ardupilot_fleet_patrols_endlessly_until_max_duration() {
+    const MAX_S: f64 = 1110.0;
+    let mission = TOWER.replace(
+        "# waypoints: default = one bounce cycle",
+        &format!("cycles = \"endless\"\nmax_duration = {MAX_S}\n# waypoints: default"),
+    );
+    let f = fly_and_check(
+        Flavor::Ardupilot,
+        &mission,
+        "daemon-sim-endless-ardupilot",
+        5,
+    );
+    for v in &f.outcome.status.vehicles {
+        assert!(
+            (v.plan_time - MAX_S).abs() < 1.0,
+            "vehicle {} ended its patrol at plan time {:.1} s, not at max_duration",
+            v.sysid,
+            v.plan_time
+        );
+    }
 }
 
+/// Five cycles of the tower, flown without a stop at the hand-overs.
 #[test]
-fn px4_fleet_flies_one_bounce_cycle() {
-    bounce_cycle(Flavor::Px4, "daemon-sim-px4");
+fn px4_fleet_flies_five_cycles() {
+    fly_and_check(Flavor::Px4, &tower_cycles(5), "daemon-sim-cycles-px4", 5);
 }
 
 #[test]

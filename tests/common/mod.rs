@@ -69,6 +69,14 @@ pub fn fly(flavor: Flavor, mission_text: &str, name: &str) -> Flight {
         .unwrap_or_else(|e| panic!("mission: {e:#}"));
     let mission = LoadedMission::from_toml(&text).unwrap_or_else(|e| panic!("mission: {e}"));
     let vehicles = mission.validated.mission.vehicles.len() as u8;
+    // Longer patrols get a longer guard: three times their planned wall time.
+    let planned = mission
+        .validated
+        .plans
+        .iter()
+        .map(|p| p.duration())
+        .fold(0.0, f64::max);
+    let guard = FLIGHT_GUARD.max(Duration::from_secs_f64(3.0 * planned / speedup()));
     // The runtime `run` and `demo` fly on, not a test-only one.
     let rt = runtime().unwrap_or_else(|e| panic!("runtime: {e:#}"));
     let outcome = rt.block_on(async {
@@ -88,7 +96,7 @@ pub fn fly(flavor: Flavor, mission_text: &str, name: &str) -> Flight {
             log_dir: Some(dir.clone()),
             autostart: true,
             exit_when_done: true,
-            duration: Some(FLIGHT_GUARD),
+            duration: Some(guard),
             ..RunOptions::default()
         };
         let outcome = run(&mission, opts).await;

@@ -1,0 +1,87 @@
+"""An endless patrol (`map.cycles = "endless"`), as a mission script drives it: the daemon plans
+cycles while the fleet flies (past the two planned before the start), and a GCS NAV_LAND ends it
+long before `max_duration`."""
+
+import re
+
+from pymavlink import mavutil
+
+from conftest import wait_for
+from daemon_fixtures import (
+    DAEMON_SYSID,
+    MISSIONS,
+    Collector,
+    daemon_command,
+    read_flight_log,
+    sim_vehicles,
+    statustext,
+    wait_sim_seconds,
+)
+
+M = mavutil.mavlink
+IDS = (1, 2, 3)
+LAP_S = 43.0  # one cycle (lap) of the ring3 circle, simulated seconds
+
+
+def endless_ring(tmp_path):
+    """ring3 (three vehicles on a closed circle) patrolling endlessly, at most 600 s."""
+    text = (MISSIONS / "ring3.toml").read_text()
+    text = re.sub(r"(?m)^waypoints\s*=.*$", 'cycles = "endless"\nmax_duration = 600', text)
+    path = tmp_path / "ring3-endless.toml"
+    path.write_text(text)
+    return path
+
+
+def test_an_endless_patrol_plans_cycles_in_flight_and_ends_on_a_gcs_land(patrol, tmp_path):
+    mission = endless_ring(tmp_path)
+    p = patrol(mission, vehicles=3, log_dir=tmp_path / "logs")
+    m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
+    col = Collector(m)
+    try:
+        for i in IDS:
+            col.wait(
+                "STATUSTEXT",
+                lambda s, i=i: s.get_srcSystem() == DAEMON_SYSID
+                and statustext(s).startswith(f"V{i} Ready:"),
+                what=f"V{i} Ready",
+            )
+        mark = col.mark()
+        ack = daemon_command(m, col, M.MAV_CMD_MISSION_START, 0)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        for i in IDS:
+            col.wait(
+                "STATUSTEXT",
+                lambda s, i=i: s.get_srcSystem() == DAEMON_SYSID
+                and statustext(s).startswith(f"V{i} Patrol:"),
+                since=mark,
+                what=f"V{i} Patrol",
+            )
+        # Past the end of the two cycles planned before the start: the third is planned in
+        # flight, or the vehicles would be stopping at the end of their checked tails.
+        wait_sim_seconds(p.sim, 2.6 * LAP_S)
+        moving = {
+            i: (v["vn"] ** 2 + v["ve"] ** 2) ** 0.5 for i, v in sim_vehicles(p.sim).items()
+        }
+        assert all(s > 1.0 for s in moving.values()), moving
+
+        ack = daemon_command(m, col, M.MAV_CMD_NAV_LAND)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        wait_for(
+            lambda: all(
+                v["landed"] == 1 and v["armed"] == 0 for v in sim_vehicles(p.sim).values()
+            ),
+            "every vehicle landed and disarmed",
+        )
+    finally:
+        col.close()
+    p.daemon.stop()
+    log = p.daemon.stderr()
+    assert re.search(r"planned cycle 2 ", log), log[-3000:]
+    # Every vehicle's flight log shows patrol through the third cycle and the GCS's landing.
+    for i in IDS:
+        rows = read_flight_log(p.log_dir / f"vehicle-{i}.csv")
+        patrol_rows = [r for r in rows if r["state"] == "Patrol"]
+        assert patrol_rows, f"vehicle {i} never patrolled"
+        span = float(patrol_rows[-1]["t"]) - float(patrol_rows[0]["t"])
+        assert span > 2.3 * LAP_S, f"vehicle {i} patrolled {span:.0f} s"
+        assert any(r["state"].startswith("Ending") for r in rows), f"vehicle {i} did not end"
