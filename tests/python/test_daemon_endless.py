@@ -72,6 +72,16 @@ def test_an_endless_patrol_plans_cycles_in_flight_and_ends_on_a_gcs_land(patrol,
             ),
             "every vehicle landed and disarmed",
         )
+        # Landed by the GCS's command, long before max_duration (600 s).
+        for i in IDS:
+            col.wait(
+                "STATUSTEXT",
+                lambda s, i=i: s.get_srcSystem() == DAEMON_SYSID
+                and statustext(s).startswith(f"V{i} Done:"),
+                since=mark,
+                what=f"V{i} Done",
+            )
+        assert max(v["t"] for v in sim_vehicles(p.sim).values()) < 400
     finally:
         col.close()
     p.daemon.stop()
@@ -84,4 +94,3 @@ def test_an_endless_patrol_plans_cycles_in_flight_and_ends_on_a_gcs_land(patrol,
         assert patrol_rows, f"vehicle {i} never patrolled"
         span = float(patrol_rows[-1]["t"]) - float(patrol_rows[0]["t"])
         assert span > 2.3 * LAP_S, f"vehicle {i} patrolled {span:.0f} s"
-        assert any(r["state"].startswith("Ending") for r in rows), f"vehicle {i} did not end"
