@@ -4,15 +4,17 @@
 #
 #   cargo build --workspace --bins && bench/long_run.sh [OUT_DIR]
 #
-# One vehicle on tests/python/missions/ring1.toml stretched to 12000 waypoints (8.1 h of plan),
+# The three-vehicle fleet of tests/python/missions/ring3.toml as an endless patrol
+# (`cycles = "endless"`, `max_duration` 8 h: every cycle planned in flight by the cycle search),
 # the simulator at --speedup ${SPEEDUP:-50}. Prints the samples to OUT_DIR/rss.txt.
 set -u
 cd "$(dirname "$0")/.."
 D=${1:-/tmp/hyperpatrol-long-run}
 BIN=${HYPERPATROL_BIN_DIR:-target/debug}
 mkdir -p "$D"; rm -rf "$D/logs" "$D/rss.txt"
-sed 's|^waypoints = 17 .*|waypoints = 12000|' tests/python/missions/ring1.toml >"$D/ring-8h.toml"
-"$BIN/hyperpatrol-sim" --flavor ardupilot --vehicles 1 --no-default-links \
+sed 's|^waypoints = .*|cycles = "endless"\nmax_duration = 28800|' tests/python/missions/ring3.toml \
+  >"$D/ring-8h.toml"
+"$BIN/hyperpatrol-sim" --flavor ardupilot --vehicles 3 --no-default-links \
   --link tcpin:127.0.0.1:0 --control tcpin:127.0.0.1:0 --speedup "${SPEEDUP:-50}" \
   >"$D/sim.out" 2>"$D/sim.err" &
 SIM=$!
@@ -28,7 +30,7 @@ sim_us() {
 }
 while kill -0 $HP 2>/dev/null && [ $(($(date +%s) - start)) -lt "${WALL:-600}" ]; do
   echo "$(($(date +%s) - start)) sim_us=$(sim_us) rss_kb=$(ps -o rss= -p $HP)" \
-    "tlog=$(stat -c %s "$D/logs/traffic.tlog" 2>/dev/null) csv=$(stat -c %s "$D/logs/vehicle-1.csv" 2>/dev/null)" \
+    "tlog=$(stat -c %s "$D/logs/traffic.tlog" 2>/dev/null) csv=$(cat "$D"/logs/vehicle-*.csv 2>/dev/null | wc -c)" \
     | tee -a "$D/rss.txt"
   sleep 20
 done

@@ -310,7 +310,7 @@ impl CyclePlanner {
                 last_err = e;
                 continue;
             }
-            let one = self.closest(v, &cand.leg, floor);
+            let one = self.closest(v, &cand.leg, floor, last);
             let one_d = slip_distance(one);
             if one_d < floor {
                 if closest_rejected.is_none_or(|r| one_d > r.distance) {
@@ -322,7 +322,7 @@ impl CyclePlanner {
             let slip = if k == 0 && c == 0 {
                 None
             } else {
-                self.slip_check(v, &cand.leg)
+                self.slip_check(v, &cand.leg, last)
             };
             let slip_d = slip_distance(slip);
             let rank = if one_d >= needed && (slip_d >= floor || (k == 0 && c == 0)) {

@@ -45,36 +45,52 @@ impl CyclePlanner {
             .map(|(u, p)| (u, &p.plan))
     }
 
-    /// Times of the check's samples over the whole leg, `t0 + i·dt`, and on while another
-    /// vehicle's plan goes on: a vehicle whose plan has ended waits at its last point, which
-    /// the others pass (the last at the latest end).
-    fn sample_times(&self, leg: &Leg) -> impl Iterator<Item = f64> + Clone {
-        let others_end = self
-            .patrols
-            .iter()
-            .map(|p| p.plan.duration())
-            .fold(0.0, f64::max);
+    /// Times of the check's samples over the whole leg, `t0 + i·dt`; on the plan's `last`
+    /// cycle also while another vehicle's plan goes on, since a vehicle whose plan has ended
+    /// waits at its last point, which the others pass (the last sample at the latest end).
+    fn sample_times(&self, leg: &Leg, last: bool) -> impl Iterator<Item = f64> + Clone {
+        let others_end = if last {
+            self.patrols
+                .iter()
+                .map(|p| p.plan.duration())
+                .fold(0.0, f64::max)
+        } else {
+            0.0
+        };
         let (t0, dt) = (leg.t0, self.dt);
         let dur = leg.trajectory.duration().max(others_end - t0);
         let n = (dur / dt).ceil() as usize;
         (0..=n).map(move |i| t0 + (i as f64 * dt).min(dur))
     }
 
+    /// The samples of `times` at which vehicle `u`'s plan is to be compared: all of them on
+    /// the `last` cycle, else those up to the end of its plan so far (its tail's rest point
+    /// is where it would wait only if planning stopped, and then this vehicle flies its own
+    /// tail to rest too; a later cycle of `u` is checked against this leg when it comes).
+    fn compared(&self, times: &[f64], plan: &Plan, last: bool) -> usize {
+        if last {
+            times.len()
+        } else {
+            times.partition_point(|&t| t <= plan.duration())
+        }
+    }
+
     /// Closest approach on one clock of the leg (all of it, tail included) to every other
     /// vehicle's plan so far, refined between samples. Stops early once below `floor`.
-    pub(super) fn closest(&self, v: usize, leg: &Leg, floor: f64) -> Option<Approach> {
+    pub(super) fn closest(&self, v: usize, leg: &Leg, floor: f64, last: bool) -> Option<Approach> {
         let mut hint = 0usize;
         let mine: Vec<Vector3<f64>> = self
-            .sample_times(leg)
+            .sample_times(leg, last)
             .map(|t| leg.trajectory.sample_hinted(t - leg.t0, &mut hint).pos)
             .collect();
-        let times: Vec<f64> = self.sample_times(leg).collect();
+        let times: Vec<f64> = self.sample_times(leg, last).collect();
         // Two vehicles close by at most this much between samples.
         let tol = 2.0 * self.speed_bound() * self.dt;
         let mut best: Option<Approach> = None;
         for (u, plan) in self.others(v) {
             let mut h = SampleHint::default();
-            let d: Vec<f64> = times
+            let n = self.compared(&times, plan, last);
+            let d: Vec<f64> = times[..n]
                 .iter()
                 .zip(&mine)
                 .map(|(&t, p)| (plan.position_hinted(t, &mut h) - p).norm())
@@ -90,7 +106,7 @@ impl CyclePlanner {
                     continue;
                 }
                 let lo = times[i.saturating_sub(1)];
-                let hi = times[(i + 1).min(times.len() - 1)];
+                let hi = times[(i + 1).min(n - 1)];
                 let f = |t: f64| (plan.kinematics(t).pos - leg_pos(leg, t)).norm();
                 let (t, dist) = golden_min(f, lo, hi, times[i], di);
                 if dist < bound {
@@ -112,13 +128,13 @@ impl CyclePlanner {
     /// Closest approach of the leg to every other vehicle's plan with each clock up to
     /// ±`timing_slip` off (so the two up to 2·`timing_slip` apart, as
     /// [`crate::plan::slip_margin`] has it), on the samples (`None` without slip).
-    pub(super) fn slip_check(&self, v: usize, leg: &Leg) -> Option<Approach> {
+    pub(super) fn slip_check(&self, v: usize, leg: &Leg, last: bool) -> Option<Approach> {
         let slip = self.m.safety.timing_slip;
         if slip <= 0.0 {
             return None;
         }
         let d = (2.0 * slip / self.dt).ceil() as usize;
-        let times: Vec<f64> = self.sample_times(leg).collect();
+        let times: Vec<f64> = self.sample_times(leg, last).collect();
         let mut hint = 0usize;
         let mine: Vec<Vector3<f64>> = times
             .iter()
@@ -126,9 +142,11 @@ impl CyclePlanner {
             .collect();
         let mut best: Option<Approach> = None;
         for (u, plan) in self.others(v) {
+            let n = self.compared(&times, plan, last);
+            let mine = &mine[..n];
             // The other's samples from d steps before the leg to d after it.
             let mut h = SampleHint::default();
-            let theirs: Vec<Vector3<f64>> = (0..times.len() + 2 * d)
+            let theirs: Vec<Vector3<f64>> = (0..n + 2 * d)
                 .map(|j| plan.position_hinted(leg.t0 + (j as f64 - d as f64) * self.dt, &mut h))
                 .collect();
             for i0 in (0..mine.len()).step_by(CHUNK) {
