@@ -256,6 +256,7 @@ fn plan_from_waypoints(inp: &PlanInputs, positions: Vec<Vector3<f64>>) -> Result
             trajectory,
             held_yaw,
         }],
+        first_cycle: 0,
         yaw: inp.yaw,
         phase: inp.phase,
         steps: inp.stations.len(),

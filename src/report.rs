@@ -72,9 +72,9 @@ use crate::mission::Mission;
 use crate::record::{read_flight_log_tolerant, FlightRow, RecordError};
 
 pub use metrics::{
-    boot_s, coverage, error_stats, is_patrol, min_separation, state_durations, stations_visited,
-    total_duration, tracking_stats, truth_tracking_stats, Band, BandError, BandPoint, CellSet,
-    Coverage, ErrorStats, Fence, Interpolator, Separation, Track,
+    boot_s, coverage, error_stats, is_patrol, min_separation, state_durations, station_changes,
+    stations_visited, total_duration, tracking_stats, truth_tracking_stats, Band, BandError,
+    BandPoint, CellSet, Coverage, ErrorStats, Fence, Interpolator, Separation, Track,
 };
 pub use plots::{write_plots, PlotData, VehicleSeries, PLOT_NAMES};
 pub use sources::{
@@ -189,6 +189,8 @@ pub struct MissionInfo {
     pub fence: Fence,
     /// `contour.steps`.
     pub steps: usize,
+    /// Waypoints of one bounce cycle (or lap).
+    pub cycle_len: usize,
     /// `map.scale`, S.
     pub scale: f64,
     /// The contour's stations.
@@ -210,6 +212,7 @@ impl MissionInfo {
                 max_alt: m.safety.max_alt,
             },
             steps: m.steps,
+            cycle_len: m.cycle_len(),
             scale: m.map.scale,
             stations,
             vehicles: m
@@ -318,6 +321,9 @@ pub struct VehicleReport {
     pub states: BTreeMap<String, f64>,
     /// Distinct stations visited while patrolling.
     pub stations_visited: usize,
+    /// Bounce cycles flown: the patrol's station changes (one per waypoint passed) over the
+    /// waypoints of a cycle.
+    pub cycles_flown: f64,
     /// Stations of the contour.
     pub steps: usize,
     /// Coverage of the band by the flown patrol positions.

@@ -181,6 +181,25 @@ impl CyclePlanner {
         self.patrols.iter().map(|p| p.plan.clone()).collect()
     }
 
+    /// Forgets the cycles that ended before plan time `t` (the last one always stays): what an
+    /// endless patrol needs in memory stays bounded. Plans then start at their first kept
+    /// cycle; waypoint and cycle indices keep counting from the patrol's start.
+    pub fn forget_before(&mut self, t: f64) {
+        for p in &mut self.patrols {
+            let keep_from = p
+                .plan
+                .legs
+                .iter()
+                .position(|l| l.t_end() >= t)
+                .unwrap_or(p.plan.legs.len() - 1)
+                .min(p.plan.legs.len() - 1);
+            if keep_from > 0 {
+                p.plan.legs.drain(..keep_from);
+                p.plan.first_cycle += keep_from;
+            }
+        }
+    }
+
     /// Vehicle `i`'s plan so far.
     pub fn plan(&self, i: usize) -> Option<&Plan> {
         self.patrols.get(i).map(|p| &p.plan)
@@ -257,7 +276,7 @@ impl CyclePlanner {
             return;
         }
         for (p, (leg, orbit, n)) in self.patrols.iter_mut().zip(saved) {
-            p.plan.legs.truncate(k);
+            p.plan.legs.truncate(k - p.plan.first_cycle);
             if let Some(l) = p.plan.legs.last_mut() {
                 *l = leg.clone();
             }
@@ -308,6 +327,10 @@ impl CyclePlanner {
             };
             if let Err(e) = self.in_fence(&cand.leg) {
                 last_err = e;
+                continue;
+            }
+            if !last && !self.continuable(v, &cand) {
+                last_err = "the next cycle could not start from its hand-over".into();
                 continue;
             }
             let one = self.closest(v, &cand.leg, floor, last);
@@ -393,6 +416,7 @@ impl CyclePlanner {
                     steps: self.stations.len(),
                     closed: self.m.contour.is_closed(),
                     legs: vec![cand.leg],
+                    first_cycle: 0,
                     speed_bound: self.speed_bound(),
                 },
                 orbit: cand.orbit,

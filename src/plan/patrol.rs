@@ -63,6 +63,8 @@ pub struct Plan {
     pub(crate) closed: bool,
     /// The cycles, in time order; never empty.
     pub(crate) legs: Vec<Leg>,
+    /// Cycle number of `legs[0]`: an endless patrol forgets the cycles long flown.
+    pub(crate) first_cycle: usize,
     /// Upper bound of the speed along the trajectory (m/s), for the separation check.
     pub(crate) speed_bound: f64,
 }
@@ -81,14 +83,16 @@ impl Plan {
         self.legs.last().map_or(0, |l| l.j0 + l.flown)
     }
 
-    /// Number of cycles (legs) planned.
+    /// Number of cycles planned (those forgotten included).
     pub fn cycles(&self) -> usize {
-        self.legs.len()
+        self.first_cycle + self.legs.len()
     }
 
-    /// Plan time at which cycle `k` starts (its first waypoint), if planned.
+    /// Plan time at which cycle `k` starts (its first waypoint), if planned and kept.
     pub fn cycle_start(&self, k: usize) -> Option<f64> {
-        self.legs.get(k).map(|l| l.t0)
+        self.legs
+            .get(k.checked_sub(self.first_cycle)?)
+            .map(|l| l.t0)
     }
 
     /// The leg flying waypoint `j` (a hand-over waypoint belongs to the leg it starts).

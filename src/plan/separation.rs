@@ -592,6 +592,7 @@ mod tests {
                 trajectory: Trajectory::paper(&pos, seg).expect("trajectory"),
                 held_yaw: Vec::new(),
             }],
+            first_cycle: 0,
             yaw: YawMode::FaceAxis,
             phase: 0,
             steps: 1,

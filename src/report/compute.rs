@@ -179,6 +179,7 @@ fn vehicle_report(
         total_s: total_duration(&log.rows),
         states,
         stations_visited: stations_visited(&log.rows).len(),
+        cycles_flown: station_changes(&log.rows) as f64 / mission.cycle_len.max(1) as f64,
         steps: mission.steps,
         coverage: cells.as_ref().map(|(f, _)| Coverage::from(f)),
         planned_coverage: cells.as_ref().map(|(_, p)| Coverage::from(p)),

@@ -105,6 +105,24 @@ pub fn stations_visited(rows: &[FlightRow]) -> BTreeSet<usize> {
         .collect()
 }
 
+/// Times the patrol's station changed from one row to the next (rows of other states are
+/// skipped, so a pause or a rejoin does not count): one per waypoint passed.
+pub fn station_changes(rows: &[FlightRow]) -> usize {
+    let patrol = rows
+        .iter()
+        .filter(|r| is_patrol(r))
+        .filter_map(|r| r.station);
+    let mut last = None;
+    let mut n = 0;
+    for s in patrol {
+        if last.is_some_and(|l| l != s) {
+            n += 1;
+        }
+        last = Some(s);
+    }
+    n
+}
+
 /// Linear interpolation along a time-sorted track, with a cursor for monotone queries.
 #[derive(Debug)]
 pub struct Interpolator<'a> {

@@ -86,6 +86,7 @@ impl FlightReport {
                 .map(|(k, t)| format!("{k} {t:.1} s"))
                 .collect();
             let _ = writeln!(s, "vehicle {} time per state: {}", v.id, states.join(", "));
+            let _ = writeln!(s, "vehicle {} cycles flown: {:.2}", v.id, v.cycles_flown);
             if let (Some(l), Some(t)) = (v.tracking_log, v.tracking_truth) {
                 let _ = writeln!(
                     s,

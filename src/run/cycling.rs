@@ -21,6 +21,9 @@ use crate::vehicle::{SystemId, TrajSample, Trajectory};
 
 use super::replan::PlanTable;
 
+/// Cycles that ended longer ago than this (plan s) are forgotten: nothing samples that far
+/// back (a rejoin looks 60 s, the guard and the recorder at now and ahead).
+const KEEP_BEHIND_S: f64 = 600.0;
 /// How often the planner thread looks at the fleet's plan clock.
 const POLL: Duration = Duration::from_millis(200);
 
@@ -178,6 +181,7 @@ pub(crate) fn spawn_planner(
 /// Plans one more cycle and publishes it, or stops planning with the reason.
 fn extend(fleet: &FleetCycles, planner: &mut CyclePlanner, table: &PlanTable, ids: &[SystemId]) {
     let started = std::time::Instant::now();
+    planner.forget_before(fleet.flown() - KEEP_BEHIND_S);
     match planner.next_cycle() {
         Ok(r) => {
             let plans: Vec<Arc<Plan>> = planner.plans().into_iter().map(Arc::new).collect();

@@ -7,6 +7,7 @@ guard keeps the vehicles apart when one of them stops.
 The shared network is a small UDP relay here (every datagram to every other peer, as a radio
 network or mavlink-router does); nothing in it is specific to the daemons."""
 
+import bisect
 import csv
 import io
 import itertools
@@ -23,7 +24,9 @@ from daemon_fixtures import (
     Collector,
     UdpRelay,
     home_enu,
+    plan_samples,
     read_flight_log,
+    sp,
     statustext,
     wait_sim_seconds,
 )
@@ -231,6 +234,25 @@ def test_three_companions_start_their_plans_together_and_keep_apart(
     for i, z in zeros.items():
         assert abs(gps_tow(z + utc_minus_boot) - tow) < 0.05, (i, z, tow)
 
+    # Every companion flies the cycles one process plans for the whole fleet (`hyperpatrol
+    # plan`): the cycle search is the same everywhere, so the setpoints are the plan's.
+    for i in VEHICLES:
+        plan = plan_samples(MISSION, i, rate=100)
+        times = [t for t, _ in plan]
+        off = []
+        for r in fleet.rows(i):
+            if r["state"] != "Patrol" or r["t"] > times[-1]:
+                continue
+            k = min(bisect.bisect_left(times, r["t"]), len(plan) - 1)
+            (t0, p0), (t1, p1) = plan[max(k - 1, 0)], plan[k]
+            w = (r["t"] - t0) / (t1 - t0) if t1 > t0 else 0.0
+            want = [a + (b - a) * w for a, b in zip(p0, p1)]
+            off.append(math.dist(want, sp(r)))
+        off.sort()
+        print(f"vehicle {i}: setpoint from the fleet's plan, median {off[len(off) // 2]:.3f} m")
+        assert off[int(0.95 * len(off))] < 0.05, (i, off[int(0.95 * len(off))])
+        cycles = max(t for t, _ in plan) / 43.0
+        assert cycles > 2.5, f"plan of {cycles:.1f} laps"
     # Every station of the plan visited by every vehicle.
     for i in VEHICLES:
         seen = {int(r["station"]) for r in fleet.rows(i)

@@ -123,3 +123,37 @@ fn time_leg(
         (TimingMode::Smooth, Some(s)) => Trajectory::smooth_from(&s, positions, &m.timing.limits),
     }
 }
+
+impl CyclePlanner {
+    /// Whether the next cycle can start from `cand`'s hand-over: its own orbit continued (the
+    /// next cycle's candidate 0) must be timeable from the hand-over's velocity and
+    /// acceleration. A moving start is not always reachable within the limits
+    /// ([`TimingError::StartNotReachable`]), and every candidate of the next cycle starts from
+    /// the same state, so a leg is only accepted with one way on.
+    pub(super) fn continuable(&self, v: usize, cand: &Candidate) -> bool {
+        if self.m.timing.mode == TimingMode::Paper {
+            return true; // rest-to-rest: every waypoint is a stop
+        }
+        let l = self.cycle_len();
+        let Some((_, hand)) = cand.leg.state_at(l) else {
+            return false;
+        };
+        let inp = PlanInputs::for_vehicle(&self.m, &self.stations, v);
+        let n_h = cand.orbit_n + l as u64;
+        let Ok(orbit) = chaos::Orbit::new(&self.m.map.kind, cand.orbit[l], n_h, self.m.map.bound)
+        else {
+            return false;
+        };
+        let j_h = cand.leg.j0 + l;
+        let mut positions = Vec::with_capacity(l + 1 + GHOSTS + 2);
+        for (i, r) in orbit.take(l + 1 + GHOSTS).enumerate() {
+            let Ok((_, s)) = r else { return false };
+            positions.push(if i == 0 {
+                hand.pos
+            } else {
+                super::super::waypoint(&inp, j_h + i, &s)
+            });
+        }
+        time_leg(&self.m, Some(hand), positions).is_ok()
+    }
+}

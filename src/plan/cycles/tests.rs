@@ -206,3 +206,46 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn an_endless_patrol_forgets_cycles_long_flown_and_plans_on_the_same() {
+    let m = mission(2, 10, "\"endless\"", "", 1.0);
+    let (mut a, _) = plan(&m, 4).expect("4 cycles");
+    let (mut b, _) = plan(&m, 4).expect("4 cycles");
+    let t = a.plans()[0].cycle_start(2).expect("cycle 2");
+    a.forget_before(t);
+    for (pa, pb) in a.plans().iter().zip(&b.plans()) {
+        assert!(pa.cycles() == 4 && pa.legs.len() < 4, "forgot nothing");
+        assert_eq!(pa.waypoint_count(), pb.waypoint_count());
+        let end = pb.duration();
+        for k in 0..100 {
+            let s = t + (end - t) * k as f64 / 100.0;
+            assert_eq!(pa.sample(s), pb.sample(s), "at {s}");
+        }
+    }
+    // The next cycle is the same as without forgetting.
+    a.next_cycle().expect("cycle 4");
+    b.next_cycle().expect("cycle 4");
+    for (pa, pb) in a.plans().iter().zip(&b.plans()) {
+        let (s0, s1) = (pb.cycle_start(4).expect("4"), pb.duration());
+        assert_eq!(pa.cycle_start(4), Some(s0));
+        assert_eq!(pa.sample(0.5 * (s0 + s1)), pb.sample(0.5 * (s0 + s1)));
+    }
+}
+
+/// The 8 h long run's fleet (bench/long_run.sh): before the search checked that a hand-over
+/// can be continued, cycle 167 found no timeable candidate (the moving start was out of the
+/// stretch loop's reach for all 64) and the patrol stopped.
+#[test]
+fn a_long_endless_patrol_never_reaches_a_hand_over_it_cannot_continue() {
+    let src = include_str!("../../../tests/python/missions/ring3.toml")
+        .replace("waypoints = 65", "cycles = \"endless\"\n# waypoints = 65");
+    let m = Mission::from_toml_str(&src).expect("ring3");
+    let mut p = CyclePlanner::new(&m).expect("planner");
+    for k in 0..200 {
+        if let Err(e) = p.next_cycle() {
+            panic!("{e} (after {k} cycles)");
+        }
+        p.forget_before(p.plans()[0].duration() - 600.0);
+    }
+}
