@@ -8,7 +8,9 @@
 
 use std::time::Instant;
 
-use hyperpatrol::mission::{Cycles, Mission, VehicleId};
+mod common;
+
+use hyperpatrol::mission::{Cycles, Mission};
 use hyperpatrol::plan::cycles::CyclePlanner;
 
 /// The shipped tower mission with `cycles`.
@@ -20,47 +22,13 @@ fn tower(cycles: usize) -> Mission {
     Mission::from_toml_str(&src).unwrap_or_else(|e| panic!("tower: {e}"))
 }
 
-/// `n` vehicles on a helix of `10·n` stations (~5 m apart, 8 m between turns), spread evenly
-/// along it (the default phases), map states 1e-4 apart, `cycles` cycles.
+/// The fleet of `benches/fleet.rs`, with `cycles` cycles and the shipped missions' safety.
 fn fleet(n: usize, cycles: usize) -> Mission {
-    let steps = 10 * n.max(2);
-    let turns = steps as f64 * 5.0 / (2.0 * std::f64::consts::PI * 15.0);
-    let src = format!(
-        r#"
-name = "fleet-{n}"
-[contour]
-kind = "helix"
-r0 = 15.0
-pitch = 8.0
-turns = {turns}
-z0 = 5.0
-steps = {steps}
-[map]
-scale = 1.5
-transient = 49000
-cycles = {cycles}
-[safety]
-min_separation = 2.0
-max_radius = 25.0
-max_alt = 100000.0
-[[vehicle]]
-id = 1
-home = [0, -20, 0]
-"#
-    );
-    let mut m = Mission::from_toml_str(&src).unwrap_or_else(|e| panic!("fleet: {e}"));
-    let span = m.cycle_len() / 2;
-    let v0 = m.vehicles[0].clone();
-    m.vehicles = (0..n)
-        .map(|i| {
-            let mut v = v0.clone();
-            v.id = VehicleId((i % 255 + 1) as u8);
-            v.initial = [0.1 + 1e-4 * i as f64, 0.1 + 1e-4 * i as f64];
-            v.phase = (i * span + n / 2) / n;
-            v
-        })
-        .collect();
-    m
+    common::fleet(
+        n,
+        &format!("cycles = {cycles}"),
+        "min_separation = 2.0\nmax_radius = 25.0",
+    )
 }
 
 /// Plans every cycle of `m`, printing one table row.

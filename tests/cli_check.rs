@@ -146,3 +146,65 @@ fn usage_errors_exit_2() {
     let out = Command::new(BIN).arg("frobnicate").output().expect("run");
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// `check --cycles N` of a mission of cycles prints one line per cycle, the same lines for the
+/// same cycles whatever N (the search is a function of the mission); on a mission without
+/// cycles it is refused with the reason.
+#[test]
+fn check_cycles_prints_each_cycle_the_same_way_every_time() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli-check-cycles");
+    fs::create_dir_all(&dir).expect("tmp dir");
+    let tower = fs::read_to_string(root().join("config/tower.toml")).expect("tower");
+    let endless = dir.join("tower-endless.toml");
+    fs::write(
+        &endless,
+        tower.replace(
+            "# waypoints: default",
+            "cycles = \"endless\"\n# waypoints: default",
+        ),
+    )
+    .expect("write");
+    let rows = |n: &str| {
+        let out = check(&["--cycles", n], &endless);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stdout)
+        );
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        let rows: Vec<String> = text
+            .lines()
+            .skip_while(|l| !l.starts_with("cycle "))
+            .skip(1)
+            .map(str::to_string)
+            .collect();
+        (text, rows)
+    };
+    let (two_text, two) = rows("2");
+    let (_, four) = rows("4");
+    assert!(
+        two_text.contains("2 cycles of an endless patrol checked"),
+        "{two_text}"
+    );
+    assert_eq!(two.len(), 2, "{two:?}");
+    assert_eq!(four.len(), 4, "{four:?}");
+    assert_eq!(
+        two[..],
+        four[..2],
+        "the first cycles depend on nothing after them"
+    );
+    for (k, row) in four.iter().enumerate() {
+        assert!(row.trim_start().starts_with(&k.to_string()), "{row}");
+        // Every cycle's closest approach on one clock keeps min_separation (2 m).
+        let d: f64 = row
+            .split_whitespace()
+            .nth(3)
+            .and_then(|w| w.parse().ok())
+            .unwrap_or_else(|| panic!("no distance in {row}"));
+        assert!(d >= 2.0, "{row}");
+    }
+    let out = check(&["--cycles", "2"], &root().join("config/tower.toml"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("map.cycles: is not set"));
+}

@@ -536,7 +536,7 @@ fn refine(a: &Plan, b: &Plan, u0: f64, w0: f64, g: &Grid) -> (f64, f64, f64) {
 
 /// Golden-section search of `f` over `[lo, hi]`: the best point it evaluated and its value
 /// (`+inf` for an empty interval).
-fn golden(f: impl Fn(f64) -> f64, lo: f64, hi: f64) -> (f64, f64) {
+pub(crate) fn golden(f: impl Fn(f64) -> f64, lo: f64, hi: f64) -> (f64, f64) {
     if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return (lo, f64::INFINITY);
     }

@@ -389,6 +389,18 @@ def statustext(m):
     return m.text.rstrip("\x00") if isinstance(m.text, str) else m.text.decode(errors="replace")
 
 
+def wait_daemon_text(col, pattern, since=0):
+    """The daemon's first STATUSTEXT matching `pattern` (a regex) at/after `since`:
+    (time, index, msg) as `Collector.wait`."""
+    rx = re.compile(pattern)
+    return col.wait(
+        "STATUSTEXT",
+        lambda s: s.get_srcSystem() == DAEMON_SYSID and rx.search(statustext(s)),
+        since=since,
+        what=f"daemon STATUSTEXT {pattern!r}",
+    )
+
+
 def daemon_command(m, col, command, *params, timeout=GUARD_S, confirmation=0):
     """COMMAND_LONG to the daemon (199/191); returns the COMMAND_ACK from the daemon.
     `confirmation` counts the resends of one command, as the command protocol asks."""

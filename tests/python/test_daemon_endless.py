@@ -8,13 +8,13 @@ from pymavlink import mavutil
 
 from conftest import wait_for
 from daemon_fixtures import (
-    DAEMON_SYSID,
     MISSIONS,
     Collector,
     daemon_command,
     read_flight_log,
+    run_hyperpatrol,
     sim_vehicles,
-    statustext,
+    wait_daemon_text,
     wait_sim_seconds,
 )
 
@@ -39,23 +39,12 @@ def test_an_endless_patrol_plans_cycles_in_flight_and_ends_on_a_gcs_land(patrol,
     col = Collector(m)
     try:
         for i in IDS:
-            col.wait(
-                "STATUSTEXT",
-                lambda s, i=i: s.get_srcSystem() == DAEMON_SYSID
-                and statustext(s).startswith(f"V{i} Ready:"),
-                what=f"V{i} Ready",
-            )
+            wait_daemon_text(col, rf"^V{i} Ready:")
         mark = col.mark()
         ack = daemon_command(m, col, M.MAV_CMD_MISSION_START, 0)
         assert ack.result == M.MAV_RESULT_ACCEPTED
         for i in IDS:
-            col.wait(
-                "STATUSTEXT",
-                lambda s, i=i: s.get_srcSystem() == DAEMON_SYSID
-                and statustext(s).startswith(f"V{i} Patrol:"),
-                since=mark,
-                what=f"V{i} Patrol",
-            )
+            wait_daemon_text(col, rf"^V{i} Patrol:", mark)
         # Past the end of the two cycles planned before the start: the third is planned in
         # flight, or the vehicles would be stopping at the end of their checked tails.
         wait_sim_seconds(p.sim, 2.6 * LAP_S)
@@ -74,19 +63,24 @@ def test_an_endless_patrol_plans_cycles_in_flight_and_ends_on_a_gcs_land(patrol,
         )
         # Landed by the GCS's command, long before max_duration (600 s).
         for i in IDS:
-            col.wait(
-                "STATUSTEXT",
-                lambda s, i=i: s.get_srcSystem() == DAEMON_SYSID
-                and statustext(s).startswith(f"V{i} Done:"),
-                since=mark,
-                what=f"V{i} Done",
-            )
+            wait_daemon_text(col, rf"^V{i} Done:", mark)
         assert max(v["t"] for v in sim_vehicles(p.sim).values()) < 400
     finally:
         col.close()
     p.daemon.stop()
     log = p.daemon.stderr()
-    assert re.search(r"planned cycle 2 ", log), log[-3000:]
+    planned = re.search(r"planned cycle 2 \((\d+)\.\.(\d+) s\) .*candidates=(\d+) closest_m=([\d.]+)",
+                        log)
+    assert planned, log[-3000:]
+    # What the daemon planned in flight is what `check --cycles 3` plans: one search,
+    # a function of the mission alone.
+    r = run_hyperpatrol("check", mission, "--cycles", 3)
+    assert r.returncode == 0, r.stdout + r.stderr
+    row = next(line.split() for line in r.stdout.splitlines() if line.split()[:1] == ["2"])
+    assert round(float(row[1])) == int(planned.group(1)), (row, planned.group(0))
+    assert round(float(row[2])) == int(planned.group(2)), (row, planned.group(0))
+    assert abs(float(row[3]) - float(planned.group(4))) < 0.006, (row, planned.group(0))
+    assert int(row[-2]) == int(planned.group(3)), (row, planned.group(0))
     # Every vehicle's flight log shows patrol through the third cycle and the GCS's landing.
     for i in IDS:
         rows = read_flight_log(p.log_dir / f"vehicle-{i}.csv")

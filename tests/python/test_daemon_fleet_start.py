@@ -9,6 +9,7 @@ import time
 from pymavlink import mavutil
 
 from daemon_fixtures import (
+    wait_daemon_text,
     DAEMON_SYSID,
     MISSIONS,
     Collector,
@@ -30,14 +31,7 @@ def daemon_texts(col, mark):
     return [statustext(s) for _, s in col.since(mark, "STATUSTEXT", DAEMON_SYSID)]
 
 
-def wait_text(col, pattern, since=0):
-    rx = re.compile(pattern)
-    return col.wait(
-        "STATUSTEXT",
-        lambda s: s.get_srcSystem() == DAEMON_SYSID and rx.search(statustext(s)),
-        since=since,
-        what=f"STATUSTEXT {pattern}",
-    )
+wait_text = wait_daemon_text
 
 
 def wait_drift(col, threshold, timeout=120.0):

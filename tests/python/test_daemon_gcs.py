@@ -9,6 +9,7 @@ from pymavlink import mavutil
 
 from conftest import wait_for
 from daemon_fixtures import (
+    wait_daemon_text,
     DAEMON_COMPID,
     DAEMON_SYSID,
     MAV_AUTOPILOT_INVALID,
@@ -48,13 +49,7 @@ def rms(xs):
 
 def wait_text(col, sysid, pattern, since):
     """The daemon's STATUSTEXT `V<sysid> ...` matching `pattern` (regex) at/after `since`."""
-    rx = re.compile(rf"^V{sysid} {pattern}")
-    return col.wait(
-        "STATUSTEXT",
-        lambda s: s.get_srcSystem() == DAEMON_SYSID and rx.search(statustext(s)),
-        since=since,
-        what=f"STATUSTEXT V{sysid} {pattern}",
-    )
+    return wait_daemon_text(col, rf"^V{sysid} {pattern}", since)
 
 
 def boot_ms_after(col, sysid, mark):

@@ -3,7 +3,6 @@ announced), a link cut stops them and the rejoin does not jump, and a mission th
 geofence is refused before anything is sent."""
 
 import math
-import re
 import socket
 import time
 
@@ -12,7 +11,7 @@ from pymavlink import mavutil
 
 from conftest import GUARD_S, sim_time_s, wait_for
 from daemon_fixtures import (
-    DAEMON_SYSID,
+    wait_daemon_text,
     MISSIONS,
     Collector,
     pos,
@@ -21,7 +20,6 @@ from daemon_fixtures import (
     sim_link_index,
     sim_vehicles,
     sp,
-    statustext,
     tlog_messages,
     wait_rows,
     wait_sim_seconds,
@@ -32,13 +30,7 @@ MISSION = MISSIONS / "ring3.toml"
 IDS = (1, 2, 3)
 
 
-def wait_text(col, pattern, since=0):
-    rx = re.compile(pattern)
-    return col.wait(
-        "STATUSTEXT",
-        lambda s: s.get_srcSystem() == DAEMON_SYSID and rx.search(statustext(s)),
-        since=since, what=f"daemon STATUSTEXT {pattern!r}",
-    )
+wait_text = wait_daemon_text
 
 
 def setpoints_to(path, sysid):

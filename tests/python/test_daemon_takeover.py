@@ -19,7 +19,7 @@ from daemon_fixtures import (
     wait_rows,
     wait_sim_seconds,
 )
-from test_daemon_safety import wait_text
+from daemon_fixtures import wait_daemon_text as wait_text
 
 M = mavutil.mavlink
 MISSION = MISSIONS / "ring3.toml"

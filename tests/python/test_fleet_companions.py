@@ -251,8 +251,10 @@ def test_three_companions_start_their_plans_together_and_keep_apart(
         off.sort()
         print(f"vehicle {i}: setpoint from the fleet's plan, median {off[len(off) // 2]:.3f} m")
         assert off[int(0.95 * len(off))] < 0.05, (i, off[int(0.95 * len(off))])
-        cycles = max(t for t, _ in plan) / 43.0
-        assert cycles > 2.5, f"plan of {cycles:.1f} laps"
+        stations = [int(r["station"]) for r in fleet.rows(i)
+                    if r["state"] == "Patrol" and not math.isnan(r["station"])]
+        laps = sum(1 for a, b in zip(stations, stations[1:]) if a != b) / STATIONS
+        assert laps > 2.9, f"vehicle {i} flew {laps:.2f} of the 3 cycles"
     # Every station of the plan visited by every vehicle.
     for i in VEHICLES:
         seen = {int(r["station"]) for r in fleet.rows(i)

@@ -2,6 +2,7 @@
 //! the fleet's plans on one clock and with slipped clocks.
 
 use super::*;
+use crate::plan::separation::golden;
 use crate::plan::SampleHint;
 
 /// Samples per box of the slipped-clock check's broad phase.
@@ -63,12 +64,13 @@ impl CyclePlanner {
         (0..=n).map(move |i| t0 + (i as f64 * dt).min(dur))
     }
 
-    /// The samples of `times` at which vehicle `u`'s plan is to be compared: all of them on
-    /// the `last` cycle, else those up to the end of its plan so far (its tail's rest point
-    /// is where it would wait only if planning stopped, and then this vehicle flies its own
-    /// tail to rest too; a later cycle of `u` is checked against this leg when it comes).
+    /// The samples of `times` at which another vehicle's plan is to be compared: all of them
+    /// once its own last cycle is planned (then it waits at its last point), else those up to
+    /// the end of its plan so far (its tail's rest point is where it would wait only if planning
+    /// stopped, and then this vehicle flies its own tail to rest too; its next cycle is checked
+    /// against this leg when it comes).
     fn compared(&self, times: &[f64], plan: &Plan, last: bool) -> usize {
-        if last {
+        if last && plan.cycles() > self.done {
             times.len()
         } else {
             times.partition_point(|&t| t <= plan.duration())
@@ -108,7 +110,10 @@ impl CyclePlanner {
                 let lo = times[i.saturating_sub(1)];
                 let hi = times[(i + 1).min(n - 1)];
                 let f = |t: f64| (plan.kinematics(t).pos - leg_pos(leg, t)).norm();
-                let (t, dist) = golden_min(f, lo, hi, times[i], di);
+                let (t, dist) = match golden(f, lo, hi) {
+                    (t, d) if d < di => (t, d),
+                    _ => (times[i], di),
+                };
                 if dist < bound {
                     best = Some(Approach {
                         distance: dist,
@@ -190,41 +195,4 @@ fn box_gap(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> f64 {
     };
     let ((alo, ahi), (blo, bhi)) = (bbox(a), bbox(b));
     (blo - ahi).sup(&(alo - bhi)).sup(&Vector3::zeros()).norm()
-}
-
-/// Golden-section minimum of `f` over `[lo, hi]`, never worse than the known point `(t, ft)`.
-fn golden_min(f: impl Fn(f64) -> f64, lo: f64, hi: f64, t: f64, ft: f64) -> (f64, f64) {
-    const R: f64 = 0.618_033_988_749_895;
-    let (mut a, mut b) = (lo, hi);
-    let (mut best_t, mut best) = (t, ft);
-    if b <= a {
-        return (best_t, best);
-    }
-    let mut c = b - R * (b - a);
-    let mut d = a + R * (b - a);
-    let (mut fc, mut fd) = (f(c), f(d));
-    for _ in 0..40 {
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - R * (b - a);
-            fc = f(c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + R * (b - a);
-            fd = f(d);
-        }
-        if b - a < 1e-6 {
-            break;
-        }
-    }
-    for (x, fx) in [(c, fc), (d, fd)] {
-        if fx < best {
-            (best_t, best) = (x, fx);
-        }
-    }
-    (best_t, best)
 }

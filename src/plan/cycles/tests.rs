@@ -249,3 +249,18 @@ fn a_long_endless_patrol_never_reaches_a_hand_over_it_cannot_continue() {
         p.forget_before(p.plans()[0].duration() - 600.0);
     }
 }
+
+/// A vehicle's last cycle is compared with another's rest point only once that other's last
+/// cycle is planned: before, ring3_fleet's three laps (vehicles on nearly one circle) were
+/// refused for a rest point vehicle 2 never stops at (0.30 m at t = 42.4 s).
+#[test]
+fn the_last_cycle_is_not_checked_against_rest_points_that_are_not_the_end() {
+    let src = include_str!("../../../tests/python/missions/ring3_fleet.toml");
+    let m = Mission::from_toml_str(src).expect("ring3_fleet");
+    assert_eq!(m.map.cycles, crate::mission::Cycles::Count(3));
+    let (p, reports) = plan(&m, 3).expect("three laps");
+    let plans = p.plans();
+    let brute = separation(&plans, crate::preflight::separation_dt(&m)).expect("fleet");
+    assert!(brute.min_distance >= m.safety.min_separation, "{brute:?}");
+    assert!(reports.iter().all(|r| r.one_clock.is_some()));
+}
