@@ -1,10 +1,11 @@
 //! The per-cycle candidate search (`plan::cycles`): its time per cycle on the shipped tower
-//! (three vehicles, 34 cycles: two hours) and on fleets of 10 and 100 vehicles at the density
-//! of `benches/fleet.rs` (a helix whose height grows with the fleet, 10 stations ~5 m apart per
-//! vehicle), with the candidates it tried and the margins it kept.
+//! (three vehicles, 34 cycles: two hours), on fleets of 10 and 100 vehicles at the density of
+//! `benches/fleet.rs` (a helix whose height grows with the fleet, 10 stations ~5 m apart per
+//! vehicle: they meet head-on at every bounce) and on rings of 100 and 250 vehicles (one way
+//! round: no meetings), with the candidates it tried and the margins it kept.
 //!
 //! Run: `cargo bench -p hyperpatrol --bench cycles` (release; add names to run only those:
-//! `tower`, `10`, `100`). One timed run each: cycles take milliseconds to seconds.
+//! `tower`, `10`, `100`, `ring`). One timed run each: cycles take milliseconds to seconds.
 
 use std::time::Instant;
 
@@ -22,13 +23,56 @@ fn tower(cycles: usize) -> Mission {
     Mission::from_toml_str(&src).unwrap_or_else(|e| panic!("tower: {e}"))
 }
 
-/// The fleet of `benches/fleet.rs`, with `cycles` cycles and the shipped missions' safety.
+/// The fleet of `benches/fleet.rs`, with `cycles` cycles and 1 m of separation (at this
+/// density its one-cycle plan keeps 1.95 m: 2 m fails in cycle 0 already).
 fn fleet(n: usize, cycles: usize) -> Mission {
     common::fleet(
         n,
         &format!("cycles = {cycles}"),
-        "min_separation = 2.0\nmax_radius = 25.0",
+        "min_separation = 1.0\nmax_radius = 25.0",
     )
+}
+
+/// `n` vehicles on a closed circle of `10·n` stations ~5 m apart, one per 10 stations: they
+/// all go round the same way, so they never meet head-on and candidate 0 passes; the row
+/// measures what the checks cost per cycle at that fleet size.
+fn ring(n: usize, cycles: usize) -> Mission {
+    let steps = 10 * n.max(2);
+    let radius = steps as f64 * 5.0 / (2.0 * std::f64::consts::PI);
+    let src = format!(
+        r#"
+name = "ring-{n}"
+[contour]
+kind = "circle"
+radius = {radius}
+z = 10.0
+steps = {steps}
+[map]
+scale = 1.5
+transient = 49000
+cycles = {cycles}
+[safety]
+min_separation = 2.0
+max_radius = {fence}
+max_alt = 40.0
+[[vehicle]]
+id = 1
+home = [0, 0, 0]
+"#,
+        fence = radius + 20.0
+    );
+    let mut m = Mission::from_toml_str(&src).unwrap_or_else(|e| panic!("ring: {e}"));
+    let v0 = m.vehicles[0].clone();
+    m.vehicles = (0..n)
+        .map(|i| {
+            let mut v = v0.clone();
+            v.id = hyperpatrol::mission::VehicleId((i % 255 + 1) as u8);
+            v.initial = [0.1 + 1e-4 * i as f64, 0.1 + 1e-4 * i as f64];
+            v.phase = 10 * i;
+            v
+        })
+        .collect();
+    m
 }
 
 /// Plans every cycle of `m`, printing one table row.
@@ -85,5 +129,9 @@ fn main() {
     }
     if want("100") {
         run("fleet-100, 3 cycles", &fleet(100, 3));
+    }
+    if want("ring") {
+        run("ring-100, 3 cycles", &ring(100, 3));
+        run("ring-250, 2 cycles", &ring(250, 2));
     }
 }

@@ -48,6 +48,17 @@ pub const PREROLL: usize = 40;
 /// Candidates that keep the one-clock allowance among which the best slipped-clock margin is
 /// chosen, when none keeps `min_separation` with slipped clocks too.
 pub const SLIP_PATIENCE: usize = 12;
+/// How far (a fraction of the fleet's mean cycle) a vehicle's hand-over may drift from its
+/// place on the fleet's cycle clock. Each vehicle's cycles last a little longer or shorter
+/// than the others' (their offsets make their paths longer or shorter); left alone the
+/// differences add up, so that after enough cycles a vehicle catches up with the one ahead
+/// of it on a loop (seen: a ring of 100 overtaking in its second cycle) and the spacing the
+/// phases set is lost. Preferring candidates whose hand-over stays near
+/// `first hand-over + k · mean cycle` holds every vehicle to it.
+pub const DRIFT_MAX: f64 = 0.01;
+/// The cycle that sets the fleet's cycle clock: the first that starts moving (cycle 0 starts
+/// from rest and is shorter).
+const CLOCK_CYCLE: usize = 1;
 /// Times a cycle is searched again, the vehicles that failed choosing first.
 pub const ATTEMPTS: usize = 4;
 /// Size of a candidate's perturbation, map units per coordinate.
@@ -130,7 +141,8 @@ struct Candidate {
 pub struct CyclePlanner {
     m: Mission,
     stations: Vec<Station>,
-    patrols: Vec<Patrol>,
+    /// By vehicle index; `None` until its first cycle is accepted.
+    patrols: Vec<Option<Patrol>>,
     /// Cycles planned.
     done: usize,
     /// Cycles the plan has (`None`: endless).
@@ -138,6 +150,10 @@ pub struct CyclePlanner {
     candidates: usize,
     /// Sampling step of the checks, s.
     dt: f64,
+    /// The fleet's cycle clock ([`DRIFT_MAX`]): each vehicle's hand-over at the end of cycle
+    /// [`CLOCK_CYCLE`] (plan s; empty before it) and the fleet's mean duration of it (s).
+    clock: Vec<f64>,
+    mean_cycle: f64,
 }
 
 impl CyclePlanner {
@@ -153,10 +169,12 @@ impl CyclePlanner {
             dt: crate::preflight::separation_dt(m),
             m: m.clone(),
             stations,
-            patrols: Vec::new(),
+            patrols: vec![None; m.vehicles.len()],
             done: 0,
             total,
             candidates: DEFAULT_CANDIDATES,
+            clock: Vec::new(),
+            mean_cycle: 0.0,
         })
     }
 
@@ -178,14 +196,18 @@ impl CyclePlanner {
 
     /// The plans so far, one per vehicle (their last leg flown to its end).
     pub fn plans(&self) -> Vec<Plan> {
-        self.patrols.iter().map(|p| p.plan.clone()).collect()
+        self.patrols
+            .iter()
+            .flatten()
+            .map(|p| p.plan.clone())
+            .collect()
     }
 
     /// Forgets the cycles that ended before plan time `t` (the last one always stays): what an
     /// endless patrol needs in memory stays bounded. Plans then start at their first kept
     /// cycle; waypoint and cycle indices keep counting from the patrol's start.
     pub fn forget_before(&mut self, t: f64) {
-        for p in &mut self.patrols {
+        for p in self.patrols.iter_mut().flatten() {
             let keep_from = p
                 .plan
                 .legs
@@ -202,7 +224,7 @@ impl CyclePlanner {
 
     /// Vehicle `i`'s plan so far.
     pub fn plan(&self, i: usize) -> Option<&Plan> {
-        self.patrols.get(i).map(|p| &p.plan)
+        self.patrols.get(i)?.as_ref().map(|p| &p.plan)
     }
 
     /// Waypoints of one cycle.
@@ -214,20 +236,20 @@ impl CyclePlanner {
     /// cycle is kept).
     ///
     /// Vehicles choose in fleet order; when one finds no candidate, the cycle starts again
-    /// with the vehicles that failed choosing first (up to [`ATTEMPTS`] times; cycle 0 once,
-    /// as the mission's own first cycle).
+    /// with the vehicles that failed choosing first (up to [`ATTEMPTS`] times).
     pub fn next_cycle(&mut self) -> Result<CycleReport, CycleError> {
         let k = self.done;
         let last = self.total.is_some_and(|n| k + 1 >= n);
         let saved: Vec<(Leg, Vec<State>, u64)> = self
             .patrols
             .iter()
+            .flatten()
             .filter_map(|p| Some((p.plan.legs.last()?.clone(), p.orbit.clone(), p.orbit_n)))
             .collect();
         let n = self.m.vehicles.len();
         let mut first: Vec<usize> = Vec::new();
         let mut tried = 0;
-        let attempts = if k == 0 { 1 } else { ATTEMPTS };
+        let attempts = ATTEMPTS;
         let mut failure = None;
         for attempt in 0..attempts {
             let order: Vec<usize> = first
@@ -249,6 +271,9 @@ impl CyclePlanner {
                 .try_for_each(|&v| self.search_vehicle(v, k, last, attempt, &mut report))
             {
                 Ok(()) => {
+                    if k == CLOCK_CYCLE {
+                        self.set_clock();
+                    }
                     self.done += 1;
                     return Ok(report);
                 }
@@ -272,10 +297,10 @@ impl CyclePlanner {
     /// Undoes a partly planned cycle `k`.
     fn restore(&mut self, k: usize, saved: &[(Leg, Vec<State>, u64)]) {
         if k == 0 {
-            self.patrols.clear();
+            self.patrols.iter_mut().for_each(|p| *p = None);
             return;
         }
-        for (p, (leg, orbit, n)) in self.patrols.iter_mut().zip(saved) {
+        for (p, (leg, orbit, n)) in self.patrols.iter_mut().flatten().zip(saved) {
             p.plan.legs.truncate(k - p.plan.first_cycle);
             if let Some(l) = p.plan.legs.last_mut() {
                 *l = leg.clone();
@@ -348,18 +373,26 @@ impl CyclePlanner {
                 self.slip_check(v, &cand.leg, last)
             };
             let slip_d = slip_distance(slip);
-            let rank = if one_d >= needed && (slip_d >= floor || (k == 0 && c == 0)) {
-                Rank(2, 0.0)
+            let tier = if one_d >= needed && (slip_d >= floor || (k == 0 && c == 0)) {
+                2
             } else if one_d >= needed {
-                Rank(1, slip_d)
+                1
             } else {
-                Rank(0, one_d)
+                0
             };
-            if rank.0 >= 1 {
+            let margin = [one_d, slip_d, 0.0][tier as usize];
+            let drift = self.drift(v, k, &cand.leg);
+            let locked = drift.is_none_or(|d| d.abs() <= DRIFT_MAX * self.mean_cycle);
+            // Off the clock, the nearest to it: the drift is pulled back, never left to add up.
+            let rank = match drift {
+                Some(d) if !locked => Rank(0, 0, -d.abs()),
+                _ => Rank(1, tier, margin),
+            };
+            if locked && tier >= 1 {
                 good += 1;
             }
             // Slipped clocks are a preference: a few good candidates are enough to choose from.
-            let done = rank.0 == 2 || good >= SLIP_PATIENCE;
+            let done = (locked && tier == 2) || good >= SLIP_PATIENCE;
             if best.as_ref().is_none_or(|b| rank > b.0) {
                 best = Some((rank, cand, one, slip));
             }
@@ -403,11 +436,42 @@ impl CyclePlanner {
         Ok(())
     }
 
+    /// How far (s) `leg`, vehicle `v`'s candidate for cycle `k`, hands over from its place on
+    /// the fleet's cycle clock (`None` before the clock is set).
+    fn drift(&self, v: usize, k: usize, leg: &Leg) -> Option<f64> {
+        let first = *self.clock.get(v)?;
+        let since = k.checked_sub(CLOCK_CYCLE)?;
+        let times = leg.trajectory.waypoint_times();
+        let t = leg.t0 + times[self.cycle_len().min(times.len() - 1)];
+        Some(t - (first + since as f64 * self.mean_cycle))
+    }
+
+    /// Sets the fleet's cycle clock from cycle [`CLOCK_CYCLE`]: each vehicle's hand-over at its
+    /// end, and the fleet's mean duration of it.
+    fn set_clock(&mut self) {
+        let l = self.cycle_len();
+        let ends: Vec<(f64, f64)> = self
+            .patrols
+            .iter()
+            .flatten()
+            .filter_map(|p| {
+                let leg = p
+                    .plan
+                    .legs
+                    .get(CLOCK_CYCLE.checked_sub(p.plan.first_cycle)?)?;
+                Some((leg.t0, leg.t0 + leg.state_at(l)?.0))
+            })
+            .collect();
+        self.clock = ends.iter().map(|&(_, end)| end).collect();
+        self.mean_cycle =
+            ends.iter().map(|&(start, end)| end - start).sum::<f64>() / ends.len().max(1) as f64;
+    }
+
     /// Makes `cand` vehicle `v`'s leg of cycle `k`.
     fn accept(&mut self, v: usize, k: usize, cand: Candidate) {
         if k == 0 {
             let mv = &self.m.vehicles[v];
-            self.patrols.push(Patrol {
+            self.patrols[v] = Some(Patrol {
                 plan: Plan {
                     vehicle_index: v,
                     vehicle_id: mv.id,
@@ -424,7 +488,9 @@ impl CyclePlanner {
             });
             return;
         }
-        let p = &mut self.patrols[v];
+        let Some(p) = self.patrols[v].as_mut() else {
+            return; // cannot happen: every vehicle has cycle 0 before cycle 1
+        };
         if let Some(prev) = p.plan.legs.last_mut() {
             // The previous leg is now flown only up to the hand-over.
             prev.flown = self.m.cycle_len() + 1;
@@ -462,9 +528,10 @@ impl CyclePlanner {
 /// A bound of |state| on the attractors used (map units), for [`CyclePlanner::stations_span`].
 const ORBIT_EXTENT: f64 = 3.0;
 
-/// A candidate's tier and its margin within the tier (larger is better).
+/// A candidate's rank, larger is better: on the fleet's cycle clock ([`DRIFT_MAX`]) or not;
+/// on it, its tier and its margin within the tier; off it, how near it is.
 #[derive(Clone, Copy, Debug, PartialEq, PartialOrd)]
-struct Rank(u8, f64);
+struct Rank(u8, u8, f64);
 
 fn slip_distance(a: Option<Approach>) -> f64 {
     a.map_or(f64::INFINITY, |a| a.distance)
@@ -487,6 +554,8 @@ enum CandidateError {
     Orbit(chaos::ChaosError),
     #[error("cannot time the leg: {0}")]
     Timing(TimingError),
+    #[error("the vehicle has no previous cycle to continue")]
+    NoPreviousCycle,
 }
 
 /// The seed of candidate `c` of vehicle `v` in cycle `k`: SplitMix64 over the four numbers, so

@@ -49,7 +49,7 @@ impl CyclePlanner {
             })?;
             (state, n0)
         } else {
-            let p = &self.patrols[v];
+            let p = self.patrol(v)?;
             let n_h = p.orbit_n + l as u64;
             let state = if c == 0 {
                 p.orbit[l]
@@ -75,7 +75,7 @@ impl CyclePlanner {
         let (j0, t0, start) = if k == 0 {
             (0, 0.0, None)
         } else {
-            let prev = self.patrols[v].plan.legs.last().expect("a plan has a leg");
+            let prev = self.patrol(v)?.plan.legs.last().expect("a plan has a leg");
             let (t_h, hand) =
                 prev.state_at(l)
                     .ok_or(CandidateError::Timing(TimingError::TooFewWaypoints {
@@ -155,5 +155,15 @@ impl CyclePlanner {
             });
         }
         time_leg(&self.m, Some(hand), positions).is_ok()
+    }
+}
+
+impl CyclePlanner {
+    /// Vehicle `v`'s patrol, which every vehicle has from cycle 1 on.
+    fn patrol(&self, v: usize) -> Result<&Patrol, CandidateError> {
+        self.patrols
+            .get(v)
+            .and_then(Option::as_ref)
+            .ok_or(CandidateError::NoPreviousCycle)
     }
 }

@@ -43,7 +43,7 @@ impl CyclePlanner {
             .iter()
             .enumerate()
             .filter(move |(u, _)| *u != v)
-            .map(|(u, p)| (u, &p.plan))
+            .filter_map(|(u, p)| Some((u, &p.as_ref()?.plan)))
     }
 
     /// Times of the check's samples over the whole leg, `t0 + i·dt`; on the plan's `last`
@@ -53,6 +53,7 @@ impl CyclePlanner {
         let others_end = if last {
             self.patrols
                 .iter()
+                .flatten()
                 .map(|p| p.plan.duration())
                 .fold(0.0, f64::max)
         } else {

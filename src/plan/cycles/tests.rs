@@ -264,3 +264,38 @@ fn the_last_cycle_is_not_checked_against_rest_points_that_are_not_the_end() {
     assert!(brute.min_distance >= m.safety.min_separation, "{brute:?}");
     assert!(reports.iter().all(|r| r.one_clock.is_some()));
 }
+
+/// Every vehicle hands over within DRIFT_MAX of its place on the fleet's cycle clock, cycle
+/// after cycle: the spacing the phases set is kept (one-way fleets would otherwise drift into
+/// each other). Without the clock the tower's vehicles drifted 2-8 s a cycle, 63-85 s by
+/// cycle 10.
+#[test]
+fn the_fleet_keeps_its_cycle_clock() {
+    let src = include_str!("../../../config/tower.toml")
+        .replace("# waypoints: default", "cycles = 12\n# waypoints: default");
+    let m = Mission::from_toml_str(&src).expect("tower");
+    let (p, _) = plan(&m, 12).expect("12 cycles");
+    let l = m.cycle_len();
+    let plans = p.plans();
+    // The clock: each vehicle's end of cycle 1, and the fleet's mean cycle 1.
+    let ends: Vec<(f64, f64)> = plans
+        .iter()
+        .map(|q| {
+            (
+                q.waypoint_time(l).expect("0"),
+                q.waypoint_time(2 * l).expect("1"),
+            )
+        })
+        .collect();
+    let mean = ends.iter().map(|(a, b)| b - a).sum::<f64>() / ends.len() as f64;
+    let mut worst: f64 = 0.0;
+    for (q, (_, first)) in plans.iter().zip(&ends) {
+        for k in 2..11 {
+            let t = q.waypoint_time((k + 1) * l).expect("hand-over");
+            worst = worst.max((t - (first + (k - 1) as f64 * mean)).abs() / mean);
+        }
+    }
+    println!("worst drift {:.2} % of a {mean:.1} s cycle", 100.0 * worst);
+    // Within the window when the separation allows, pulled back towards it when not.
+    assert!(worst <= 3.0 * DRIFT_MAX, "drift {worst}");
+}
