@@ -48,7 +48,7 @@ fi
 step "pytest tests/python"
 export HYPERPATROL_BIN_DIR="$PWD/target/debug"
 set +e
-.venv/bin/python -m pytest -q tests/python
+.venv/bin/python -m pytest -q --durations=15 tests/python
 rc=$?
 set -e
 
