@@ -20,7 +20,9 @@ pub(crate) mod separation;
 pub(crate) use patrol::Leg;
 pub use patrol::{Plan, SampleHint};
 
-pub use separation::{separation, slip_margin, SeparationReport, SlipReport};
+pub use separation::{
+    separation, separation_dt, slip_margin, SeparationReport, SlipReport, FLOWN_ALLOWANCE_M,
+};
 
 /// Below this horizontal speed (m/s) `along_track` yaw holds the last heading.
 pub(crate) const ALONG_TRACK_MIN_SPEED: f64 = 0.2;

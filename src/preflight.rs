@@ -235,12 +235,7 @@ fn check_slip(m: &Mission, plans: &[Plan], warnings: &mut Vec<MissionIssue>) -> 
     Some(r)
 }
 
-/// Sampling step of the separation check: fine enough that vehicles move a fraction of the
-/// separation between samples (the check refines around near-misses anyway).
-pub fn separation_dt(m: &Mission) -> f64 {
-    let v = m.timing.limits.max_speed.max(0.1);
-    (m.safety.min_separation.max(0.5) / (4.0 * v)).clamp(0.02, 0.5)
-}
+pub use crate::plan::separation_dt;
 
 /// Names the field an operator should change for a planning error.
 fn plan_error_path(m: &Mission, i: usize, e: &PlanError) -> String {

@@ -33,10 +33,9 @@ use rand_chacha::ChaCha8Rng;
 use crate::chaos::{self, State};
 use crate::contour::Station;
 use crate::mission::{Cycles, Mission, TimingMode, VehicleId};
-use crate::preflight::deconflict::FLOWN_ALLOWANCE_M;
 use crate::timing::{Kinematics, TimingError, Trajectory};
 
-use super::{held_headings, Leg, Plan, PlanError, PlanInputs, YawMode};
+use super::{held_headings, Leg, Plan, PlanError, PlanInputs, YawMode, FLOWN_ALLOWANCE_M};
 
 /// Candidates tried per vehicle and cycle before the search gives up.
 pub const DEFAULT_CANDIDATES: usize = 64;
@@ -166,7 +165,7 @@ impl CyclePlanner {
             Cycles::Endless => None,
         };
         Ok(CyclePlanner {
-            dt: crate::preflight::separation_dt(m),
+            dt: super::separation_dt(m),
             m: m.clone(),
             stations,
             patrols: vec![None; m.vehicles.len()],

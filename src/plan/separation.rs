@@ -88,6 +88,18 @@ const MAX_REFINED: usize = 64;
 /// Slack on the plans' speed bounds (the timing accepts pieces within 1e-9 of its limits).
 const SLACK: f64 = 1.25;
 
+/// Sampling step of the separation check: fine enough that vehicles move a fraction of the
+/// separation between samples (the check refines around near-misses anyway).
+pub fn separation_dt(m: &crate::mission::Mission) -> f64 {
+    let v = m.timing.limits.max_speed.max(0.1);
+    (m.safety.min_separation.max(0.5) / (4.0 * v)).clamp(0.02, 0.5)
+}
+
+/// Room kept above `min_separation` on one clock for the vehicles' tracking error in flight
+/// (measured 0.23-0.30 m RMS, up to 0.9 m at worst on the tower patrol, both flavours): a plan
+/// whose margins are bought by giving this up would lose them flown.
+pub const FLOWN_ALLOWANCE_M: f64 = 0.5;
+
 /// The time grid of a computation.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Grid {

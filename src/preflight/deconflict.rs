@@ -56,10 +56,9 @@ const INITIAL_STEPS_PER_UNIT: f64 = 10_000.0;
 /// Share of proposals for a random vehicle instead of one of the worst pair (to get out of a
 /// pair that cannot be improved alone).
 const RANDOM_VEHICLE: f64 = 0.2;
-/// Room kept above `min_separation` on one clock for the vehicles' tracking error in flight
-/// (measured 0.23-0.30 m RMS, up to 0.9 m at worst on the tower patrol, both flavours): a plan
-/// whose slip margin grows by giving up one-clock separation below this would lose it flown.
-pub const FLOWN_ALLOWANCE_M: f64 = 0.5;
+/// A change whose slip margin grows by giving up one-clock separation below
+/// `min_separation` + this would lose it flown.
+pub use crate::plan::FLOWN_ALLOWANCE_M;
 
 /// One vehicle's plan with its window boxes on the slip and one-clock grids.
 struct Candidate {

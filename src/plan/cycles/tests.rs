@@ -194,7 +194,7 @@ proptest! {
         prop_assume!(planned.is_ok());
         let (p, reports) = planned.map_err(|e| TestCaseError::fail(e.to_string()))?;
         let plans = p.plans();
-        let dt = crate::preflight::separation_dt(&m);
+        let dt = crate::plan::separation_dt(&m);
         let brute = separation(&plans, dt).expect("a fleet");
         prop_assert!(
             brute.min_distance >= min_sep - 1e-3,
@@ -260,7 +260,7 @@ fn the_last_cycle_is_not_checked_against_rest_points_that_are_not_the_end() {
     assert_eq!(m.map.cycles, crate::mission::Cycles::Count(3));
     let (p, reports) = plan(&m, 3).expect("three laps");
     let plans = p.plans();
-    let brute = separation(&plans, crate::preflight::separation_dt(&m)).expect("fleet");
+    let brute = separation(&plans, crate::plan::separation_dt(&m)).expect("fleet");
     assert!(brute.min_distance >= m.safety.min_separation, "{brute:?}");
     assert!(reports.iter().all(|r| r.one_clock.is_some()));
 }
