@@ -46,13 +46,9 @@ def test_an_endless_patrol_plans_cycles_in_flight_and_ends_on_a_gcs_land(patrol,
         for i in IDS:
             wait_daemon_text(col, rf"^V{i} Patrol:", mark)
         # Past the end of the two cycles planned before the start: the third is planned in
-        # flight, or the vehicles would be stopping at the end of their checked tails.
+        # flight (the daemon's log, below), or the patrol would have ended on their tails
+        # (the flight logs, below).
         wait_sim_seconds(p.sim, 2.6 * LAP_S)
-        moving = {
-            i: (v["vn"] ** 2 + v["ve"] ** 2) ** 0.5 for i, v in sim_vehicles(p.sim).items()
-        }
-        assert all(s > 1.0 for s in moving.values()), moving
-
         ack = daemon_command(m, col, M.MAV_CMD_NAV_LAND)
         assert ack.result == M.MAV_RESULT_ACCEPTED
         wait_for(
