@@ -183,6 +183,12 @@ impl CyclePlanner {
         self
     }
 
+    /// A test's way to make every later cycle fail.
+    #[cfg(test)]
+    pub(crate) fn set_min_separation(&mut self, d: f64) {
+        self.m.safety.min_separation = d;
+    }
+
     /// Cycles planned so far.
     pub fn cycles_done(&self) -> usize {
         self.done

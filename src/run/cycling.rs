@@ -215,3 +215,40 @@ fn extend(fleet: &FleetCycles, planner: &mut CyclePlanner, table: &PlanTable, id
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::Mission;
+
+    /// When the next cycle cannot be planned, every vehicle's plan ends on its last cycle's
+    /// tail, at rest, and `duration` says so, so that the machine's end of plan runs the end
+    /// action there; before, it is `max_duration`.
+    #[test]
+    fn a_failed_search_ends_the_patrol_on_the_checked_tail() {
+        let src = include_str!("../../tests/python/missions/ring3.toml").replace(
+            "waypoints = 65",
+            "cycles = \"endless\"\nmax_duration = 600\n# waypoints = 65",
+        );
+        let m = Mission::from_toml_str(&src).expect("ring3");
+        let mut planner = CyclePlanner::new(&m).expect("planner");
+        for _ in 0..2 {
+            planner.next_cycle().expect("cycle");
+        }
+        let fleet = FleetCycles::new(&planner, m.map.max_duration);
+        let view = fleet.plan_of(0);
+        assert_eq!(view.duration(), 600.0);
+        let table: PlanTable = Arc::new(Mutex::new(std::collections::BTreeMap::new()));
+        // Nothing can keep 50 m: the search of cycle 2 fails.
+        let mut failing = planner.clone().with_candidates(2);
+        failing.set_min_separation(50.0);
+        extend(&fleet, &mut failing, &table, &[SystemId(1)]);
+        let why = fleet.reason().expect("planning stopped");
+        assert!(why.contains("cycle 2"), "{why}");
+        let end = view.duration();
+        let plan = planner.plan(0).expect("plan");
+        assert_eq!(end, plan.duration(), "the end of the last cycle's tail");
+        let s = view.sample(end + 5.0);
+        assert!(s.vel.norm() < 1e-9 && s.acc.norm() < 1e-9, "at rest: {s:?}");
+    }
+}
