@@ -1,7 +1,16 @@
 #!/usr/bin/env bash
 # Runs every test of hyperpatrol from a clean checkout: formatting, lints, Rust unit/property/
 # integration tests, and the Python (pymavlink + MAVSDK) tests against the built binaries.
-# It sets up what it needs itself (the Python venv in .venv).
+# It sets up what it needs itself (the Python venv in .venv, cargo-fuzz in .tools).
+#
+# The order is chosen for the 2-core machine CI runs on. Compiling is CPU-bound; the flights
+# of the integration tests and of pytest are paced by the wall clock and leave most of the CPU
+# idle (pytest alone, one test at a time: 16 % of one core). So, after the one compile the
+# tests need: the Rust tests and pytest (several tests at a time) run side by side, and the
+# lints and the fuzz targets are compiled meanwhile at idle priority, which yields the CPU to
+# every flight. Their output is printed in order, each after its step.
+#
+#   PYTEST_WORKERS (default 3): tests pytest runs at a time; 0 = one at a time, in-process.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -11,33 +20,33 @@ step() { printf '\n==> %s\n' "$*"; }
 if [ "${CI:-}" = true ]; then
   export CARGO_INCREMENTAL=0
 fi
+logs=target/test-logs
+mkdir -p "$logs"
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
-step "cargo clippy (all targets, warnings are errors)"
-cargo clippy --workspace --all-targets --locked -- -D warnings
+step "build: binaries and tests"
+cargo test --workspace --locked --no-run
 
-step "build binaries"
-cargo build --workspace --bins --locked
-
-step "cargo test (unit, property, integration)"
-cargo test --workspace --locked
-
-# The fuzz targets (their own workspace, every dependency built again with coverage
-# instrumentation) are built in the background at idle priority while pytest runs, which
-# leaves most of the CPU idle (its flights are paced by the wall clock), and run after it.
-# Started beside the cargo steps above instead, they took about 150 s longer in one measured
-# run (idle priority yields the CPU, not the caches and memory bandwidth a compile needs).
-step "fuzz smoke: build in the background (log: target/fuzz-build.log)"
+# Clippy checks into its own target directory: a check build shares no compiled crate with
+# the test build except proc-macros and build scripts, and a second directory keeps cargo's
+# lock on target/ free for the test run.
+step "clippy and the fuzz targets: compiled in the background at idle priority (logs: $logs/)"
 idle=(nice -n 19)
 if command -v chrt >/dev/null && chrt -i 0 true 2>/dev/null; then
   idle=(chrt -i 0)
 fi
-mkdir -p target
-setsid -w "${idle[@]}" bash scripts/fuzz-smoke.sh build >target/fuzz-build.log 2>&1 &
-fuzz_build=$!
-trap 'kill -- -"$fuzz_build" 2>/dev/null || true' EXIT
+rm -f "$logs/clippy.rc" "$logs/fuzz-build.rc"
+setsid -w "${idle[@]}" bash -c '
+  CARGO_TARGET_DIR=target/clippy cargo clippy --workspace --all-targets --locked -- -D warnings \
+    >"$1/clippy.log" 2>&1
+  echo $? >"$1/clippy.rc"
+  bash scripts/fuzz-smoke.sh build >"$1/fuzz-build.log" 2>&1
+  echo $? >"$1/fuzz-build.rc"
+' background "$logs" &
+background=$!
+trap 'kill -- -"$background" 2>/dev/null || true; kill "${cargo_test:-}" 2>/dev/null || true' EXIT
 
 step "python venv (pymavlink, mavsdk, pytest)"
 if [ ! -x .venv/bin/python ]; then
@@ -45,22 +54,52 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 
-step "pytest tests/python"
+# The Rust tests at a lower priority than pytest: their CPU-bound unit and property tests then
+# yield to the flights beside them.
+step "cargo test and pytest, side by side (cargo test's output: after pytest's)"
+nice -n 5 cargo test --workspace --locked >"$logs/cargo-test.log" 2>&1 &
+cargo_test=$!
+
+step "pytest tests/python (${PYTEST_WORKERS:-3} at a time)"
 export HYPERPATROL_BIN_DIR="$PWD/target/debug"
+workers=()
+if [ "${PYTEST_WORKERS:-3}" != 0 ]; then
+  workers=(-n "${PYTEST_WORKERS:-3}" --dist worksteal)
+fi
 set +e
-.venv/bin/python -m pytest -q --durations=15 tests/python
-rc=$?
+.venv/bin/python -m pytest -q --durations=15 "${workers[@]}" tests/python
+pytest_rc=$?
 set -e
 
+step "cargo test (unit, property, integration)"
+cargo_rc=0
+wait "$cargo_test" || cargo_rc=$?
+cat "$logs/cargo-test.log"
+
+step "clippy (all targets, warnings are errors)"
+wait "$background" || true
+cat "$logs/clippy.log"
+clippy_rc=$(cat "$logs/clippy.rc" 2>/dev/null || echo 1)
+
 step "fuzz smoke: every target for ${FUZZ_SMOKE_SECONDS:-10} s (scripts/fuzz-smoke.sh)"
-if ! wait "$fuzz_build"; then
+fuzz_rc=0
+if [ "$(cat "$logs/fuzz-build.rc" 2>/dev/null || echo 1)" != 0 ]; then
   echo "fuzz: the build failed:" >&2
-  tail -40 target/fuzz-build.log >&2
+  tail -40 "$logs/fuzz-build.log" >&2
   fuzz_rc=1
 else
-  bash scripts/fuzz-smoke.sh run && fuzz_rc=0 || fuzz_rc=1
+  bash scripts/fuzz-smoke.sh run || fuzz_rc=1
 fi
 trap - EXIT
+
+failed=()
+[ "$cargo_rc" -ne 0 ] && failed+=("cargo test (exit $cargo_rc)")
+[ "$clippy_rc" != 0 ] && failed+=("clippy (exit $clippy_rc)")
 # pytest exits 5 when it collected no tests: that is a failure of this suite, not a pass.
-[ "$rc" -ne 0 ] && exit "$rc"
-exit "$fuzz_rc"
+[ "$pytest_rc" -ne 0 ] && failed+=("pytest (exit $pytest_rc)")
+[ "$fuzz_rc" -ne 0 ] && failed+=("fuzz smoke")
+if [ "${#failed[@]}" -gt 0 ]; then
+  printf '\nFAILED: %s\n' "${failed[*]}" >&2
+  exit 1
+fi
+printf '\nall tests passed\n'

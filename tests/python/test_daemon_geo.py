@@ -116,14 +116,33 @@ def test_global_origin_flight_matches_the_local_one(patrol, tmp_path):
         # (global) or the home (local) put the mission where the simulator flies it.
         lag = sorted(math.dist(sp(r), q) for r, q in flown[name])
         assert lag[len(lag) // 2] < 0.3, f"{name}: median {lag[len(lag) // 2]:.2f} m from its setpoints"
-    # The two true flown paths, as curves, within 0.5 m of each other.
+    # The two true flown paths, as curves, within 0.5 m of each other, away from a stall of
+    # the shared host: where either daemon's setpoints stopped for a while (a gap in vehicle
+    # time between its logged setpoints), its vehicle flew on towards the last one, which
+    # says nothing about frames. A frame error offsets the whole path, stalls or not.
+    stalls = [w for name in runs for w in stall_windows(logs[name])]
     offs = []
     for x, y in (("local", "global"), ("global", "local")):
         line = Polyline([q for _, q in flown[x]])
-        offs.append(max(line.distance(q) for _, q in flown[y]))
-        assert offs[-1] < 0.5, f"{y} flight {offs[-1]:.3f} m from the {x} one"
+        calm = [q for r, q in flown[y] if not any(t0 <= r["t"] <= t1 for t0, t1 in stalls)]
+        assert len(calm) > 0.8 * len(flown[y]), (y, len(calm), len(flown[y]), stalls)
+        offs.append(max(line.distance(q) for q in calm))
+        assert offs[-1] < 0.5, f"{y} flight {offs[-1]:.3f} m from the {x} one (stalls {stalls})"
     print(f"geo: setpoints at equal plan time differ by <= {max(d_sp) * 1000:.1f} mm; true "
-          f"flown paths <= {max(offs):.3f} m apart")
+          f"flown paths <= {max(offs):.3f} m apart; {len(stalls)} host stalls left out")
+
+
+def stall_windows(rows, after_s=3.0):
+    """Plan-time windows from before to `after_s` after each gap in a flight log's setpoints of
+    more than five times their usual spacing (vehicle time): a host stall, and the time the
+    vehicle needs to settle on its plan again after it."""
+    ts = [r["time_boot_ms"] / 1000.0 for r in rows]
+    gaps = sorted(b - a for a, b in zip(ts, ts[1:]))
+    if not gaps:
+        return []
+    usual = gaps[len(gaps) // 2]
+    return [(rows[i]["t"], rows[i + 1]["t"] + after_s)
+            for i in range(len(ts) - 1) if ts[i + 1] - ts[i] > 5 * usual]
 
 
 TOWER_LOCAL = MISSIONS / "tower1.toml"
