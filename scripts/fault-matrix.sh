@@ -13,6 +13,6 @@ export HYPERPATROL_BIN_DIR="${HYPERPATROL_BIN_DIR:-$PWD/target/debug}"
 export HYPERPATROL_FAULT_LONG=1
 # The simulator's fault unit tests and the timetable/reboot test first (fast).
 cargo test -p hyperpatrol-sim --lib -- links::faults fleet::schedule
-cargo test -p hyperpatrol-sim --test faults
+cargo test -p hyperpatrol-sim --test integration faults::
 .venv/bin/python -m pytest -s -q tests/python/test_fault_matrix.py "$@" | tee /tmp/fault-matrix.log
 grep '^ROW ' /tmp/fault-matrix.log || true

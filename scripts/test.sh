@@ -6,11 +6,13 @@
 # The order is chosen for the 2-core machine CI runs on. Compiling is CPU-bound; the flights
 # of the integration tests and of pytest are paced by the wall clock and leave most of the CPU
 # idle (pytest alone, one test at a time: 16 % of one core). So, after the one compile the
-# tests need: the Rust tests and pytest (several tests at a time) run side by side, and the
-# lints and the fuzz targets are compiled meanwhile at idle priority, which yields the CPU to
-# every flight. Their output is printed in order, each after its step.
+# tests need: the Rust tests but the flights, then the flights (the daemon's against the
+# simulator beside pytest's, several at a time), while the lints and the fuzz targets compile
+# at idle priority, which yields the CPU to every flight. Each step's output is printed after
+# it, in order.
 #
-#   PYTEST_WORKERS (default 3): tests pytest runs at a time; 0 = one at a time, in-process.
+#   PYTEST_WORKERS (default 3): tests pytest runs at a time; 0 = one at a time, in-process,
+#   and the daemon's flights after them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -54,27 +56,38 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 
-# The Rust tests at a lower priority than pytest: their CPU-bound unit and property tests then
-# yield to the flights beside them.
-step "cargo test and pytest, side by side (cargo test's output: after pytest's)"
-nice -n 5 cargo test --workspace --locked >"$logs/cargo-test.log" 2>&1 &
-cargo_test=$!
+# The Rust tests first, but for the daemon's flights against the simulator (daemon_sim::):
+# their unit and property tests are CPU-bound, and beside the flights they would stall them.
+step "cargo test (unit, property, integration; the flights of daemon_sim:: follow)"
+cargo test --workspace --locked -- --skip daemon_sim::
 
-step "pytest tests/python (${PYTEST_WORKERS:-3} at a time)"
 export HYPERPATROL_BIN_DIR="$PWD/target/debug"
-workers=()
-if [ "${PYTEST_WORKERS:-3}" != 0 ]; then
-  workers=(-n "${PYTEST_WORKERS:-3}" --dist worksteal)
-fi
+pytest=(.venv/bin/python -m pytest -q)
 set +e
-.venv/bin/python -m pytest -q --durations=15 "${workers[@]}" tests/python
-pytest_rc=$?
+if [ "${PYTEST_WORKERS:-3}" = 0 ]; then
+  step "pytest tests/python (one at a time)"
+  "${pytest[@]}" --durations=15 tests/python
+  pytest_rc=$?
+  cargo test -p hyperpatrol --locked --test integration daemon_sim:: >"$logs/daemon-sim.log" 2>&1 &
+  cargo_test=$!
+else
+  step "pytest tests/python -m solo (the tests that need the CPU to themselves, alone)"
+  "${pytest[@]}" -m solo tests/python
+  solo_rc=$?
+  # The flights: the daemon's in cargo test and pytest's, side by side.
+  step "cargo test daemon_sim:: and pytest (${PYTEST_WORKERS:-3} at a time), side by side"
+  cargo test -p hyperpatrol --locked --test integration daemon_sim:: >"$logs/daemon-sim.log" 2>&1 &
+  cargo_test=$!
+  "${pytest[@]}" --durations=15 -n "${PYTEST_WORKERS:-3}" --dist worksteal -m "not solo" tests/python
+  pytest_rc=$?
+  [ "$pytest_rc" -eq 0 ] && pytest_rc=$solo_rc
+fi
 set -e
 
-step "cargo test (unit, property, integration)"
+step "cargo test daemon_sim:: (the daemon against the simulator)"
 cargo_rc=0
 wait "$cargo_test" || cargo_rc=$?
-cat "$logs/cargo-test.log"
+cat "$logs/daemon-sim.log"
 
 step "clippy (all targets, warnings are errors)"
 wait "$background" || true
@@ -93,7 +106,7 @@ fi
 trap - EXIT
 
 failed=()
-[ "$cargo_rc" -ne 0 ] && failed+=("cargo test (exit $cargo_rc)")
+[ "$cargo_rc" -ne 0 ] && failed+=("cargo test daemon_sim:: (exit $cargo_rc)")
 [ "$clippy_rc" != 0 ] && failed+=("clippy (exit $clippy_rc)")
 # pytest exits 5 when it collected no tests: that is a failure of this suite, not a pass.
 [ "$pytest_rc" -ne 0 ] && failed+=("pytest (exit $pytest_rc)")

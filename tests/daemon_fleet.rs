@@ -2,7 +2,7 @@
 //! vehicles' GPS time, and every autopilot's position report kept as a neighbour track.
 #![allow(deprecated)]
 
-mod fake_autopilot;
+use crate::fake_autopilot;
 
 use hyperpatrol::daemon::{
     DaemonComponent, Fleet, FleetOutput, Incoming, Settings, YawMode, DAEMON_COMPONENT,

@@ -3,7 +3,7 @@
 //! `max_duration`), measured on the simulator's ground truth;
 //! the CLI's readiness lines, GCS forwarding, signal handling and refusal of a bad mission.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;

@@ -3,7 +3,7 @@
 //! takeoff refused or answered twice, and telemetry requests lost on the way.
 #![allow(deprecated)]
 
-mod fake_autopilot;
+use crate::fake_autopilot;
 
 use fake_autopilot::*;
 use hyperpatrol::vehicle::{

@@ -2,7 +2,7 @@
 //! setpoints with a PX4-like position law (gains the daemon does not know) against drag,
 //! reporting position, velocity and attitude as PX4 does.
 
-mod fake_autopilot;
+use crate::fake_autopilot;
 
 use fake_autopilot::*;
 use hyperpatrol::vehicle::{

@@ -2,7 +2,7 @@
 //! in GPS time (HP_START_TOW) and the in-flight separation guard.
 #![allow(deprecated)]
 
-mod fake_autopilot;
+use crate::fake_autopilot;
 
 use fake_autopilot::*;
 use hyperpatrol::vehicle::gps_time::tow_of_unix;

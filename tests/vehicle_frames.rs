@@ -3,7 +3,7 @@
 //! its EKF origin once GPS_GLOBAL_ORIGIN is known; PX4 keeps GLOBAL_INT.
 #![allow(deprecated)]
 
-mod fake_autopilot;
+use crate::fake_autopilot;
 
 use fake_autopilot::*;
 use hyperpatrol::geo::LocalLevelFrame;

@@ -3,7 +3,7 @@
 // REQUEST_DATA_STREAM is deprecated in the XML, but ArduPilot needs it: the tests check it.
 #![allow(deprecated)]
 
-mod fake_autopilot;
+use crate::fake_autopilot;
 
 use fake_autopilot::*;
 use hyperpatrol::vehicle::frames::{enu_to_ned, yaw_enu_to_ned};

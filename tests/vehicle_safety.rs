@@ -2,7 +2,7 @@
 //! autopilot: each test fails on the machine as it was before these rules.
 #![allow(deprecated)]
 
-mod fake_autopilot;
+use crate::fake_autopilot;
 
 use fake_autopilot::*;
 use hyperpatrol::vehicle::modes::px4_custom_mode;

@@ -2,7 +2,7 @@
 //! simulated time: GPS fix, EKF origin, LOCAL_POSITION_NED, the pre-arm bit and the refused
 //! arms come when the real autopilots have them.
 
-mod common;
+use crate::common;
 
 use common::{Bench, DT, UTC0};
 use hyperpatrol_sim::protocol::MavMessage;

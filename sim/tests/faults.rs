@@ -3,7 +3,7 @@
 
 #![allow(deprecated)] // REQUEST_DATA_STREAM is what ArduPilot clients send.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

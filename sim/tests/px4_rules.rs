@@ -10,7 +10,7 @@
 //! * navigator mission_block.cpp, is_mission_item_reached_or_completed: a waypoint needs the
 //!   horizontal acceptance radius and NAV_MC_ALT_RAD vertically; a take-off NAV_MC_ALT_RAD.
 
-mod common;
+use crate::common;
 
 use common::Bench;
 use hyperpatrol_sim::protocol::{BootTimes, Flavor, MavMessage};

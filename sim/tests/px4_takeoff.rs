@@ -5,7 +5,7 @@
 //! setLoiterItemFromCurrentPositionSetpoint; loiter.cpp keeps it when already on it), so the
 //! vehicle climbs on to the target and holds there (real SITL: 5.1-5.3 m peak, 4.8-5.2 m held).
 
-mod common;
+use crate::common;
 
 use common::Bench;
 use hyperpatrol_sim::protocol::{BootTimes, Flavor, MavMessage};

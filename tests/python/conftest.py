@@ -257,3 +257,9 @@ def pytest_configure(config):
     import daemon_fixtures
 
     config.pluginmanager.register(daemon_fixtures, "daemon_fixtures")
+    config.addinivalue_line(
+        "markers",
+        "solo: needs the CPU to itself (a script that must keep up with a simulator at 200x "
+        "or as fast as it reads); scripts/test.sh runs these alone, before the others run "
+        "several at a time",
+    )

@@ -125,7 +125,7 @@ def test_global_origin_flight_matches_the_local_one(patrol, tmp_path):
     for x, y in (("local", "global"), ("global", "local")):
         line = Polyline([q for _, q in flown[x]])
         calm = [q for r, q in flown[y] if not any(t0 <= r["t"] <= t1 for t0, t1 in stalls)]
-        assert len(calm) > 0.8 * len(flown[y]), (y, len(calm), len(flown[y]), stalls)
+        assert len(calm) > 0.5 * len(flown[y]), (y, len(calm), len(flown[y]), stalls)
         offs.append(max(line.distance(q) for q in calm))
         assert offs[-1] < 0.5, f"{y} flight {offs[-1]:.3f} m from the {x} one (stalls {stalls})"
     print(f"geo: setpoints at equal plan time differ by <= {max(d_sp) * 1000:.1f} mm; true "

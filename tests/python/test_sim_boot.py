@@ -8,6 +8,7 @@ import math
 import socket
 import time
 
+import pytest
 from pymavlink import mavutil
 
 from conftest import (
@@ -187,6 +188,7 @@ def standard_pymavlink_flight(m):
     return (p.time_boot_ms - first.time_boot_ms) / 1000.0, wall
 
 
+@pytest.mark.solo
 def test_standard_pymavlink_flight_passes_at_200x_with_the_realistic_boot(sim_factory):
     sim = sim_factory(
         "--no-default-links", "--link", "tcpin:127.0.0.1:0",
@@ -201,6 +203,7 @@ def test_standard_pymavlink_flight_passes_at_200x_with_the_realistic_boot(sim_fa
     assert sim_time_s(sim) > 24.0
 
 
+@pytest.mark.solo
 def test_standard_pymavlink_flight_passes_as_fast_as_possible(sim_factory):
     """`--speedup 0` runs as fast as the client reads (never more than 2 simulated s ahead of
     what it has read): the same script flies. The flight's effects are asserted inside
@@ -220,6 +223,7 @@ def test_standard_pymavlink_flight_passes_as_fast_as_possible(sim_factory):
     assert sim_s > 10.0, sim_s  # take-off, 20 m and the landing were flown, not skipped
 
 
+@pytest.mark.solo
 def test_standard_pymavlink_flight_passes_as_fast_as_possible_over_udp(sim_factory):
     """The same over UDP (the simulator pushing to a pymavlink `udpin:` script): at
     `--speedup 0` it sends one frame per datagram and waits on the script's socket queue. With
