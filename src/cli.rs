@@ -33,7 +33,8 @@ mod run_cmd;
     about = "Hyperchaotic surveillance patrols for MAVLink quadrotors"
 )]
 pub struct Cli {
-    /// Log level (error, warn, info, debug, trace) or a tracing filter (`hyperpatrol=debug`);
+    /// Log level (error, warn, info, debug, trace) or `target=level` directives, comma-separated
+    /// (`info,hyperpatrol::link=debug`);
     /// default info. `demo` in a terminal logs to its output directory unless this is given.
     #[arg(long, global = true)]
     pub log_level: Option<String>,
@@ -115,18 +116,20 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 }
 
 fn init_tracing(level: &str, json: bool) -> Result<()> {
-    use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_new(level)
+    use tracing_subscriber::filter::Targets;
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    let filter: Targets = level
+        .parse()
         .map_err(|e| InvalidInput(format!("--log-level {level:?}: {e}")))?;
     // Colours only on a terminal: a log redirected to a file or read by journald stays text.
     let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
         .with_ansi(io::stderr().is_terminal())
         .with_writer(io::stderr);
     let res = if json {
-        builder.json().try_init()
+        builder.json().finish().with(filter).try_init()
     } else {
-        builder.try_init()
+        builder.finish().with(filter).try_init()
     };
     res.map_err(|e| anyhow::anyhow!("cannot set up logging: {e}"))
 }

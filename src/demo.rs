@@ -450,10 +450,15 @@ pub fn vehicle_lines(wall: Duration, s: &FleetStatus) -> Vec<String> {
 fn log_to_file(path: &Path) -> Result<()> {
     let f =
         std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    let info = tracing_subscriber::filter::Targets::new()
+        .with_default(tracing_subscriber::filter::LevelFilter::INFO);
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::new("info"))
         .with_ansi(false)
         .with_writer(std::sync::Mutex::new(f))
+        .finish()
+        .with(info)
         .try_init()
         .map_err(|e| anyhow::anyhow!("cannot set up logging: {e}"))
 }

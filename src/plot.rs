@@ -126,10 +126,34 @@ pub(crate) fn render(fig: &impl Figure, path: &Path) -> Result<(), PlotError> {
             draw_and_present(fig, &root).map_err(wrap)
         }
         Format::Png => {
-            let root = BitMapBackend::new(path, size).into_drawing_area();
-            draw_and_present(fig, &root).map_err(wrap)
+            // Drawn into memory and encoded with `png` (plotters' own encoder would bring the
+            // whole `image` crate, JPEG decoder included, into every build).
+            let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+            {
+                let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+                draw_and_present(fig, &root).map_err(wrap)?;
+            }
+            write_png(path, size, &rgb).map_err(|e| PlotError::Draw {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })
         }
     }
+}
+
+/// Writes 8-bit RGB pixels (rows top to bottom) as a PNG file.
+fn write_png(
+    path: &Path,
+    (width, height): (u32, u32),
+    rgb: &[u8],
+) -> Result<(), png::EncodingError> {
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut encoder = png::Encoder::new(file, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()
 }
 
 fn draw_and_present<DB: DrawingBackend>(
