@@ -284,8 +284,12 @@ impl Fleet {
                 }
             }
         }
-        let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
-        self.component.set_utc_now(utc);
+        // Only a parameter write (HP_START_TOW) needs the vehicles' UTC; looking it up for
+        // every message visited every vehicle per message.
+        if matches!(inc.msg, MavMessage::PARAM_SET(_)) {
+            let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
+            self.component.set_utc_now(utc);
+        }
         let actions = self.component.handle((inc.sysid, inc.compid), &inc.msg);
         if actions.is_empty() {
             if own.is_some() {
