@@ -25,8 +25,8 @@ pub use neighbours::{Known, Neighbours};
 pub use params::{Param, ParamError, Settings, YawMode};
 
 use crate::vehicle::{
-    CommandError, ComponentId, MavMessage, Output, Severity, SharedTrajectory, State, SystemId,
-    TrackRow, VehicleCommand, VehicleEvent, VehicleMachine,
+    CommandError, ComponentId, GuardCounts, MavMessage, Output, Severity, SharedTrajectory, State,
+    SystemId, TrackRow, VehicleCommand, VehicleEvent, VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use std::collections::{BTreeMap, BTreeSet};
@@ -190,6 +190,15 @@ impl Fleet {
     /// companion): its guard priority and plan.
     pub fn know_vehicle(&mut self, id: SystemId, known: Known) {
         self.neighbours.know(id, known);
+    }
+
+    /// The separation guard's work so far, summed over the vehicles.
+    pub fn guard_counts(&self) -> GuardCounts {
+        let mut sum = GuardCounts::default();
+        for v in self.vehicles.values() {
+            sum += v.guard_counts();
+        }
+        sum
     }
 
     /// The neighbour tracks.
@@ -631,6 +640,8 @@ pub struct RunSummary {
     /// Vehicle ticks those wake-ups made (vehicles served): with batching, several per
     /// wake-up.
     pub vehicle_ticks: u64,
+    /// The separation guard's work, summed over the vehicles.
+    pub guard: GuardCounts,
 }
 
 /// Resolves on SIGINT or SIGTERM.
@@ -744,10 +755,14 @@ where
         }
     };
     summary.vehicle_ticks = fleet.served;
+    summary.guard = fleet.guard_counts();
     tracing::debug!(
         wakeups = summary.wakeups,
         vehicle_ticks = summary.vehicle_ticks,
         received = summary.received,
+        guard_looks = summary.guard.looks,
+        guard_shown = summary.guard.shown,
+        guard_predicted = summary.guard.predicted,
         "fleet loop"
     );
     fleet.shutdown();
