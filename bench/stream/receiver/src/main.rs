@@ -81,6 +81,13 @@ struct Args {
     /// Label copied into the JSON result.
     #[arg(long, default_value = "")]
     label: String,
+    /// The vehicles' homes (JSON `{sysid: [east, north, up]}`, mission metres, as
+    /// gen_mission.py writes them): each vehicle's HOME_POSITION and GLOBAL_POSITION_INT are
+    /// then placed there, so the daemon's separation guard sees the fleet where it flies.
+    /// Without it every vehicle reports one common home while the mission puts each home
+    /// under its own first setpoint, and every neighbour appears on top of the observer.
+    #[arg(long)]
+    homes: Option<PathBuf>,
 }
 
 /// What the receive thread tells the telemetry thread.
@@ -98,6 +105,8 @@ enum Event {
 
 #[derive(Debug, Clone, Copy)]
 struct Vehicle {
+    /// Home (lat, lon in degE7).
+    home: (i32, i32),
     sysid: u8,
     mode: u32,
     armed: bool,
@@ -146,7 +155,12 @@ fn run() -> Result<i32> {
         None
     } else {
         let sock = sock.try_clone()?;
+        let homes = match &args.homes {
+            Some(p) => read_homes(p, args.vehicles)?,
+            None => vec![(HOME_LAT_E7, HOME_LON_E7); usize::from(args.vehicles)],
+        };
         let cfg = TelemetryCfg {
+            homes,
             vehicles: args.vehicles,
             position_hz: args.position_hz,
             start_alt: args.start_alt as f32,
@@ -564,6 +578,8 @@ fn socket_drops_in(path: &Path, port: u16) -> Option<u64> {
 // ----------------------------------------------------------------------------------------------
 
 struct TelemetryCfg {
+    /// Each vehicle's home (lat, lon in degE7), by sysid − 1.
+    homes: Vec<(i32, i32)>,
     vehicles: u8,
     position_hz: f64,
     start_alt: f32,
@@ -571,10 +587,33 @@ struct TelemetryCfg {
     timeout: Duration,
 }
 
-/// Home of every fake vehicle (they only differ in the local frame, which is per vehicle).
+/// Home of every fake vehicle without `--homes` (they then only differ in the local frame,
+/// which is per vehicle), and the point the homes of `--homes` are measured from.
 const HOME_LAT_E7: i32 = -353_632_610;
 const HOME_LON_E7: i32 = 1_491_652_300;
 const HOME_ALT_MM: i32 = 584_000;
+/// Metres per degE7 of latitude and of longitude at the home (WGS-84 radii at -35.36°,
+/// 584 m): with them the daemon places each home within millimetres of the mission's.
+const M_PER_E7_LAT: f64 = 0.011_095_743;
+const M_PER_E7_LON: f64 = 0.009_089_121;
+
+/// Reads `--homes`: every vehicle 1..=n must have one.
+fn read_homes(path: &std::path::Path, n: u8) -> Result<Vec<(i32, i32)>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
+    let map: std::collections::HashMap<String, [f64; 3]> =
+        serde_json::from_str(&text).with_context(|| format!("parse {}", path.display()))?;
+    (1..=n)
+        .map(|id| {
+            let [east, north, _] = map
+                .get(&id.to_string())
+                .with_context(|| format!("{}: no home for vehicle {id}", path.display()))?;
+            Ok((
+                HOME_LAT_E7 + (north / M_PER_E7_LAT).round() as i32,
+                HOME_LON_E7 + (east / M_PER_E7_LON).round() as i32,
+            ))
+        })
+        .collect()
+}
 
 fn telemetry_loop(
     sock: &UdpSocket,
@@ -589,6 +628,7 @@ fn telemetry_loop(
         .map(|sysid| {
             let k = u32::from(sysid - 1);
             Vehicle {
+                home: cfg.homes[usize::from(sysid - 1)],
                 sysid,
                 mode: cfg.initial_mode,
                 armed: true,
@@ -629,7 +669,7 @@ fn telemetry_loop(
                 v.next_hb += Duration::from_secs(1);
                 send(sock, to, v, &heartbeat(v));
                 send(sock, to, v, &global_position(v, now));
-                send(sock, to, v, &home_position());
+                send(sock, to, v, &home_position(v));
             }
             if now >= v.next_pos {
                 v.next_pos += pos_period;
@@ -669,7 +709,7 @@ fn handle_event(sock: &UdpSocket, fleet: &mut [Vehicle], peer: &mut Option<Socke
                     send(sock, to, v, &heartbeat(v));
                 }
                 mav::MavCmd::MAV_CMD_REQUEST_MESSAGE if cmd.param1 == 242.0 => {
-                    send(sock, to, v, &home_position());
+                    send(sock, to, v, &home_position(v));
                 }
                 _ => {}
             }
@@ -730,8 +770,8 @@ fn local_position(v: &Vehicle, now: Duration) -> MavMessage {
 
 fn global_position(v: &Vehicle, now: Duration) -> MavMessage {
     // 1e-7 degrees of latitude are about 1.1 cm: good enough for a fake.
-    let lat = HOME_LAT_E7 + (f64::from(v.ned[0]) / 0.011_132) as i32;
-    let lon = HOME_LON_E7 + (f64::from(v.ned[1]) / (0.011_132 * 0.8)) as i32;
+    let lat = v.home.0 + (f64::from(v.ned[0]) / M_PER_E7_LAT) as i32;
+    let lon = v.home.1 + (f64::from(v.ned[1]) / M_PER_E7_LON) as i32;
     MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
         time_boot_ms: boot_ms(now),
         lat,
@@ -745,10 +785,10 @@ fn global_position(v: &Vehicle, now: Duration) -> MavMessage {
     })
 }
 
-fn home_position() -> MavMessage {
+fn home_position(v: &Vehicle) -> MavMessage {
     MavMessage::HOME_POSITION(mav::HOME_POSITION_DATA {
-        latitude: HOME_LAT_E7,
-        longitude: HOME_LON_E7,
+        latitude: v.home.0,
+        longitude: v.home.1,
         altitude: HOME_ALT_MM,
         q: [1.0, 0.0, 0.0, 0.0],
         ..mav::HOME_POSITION_DATA::DEFAULT
