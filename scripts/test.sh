@@ -6,13 +6,11 @@
 # The order is chosen for the 2-core machine CI runs on. Compiling is CPU-bound; the flights
 # of the integration tests and of pytest are paced by the wall clock and leave most of the CPU
 # idle (pytest alone, one test at a time: 16 % of one core). So, after the one compile the
-# tests need: the Rust tests but the flights, then the flights (the daemon's against the
-# simulator beside pytest's, several at a time), while the lints and the fuzz targets compile
-# at idle priority, which yields the CPU to every flight. Each step's output is printed after
-# it, in order.
+# tests need: the Rust tests but the flights, then pytest's flights (several at a time), then
+# the daemon's fleet flights, while the lints and the fuzz targets compile at idle priority,
+# which yields the CPU to every flight. Their output is printed after the flights.
 #
-#   PYTEST_WORKERS (default 3): tests pytest runs at a time; 0 = one at a time, in-process,
-#   and the daemon's flights after them.
+#   PYTEST_WORKERS (default 3): tests pytest runs at a time; 0 = one at a time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -48,7 +46,7 @@ setsid -w "${idle[@]}" bash -c '
   echo $? >"$1/fuzz-build.rc"
 ' background "$logs" &
 background=$!
-trap 'kill -- -"$background" 2>/dev/null || true; kill "${cargo_test:-}" 2>/dev/null || true' EXIT
+trap 'kill -- -"$background" 2>/dev/null || true' EXIT
 
 step "python venv (pymavlink, mavsdk, pytest)"
 if [ ! -x .venv/bin/python ]; then
@@ -68,26 +66,22 @@ if [ "${PYTEST_WORKERS:-3}" = 0 ]; then
   step "pytest tests/python (one at a time)"
   "${pytest[@]}" --durations=15 tests/python
   pytest_rc=$?
-  cargo test -p hyperpatrol --locked --test integration daemon_sim:: >"$logs/daemon-sim.log" 2>&1 &
-  cargo_test=$!
 else
   step "pytest tests/python -m solo (the tests that need the CPU to themselves, alone)"
   "${pytest[@]}" -m solo tests/python
   solo_rc=$?
-  # The flights: the daemon's in cargo test and pytest's, side by side.
-  step "cargo test daemon_sim:: and pytest (${PYTEST_WORKERS:-3} at a time), side by side"
-  cargo test -p hyperpatrol --locked --test integration daemon_sim:: >"$logs/daemon-sim.log" 2>&1 &
-  cargo_test=$!
+  step "pytest tests/python (${PYTEST_WORKERS:-3} at a time)"
   "${pytest[@]}" --durations=15 -n "${PYTEST_WORKERS:-3}" --dist worksteal -m "not solo" tests/python
   pytest_rc=$?
   [ "$pytest_rc" -eq 0 ] && pytest_rc=$solo_rc
 fi
 set -e
 
-step "cargo test daemon_sim:: (the daemon against the simulator)"
+# The daemon's fleet flights at 10x, alone: beside pytest's they lost PX4's offboard link
+# (a host stall of 100 ms is a simulated second) and fell behind the plan.
+step "cargo test daemon_sim:: (three-vehicle fleets against the simulator, one at a time)"
 cargo_rc=0
-wait "$cargo_test" || cargo_rc=$?
-cat "$logs/daemon-sim.log"
+cargo test -p hyperpatrol --locked --test integration daemon_sim:: || cargo_rc=$?
 
 step "clippy (all targets, warnings are errors)"
 wait "$background" || true
