@@ -25,8 +25,8 @@ pub use neighbours::{Known, Neighbours};
 pub use params::{Param, ParamError, Settings, YawMode};
 
 use crate::vehicle::{
-    CommandError, ComponentId, GuardCounts, MavMessage, Output, Severity, SharedTrajectory, State,
-    SystemId, TrackRow, VehicleCommand, VehicleEvent, VehicleMachine,
+    CommandError, ComponentId, MavMessage, Output, Severity, SharedTrajectory, State, SystemId,
+    TrackRow, VehicleCommand, VehicleEvent, VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use std::collections::{BTreeMap, BTreeSet};
@@ -192,15 +192,6 @@ impl Fleet {
         self.neighbours.know(id, known);
     }
 
-    /// The separation guard's work so far, summed over the vehicles.
-    pub fn guard_counts(&self) -> GuardCounts {
-        let mut sum = GuardCounts::default();
-        for v in self.vehicles.values() {
-            sum += v.guard_counts();
-        }
-        sum
-    }
-
     /// The neighbour tracks.
     pub fn neighbours(&self) -> &Neighbours {
         &self.neighbours
@@ -293,12 +284,8 @@ impl Fleet {
                 }
             }
         }
-        // Only a parameter write (HP_START_TOW) needs the vehicles' UTC; looking it up for
-        // every message visited every vehicle per message.
-        if matches!(inc.msg, MavMessage::PARAM_SET(_)) {
-            let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
-            self.component.set_utc_now(utc);
-        }
+        let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
+        self.component.set_utc_now(utc);
         let actions = self.component.handle((inc.sysid, inc.compid), &inc.msg);
         if actions.is_empty() {
             if own.is_some() {
@@ -640,8 +627,6 @@ pub struct RunSummary {
     /// Vehicle ticks those wake-ups made (vehicles served): with batching, several per
     /// wake-up.
     pub vehicle_ticks: u64,
-    /// The separation guard's work, summed over the vehicles.
-    pub guard: GuardCounts,
 }
 
 /// Resolves on SIGINT or SIGTERM.
@@ -755,14 +740,10 @@ where
         }
     };
     summary.vehicle_ticks = fleet.served;
-    summary.guard = fleet.guard_counts();
     tracing::debug!(
         wakeups = summary.wakeups,
         vehicle_ticks = summary.vehicle_ticks,
         received = summary.received,
-        guard_looks = summary.guard.looks,
-        guard_shown = summary.guard.shown,
-        guard_predicted = summary.guard.predicted,
         "fleet loop"
     );
     fleet.shutdown();

@@ -141,11 +141,7 @@ impl LocalLevelFrame {
 
     /// Horizontal (east, north) of a lat/lon taken at the origin's altitude.
     fn east_north(&self, lat_deg: f64, lon_deg: f64) -> (f64, f64) {
-        self.east_north_of(&GeoTrig::new(lat_deg, lon_deg))
-    }
-
-    fn east_north_of(&self, t: &GeoTrig) -> (f64, f64) {
-        let d = t.ecef_at(self.origin.alt_m) - self.origin_ecef;
+        let d = geodetic_to_ecef(lat_deg, lon_deg, self.origin.alt_m) - self.origin_ecef;
         let east = -self.sin_lon * d.x + self.cos_lon * d.y;
         let north = -self.sin_lat * self.cos_lon * d.x - self.sin_lat * self.sin_lon * d.y
             + self.cos_lat * d.z;
@@ -186,14 +182,6 @@ impl LocalLevelFrame {
         ned_to_enu(self.geodetic_to_ned(p))
     }
 
-    /// [`Self::geodetic_to_enu`] of a point whose trigonometry is already worked out (the
-    /// same result to the bit): a neighbour's report is placed by every vehicle of the
-    /// fleet, each in its own frame, and the sines and cosines were most of that cost.
-    pub fn placed_to_enu(&self, p: &PlacedPoint) -> Vector3<f64> {
-        let (east, north) = self.east_north_of(&p.trig);
-        ned_to_enu(Vector3::new(north, east, self.origin.alt_m - p.point.alt_m))
-    }
-
     /// Local ENU metres to a geodetic point.
     pub fn enu_to_geodetic(&self, enu: Vector3<f64>) -> GeoPoint {
         self.ned_to_geodetic(enu_to_ned(enu))
@@ -215,60 +203,14 @@ pub fn radii(lat_rad: f64) -> (f64, f64) {
 
 /// WGS-84 geodetic (degrees, metres) to Earth-centred Earth-fixed metres.
 pub fn geodetic_to_ecef(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Vector3<f64> {
-    GeoTrig::new(lat_deg, lon_deg).ecef_at(alt_m)
-}
-
-/// The trigonometry of one latitude/longitude: what [`geodetic_to_ecef`] needs at any
-/// altitude.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct GeoTrig {
-    sl: f64,
-    cl: f64,
-    so: f64,
-    co: f64,
-    /// Prime-vertical radius of curvature (m).
-    n: f64,
-}
-
-impl GeoTrig {
-    fn new(lat_deg: f64, lon_deg: f64) -> Self {
-        let (sl, cl) = lat_deg.to_radians().sin_cos();
-        let (so, co) = lon_deg.to_radians().sin_cos();
-        let n = WGS84_A / (1.0 - WGS84_E2 * sl * sl).sqrt();
-        Self { sl, cl, so, co, n }
-    }
-
-    fn ecef_at(&self, alt_m: f64) -> Vector3<f64> {
-        let Self { sl, cl, so, co, n } = *self;
-        Vector3::new(
-            (n + alt_m) * cl * co,
-            (n + alt_m) * cl * so,
-            (n * (1.0 - WGS84_E2) + alt_m) * sl,
-        )
-    }
-}
-
-/// A geodetic point ready to be placed in many local frames
-/// ([`LocalLevelFrame::placed_to_enu`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlacedPoint {
-    point: GeoPoint,
-    trig: GeoTrig,
-}
-
-impl PlacedPoint {
-    /// Works out the point's trigonometry.
-    pub fn new(point: GeoPoint) -> Self {
-        Self {
-            point,
-            trig: GeoTrig::new(point.lat_deg, point.lon_deg),
-        }
-    }
-
-    /// The point.
-    pub fn point(&self) -> GeoPoint {
-        self.point
-    }
+    let (sl, cl) = lat_deg.to_radians().sin_cos();
+    let (so, co) = lon_deg.to_radians().sin_cos();
+    let n = WGS84_A / (1.0 - WGS84_E2 * sl * sl).sqrt();
+    Vector3::new(
+        (n + alt_m) * cl * co,
+        (n + alt_m) * cl * so,
+        (n * (1.0 - WGS84_E2) + alt_m) * sl,
+    )
 }
 
 #[cfg(test)]
@@ -368,19 +310,6 @@ mod tests {
         assert!((ned.y - east).abs() < 0.01);
         assert!((ned.x - north).abs() < 0.01);
         assert!((ned.z - -30.0).abs() < 1e-9);
-    }
-
-    proptest! {
-        #[test]
-        fn a_placed_point_lands_where_the_geodetic_one_does(
-            olat in -80.0..80.0f64, olon in -179.0..179.0f64, oalt in -100.0..3000.0f64,
-            dlat in -0.05..0.05f64, dlon in -0.05..0.05f64, alt in -100.0..3000.0f64,
-        ) {
-            let frame = LocalLevelFrame::new(GeoPoint::new(olat, olon, oalt));
-            let p = GeoPoint::new(olat + dlat, olon + dlon, alt);
-            // To the bit: the guard must decide as it did when it placed the point itself.
-            prop_assert_eq!(frame.placed_to_enu(&PlacedPoint::new(p)), frame.geodetic_to_enu(p));
-        }
     }
 
     #[test]

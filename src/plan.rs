@@ -539,21 +539,6 @@ home = [0, -40, 0]
     }
 
     #[test]
-    fn station_at_is_the_sampled_station() {
-        let m = fleet(3, "", 200);
-        let stations = m.stations().expect("stations");
-        let plan = plan_vehicle(&PlanInputs::for_vehicle(&m, &stations, 1)).expect("plan");
-        let n = 5000;
-        let mut seen = std::collections::BTreeSet::new();
-        for i in -10..=n + 10 {
-            let t = plan.duration() * f64::from(i) / f64::from(n);
-            assert_eq!(plan.station_at(t), plan.sample(t).station, "t = {t}");
-            seen.insert(plan.station_at(t));
-        }
-        assert!(seen.len() > 5, "stations along the plan: {seen:?}");
-    }
-
-    #[test]
     fn waypoints_are_rebuilt_from_the_trajectory() {
         let m = fleet(3, "", 200);
         let stations = m.stations().expect("stations");

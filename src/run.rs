@@ -360,11 +360,6 @@ fn finish(
         sent = summary.sent,
         rows = summary.rows,
         tlog_frames,
-        wakeups = summary.wakeups,
-        vehicle_ticks = summary.vehicle_ticks,
-        guard_looks = summary.guard.looks,
-        guard_shown = summary.guard.shown,
-        guard_predicted = summary.guard.predicted,
         "daemon stopped"
     );
     Ok(RunOutcome {

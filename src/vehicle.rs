@@ -50,7 +50,7 @@ mod telemetry;
 pub mod traj;
 
 pub use clock::VehicleClock;
-pub use guard::{GuardConfig, GuardCounts, Neighbour, Placer};
+pub use guard::{GuardConfig, Neighbour};
 pub use machine::VehicleMachine;
 pub use modes::{Flavour, FlightMode, ModeTarget};
 pub use traj::{SharedTrajectory, TrajSample, Trajectory, Transit};

@@ -2,7 +2,6 @@
 """Prints the results of bench/stream/run.sh (one JSON object per line) as a Markdown table."""
 
 import json
-import re
 import sys
 
 COLUMNS = [
@@ -18,38 +17,7 @@ COLUMNS = [
     ("CPU per setpoint", lambda r: f'{r["cpu_us_per_setpoint"]:.1f} µs'),
     ("receiver CPU / drops", lambda r: f'{100 * r["receiver_cpu_share"]:.1f} % / {r["receiver_socket_drops"]}'),
     ("machine idle / load", lambda r: idle_load(r)),
-    ("guard pairs per vehicle tick: shown / predicted", lambda r: guard_pairs(r)),
 ]
-
-# The counts of the daemon's "daemon stopped" log line merged into its result.
-DAEMON_COUNTS = ["vehicle_ticks", "guard_looks", "guard_shown", "guard_predicted"]
-
-
-def guard_pairs(r):
-    d = r.get("daemon")
-    if not d or not d.get("vehicle_ticks"):
-        return "–"
-    ticks = d["vehicle_ticks"]
-    return f'{d["guard_shown"] / ticks:.2f} / {d["guard_predicted"] / ticks:.2f}'
-
-
-def merge_daemon(log_path):
-    """Adds the daemon's counts from its log to the JSON result on stdin (none: as is)."""
-    result = json.loads(sys.stdin.read())
-    counts = {}
-    try:
-        with open(log_path, errors="replace") as f:
-            for line in f:
-                if "daemon stopped" in line:
-                    for key in DAEMON_COUNTS:
-                        m = re.search(rf"\b{key}=(\d+)", line)
-                        if m:
-                            counts[key] = int(m.group(1))
-    except OSError:
-        pass
-    if counts:
-        result["daemon"] = counts
-    print(json.dumps(result))
 
 
 def idle_load(r):
@@ -60,11 +28,8 @@ def idle_load(r):
 
 
 def main():
-    if len(sys.argv) == 3 and sys.argv[1] == "--merge-daemon":
-        merge_daemon(sys.argv[2])
-        return
     if len(sys.argv) != 2:
-        sys.exit("usage: report.py RESULTS.jsonl | report.py --merge-daemon DAEMON_LOG < RESULT")
+        sys.exit("usage: report.py RESULTS.jsonl")
     rows = []
     with open(sys.argv[1]) as f:
         for line in f:

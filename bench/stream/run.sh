@@ -10,9 +10,7 @@
 # run the daemon with --log-dir (recording every setpoint row and the tlog), HYPERPATROL_BIN
 # (a prebuilt hyperpatrol to measure instead of building this checkout's), NICE (e.g. -10:
 # run the receiver and both senders at that nice level, to shield them from other load),
-# TASKSET (a CPU list, e.g. 1: pin the receiver and both senders to those cores), HOMES=0
-# (the fake vehicles all report one home, as before 2026-12-24: every neighbour then appears
-# on top of the observer and the daemon's guard predicts every pair every tick).
+# TASKSET (a CPU list, e.g. 1: pin the receiver and both senders to those cores).
 # Everything is on 127.0.0.1 with OS-chosen ports, and every wait is bounded.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -124,11 +122,8 @@ phase() {
     tail -n 5 "$dir/receiver.err" "$dir/sender.err" >&2 || true
     return 1
   fi
-  # The daemon's own counts (its "daemon stopped" line, over the whole run): the separation
-  # guard's pairs per vehicle tick, so a guard gone O(N²) per tick shows.
-  tail -n1 "$dir/receiver.out" | "$PY" bench/stream/report.py --merge-daemon "$dir/sender.err" \
-    >>"$RESULTS"
-  tail -n1 "$RESULTS" >&2
+  tail -n1 "$dir/receiver.out" >>"$RESULTS"
+  tail -n1 "$dir/receiver.out" >&2
 }
 
 for n in "${VEHICLES[@]}"; do
@@ -138,15 +133,12 @@ for n in "${VEHICLES[@]}"; do
   "$PY" bench/stream/gen_mission.py --hyperpatrol "$HP" --vehicles "$n" --rate "$RATE" \
     --out "$m" --homes-out "$homes"
 
-  # The fake vehicles report the mission's homes, so the guard sees the fleet where it flies.
-  rflags=""
-  if [ "${HOMES:-1}" = 1 ]; then rflags="--homes $homes"; fi
-  phase "daemon-$n" "$n" "$WARMUP" "$rflags" -- \
+  phase "daemon-$n" "$n" "$WARMUP" "" -- \
     "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --sysid "$SYSID"
 
   if [ "${LOG_DIR:-0}" = 1 ]; then
     rm -rf "$OUT/logs-$n"
-    phase "daemon-logdir-$n" "$n" "$WARMUP" "$rflags" -- \
+    phase "daemon-logdir-$n" "$n" "$WARMUP" "" -- \
       "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --sysid "$SYSID" \
       --log-dir "$OUT/logs-$n"
   fi

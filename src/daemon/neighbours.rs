@@ -7,21 +7,19 @@
 //! are geodetic; each observing vehicle places them in its own mission frame. They are never
 //! dropped: a stale one only grows more uncertain.
 
-use std::cmp::Ordering;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
 
-use crate::geo::PlacedPoint;
 use crate::vehicle::frames::{self, GeoPoint};
 use crate::vehicle::{Neighbour, SharedTrajectory, SystemId, VehicleMachine};
 
 /// One system's latest report.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Track {
-    at: PlacedPoint,
+    at: GeoPoint,
     vel_enu: Vector3<f64>,
     /// Acceleration from the velocities of its last two reports (zero when unknown).
     acc_enu: Vector3<f64>,
@@ -51,36 +49,7 @@ pub struct Known {
 /// plan `check` verified; the common start puts them within a few ms of each other.
 pub const SHARED_CLOCK_S: f64 = 0.25;
 
-/// A plan clock as an ordered key (plan clocks are finite).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Clock(f64);
-
-impl Eq for Clock {}
-
-impl PartialOrd for Clock {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl Ord for Clock {
-    fn cmp(&self, other: &Self) -> Ordering {
-        self.0.total_cmp(&other.0)
-    }
-}
-
-/// Clocks this much inside the [`SHARED_CLOCK_S`] window are shared whatever the rounding of
-/// the exact test (s): the window's inside is skipped without looking at it.
-const CLOCK_EPS_S: f64 = 1e-6;
-
 /// The tracks, and the mission's knowledge of each vehicle.
-///
-/// Which tracks a vehicle's guard looks at is the broad phase of the fleet's separation:
-/// every tracked system except the vehicles flown here on this vehicle's plan clock. Those
-/// are found without visiting the others: the own vehicles are kept ordered by plan clock,
-/// so a vehicle patrolling with the fleet visits only the few off its clock (a fleet on one
-/// clock: none), the companions' vehicles and the own vehicles not patrolling. Looking at
-/// every track on every tick made the guard O(N) per setpoint, O(N²) per period.
 #[derive(Debug, Default)]
 pub struct Neighbours {
     tracks: BTreeMap<SystemId, Track>,
@@ -88,13 +57,6 @@ pub struct Neighbours {
     /// The vehicles this daemon flies, with their plan clocks while they patrol (see
     /// [`Self::flown_here`]).
     own: BTreeMap<SystemId, Option<f64>>,
-    /// The own vehicles patrolling, by plan clock.
-    by_clock: BTreeSet<(Clock, SystemId)>,
-    /// The own vehicles not patrolling.
-    unclocked: BTreeSet<SystemId>,
-    /// The tracked systems not flown here.
-    foreign: BTreeSet<SystemId>,
-    scratch_ids: Vec<SystemId>,
     scratch: Vec<Neighbour>,
 }
 
@@ -107,34 +69,13 @@ impl Neighbours {
     /// patrolling) the pair is guarded as companions' pairs always are.
     pub fn flown_here(&mut self, ids: Vec<SystemId>) {
         self.own = ids.into_iter().map(|id| (id, None)).collect();
-        self.by_clock.clear();
-        self.unclocked = self.own.keys().copied().collect();
-        self.foreign = self
-            .tracks
-            .keys()
-            .filter(|id| !self.own.contains_key(id))
-            .copied()
-            .collect();
     }
 
     /// Notes an own vehicle's plan clock after its tick (`None`: not patrolling).
     pub fn note_clock(&mut self, id: SystemId, plan_t: Option<f64>) {
-        let Some(t) = self.own.get_mut(&id) else {
-            return;
-        };
-        // A clock that is not finite cannot be on anyone's (the exact test says so too).
-        let plan_t = plan_t.filter(|t| t.is_finite());
-        if *t == plan_t {
-            return;
+        if let Some(t) = self.own.get_mut(&id) {
+            *t = plan_t;
         }
-        match std::mem::replace(t, plan_t) {
-            Some(old) => self.by_clock.remove(&(Clock(old), id)),
-            None => self.unclocked.remove(&id),
-        };
-        match plan_t {
-            Some(new) => self.by_clock.insert((Clock(new), id)),
-            None => self.unclocked.insert(id),
-        };
     }
 
     /// Whether `other` is one of ours flying on the same plan clock as `me` at `my_t`.
@@ -160,7 +101,6 @@ impl Neighbours {
         if !(at.lat_deg.abs() <= 90.0 && at.lon_deg.abs() <= 180.0) || (g.lat, g.lon) == (0, 0) {
             return;
         }
-        let at = PlacedPoint::new(at);
         let ned = Vector3::new(f64::from(g.vx), f64::from(g.vy), f64::from(g.vz)) / 100.0;
         let vel_enu = frames::ned_to_enu(&ned);
         let acc_enu = match self.tracks.get(&id) {
@@ -177,9 +117,6 @@ impl Neighbours {
             }
             None => Vector3::zeros(),
         };
-        if !self.own.contains_key(&id) {
-            self.foreign.insert(id);
-        }
         self.tracks.insert(
             id,
             Track {
@@ -202,34 +139,8 @@ impl Neighbours {
         self.tracks.is_empty()
     }
 
-    /// The systems whose tracks vehicle `me`, at plan clock `my_t` (NaN: not patrolling),
-    /// guards against, in system id order: every tracked one but itself and the own vehicles
-    /// on its plan clock. The same as testing every track with [`Self::on_shared_clock`],
-    /// without visiting the own vehicles well inside the clock window.
-    fn guarded(&self, me: SystemId, my_t: f64, out: &mut Vec<SystemId>) {
-        out.clear();
-        if !my_t.is_finite() {
-            out.extend(self.tracks.keys().filter(|&&id| id != me));
-            return;
-        }
-        let tracked = |id: &&SystemId| **id != me && self.tracks.contains_key(id);
-        out.extend(self.foreign.iter().filter(tracked));
-        out.extend(self.unclocked.iter().filter(tracked));
-        let eps = CLOCK_EPS_S.max(my_t.abs() * 1e-12);
-        let inner = (
-            Clock(my_t - SHARED_CLOCK_S + eps),
-            Clock(my_t + SHARED_CLOCK_S - eps),
-        );
-        let off_clock = |&&(_, id): &&(Clock, SystemId)| !self.on_shared_clock(my_t, id);
-        let below = self.by_clock.range(..(inner.0, SystemId(0)));
-        let above = self.by_clock.range((inner.1, SystemId(u8::MAX))..);
-        let ids = below.chain(above).filter(off_clock).map(|&(_, id)| id);
-        out.extend(ids.filter(|id| id != &me && self.tracks.contains_key(id)));
-        out.sort_unstable();
-    }
-
-    /// Lets vehicle `v` look at the tracked systems it guards against (its guard acts while
-    /// it patrols or flies a transit).
+    /// Lets vehicle `v` look at every other tracked system (its guard acts while it
+    /// patrols or flies a transit).
     pub fn show(&mut self, wall: Duration, v: &mut VehicleMachine) {
         use crate::vehicle::State;
         if !matches!(v.state(), State::Patrol | State::Transit) {
@@ -244,15 +155,12 @@ impl Neighbours {
             f64::NAN
         };
         let rate = v.clock().rate().max(1e-3);
-        let mut ids = std::mem::take(&mut self.scratch_ids);
-        self.guarded(me, my_t, &mut ids);
         self.scratch.clear();
-        let placer = v.placer();
-        for id in &ids {
-            let (Some(t), Some(placer)) = (self.tracks.get(id), &placer) else {
+        for (id, t) in &self.tracks {
+            if *id == me || self.on_shared_clock(my_t, *id) {
                 continue;
-            };
-            let Some(pos) = placer.place(&t.at) else {
+            }
+            let Some(pos) = v.place(&t.at) else {
                 continue;
             };
             let known = self.known.get(id);
@@ -266,7 +174,6 @@ impl Neighbours {
                 plan: known.map(|k| k.plan.clone()),
             });
         }
-        self.scratch_ids = ids;
         v.observe_neighbours(&self.scratch);
     }
 }
@@ -274,7 +181,6 @@ impl Neighbours {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::*;
 
     #[test]
     fn own_vehicles_are_left_to_check_only_while_their_plan_clocks_agree() {
@@ -292,58 +198,6 @@ mod tests {
         // A companion's vehicle (not flown here) is always guarded.
         n.note_clock(SystemId(3), Some(30.0));
         assert!(!n.on_shared_clock(30.0, SystemId(3)));
-    }
-
-    proptest! {
-        /// The broad phase (own vehicles ordered by plan clock) finds exactly the tracks
-        /// that testing every one finds, on random fleets: own vehicles patrolling on, near
-        /// and off the observer's clock (right at the window's edges too) or not at all,
-        /// companions' vehicles, untracked vehicles.
-        #[test]
-        fn broad_phase_equals_brute_force(
-            own in proptest::collection::vec(
-                (proptest::option::of(0u8..5), -1.0..1.0f64, proptest::bool::ANY), 1..60),
-            foreign in proptest::collection::btree_set(100u8..=255, 0..20),
-            me in 0usize..60,
-            my_t in proptest::prop_oneof![
-                Just(f64::NAN),
-                0.0..3600.0f64,
-            ],
-        ) {
-            let mut n = Neighbours::default();
-            let ids: Vec<SystemId> = (1..=own.len() as u8).map(SystemId).collect();
-            n.flown_here(ids.clone());
-            let t0 = if my_t.is_finite() { my_t } else { 30.0 };
-            for (id, (kind, x, tracked)) in ids.iter().zip(&own) {
-                // Kinds: on the clock, at either edge of the window (either side of it by
-                // an ulp), off it, or not patrolling.
-                let t = kind.map(|k| match k {
-                    0 => t0 + x * 0.2,
-                    1 => t0 + SHARED_CLOCK_S,
-                    2 => t0 - SHARED_CLOCK_S,
-                    3 => f64::from_bits((t0 + SHARED_CLOCK_S).to_bits() + 1),
-                    _ => t0 + x * 10.0,
-                });
-                n.note_clock(*id, Some(t0 + 99.0));
-                n.note_clock(*id, t);
-                if *tracked {
-                    n.observe(Duration::ZERO, *id, &report(1000, 0));
-                }
-            }
-            for id in &foreign {
-                n.observe(Duration::ZERO, SystemId(*id), &report(1000, 0));
-            }
-            let me = ids.get(me).copied().unwrap_or(SystemId(255));
-            let brute: Vec<SystemId> = n
-                .tracks
-                .keys()
-                .filter(|&&id| id != me && !n.on_shared_clock(my_t, id))
-                .copied()
-                .collect();
-            let mut fast = Vec::new();
-            n.guarded(me, my_t, &mut fast);
-            prop_assert_eq!(fast, brute);
-        }
     }
 
     fn report(boot_ms: u32, vx_cm: i16) -> mav::MavMessage {

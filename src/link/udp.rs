@@ -74,38 +74,33 @@ pub(super) async fn run(
             f = out.recv() => {
                 let Some(raw) = f else { return };
                 let raw = ctx.outgoing(raw);
-                if let Some(a) = fixed {
-                    // udpout, every setpoint: one send, nothing allocated.
-                    send_one(&sock, &ctx, &mut tx_log, &raw, a).await;
-                    continue;
-                }
-                let timeout = ctx.udp_peer_timeout;
-                peers.retain(|_, seen| seen.elapsed() <= timeout);
-                ctx.stats.set_peers(peers.len());
-                if peers.is_empty() {
+                let targets: Vec<SocketAddr> = match fixed {
+                    Some(a) => vec![a],
+                    None => {
+                        let timeout = ctx.udp_peer_timeout;
+                        peers.retain(|_, seen| seen.elapsed() <= timeout);
+                        ctx.stats.set_peers(peers.len());
+                        peers.keys().copied().collect()
+                    }
+                };
+                if targets.is_empty() {
                     // udpin cannot talk before someone has talked to it.
                     ctx.stats.dropped();
                     continue;
                 }
-                let targets: Vec<SocketAddr> = peers.keys().copied().collect();
                 for t in targets {
-                    send_one(&sock, &ctx, &mut tx_log, &raw, t).await;
+                    match sock.send_to(&raw, t).await {
+                        Ok(n) => {
+                            tx_log.ok(&ctx.name, "sending");
+                            ctx.stats.sent(n);
+                        }
+                        Err(e) => {
+                            tx_log.err(&ctx.name, "send error", &e);
+                            ctx.stats.dropped();
+                        }
+                    }
                 }
             }
-        }
-    }
-}
-
-/// Sends one frame to one peer, counting it; an error is logged once per state change.
-async fn send_one(sock: &UdpSocket, ctx: &LinkCtx, log: &mut StateLog, raw: &[u8], to: SocketAddr) {
-    match sock.send_to(raw, to).await {
-        Ok(n) => {
-            log.ok(&ctx.name, "sending");
-            ctx.stats.sent(n);
-        }
-        Err(e) => {
-            log.err(&ctx.name, "send error", &e);
-            ctx.stats.dropped();
         }
     }
 }

@@ -211,32 +211,6 @@ impl Plan {
         let leg = &self.legs[self.leg_at(t)];
         let local = t - leg.t0;
         let k = leg.trajectory.sample(local);
-        let (seg, nearer) = self.segment_and_nearer(leg, local);
-        let yaw = self.yaw_at(leg, &k, nearer);
-        PlanSample {
-            t,
-            pos: k.pos,
-            vel: k.vel,
-            acc: k.acc,
-            yaw,
-            segment: leg.j0 + seg,
-            waypoint: nearer,
-            station: self.station_of(nearer),
-        }
-    }
-
-    /// The contour station at `t`: [`Self::sample`]`(t).station` without the kinematics and
-    /// the yaw (the status board asks for it with every setpoint row).
-    pub fn station_at(&self, t: f64) -> usize {
-        let t = self.clamp(t);
-        let leg = &self.legs[self.leg_at(t)];
-        let (_, nearer) = self.segment_and_nearer(leg, t - leg.t0);
-        self.station_of(nearer)
-    }
-
-    /// The segment of `leg` at its local time `local`, and the plan index of the nearer of
-    /// its two waypoints.
-    fn segment_and_nearer(&self, leg: &Leg, local: f64) -> (usize, usize) {
         let times = leg.trajectory.waypoint_times();
         let seg = leg
             .trajectory
@@ -252,7 +226,17 @@ impl Plan {
             seg + 1
         };
         let nearer = (leg.j0 + nearer).min(self.waypoint_count().saturating_sub(1));
-        (seg, nearer)
+        let yaw = self.yaw_at(leg, &k, nearer);
+        PlanSample {
+            t,
+            pos: k.pos,
+            vel: k.vel,
+            acc: k.acc,
+            yaw,
+            segment: leg.j0 + seg,
+            waypoint: nearer,
+            station: self.station_of(nearer),
+        }
     }
 
     /// Yaw at kinematics `k` of `leg`, `nearer` the plan index of the nearer waypoint.

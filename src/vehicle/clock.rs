@@ -33,10 +33,6 @@ const INTERLEAVE_RESETS: usize = 3;
 pub struct VehicleClock {
     samples: VecDeque<(f64, f64)>,
     rate: f64,
-    /// The delivery-delay envelope of the recent stamps projected to the newest one (see
-    /// [`Self::predict`]): it changes only with a stamp, and the clock is read several times
-    /// per setpoint and per message, so it is worked out once per stamp.
-    at_newest: f64,
     last_out: Option<f64>,
     resets: u32,
     /// Wall times (s) of the recent resets.
@@ -102,27 +98,6 @@ impl VehicleClock {
                 self.rate = ((b1 - b0) / span).clamp(0.01, 1000.0);
             }
         }
-        self.at_newest = self.envelope();
-    }
-
-    /// The upper envelope of the stamps since the last gap, projected to the newest one with
-    /// the measured rate (NaN before the first stamp).
-    fn envelope(&self) -> f64 {
-        let Some(&(w1, b1)) = self.samples.back() else {
-            return f64::NAN;
-        };
-        let max_gap = MAX_AHEAD_S / self.rate;
-        let mut newer = w1;
-        self.samples
-            .iter()
-            .rev()
-            .take_while(|&&(w, _)| {
-                let unbroken = w1 - w <= ENVELOPE_S && newer - w <= max_gap;
-                newer = w;
-                unbroken
-            })
-            .map(|&(w, b)| b + self.rate * (w1 - w))
-            .fold(b1, f64::max)
     }
 
     fn predict(&self, wall: Duration) -> Option<f64> {
@@ -133,7 +108,19 @@ impl VehicleClock {
         // stamps, projected to the newest one with the measured rate. Only the stamps since the
         // last gap in the stream count: across a stall (a simulator on a busy host running late)
         // the rate says nothing about how far the vehicle got.
-        let at_w1 = self.at_newest;
+        let max_gap = MAX_AHEAD_S / self.rate;
+        let mut newer = w1;
+        let at_w1 = self
+            .samples
+            .iter()
+            .rev()
+            .take_while(|&&(w, _)| {
+                let unbroken = w1 - w <= ENVELOPE_S && newer - w <= max_gap;
+                newer = w;
+                unbroken
+            })
+            .map(|&(w, b)| b + self.rate * (w1 - w))
+            .fold(b1, f64::max);
         let ahead = self.rate * (wall.as_secs_f64() - w1).max(0.0);
         Some((at_w1 + ahead).min(b1 + MAX_AHEAD_S))
     }

@@ -234,9 +234,7 @@ impl VehicleMachine {
 
     /// The autopilot's UTC (Unix s) at wall time `wall`, once it has told its GPS time.
     pub fn utc_at(&self, wall: Duration) -> Option<f64> {
-        // The offset first: it is a field, the clock a prediction.
-        let offset = self.ap.utc_offset?;
-        Some(self.clock.peek(wall)? + offset)
+        Some(self.clock.peek(wall)? + self.ap.utc_offset?)
     }
 
     /// The common start the vehicle is heading for, in the autopilot's UTC (Unix s).

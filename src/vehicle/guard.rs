@@ -30,7 +30,6 @@ use super::frames::{self, GeoPoint};
 use super::setpoint::Blend;
 use super::traj::{self, SharedTrajectory};
 use super::{Origin, Severity, SystemId, VehicleMachine};
-use crate::geo::{LocalLevelFrame, PlacedPoint};
 use nalgebra::Vector3;
 use std::cmp::Reverse;
 
@@ -119,28 +118,6 @@ pub struct Neighbour {
     pub plan: Option<SharedTrajectory>,
 }
 
-/// One vehicle's mission frame, for placing the fleet's position reports in it
-/// ([`VehicleMachine::placer`]): the same positions as [`VehicleMachine::place`], without
-/// building the frame and the report's trigonometry again for every neighbour and tick.
-#[derive(Debug, Clone, Copy)]
-pub struct Placer {
-    frame: LocalLevelFrame,
-    /// The frame origin's place in the mission (a local mission's home).
-    offset: Option<Vector3<f64>>,
-}
-
-impl Placer {
-    /// A report's position in the vehicle's mission ENU (`None` if not finite).
-    pub fn place(&self, p: &PlacedPoint) -> Option<Vector3<f64>> {
-        let enu = self.frame.placed_to_enu(p);
-        let enu = match self.offset {
-            Some(o) => o + enu,
-            None => enu,
-        };
-        enu.iter().all(|c| c.is_finite()).then_some(enu)
-    }
-}
-
 /// The guard's state inside one machine.
 #[derive(Debug, Clone)]
 pub(super) struct Guard {
@@ -157,28 +134,6 @@ pub(super) struct Guard {
     /// Neighbours announced as coming close (the side that does not give way), with when
     /// they last were.
     pub warned: Vec<(SystemId, f64)>,
-    /// Pairs the guard was shown (what the fleet's broad phase let through) and pairs it
-    /// predicted (within reach): the bench's proof that the guard is not O(N²) per tick.
-    pub counts: GuardCounts,
-}
-
-/// How much work the guard did (see [`Guard::counts`]).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct GuardCounts {
-    /// Times the guard looked (ticks while patrolling or in transit).
-    pub looks: u64,
-    /// Neighbours shown to it.
-    pub shown: u64,
-    /// Neighbours within reach of the horizon, whose approach it predicted.
-    pub predicted: u64,
-}
-
-impl std::ops::AddAssign for GuardCounts {
-    fn add_assign(&mut self, o: Self) {
-        self.looks += o.looks;
-        self.shown += o.shown;
-        self.predicted += o.predicted;
-    }
 }
 
 impl Default for Guard {
@@ -190,7 +145,6 @@ impl Default for Guard {
             yielding_to: None,
             clear_since: None,
             warned: Vec::new(),
-            counts: GuardCounts::default(),
         }
     }
 }
@@ -290,33 +244,12 @@ impl OwnPath {
         }
     }
 
-    /// Where it is sent now (as `sample(1.0, 0.0)`) and its velocity now at full pace: the
-    /// plan's, also in a blend (a blend from rest has none yet, but that is the way it is
-    /// about to go). One sample of the plan for both: the guard asks on every tick.
-    fn now(&self) -> (Vector3<f64>, Vector3<f64>) {
+    /// Its velocity now at full pace: the plan's, also in a blend (a blend from rest has none
+    /// yet, but that is the way it is about to go).
+    fn velocity(&self) -> Vector3<f64> {
         match self {
-            Self::Plan {
-                plan,
-                t0,
-                pace,
-                blend,
-            } => {
-                let scale = |mut x: traj::TrajSample| {
-                    x.vel *= *pace;
-                    x
-                };
-                let target = scale(plan.sample(*t0));
-                let vel = target.vel;
-                let pos = match blend {
-                    Some((b, elapsed)) => b.sample(&target, *elapsed, 0.0, scale, b.dur).pos,
-                    None => target.pos,
-                };
-                (pos, vel)
-            }
-            Self::Transit { tr, elapsed } => {
-                let x = tr.sample(*elapsed);
-                (x.pos, x.vel)
-            }
+            Self::Plan { plan, t0, pace, .. } => plan.sample(*t0).vel * *pace,
+            Self::Transit { tr, elapsed } => tr.sample(*elapsed).vel,
         }
     }
 }
@@ -334,29 +267,6 @@ impl VehicleMachine {
             }
         };
         enu.iter().all(|c| c.is_finite()).then_some(enu)
-    }
-
-    /// What [`Self::place`] needs, worked out once for placing many neighbours (`None` as
-    /// for `place`: a local mission before HOME_POSITION).
-    pub fn placer(&self) -> Option<Placer> {
-        Some(match self.cfg.origin {
-            Origin::Global(o) => Placer {
-                frame: LocalLevelFrame::new(o),
-                offset: None,
-            },
-            Origin::Local => {
-                let (home, home_enu) = self.home()?;
-                Placer {
-                    frame: LocalLevelFrame::new(home),
-                    offset: Some(home_enu),
-                }
-            }
-        })
-    }
-
-    /// The guard's work so far.
-    pub fn guard_counts(&self) -> GuardCounts {
-        self.guard.counts
     }
 
     /// This vehicle's guard priority (see [`GuardConfig::priority`]).
@@ -412,26 +322,16 @@ impl VehicleMachine {
         };
         let g = self.cfg.guard;
         let me = self.cfg.sysid;
-        self.guard.counts.looks += 1;
-        self.guard.counts.shown += neighbours.len() as u64;
-        if neighbours.iter().all(|n| n.sysid == me) {
-            // Nobody to look at: what the loop below concludes then, without sampling the
-            // path (the tick of a vehicle alone or on the fleet's clock).
-            self.guard
-                .warned
-                .retain(|(_, last)| now - *last < ANNOUNCE_CLEAR_S);
-            self.apply_guard(now, 1.0, None, g.enabled);
-            return;
-        }
         // Where the vehicle is, not where it is sent: the tracking lag (tenths of a metre)
         // is of the size of the margin. Its future is its path's motion from there. "Its
         // path" is the blend while one runs: a blend starts from the vehicle at rest while
         // its plan point runs on, metres ahead, and the plan shifted by that lag is not where
         // it goes (on the tower at 50 % loss the prediction missed a held neighbour by 2.5 m
         // that the blend then flew into at 4 m/s, 0.97 m).
-        let (planned, plan_vel) = own.now();
+        let planned = own.sample(1.0, 0.0).pos;
         let here = self.ap.fresh_fix(now).map_or(planned, |f| f.enu);
         let lag = here - planned;
+        let plan_vel = own.velocity();
         let own_vel = plan_vel * self.guard.scale;
         let own_speed = plan_vel.norm();
         let mut worst: Option<(SystemId, f64, f64, f64)> = None; // (who, dist, tau, scale)
@@ -449,7 +349,6 @@ impl VehicleMachine {
             if (n.pos - here).norm() > reach + clearance + RESUME_HYSTERESIS_M {
                 continue;
             }
-            self.guard.counts.predicted += 1;
             let moving = n.vel.norm() >= STILL_MPS;
             let plan_t = n.plan.as_ref().filter(|_| moving).and_then(|p| {
                 // Its clock is unknown (own plan time is a guess): distance alone.

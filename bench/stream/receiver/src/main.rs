@@ -29,10 +29,7 @@ use clap::Parser;
 use mavlink::dialects::common::{self as mav, MavMessage};
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkReader};
 
-mod homes;
 mod kstamp;
-
-use homes::{read_homes, HOME_ALT_MM, HOME_LAT_E7, HOME_LON_E7, M_PER_E7_LAT, M_PER_E7_LON};
 use serde::Serialize;
 
 /// ArduCopter's GUIDED mode number.
@@ -84,13 +81,6 @@ struct Args {
     /// Label copied into the JSON result.
     #[arg(long, default_value = "")]
     label: String,
-    /// The vehicles' homes (JSON `{sysid: [east, north, up]}`, mission metres, as
-    /// gen_mission.py writes them): each vehicle's HOME_POSITION and GLOBAL_POSITION_INT are
-    /// then placed there, so the daemon's separation guard sees the fleet where it flies.
-    /// Without it every vehicle reports one common home while the mission puts each home
-    /// under its own first setpoint, and every neighbour appears on top of the observer.
-    #[arg(long)]
-    homes: Option<PathBuf>,
 }
 
 /// What the receive thread tells the telemetry thread.
@@ -108,8 +98,6 @@ enum Event {
 
 #[derive(Debug, Clone, Copy)]
 struct Vehicle {
-    /// Home (lat, lon in degE7).
-    home: (i32, i32),
     sysid: u8,
     mode: u32,
     armed: bool,
@@ -158,12 +146,7 @@ fn run() -> Result<i32> {
         None
     } else {
         let sock = sock.try_clone()?;
-        let homes = match &args.homes {
-            Some(p) => read_homes(p, args.vehicles)?,
-            None => vec![(HOME_LAT_E7, HOME_LON_E7); usize::from(args.vehicles)],
-        };
         let cfg = TelemetryCfg {
-            homes,
             vehicles: args.vehicles,
             position_hz: args.position_hz,
             start_alt: args.start_alt as f32,
@@ -581,14 +564,17 @@ fn socket_drops_in(path: &Path, port: u16) -> Option<u64> {
 // ----------------------------------------------------------------------------------------------
 
 struct TelemetryCfg {
-    /// Each vehicle's home (lat, lon in degE7), by sysid − 1.
-    homes: Vec<(i32, i32)>,
     vehicles: u8,
     position_hz: f64,
     start_alt: f32,
     initial_mode: u32,
     timeout: Duration,
 }
+
+/// Home of every fake vehicle (they only differ in the local frame, which is per vehicle).
+const HOME_LAT_E7: i32 = -353_632_610;
+const HOME_LON_E7: i32 = 1_491_652_300;
+const HOME_ALT_MM: i32 = 584_000;
 
 fn telemetry_loop(
     sock: &UdpSocket,
@@ -603,7 +589,6 @@ fn telemetry_loop(
         .map(|sysid| {
             let k = u32::from(sysid - 1);
             Vehicle {
-                home: cfg.homes[usize::from(sysid - 1)],
                 sysid,
                 mode: cfg.initial_mode,
                 armed: true,
@@ -644,7 +629,7 @@ fn telemetry_loop(
                 v.next_hb += Duration::from_secs(1);
                 send(sock, to, v, &heartbeat(v));
                 send(sock, to, v, &global_position(v, now));
-                send(sock, to, v, &home_position(v));
+                send(sock, to, v, &home_position());
             }
             if now >= v.next_pos {
                 v.next_pos += pos_period;
@@ -684,7 +669,7 @@ fn handle_event(sock: &UdpSocket, fleet: &mut [Vehicle], peer: &mut Option<Socke
                     send(sock, to, v, &heartbeat(v));
                 }
                 mav::MavCmd::MAV_CMD_REQUEST_MESSAGE if cmd.param1 == 242.0 => {
-                    send(sock, to, v, &home_position(v));
+                    send(sock, to, v, &home_position());
                 }
                 _ => {}
             }
@@ -745,8 +730,8 @@ fn local_position(v: &Vehicle, now: Duration) -> MavMessage {
 
 fn global_position(v: &Vehicle, now: Duration) -> MavMessage {
     // 1e-7 degrees of latitude are about 1.1 cm: good enough for a fake.
-    let lat = v.home.0 + (f64::from(v.ned[0]) / M_PER_E7_LAT) as i32;
-    let lon = v.home.1 + (f64::from(v.ned[1]) / M_PER_E7_LON) as i32;
+    let lat = HOME_LAT_E7 + (f64::from(v.ned[0]) / 0.011_132) as i32;
+    let lon = HOME_LON_E7 + (f64::from(v.ned[1]) / (0.011_132 * 0.8)) as i32;
     MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
         time_boot_ms: boot_ms(now),
         lat,
@@ -760,10 +745,10 @@ fn global_position(v: &Vehicle, now: Duration) -> MavMessage {
     })
 }
 
-fn home_position(v: &Vehicle) -> MavMessage {
+fn home_position() -> MavMessage {
     MavMessage::HOME_POSITION(mav::HOME_POSITION_DATA {
-        latitude: v.home.0,
-        longitude: v.home.1,
+        latitude: HOME_LAT_E7,
+        longitude: HOME_LON_E7,
         altitude: HOME_ALT_MM,
         q: [1.0, 0.0, 0.0, 0.0],
         ..mav::HOME_POSITION_DATA::DEFAULT
