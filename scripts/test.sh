@@ -6,9 +6,9 @@
 # The order is chosen for the 2-core machine CI runs on. Compiling is CPU-bound; the flights
 # of the integration tests and of pytest are paced by the wall clock and leave most of the CPU
 # idle (pytest alone, one test at a time: 16 % of one core). So, after the one compile the
-# tests need: the Rust tests but the flights, then pytest's flights (several at a time), then
-# the daemon's fleet flights, while the lints and the fuzz targets compile at idle priority,
-# which yields the CPU to every flight. Their output is printed after the flights.
+# tests need: the Rust tests, the daemon's fleet flights alone, then pytest's flights (several
+# at a time) while the lints and the fuzz targets compile at idle priority, which yields the
+# CPU to every flight. Their output is printed after the flights.
 #
 #   PYTEST_WORKERS (default 3): tests pytest runs at a time; 0 = one at a time.
 set -euo pipefail
@@ -28,6 +28,19 @@ cargo fmt --all -- --check
 
 step "build: binaries and tests"
 cargo test --workspace --locked --no-run
+
+# The Rust tests first, but for the daemon's flights against the simulator (daemon_sim::):
+# their unit and property tests are CPU-bound, and beside the flights they would stall them.
+step "cargo test (unit, property, integration; the flights of daemon_sim:: follow)"
+cargo test --workspace --locked -- --skip daemon_sim::
+
+# The daemon's fleet flights at 10x, alone and before anything compiles in the background:
+# beside pytest's flights PX4 lost its offboard link (a host stall of 100 ms is a simulated
+# second), and beside the idle-priority fuzz build too the ArduPilot fleet's plan clocks drifted
+# apart until its vehicles held each other (each of the 3 runs tried); alone they pass.
+step "cargo test daemon_sim:: (three-vehicle fleets against the simulator, one at a time)"
+cargo_rc=0
+cargo test -p hyperpatrol --locked --test integration daemon_sim:: || cargo_rc=$?
 
 # Clippy checks into its own target directory: a check build shares no compiled crate with
 # the test build except proc-macros and build scripts, and a second directory keeps cargo's
@@ -54,11 +67,6 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 
-# The Rust tests first, but for the daemon's flights against the simulator (daemon_sim::):
-# their unit and property tests are CPU-bound, and beside the flights they would stall them.
-step "cargo test (unit, property, integration; the flights of daemon_sim:: follow)"
-cargo test --workspace --locked -- --skip daemon_sim::
-
 export HYPERPATROL_BIN_DIR="$PWD/target/debug"
 pytest=(.venv/bin/python -m pytest -q)
 set +e
@@ -76,12 +84,6 @@ else
   [ "$pytest_rc" -eq 0 ] && pytest_rc=$solo_rc
 fi
 set -e
-
-# The daemon's fleet flights at 10x, alone: beside pytest's they lost PX4's offboard link
-# (a host stall of 100 ms is a simulated second) and fell behind the plan.
-step "cargo test daemon_sim:: (three-vehicle fleets against the simulator, one at a time)"
-cargo_rc=0
-cargo test -p hyperpatrol --locked --test integration daemon_sim:: || cargo_rc=$?
 
 step "clippy (all targets, warnings are errors)"
 wait "$background" || true
