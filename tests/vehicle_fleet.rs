@@ -175,7 +175,8 @@ fn the_guard_holds_short_of_a_neighbour_in_the_way_and_resumes_without_a_jump() 
     // The neighbour moves off: the vehicle speeds up again, along its own plan.
     let mark = f.sent.len();
     fly_near(&mut f, &mut m, &[], 8.0);
-    assert!((m.guard_pace() - 1.0).abs() < 1e-9);
+    // At its plan's pace, or faster while it makes up the time lost (below).
+    assert!(m.guard_pace() >= 1.0, "pace {}", m.guard_pace());
     assert!(notices(&f).iter().any(|t| t == "V3 clear of V1: resuming"));
     let sps: Vec<Vector3<f64>> = f.sent[mark..]
         .iter()
@@ -562,4 +563,111 @@ fn a_neighbour_of_higher_rank_speeding_up_towards_the_path_is_given_way_to() {
     // Of lower rank (system 5 against this vehicle's 3), it gives way itself.
     let pace = look(5, 2.0);
     assert!((pace - 1.0).abs() < 1e-9, "pace {pace}");
+}
+
+/// Plan seconds the vehicle is behind the clock it started with (vehicle seconds since).
+fn behind(f: &Fake, m: &VehicleMachine, (v0, t0): (f64, f64)) -> f64 {
+    (f.boot - v0) - (m.plan_time() - t0)
+}
+
+/// Flies `secs` clear of everything; the fastest its plan clock ran over any second of it
+/// (plan s per vehicle s).
+fn fastest_plan_clock(f: &mut Fake, m: &mut VehicleMachine, secs: f64) -> f64 {
+    let mut top = 0.0_f64;
+    for _ in 0..secs.round() as usize {
+        let (v0, t0) = (f.boot, m.plan_time());
+        fly_near(f, m, &[], 1.0);
+        top = top.max((m.plan_time() - t0) / (f.boot - v0));
+    }
+    top
+}
+
+/// Held for a neighbour, a vehicle falls behind the fleet's common plan clock; once clear it
+/// makes the time up, a little faster than its plan, and then runs at the plan's pace again.
+/// Without it a long patrol's give-ways add up: on the tower, under load, the three plan
+/// clocks drifted 5 s apart in 690 s and the vehicles then gave way to each other for good.
+#[test]
+fn a_vehicle_the_guard_held_makes_up_the_lost_time_once_clear() {
+    let (mut f, mut m) = guarded(true);
+    let start = (f.boot, m.plan_time());
+    let n = [still_neighbour(&m, 0.4, Some(0))];
+    fly_near(&mut f, &mut m, &n, 10.0);
+    let lost = behind(&f, &m, start);
+    assert!(lost > 5.0, "held only {lost:.1} s");
+    let top = fastest_plan_clock(&mut f, &mut m, (lost / 0.1 + 40.0).ceil());
+    let left = behind(&f, &m, start);
+    assert!(
+        left.abs() < 0.1,
+        "{left:.2} s behind, {lost:.2} s after the hold"
+    );
+    assert!(
+        (m.guard_pace() - 1.0).abs() < 1e-9,
+        "pace {}",
+        m.guard_pace()
+    );
+    // The circle's 2 m/s is far below max_speed: at most 10 % faster than the plan.
+    assert!(
+        top > 1.09 && top < 1.1 + 1e-3,
+        "plan clock at up to {top:.3}x"
+    );
+    let texts = notices(&f);
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.starts_with("V3 ") && t.ends_with("s behind plan: catching up")),
+        "{texts:?}"
+    );
+    assert!(
+        texts.iter().any(|t| t == "V3 on plan time again"),
+        "{texts:?}"
+    );
+}
+
+/// A plan near the mission's max_speed leaves little to catch up with: never faster than
+/// max_speed allows (the circle's 2 m/s against 2.05 m/s: 2.5 %).
+#[test]
+fn catching_up_never_exceeds_max_speed() {
+    let mut cfg = guard_config();
+    cfg.max_speed = 2.05;
+    let (mut f, mut m) = patrolling_with(cfg, shared(circle(20.0)));
+    let start = (f.boot, m.plan_time());
+    let n = [still_neighbour(&m, 0.4, Some(0))];
+    fly_near(&mut f, &mut m, &n, 10.0);
+    let lost = behind(&f, &m, start);
+    let top = fastest_plan_clock(&mut f, &mut m, 60.0);
+    assert!(
+        top > 1.02 && top <= 1.025 + 1e-3,
+        "plan clock at up to {top:.4}x"
+    );
+    let left = behind(&f, &m, start);
+    assert!(left > lost - 2.0, "{lost:.2} s lost, {left:.2} s left");
+}
+
+/// After a lost link the vehicle rejoins where it is, behind the fleet's plans, which ran on
+/// over the outage: it makes that time up too, and ends on the clock it started with.
+#[test]
+fn a_rejoin_after_a_lost_link_makes_up_the_outage() {
+    let (mut f, mut m) = guarded(true);
+    let start = (f.boot, m.plan_time());
+    f.link_up = false;
+    fly_near(&mut f, &mut m, &[], 8.0);
+    assert_eq!(m.state(), State::LinkLost);
+    f.link_up = true;
+    f.next_hb = f.boot;
+    f.next_pos = f.boot + 0.02;
+    fly_near(&mut f, &mut m, &[], 1.0);
+    assert_eq!(m.state(), State::Patrol);
+    let owed = m.behind_plan();
+    let lost = behind(&f, &m, start);
+    assert!(
+        owed > 7.0 && (owed - lost).abs() < 0.5,
+        "owes {owed:.2} s, {lost:.2} s behind"
+    );
+    fly_near(&mut f, &mut m, &[], lost / 0.1 + 40.0);
+    let left = behind(&f, &m, start);
+    assert!(
+        left.abs() < 0.1,
+        "{left:.2} s behind, {lost:.2} s after the rejoin"
+    );
+    assert!(m.behind_plan() < 0.05);
 }

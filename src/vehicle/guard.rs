@@ -8,8 +8,15 @@
 //! velocity) and, where the neighbour's position matches a point of its plan, along that plan;
 //! the closer of the two counts. If it falls below `min_separation` plus a margin for the
 //! reported positions' error (larger for a stale track), the vehicle that gives way slows
-//! along its own trajectory, down to a hold on it, and speeds up again once clear: the plan
-//! clock only ever runs slower, so nothing jumps.
+//! along its own trajectory, down to a hold on it, and speeds up again once clear: the pace
+//! changes, the path never, so nothing jumps.
+//!
+//! Time lost that way is made up: the plans were checked for separation on one clock, and
+//! give-ways that only ever slow a vehicle add up over a long patrol (on the tower, under
+//! load, three plan clocks drifted 5 s apart in 690 s and the vehicles then gave way to each
+//! other for good). Once clear, a vehicle behind runs its plan clock up to [`CATCH_UP`]
+//! faster, within the mission's max_speed and max_accel, until it is back on time; the
+//! faster pace is a candidate the guard checks like any other.
 //!
 //! Who gives way: the vehicle of lower priority (the mission's `priority`, then the higher
 //! system id), always — a fixed rule both sides agree on without talking, whatever they
@@ -55,6 +62,15 @@ const RESUME_HYSTERESIS_M: f64 = 0.5;
 /// 0.5/s stops a vehicle from full pace in 2 s; the added deceleration is 0.5 × speed.
 const SLOW_SLEW: f64 = 0.5;
 const RESUME_SLEW: f64 = 0.25;
+/// How much faster than its plan a vehicle behind it may run to make the time up.
+pub(super) const CATCH_UP: f64 = 0.1;
+/// Behind by less than this (plan s) is on time.
+const ON_TIME_S: f64 = 0.05;
+/// Behind by more than this (plan s) is announced when the catching up begins.
+const ANNOUNCE_BEHIND_S: f64 = 1.0;
+/// How far ahead along the plan the catch-up pace is checked against the limits (s).
+const CATCH_UP_LOOKAHEAD_S: f64 = 3.0;
+
 /// Assumed worst speed of a neighbour whose track has gone stale (m/s): its uncertainty
 /// grows with this times the extra age.
 const STALE_SPEED_MPS: f64 = 5.0;
@@ -134,6 +150,10 @@ pub(super) struct Guard {
     /// Neighbours announced as coming close (the side that does not give way), with when
     /// they last were.
     pub warned: Vec<(SystemId, f64)>,
+    /// Plan seconds lost to giving way (and to link outages) and not yet made up.
+    pub behind: f64,
+    /// Whether the catching up has been announced (until back on time).
+    pub catching_up: bool,
 }
 
 impl Default for Guard {
@@ -145,6 +165,8 @@ impl Default for Guard {
             yielding_to: None,
             clear_since: None,
             warned: Vec::new(),
+            behind: 0.0,
+            catching_up: false,
         }
     }
 }
@@ -159,7 +181,7 @@ impl Guard {
         let before = self.scale;
         let d = self.target - self.scale;
         let lim = if d < 0.0 { SLOW_SLEW } else { RESUME_SLEW } * dv;
-        self.scale = (self.scale + d.clamp(-lim, lim)).clamp(0.0, 1.0);
+        self.scale = (self.scale + d.clamp(-lim, lim)).clamp(0.0, 1.0 + CATCH_UP);
         self.rate = (self.scale - before) / dv;
     }
 }
@@ -335,7 +357,8 @@ impl VehicleMachine {
         let own_vel = plan_vel * self.guard.scale;
         let own_speed = plan_vel.norm();
         let mut worst: Option<(SystemId, f64, f64, f64)> = None; // (who, dist, tau, scale)
-        let mut allowed = 1.0_f64;
+        let catch_up = self.catch_up_pace();
+        let mut allowed = catch_up;
         let (t0, cur_target) = (self.plan_t, self.guard.target);
         let at = |s: f64| {
             let own = &own;
@@ -452,7 +475,7 @@ impl VehicleMachine {
             // most (a hold for a vehicle in the way, full pace for one coming from behind).
             let mut chosen = None;
             let mut best = (f64::NEG_INFINITY, 0.0);
-            for s in SCALES {
+            for s in std::iter::once(catch_up).filter(|&s| s > 1.0).chain(SCALES) {
                 let (d, _) = pred.min_distance_to(at(s), g.horizon_s);
                 if d >= need(s) || d >= d_now - NOT_CLOSER_M {
                     chosen = Some(s);
@@ -463,10 +486,10 @@ impl VehicleMachine {
                 }
             }
             let chosen = chosen.unwrap_or(best.1);
-            let seen = (d1, tau1);
-            if chosen < allowed {
-                allowed = chosen;
-                worst = Some((n.sysid, seen.0, seen.1, chosen));
+            allowed = allowed.min(chosen);
+            // Not catching up is no giving way.
+            if chosen < 1.0 && worst.is_none_or(|w| chosen < w.3) {
+                worst = Some((n.sysid, d1, tau1, chosen));
             }
         }
         self.guard
@@ -517,6 +540,45 @@ impl VehicleMachine {
             _ => {}
         }
         self.guard.target = if enabled { allowed } else { 1.0 };
+        self.announce_catch_up();
+    }
+
+    /// The pace that makes up lost plan time: up to [`CATCH_UP`] faster than the plan while
+    /// following it unblended, as far as max_speed and max_accel allow over the next
+    /// seconds of it; the plan's own pace when on time.
+    fn catch_up_pace(&self) -> f64 {
+        use super::machine::Phase;
+        use super::setpoint::Motion;
+        let following =
+            self.phase == Phase::Patrol && matches!(self.motion, Motion::Follow { blend: None });
+        if !following || self.guard.behind < ON_TIME_S {
+            return 1.0;
+        }
+        let k = self.time_scale.max(1e-3);
+        let steps = (CATCH_UP_LOOKAHEAD_S / 0.25) as usize;
+        let (mut vel, mut acc) = (0.0_f64, 0.0_f64);
+        for i in 0..=steps {
+            let s = self.plan.sample(self.plan_t + i as f64 * 0.25 * k);
+            vel = vel.max(s.vel.norm() * k);
+            acc = acc.max(s.acc.norm() * k * k);
+        }
+        let by_speed = self.cfg.max_speed / vel.max(1e-6);
+        let by_acc = (self.cfg.max_acc / acc.max(1e-6)).sqrt();
+        (1.0 + CATCH_UP).min(by_speed).min(by_acc).max(1.0)
+    }
+
+    /// One notice when a vehicle starts making up lost time, one when it is on time again.
+    fn announce_catch_up(&mut self) {
+        let me = self.cfg.sysid.0;
+        let behind = self.guard.behind;
+        if !self.guard.catching_up && behind > ANNOUNCE_BEHIND_S && self.guard.target > 1.0 {
+            self.guard.catching_up = true;
+            let text = format!("V{me} {behind:.1} s behind plan: catching up");
+            self.notice(Severity::Info, text);
+        } else if self.guard.catching_up && behind < ON_TIME_S {
+            self.guard.catching_up = false;
+            self.notice(Severity::Info, format!("V{me} on plan time again"));
+        }
     }
 }
 

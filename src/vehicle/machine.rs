@@ -246,9 +246,15 @@ impl VehicleMachine {
         self.ap.home.map(|g| (g, self.cfg.home_enu))
     }
 
-    /// The pace the separation guard allows the plan clock (1 = the plan's own).
+    /// The pace the separation guard allows the plan clock (1 = the plan's own; above 1
+    /// while making up lost time).
     pub fn guard_pace(&self) -> f64 {
         self.guard.scale
+    }
+
+    /// Plan seconds lost to giving way and to link outages, not yet made up.
+    pub fn behind_plan(&self) -> f64 {
+        self.guard.behind
     }
 
     /// The vehicle clock (for diagnostics and pacing).
@@ -427,6 +433,9 @@ impl VehicleMachine {
                 self.guard.step(dv);
                 let adv = dv * self.time_scale * self.guard.scale;
                 self.plan_t += adv;
+                // What the guard's pace lost against the plan's (or made up, above 1).
+                let lost = dv * self.time_scale * (1.0 - self.guard.scale);
+                self.guard.behind = (self.guard.behind + lost).max(0.0);
                 if let Some(Blend {
                     from: Anchor::Plan { t, .. },
                     ..

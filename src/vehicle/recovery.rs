@@ -94,7 +94,7 @@ impl VehicleMachine {
             (Phase::Patrol, Motion::Follow { .. }) => {
                 let why = format!("telemetry gap of {dv:.1} s");
                 self.notice(Severity::Warning, format!("V{} {why}", self.cfg.sysid.0));
-                self.join_trajectory(v, Join::Resume, &why);
+                self.rejoin_behind(v, dv, &why);
             }
             // A transit still under way resumes where it paused.
             (Phase::Transit { .. }, Motion::Transit { tr, start_v })
@@ -105,6 +105,21 @@ impl VehicleMachine {
             _ => {}
         }
         0.0
+    }
+
+    /// Rejoins the patrol from where the vehicle is after `away` vehicle s over which its
+    /// plan clock stood still (a telemetry gap, a lost link). The fleet's plans ran on, so
+    /// the rejoin is behind theirs: that time is made up as the guard's is (guard.rs,
+    /// `CATCH_UP`), or the plan clocks drift apart, gap after gap.
+    fn rejoin_behind(&mut self, v: f64, away: f64, why: &str) {
+        let on_time = self.plan_t + away.max(0.0) * self.time_scale;
+        self.join_trajectory(v, Join::Resume, why);
+        let behind = self.guard.behind + on_time - self.plan_t;
+        self.guard.behind = if behind.is_finite() {
+            behind.max(0.0)
+        } else {
+            0.0
+        };
     }
 
     /// Whether the stop of a lost link is still being streamed (see
@@ -177,7 +192,7 @@ impl VehicleMachine {
                     let why = format!("link lost {losses} times in {LINK_LOSS_WINDOW_S:.0} s");
                     self.enter_hold(v, HoldReason::Link, hold, &why);
                 } else {
-                    self.join_trajectory(v, Join::Resume, "link back");
+                    self.rejoin_behind(v, v - self.state_since_v, "link back");
                 }
             }
             State::Transit | State::Patrol | State::Paused(_) => {

@@ -282,6 +282,7 @@ class Collector:
     def __init__(self, m):
         self.m = m
         self.msgs = []  # (unix time received, msg)
+        self.error = None  # what stopped the reader thread, if anything did
         self._cv = threading.Condition()
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
@@ -291,9 +292,12 @@ class Collector:
         while not self._stop.is_set():
             try:
                 msg = self.m.recv_match(blocking=True, timeout=0.2)
-            except Exception:  # the socket went away at teardown
+            except Exception as e:  # the socket went away at teardown
                 if self._stop.is_set():
                     return
+                with self._cv:
+                    self.error = e
+                    self._cv.notify_all()
                 raise
             if msg is None or msg.get_type() == "BAD_DATA":
                 continue
@@ -328,9 +332,18 @@ class Collector:
                     if m.get_type() == mtype and cond(m):
                         return i - 1, t, m
                 left = deadline - time.monotonic()
-                if left <= 0:
-                    raise AssertionError(f"timed out waiting for {what or mtype}")
+                if left <= 0 or self.error is not None:
+                    raise AssertionError(self._why_not(what or mtype, since))
                 self._cv.wait(timeout=min(left, 0.5))
+
+    def _why_not(self, what, since):
+        """A timeout's message: what did arrive, so a failure in CI says why (called locked)."""
+        got = self.msgs[since:]
+        texts = [statustext(m) for _, m in got if m.get_type() == "STATUSTEXT"][-12:]
+        last = f"{time.time() - got[-1][0]:.1f} s ago" if got else "never"
+        why = f"collector stopped: {self.error!r}" if self.error is not None else "timed out"
+        return (f"{why} waiting for {what}: {len(got)} messages since, the last {last}; "
+                f"the last STATUSTEXTs: {texts}")
 
     def close(self):
         self._stop.set()

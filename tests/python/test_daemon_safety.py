@@ -100,7 +100,12 @@ def test_link_cut_stops_the_setpoints_and_the_rejoin_does_not_jump(patrol):
         wait_for(lambda: sim_time_s(p.sim) >= cut_at + 5.0, "a 5 s (simulated) cut", poll=0.05)
         restored_at = time.time()
         assert p.sim.control(f"restore {link2}")[-1] == "ok"
-        wait_text(col, r"^V2 (Patrol|Transit): link back", mark)
+        try:
+            wait_text(col, r"^V2 (Patrol|Transit): link back", mark)
+        except AssertionError as e:
+            # Say what the daemon did with vehicle 2 instead (a CI failure is all we get).
+            v2 = [ln for ln in p.daemon.stderr().splitlines() if "vehicle=2" in ln][-15:]
+            raise AssertionError(f"{e}\nthe daemon's last lines for vehicle 2:\n" + "\n".join(v2))
         wait_sim_seconds(p.sim, 4.0)
     finally:
         col.close()
