@@ -139,14 +139,17 @@ fn init_tracing(level: &str, json: bool) -> Result<()> {
 
 /// Reads and validates a mission file. Unreadable file: runtime error; invalid: [`MissionErrors`].
 pub fn load_mission(path: &Path) -> Result<Validated> {
-    load_mission_cycles(path, None)
+    load_mission_cycles(path, None, None)
 }
 
-/// [`load_mission`] planning `cycles` cycles of a mission of `map.cycles`.
-fn load_mission_cycles(path: &Path, cycles: Option<usize>) -> Result<Validated> {
-    let src = fs::read_to_string(path)
-        .with_context(|| format!("cannot read mission {}", path.display()))?;
-    let v = crate::preflight::validate_cycles(&src, cycles)
+/// [`load_mission`] planning `cycles` cycles of a mission of `map.cycles`, with a plan key.
+fn load_mission_cycles(
+    path: &Path,
+    cycles: Option<usize>,
+    plan_key: Option<&Path>,
+) -> Result<Validated> {
+    let v = crate::run::read_keyed_mission(path, plan_key)?
+        .and_then(|m| crate::preflight::validate_mission_cycles(m, cycles))
         .with_context(|| format!("invalid mission {}", path.display()))?;
     for w in &v.warnings {
         tracing::warn!("{w}");
@@ -178,14 +181,17 @@ pub struct CheckArgs {
     /// 3 of an endless patrol) and print each one's margins.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub cycles: Option<u64>,
+    /// The plan key (a file only its owner may read; overrides `map.key_file`): the plans
+    /// checked are the keyed ones every companion with the key flies (docs/mission.md).
+    #[arg(long, value_name = "FILE")]
+    pub plan_key: Option<PathBuf>,
 }
 
 fn run_check(a: &CheckArgs) -> Result<()> {
-    let src = fs::read_to_string(&a.mission)
-        .with_context(|| format!("cannot read mission {}", a.mission.display()))?;
+    let mission = crate::run::read_keyed_mission(&a.mission, a.plan_key.as_deref())?;
     let mut out = io::stdout().lock();
     let cycles = a.cycles.map(|n| n as usize);
-    match crate::preflight::validate_cycles(&src, cycles) {
+    match mission.and_then(|m| crate::preflight::validate_mission_cycles(m, cycles)) {
         Ok(v) => {
             if a.json {
                 writeln!(out, "[]")?;
@@ -349,6 +355,9 @@ pub enum Format {
 pub struct PlanArgs {
     /// Mission file (TOML).
     pub mission: PathBuf,
+    /// The plan key (a file only its owner may read; overrides `map.key_file`).
+    #[arg(long, value_name = "FILE")]
+    pub plan_key: Option<PathBuf>,
     /// Only this vehicle (system id).
     #[arg(long)]
     pub vehicle: Option<u8>,
@@ -429,7 +438,11 @@ fn run_plan(a: &PlanArgs) -> Result<()> {
             return Err(InvalidInput(format!("--rate must be in (0, 10000] Hz, got {r}")).into());
         }
     }
-    let v = load_mission_cycles(&a.mission, a.cycles.map(|n| n as usize))?;
+    let v = load_mission_cycles(
+        &a.mission,
+        a.cycles.map(|n| n as usize),
+        a.plan_key.as_deref(),
+    )?;
     if let Some(c) = &v.cycles {
         eprint!("{}", cycle_table(&v, &c.reports));
     }

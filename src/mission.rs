@@ -11,6 +11,7 @@
 mod build;
 mod geometry;
 mod issues;
+pub mod key;
 mod raw;
 
 use std::fmt;
@@ -206,8 +207,25 @@ pub struct MapSpec {
     pub cycles: Cycles,
     /// Patrol time after which the end action runs (s); `None`: none.
     pub max_duration: Option<f64>,
-    /// Seed of the per-cycle candidate search (`plan::cycles`).
+    /// Seed of the per-cycle candidate search (`plan::cycles`), when there is no key.
     pub search_seed: u64,
+    /// The plan key (`--plan-key`, `map.key_file`): with it, the search's candidates come
+    /// from the key and the mission's own orbit is never flown (`mission::key`).
+    pub key: Option<key::PlanKey>,
+    /// Which cycles a key decides.
+    pub rekey: Rekey,
+}
+
+/// `map.rekey`: which cycles of a keyed patrol get map states of their own from the key.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rekey {
+    /// The first: later cycles continue its orbit (searched as without a key when they must).
+    #[default]
+    Start,
+    /// Every bounce cycle: an observer who worked out one cycle's states learns nothing of
+    /// the next.
+    Cycle,
 }
 
 /// The length of a patrol in cycles (`map.cycles`).
@@ -259,6 +277,8 @@ pub struct Mission {
     pub stream: StreamSpec,
     pub safety: Safety,
     pub vehicles: Vec<VehicleSpec>,
+    /// `map.key_file` as written (relative to the mission file's directory).
+    pub key_file: Option<String>,
 }
 
 impl Mission {
@@ -266,6 +286,32 @@ impl Mission {
     /// [`crate::preflight::validate`]'s).
     pub fn from_toml_str(s: &str) -> Result<Mission, MissionErrors> {
         parse(s)
+    }
+
+    /// The mission with plan key `key` (`None`: keyless). A key needs `map.cycles` (the keyed
+    /// states are chosen by the per-cycle search), and `map.rekey = "cycle"` needs a key.
+    pub fn with_plan_key(mut self, key: Option<key::PlanKey>) -> Result<Mission, MissionErrors> {
+        let problem = match (key.is_some(), self.map.rekey) {
+            (true, _) if !self.map.cycles.searched() => Some((
+                "map.key_file",
+                "a plan key needs map.cycles (a count or \"endless\"): the keyed states are chosen cycle by cycle",
+            )),
+            (false, Rekey::Cycle) => Some((
+                "map.rekey",
+                "\"cycle\" needs a plan key (--plan-key FILE or map.key_file)",
+            )),
+            _ => None,
+        };
+        if let Some((path, message)) = problem {
+            return Err(MissionErrors {
+                issues: vec![MissionIssue {
+                    path: path.into(),
+                    message: message.into(),
+                }],
+            });
+        }
+        self.map.key = key;
+        Ok(self)
     }
 
     /// Stations of the mission's contour.

@@ -56,6 +56,19 @@ impl LoadedMission {
     /// [`RUN_AHEAD_CYCLES`] cycles ahead; the planner thread plans the rest in flight.
     pub fn from_toml(text: &str) -> Result<Self, MissionErrors> {
         let m = crate::mission::parse(text)?;
+        if m.key_file.is_some() {
+            return Err(MissionErrors {
+                issues: vec![crate::mission::MissionIssue {
+                    path: "map.key_file".into(),
+                    message: crate::mission::key::PlanKeyError::Unresolved.to_string(),
+                }],
+            });
+        }
+        Self::from_mission(text, m)
+    }
+
+    /// A parsed mission (with its plan key, if any) and the text it came from.
+    pub fn from_mission(text: &str, m: crate::mission::Mission) -> Result<Self, MissionErrors> {
         let ahead = (m.map.cycles == crate::mission::Cycles::Endless).then_some(RUN_AHEAD_CYCLES);
         let validated = preflight::validate_mission_cycles(m, ahead)?;
         Ok(Self {
@@ -372,16 +385,35 @@ fn finish(
 
 /// Reads and validates a mission file; an invalid one is a [`MissionErrors`] in the chain
 /// (exit 2, `check`'s messages).
-pub fn load(path: &Path) -> anyhow::Result<LoadedMission> {
+pub fn load(path: &Path, plan_key: Option<&Path>) -> anyhow::Result<LoadedMission> {
     use anyhow::Context as _;
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read mission {}", path.display()))?;
-    let m = LoadedMission::from_toml(&text)
+    let m = read_keyed_mission(path, plan_key)?
+        .and_then(|m| LoadedMission::from_mission(&text, m))
         .with_context(|| format!("invalid mission {}", path.display()))?;
     for w in &m.validated.warnings {
         tracing::warn!("{w}");
     }
     Ok(m)
+}
+
+/// Reads a mission file and gives it its plan key (`plan_key`, else its `map.key_file`): a
+/// key that cannot be used is bad input; an invalid mission, its [`MissionErrors`].
+pub fn read_keyed_mission(
+    path: &Path,
+    plan_key: Option<&Path>,
+) -> anyhow::Result<Result<crate::mission::Mission, MissionErrors>> {
+    use anyhow::Context as _;
+    let src = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read mission {}", path.display()))?;
+    let m = match crate::mission::parse(&src) {
+        Ok(m) => m,
+        Err(e) => return Ok(Err(e)),
+    };
+    let key = crate::mission::key::mission_key(&m, Some(path), plan_key)
+        .map_err(|e| crate::error::InvalidInput(format!("{}: {e}", path.display())))?;
+    Ok(m.with_plan_key(key))
 }
 
 /// Maps a run error to the CLI's: bad input exits 2.

@@ -40,9 +40,14 @@ fn mission_file(name: &str) -> PathBuf {
 }
 
 fn plan(name: &str, args: &[&str]) -> Output {
+    plan_at(&mission_file(name), args)
+}
+
+/// `plan` of the mission file `mission` with `args`; it must succeed.
+fn plan_at<S: AsRef<std::ffi::OsStr>>(mission: &std::path::Path, args: &[S]) -> Output {
     let out = Command::new(BIN)
         .args(["--log-level", "error", "plan"])
-        .arg(mission_file(name))
+        .arg(mission)
         .args(args)
         .output()
         .expect("run the hyperpatrol binary");
@@ -290,5 +295,78 @@ fn deconflict_refuses_a_single_vehicle_and_other_plan_flags() {
         out.status.code(),
         Some(2),
         "--waypoints conflicts with --deconflict"
+    );
+}
+
+/// A plan key as a user keeps one: in a file only its owner may read.
+#[cfg(unix)]
+fn key_file(dir: &std::path::Path, name: &str, secret: &str, mode: u32) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let p = dir.join(name);
+    fs::write(&p, secret).expect("write the key");
+    fs::set_permissions(&p, fs::Permissions::from_mode(mode)).expect("chmod");
+    p
+}
+
+/// `--plan-key` (issue 19 §2): the keyed plan is not the mission's own nor another key's, the
+/// same key gives it byte for byte (every companion with the key flies it), `map.key_file`
+/// names the same key relative to the mission, and a key others may read or a mission
+/// without cycles is refused with exit 2, saying why, without the secret.
+#[cfg(unix)]
+#[test]
+fn a_plan_key_makes_the_plan_its_own() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli_plan_key");
+    fs::create_dir_all(&dir).expect("dir");
+    let cycles = MISSION.replace("transient = 1000", "transient = 1000\ncycles = 2");
+    let path = dir.join("keyed.toml");
+    fs::write(&path, &cycles).expect("mission");
+    let key = key_file(&dir, "plan.key", "the fleet's secret\n", 0o600);
+    let other = key_file(&dir, "other.key", "another secret", 0o600);
+    let plan_with =
+        |args: &[&std::ffi::OsStr], mission: &std::path::Path| plan_at(mission, args).stdout;
+    let flag = std::ffi::OsStr::new("--plan-key");
+    let bare = plan_with(&[], &path);
+    let keyed = plan_with(&[flag, key.as_os_str()], &path);
+    assert_eq!(keyed, plan_with(&[flag, key.as_os_str()], &path));
+    assert_ne!(keyed, bare);
+    assert_ne!(keyed, plan_with(&[flag, other.as_os_str()], &path));
+    assert_eq!(bare.len() > 1000, keyed.len() > 1000);
+    let named = dir.join("named.toml");
+    fs::write(
+        &named,
+        cycles.replace("cycles = 2", "cycles = 2\nkey_file = \"plan.key\""),
+    )
+    .expect("mission");
+    assert_eq!(
+        plan_with(&[], &named),
+        keyed,
+        "map.key_file names the same key"
+    );
+
+    let refused = |args: &[&std::ffi::OsStr], mission: &std::path::Path| {
+        let out = Command::new(BIN)
+            .arg("check")
+            .arg(mission)
+            .args(args)
+            .output()
+            .expect("run");
+        assert_eq!(out.status.code(), Some(2));
+        let text = String::from_utf8_lossy(&out.stderr).to_string()
+            + &String::from_utf8_lossy(&out.stdout);
+        assert!(!text.contains("secret"), "{text}");
+        text
+    };
+    let open = key_file(&dir, "open.key", "an open secret", 0o644);
+    let text = refused(&[flag, open.as_os_str()], &path);
+    assert!(
+        text.contains("mode 644") && text.contains("chmod 600"),
+        "{text}"
+    );
+    let single = dir.join("single.toml");
+    fs::write(&single, MISSION).expect("mission");
+    let text = refused(&[flag, key.as_os_str()], &single);
+    assert!(
+        text.contains("map.key_file") && text.contains("needs map.cycles"),
+        "{text}"
     );
 }

@@ -74,11 +74,15 @@ pub struct RunArgs {
     /// it; endpoint options `,unsigned` and `,key=FILE` change that per link.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<std::path::PathBuf>,
+    /// The plan key (a file only its owner may read; overrides `map.key_file`): every
+    /// companion given the same key flies the same keyed plans (docs/mission.md).
+    #[arg(long, value_name = "FILE")]
+    pub plan_key: Option<std::path::PathBuf>,
 }
 
 /// The `run` subcommand.
 pub fn run(a: &RunArgs) -> anyhow::Result<()> {
-    let mission = run::load(&a.mission)?;
+    let mission = run::load(&a.mission, a.plan_key.as_deref())?;
     let duration = match a.duration {
         Some(d) if d.is_finite() && d > 0.0 => Some(Duration::from_secs_f64(d)),
         Some(d) => return Err(InvalidInput(format!("--duration must be > 0 s, got {d}")).into()),

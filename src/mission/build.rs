@@ -64,6 +64,7 @@ pub(super) fn build(raw: RawMission, is: &mut Issues) -> Option<Mission> {
         stream: stream?,
         safety: safety?,
         vehicles,
+        key_file: raw.map.key_file,
     })
 }
 

@@ -248,6 +248,23 @@ pub(super) fn build_map(
             "needs map.cycles (a count or \"endless\"): without cycles the plan's own length ends the patrol",
         );
     }
+    for (path, set) in [
+        ("map.key_file", m.key_file.is_some()),
+        ("map.rekey", m.rekey.is_some()),
+    ] {
+        if set && !cycles.searched() {
+            is.push(
+                path,
+                "needs map.cycles (a count or \"endless\"): the keyed states are chosen cycle by cycle",
+            );
+        }
+    }
+    if m.key_file.as_deref().is_some_and(|f| f.trim().is_empty()) {
+        is.push(
+            "map.key_file",
+            "is empty: the path of a file holding the plan key",
+        );
+    }
     let search_seed = m
         .search_seed
         .map_or(0, |s| is.int("map.search_seed", s, 0, i64::MAX) as u64);
@@ -262,6 +279,8 @@ pub(super) fn build_map(
             cycles,
             max_duration,
             search_seed,
+            key: None,
+            rekey: m.rekey.unwrap_or_default(),
         },
         initial?,
     ))

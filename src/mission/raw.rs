@@ -100,6 +100,8 @@ pub(super) struct RawMap {
     pub(super) cycles: Option<RawCycles>,
     pub(super) max_duration: Option<f64>,
     pub(super) search_seed: Option<i64>,
+    pub(super) key_file: Option<String>,
+    pub(super) rekey: Option<super::Rekey>,
     pub(super) bound: Option<f64>,
 }
 

@@ -32,7 +32,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::chaos::{self, State};
 use crate::contour::Station;
-use crate::mission::{Cycles, Mission, TimingMode, VehicleId};
+use crate::mission::{Cycles, Mission, Rekey, TimingMode, VehicleId};
 use crate::timing::{Kinematics, TimingError, Trajectory};
 
 use super::{held_headings, Leg, Plan, PlanError, PlanInputs, YawMode, FLOWN_ALLOWANCE_M};
@@ -336,17 +336,20 @@ impl CyclePlanner {
         let mut last_err = String::new();
         let mut tried = 0;
         let mut good = 0;
+        // A keyed cycle never flies the orbit's own state: its candidates all come from the key.
+        let keyed = self.m.map.key.is_some() && (k == 0 || self.m.map.rekey == Rekey::Cycle);
         for c in 0..self.candidates {
             tried += 1;
             // Candidate 0 (the orbit's own) first in every attempt, fresh ones after it.
-            let seed_index = if c == 0 {
+            let seed_index = if c == 0 && !keyed {
                 0
             } else {
-                attempt * self.candidates + c
+                attempt * self.candidates + c + usize::from(keyed)
             };
+            let own = seed_index == 0;
             let cand = match self.candidate(v, k, seed_index, last) {
                 Ok(cand) => cand,
-                Err(CandidateError::Plan(p)) if k == 0 && c == 0 => {
+                Err(CandidateError::Plan(p)) if k == 0 && own => {
                     // The mission's own plan fails: report that, as `check` does.
                     return Err((v, CycleError::Plan(p)));
                 }
@@ -372,13 +375,13 @@ impl CyclePlanner {
                 continue;
             }
             // Cycle 0's own candidate passes as a one-cycle mission does.
-            let slip = if k == 0 && c == 0 {
+            let slip = if k == 0 && own {
                 None
             } else {
                 self.slip_check(v, &cand.leg, last)
             };
             let slip_d = slip_distance(slip);
-            let tier = if one_d >= needed && (slip_d >= floor || (k == 0 && c == 0)) {
+            let tier = if one_d >= needed && (slip_d >= floor || (k == 0 && own)) {
                 2
             } else if one_d >= needed {
                 1

@@ -82,6 +82,52 @@ pub enum KeyError {
     },
 }
 
+/// Why a secret file could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum SecretFileError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Group or others may access the file.
+    #[error("{path} is accessible by group or others (mode {mode:03o}): run `chmod 600 {path}`")]
+    Permissions {
+        /// The file.
+        path: PathBuf,
+        /// Its permission bits.
+        mode: u32,
+    },
+}
+
+/// Reads a file holding a secret (a signing key, a plan key). Refused unless only its owner
+/// may access it: a secret any local user can read protects nothing.
+pub fn read_secret_file(path: &Path) -> Result<String, SecretFileError> {
+    let read_err = |source| SecretFileError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let meta = std::fs::metadata(path).map_err(read_err)?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = meta.permissions().mode() & 0o777;
+        if mode & 0o077 != 0 {
+            return Err(SecretFileError::Permissions {
+                path: path.to_path_buf(),
+                mode,
+            });
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = meta;
+    std::fs::read_to_string(path).map_err(read_err)
+}
+
 /// Why a passphrase cannot be used the way MAVProxy's `signing setup PASSPHRASE` uses it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum PassphraseError {
@@ -136,25 +182,10 @@ impl SigningKey {
     /// Reads a passphrase file. Refused unless only its owner may access it (a shared secret
     /// readable by any local user authenticates nobody).
     pub fn load(path: &Path) -> Result<Self, KeyError> {
-        let read_err = |source| KeyError::Read {
-            path: path.to_path_buf(),
-            source,
-        };
-        let meta = std::fs::metadata(path).map_err(read_err)?;
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            let mode = meta.permissions().mode() & 0o777;
-            if mode & 0o077 != 0 {
-                return Err(KeyError::Permissions {
-                    path: path.to_path_buf(),
-                    mode,
-                });
-            }
-        }
-        #[cfg(not(unix))]
-        let _ = meta;
-        let text = std::fs::read_to_string(path).map_err(read_err)?;
+        let text = read_secret_file(path).map_err(|e| match e {
+            SecretFileError::Read { path, source } => KeyError::Read { path, source },
+            SecretFileError::Permissions { path, mode } => KeyError::Permissions { path, mode },
+        })?;
         Self::from_passphrase(&text).map_err(|reason| KeyError::Passphrase {
             path: path.to_path_buf(),
             reason,

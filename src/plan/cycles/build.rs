@@ -22,8 +22,15 @@ impl CyclePlanner {
         let map = &self.m.map.kind;
         let bound = self.m.map.bound;
         let delta = |x: State| -> State {
-            let mut rng =
-                ChaCha8Rng::seed_from_u64(candidate_seed(self.m.map.search_seed, k, v, c));
+            let mut rng = match &self.m.map.key {
+                Some(key) => ChaCha8Rng::from_seed(key.candidate_seed(
+                    &self.m.name,
+                    self.m.vehicles[v].id,
+                    k,
+                    c,
+                )),
+                None => ChaCha8Rng::seed_from_u64(candidate_seed(self.m.map.search_seed, k, v, c)),
+            };
             [
                 x[0] + rng.gen_range(-DELTA..DELTA),
                 x[1] + rng.gen_range(-DELTA..DELTA),

@@ -299,3 +299,79 @@ fn the_fleet_keeps_its_cycle_clock() {
     // Within the window when the separation allows, pulled back towards it when not.
     assert!(worst <= 3.0 * DRIFT_MAX, "drift {worst}");
 }
+
+/// Every waypoint of every vehicle's plan, bit for bit.
+fn waypoints(plans: &[Plan]) -> Vec<[u64; 3]> {
+    plans
+        .iter()
+        .flat_map(|p| {
+            p.waypoints()
+                .map(|w| w.pos.map(f64::to_bits).into())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+fn keyed(m: &Mission, secret: &str) -> Mission {
+    let key = crate::mission::key::PlanKey::from_secret(secret);
+    m.clone()
+        .with_plan_key(key)
+        .expect("a mission of cycles takes a key")
+}
+
+/// With a key the plans are the key's: unlike the keyless ones and another key's, the same
+/// for everyone holding it, and still checked like any other (issue 19 §2).
+#[test]
+fn a_plan_key_decides_the_plans_and_the_same_key_gives_the_same_plans() {
+    let m = mission(2, 6, "2", "", 2.0);
+    let bare = waypoints(&plan(&m, 2).expect("keyless").0.plans());
+    let (p, reports) = plan(&keyed(&m, "first key"), 2).expect("keyed");
+    let first = waypoints(&p.plans());
+    let again = waypoints(&plan(&keyed(&m, "first key"), 2).expect("keyed").0.plans());
+    let other = waypoints(&plan(&keyed(&m, "other key"), 2).expect("keyed").0.plans());
+    assert_eq!(first, again, "one key, one plan");
+    assert_ne!(first, bare);
+    assert_ne!(first, other);
+    assert_eq!(first.len(), bare.len());
+    // Checked as the keyless plans are: one clock at or above min_separation, in the fence.
+    let brute = separation(&p.plans(), crate::plan::separation_dt(&m)).expect("fleet");
+    assert!(brute.min_distance >= m.safety.min_separation, "{brute:?}");
+    assert!(reports.iter().all(|r| r.one_clock.is_some()));
+}
+
+/// `rekey = "cycle"`: every cycle's states come from the key; by default only the first's
+/// (the later ones continue its orbit, as without a key).
+#[test]
+fn rekey_cycle_gives_every_cycle_states_of_its_own() {
+    let m = mission(2, 6, "3", "", 2.0);
+    let start = plan(&keyed(&m, "k"), 3).expect("keyed").0.plans();
+    let mut every = m.clone();
+    every.map.rekey = crate::mission::Rekey::Cycle;
+    let every = plan(&keyed(&every, "k"), 3).expect("rekeyed").0.plans();
+    for (a, b) in start.iter().zip(&every) {
+        // Cycle 0 is keyed alike; the next cycles differ.
+        assert_eq!(
+            a.legs[0].trajectory.waypoint(3),
+            b.legs[0].trajectory.waypoint(3)
+        );
+        assert_ne!(
+            a.legs[1].trajectory.waypoint(3),
+            b.legs[1].trajectory.waypoint(3)
+        );
+        assert_joins_c2(b);
+    }
+}
+
+/// A key needs a mission of cycles, and `rekey = "cycle"` a key: both refused by name.
+#[test]
+fn a_key_without_cycles_and_rekey_without_a_key_are_refused() {
+    let mut single = mission(1, 6, "2", "", 2.0);
+    single.map.cycles = Cycles::Single;
+    let key = crate::mission::key::PlanKey::from_secret("k");
+    let e = single.with_plan_key(key).expect_err("no cycles");
+    assert_eq!(e.issues[0].path, "map.key_file");
+    let mut m = mission(1, 6, "2", "", 2.0);
+    m.map.rekey = crate::mission::Rekey::Cycle;
+    let e = m.with_plan_key(None).expect_err("no key");
+    assert_eq!(e.issues[0].path, "map.rekey");
+}
