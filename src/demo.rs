@@ -74,6 +74,9 @@ pub struct DemoArgs {
     /// --signing-key`).
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Fly the plans of this plan key (as `run --plan-key`; the mission needs `map.cycles`).
+    #[arg(long, value_name = "FILE")]
+    pub plan_key: Option<PathBuf>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -480,7 +483,12 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         None => DEFAULT_MISSION.to_string(),
     };
     let text = simulated_mission(&text, true, Some("land"))?;
-    let mission = LoadedMission::from_toml(&text).context("invalid mission")?;
+    let parsed = crate::mission::parse(&text).context("invalid mission")?;
+    let key =
+        crate::mission::key::mission_key(&parsed, a.mission.as_deref(), a.plan_key.as_deref())
+            .map_err(|e| crate::error::InvalidInput(e.to_string()))?;
+    let keyed = parsed.with_plan_key(key).context("invalid mission")?;
+    let mission = LoadedMission::from_mission(&text, keyed).context("invalid mission")?;
     let n = mission.validated.mission.vehicles.len();
     let vehicles = u8::try_from(n)
         .ok()

@@ -460,9 +460,11 @@ def pos(row):
     return (row["pos_x"], row["pos_y"], row["pos_z"])
 
 
-def plan_samples(mission, vehicle, rate=50):
-    """`hyperpatrol plan MISSION --vehicle N --rate R`: [(t, (x, y, z))] in mission ENU."""
-    r = run_hyperpatrol("plan", mission, "--vehicle", vehicle, "--rate", rate)
+def plan_samples(mission, vehicle, rate=50, plan_key=None):
+    """`hyperpatrol plan MISSION --vehicle N --rate R [--plan-key FILE]`: [(t, (x, y, z))] in
+    mission ENU."""
+    key = [] if plan_key is None else ["--plan-key", plan_key]
+    r = run_hyperpatrol("plan", mission, "--vehicle", vehicle, "--rate", rate, *key)
     assert r.returncode == 0, r.stderr
     rows = list(csv.DictReader(r.stdout.splitlines()))
     return [(float(x["t"]), (float(x["x"]), float(x["y"]), float(x["z"]))) for x in rows]

@@ -15,6 +15,7 @@ import math
 import threading
 import time
 
+import pytest
 from pymavlink import mavutil
 
 from conftest import GUARD_S, wait_for
@@ -153,7 +154,7 @@ class Fleet:
         return read_flight_log(self.daemons[i].log_dir / f"vehicle-{i}.csv")
 
 
-def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True):
+def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True, plan_key=None):
     truth = tmp_path / f"truth-{name}.csv"
     links = [a for i in VEHICLES for a in ("--link-vehicle", f"{i}=tcpin:127.0.0.1:0")]
     sim = sim_factory("--flavor", "ardupilot", "--vehicles", len(VEHICLES), "--no-default-links",
@@ -165,6 +166,7 @@ def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True):
     daemons = {}
     for i in VEHICLES:
         extra = ["--vehicle", str(i)] + ([] if guard else ["--no-separation-guard"])
+        extra += [] if plan_key is None else ["--plan-key", str(plan_key)]
         daemons[i] = daemon_factory(
             MISSION, links=[f"tcpout:127.0.0.1:{ports[i]}"],
             gcs=[f"udpout:127.0.0.1:{relay.port}"], exit_when_done=True,
@@ -213,9 +215,21 @@ def patrol_window(fleet):
     return max(a for a, _ in spans), min(b for _, b in spans)
 
 
+def plan_key_file(tmp_path):
+    """A plan key as an operator keeps it: one line in a file only its owner may read."""
+    key = tmp_path / "plan.key"
+    key.write_text("companions share this secret\n")
+    key.chmod(0o600)
+    return key
+
+
+@pytest.mark.parametrize("keyed", [False, True], ids=["keyless", "keyed"])
 def test_three_companions_start_their_plans_together_and_keep_apart(
-        sim_factory, daemon_factory, tmp_path):
-    fleet = start_fleet(sim_factory, daemon_factory, tmp_path, "start")
+        sim_factory, daemon_factory, tmp_path, keyed):
+    # Keyed (issue 19): every companion is given the plan key, and they must still fly the
+    # plans one process computes with that key, not the mission file's own.
+    key = plan_key_file(tmp_path) if keyed else None
+    fleet = start_fleet(sim_factory, daemon_factory, tmp_path, "start", plan_key=key)
     # Starts up to 2 s of wall time (10 simulated s) apart.
     tow, st = common_start(fleet, stagger_s=1.0)
     wait_done(fleet)
@@ -237,7 +251,12 @@ def test_three_companions_start_their_plans_together_and_keep_apart(
     # Every companion flies the cycles one process plans for the whole fleet (`hyperpatrol
     # plan`): the cycle search is the same everywhere, so the setpoints are the plan's.
     for i in VEHICLES:
-        plan = plan_samples(MISSION, i, rate=100)
+        plan = plan_samples(MISSION, i, rate=100, plan_key=key)
+        if keyed:
+            bare = plan_samples(MISSION, i, rate=100)
+            moved = max(math.dist(a, b) for (_, a), (_, b) in zip(plan, bare))
+            print(f"vehicle {i}: the keyed plan is up to {moved:.2f} m from the keyless one")
+            assert moved > 0.5, "the key did not change the plan"
         times = [t for t, _ in plan]
         off = []
         for r in fleet.rows(i):
@@ -260,6 +279,13 @@ def test_three_companions_start_their_plans_together_and_keep_apart(
         seen = {int(r["station"]) for r in fleet.rows(i)
                 if r["state"] == "Patrol" and not math.isnan(r["station"])}
         assert seen == set(range(STATIONS)), (i, sorted(seen))
+    if keyed:
+        # The key stays in its file: not in any log, flight log or tlog of any companion.
+        secret = key.read_text().strip().encode()
+        for i, d in fleet.daemons.items():
+            assert secret not in d.stderr().encode(), i
+            for f in d.log_dir.iterdir():
+                assert secret not in f.read_bytes(), (i, f.name)
     # The true separation never below min_separation while they patrol together.
     a, b = patrol_window(fleet)
     d, t, pair = min_separation(read_truth(fleet.truth), a, b)
