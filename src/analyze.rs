@@ -11,6 +11,7 @@ use crate::chaos::{
     ParamRange, Sensitivity, State, DEFAULT_BOUND,
 };
 
+pub mod adversary;
 mod args;
 
 pub use args::*;
@@ -73,6 +74,7 @@ pub fn run_to(args: &AnalyzeArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         AnalyzeCommand::Bifurcation(a) => bifurcation(a, out),
         AnalyzeCommand::Sensitivity(a) => sensitivity(a, out),
         AnalyzeCommand::Coverage(a) => coverage(a, out),
+        AnalyzeCommand::Adversary(a) => adversary::run(a, out),
     }
 }
 

@@ -398,22 +398,17 @@ pub fn load(path: &Path, plan_key: Option<&Path>) -> anyhow::Result<LoadedMissio
     Ok(m)
 }
 
-/// Reads a mission file and gives it its plan key (`plan_key`, else its `map.key_file`): a
-/// key that cannot be used is bad input; an invalid mission, its [`MissionErrors`].
+/// [`crate::mission::key::read_keyed`] for the command line: an unusable key is bad input
+/// (exit 2), an unreadable file a runtime error.
 pub fn read_keyed_mission(
     path: &Path,
     plan_key: Option<&Path>,
 ) -> anyhow::Result<Result<crate::mission::Mission, MissionErrors>> {
-    use anyhow::Context as _;
-    let src = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read mission {}", path.display()))?;
-    let m = match crate::mission::parse(&src) {
-        Ok(m) => m,
-        Err(e) => return Ok(Err(e)),
-    };
-    let key = crate::mission::key::mission_key(&m, Some(path), plan_key)
-        .map_err(|e| crate::error::InvalidInput(format!("{}: {e}", path.display())))?;
-    Ok(m.with_plan_key(key))
+    use crate::mission::key::{read_keyed, MissionFileError};
+    read_keyed(path, plan_key).map_err(|e| match e {
+        MissionFileError::Key { .. } => crate::error::InvalidInput(e.to_string()).into(),
+        MissionFileError::Read { .. } => anyhow::Error::new(e),
+    })
 }
 
 /// Maps a run error to the CLI's: bad input exits 2.

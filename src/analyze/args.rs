@@ -21,6 +21,8 @@ pub enum AnalyzeCommand {
     Sensitivity(SensitivityArgs),
     /// Box-counting coverage of an orbit, against uniform random points.
     Coverage(CoverageArgs),
+    /// How predictable a mission's patrol is to an intruder (docs/adversary.md).
+    Adversary(AdversaryArgs),
 }
 
 /// Map names on the command line.
@@ -194,6 +196,45 @@ pub struct CoverageArgs {
     /// Number of checkpoints (rows) between 0 and all points.
     #[arg(long, default_value_t = 10)]
     pub checkpoints: usize,
+}
+
+/// `analyze adversary`
+#[derive(clap::Args, Debug, Clone)]
+pub struct AdversaryArgs {
+    /// Mission file (TOML).
+    pub mission: std::path::PathBuf,
+    /// The plan key the patrol is flown with (as `run --plan-key`; overrides `map.key_file`).
+    #[arg(long, value_name = "FILE")]
+    pub plan_key: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub output: OutputArgs,
+    /// Seconds the intruder must stay unseen.
+    #[arg(long, default_value_t = 20.0)]
+    pub dwell: f64,
+    /// A vehicle within this many metres sees the intruder.
+    #[arg(long, default_value_t = 10.0)]
+    pub sensor_range: f64,
+    /// Seconds the intruder watched before acting (default: the patrol's first cycle and a
+    /// quarter, or half of a shorter plan).
+    #[arg(long)]
+    pub observe: Option<f64>,
+    /// Cycles planned and played over (a mission of `map.cycles`; others play their plan).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(2..=100))]
+    pub cycles: u64,
+    /// Intruder points along the contour.
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub points: u64,
+    /// Sampling step (s).
+    #[arg(long, default_value_t = 0.5)]
+    pub dt: f64,
+    /// Seed of the intruder points.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Games averaged: the intruder acts after the watch, and after longer ones spread over
+    /// the first half of what follows.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub origins: u64,
 }
 
 pub(super) fn parse_assignment(s: &str) -> Result<(String, f64), String> {

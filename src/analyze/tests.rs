@@ -144,3 +144,95 @@ fn bad_arguments_are_clear_errors() {
     let e = run_cli(&["sensitivity", "--set", "u=0.99", "--to-n", "59000"]).unwrap_err();
     assert!(e.to_string().contains("try u <= 0.95"), "{e}");
 }
+
+/// The tower at three cycles, in a file of its own (`analyze adversary` reads missions).
+fn tower_cycles(name: &str) -> std::path::PathBuf {
+    let src = include_str!("../../config/tower.toml")
+        .replace("# waypoints: default", "cycles = 3\n# waypoints: default");
+    let dir = std::env::temp_dir().join(format!("hp-adversary-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let p = dir.join(name);
+    std::fs::write(&p, src).expect("mission");
+    p
+}
+
+/// Every compared patrol is scored, and what holds by definition holds: success rates are
+/// rates, and an intruder who predicts exactly (the mission file) never does worse than one
+/// who predicts from what it watched (it starts in a free window whenever there is one).
+#[test]
+fn adversary_scores_every_variant_and_the_mission_file_is_the_best_predictor() {
+    let path = tower_cycles("tower3.toml");
+    let text = run_cli(&[
+        "adversary",
+        path.to_str().expect("utf-8"),
+        "--json",
+        "--points",
+        "60",
+    ])
+    .expect("adversary");
+    let rows: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let rows = rows.as_array().expect("rows");
+    let names: Vec<&str> = rows
+        .iter()
+        .map(|r| r["variant"].as_str().expect("name"))
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "mission",
+            "fixed orbit (S = 0)",
+            "NDMH, one plan",
+            "Henon",
+            "Lozi"
+        ]
+    );
+    for r in rows {
+        let get = |o: &str, k: &str| r[o][k].as_f64().expect("a number");
+        for o in ["analogue", "mission_file"] {
+            for k in ["oblivious", "informed"] {
+                assert!((0.0..=1.0).contains(&get(o, k)), "{r}");
+            }
+        }
+        assert!(
+            get("mission_file", "informed") >= get("analogue", "informed"),
+            "{r}"
+        );
+        assert_eq!(
+            get("mission_file", "oblivious"),
+            get("analogue", "oblivious")
+        );
+        assert!(r["without_key"].is_null());
+    }
+    // The table form has the same rows.
+    let table =
+        run_cli(&["adversary", path.to_str().expect("utf-8"), "--points", "60"]).expect("table");
+    assert_eq!(table.lines().count(), 3 + names.len(), "{table}");
+}
+
+/// With the plan key, an intruder holding the mission file but not the key (observer iii)
+/// predicts from the keyless plans; on the tower that is worth nothing like the key's own
+/// plans (observer ii).
+#[cfg(unix)]
+#[test]
+fn adversary_with_a_key_scores_the_observer_without_it() {
+    use std::os::unix::fs::PermissionsExt;
+    let path = tower_cycles("tower3k.toml");
+    let key = path.with_file_name("plan.key");
+    std::fs::write(&key, "adversary test key\n").expect("key");
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+    let args = [
+        "adversary",
+        path.to_str().expect("utf-8"),
+        "--plan-key",
+        key.to_str().expect("utf-8"),
+        "--json",
+        "--points",
+        "60",
+    ];
+    let rows: serde_json::Value =
+        serde_json::from_str(&run_cli(&args).expect("adversary")).expect("json");
+    let r = &rows[0];
+    assert_eq!(r["variant"], "mission, keyed");
+    let adv = |o: &str| r[o]["informed"].as_f64().unwrap() - r[o]["oblivious"].as_f64().unwrap();
+    assert!(adv("without_key") < 0.5 * adv("mission_file"), "{r}");
+}

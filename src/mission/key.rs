@@ -38,6 +38,51 @@ pub enum PlanKeyError {
     Unresolved,
 }
 
+/// Why a mission file could not be read with its key.
+#[derive(Debug, thiserror::Error)]
+pub enum MissionFileError {
+    /// The mission file could not be read.
+    #[error("cannot read mission {path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Its plan key cannot be used.
+    #[error("{path}: {source}")]
+    Key {
+        /// The mission file.
+        path: String,
+        /// Why.
+        #[source]
+        source: PlanKeyError,
+    },
+}
+
+/// Reads and parses a mission file and gives it its plan key (`plan_key`, else its
+/// `map.key_file`). The inner error is the mission's own problems.
+pub fn read_keyed(
+    path: &Path,
+    plan_key: Option<&Path>,
+) -> Result<Result<Mission, super::MissionErrors>, MissionFileError> {
+    let shown = || path.display().to_string();
+    let src = std::fs::read_to_string(path).map_err(|source| MissionFileError::Read {
+        path: shown(),
+        source,
+    })?;
+    let m = match super::parse(&src) {
+        Ok(m) => m,
+        Err(e) => return Ok(Err(e)),
+    };
+    let key = mission_key(&m, Some(path), plan_key).map_err(|source| MissionFileError::Key {
+        path: shown(),
+        source,
+    })?;
+    Ok(m.with_plan_key(key))
+}
+
 /// The plan key a mission is flown with: `arg` (`--plan-key FILE`) if given, else the
 /// mission's `map.key_file`, relative to the directory of the mission file `mission_path`.
 pub fn mission_key(
