@@ -4,11 +4,14 @@
 # It sets up what it needs itself (the Python venv in .venv, cargo-fuzz in .tools).
 #
 # The order is chosen for the 2-core machine CI runs on. Compiling is CPU-bound; the flights
-# of the integration tests and of pytest are paced by the wall clock and leave most of the CPU
-# idle (pytest alone, one test at a time: 16 % of one core). So, after the one compile the
-# tests need: the Rust tests, the daemon's fleet flights alone, then pytest's flights (several
-# at a time) while the lints and the fuzz targets compile at idle priority, which yields the
-# CPU to every flight. Their output is printed after the flights.
+# of the integration tests and of pytest are paced by the wall clock (pytest alone, one test
+# at a time: 16 % of one core) but stall when the host does: at 5-10x a stall of a tenth of a
+# second is a simulated second without setpoints or heartbeats. So, after the one compile the
+# tests need: the Rust tests, the daemon's fleet flights alone, pytest's flights (several at a
+# time, nothing else), and only then the lints and the fuzz targets, compiled side by side.
+# (Compiled at idle priority beside pytest they still cost it: one clean-clone run lost three
+# flights to host stalls, a 20 % loss run among them holding for good after four "link"
+# losses in 5 s, and pytest took 7.5 min instead of 5.)
 #
 #   PYTEST_WORKERS (default 3): tests pytest runs at a time; 0 = one at a time.
 set -euo pipefail
@@ -34,32 +37,13 @@ cargo test --workspace --locked --no-run
 step "cargo test (unit, property, integration; the flights of daemon_sim:: follow)"
 cargo test --workspace --locked -- --skip daemon_sim::
 
-# The daemon's fleet flights at 10x, alone and before anything compiles in the background:
-# beside pytest's flights PX4 lost its offboard link (a host stall of 100 ms is a simulated
-# second), and beside the idle-priority fuzz build too the ArduPilot fleet's plan clocks drifted
-# apart until its vehicles held each other (each of the 3 runs tried); alone they pass.
+# The daemon's fleet flights at 10x, alone: beside pytest's flights PX4 lost its offboard link
+# (a host stall of 100 ms is a simulated second), and beside the idle-priority fuzz build the
+# ArduPilot fleet's plan clocks drifted apart until its vehicles held each other (each of the 3
+# runs tried, before a vehicle made up lost plan time); alone they pass.
 step "cargo test daemon_sim:: (three-vehicle fleets against the simulator, one at a time)"
 cargo_rc=0
 cargo test -p hyperpatrol --locked --test integration daemon_sim:: || cargo_rc=$?
-
-# Clippy checks into its own target directory: a check build shares no compiled crate with
-# the test build except proc-macros and build scripts, and a second directory keeps cargo's
-# lock on target/ free for the test run.
-step "clippy and the fuzz targets: compiled in the background at idle priority (logs: $logs/)"
-idle=(nice -n 19)
-if command -v chrt >/dev/null && chrt -i 0 true 2>/dev/null; then
-  idle=(chrt -i 0)
-fi
-rm -f "$logs/clippy.rc" "$logs/fuzz-build.rc"
-setsid -w "${idle[@]}" bash -c '
-  CARGO_TARGET_DIR=target/clippy cargo clippy --workspace --all-targets --locked -- -D warnings \
-    >"$1/clippy.log" 2>&1
-  echo $? >"$1/clippy.rc"
-  bash scripts/fuzz-smoke.sh build >"$1/fuzz-build.log" 2>&1
-  echo $? >"$1/fuzz-build.rc"
-' background "$logs" &
-background=$!
-trap 'kill -- -"$background" 2>/dev/null || true' EXIT
 
 step "python venv (pymavlink, mavsdk, pytest)"
 if [ ! -x .venv/bin/python ]; then
@@ -85,8 +69,20 @@ else
 fi
 set -e
 
-step "clippy (all targets, warnings are errors)"
-wait "$background" || true
+# Clippy checks into its own target directory: a check build shares no compiled crate with
+# the test build except proc-macros and build scripts, and a second directory keeps cargo's
+# lock on target/ free. The fuzz targets build beside it (their own workspace, fuzz/target).
+step "clippy (all targets, warnings are errors) and the fuzz targets' build, side by side"
+rm -f "$logs/clippy.rc" "$logs/fuzz-build.rc"
+(
+  CARGO_TARGET_DIR=target/clippy cargo clippy --workspace --all-targets --locked -- -D warnings \
+    >"$logs/clippy.log" 2>&1
+  echo $? >"$logs/clippy.rc"
+) &
+clippy_job=$!
+bash scripts/fuzz-smoke.sh build >"$logs/fuzz-build.log" 2>&1 && echo 0 >"$logs/fuzz-build.rc" ||
+  echo $? >"$logs/fuzz-build.rc"
+wait "$clippy_job" || true
 cat "$logs/clippy.log"
 clippy_rc=$(cat "$logs/clippy.rc" 2>/dev/null || echo 1)
 
@@ -99,7 +95,6 @@ if [ "$(cat "$logs/fuzz-build.rc" 2>/dev/null || echo 1)" != 0 ]; then
 else
   bash scripts/fuzz-smoke.sh run || fuzz_rc=1
 fi
-trap - EXIT
 
 failed=()
 [ "$cargo_rc" -ne 0 ] && failed+=("cargo test daemon_sim:: (exit $cargo_rc)")

@@ -97,6 +97,18 @@ pub struct TimingSpec {
     /// Paper T_P, seconds per segment (only used in `paper` mode).
     pub segment_duration: f64,
     pub limits: Limits,
+    /// The pace at which the fleet reads its plans (issue 19 §3).
+    pub schedule: Schedule,
+}
+
+/// `timing.schedule`: the bounce at the plan's own pace, or a chaotic pace read by every
+/// vehicle alike ([`crate::timing::warp`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Schedule {
+    /// The plan's own pace (the paper's).
+    Bounce,
+    /// A chaotic pace between `min_pace` and 1, through knots `period` plan seconds apart.
+    Chaotic { min_pace: f64, period: f64 },
 }
 
 /// Which way the vehicle's nose (camera) points.
@@ -344,6 +356,10 @@ pub const DEFAULT_INITIAL: State = [0.1, 0.1];
 pub const INITIAL_STEP: f64 = 0.01;
 pub const DEFAULT_TRANSIENT: u64 = 49_000;
 pub const DEFAULT_BOUND: f64 = 1e3;
+/// `timing.schedule_min_pace` by default (docs/adversary.md measures it).
+pub const DEFAULT_SCHEDULE_MIN_PACE: f64 = 0.5;
+/// `timing.schedule_period` by default, plan s.
+pub const DEFAULT_SCHEDULE_PERIOD: f64 = 20.0;
 pub const DEFAULT_RATE_HZ: f64 = 20.0;
 const MAX_STEPS: i64 = 1_000_000;
 /// Waypoints per vehicle, and over the whole fleet: planning costs ~10 µs and ~90 bytes per

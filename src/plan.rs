@@ -15,6 +15,7 @@ use crate::timing::{TimingError, Trajectory};
 
 pub mod cycles;
 mod patrol;
+pub mod schedule;
 pub(crate) mod separation;
 
 pub(crate) use patrol::Leg;

@@ -29,6 +29,8 @@ pub struct Validated {
     /// A mission of `map.cycles`: what the search did per cycle, and the search itself, to
     /// plan further cycles of an endless patrol in flight.
     pub cycles: Option<Cycled>,
+    /// The chaotic schedule (`timing.schedule = "chaotic"`), checked against max_accel.
+    pub warp: Option<crate::timing::warp::Warp>,
 }
 
 /// The cycles planned by [`validate`] and the search that planned them.
@@ -79,6 +81,7 @@ pub fn validate_mission_cycles(
         return Err(MissionErrors { issues: is.0 });
     }
     let slip = check_slip(&mission, &plans, &mut warnings);
+    let warp = check_schedule(&mission, &plans)?;
     Ok(Validated {
         mission,
         plans,
@@ -86,7 +89,53 @@ pub fn validate_mission_cycles(
         slip,
         warnings,
         cycles: cycled,
+        warp,
     })
+}
+
+/// The chaotic schedule of a mission that has one, checked against max_accel: read at pace f,
+/// the plan's acceleration becomes a·f² + v·f'·f (f' = d f / d p), sampled every 0.1 plan s
+/// of every plan. Speeds only fall (f ≤ 1).
+fn check_schedule(
+    m: &Mission,
+    plans: &[Plan],
+) -> Result<Option<crate::timing::warp::Warp>, MissionErrors> {
+    let plan_s = plans.iter().map(Plan::duration).fold(0.0, f64::max);
+    let horizon = plan::schedule::horizon(m, plan_s);
+    let fail = |message: String| MissionErrors {
+        issues: vec![MissionIssue {
+            path: "timing.schedule".into(),
+            message,
+        }],
+    };
+    let Some(w) = plan::schedule::warp_of(m, horizon)
+        .map_err(|e| fail(format!("the schedule's orbit diverged: {e}")))?
+    else {
+        return Ok(None);
+    };
+    let limit = m.timing.limits.max_accel;
+    let mut worst = (0.0_f64, 0, 0.0);
+    for (i, p) in plans.iter().enumerate() {
+        let steps = (p.duration() / 0.1).ceil() as usize;
+        for k in 0..=steps {
+            let t = k as f64 * 0.1;
+            let s = p.kinematics(t);
+            let (f, df) = w.pace(t);
+            let acc = (s.acc * (f * f) + s.vel * (df * f)).norm();
+            if acc > worst.0 {
+                worst = (acc, i, t);
+            }
+        }
+    }
+    // The plans' own timing keeps max_accel up to its spline's rounding: the same 2 % here.
+    if worst.0 > limit * 1.02 {
+        let (acc, i, t) = worst;
+        return Err(fail(format!(
+            "the chaotic pace brings vehicle {} to {acc:.2} m/s² at plan t = {t:.1} s, above max_accel = {limit} m/s²: raise schedule_period or schedule_min_pace",
+            m.vehicles[i].id
+        )));
+    }
+    Ok(Some(w))
 }
 
 /// How many cycles to plan: `asked` (at most the mission's count), else all of a count and

@@ -187,6 +187,7 @@ fn fleet(
         )),
         _ => None,
     };
+    let warp = mission.validated.warp.clone().map(Arc::new);
     let mut machines = Vec::new();
     let mut index = BTreeMap::new();
     let mut status = FleetStatus::default();
@@ -224,7 +225,9 @@ fn fleet(
             station: None,
             stations: m.steps,
         });
-        machines.push(VehicleMachine::new(cfg, plan));
+        let mut vm = VehicleMachine::new(cfg, plan);
+        vm.set_warp(warp.clone());
+        machines.push(vm);
     }
     let planning = match endless {
         Some((f, planner)) => {

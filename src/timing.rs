@@ -41,6 +41,7 @@ use nalgebra::Vector3;
 use thiserror::Error;
 
 mod spline;
+pub mod warp;
 use spline::*;
 
 /// Local stretch rounds before falling back to one global time scaling.

@@ -25,3 +25,4 @@ mod vehicle_fleet;
 mod vehicle_frames;
 mod vehicle_machine;
 mod vehicle_safety;
+mod vehicle_schedule;

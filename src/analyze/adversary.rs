@@ -13,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::contour::Station;
 use crate::plan::Plan;
+use crate::timing::warp::Warp;
 
 /// The game's settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -36,6 +37,28 @@ pub fn sample_plans(plans: &[Plan], dt: f64, t_end: f64) -> Tracks {
     plans
         .iter()
         .map(|p| (0..n).map(|i| p.sample(i as f64 * dt).pos).collect())
+        .collect()
+}
+
+/// The fleet as it flies its plans: read at the schedule's pace when it has one (plan time
+/// p(t) with dp/dt = f(p), every `dt` of real time), until the shortest plan ends.
+pub fn sample_fleet(plans: &[Plan], warp: Option<&Warp>, dt: f64) -> Tracks {
+    let end = plans
+        .iter()
+        .map(Plan::duration)
+        .fold(f64::INFINITY, f64::min);
+    let Some(w) = warp else {
+        return sample_plans(plans, dt, end);
+    };
+    let mut times = vec![0.0];
+    let mut p = 0.0;
+    while p < end && times.len() < 10_000_000 {
+        p = w.advance(p, dt);
+        times.push(p.min(end));
+    }
+    plans
+        .iter()
+        .map(|pl| times.iter().map(|&t| pl.sample(t).pos).collect())
         .collect()
 }
 
@@ -323,12 +346,16 @@ pub struct Row {
     pub played_s: f64,
 }
 
-/// The plans the mission flies: `cycles` cycles of a mission of cycles, else its plan.
-fn flown_plans(m: crate::mission::Mission, cycles: usize) -> anyhow::Result<Vec<Plan>> {
+/// The plans the mission flies (`cycles` cycles of a mission of cycles, else its plan), and
+/// its schedule.
+fn flown_plans(
+    m: crate::mission::Mission,
+    cycles: usize,
+) -> anyhow::Result<(Vec<Plan>, Option<Warp>)> {
     let searched = m.map.cycles.searched();
     let v = crate::preflight::validate_mission_cycles(m, searched.then_some(cycles))
         .map_err(|e| anyhow::anyhow!("the mission's plans: {e}"))?;
-    Ok(v.plans)
+    Ok((v.plans, v.warp))
 }
 
 /// Share of a cycle watched beyond the first: what an analogue of the present is matched
@@ -421,6 +448,83 @@ fn score_row(
     }
 }
 
+/// The watch in real seconds: `observe` if given, else as long as it takes to get `watch_plan`
+/// plan seconds along at the schedule's pace.
+fn watch_time(
+    warp: Option<&Warp>,
+    observe: Option<f64>,
+    watch_plan: f64,
+    dt: f64,
+    t_end: f64,
+) -> f64 {
+    match (observe, warp) {
+        (Some(o), _) => o,
+        (None, Some(w)) => w
+            .time_to_reach(watch_plan, dt, 10.0 * t_end)
+            .unwrap_or(watch_plan),
+        (None, None) => watch_plan,
+    }
+}
+
+/// The mission's plans on the other schedules: a bounce mission's read at a chaotic pace
+/// (`timing.schedule = "chaotic"` at its defaults, the mission's key or seed), a chaotic
+/// one's at the plans' own pace; and both at one steady pace, the chaotic one's mean (a
+/// slower patrol leaves longer gaps whatever its schedule: this row tells that apart from
+/// what the chaos does).
+fn other_schedules(
+    m: &crate::mission::Mission,
+    flown: &[Plan],
+    warp: Option<&Warp>,
+    points: &[Vector3<f64>],
+    g: &Game,
+    origins: usize,
+    (observe, watch_plan, t_end): (Option<f64>, f64, f64),
+) -> anyhow::Result<Vec<Row>> {
+    let chaotic = match warp {
+        Some(w) => w.clone(),
+        None => {
+            let mut c = m.clone();
+            c.timing.schedule = crate::mission::Schedule::Chaotic {
+                min_pace: crate::mission::DEFAULT_SCHEDULE_MIN_PACE,
+                period: crate::mission::DEFAULT_SCHEDULE_PERIOD,
+            };
+            crate::plan::schedule::warp_of(&c, t_end)?
+                .ok_or_else(|| anyhow::anyhow!("no chaotic schedule"))?
+        }
+    };
+    let mean = chaotic
+        .time_to_reach(t_end, g.dt, 10.0 * t_end)
+        .map_or(1.0, |t| t_end / t);
+    let steady = Warp {
+        period: t_end.max(1.0),
+        min_pace: mean,
+        knots: vec![0.0; 3],
+    };
+    let label = format!("steady, pace {mean:.2}");
+    let runs = if warp.is_some() {
+        [
+            ("bounce schedule".to_string(), None),
+            (label, Some(&steady)),
+        ]
+    } else {
+        [
+            ("chaotic schedule".to_string(), Some(&chaotic)),
+            (label, Some(&steady)),
+        ]
+    };
+    Ok(runs
+        .into_iter()
+        .map(|(label, w)| {
+            let tracks = sample_fleet(flown, w, g.dt);
+            let own = Game {
+                observe_s: watch_time(w, observe, watch_plan, g.dt, t_end),
+                ..*g
+            };
+            score_row(label, &tracks, None, points, &own, origins)
+        })
+        .collect())
+}
+
 /// `hyperpatrol analyze adversary MISSION`: the table of docs/adversary.md.
 pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Result<()> {
     use crate::error::InvalidInput;
@@ -444,7 +548,7 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
         .map_err(|e| InvalidInput(format!("invalid mission {}:\n{e}", a.mission.display())))?;
     let cycles = a.cycles as usize;
     let keyed = m.map.key.is_some();
-    let flown = flown_plans(m.clone(), cycles)?;
+    let (flown, warp) = flown_plans(m.clone(), cycles)?;
     let t_end = flown
         .iter()
         .map(Plan::duration)
@@ -459,6 +563,9 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
         }
         None => watched(&flown, m.cycle_len(), t_end),
     };
+    // The default watch is that far along the plans: in real time, longer at a slower pace.
+    let watch_plan = observe_s;
+    let observe_s = watch_time(warp.as_ref(), a.observe, watch_plan, a.dt, t_end);
     let g = Game {
         dwell_s: a.dwell,
         range_m: a.sensor_range,
@@ -467,13 +574,14 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
     };
     let stations = m.stations()?;
     let points = intruder_points(&stations, m.contour.is_closed(), a.points as usize, a.seed);
-    let truth = sample_plans(&flown, g.dt, t_end);
+    let truth = sample_fleet(&flown, warp.as_ref(), g.dt);
     let mut rows = Vec::new();
     let bare = if keyed {
         let mut k = m.clone();
         k.map.key = None;
         k.map.rekey = crate::mission::Rekey::Start;
-        Some(sample_plans(&flown_plans(k, cycles)?, g.dt, t_end))
+        let (plans, w) = flown_plans(k, cycles)?;
+        Some(sample_fleet(&plans, w.as_ref(), g.dt))
     } else {
         None
     };
@@ -487,6 +595,16 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
         &g,
         origins,
     ));
+    let watch = (a.observe, watch_plan, t_end);
+    rows.extend(other_schedules(
+        &m,
+        &flown,
+        warp.as_ref(),
+        &points,
+        &g,
+        origins,
+        watch,
+    )?);
     let waypoints = flown[0].waypoint_count();
     let ndmh = matches!(m.map.kind, crate::chaos::MapKind::Ndmh(_));
     let variants = [

@@ -180,6 +180,8 @@ fn adversary_scores_every_variant_and_the_mission_file_is_the_best_predictor() {
         names,
         [
             "mission",
+            "chaotic schedule",
+            "steady, pace 0.74",
             "fixed orbit (S = 0)",
             "NDMH, one plan",
             "Henon",

@@ -119,9 +119,25 @@ fn build_timing(t: &RawTiming, is: &mut Issues) -> Option<TimingSpec> {
             format!("must be <= timing.max_speed ({max_speed} m/s), got {cruise} m/s"),
         );
     }
+    let schedule = match t.schedule.unwrap_or_default() {
+        RawSchedule::Bounce => {
+            for (path, v) in [
+                ("timing.schedule_min_pace", &t.schedule_min_pace),
+                ("timing.schedule_period", &t.schedule_period),
+            ] {
+                is.unused(path, v, "with timing.schedule = \"bounce\"");
+            }
+            Schedule::Bounce
+        }
+        RawSchedule::Chaotic => Schedule::Chaotic {
+            min_pace: is.field(&TIMING_SCHEDULE_MIN_PACE, t.schedule_min_pace),
+            period: is.field(&TIMING_SCHEDULE_PERIOD, t.schedule_period),
+        },
+    };
     (is.len() == before).then_some(TimingSpec {
         mode: t.mode.unwrap_or(TimingMode::Smooth),
         segment_duration,
+        schedule,
         limits: Limits {
             cruise_speed: cruise,
             max_speed,

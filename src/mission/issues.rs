@@ -187,6 +187,16 @@ pub(super) const TIMING_SEGMENT_DURATION: Field = Field::new(
     60.0,
     Accepts::positive(3600.0, "s"),
 );
+pub(super) const TIMING_SCHEDULE_MIN_PACE: Field = Field::new(
+    "timing.schedule_min_pace",
+    super::DEFAULT_SCHEDULE_MIN_PACE,
+    Accepts::closed(0.1, 0.95, ""),
+);
+pub(super) const TIMING_SCHEDULE_PERIOD: Field = Field::new(
+    "timing.schedule_period",
+    super::DEFAULT_SCHEDULE_PERIOD,
+    Accepts::closed(2.0, 600.0, "s"),
+);
 pub(super) const TIMING_CRUISE_SPEED: Field = Field::new(
     "timing.cruise_speed",
     5.0,

@@ -21,8 +21,10 @@ use sha2::{Digest, Sha256};
 
 use super::{Mission, VehicleId};
 
-/// Domain separation of the candidate streams (a future use of the key gets its own label).
+/// Domain separation of the candidate streams (each use of the key has its own label).
 const CANDIDATE_LABEL: &[u8] = b"hyperpatrol plan key v1: candidate";
+/// Domain separation of the chaotic schedule's orbit.
+const SCHEDULE_LABEL: &[u8] = b"hyperpatrol plan key v1: schedule";
 
 /// Why a plan key cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -125,6 +127,16 @@ impl PlanKey {
     pub fn load(path: &Path) -> Result<Self, PlanKeyError> {
         let text = mavframe::read_secret_file(path)?;
         Self::from_secret(&text).ok_or_else(|| PlanKeyError::Empty(path.display().to_string()))
+    }
+
+    /// The 32-byte seed of the chaotic schedule of the mission named `mission`.
+    pub fn schedule_seed(&self, mission: &str) -> [u8; 32] {
+        let mut mac = <Hmac<Sha256> as KeyInit>::new_from_slice(&self.0)
+            .expect("HMAC takes a key of any length");
+        mac.update(SCHEDULE_LABEL);
+        mac.update(&(mission.len() as u64).to_le_bytes());
+        mac.update(mission.as_bytes());
+        mac.finalize().into_bytes().into()
     }
 
     /// The 32-byte seed of candidate `candidate` of vehicle `vehicle`'s cycle `cycle` in the

@@ -121,6 +121,18 @@ pub(super) struct RawTiming {
     pub(super) cruise_speed: Option<f64>,
     pub(super) max_speed: Option<f64>,
     pub(super) max_accel: Option<f64>,
+    pub(super) schedule: Option<RawSchedule>,
+    pub(super) schedule_min_pace: Option<f64>,
+    pub(super) schedule_period: Option<f64>,
+}
+
+/// `timing.schedule`.
+#[derive(Deserialize, Clone, Copy, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub(super) enum RawSchedule {
+    #[default]
+    Bounce,
+    Chaotic,
 }
 
 #[derive(Deserialize, Clone, Copy, PartialEq, Eq, Default)]

@@ -192,6 +192,9 @@ impl Guard {
 struct Prediction<'a> {
     n: &'a Neighbour,
     plan_t: Option<f64>,
+    /// Plan seconds per second along the neighbour's plan: the fleet's schedule pace (one
+    /// for every vehicle of the mission, `timing::warp`), 1 on the bounce.
+    plan_pace: f64,
     clearance: f64,
     speeding_up: bool,
 }
@@ -214,7 +217,8 @@ impl Prediction<'_> {
                 d = d.min((me - ca).norm());
             }
             if let (Some(t), Some(p)) = (self.plan_t, &self.n.plan) {
-                d = d.min((me - p.sample(t + self.n.age_s + tau).pos).norm());
+                let ahead = (self.n.age_s + tau) * self.plan_pace;
+                d = d.min((me - p.sample(t + ahead).pos).norm());
             }
             if d < best.0 {
                 best = (d, tau);
@@ -310,7 +314,7 @@ impl VehicleMachine {
             (Phase::Patrol, motion) => Some(OwnPath::Plan {
                 plan: self.plan.clone(),
                 t0: self.plan_t,
-                pace: self.time_scale,
+                pace: self.time_scale * self.warp_pace().0,
                 blend: match motion {
                     Motion::Follow { blend: Some(b) } => {
                         Some((b.clone(), (now - b.start_v).max(0.0)))
@@ -360,6 +364,7 @@ impl VehicleMachine {
         let catch_up = self.catch_up_pace();
         let mut allowed = catch_up;
         let (t0, cur_target) = (self.plan_t, self.guard.target);
+        let schedule_pace = self.warp_pace().0;
         let at = |s: f64| {
             let own = &own;
             move |tau: f64| own.sample(s, tau).pos + lag
@@ -391,6 +396,7 @@ impl VehicleMachine {
             let pred = Prediction {
                 n,
                 plan_t,
+                plan_pace: schedule_pace,
                 clearance,
                 speeding_up: outranked,
             };
@@ -422,6 +428,7 @@ impl VehicleMachine {
             let at_rest = Prediction {
                 n: &standing,
                 plan_t: None,
+                plan_pace: 1.0,
                 clearance,
                 speeding_up: false,
             };
@@ -554,7 +561,7 @@ impl VehicleMachine {
         if !following || self.guard.behind < ON_TIME_S {
             return 1.0;
         }
-        let k = self.time_scale.max(1e-3);
+        let k = (self.time_scale * self.warp_pace().0).max(1e-3);
         let steps = (CATCH_UP_LOOKAHEAD_S / 0.25) as usize;
         let (mut vel, mut acc) = (0.0_f64, 0.0_f64);
         for i in 0..=steps {

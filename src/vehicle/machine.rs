@@ -12,7 +12,9 @@ use super::{
     VehicleConfig, VehicleEvent,
 };
 use crate::mavio::SystemId;
+use crate::timing::warp::Warp;
 use nalgebra::Vector3;
+use std::sync::Arc;
 use std::time::Duration;
 
 /// How long PX4 must see setpoints before it accepts OFFBOARD (vehicle seconds).
@@ -174,6 +176,8 @@ pub struct VehicleMachine {
     /// command from `start_tow` and the autopilot's GPS time).
     pub(super) common_start_v: Option<f64>,
     pub(super) guard: Guard,
+    /// The fleet's chaotic schedule, if the mission has one: the pace the plan is read at.
+    pub(super) warp: Option<Arc<Warp>>,
     /// The adaptive feed-forward (drag and lag the autopilot leaves out).
     pub(super) ff: FeedForward,
     pub(super) outputs: Vec<Output>,
@@ -210,6 +214,7 @@ impl VehicleMachine {
             start_tow: None,
             common_start_v: None,
             guard: Guard::default(),
+            warp: None,
             ff,
             outputs: Vec::new(),
         }
@@ -255,6 +260,19 @@ impl VehicleMachine {
     /// Plan seconds lost to giving way and to link outages, not yet made up.
     pub fn behind_plan(&self) -> f64 {
         self.guard.behind
+    }
+
+    /// Reads the plan at the fleet's chaotic pace (every vehicle of the fleet is given the
+    /// same; `None`: the plan's own pace).
+    pub fn set_warp(&mut self, warp: Option<Arc<Warp>>) {
+        self.warp = warp;
+    }
+
+    /// The schedule's pace at the present plan time and its derivative d f / d p.
+    pub(super) fn warp_pace(&self) -> (f64, f64) {
+        self.warp
+            .as_ref()
+            .map_or((1.0, 0.0), |w| w.pace(self.plan_t))
     }
 
     /// The vehicle clock (for diagnostics and pacing).
@@ -427,14 +445,16 @@ impl VehicleMachine {
     /// Advances the trajectory clock while following it, and ends transits that arrived.
     fn advance_plan(&mut self, v: f64, dv: f64) {
         if self.phase == Phase::Patrol {
+            let schedule = self.warp_pace().0;
             if let Motion::Follow { blend } = &mut self.motion {
                 let step = TIME_SCALE_SLEW * dv;
                 self.time_scale += (self.time_scale_target - self.time_scale).clamp(-step, step);
                 self.guard.step(dv);
-                let adv = dv * self.time_scale * self.guard.scale;
+                let pace = self.time_scale * schedule;
+                let adv = dv * pace * self.guard.scale;
                 self.plan_t += adv;
                 // What the guard's pace lost against the plan's (or made up, above 1).
-                let lost = dv * self.time_scale * (1.0 - self.guard.scale);
+                let lost = dv * pace * (1.0 - self.guard.scale);
                 self.guard.behind = (self.guard.behind + lost).max(0.0);
                 if let Some(Blend {
                     from: Anchor::Plan { t, .. },

@@ -165,10 +165,12 @@ impl VehicleMachine {
                 Some(s)
             }
             Motion::Follow { blend } => {
-                // The plan clock runs at k = time scale × guard pace; its change (the
-                // guard's slew) adds dk/dt · v to the acceleration.
-                let k = self.time_scale * self.guard.scale;
-                let dk = self.time_scale * self.guard.rate;
+                // The plan clock runs at k = time scale × guard pace × the schedule's pace
+                // f(p); its change (the guard's slew, f along the plan) adds dk/dt · v to
+                // the acceleration: dk/dt = s·(ġ·f + g·f'(p)·k).
+                let (f, df) = self.warp_pace();
+                let k = self.time_scale * self.guard.scale * f;
+                let dk = self.time_scale * (self.guard.rate * f + self.guard.scale * df * k);
                 let scale = |mut s: TrajSample| {
                     s.acc = s.acc * (k * k) + s.vel * dk;
                     s.vel *= k;

@@ -1,5 +1,5 @@
 //! CPU cost of one setpoint on the daemon's hot path (SPEC §7: "a few microseconds").
-//! Run: `cargo bench -p hyperpatrol --bench setpoint`.
+//! Run: `cargo bench -p hyperpatrol-microbench --bench setpoint`.
 //!
 //! - `plan sample`: `Plan::sample(t)` of a smooth 201-waypoint plan.
 //! - `setpoint message`: sample + ENU→NED + SET_POSITION_TARGET_LOCAL_NED + MAVLink 2 encoding

@@ -1,6 +1,6 @@
 //! Physics + control throughput for one vehicle at the default 400 Hz rate.
 //!
-//! `cargo bench -p hyperpatrol-sim --bench physics`. One iteration = one 1/400 s step of
+//! `cargo bench -p hyperpatrol-microbench --bench physics`. One iteration = one 1/400 s step of
 //! controller update + rigid-body step, so real-time multiple = steps/s / 400.
 
 use std::hint::black_box;

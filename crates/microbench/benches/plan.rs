@@ -1,5 +1,5 @@
 //! Planning benchmarks (SPEC §7: 1000 vehicles × (49,000 transient + 10,000 waypoints) in well
-//! under 2 s). Run: `cargo bench -p hyperpatrol --bench plan`; one run under `/usr/bin/time -v`:
+//! under 2 s). Run: `cargo bench -p hyperpatrol-microbench --bench plan`; one run under `/usr/bin/time -v`:
 //! `HYPERPATROL_PLAN_ONCE=2 target/release/deps/plan-*` (2 threads).
 
 use std::hint::black_box;
