@@ -43,7 +43,10 @@ cargo test --workspace --locked -- --skip daemon_sim::
 # runs tried, before a vehicle made up lost plan time); alone they pass.
 step "cargo test daemon_sim:: (three-vehicle fleets against the simulator, one at a time)"
 cargo_rc=0
-cargo test -p hyperpatrol --locked --test integration daemon_sim:: || cargo_rc=$?
+# --workspace, as the build: with -p hyperpatrol alone cargo resolves the shared crates'
+# features without the other members' (crates/microbench's criterion) and compiles them again
+# (73 s on the CI runner).
+cargo test --workspace --locked --test integration daemon_sim:: || cargo_rc=$?
 
 step "python venv (pymavlink, mavsdk, pytest)"
 if [ ! -x .venv/bin/python ]; then
