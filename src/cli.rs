@@ -148,7 +148,8 @@ fn load_mission_cycles(
     cycles: Option<usize>,
     plan_key: Option<&Path>,
 ) -> Result<Validated> {
-    let v = crate::run::read_keyed_mission(path, plan_key)?
+    let v = crate::error::mission_file(crate::mission::key::read_keyed(path, plan_key))?
+        .1
         .and_then(|m| crate::preflight::validate_mission_cycles(m, cycles))
         .with_context(|| format!("invalid mission {}", path.display()))?;
     for w in &v.warnings {
@@ -188,7 +189,11 @@ pub struct CheckArgs {
 }
 
 fn run_check(a: &CheckArgs) -> Result<()> {
-    let mission = crate::run::read_keyed_mission(&a.mission, a.plan_key.as_deref())?;
+    let mission = crate::error::mission_file(crate::mission::key::read_keyed(
+        &a.mission,
+        a.plan_key.as_deref(),
+    ))?
+    .1;
     let mut out = io::stdout().lock();
     let cycles = a.cycles.map(|n| n as usize);
     match mission.and_then(|m| crate::preflight::validate_mission_cycles(m, cycles)) {

@@ -390,28 +390,14 @@ fn finish(
 /// (exit 2, `check`'s messages).
 pub fn load(path: &Path, plan_key: Option<&Path>) -> anyhow::Result<LoadedMission> {
     use anyhow::Context as _;
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read mission {}", path.display()))?;
-    let m = read_keyed_mission(path, plan_key)?
+    let (text, m) = crate::error::mission_file(crate::mission::key::read_keyed(path, plan_key))?;
+    let m = m
         .and_then(|m| LoadedMission::from_mission(&text, m))
         .with_context(|| format!("invalid mission {}", path.display()))?;
     for w in &m.validated.warnings {
         tracing::warn!("{w}");
     }
     Ok(m)
-}
-
-/// [`crate::mission::key::read_keyed`] for the command line: an unusable key is bad input
-/// (exit 2), an unreadable file a runtime error.
-pub fn read_keyed_mission(
-    path: &Path,
-    plan_key: Option<&Path>,
-) -> anyhow::Result<Result<crate::mission::Mission, MissionErrors>> {
-    use crate::mission::key::{read_keyed, MissionFileError};
-    read_keyed(path, plan_key).map_err(|e| match e {
-        MissionFileError::Key { .. } => crate::error::InvalidInput(e.to_string()).into(),
-        MissionFileError::Read { .. } => anyhow::Error::new(e),
-    })
 }
 
 /// Maps a run error to the CLI's: bad input exits 2.

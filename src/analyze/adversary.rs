@@ -539,13 +539,12 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
     if !(a.dt.is_finite() && (0.01..=10.0).contains(&a.dt)) {
         return Err(InvalidInput(format!("--dt must be in [0.01, 10] s, got {}", a.dt)).into());
     }
-    use crate::mission::key::MissionFileError;
-    let m = crate::mission::key::read_keyed(&a.mission, a.plan_key.as_deref())
-        .map_err(|e| match e {
-            MissionFileError::Key { .. } => InvalidInput(e.to_string()).into(),
-            MissionFileError::Read { .. } => anyhow::Error::new(e),
-        })?
-        .map_err(|e| InvalidInput(format!("invalid mission {}:\n{e}", a.mission.display())))?;
+    let (_, m) = crate::error::mission_file(crate::mission::key::read_keyed(
+        &a.mission,
+        a.plan_key.as_deref(),
+    ))?;
+    let m =
+        m.map_err(|e| InvalidInput(format!("invalid mission {}:\n{e}", a.mission.display())))?;
     let cycles = a.cycles as usize;
     let keyed = m.map.key.is_some();
     let (flown, warp) = flown_plans(m.clone(), cycles)?;

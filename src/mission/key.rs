@@ -63,12 +63,12 @@ pub enum MissionFileError {
     },
 }
 
+/// A mission file's text and the mission it holds, with its plan key (or its problems).
+pub type KeyedMission = (String, Result<Mission, super::MissionErrors>);
+
 /// Reads and parses a mission file and gives it its plan key (`plan_key`, else its
 /// `map.key_file`). The inner error is the mission's own problems.
-pub fn read_keyed(
-    path: &Path,
-    plan_key: Option<&Path>,
-) -> Result<Result<Mission, super::MissionErrors>, MissionFileError> {
+pub fn read_keyed(path: &Path, plan_key: Option<&Path>) -> Result<KeyedMission, MissionFileError> {
     let shown = || path.display().to_string();
     let src = std::fs::read_to_string(path).map_err(|source| MissionFileError::Read {
         path: shown(),
@@ -76,13 +76,13 @@ pub fn read_keyed(
     })?;
     let m = match super::parse(&src) {
         Ok(m) => m,
-        Err(e) => return Ok(Err(e)),
+        Err(e) => return Ok((src, Err(e))),
     };
     let key = mission_key(&m, Some(path), plan_key).map_err(|source| MissionFileError::Key {
         path: shown(),
         source,
     })?;
-    Ok(m.with_plan_key(key))
+    Ok((src, m.with_plan_key(key)))
 }
 
 /// The plan key a mission is flown with: `arg` (`--plan-key FILE`) if given, else the
@@ -129,14 +129,22 @@ impl PlanKey {
         Self::from_secret(&text).ok_or_else(|| PlanKeyError::Empty(path.display().to_string()))
     }
 
-    /// The 32-byte seed of the chaotic schedule of the mission named `mission`.
-    pub fn schedule_seed(&self, mission: &str) -> [u8; 32] {
+    /// HMAC-SHA-256 under the key, fed `label` and the length-prefixed mission name.
+    fn mac(&self, label: &[u8], mission: &str) -> Hmac<Sha256> {
         let mut mac = <Hmac<Sha256> as KeyInit>::new_from_slice(&self.0)
             .expect("HMAC takes a key of any length");
-        mac.update(SCHEDULE_LABEL);
+        mac.update(label);
         mac.update(&(mission.len() as u64).to_le_bytes());
         mac.update(mission.as_bytes());
-        mac.finalize().into_bytes().into()
+        mac
+    }
+
+    /// The 32-byte seed of the chaotic schedule of the mission named `mission`.
+    pub fn schedule_seed(&self, mission: &str) -> [u8; 32] {
+        self.mac(SCHEDULE_LABEL, mission)
+            .finalize()
+            .into_bytes()
+            .into()
     }
 
     /// The 32-byte seed of candidate `candidate` of vehicle `vehicle`'s cycle `cycle` in the
@@ -149,11 +157,7 @@ impl PlanKey {
         cycle: usize,
         candidate: usize,
     ) -> [u8; 32] {
-        let mut mac = <Hmac<Sha256> as KeyInit>::new_from_slice(&self.0)
-            .expect("HMAC takes a key of any length");
-        mac.update(CANDIDATE_LABEL);
-        mac.update(&(mission.len() as u64).to_le_bytes());
-        mac.update(mission.as_bytes());
+        let mut mac = self.mac(CANDIDATE_LABEL, mission);
         mac.update(&u32::from(vehicle.0).to_le_bytes());
         mac.update(&(cycle as u64).to_le_bytes());
         mac.update(&(candidate as u64).to_le_bytes());
