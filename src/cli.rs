@@ -205,6 +205,7 @@ fn run_check(a: &CheckArgs) -> Result<()> {
                     writeln!(out, "warning: {w}")?;
                 }
                 writeln!(out, "{}", summary(&a.mission, &v))?;
+                write!(out, "{}", keepout_table(&v))?;
                 if let Some(c) = &v.cycles {
                     write!(out, "{}", cycle_table(&v, &c.reports))?;
                 }
@@ -271,6 +272,63 @@ fn summary(path: &Path, v: &Validated) -> String {
     )
 }
 
+/// One line per keep-out: its closest approach (distance to the volume, where and when) and
+/// the stations whose scale it reduced.
+fn keepout_table(v: &Validated) -> String {
+    use std::fmt::Write as _;
+    let m = &v.mission;
+    let mut s = String::new();
+    let closest = crate::plan::keepout::closest(m, &v.plans);
+    for (z, a) in m.keepouts.iter().zip(closest) {
+        let _ = write!(
+            s,
+            "keep-out \"{}\" ({}, margin {} m):",
+            z.name,
+            z.shape.describe(),
+            z.margin
+        );
+        match a {
+            Some(a) => {
+                let _ = writeln!(
+                    s,
+                    " closest {:.2} m, vehicle {} at t = {:.1} s near station {} ({:.1}, {:.1}, {:.1})",
+                    a.clearance + z.margin,
+                    v.plans[a.plan].vehicle_id,
+                    a.t,
+                    a.station,
+                    a.pos.x,
+                    a.pos.y,
+                    a.pos.z
+                );
+            }
+            None => {
+                let _ = writeln!(s, " no plan");
+            }
+        }
+    }
+    let reduced: Vec<(usize, f64)> = m
+        .reach
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| **r < 1.0)
+        .map(|(n, r)| (n, *r))
+        .collect();
+    if let (Some(first), Some(last)) = (reduced.first(), reduced.last()) {
+        let least = reduced.iter().map(|r| r.1).fold(1.0, f64::min);
+        let _ = writeln!(
+            s,
+            "scale adapted at {} of {} stations ({}..={}): S_n down to {:.2} m of S = {} m",
+            reduced.len(),
+            m.reach.len(),
+            first.0,
+            last.0,
+            least * m.map.scale,
+            m.map.scale
+        );
+    }
+    s
+}
+
 /// One line per planned cycle: when it flies, its closest approaches and the search's work.
 fn cycle_table(v: &Validated, reports: &[crate::plan::cycles::CycleReport]) -> String {
     use std::fmt::Write as _;
@@ -313,8 +371,11 @@ fn run_deconflict(a: &PlanArgs) -> Result<()> {
     use crate::preflight::deconflict::{deconflict, vehicle_tables, DeconflictOptions};
     let src = fs::read_to_string(&a.mission)
         .with_context(|| format!("cannot read mission {}", a.mission.display()))?;
-    let m = crate::mission::parse(&src)
+    let mut m = crate::mission::parse(&src)
         .with_context(|| format!("invalid mission {}", a.mission.display()))?;
+    // Search with the keep-outs' per-station scale: the plans flown are those.
+    m.reach = crate::plan::keepout::adapt(&m)
+        .map_err(|e| InvalidInput(format!("{}: keepout: {e}", a.mission.display())))?;
     let opts = DeconflictOptions {
         iterations: a.iterations,
         seed: a.seed,

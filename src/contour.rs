@@ -84,6 +84,8 @@ pub struct Station {
     pub e1: Vector3<f64>,
     /// Second in-plane axis, `T × E1`; carries the map's first coordinate.
     pub e2: Vector3<f64>,
+    /// Factor of the map's scale at this station (1 unless a keep-out is near): S_n = reach·S.
+    pub reach: f64,
 }
 
 /// Why a contour (or a request on it) was rejected.
@@ -404,6 +406,7 @@ impl Contour {
             tangent,
             e1,
             e2,
+            reach: 1.0,
         }
     }
 }

@@ -12,6 +12,7 @@ pub mod daemon;
 pub mod demo;
 pub mod error;
 pub mod geo;
+pub mod keepout;
 pub mod link;
 pub mod mavio;
 pub mod mission;

@@ -11,6 +11,7 @@
 mod build;
 mod geometry;
 mod issues;
+mod keepouts;
 pub mod key;
 mod raw;
 
@@ -291,6 +292,11 @@ pub struct Mission {
     pub vehicles: Vec<VehicleSpec>,
     /// `map.key_file` as written (relative to the mission file's directory).
     pub key_file: Option<String>,
+    /// `[[keepout]]` volumes, in file order.
+    pub keepouts: Vec<crate::keepout::Keepout>,
+    /// Per-station factor of `map.scale` (S_n = reach[n]·S, in [0, 1]) adapted around the
+    /// keep-outs by [`crate::plan::keepout::adapt`]; empty means 1 everywhere.
+    pub reach: Vec<f64>,
 }
 
 impl Mission {
@@ -328,7 +334,11 @@ impl Mission {
 
     /// Stations of the mission's contour.
     pub fn stations(&self) -> Result<Vec<Station>, crate::contour::ContourError> {
-        self.contour.stations(self.steps)
+        let mut st = self.contour.stations(self.steps)?;
+        for (s, r) in st.iter_mut().zip(&self.reach) {
+            s.reach = *r;
+        }
+        Ok(st)
     }
 
     /// Length of the station cycle: the bounce cycle 2·(steps−1) for open contours, the lap

@@ -14,6 +14,7 @@ use crate::mission::{Mission, TimingMode, TimingSpec, VehicleId, YawMode};
 use crate::timing::{TimingError, Trajectory};
 
 pub mod cycles;
+pub mod keepout;
 mod patrol;
 pub mod schedule;
 pub(crate) mod separation;
@@ -274,7 +275,7 @@ fn plan_from_waypoints(inp: &PlanInputs, positions: Vec<Vector3<f64>>) -> Result
 pub(crate) fn waypoint(inp: &PlanInputs, j: usize, s: &State) -> Vector3<f64> {
     let station = station_of(j, inp.phase, inp.stations.len(), inp.closed);
     let st = &inp.stations[station];
-    st.position + (st.e1 * s[1] + st.e2 * s[0]) * inp.scale
+    st.position + (st.e1 * s[1] + st.e2 * s[0]) * (inp.scale * st.reach)
 }
 
 /// The waypoint positions of a vehicle from its orbit states (iterates N0 .. N0 + waypoints).

@@ -63,10 +63,17 @@ pub fn validate_mission(mission: Mission) -> Result<Validated, MissionErrors> {
 
 /// [`validate_mission`] with [`validate_cycles`]'s count of cycles.
 pub fn validate_mission_cycles(
-    mission: Mission,
+    mut mission: Mission,
     cycles: Option<usize>,
 ) -> Result<Validated, MissionErrors> {
     let mut is = Issues::default();
+    match plan::keepout::adapt(&mission) {
+        Ok(reach) => mission.reach = reach,
+        Err(e) => {
+            is.push("keepout", e.to_string());
+            return Err(MissionErrors { issues: is.0 });
+        }
+    }
     check_links(&mission, &mut is);
     if cycles.is_some() && !mission.map.cycles.searched() {
         is.push(

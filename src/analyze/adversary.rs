@@ -315,6 +315,7 @@ mod tests {
                 tangent: Vector3::x(),
                 e1: Vector3::y(),
                 e2: Vector3::z(),
+                reach: 1.0,
             })
             .collect();
         let a = intruder_points(&st, false, 50, 7);

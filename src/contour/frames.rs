@@ -61,6 +61,7 @@ pub(super) fn gohari_frames(
                     tangent,
                     e1,
                     e2,
+                    reach: 1.0,
                 },
                 arc,
             )

@@ -32,6 +32,7 @@ pub(super) fn build(raw: RawMission, is: &mut Issues) -> Option<Mission> {
     let safety = build_safety(&raw.safety, is);
     let base = map.as_ref().map_or(DEFAULT_INITIAL, |m| m.1);
     let vehicles = build_vehicles(&raw.vehicle, &origin, base, cycle, closed, is);
+    let keepouts = super::keepouts::build_keepouts(&raw.keepout, &vehicles, is);
     let (map, _) = map?;
     // Bound the work the planner (and so `check`) does for the whole fleet.
     let n = vehicles.len().max(1) as u64;
@@ -65,6 +66,8 @@ pub(super) fn build(raw: RawMission, is: &mut Issues) -> Option<Mission> {
         safety: safety?,
         vehicles,
         key_file: raw.map.key_file,
+        keepouts,
+        reach: Vec::new(),
     })
 }
 

@@ -105,7 +105,7 @@ impl Issues {
 }
 
 #[derive(Clone, Copy)]
-pub(super) enum Bound {
+pub(crate) enum Bound {
     None,
     Open(f64),
     Closed(f64),

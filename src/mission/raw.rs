@@ -23,6 +23,31 @@ pub(super) struct RawMission {
     pub(super) safety: RawSafety,
     #[serde(default)]
     pub(super) vehicle: Vec<RawVehicle>,
+    #[serde(default)]
+    pub(super) keepout: Vec<RawKeepout>,
+}
+
+#[derive(Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub(super) enum KeepoutKind {
+    Cylinder,
+    Box,
+    Sphere,
+}
+
+/// One `[[keepout]]`: one flat table for every kind, like the contour's.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawKeepout {
+    pub(super) name: Option<String>,
+    pub(super) kind: KeepoutKind,
+    pub(super) centre: Option<Vec<f64>>,
+    pub(super) radius: Option<f64>,
+    pub(super) z: Option<Vec<f64>>,
+    pub(super) min: Option<Vec<f64>>,
+    pub(super) max: Option<Vec<f64>>,
+    pub(super) yaw_deg: Option<f64>,
+    pub(super) margin: Option<f64>,
 }
 
 #[derive(Deserialize, Clone, Copy, PartialEq, Eq, Default)]

@@ -33,6 +33,15 @@ impl CyclePlanner {
                     p.z, s.min_alt, s.max_alt
                 ));
             }
+            if let Some((k, c)) = crate::keepout::violated(&self.m.keepouts, &p) {
+                let z = &self.m.keepouts[k];
+                return Err(format!(
+                    "comes {:.2} m from keep-out {}, inside its {} m margin",
+                    c + z.margin,
+                    z.name,
+                    z.margin
+                ));
+            }
         }
         Ok(())
     }
