@@ -188,6 +188,7 @@ fn fleet(
         _ => None,
     };
     let warp = mission.validated.warp.clone().map(Arc::new);
+    let keepouts: Arc<[crate::keepout::Keepout]> = Arc::from(m.keepouts.clone());
     let mut machines = Vec::new();
     let mut index = BTreeMap::new();
     let mut status = FleetStatus::default();
@@ -227,6 +228,7 @@ fn fleet(
         });
         let mut vm = VehicleMachine::new(cfg, plan);
         vm.set_warp(warp.clone());
+        vm.set_keepouts(keepouts.clone());
         machines.push(vm);
     }
     let planning = match endless {

@@ -23,6 +23,7 @@ mod vehicle_faults;
 mod vehicle_feedforward;
 mod vehicle_fleet;
 mod vehicle_frames;
+mod vehicle_keepout;
 mod vehicle_machine;
 mod vehicle_safety;
 mod vehicle_schedule;

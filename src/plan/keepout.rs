@@ -316,13 +316,17 @@ pub struct Hit {
     pub clearance: f64,
 }
 
-/// Every plan's worst sample inside a margin (at most one per plan and keep-out), sampled at
-/// half the stream period and at every waypoint.
+/// Every plan's worst sample too near a margin (at most one per plan and keep-out), sampled
+/// at half the stream period. "Too near" leaves room for the motion between samples (half a
+/// sample step at the plan's speed bound), so that no point between them is inside either:
+/// a signed distance changes no faster than the point moves.
 pub fn violations(m: &Mission, plans: &[Plan]) -> Vec<Hit> {
     let mut out = Vec::new();
-    for (i, _) in plans.iter().enumerate() {
+    let dt = sample_dt(m);
+    for (i, p) in plans.iter().enumerate() {
+        let room = 0.5 * dt * p.speed_bound();
         for (k, a) in closest(m, &plans[i..=i]).into_iter().enumerate() {
-            if let Some(a) = a.filter(|a| a.clearance < 0.0) {
+            if let Some(a) = a.filter(|a| a.clearance < room) {
                 out.push(Hit {
                     plan: i,
                     zone: k,
@@ -334,6 +338,11 @@ pub fn violations(m: &Mission, plans: &[Plan]) -> Vec<Hit> {
         }
     }
     out
+}
+
+/// The sample step of the keep-out checks: half the stream period.
+fn sample_dt(m: &Mission) -> f64 {
+    0.5 / m.stream.rate_hz
 }
 
 /// The closest a plan comes to a keep-out.
@@ -350,7 +359,7 @@ pub struct Approach {
 
 /// Per keep-out, the closest approach of any of `plans` (sampled at half the stream period).
 pub fn closest(m: &Mission, plans: &[Plan]) -> Vec<Option<Approach>> {
-    let dt = 0.5 / m.stream.rate_hz;
+    let dt = sample_dt(m);
     let mut best: Vec<Option<Approach>> = vec![None; m.keepouts.len()];
     for (i, p) in plans.iter().enumerate() {
         let n = (p.duration() / dt).ceil() as usize;
@@ -373,3 +382,6 @@ pub fn closest(m: &Mission, plans: &[Plan]) -> Vec<Option<Approach>> {
     }
     best
 }
+
+#[cfg(test)]
+mod tests;

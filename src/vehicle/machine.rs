@@ -11,6 +11,7 @@ use super::{
     frames, EndAction, Flavour, HoldReason, ModeTarget, Output, Severity, State, VehicleClock,
     VehicleConfig, VehicleEvent,
 };
+use crate::keepout::Keepout;
 use crate::mavio::SystemId;
 use crate::timing::warp::Warp;
 use nalgebra::Vector3;
@@ -178,6 +179,9 @@ pub struct VehicleMachine {
     pub(super) guard: Guard,
     /// The fleet's chaotic schedule, if the mission has one: the pace the plan is read at.
     pub(super) warp: Option<Arc<Warp>>,
+    /// Keep-outs in force (the mission's and those uploaded live): setpoints keep their
+    /// margins, a reported position deep in one holds the vehicle.
+    pub(super) keepouts: Arc<[Keepout]>,
     /// The adaptive feed-forward (drag and lag the autopilot leaves out).
     pub(super) ff: FeedForward,
     pub(super) outputs: Vec<Output>,
@@ -215,6 +219,7 @@ impl VehicleMachine {
             common_start_v: None,
             guard: Guard::default(),
             warp: None,
+            keepouts: Arc::from(Vec::new()),
             ff,
             outputs: Vec::new(),
         }
@@ -266,6 +271,16 @@ impl VehicleMachine {
     /// same; `None`: the plan's own pace).
     pub fn set_warp(&mut self, warp: Option<Arc<Warp>>) {
         self.warp = warp;
+    }
+
+    /// The keep-outs in force from now on (the fleet shares one set).
+    pub fn set_keepouts(&mut self, zones: Arc<[Keepout]>) {
+        self.keepouts = zones;
+    }
+
+    /// The keep-outs in force.
+    pub fn keepouts(&self) -> &[Keepout] {
+        &self.keepouts
     }
 
     /// The schedule's pace at the present plan time and its derivative d f / d p.
@@ -577,7 +592,7 @@ impl VehicleMachine {
         let vehicle = self
             .ap
             .fix
-            .filter(|f| self.cfg.safety.contains(&f.enu))
+            .filter(|f| self.allowed(&f.enu))
             .map(|f| TrajSample::hold(f.enu, yaw));
         let last = self.last_sp.map(|s| TrajSample::hold(s.pos, s.yaw));
         if prefer_vehicle {
@@ -619,7 +634,7 @@ impl VehicleMachine {
         use super::CommandError as E;
         let id = self.cfg.sysid.0;
         let fix = self.ap.fresh_fix(v).ok_or(E::NotReady(id, self.state()))?;
-        if !self.cfg.safety.contains(&fix.enu) {
+        if !self.allowed(&fix.enu) {
             return Err(E::OutsideGeofence(id));
         }
         self.motion = Motion::Hold(TrajSample::hold(fix.enu, self.current_yaw()));
@@ -665,7 +680,7 @@ impl VehicleMachine {
         let from = self
             .ap
             .fresh_fix(v)
-            .filter(|f| self.cfg.safety.contains(&f.enu))
+            .filter(|f| self.allowed(&f.enu))
             .map(|f| TrajSample::hold(f.enu, self.current_yaw()))
             .or(match &self.motion {
                 Motion::Hold(h) => Some(*h),

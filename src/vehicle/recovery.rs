@@ -158,7 +158,7 @@ impl VehicleMachine {
                 .fresh_fix(v)
                 .filter(|f| wall.saturating_sub(f.wall).as_secs_f64() * rate <= POSITION_FRESH_S);
             self.motion = match live {
-                Some(f) if flying && self.cfg.safety.contains(&f.enu) => {
+                Some(f) if flying && self.allowed(&f.enu) => {
                     Motion::Hold(TrajSample::hold(f.enu, yaw))
                 }
                 _ => Motion::Idle,

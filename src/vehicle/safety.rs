@@ -5,6 +5,8 @@
 use super::machine::Phase;
 use super::telemetry::POSITION_FRESH_S;
 use super::{EndAction, Flavour, HoldReason, SafetyLimits, Severity, VehicleMachine};
+use crate::keepout;
+use nalgebra::Vector3;
 use std::time::Duration;
 
 /// With no readiness report at all (no SYS_STATUS, GPS_RAW_INT or EKF_STATUS_REPORT) this
@@ -203,6 +205,36 @@ impl SafetyMonitor {
 }
 
 impl VehicleMachine {
+    /// Why a setpoint at `p` may not be sent (`None`: it may): outside the geofence, or
+    /// within a keep-out's margin (the plan keeps every margin; so does anything we send).
+    pub(super) fn barred(&self, p: &Vector3<f64>) -> Option<String> {
+        if !self.cfg.safety.contains(p) {
+            return Some("outside geofence".into());
+        }
+        keepout::violated(&self.keepouts, p).map(|(k, _)| {
+            let z = &self.keepouts[k];
+            format!("inside keep-out \"{}\" (margin {} m)", z.name, z.margin)
+        })
+    }
+
+    /// Whether a setpoint (or hold point) at `p` may be sent.
+    pub(super) fn allowed(&self, p: &Vector3<f64>) -> bool {
+        self.barred(p).is_none()
+    }
+
+    /// Why the vehicle's reported position `p` is where it must not be: outside the geofence,
+    /// or within half a keep-out's margin (the other half is room for tracking error, so a
+    /// plan that grazes its margin does not stop the patrol).
+    fn fix_barred(&self, p: &Vector3<f64>) -> Option<String> {
+        if !self.cfg.safety.contains(p) {
+            return Some("outside the geofence".into());
+        }
+        self.keepouts
+            .iter()
+            .find(|z| z.shape.distance(p) < 0.5 * z.margin)
+            .map(|z| format!("inside keep-out \"{}\"", z.name))
+    }
+
     /// Watches the patrol: telemetry loss (positions stop while heartbeats go on) and the
     /// vehicle's reported position against the fence.
     pub(super) fn watch(&mut self, v: f64, wall: Duration) {
@@ -238,21 +270,19 @@ impl VehicleMachine {
         if stamp_age > POSITION_FRESH_S {
             return;
         }
-        let outside = !self.cfg.safety.contains(&fix.enu);
-        let Some(out_for) = self.safety.breach(v, outside) else {
+        let barred = self.fix_barred(&fix.enu);
+        let Some(out_for) = self.safety.breach(v, barred.is_some()) else {
             return;
         };
+        let place = barred.unwrap_or_default();
         if matches!(self.phase, Phase::Transit { .. } | Phase::Patrol) {
             let p = fix.enu;
-            let why = format!(
-                "vehicle outside the geofence at ({:.1}, {:.1}, {:.1})",
-                p.x, p.y, p.z
-            );
+            let why = format!("vehicle {place} at ({:.1}, {:.1}, {:.1})", p.x, p.y, p.z);
             let hold = self.hold_point(false);
             self.enter_hold(v, HoldReason::Geofence, hold, &why);
         } else if out_for > FENCE_OUT_LIMIT_S {
             let action = self.cfg.safety.end_action;
-            let why = format!("outside the geofence for {FENCE_OUT_LIMIT_S:.0} s");
+            let why = format!("{place} for {FENCE_OUT_LIMIT_S:.0} s");
             self.notice(Severity::Warning, format!("V{} {why}", self.cfg.sysid.0));
             self.begin_ending(v, action, &why);
         }

@@ -197,19 +197,19 @@ impl VehicleMachine {
     /// sent: the vehicle holds instead).
     fn fenced_setpoint(&mut self, v: f64) -> Option<TrajSample> {
         let sp = self.desired(v)?;
-        if self.cfg.safety.contains(&sp.pos)
-            && sp.vel.iter().chain(sp.acc.iter()).all(|c| c.is_finite())
-        {
+        let barred = self.barred(&sp.pos);
+        if barred.is_none() && sp.vel.iter().chain(sp.acc.iter()).all(|c| c.is_finite()) {
             return Some(sp);
         }
+        let why = barred.unwrap_or_else(|| "outside geofence".into());
         let text = format!(
-            "V{} refused setpoint outside geofence ({:.1}, {:.1}, {:.1})",
+            "V{} refused setpoint {why} ({:.1}, {:.1}, {:.1})",
             self.cfg.sysid.0, sp.pos.x, sp.pos.y, sp.pos.z
         );
         self.notice(Severity::Warning, text);
         if matches!(self.motion, Motion::Hold(_)) {
             // A hold point is checked when chosen; this is the vehicle outside the fence.
-            self.begin_ending(v, EndAction::Hold, "hold point outside geofence");
+            self.begin_ending(v, EndAction::Hold, &format!("hold point {why}"));
             return None;
         }
         let hold = self.hold_point(false);
@@ -217,9 +217,9 @@ impl VehicleMachine {
             v,
             HoldReason::Geofence,
             hold,
-            "next setpoint outside geofence",
+            &format!("next setpoint {why}"),
         );
-        self.desired(v).filter(|h| self.cfg.safety.contains(&h.pos))
+        self.desired(v).filter(|h| self.allowed(&h.pos))
     }
 
     pub(super) fn stream_setpoint(&mut self, v: f64) {
@@ -351,7 +351,7 @@ impl VehicleMachine {
             .iter()
             .chain(wire.vel.iter())
             .chain(wire.acc.iter());
-        if !(self.cfg.safety.contains(&wire.pos) && parts.all(|c| c.is_finite())) {
+        if !(self.allowed(&wire.pos) && parts.all(|c| c.is_finite())) {
             return (*sp, row);
         }
         row.advance = a.advance;
