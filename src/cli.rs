@@ -25,6 +25,9 @@ pub use crate::error::InvalidInput;
 pub use run_cmd::RunArgs;
 
 mod run_cmd;
+mod stations;
+
+pub use stations::STATION_COLUMNS;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -205,7 +208,7 @@ fn run_check(a: &CheckArgs) -> Result<()> {
                     writeln!(out, "warning: {w}")?;
                 }
                 writeln!(out, "{}", summary(&a.mission, &v))?;
-                write!(out, "{}", keepout_table(&v))?;
+                write!(out, "{}", stations::keepout_table(&v))?;
                 if let Some(c) = &v.cycles {
                     write!(out, "{}", cycle_table(&v, &c.reports))?;
                 }
@@ -270,63 +273,6 @@ fn summary(path: &Path, v: &Validated) -> String {
         sep,
         slip
     )
-}
-
-/// One line per keep-out: its closest approach (distance to the volume, where and when) and
-/// the stations whose scale it reduced.
-fn keepout_table(v: &Validated) -> String {
-    use std::fmt::Write as _;
-    let m = &v.mission;
-    let mut s = String::new();
-    let closest = crate::plan::keepout::closest(m, &v.plans);
-    for (z, a) in m.keepouts.iter().zip(closest) {
-        let _ = write!(
-            s,
-            "keep-out \"{}\" ({}, margin {} m):",
-            z.name,
-            z.shape.describe(),
-            z.margin
-        );
-        match a {
-            Some(a) => {
-                let _ = writeln!(
-                    s,
-                    " closest {:.2} m, vehicle {} at t = {:.1} s near station {} ({:.1}, {:.1}, {:.1})",
-                    a.clearance + z.margin,
-                    v.plans[a.plan].vehicle_id,
-                    a.t,
-                    a.station,
-                    a.pos.x,
-                    a.pos.y,
-                    a.pos.z
-                );
-            }
-            None => {
-                let _ = writeln!(s, " no plan");
-            }
-        }
-    }
-    let reduced: Vec<(usize, f64)> = m
-        .reach
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| **r < 1.0)
-        .map(|(n, r)| (n, *r))
-        .collect();
-    if let (Some(first), Some(last)) = (reduced.first(), reduced.last()) {
-        let least = reduced.iter().map(|r| r.1).fold(1.0, f64::min);
-        let _ = writeln!(
-            s,
-            "scale adapted at {} of {} stations ({}..={}): S_n down to {:.2} m of S = {} m",
-            reduced.len(),
-            m.reach.len(),
-            first.0,
-            last.0,
-            least * m.map.scale,
-            m.map.scale
-        );
-    }
-    s
 }
 
 /// One line per planned cycle: when it flies, its closest approaches and the search's work.
@@ -436,6 +382,10 @@ pub struct PlanArgs {
     /// Print the waypoints instead of the sampled trajectory.
     #[arg(long)]
     pub waypoints: bool,
+    /// Print the stations instead: position, the map's scale there (S_n, smaller near
+    /// keep-outs) and the nearest keep-out's clearance.
+    #[arg(long, conflicts_with_all = ["waypoints", "vehicle", "duration", "rate"])]
+    pub stations: bool,
     #[arg(long, value_enum, default_value_t = Format::Csv)]
     pub format: Format,
     /// Write here instead of stdout.
@@ -527,7 +477,9 @@ fn run_plan(a: &PlanArgs) -> Result<()> {
     }
     let rate = a.rate.unwrap_or(v.mission.stream.rate_hz);
     let mut out = open_out(a.out.as_deref())?;
-    if a.waypoints {
+    if a.stations {
+        stations::write_stations(&mut out, &v.mission, a.format)?;
+    } else if a.waypoints {
         write_waypoints(&mut out, &plans, a.format)?;
     } else {
         write_trajectory(&mut out, &plans, a.format, rate, a.duration)?;

@@ -57,6 +57,8 @@
 
 mod metrics;
 mod plots;
+mod price;
+pub use price::{keepout_price, KeepoutPrice};
 mod sources;
 
 use std::collections::BTreeMap;
