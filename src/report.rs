@@ -199,6 +199,11 @@ pub struct MissionInfo {
     pub stations: Vec<Station>,
     /// The fleet in mission order.
     pub vehicles: Vec<MissionVehicle>,
+    /// `[[keepout]]` volumes.
+    pub keepouts: Vec<crate::keepout::Keepout>,
+    /// What they cost in planned coverage (`None` without keep-outs; `Err`: why it could
+    /// not be computed).
+    pub keepout_price: Option<Result<KeepoutPrice, String>>,
 }
 
 impl MissionInfo {
@@ -225,6 +230,8 @@ impl MissionInfo {
                     home: v.home,
                 })
                 .collect(),
+            keepouts: m.keepouts.clone(),
+            keepout_price: keepout_price(m, ReportOptions::default().grid).transpose(),
         })
     }
 
@@ -336,6 +343,12 @@ pub struct VehicleReport {
     pub setpoints_outside_fence: usize,
     /// Flown positions outside the geofence.
     pub positions_outside_fence: usize,
+    /// Setpoints within a keep-out's margin.
+    pub keepout_setpoints: usize,
+    /// Flown positions within a keep-out's margin.
+    pub keepout_positions: usize,
+    /// The flown position nearest to a keep-out: its name and the distance to its volume (m).
+    pub keepout_closest: Option<(String, f64)>,
 }
 
 /// Fleet-wide metrics.
@@ -364,6 +377,8 @@ pub struct FleetReport {
     pub extent_b: Option<(f64, f64)>,
     /// Setpoints outside the geofence, all vehicles.
     pub setpoints_outside_fence: usize,
+    /// What the keep-outs cost in planned coverage.
+    pub keepout_price: Option<KeepoutPrice>,
 }
 
 /// Everything `report` computes.

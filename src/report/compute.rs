@@ -1,6 +1,7 @@
 //! The metrics of loaded logs, and the pictures' inputs.
 
 use super::*;
+use crate::keepout::{self, Keepout};
 use crate::vehicle::State;
 
 /// Positions used for separation and coverage: truth when present, else the flight log's
@@ -71,6 +72,11 @@ pub fn analyze(
     fleet.extent_a = extent.map(|e| e.0);
     fleet.extent_b = extent.map(|e| e.1);
     fleet.setpoints_outside_fence = vehicles.iter().map(|v| v.setpoints_outside_fence).sum();
+    match &mission.keepout_price {
+        Some(Ok(p)) => fleet.keepout_price = Some(p.clone()),
+        Some(Err(e)) => notes.push(format!("keep-out coverage price not computed: {e}")),
+        None => {}
+    }
     Ok(FlightReport {
         dir: PathBuf::new(),
         mission: mission.name.clone(),
@@ -187,6 +193,9 @@ fn vehicle_report(
             .fence
             .count_outside(log.rows.iter().map(|r| r.sp_pos)),
         positions_outside_fence: mission.fence.count_outside(flown.iter().flatten().copied()),
+        keepout_setpoints: in_margins(&mission.keepouts, log.rows.iter().map(|r| r.sp_pos)),
+        keepout_positions: in_margins(&mission.keepouts, flown.iter().flatten().copied()),
+        keepout_closest: nearest_volume(&mission.keepouts, flown.iter().flatten().copied()),
     };
     (report, cells)
 }
@@ -238,7 +247,32 @@ fn fleet_separation(
         extent_a: None,
         extent_b: None,
         setpoints_outside_fence: 0,
+        keepout_price: None,
     }
+}
+
+/// Finite points within a keep-out's margin.
+fn in_margins(zones: &[Keepout], points: impl Iterator<Item = Vector3<f64>>) -> usize {
+    points
+        .filter(|p| metrics::finite(p) && keepout::violated(zones, p).is_some())
+        .count()
+}
+
+/// The keep-out a finite point comes nearest to (by distance to its volume) and that distance.
+fn nearest_volume(
+    zones: &[Keepout],
+    points: impl Iterator<Item = Vector3<f64>>,
+) -> Option<(String, f64)> {
+    let mut best: Option<(usize, f64)> = None;
+    for p in points.filter(metrics::finite) {
+        for (k, z) in zones.iter().enumerate() {
+            let d = z.shape.distance(&p);
+            if best.is_none_or(|b| d < b.1) {
+                best = Some((k, d));
+            }
+        }
+    }
+    best.map(|(k, d)| (zones[k].name.clone(), d))
 }
 
 /// The fleet clock when the tlog fits every vehicle's boot clock: vehicle seconds from the

@@ -73,8 +73,42 @@ impl FlightReport {
             "setpoints outside the geofence: {}",
             self.fleet.setpoints_outside_fence
         );
+        self.write_keepouts(&mut s);
         self.trailer(&mut s);
         s
+    }
+
+    /// Keep-out violations (setpoints and flown positions within a margin), the closest
+    /// flown approach, and the coverage price; nothing for a mission without keep-outs.
+    fn write_keepouts(&self, s: &mut String) {
+        let closest = self
+            .vehicles
+            .iter()
+            .filter_map(|v| v.keepout_closest.as_ref().map(|c| (v.id, c)))
+            .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1));
+        let Some((id, (name, d))) = closest else {
+            return;
+        };
+        let sp: usize = self.vehicles.iter().map(|v| v.keepout_setpoints).sum();
+        let pos: usize = self.vehicles.iter().map(|v| v.keepout_positions).sum();
+        let _ = writeln!(
+            s,
+            "keep-outs: {sp} setpoints and {pos} flown positions within a margin; closest flown approach {d:.2} m to \"{name}\" (vehicle {id})"
+        );
+        if let Some(p) = &self.fleet.keepout_price {
+            let each: Vec<String> = p
+                .each
+                .iter()
+                .map(|(n, f)| format!("\"{n}\" {:.1}", 100.0 * f))
+                .collect();
+            let _ = writeln!(
+                s,
+                "keep-out coverage price: planned {:.1} % of the band without keep-outs, {:.1} % with them; lifting one alone gives back (points): {}",
+                100.0 * p.without.fraction,
+                100.0 * p.with.fraction,
+                each.join(", ")
+            );
+        }
     }
 
     /// Time per state of each vehicle, and both error sources where there are two.
@@ -198,6 +232,7 @@ mod tests {
             extent_a: None,
             extent_b: None,
             setpoints_outside_fence: 0,
+            keepout_price: None,
         }
     }
 
