@@ -8,6 +8,7 @@
 
 mod chaos_figs;
 mod cli;
+mod keepout_lines;
 mod mission_figs;
 mod paths;
 mod time_series;

@@ -231,6 +231,7 @@ fn mission_figures(args: &PlotArgs, v: &Validated) -> anyhow::Result<Vec<PathBuf
             every,
             scale,
             1.5 * scale,
+            &v.mission.keepouts,
             &format!("{name}: contour, moving frames and planes"),
             &f,
         )?;
@@ -242,6 +243,7 @@ fn mission_figures(args: &PlotArgs, v: &Validated) -> anyhow::Result<Vec<PathBuf
             &contour,
             &v.plans,
             0.2,
+            &v.mission.keepouts,
             &format!("{name}: waypoints and trajectories"),
             &f,
         )?;

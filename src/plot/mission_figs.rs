@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use crate::contour::Station;
+use crate::keepout::Keepout;
 use crate::plan::Plan;
 
 use super::{paths, three_views, Path3, PlotError, SeriesKind, View};
@@ -21,6 +22,7 @@ pub fn contour_frames(
     frame_every: usize,
     axis_len: f64,
     plane_half: f64,
+    zones: &[Keepout],
     title: &str,
     path: &Path,
 ) -> Result<(), PlotError> {
@@ -39,7 +41,8 @@ pub fn contour_frames(
     let planes: Vec<Vec<[f64; 3]>> = shown
         .iter()
         .map(|s| {
-            let (a, b) = (s.e1 * plane_half, s.e2 * plane_half);
+            // The plane shrinks with the station's scale (S_n, adapted to keep-outs).
+            let (a, b) = (s.e1 * (plane_half * s.reach), s.e2 * (plane_half * s.reach));
             [
                 (1.0, 1.0),
                 (-1.0, 1.0),
@@ -67,6 +70,9 @@ pub fn contour_frames(
             color: 9,
         },
     ];
+    let clip = z_clip(contour);
+    let (vol, margin) = outlines(zones, clip);
+    push_outlines(&mut series, &vol, &margin);
     for (group, label, color) in [
         (&planes, "planes (E1, E2)", 4),
         (&t, "T", 1),
@@ -91,6 +97,7 @@ pub fn fleet_paths(
     contour: &[[f64; 3]],
     plans: &[Plan],
     dt: f64,
+    zones: &[Keepout],
     title: &str,
     path: &Path,
 ) -> Result<(), PlotError> {
@@ -122,6 +129,8 @@ pub fn fleet_paths(
         kind: SeriesKind::Line,
         color: 9,
     }];
+    let (vol, margin) = outlines(zones, z_clip(contour));
+    push_outlines(&mut series, &vol, &margin);
     for (i, (lw, w, lt, t)) in owned.iter().enumerate() {
         series.push(Path3 {
             label: lt,
@@ -137,6 +146,53 @@ pub fn fleet_paths(
         });
     }
     three_views(&series, title, path)
+}
+
+type Lines = Vec<Vec<[f64; 3]>>;
+
+/// Heights the keep-outs are drawn between: the contour's, 10 m more each way.
+fn z_clip(contour: &[[f64; 3]]) -> (f64, f64) {
+    let (lo, hi) = contour
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            (l.min(p[2]), h.max(p[2]))
+        });
+    if lo.is_finite() {
+        ((lo - 10.0).max(0.0), hi + 10.0)
+    } else {
+        (0.0, 50.0)
+    }
+}
+
+/// The keep-outs' volume lines and their margins' lines.
+fn outlines(zones: &[Keepout], clip: (f64, f64)) -> (Lines, Lines) {
+    let vol = zones
+        .iter()
+        .flat_map(|z| super::keepout_lines::wireframe(z, 0.0, clip))
+        .collect();
+    let margin = zones
+        .iter()
+        .filter(|z| z.margin > 0.0)
+        .flat_map(|z| super::keepout_lines::wireframe(z, z.margin, clip))
+        .collect();
+    (vol, margin)
+}
+
+/// Adds the outlines as two legend entries: "keep-outs" and "keep-out margins".
+fn push_outlines<'a>(series: &mut Vec<Path3<'a>>, vol: &'a Lines, margin: &'a Lines) {
+    for (group, label, kind, color) in [
+        (vol, "keep-outs", SeriesKind::Line, 3),
+        (margin, "keep-out margins", SeriesKind::Dashed, 3),
+    ] {
+        for (i, pts) in group.iter().enumerate() {
+            series.push(Path3 {
+                label: if i == 0 { label } else { "" },
+                points: pts,
+                kind,
+                color,
+            });
+        }
+    }
 }
 
 #[cfg(test)]
@@ -165,28 +221,28 @@ mod tests {
             .map(p3)
             .collect();
         let svg = tmp("contour.svg");
-        contour_frames(&contour, &stations, 5, 1.0, 1.5, "frames", &svg).unwrap();
+        contour_frames(&contour, &stations, 5, 1.0, 1.5, &[], "frames", &svg).unwrap();
         // contour, stations, planes, T, E1, E2.
         assert_eq!(series_colours(&svg).len(), 6);
         assert_eq!(texts_containing(&svg, "planes"), 1);
         let png = tmp("contour.png");
-        contour_frames(&contour, &stations, 5, 1.0, 1.5, "frames", &png).unwrap();
+        contour_frames(&contour, &stations, 5, 1.0, 1.5, &[], "frames", &png).unwrap();
         assert_png(&png);
 
         let plans: Vec<Plan> = v.plans.into_iter().take(2).collect();
         let svg = tmp("fleet.svg");
-        fleet_paths(&contour, &plans, 0.5, "fleet", &svg).unwrap();
+        fleet_paths(&contour, &plans, 0.5, &[], "fleet", &svg).unwrap();
         assert_eq!(series_colours(&svg).len(), 1 + 2 * plans.len());
         let png = tmp("fleet.png");
-        fleet_paths(&contour, &plans, 0.5, "fleet", &png).unwrap();
+        fleet_paths(&contour, &plans, 0.5, &[], "fleet", &png).unwrap();
         assert_png(&png);
-        assert!(fleet_paths(&contour, &plans, 0.0, "x", &svg).is_err());
-        assert!(contour_frames(&contour, &stations, 0, 1.0, 1.0, "x", &svg).is_err());
+        assert!(fleet_paths(&contour, &plans, 0.0, &[], "x", &svg).is_err());
+        assert!(contour_frames(&contour, &stations, 0, 1.0, 1.0, &[], "x", &svg).is_err());
     }
 
     #[test]
     fn empty_mission_figures_do_not_panic() {
-        contour_frames(&[], &[], 1, 1.0, 1.0, "none", &tmp("none-contour.svg")).unwrap();
-        fleet_paths(&[], &[], 1.0, "none", &tmp("none-fleet.svg")).unwrap();
+        contour_frames(&[], &[], 1, 1.0, 1.0, &[], "none", &tmp("none-contour.svg")).unwrap();
+        fleet_paths(&[], &[], 1.0, &[], "none", &tmp("none-fleet.svg")).unwrap();
     }
 }
