@@ -8,6 +8,11 @@ use nalgebra::{Vector2, Vector3};
 /// The default `margin` of a keep-out (m): room for tracking error and gusts.
 pub const DEFAULT_MARGIN: f64 = 2.0;
 
+/// Height range (m, `[z_lo, z_hi]`) of a vertical keep-out given without one (a mission
+/// cylinder without `z`, a MAVLink fence item without heights): from below the ground to far
+/// above any structure.
+pub const WHOLE_HEIGHT: [f64; 2] = [-100.0, 10_000.0];
+
 /// A keep-out's volume.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Shape {

@@ -5,12 +5,10 @@ use nalgebra::{Vector2, Vector3};
 use super::issues::{Bound, Issues};
 use super::raw::{KeepoutKind, RawKeepout};
 use super::VehicleSpec;
-use crate::keepout::{Keepout, Shape, DEFAULT_MARGIN};
+use crate::keepout::{Keepout, Shape, DEFAULT_MARGIN, WHOLE_HEIGHT};
 
 /// Largest keep-out size and margin accepted (m): beyond it the number is a typo.
 const MAX_SIZE: f64 = 10_000.0;
-/// Height range of a cylinder without `z`: from below the ground to far above any structure.
-const DEFAULT_Z: [f64; 2] = [-100.0, 10_000.0];
 
 pub(super) fn build_keepouts(
     raw: &[RawKeepout],
@@ -94,7 +92,7 @@ fn build_shape(k: &RawKeepout, path: &str, is: &mut Issues) -> Option<Shape> {
             let r = radius(is);
             let z = match &k.z {
                 Some(z) => range(is, &f("z"), z)?,
-                None => DEFAULT_Z,
+                None => WHOLE_HEIGHT,
             };
             Some(Shape::Cylinder {
                 centre: Vector2::from(centre?),
