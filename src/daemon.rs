@@ -12,6 +12,7 @@
 //! [`FleetSink`].
 
 pub mod component;
+pub mod fence;
 pub mod hub;
 pub mod neighbours;
 pub mod params;
@@ -24,6 +25,7 @@ pub use hub::HubIo;
 pub use neighbours::{Known, Neighbours};
 pub use params::{Param, ParamError, Settings, YawMode};
 
+use crate::keepout::Keepout;
 use crate::vehicle::{
     CommandError, ComponentId, MavMessage, Output, Severity, SharedTrajectory, State, SystemId,
     TrackRow, VehicleCommand, VehicleEvent, VehicleMachine,
@@ -98,6 +100,9 @@ pub struct Fleet {
     served: u64,
     /// Every system's position reports, for the separation guard.
     neighbours: Neighbours,
+    /// The live keep-outs last uploaded over the fence protocol (not yet flown around: see
+    /// [`Self::keepouts_changed`]).
+    live_keepouts: Vec<Keepout>,
 }
 
 impl std::fmt::Debug for Fleet {
@@ -183,6 +188,7 @@ impl Fleet {
             due,
             served: 0,
             neighbours,
+            live_keepouts: Vec::new(),
         })
     }
 
@@ -195,6 +201,11 @@ impl Fleet {
     /// The neighbour tracks.
     pub fn neighbours(&self) -> &Neighbours {
         &self.neighbours
+    }
+
+    /// The live keep-outs last uploaded over the fence protocol.
+    pub fn live_keepouts(&self) -> &[Keepout] {
+        &self.live_keepouts
     }
 
     /// The daemon component.
@@ -286,7 +297,9 @@ impl Fleet {
         }
         let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
         self.component.set_utc_now(utc);
-        let actions = self.component.handle((inc.sysid, inc.compid), &inc.msg);
+        let actions =
+            self.component
+                .handle_at(wall.as_secs_f64(), (inc.sysid, inc.compid), &inc.msg);
         if actions.is_empty() {
             if own.is_some() {
                 self.collect_one(inc.sysid);
@@ -355,6 +368,9 @@ impl Fleet {
     /// Autostart and the synchronised plan start: decisions that look at the whole fleet
     /// (plain state reads; the vehicles they act on are collected and rescheduled).
     fn fleet_wide(&mut self, wall: Duration) {
+        for a in self.component.poll(wall.as_secs_f64()) {
+            self.apply(wall, a);
+        }
         if self.autostart && !self.autostarted {
             self.autostart(wall);
         }
@@ -408,7 +424,18 @@ impl Fleet {
                     command, result, requester,
                 )));
             }
+            ComponentAction::Keepouts(zones) => self.keepouts_changed(wall, zones),
         }
+    }
+
+    /// The hook for live keep-outs: a fence upload (or clear) to the daemon was accepted and
+    /// `zones` replace the previous live set. Today the set is logged and kept
+    /// ([`Self::live_keepouts`]); the vehicles fly on with their plans. Re-planning around
+    /// the new set belongs here.
+    fn keepouts_changed(&mut self, _wall: Duration, zones: Vec<Keepout>) {
+        let names: Vec<&str> = zones.iter().map(|k| k.name.as_str()).collect();
+        tracing::info!(count = zones.len(), names = ?names, "live keep-outs changed (fence upload)");
+        self.live_keepouts = zones;
     }
 
     fn param_changed(&mut self, wall: Duration, p: Param, s: &Settings) {

@@ -241,7 +241,7 @@ fn fleet(
     };
     let mut settings = Settings::from(m);
     settings.feedforward = !opts.no_feedforward;
-    let component = DaemonComponent::new(sysid, DAEMON_COMPONENT, settings);
+    let component = DaemonComponent::new(sysid, DAEMON_COMPONENT, settings).with_origin(m.origin);
     let replanner = PlanReplanner::new(m, plans.clone())?;
     let mut fleet = Fleet::new(
         component,

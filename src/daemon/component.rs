@@ -15,8 +15,14 @@
 //! The daemon has no MAVLink FTP server: every FTP request addressed to it gets a NAK with
 //! MAV_FTP_ERR_UNKNOWNCOMMAND at once, so that MAVProxy or QGC fall back to the parameter
 //! protocol instead of waiting for their FTP download to time out.
+//!
+//! Mission-protocol messages addressed to the daemon go to its [`FenceServer`]: keep-out
+//! zones uploaded as a MAVLink fence (mission and rally transfers are refused at once).
 
+use super::fence::{self, FenceServer};
 use super::params::{Param, ParamError, Settings, PARAMS};
+use crate::keepout::Keepout;
+use crate::mission::Origin;
 use crate::vehicle::{ComponentId, EndAction, MavMessage, SystemId};
 use mavlink::dialects::ardupilotmega as mav;
 
@@ -68,6 +74,9 @@ pub enum ComponentAction {
     ParamChanged(Param, Settings),
     /// A parameter set was refused (for a STATUSTEXT).
     ParamRefused(ParamError),
+    /// A fence upload (or clear) was accepted: these keep-outs are now in force, replacing
+    /// the previous live set (empty: cleared).
+    Keepouts(Vec<Keepout>),
 }
 
 /// The sender of a request, `(sysid, compid)`: replies carry it as their target, so that
@@ -84,6 +93,11 @@ pub struct DaemonComponent {
     /// The vehicles' UTC (Unix s) when the message being handled arrived, if any autopilot
     /// has told its GPS time: HP_START_TOW is checked against it.
     utc_now: Option<f64>,
+    /// Live keep-outs uploaded over the fence protocol.
+    fence: FenceServer,
+    /// The time (s) of the last [`Self::handle_at`] or [`Self::poll`]: what [`Self::handle`]
+    /// passes to the fence protocol.
+    now_s: f64,
 }
 
 fn vehicle_param(p: f32) -> Vehicles {
@@ -148,7 +162,21 @@ impl DaemonComponent {
             settings,
             shares_vehicle_sysid: false,
             utc_now: None,
+            fence: FenceServer::new(Origin::Local),
+            now_s: 0.0,
         }
+    }
+
+    /// The same component for a mission placed at `origin`: fence items in global frames are
+    /// converted with it (a local origin refuses them). Starts with an empty fence.
+    pub fn with_origin(mut self, origin: Origin) -> Self {
+        self.fence = FenceServer::new(origin);
+        self
+    }
+
+    /// The fence server (the live keep-outs in force, the stored items).
+    pub fn fence(&self) -> &FenceServer {
+        &self.fence
     }
 
     /// Set for a single-vehicle companion using its vehicle's sysid: it then answers only
@@ -233,8 +261,26 @@ impl DaemonComponent {
         })
     }
 
-    /// Handles one message from `from`; returns nothing for messages not addressed to the
-    /// daemon.
+    /// [`Self::handle`] at `now_s` (any monotonic clock, seconds; the one of [`Self::poll`]):
+    /// the fence protocol's retries are timed with it.
+    pub fn handle_at(
+        &mut self,
+        now_s: f64,
+        from: Requester,
+        msg: &MavMessage,
+    ) -> Vec<ComponentAction> {
+        self.now_s = now_s;
+        self.handle(from, msg)
+    }
+
+    /// Timers: re-requests the pending item of a fence upload, or abandons it.
+    pub fn poll(&mut self, now_s: f64) -> Vec<ComponentAction> {
+        self.now_s = now_s;
+        self.fence.poll(now_s)
+    }
+
+    /// Handles one message from `from` (at the time of the last [`Self::handle_at`] or
+    /// [`Self::poll`]); returns nothing for messages not addressed to the daemon.
     pub fn handle(&mut self, from: Requester, msg: &MavMessage) -> Vec<ComponentAction> {
         match msg {
             MavMessage::PARAM_REQUEST_LIST(r)
@@ -288,6 +334,9 @@ impl DaemonComponent {
                 ftp_nak(from, &f.payload)
                     .map(|m| vec![ComponentAction::Reply(m)])
                     .unwrap_or_default()
+            }
+            _ if fence::mission_target(msg).is_some_and(|(s, c)| self.for_me(s, c, false)) => {
+                self.fence.handle(self.now_s, from, msg)
             }
             _ => Vec::new(),
         }

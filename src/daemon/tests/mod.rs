@@ -622,3 +622,53 @@ fn fleet_plans_start_together_after_transits_of_different_lengths() {
 
 mod fleet_start;
 mod pacing;
+
+/// A fence upload through the fleet: the requests and the ACK go out, the new set becomes
+/// the fleet's live keep-outs (the hook the re-planning will hang on), and a silent GCS gets
+/// the pending item re-requested by the fleet's ticks.
+#[test]
+fn fence_upload_reaches_the_fleet_and_ticks_re_request() {
+    let mut f = fleet(&[1], None);
+    let to_daemon = |msg| from_gcs(msg);
+    f.handle_message(
+        Duration::from_secs(1),
+        &to_daemon(MavMessage::MISSION_COUNT(mav::MISSION_COUNT_DATA {
+            count: 1,
+            target_system: DEFAULT_DAEMON_SYSID.0,
+            target_component: DAEMON_COMPONENT.0,
+            mission_type: mav::MavMissionType::MAV_MISSION_TYPE_FENCE,
+            ..Default::default()
+        })),
+    );
+    let requested = |msgs: &[MavMessage]| {
+        msgs.iter()
+            .filter(|m| matches!(m, MavMessage::MISSION_REQUEST_INT(r) if r.seq == 0))
+            .count()
+    };
+    assert_eq!(requested(&sends(&mut f)), 1);
+    f.tick_due(Duration::from_millis(3000));
+    assert_eq!(requested(&sends(&mut f)), 1, "re-requested after 1.5 s");
+    f.handle_message(
+        Duration::from_millis(3100),
+        &to_daemon(MavMessage::MISSION_ITEM_INT(mav::MISSION_ITEM_INT_DATA {
+            param1: 4.0,
+            x: 100_000,
+            y: 0,
+            command: mav::MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+            target_system: DEFAULT_DAEMON_SYSID.0,
+            target_component: DAEMON_COMPONENT.0,
+            frame: mav::MavFrame::MAV_FRAME_LOCAL_ENU,
+            mission_type: mav::MavMissionType::MAV_MISSION_TYPE_FENCE,
+            ..Default::default()
+        })),
+    );
+    let out = sends(&mut f);
+    assert!(
+        out.iter().any(|m| matches!(m, MavMessage::MISSION_ACK(a)
+            if a.mavtype == mav::MavMissionResult::MAV_MISSION_ACCEPTED && a.target_system == 255)),
+        "{out:?}"
+    );
+    let names: Vec<&str> = f.live_keepouts().iter().map(|k| k.name.as_str()).collect();
+    assert_eq!(names, ["fence circle 0"]);
+    assert_eq!(f.component().fence().keepouts(), f.live_keepouts());
+}
