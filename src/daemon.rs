@@ -14,6 +14,7 @@
 pub mod component;
 pub mod fence;
 pub mod hub;
+mod live;
 pub mod neighbours;
 pub mod params;
 mod start;
@@ -40,6 +41,44 @@ use std::time::{Duration, Instant};
 pub trait Replanner: Send {
     /// The vehicle's trajectory under `settings` (timed for `settings.speed`).
     fn replan(&self, sysid: SystemId, settings: &Settings) -> Result<SharedTrajectory, String>;
+
+    /// The whole fleet `ids` re-planned under `settings` with `live` keep-outs in force
+    /// beside the mission's, checked as `check` checks a mission (keep-out margins, geofence,
+    /// separation, slip): the vehicles whose plan changed, with their new trajectories, or
+    /// why not and which vehicles' present plans enter a margin. Without keep-outs the
+    /// default re-plans each vehicle with [`Self::replan`].
+    fn replan_fleet(
+        &self,
+        ids: &[SystemId],
+        settings: &Settings,
+        live: &[Keepout],
+    ) -> Result<Vec<(SystemId, SharedTrajectory)>, ReplanError> {
+        if !live.is_empty() {
+            return Err(ReplanError {
+                reason: "this re-planner cannot plan around keep-outs".into(),
+                endangered: ids.to_vec(),
+            });
+        }
+        ids.iter()
+            .map(|id| {
+                self.replan(*id, settings)
+                    .map(|t| (*id, t))
+                    .map_err(|reason| ReplanError {
+                        reason: format!("V{}: {reason}", id.0),
+                        endangered: Vec::new(),
+                    })
+            })
+            .collect()
+    }
+}
+
+/// Why a fleet re-plan was refused, and the vehicles whose present plans the change makes
+/// unsafe (they are held).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{reason}")]
+pub struct ReplanError {
+    pub reason: String,
+    pub endangered: Vec<SystemId>,
 }
 
 /// Errors of the daemon run loop.
@@ -100,9 +139,12 @@ pub struct Fleet {
     served: u64,
     /// Every system's position reports, for the separation guard.
     neighbours: Neighbours,
-    /// The live keep-outs last uploaded over the fence protocol (not yet flown around: see
-    /// [`Self::keepouts_changed`]).
+    /// The live keep-outs last uploaded over the fence protocol (`live.rs`).
     live_keepouts: Vec<Keepout>,
+    /// The mission's own keep-outs (always in force beside the live ones).
+    mission_keepouts: Vec<Keepout>,
+    /// The `id` of the last long STATUSTEXT sent in chunks.
+    text_id: u16,
 }
 
 impl std::fmt::Debug for Fleet {
@@ -189,6 +231,8 @@ impl Fleet {
             served: 0,
             neighbours,
             live_keepouts: Vec::new(),
+            mission_keepouts: Vec::new(),
+            text_id: 0,
         })
     }
 
@@ -428,16 +472,6 @@ impl Fleet {
         }
     }
 
-    /// The hook for live keep-outs: a fence upload (or clear) to the daemon was accepted and
-    /// `zones` replace the previous live set. Today the set is logged and kept
-    /// ([`Self::live_keepouts`]); the vehicles fly on with their plans. Re-planning around
-    /// the new set belongs here.
-    fn keepouts_changed(&mut self, _wall: Duration, zones: Vec<Keepout>) {
-        let names: Vec<&str> = zones.iter().map(|k| k.name.as_str()).collect();
-        tracing::info!(count = zones.len(), names = ?names, "live keep-outs changed (fence upload)");
-        self.live_keepouts = zones;
-    }
-
     fn param_changed(&mut self, wall: Duration, p: Param, s: &Settings) {
         tracing::info!(param = %p, value = s.get(p), "parameter changed");
         match p {
@@ -457,27 +491,7 @@ impl Fleet {
                 .vehicles
                 .values_mut()
                 .for_each(|v| v.set_feedforward(s.feedforward)),
-            Param::Scale | Param::YawMode => {
-                let Some(rp) = &self.replanner else {
-                    self.outputs.push(FleetOutput::Send(statustext(
-                        mav::MavSeverity::MAV_SEVERITY_WARNING,
-                        "re-planning unavailable: change ignored",
-                    )));
-                    return;
-                };
-                for (id, v) in self.vehicles.iter_mut() {
-                    match rp.replan(*id, s) {
-                        Ok(plan) => v.replace_plan(wall, plan, s.speed),
-                        Err(e) => {
-                            tracing::warn!(vehicle = id.0, error = %e, "re-plan failed");
-                            self.outputs.push(FleetOutput::Send(statustext(
-                                mav::MavSeverity::MAV_SEVERITY_WARNING,
-                                &format!("V{} re-plan failed: {e}", id.0),
-                            )));
-                        }
-                    }
-                }
-            }
+            Param::Scale | Param::YawMode => self.replan_all(wall, *s, "parameter"),
         }
     }
 

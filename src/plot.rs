@@ -25,7 +25,7 @@ use plotters::style::{register_font, FontStyle};
 
 pub use chaos_figs::{attractor, bifurcation, coverage_curves, lyapunov_sweep, sensitivity};
 pub use cli::{run, write_plots, ImageFormat, PlotArgs, PlotKind};
-pub use mission_figs::{contour_frames, fleet_paths};
+pub use mission_figs::{contour_frames, fleet_paths, FrameStyle};
 pub use paths::{
     paths, planned_vs_flown, planned_vs_flown_view, three_views, Path3, SeriesKind, VehiclePaths,
     View,

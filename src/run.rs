@@ -254,6 +254,7 @@ fn fleet(
     for (id, k) in known {
         fleet.know_vehicle(id, k);
     }
+    fleet.set_mission_keepouts(m.keepouts.clone());
     let (tx, rx) = watch::channel(status.clone());
     Ok((
         fleet,

@@ -93,14 +93,28 @@ fn every_config_is_valid() {
             String::from_utf8_lossy(&out.stderr)
         );
         let stdout = String::from_utf8_lossy(&out.stdout);
-        // Warnings (a slip margin below min_separation is one), then the summary.
+        // Warnings (a slip margin below min_separation is one), the summary, then the
+        // keep-outs' lines of a mission that has them.
+        let keepout_line = |l: &str| {
+            ["keep-out \"", "scale adapted at ", "coverage price: "]
+                .iter()
+                .any(|p| l.starts_with(p))
+        };
+        let (ko, rest): (Vec<&str>, Vec<&str>) = stdout.lines().partition(|l| keepout_line(l));
         let (ok, warnings): (Vec<&str>, Vec<&str>) =
-            stdout.lines().partition(|l| l.starts_with("ok: "));
+            rest.into_iter().partition(|l| l.starts_with("ok: "));
         assert_eq!(ok.len(), 1, "{stdout}");
         assert!(
             warnings.iter().all(|w| w.starts_with("warning: ")),
             "{stdout}"
         );
+        if f.ends_with("tower-crane.toml") {
+            // One line per keep-out, the adapted stations and the price.
+            assert_eq!(ko.len(), 3 + 2, "{stdout}");
+            assert!(ko.iter().all(|l| !l.contains("closest -")), "{stdout}");
+        } else {
+            assert!(ko.is_empty(), "{stdout}");
+        }
         let stdout = ok[0];
         // Every shipped mission has a fleet: the closest approach and the slip margin, which
         // can only be smaller (a slip of 0 is one of the slips allowed).

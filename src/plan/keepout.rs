@@ -36,7 +36,7 @@ const GRID: usize = 7;
 #[derive(Debug, thiserror::Error)]
 pub enum KeepoutError {
     #[error(
-        "the contour itself passes {distance:.2} m from keep-out {zone} (margin {margin} m) at stations {from}..={to}: even S_n = 0 cannot keep the margin there; move the keep-out or the contour"
+        "the contour itself passes {} keep-out {zone} (margin {margin} m) at stations {from}..={to}: even S_n = 0 cannot keep the margin there; move the keep-out or the contour", near(*distance)
     )]
     Through {
         zone: String,
@@ -46,7 +46,7 @@ pub enum KeepoutError {
         distance: f64,
     },
     #[error(
-        "swallows the whole contour: every station is within {distance:.2} m of keep-out {zone} (margin {margin} m)"
+        "swallows the whole contour: every station is within keep-out {zone}'s {margin} m margin (the deepest {} it)", near(*distance)
     )]
     Swallows {
         zone: String,
@@ -67,6 +67,15 @@ pub enum KeepoutError {
     },
     #[error("{0}")]
     Plan(#[from] PlanError),
+}
+
+/// "1.20 m from" or "0.50 m inside", for messages.
+fn near(distance: f64) -> String {
+    if distance < 0.0 {
+        format!("{:.2} m inside", -distance)
+    } else {
+        format!("{distance:.2} m from")
+    }
 }
 
 /// Half extents of the attractor in map units: (|q| along E1, |x| along E2), 5 % added.

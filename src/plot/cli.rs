@@ -228,9 +228,11 @@ fn mission_figures(args: &PlotArgs, v: &Validated) -> anyhow::Result<Vec<PathBuf
         super::contour_frames(
             &contour,
             &stations,
-            every,
-            scale,
-            1.5 * scale,
+            super::FrameStyle {
+                every,
+                axis_len: scale,
+                plane_half: 1.5 * scale,
+            },
             &v.mission.keepouts,
             &format!("{name}: contour, moving frames and planes"),
             &f,

@@ -13,19 +13,33 @@ fn p3(v: &nalgebra::Vector3<f64>) -> [f64; 3] {
     [v.x, v.y, v.z]
 }
 
-/// The contour with, at every `frame_every`-th station, its moving frame (T red, E1 green,
+/// How [`contour_frames`] draws the stations' frames.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameStyle {
+    /// Draw every this many stations' frames (≥ 1).
+    pub every: usize,
+    /// Length of each axis (m).
+    pub axis_len: f64,
+    /// Half-side of a station's plane at full scale (m); shrinks with the station's S_n.
+    pub plane_half: f64,
+}
+
+/// The contour with, at every `style.every`-th station, its moving frame (T red, E1 green,
 /// E2 blue, each `axis_len` long) and its plane (a square of half-side `plane_half` spanned by
-/// E1 and E2, where the chaotic map is embedded), in 3-D.
+/// E1 and E2, where the chaotic map is embedded), and the keep-outs, in 3-D.
 pub fn contour_frames(
     contour: &[[f64; 3]],
     stations: &[Station],
-    frame_every: usize,
-    axis_len: f64,
-    plane_half: f64,
+    style: FrameStyle,
     zones: &[Keepout],
     title: &str,
     path: &Path,
 ) -> Result<(), PlotError> {
+    let FrameStyle {
+        every: frame_every,
+        axis_len,
+        plane_half,
+    } = style;
     if frame_every == 0 {
         return Err(PlotError::InvalidData(
             "frame_every must be at least 1".into(),
@@ -202,6 +216,14 @@ mod tests {
 
     const MISSION: &str = include_str!("../../config/tower.toml");
 
+    fn style(every: usize, axis_len: f64, plane_half: f64) -> FrameStyle {
+        FrameStyle {
+            every,
+            axis_len,
+            plane_half,
+        }
+    }
+
     fn tmp(name: &str) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("hyperpatrol-mfig-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -221,12 +243,12 @@ mod tests {
             .map(p3)
             .collect();
         let svg = tmp("contour.svg");
-        contour_frames(&contour, &stations, 5, 1.0, 1.5, &[], "frames", &svg).unwrap();
+        contour_frames(&contour, &stations, style(5, 1.0, 1.5), &[], "frames", &svg).unwrap();
         // contour, stations, planes, T, E1, E2.
         assert_eq!(series_colours(&svg).len(), 6);
         assert_eq!(texts_containing(&svg, "planes"), 1);
         let png = tmp("contour.png");
-        contour_frames(&contour, &stations, 5, 1.0, 1.5, &[], "frames", &png).unwrap();
+        contour_frames(&contour, &stations, style(5, 1.0, 1.5), &[], "frames", &png).unwrap();
         assert_png(&png);
 
         let plans: Vec<Plan> = v.plans.into_iter().take(2).collect();
@@ -237,12 +259,20 @@ mod tests {
         fleet_paths(&contour, &plans, 0.5, &[], "fleet", &png).unwrap();
         assert_png(&png);
         assert!(fleet_paths(&contour, &plans, 0.0, &[], "x", &svg).is_err());
-        assert!(contour_frames(&contour, &stations, 0, 1.0, 1.0, &[], "x", &svg).is_err());
+        assert!(contour_frames(&contour, &stations, style(0, 1.0, 1.0), &[], "x", &svg).is_err());
     }
 
     #[test]
     fn empty_mission_figures_do_not_panic() {
-        contour_frames(&[], &[], 1, 1.0, 1.0, &[], "none", &tmp("none-contour.svg")).unwrap();
+        contour_frames(
+            &[],
+            &[],
+            style(1, 1.0, 1.0),
+            &[],
+            "none",
+            &tmp("none-contour.svg"),
+        )
+        .unwrap();
         fleet_paths(&[], &[], 1.0, &[], "none", &tmp("none-fleet.svg")).unwrap();
     }
 }

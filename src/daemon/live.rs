@@ -1,0 +1,129 @@
+//! Changes in flight that re-plan the whole fleet: a live keep-out set (fence upload or clear)
+//! and HP_SCALE / HP_YAW_MODE. One path: the re-planner plans and checks the fleet as `check`
+//! does; only then does any vehicle get a new plan (blended onto without a jump). A change
+//! the fleet cannot fly is refused as a whole: no vehicle is re-planned, and the vehicles
+//! whose present plans would enter a new keep-out's margin are held.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use mavlink::dialects::ardupilotmega as mav;
+
+use super::{statustext, Fleet, FleetOutput, Settings};
+use crate::keepout::Keepout;
+use crate::vehicle::{SystemId, VehicleCommand};
+
+impl Fleet {
+    /// The mission's own keep-outs (in force whatever is uploaded).
+    pub fn set_mission_keepouts(&mut self, zones: Vec<Keepout>) {
+        self.mission_keepouts = zones;
+    }
+
+    /// Every keep-out in force: the mission's, then the live ones.
+    pub fn keepouts_in_force(&self) -> Vec<Keepout> {
+        self.mission_keepouts
+            .iter()
+            .chain(&self.live_keepouts)
+            .cloned()
+            .collect()
+    }
+
+    /// A fence upload (or clear) was accepted: `zones` replace the live set. The machines
+    /// refuse setpoints inside the new margins at once; then the fleet is re-planned around
+    /// them.
+    pub(super) fn keepouts_changed(&mut self, wall: Duration, zones: Vec<Keepout>) {
+        let names: Vec<&str> = zones.iter().map(|k| k.name.as_str()).collect();
+        tracing::info!(count = zones.len(), names = ?names, "live keep-outs changed (fence upload)");
+        self.live_keepouts = zones;
+        let all: Arc<[Keepout]> = Arc::from(self.keepouts_in_force());
+        for v in self.vehicles.values_mut() {
+            v.set_keepouts(all.clone());
+        }
+        let settings = *self.component.settings();
+        self.replan_all(wall, settings, "keep-outs");
+    }
+
+    /// Re-plans the fleet under `settings` and the live keep-outs, or refuses and holds the
+    /// vehicles the refusal leaves in danger. `what` names the change in messages.
+    pub(super) fn replan_all(&mut self, wall: Duration, settings: Settings, what: &str) {
+        let Some(rp) = &self.replanner else {
+            self.say(
+                mav::MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("{what}: re-planning unavailable, change ignored"),
+            );
+            return;
+        };
+        let ids: Vec<SystemId> = self.vehicles.keys().copied().collect();
+        match rp.replan_fleet(&ids, &settings, &self.live_keepouts) {
+            Ok(plans) => {
+                let n = plans.len();
+                for (id, plan) in plans {
+                    if let Some(v) = self.vehicles.get_mut(&id) {
+                        v.replace_plan(wall, plan, settings.speed);
+                    }
+                }
+                tracing::info!(what, replanned = n, "fleet re-planned");
+                self.say(
+                    mav::MavSeverity::MAV_SEVERITY_INFO,
+                    &format!("{what}: {n} vehicles re-planned"),
+                );
+            }
+            Err(e) => {
+                tracing::warn!(what, error = %e, endangered = ?e.endangered, "re-plan refused");
+                self.say(
+                    mav::MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("{what}: re-plan refused: {}", e.reason),
+                );
+                for id in &e.endangered {
+                    let Some(v) = self.vehicles.get_mut(id) else {
+                        continue;
+                    };
+                    // A vehicle not flying the patrol refuses the pause: nothing to hold.
+                    if v.command(wall, VehicleCommand::Pause).is_ok() {
+                        self.outputs.push(FleetOutput::Send(statustext(
+                            mav::MavSeverity::MAV_SEVERITY_WARNING,
+                            &format!("V{} held: its plan enters a keep-out", id.0),
+                        )));
+                    }
+                }
+                self.collect();
+            }
+        }
+    }
+
+    /// A message of any length: one STATUSTEXT when it fits, else 50-byte chunks with one
+    /// `id` and their `chunk_seq` (MAVLink 2's long STATUSTEXT, which pymavlink and ground
+    /// stations join; the last chunk is shorter than 50 bytes or ends with a NUL).
+    fn say(&mut self, sev: mav::MavSeverity, text: &str) {
+        if text.len() <= 50 {
+            self.outputs.push(FleetOutput::Send(statustext(sev, text)));
+            return;
+        }
+        self.text_id = self.text_id.wrapping_add(1).max(1);
+        let mut rest = text;
+        let mut seq = 0u8;
+        while !rest.is_empty() {
+            let mut end = rest.len().min(50);
+            while !rest.is_char_boundary(end) {
+                end -= 1;
+            }
+            let mut chunk = statustext(sev, &rest[..end]);
+            if let crate::vehicle::MavMessage::STATUSTEXT(d) = &mut chunk {
+                d.id = self.text_id;
+                d.chunk_seq = seq;
+            }
+            self.outputs.push(FleetOutput::Send(chunk));
+            rest = &rest[end..];
+            seq = seq.saturating_add(1);
+        }
+        if text.len().is_multiple_of(50) {
+            // A full last chunk has no NUL: an empty one ends the message.
+            let mut end = statustext(sev, "");
+            if let crate::vehicle::MavMessage::STATUSTEXT(d) = &mut end {
+                d.id = self.text_id;
+                d.chunk_seq = seq;
+            }
+            self.outputs.push(FleetOutput::Send(end));
+        }
+    }
+}
