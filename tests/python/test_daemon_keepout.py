@@ -195,3 +195,27 @@ def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refus
     fleet = json.loads(r.stdout)["fleet"]
     print("closest approach", fleet["separation"])
     assert fleet["separation_ok"], fleet["separation"]
+
+
+def test_the_tower_crane_demo_visits_every_station_and_enters_no_margin(tmp_path):
+    """`hyperpatrol demo --mission config/tower-crane.toml`: the shipped mission with a crane
+    and a roof mast flies round them, every station visited, no setpoint and no true position
+    (the simulator's ground truth) within a margin, and the report prices the keep-outs."""
+    out = tmp_path / "demo"
+    mission = MISSIONS.parent.parent.parent / "config" / "tower-crane.toml"
+    r = run_hyperpatrol("demo", "--mission", mission, "--out", out, "--speedup", 10, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "keep-out coverage price:" in r.stdout, r.stdout
+    rep = run_hyperpatrol("report", out, "--json", "--no-plots")
+    assert rep.returncode == 0, rep.stderr
+    report = json.loads(rep.stdout)
+    for v in report["vehicles"]:
+        assert v["source"] == "truth", v["source"]
+        assert v["stations_visited"] == v["steps"] == 40, v
+        assert v["keepout_setpoints"] == 0 and v["keepout_positions"] == 0, v
+        name, d = v["keepout_closest"]
+        print(f"V{v['id']}: closest flown approach {d:.2f} m to {name}")
+        assert d > 0.0
+    price = report["fleet"]["keepout_price"]
+    assert price["with"]["fraction"] < price["without"]["fraction"], price
+    assert [n for n, _ in price["each"]] == ["crane mast", "crane jib", "roof mast"], price
