@@ -19,7 +19,9 @@ use nalgebra::Vector2;
 
 /// Ten masts 4.5 m outside the helix (r = 15 m), spread round it, each over two turns.
 fn with_masts(mut m: Mission) -> Mission {
-    let top = m.stations().map_or(10.0, |s| s.last().map_or(10.0, |s| s.position.z));
+    let top = m
+        .stations()
+        .map_or(10.0, |s| s.last().map_or(10.0, |s| s.position.z));
     for k in 0..10 {
         let a = k as f64 * std::f64::consts::TAU / 10.0 + 0.3;
         let z0 = top * k as f64 / 10.0;

@@ -34,11 +34,12 @@ use crate::vehicle::{
 use mavlink::dialects::ardupilotmega as mav;
 use std::collections::{BTreeMap, BTreeSet};
 use std::future::Future;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Re-plans one vehicle with new settings (HP_SCALE, HP_YAW_MODE). Implemented over
 /// `plan::plan_vehicle` by the caller; the fleet only needs the new trajectory.
-pub trait Replanner: Send {
+pub trait Replanner: Send + Sync {
     /// The vehicle's trajectory under `settings` (timed for `settings.speed`).
     fn replan(&self, sysid: SystemId, settings: &Settings) -> Result<SharedTrajectory, String>;
 
@@ -122,7 +123,10 @@ pub struct Incoming {
 pub struct Fleet {
     component: DaemonComponent,
     vehicles: BTreeMap<SystemId, VehicleMachine>,
-    replanner: Option<Box<dyn Replanner>>,
+    /// Shared with the thread a fleet re-plan runs on (`live.rs`).
+    replanner: Option<Arc<dyn Replanner>>,
+    /// The fleet re-plan under way and the one asked for since (`live.rs`).
+    replans: live::Replans,
     autostart: bool,
     /// The autostart has been carried out (or refused for good): it happens once.
     autostarted: bool,
@@ -220,7 +224,8 @@ impl Fleet {
         Ok(Self {
             component,
             vehicles: map,
-            replanner,
+            replanner: replanner.map(Arc::from),
+            replans: live::Replans::default(),
             autostart,
             autostarted: false,
             autostart_waiting: String::new(),
@@ -415,6 +420,7 @@ impl Fleet {
         for a in self.component.poll(wall.as_secs_f64()) {
             self.apply(wall, a);
         }
+        self.poll_replan(wall);
         if self.autostart && !self.autostarted {
             self.autostart(wall);
         }
@@ -457,7 +463,7 @@ impl Fleet {
                 mav::MavSeverity::MAV_SEVERITY_WARNING,
                 &e.to_string(),
             ))),
-            ComponentAction::ParamChanged(p, settings) => self.param_changed(wall, p, &settings),
+            ComponentAction::ParamChanged(p, settings) => self.param_changed(p, &settings),
             ComponentAction::Fleet {
                 command,
                 requester,
@@ -468,11 +474,11 @@ impl Fleet {
                     command, result, requester,
                 )));
             }
-            ComponentAction::Keepouts(zones) => self.keepouts_changed(wall, zones),
+            ComponentAction::Keepouts(zones) => self.keepouts_changed(zones),
         }
     }
 
-    fn param_changed(&mut self, wall: Duration, p: Param, s: &Settings) {
+    fn param_changed(&mut self, p: Param, s: &Settings) {
         tracing::info!(param = %p, value = s.get(p), "parameter changed");
         match p {
             Param::RateHz => self
@@ -491,7 +497,7 @@ impl Fleet {
                 .vehicles
                 .values_mut()
                 .for_each(|v| v.set_feedforward(s.feedforward)),
-            Param::Scale | Param::YawMode => self.replan_all(wall, *s, "parameter"),
+            Param::Scale | Param::YawMode => self.replan_all(*s, "parameter"),
         }
     }
 

@@ -3,17 +3,40 @@
 //! does; only then does any vehicle get a new plan (blended onto without a jump). A change
 //! the fleet cannot fly is refused as a whole: no vehicle is re-planned, and the vehicles
 //! whose present plans would enter a new keep-out's margin are held.
+//!
+//! The re-plan runs on a thread of its own (it takes ~30 ms for 3 vehicles, ~1 s for 100:
+//! BENCHMARKS "Keep-outs"), so the setpoints never wait for it; meanwhile the machines' filter
+//! already refuses setpoints inside the new margins. Re-plans are applied in the order they
+//! were asked for; one asked for while another runs starts when it is done, with the settings
+//! and keep-outs in force then.
 
+use std::sync::mpsc::{self, Receiver, TryRecvError};
 use std::sync::Arc;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega as mav;
 
-use super::{statustext, Fleet, FleetOutput, Settings};
+use super::{statustext, Fleet, FleetOutput, ReplanError, Settings};
 use crate::keepout::Keepout;
+use crate::vehicle::SharedTrajectory;
 use crate::vehicle::{SystemId, VehicleCommand};
 
+type Outcome = Result<Vec<(SystemId, SharedTrajectory)>, ReplanError>;
+
+/// The fleet's re-plans: the one running (its result's receiver and what it was for) and,
+/// while it runs, whether another was asked for.
+#[derive(Default)]
+pub(super) struct Replans {
+    running: Option<(Receiver<Outcome>, Settings, &'static str)>,
+    again: Option<&'static str>,
+}
+
 impl Fleet {
+    /// Whether a fleet re-plan is running or waiting to run.
+    pub fn replan_pending(&self) -> bool {
+        self.replans.running.is_some() || self.replans.again.is_some()
+    }
+
     /// The mission's own keep-outs (in force whatever is uploaded).
     pub fn set_mission_keepouts(&mut self, zones: Vec<Keepout>) {
         self.mission_keepouts = zones;
@@ -31,7 +54,7 @@ impl Fleet {
     /// A fence upload (or clear) was accepted: `zones` replace the live set. The machines
     /// refuse setpoints inside the new margins at once; then the fleet is re-planned around
     /// them.
-    pub(super) fn keepouts_changed(&mut self, wall: Duration, zones: Vec<Keepout>) {
+    pub(super) fn keepouts_changed(&mut self, zones: Vec<Keepout>) {
         let names: Vec<&str> = zones.iter().map(|k| k.name.as_str()).collect();
         tracing::info!(count = zones.len(), names = ?names, "live keep-outs changed (fence upload)");
         self.live_keepouts = zones;
@@ -40,13 +63,18 @@ impl Fleet {
             v.set_keepouts(all.clone());
         }
         let settings = *self.component.settings();
-        self.replan_all(wall, settings, "keep-outs");
+        self.replan_all(settings, "keep-outs");
     }
 
-    /// Re-plans the fleet under `settings` and the live keep-outs, or refuses and holds the
-    /// vehicles the refusal leaves in danger. `what` names the change in messages.
-    pub(super) fn replan_all(&mut self, wall: Duration, settings: Settings, what: &str) {
-        let Some(rp) = &self.replanner else {
+    /// Asks for a fleet re-plan under `settings` and the live keep-outs; it runs on its own
+    /// thread (after the one running, if any), and [`Self::poll_replan`] applies it.
+    /// `what` names the change in messages.
+    pub(super) fn replan_all(&mut self, settings: Settings, what: &'static str) {
+        if self.replans.running.is_some() {
+            self.replans.again = Some(what);
+            return;
+        }
+        let Some(rp) = self.replanner.clone() else {
             self.say(
                 mav::MavSeverity::MAV_SEVERITY_WARNING,
                 &format!("{what}: re-planning unavailable, change ignored"),
@@ -54,7 +82,49 @@ impl Fleet {
             return;
         };
         let ids: Vec<SystemId> = self.vehicles.keys().copied().collect();
-        match rp.replan_fleet(&ids, &settings, &self.live_keepouts) {
+        let live = self.live_keepouts.clone();
+        let (tx, rx) = mpsc::channel();
+        let job = move || {
+            // The receiver may be gone (the daemon stopping): nothing to tell then.
+            let _ = tx.send(rp.replan_fleet(&ids, &settings, &live));
+        };
+        match std::thread::Builder::new().name("replan".into()).spawn(job) {
+            Ok(_) => self.replans.running = Some((rx, settings, what)),
+            Err(e) => {
+                tracing::warn!(error = %e, "cannot start the re-plan thread");
+                self.say(
+                    mav::MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("{what}: re-plan not started: {e}"),
+                );
+            }
+        }
+    }
+
+    /// Applies a finished re-plan, and starts the one asked for meanwhile.
+    pub(super) fn poll_replan(&mut self, wall: Duration) {
+        let Some((rx, settings, what)) = &self.replans.running else {
+            return;
+        };
+        let (settings, what) = (*settings, *what);
+        let outcome = match rx.try_recv() {
+            Ok(o) => o,
+            Err(TryRecvError::Empty) => return,
+            Err(TryRecvError::Disconnected) => Err(ReplanError {
+                reason: "the re-plan thread stopped without an answer".into(),
+                endangered: Vec::new(),
+            }),
+        };
+        self.replans.running = None;
+        self.apply_replan(wall, settings, what, outcome);
+        if let Some(next) = self.replans.again.take() {
+            let now = *self.component.settings();
+            self.replan_all(now, next);
+        }
+    }
+
+    /// New plans to the vehicles, or the refusal announced and the endangered held.
+    fn apply_replan(&mut self, wall: Duration, settings: Settings, what: &str, outcome: Outcome) {
+        match outcome {
             Ok(plans) => {
                 let n = plans.len();
                 for (id, plan) in plans {
@@ -67,6 +137,7 @@ impl Fleet {
                     mav::MavSeverity::MAV_SEVERITY_INFO,
                     &format!("{what}: {n} vehicles re-planned"),
                 );
+                self.collect();
             }
             Err(e) => {
                 tracing::warn!(what, error = %e, endangered = ?e.endangered, "re-plan refused");

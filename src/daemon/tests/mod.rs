@@ -424,6 +424,17 @@ fn scale_parameter_replans_every_vehicle() {
             param_type: mav::MavParamType::MAV_PARAM_TYPE_REAL32,
         })),
     );
+    // The re-plan runs on its own thread; the loop applies it when it is done.
+    let mut wall = Duration::from_secs(1);
+    for _ in 0..2000 {
+        if !f.replan_pending() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+        wall += Duration::from_millis(1);
+        f.tick(wall);
+    }
+    assert!(!f.replan_pending());
     let scales = seen.lock().map(|v| v.clone()).unwrap_or_default();
     assert_eq!(scales, vec![12.5, 12.5]);
 }
