@@ -6,11 +6,9 @@
 # The order is chosen for the 2-core machine CI runs on. Compiling is CPU-bound; the flights
 # of the integration tests and of pytest are paced by the wall clock (pytest alone, one test
 # at a time: 16 % of one core) but stall when the host does: at 5-10x a stall of a tenth of a
-# second is a simulated second without setpoints or heartbeats. So every compile comes first,
-# side by side (the test build, the lints, the fuzz targets: each ends on the hyperpatrol
-# crate, whose front end runs on one core, so two builds keep both cores busy where one
-# leaves one idle), then the Rust tests, the daemon's fleet flights alone, pytest's flights
-# (several at a time, nothing else), and the fuzz smoke.
+# second is a simulated second without setpoints or heartbeats. So, after the one compile the
+# tests need: the Rust tests, the daemon's fleet flights alone, pytest's flights (several at a
+# time, nothing else), and only then the lints and the fuzz targets, compiled side by side.
 # (Compiled at idle priority beside pytest they still cost it: one clean-clone run lost three
 # flights to host stalls, a 20 % loss run among them holding for good after four "link"
 # losses in 5 s, and pytest took 7.5 min instead of 5.)
@@ -31,26 +29,8 @@ mkdir -p "$logs"
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
-# Clippy checks into its own target directory: a check build shares no compiled crate with
-# the test build except proc-macros and build scripts, and a second directory keeps cargo's
-# lock on target/ free. The fuzz targets build in their own workspace (fuzz/target).
-step "build: binaries and tests; beside it clippy (warnings are errors) and the fuzz targets"
-rm -f "$logs/clippy.rc" "$logs/fuzz-build.rc"
-(
-  CARGO_TARGET_DIR=target/clippy cargo clippy --workspace --all-targets --locked -- -D warnings \
-    >"$logs/clippy.log" 2>&1
-  echo $? >"$logs/clippy.rc"
-) &
-clippy_job=$!
-(
-  bash scripts/fuzz-smoke.sh build >"$logs/fuzz-build.log" 2>&1
-  echo $? >"$logs/fuzz-build.rc"
-) &
-fuzz_job=$!
-build_rc=0
-cargo test --workspace --locked --no-run || build_rc=$?
-wait "$clippy_job" "$fuzz_job" || true
-[ "$build_rc" -eq 0 ] || exit "$build_rc"
+step "build: binaries and tests"
+cargo test --workspace --locked --no-run
 
 # The Rust tests first, but for the daemon's flights against the simulator (daemon_sim::):
 # their unit and property tests are CPU-bound, and beside the flights they would stall them.
@@ -92,7 +72,20 @@ else
 fi
 set -e
 
-step "clippy (built with the tests above)"
+# Clippy checks into its own target directory: a check build shares no compiled crate with
+# the test build except proc-macros and build scripts, and a second directory keeps cargo's
+# lock on target/ free. The fuzz targets build beside it (their own workspace, fuzz/target).
+step "clippy (all targets, warnings are errors) and the fuzz targets' build, side by side"
+rm -f "$logs/clippy.rc" "$logs/fuzz-build.rc"
+(
+  CARGO_TARGET_DIR=target/clippy cargo clippy --workspace --all-targets --locked -- -D warnings \
+    >"$logs/clippy.log" 2>&1
+  echo $? >"$logs/clippy.rc"
+) &
+clippy_job=$!
+bash scripts/fuzz-smoke.sh build >"$logs/fuzz-build.log" 2>&1 && echo 0 >"$logs/fuzz-build.rc" ||
+  echo $? >"$logs/fuzz-build.rc"
+wait "$clippy_job" || true
 cat "$logs/clippy.log"
 clippy_rc=$(cat "$logs/clippy.rc" 2>/dev/null || echo 1)
 
