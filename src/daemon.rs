@@ -15,6 +15,7 @@ pub mod component;
 pub mod fence;
 pub mod hub;
 mod live;
+pub use live::{replan_each, ReplanError, Replanner};
 pub mod neighbours;
 pub mod params;
 mod start;
@@ -28,59 +29,14 @@ pub use params::{Param, ParamError, Settings, YawMode};
 
 use crate::keepout::Keepout;
 use crate::vehicle::{
-    CommandError, ComponentId, MavMessage, Output, Severity, SharedTrajectory, State, SystemId,
-    TrackRow, VehicleCommand, VehicleEvent, VehicleMachine,
+    CommandError, ComponentId, MavMessage, Output, Severity, State, SystemId, TrackRow,
+    VehicleCommand, VehicleEvent, VehicleMachine,
 };
 use mavlink::dialects::ardupilotmega as mav;
 use std::collections::{BTreeMap, BTreeSet};
 use std::future::Future;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// Re-plans one vehicle with new settings (HP_SCALE, HP_YAW_MODE). Implemented over
-/// `plan::plan_vehicle` by the caller; the fleet only needs the new trajectory.
-pub trait Replanner: Send + Sync {
-    /// The vehicle's trajectory under `settings` (timed for `settings.speed`).
-    fn replan(&self, sysid: SystemId, settings: &Settings) -> Result<SharedTrajectory, String>;
-
-    /// The whole fleet `ids` re-planned under `settings` with `live` keep-outs in force
-    /// beside the mission's, checked as `check` checks a mission (keep-out margins, geofence,
-    /// separation, slip): the vehicles whose plan changed, with their new trajectories, or
-    /// why not and which vehicles' present plans enter a margin. Without keep-outs the
-    /// default re-plans each vehicle with [`Self::replan`].
-    fn replan_fleet(
-        &self,
-        ids: &[SystemId],
-        settings: &Settings,
-        live: &[Keepout],
-    ) -> Result<Vec<(SystemId, SharedTrajectory)>, ReplanError> {
-        if !live.is_empty() {
-            return Err(ReplanError {
-                reason: "this re-planner cannot plan around keep-outs".into(),
-                endangered: ids.to_vec(),
-            });
-        }
-        ids.iter()
-            .map(|id| {
-                self.replan(*id, settings)
-                    .map(|t| (*id, t))
-                    .map_err(|reason| ReplanError {
-                        reason: format!("V{}: {reason}", id.0),
-                        endangered: Vec::new(),
-                    })
-            })
-            .collect()
-    }
-}
-
-/// Why a fleet re-plan was refused, and the vehicles whose present plans the change makes
-/// unsafe (they are held).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{reason}")]
-pub struct ReplanError {
-    pub reason: String,
-    pub endangered: Vec<SystemId>,
-}
 
 /// Errors of the daemon run loop.
 #[derive(Debug, thiserror::Error)]

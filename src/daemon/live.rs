@@ -16,10 +16,65 @@ use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega as mav;
 
-use super::{statustext, Fleet, FleetOutput, ReplanError, Settings};
+use super::{statustext, Fleet, FleetOutput, Settings};
 use crate::keepout::Keepout;
 use crate::vehicle::SharedTrajectory;
 use crate::vehicle::{SystemId, VehicleCommand};
+
+/// Re-plans one vehicle with new settings (HP_SCALE, HP_YAW_MODE). Implemented over
+/// `plan::plan_vehicle` by the caller; the fleet only needs the new trajectory.
+pub trait Replanner: Send + Sync {
+    /// The vehicle's trajectory under `settings` (timed for `settings.speed`).
+    fn replan(&self, sysid: SystemId, settings: &Settings) -> Result<SharedTrajectory, String>;
+
+    /// The whole fleet `ids` re-planned under `settings` with `live` keep-outs in force
+    /// beside the mission's, checked as `check` checks a mission (keep-out margins, geofence,
+    /// separation, slip): the vehicles whose plan changed, with their new trajectories, or
+    /// why not and which vehicles' present plans enter a margin. Without keep-outs the
+    /// default re-plans each vehicle with [`Self::replan`].
+    fn replan_fleet(
+        &self,
+        ids: &[SystemId],
+        settings: &Settings,
+        live: &[Keepout],
+    ) -> Result<Vec<(SystemId, SharedTrajectory)>, ReplanError> {
+        if !live.is_empty() {
+            return Err(ReplanError {
+                reason: "this re-planner cannot plan around keep-outs".into(),
+                endangered: ids.to_vec(),
+            });
+        }
+        replan_each(self, ids, settings)
+    }
+}
+
+/// Each of `ids` re-planned alone with [`Replanner::replan`] (no keep-outs to plan around);
+/// the first failure, named by its vehicle.
+pub fn replan_each<R: Replanner + ?Sized>(
+    rp: &R,
+    ids: &[SystemId],
+    settings: &Settings,
+) -> Result<Vec<(SystemId, SharedTrajectory)>, ReplanError> {
+    ids.iter()
+        .map(|id| {
+            rp.replan(*id, settings)
+                .map(|t| (*id, t))
+                .map_err(|reason| ReplanError {
+                    reason: format!("V{}: {reason}", id.0),
+                    endangered: Vec::new(),
+                })
+        })
+        .collect()
+}
+
+/// Why a fleet re-plan was refused, and the vehicles whose present plans the change makes
+/// unsafe (they are held).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{reason}")]
+pub struct ReplanError {
+    pub reason: String,
+    pub endangered: Vec<SystemId>,
+}
 
 type Outcome = Result<Vec<(SystemId, SharedTrajectory)>, ReplanError>;
 

@@ -98,17 +98,7 @@ impl Replanner for PlanReplanner {
         m.keepouts.extend(live.iter().cloned());
         if m.keepouts.is_empty() {
             // Nothing to plan around: each vehicle alone, as before keep-outs existed.
-            return ids
-                .iter()
-                .map(|id| {
-                    self.replan(*id, settings)
-                        .map(|t| (*id, t))
-                        .map_err(|reason| ReplanError {
-                            reason: format!("V{}: {reason}", id.0),
-                            endangered: Vec::new(),
-                        })
-                })
-                .collect();
+            return crate::daemon::replan_each(self, ids, settings);
         }
         let refuse = |reason: String| ReplanError {
             reason,

@@ -4,7 +4,8 @@
 use super::*;
 use crate::vehicle::modes::px4_custom_mode;
 use crate::vehicle::{
-    shared, EndAction, Origin, SafetyLimits, TrajSample, Trajectory, VehicleConfig,
+    shared, EndAction, Origin, SafetyLimits, SharedTrajectory, TrajSample, Trajectory,
+    VehicleConfig,
 };
 use nalgebra::Vector3;
 use std::sync::{Arc, Mutex};
