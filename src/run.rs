@@ -157,16 +157,12 @@ type FleetParts = (
     Option<CyclePlanning>,
 );
 
-/// The planner thread of an endless patrol; stopped when dropped.
-struct CyclePlanning {
-    stop: Arc<std::sync::atomic::AtomicBool>,
-    fleet: Arc<cycling::FleetCycles>,
-}
+/// The planner threads of an endless patrol; stopped when dropped.
+struct CyclePlanning(Arc<cycling::Endless>);
 
 impl Drop for CyclePlanning {
     fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        if let Some(why) = self.fleet.reason() {
+        if let Some(why) = self.0.stop() {
             tracing::info!("endless patrol: planning stopped: {why}");
         }
     }
@@ -233,18 +229,20 @@ fn fleet(
     }
     let planning = match endless {
         Some((f, planner)) => {
-            let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
             let ids = m.vehicles.iter().map(|v| SystemId(v.id.0)).collect();
-            cycling::spawn_planner(f.clone(), planner, plans.clone(), ids, stop.clone())
+            let e = cycling::Endless::start(f, planner, plans.clone(), ids)
                 .map_err(|e| RunError::Plan(format!("cannot start the cycle planner: {e}")))?;
-            Some(CyclePlanning { stop, fleet: f })
+            Some(CyclePlanning(e))
         }
         None => None,
     };
     let mut settings = Settings::from(m);
     settings.feedforward = !opts.no_feedforward;
     let component = DaemonComponent::new(sysid, DAEMON_COMPONENT, settings).with_origin(m.origin);
-    let replanner = PlanReplanner::new(m, plans.clone())?;
+    let mut replanner = PlanReplanner::new(m, plans.clone())?;
+    if let Some(CyclePlanning(e)) = &planning {
+        replanner = replanner.with_endless(e.clone());
+    }
     let mut fleet = Fleet::new(
         component,
         machines,

@@ -373,13 +373,39 @@ fn pause_holds_the_position_with_zero_velocity_and_continue_rejoins() {
 
 #[test]
 fn scale_change_blends_between_plans_without_a_jump() {
+    blends_onto_a_bigger_circle(600.0);
+}
+
+/// An endless patrol's plans last for ever (`duration` infinite without `max_duration`): the
+/// swap's ratio of durations must not turn the plan clock into NaN.
+#[test]
+fn an_endless_plan_replaced_blends_without_a_jump() {
+    blends_onto_a_bigger_circle(f64::INFINITY);
+}
+
+fn blends_onto_a_bigger_circle(duration: f64) {
     let mut f = Fake::new(Flavour::Px4);
-    let mut m = machine(shared(circle(20.0)), limits());
+    let mut m = machine(
+        shared(Circle {
+            duration,
+            ..circle(20.0)
+        }),
+        limits(),
+    );
     to_patrol(&mut f, &mut m);
     f.run(&mut m, 5.0);
     let t = f.boot;
-    let bigger = circle(26.0);
+    let before = m.plan_time();
+    let bigger = Circle {
+        duration,
+        ..circle(26.0)
+    };
     m.replace_plan(f.wall, shared(bigger), 5.0);
+    assert!(
+        (m.plan_time() - before).abs() < 1.0,
+        "plan time {} after {before}",
+        m.plan_time()
+    );
     f.run(&mut m, 15.0);
     let after = f.setpoints_after(t);
     let steps: Vec<f64> = after

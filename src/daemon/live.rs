@@ -183,6 +183,7 @@ impl Fleet {
             Ok(plans) => {
                 let n = plans.len();
                 for (id, plan) in plans {
+                    self.neighbours.replanned(id, plan.clone());
                     if let Some(v) = self.vehicles.get_mut(&id) {
                         v.replace_plan(wall, plan, settings.speed);
                     }

@@ -88,6 +88,14 @@ impl Neighbours {
         self.known.insert(id, known);
     }
 
+    /// A re-plan gave vehicle `id` a new plan: the guard predicts it by that one from now on
+    /// (and an endless patrol's old plans are no longer held, so their planner thread ends).
+    pub fn replanned(&mut self, id: SystemId, plan: SharedTrajectory) {
+        if let Some(k) = self.known.get_mut(&id) {
+            k.plan = plan;
+        }
+    }
+
     /// Feeds a position report of system `id`'s autopilot; other messages are ignored.
     pub fn observe(&mut self, wall: Duration, id: SystemId, msg: &mav::MavMessage) {
         let mav::MavMessage::GLOBAL_POSITION_INT(g) = msg else {

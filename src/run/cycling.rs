@@ -10,6 +10,12 @@
 //! When the search cannot keep the separation (or `max_duration` is reached), planning stops:
 //! each vehicle flies its last planned cycle on along its checked tail to rest, and the machine's
 //! end of plan runs the mission's end action, with the reason in the log.
+//!
+//! A re-plan in flight (live keep-outs, HP_SCALE) plans the patrol again from its start with the
+//! new inputs, up to a cycle past the flown time ([`catch_up`]), and [`Endless::replace`] puts
+//! the new plans in place of the old ones: a new planner thread extends them, the old plans are
+//! superseded (their thread stops updating the recorder's table, and ends when nothing flies
+//! them any more), and the machines blend onto views of the new ones.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
@@ -39,6 +45,8 @@ pub(crate) struct FleetCycles {
     max_duration: Option<f64>,
     /// Why planning stopped, for the log.
     reason: Mutex<Option<String>>,
+    /// A re-plan put other plans in place of these.
+    superseded: AtomicBool,
 }
 
 impl FleetCycles {
@@ -50,6 +58,7 @@ impl FleetCycles {
             ended: AtomicBool::new(false),
             max_duration,
             reason: Mutex::new(None),
+            superseded: AtomicBool::new(false),
         })
     }
 
@@ -67,8 +76,13 @@ impl FleetCycles {
         }
     }
 
-    fn flown(&self) -> f64 {
+    /// The furthest plan time any vehicle has sampled.
+    pub(crate) fn flown(&self) -> f64 {
         f64::from_bits(self.flown.load(Ordering::Relaxed))
+    }
+
+    fn superseded(&self) -> bool {
+        self.superseded.load(Ordering::Acquire)
     }
 
     /// Vehicle `index`'s plan as it stands.
@@ -161,6 +175,10 @@ pub(crate) fn spawn_planner(
         .name("cycle-planner".into())
         .spawn(move || {
             while !stop.load(Ordering::Relaxed) && !fleet.ended.load(Ordering::Acquire) {
+                // Superseded, and no machine or neighbour track flies these plans any more.
+                if fleet.superseded() && Arc::strong_count(&fleet) == 1 {
+                    break;
+                }
                 if fleet.max_duration.is_some_and(|m| fleet.horizon() >= m) {
                     fleet.stop(format!(
                         "the plan covers max_duration ({} s) in {} cycles",
@@ -185,12 +203,8 @@ fn extend(fleet: &FleetCycles, planner: &mut CyclePlanner, table: &PlanTable, id
     match planner.next_cycle() {
         Ok(r) => {
             let plans: Vec<Arc<Plan>> = planner.plans().into_iter().map(Arc::new).collect();
-            if let Ok(mut t) = table.lock() {
-                for (id, p) in ids.iter().zip(&plans) {
-                    if t.contains_key(id) {
-                        t.insert(*id, p.clone());
-                    }
-                }
+            if !fleet.superseded() {
+                publish(table, ids, &plans);
             }
             if let Ok(mut w) = fleet.plans.write() {
                 *w = plans;
@@ -216,10 +230,154 @@ fn extend(fleet: &FleetCycles, planner: &mut CyclePlanner, table: &PlanTable, id
     }
 }
 
+/// The plans of the vehicles `table` already holds (this daemon's own) into it.
+fn publish(table: &PlanTable, ids: &[SystemId], plans: &[Arc<Plan>]) {
+    if let Ok(mut t) = table.lock() {
+        for (id, p) in ids.iter().zip(plans) {
+            if t.contains_key(id) {
+                t.insert(*id, p.clone());
+            }
+        }
+    }
+}
+
+/// Plans cycles until the plan reaches a cycle past plan time `flown` (the planner thread's
+/// own condition to plan another) or covers `max_duration`: a patrol planned again in flight
+/// then starts where the old one had got to.
+pub(crate) fn catch_up(
+    planner: &mut CyclePlanner,
+    flown: f64,
+    max_duration: Option<f64>,
+) -> Result<(), crate::plan::cycles::CycleError> {
+    loop {
+        let plans = planner.plans();
+        let horizon = plans
+            .iter()
+            .map(|p| p.duration())
+            .fold(f64::INFINITY, f64::min);
+        let last_start = plans
+            .iter()
+            .filter_map(|p| p.cycle_start(p.cycles() - 1))
+            .fold(0.0, f64::max);
+        if max_duration.is_some_and(|m| horizon >= m) || flown < last_start {
+            return Ok(());
+        }
+        planner.forget_before(flown - KEEP_BEHIND_S);
+        planner.next_cycle()?;
+    }
+}
+
+/// The endless patrol's plans in force, shared by the run (which stops the planning at its
+/// end) and the re-planner (which replaces them).
+#[derive(Debug)]
+pub(crate) struct Endless {
+    current: Mutex<Arc<FleetCycles>>,
+    stop: Arc<AtomicBool>,
+    table: PlanTable,
+    ids: Vec<SystemId>,
+}
+
+impl Endless {
+    /// Starts planning `fleet`'s cycles ahead with `planner`; `ids`: the mission's vehicles
+    /// in order.
+    pub(crate) fn start(
+        fleet: Arc<FleetCycles>,
+        planner: CyclePlanner,
+        table: PlanTable,
+        ids: Vec<SystemId>,
+    ) -> std::io::Result<Arc<Self>> {
+        let stop = Arc::new(AtomicBool::new(false));
+        spawn_planner(
+            fleet.clone(),
+            planner,
+            table.clone(),
+            ids.clone(),
+            stop.clone(),
+        )?;
+        Ok(Arc::new(Endless {
+            current: Mutex::new(fleet),
+            stop,
+            table,
+            ids,
+        }))
+    }
+
+    /// The plans in force.
+    pub(crate) fn current(&self) -> Option<Arc<FleetCycles>> {
+        self.current.lock().ok().map(|c| c.clone())
+    }
+
+    /// `planner`'s plans (caught up with the flown time) in place of the ones in force, with
+    /// a planner thread of their own: the new plans, for the machines to blend onto.
+    pub(crate) fn replace(&self, planner: CyclePlanner) -> std::io::Result<Arc<FleetCycles>> {
+        let mut cur = self
+            .current
+            .lock()
+            .map_err(|_| std::io::Error::other("the endless plans' lock is poisoned"))?;
+        let new = FleetCycles::new(&planner, cur.max_duration);
+        new.note(cur.flown());
+        let plans: Vec<Arc<Plan>> = planner.plans().into_iter().map(Arc::new).collect();
+        spawn_planner(
+            new.clone(),
+            planner,
+            self.table.clone(),
+            self.ids.clone(),
+            self.stop.clone(),
+        )?;
+        cur.superseded.store(true, Ordering::Release);
+        publish(&self.table, &self.ids, &plans);
+        *cur = new.clone();
+        Ok(new)
+    }
+
+    /// Stops every planner thread; why planning of the plans in force stopped, if it had.
+    pub(crate) fn stop(&self) -> Option<String> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.current()?.reason()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::mission::Mission;
+
+    /// A re-plan supersedes an endless patrol's plans: their planner thread goes on while a
+    /// machine or a neighbour track still flies them (a blend from them, another companion's
+    /// vehicle), and ends once nothing does.
+    #[test]
+    fn a_superseded_plan_no_one_flies_stops_its_planner_thread() {
+        let src = include_str!("../../tests/python/missions/ring3.toml").replace(
+            "waypoints = 65",
+            "cycles = \"endless\"\nmax_duration = 600\n# waypoints = 65",
+        );
+        let m = Mission::from_toml_str(&src).expect("ring3");
+        let mut planner = CyclePlanner::new(&m).expect("planner");
+        planner.next_cycle().expect("cycle");
+        let fleet = FleetCycles::new(&planner, m.map.max_duration);
+        let view = fleet.plan_of(0);
+        let table: PlanTable = Arc::new(Mutex::new(std::collections::BTreeMap::new()));
+        let stop = Arc::new(AtomicBool::new(false));
+        let ids = vec![SystemId(1), SystemId(2), SystemId(3)];
+        let thread = spawn_planner(fleet.clone(), planner, table, ids, stop.clone())
+            .expect("planner thread");
+        fleet.superseded.store(true, Ordering::Release);
+        drop(fleet);
+        std::thread::sleep(3 * POLL);
+        assert!(!thread.is_finished(), "a view of the plans is still flown");
+        drop(view);
+        for _ in 0..50 {
+            if thread.is_finished() {
+                break;
+            }
+            std::thread::sleep(POLL);
+        }
+        stop.store(true, Ordering::Relaxed);
+        assert!(
+            thread.is_finished(),
+            "the thread outlived every view of its plans"
+        );
+    }
 
     /// When the next cycle cannot be planned, every vehicle's plan ends on its last cycle's
     /// tail, at rest, and `duration` says so, so that the machine's end of plan runs the end

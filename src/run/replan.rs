@@ -1,5 +1,5 @@
-//! The plan as the vehicle machine's trajectory, and the re-planner behind HP_SCALE /
-//! HP_SPEED / HP_YAW_MODE.
+//! The plan as the vehicle machine's trajectory, and the re-planner behind live keep-outs and
+//! HP_SCALE / HP_SPEED / HP_YAW_MODE.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -11,6 +11,7 @@ use crate::mission::{self, Mission};
 use crate::plan::{self, Plan, PlanInputs};
 use crate::vehicle::{SharedTrajectory, SystemId, TrajSample, Trajectory};
 
+use super::cycling::{self, Endless};
 use super::RunError;
 
 impl Trajectory for Plan {
@@ -39,6 +40,8 @@ pub struct PlanReplanner {
     mission: Mission,
     stations: Vec<Station>,
     plans: PlanTable,
+    /// An endless patrol's plans in force (re-planned as a whole, see [`cycling`]).
+    endless: Option<Arc<Endless>>,
 }
 
 impl PlanReplanner {
@@ -50,7 +53,14 @@ impl PlanReplanner {
             mission: mission.clone(),
             stations,
             plans,
+            endless: None,
         })
+    }
+
+    /// Re-plans of an endless patrol replace `e`'s plans.
+    pub(crate) fn with_endless(mut self, e: Arc<Endless>) -> Self {
+        self.endless = Some(e);
+        self
     }
 }
 
@@ -96,7 +106,7 @@ impl Replanner for PlanReplanner {
     ) -> Result<Vec<(SystemId, SharedTrajectory)>, ReplanError> {
         let mut m = self.mission.clone();
         m.keepouts.extend(live.iter().cloned());
-        if m.keepouts.is_empty() {
+        if m.keepouts.is_empty() && !m.map.cycles.searched() {
             // Nothing to plan around: each vehicle alone, as before keep-outs existed.
             return crate::daemon::replan_each(self, ids, settings);
         }
@@ -104,15 +114,20 @@ impl Replanner for PlanReplanner {
             reason,
             endangered: self.endangered(ids, &m.keepouts),
         };
-        if m.map.cycles.searched() {
-            return Err(refuse(
-                "a mission of map.cycles cannot be re-planned in flight around new keep-outs"
-                    .into(),
-            ));
-        }
         m.map.scale = settings.scale;
         m.timing.limits.cruise_speed = settings.speed.min(m.timing.limits.max_speed);
         m.stream.yaw = yaw_for(settings, self.mission.stream.yaw);
+        if let Some(e) = &self.endless {
+            if m.timing.limits.cruise_speed != self.mission.timing.limits.cruise_speed {
+                return Err(refuse(format!(
+                    "an endless patrol is re-planned at its mission's cruise speed: set HP_SPEED \
+                     back to {} m/s first",
+                    self.mission.timing.limits.cruise_speed
+                )));
+            }
+            return self.replan_endless(e, m.clone(), ids).map_err(refuse);
+        }
+        // A mission of cycles (a count) is planned whole, by the cycle search, as `check` does.
         let v = crate::preflight::validate_mission(m.clone()).map_err(|e| {
             let first = e.issues.first().map_or_else(String::new, |i| i.to_string());
             refuse(first)
@@ -141,6 +156,38 @@ impl Replanner for PlanReplanner {
 }
 
 impl PlanReplanner {
+    /// An endless patrol planned again from its start with `m` (the cycle search checks each
+    /// cycle's margins, separation and slip as `check` does), up to a cycle past the flown
+    /// time, and put in force: each of `ids` with its view of the new plans.
+    fn replan_endless(
+        &self,
+        e: &Endless,
+        m: Mission,
+        ids: &[SystemId],
+    ) -> Result<Vec<(SystemId, SharedTrajectory)>, String> {
+        let max_duration = m.map.max_duration;
+        let v = crate::preflight::validate_mission(m)
+            .map_err(|e| e.issues.first().map_or_else(String::new, |i| i.to_string()))?;
+        let Some(c) = v.cycles else {
+            return Err("the endless patrol has no cycle search".into());
+        };
+        let Some(old) = e.current() else {
+            return Err("the endless plans' lock is poisoned".into());
+        };
+        let mut planner = c.planner;
+        let flown = old.flown();
+        cycling::catch_up(&mut planner, flown, max_duration)
+            .map_err(|e| format!("planning again up to {flown:.0} s: {e}"))?;
+        let new = e.replace(planner).map_err(|e| e.to_string())?;
+        Ok(ids
+            .iter()
+            .filter_map(|id| {
+                let i = v.mission.vehicles.iter().position(|u| u.id.0 == id.0)?;
+                Some((*id, Arc::new(new.plan_of(i)) as SharedTrajectory))
+            })
+            .collect())
+    }
+
     /// The vehicles among `ids` whose present plans come within a margin of `zones`.
     fn endangered(&self, ids: &[SystemId], zones: &[Keepout]) -> Vec<SystemId> {
         let Ok(table) = self.plans.lock() else {
@@ -168,15 +215,22 @@ mod tests {
     use super::*;
     use crate::keepout::Shape;
 
-    fn replanner() -> (PlanReplanner, PlanTable, Vec<SystemId>) {
-        let v = crate::preflight::validate(include_str!("../../config/tower.toml")).expect("tower");
+    /// `src` validated and planned, its plans in a table as `run` fills it, and the ids.
+    fn planned(src: &str) -> (crate::preflight::Validated, PlanTable, Vec<SystemId>) {
+        let v = crate::preflight::validate(src).expect("a valid mission");
         let table: PlanTable = Arc::new(Mutex::new(BTreeMap::new()));
-        for p in &v.plans {
-            if let Ok(mut t) = table.lock() {
-                t.insert(SystemId(p.vehicle_id.0), Arc::new(p.clone()));
-            }
+        let ids: Vec<SystemId> = v.plans.iter().map(|p| SystemId(p.vehicle_id.0)).collect();
+        for (id, p) in ids.iter().zip(&v.plans) {
+            table
+                .lock()
+                .expect("table")
+                .insert(*id, Arc::new(p.clone()));
         }
-        let ids = v.plans.iter().map(|p| SystemId(p.vehicle_id.0)).collect();
+        (v, table, ids)
+    }
+
+    fn replanner() -> (PlanReplanner, PlanTable, Vec<SystemId>) {
+        let (v, table, ids) = planned(include_str!("../../config/tower.toml"));
         let rp = PlanReplanner::new(&v.mission, table.clone()).expect("replanner");
         (rp, table, ids)
     }
@@ -230,6 +284,126 @@ mod tests {
             .replan_fleet(&ids, &s, &[mast(-19.5, 0.0, 1.0)])
             .expect("again");
         assert!(again.is_empty());
+    }
+
+    /// The tower patrolled endlessly, its planner thread running, as `run` starts it.
+    fn endless() -> (PlanReplanner, Arc<Endless>, Vec<SystemId>) {
+        let src = include_str!("../../config/tower.toml").replace(
+            "# waypoints: default",
+            "cycles = \"endless\"\nmax_duration = 3000\n# waypoints: default",
+        );
+        let (v, table, ids) = planned(&src);
+        let c = v.cycles.expect("a cycle search");
+        let fleet = cycling::FleetCycles::new(&c.planner, v.mission.map.max_duration);
+        let e = Endless::start(fleet, c.planner, table.clone(), ids.clone()).expect("planner");
+        let rp = PlanReplanner::new(&v.mission, table)
+            .expect("replanner")
+            .with_endless(e.clone());
+        (rp, e, ids)
+    }
+
+    /// The nearest any of `views` comes to `zone`'s margin (negative: inside) over plan times
+    /// `from..from + span`, every 50 ms.
+    fn worst(views: &[SharedTrajectory], zone: &Keepout, from: f64, span: f64) -> f64 {
+        let n = (span * 20.0) as usize;
+        views
+            .iter()
+            .flat_map(|t| (0..=n).map(move |k| t.sample(from + k as f64 / 20.0).pos))
+            .map(|p| zone.clearance(&p))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Issue 22 for missions of cycles: a keep-out uploaded in the second cycle of an endless
+    /// patrol re-plans it (from its start, by the cycle search, up to where it has got to), and
+    /// the new plans keep its margin from there on, where the old ones did not.
+    #[test]
+    fn a_live_keepout_replans_an_endless_patrol_from_where_it_has_got_to() {
+        let (rp, e, ids) = endless();
+        let old = e.current().expect("plans");
+        let old_views: Vec<SharedTrajectory> = (0..ids.len())
+            .map(|i| Arc::new(old.plan_of(i)) as SharedTrajectory)
+            .collect();
+        let t0 = 300.0;
+        old_views[0].sample(t0); // the fleet has flown to t0
+        let zone = mast(-19.5, 0.0, 1.0);
+        let before = worst(&old_views, &zone, t0, 180.0);
+        assert!(
+            before < 0.0,
+            "the old plans must enter the margin ({before:.2} m)"
+        );
+        let s = Settings::from(&rp.mission);
+        let new = rp
+            .replan_fleet(&ids, &s, std::slice::from_ref(&zone))
+            .expect("re-planned");
+        assert_eq!(new.len(), ids.len(), "every vehicle flies the new plans");
+        let cur = e.current().expect("plans");
+        assert!(!Arc::ptr_eq(&cur, &old), "the new plans are in force");
+        assert!(cur.flown() >= t0, "planned from where the fleet had got to");
+        let views: Vec<SharedTrajectory> = new.into_iter().map(|(_, t)| t).collect();
+        let after = worst(&views, &zone, t0, 180.0);
+        println!("clearance from the margin over 180 s: {before:.2} m before, {after:.2} m after");
+        assert!(
+            after >= 0.0,
+            "the new plans enter the margin by {:.2} m",
+            -after
+        );
+        // A speed change would retime the cycles flown so far: refused.
+        let fast = Settings { speed: 6.0, ..s };
+        let err = rp.replan_fleet(&ids, &fast, &[zone]).expect_err("HP_SPEED");
+        assert!(err.reason.contains("HP_SPEED"), "{}", err.reason);
+        e.stop();
+    }
+
+    /// A mission of a count of cycles is re-planned whole by the cycle search, as `check`
+    /// plans it, rather than refused.
+    #[test]
+    fn a_live_keepout_replans_a_mission_of_cycles_whole() {
+        let src = include_str!("../../config/tower.toml")
+            .replace("# waypoints: default", "cycles = 3\n# waypoints: default");
+        let (v, table, ids) = planned(&src);
+        let rp = PlanReplanner::new(&v.mission, table).expect("replanner");
+        let zone = mast(-19.5, 0.0, 1.0);
+        let old: Vec<SharedTrajectory> = v
+            .plans
+            .iter()
+            .map(|p| Arc::new(p.clone()) as SharedTrajectory)
+            .collect();
+        let span = v.plans[0].duration();
+        assert!(
+            worst(&old, &zone, 0.0, span) < 0.0,
+            "the old plans must enter the margin"
+        );
+        let s = Settings::from(&rp.mission);
+        let new = rp
+            .replan_fleet(&ids, &s, std::slice::from_ref(&zone))
+            .expect("re-planned");
+        assert!(!new.is_empty());
+        let views: Vec<SharedTrajectory> = new.into_iter().map(|(_, t)| t).collect();
+        let after = worst(&views, &zone, 0.0, span);
+        assert!(
+            after >= 0.0,
+            "the new plans enter the margin by {:.2} m",
+            -after
+        );
+        assert!(
+            views.iter().all(|t| t.duration() > 0.9 * span),
+            "all three cycles planned"
+        );
+    }
+
+    #[test]
+    fn a_keepout_on_the_contour_of_an_endless_patrol_is_refused() {
+        let (rp, e, ids) = endless();
+        let old = e.current().expect("plans");
+        let s = Settings::from(&rp.mission);
+        let err = rp
+            .replan_fleet(&ids, &s, &[mast(0.0, 15.0, 1.5)])
+            .expect_err("the contour passes through it");
+        assert!(err.reason.contains("keep-out crane"), "{}", err.reason);
+        assert!(!err.endangered.is_empty());
+        let cur = e.current().expect("plans");
+        assert!(Arc::ptr_eq(&cur, &old), "nothing replaced on a refusal");
+        e.stop();
     }
 
     #[test]

@@ -97,8 +97,11 @@ impl VehicleMachine {
     pub(super) fn swap_plan(&mut self, v: Option<f64>, plan: SharedTrajectory, plan_speed: f64) {
         let old = std::mem::replace(&mut self.plan, plan);
         let old_t = self.plan_t;
-        let ratio = if old.duration() > 0.0 {
-            self.plan.duration() / old.duration()
+        // Where the old plan time falls in the new plan, if it is timed differently; an
+        // endless patrol's plans last for ever (∞ / ∞), and are timed alike.
+        let ratio = self.plan.duration() / old.duration();
+        let ratio = if ratio.is_finite() && ratio > 0.0 {
+            ratio
         } else {
             1.0
         };

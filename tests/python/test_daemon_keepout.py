@@ -2,13 +2,16 @@
 3-vehicle patrol an exclusion circle is uploaded across the vehicles' paths; the fleet
 re-plans around it (no setpoint and no true position inside its margin afterwards, no jump at
 the switch, separation kept); then a circle on the contour itself, which no scale can fly
-around, is refused with the reason and the vehicles hold."""
+around, is refused with the reason and the vehicles hold. The same for an endless patrol, whose
+cycles are planned in flight: re-planned from its start by the cycle search, and every cycle
+planned after keeps the margin."""
 
 import csv
 import io
 import math
 import json
 import os
+import re
 import shutil
 
 os.environ["MAVLINK20"] = "1"  # mission_type is a MAVLink 2 extension field
@@ -111,14 +114,14 @@ def read_truth(path):
     return out
 
 
-def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refused(
-        patrol, tmp_path):
-    # The crane is across the paths: the plans without it come inside its margin.
-    before = {i: min(clearance(q, CRANE) for _, q in plan_samples(MISSION, i, rate=20))
+def start_across(patrol, mission, zone, tmp_path):
+    """Checks that `mission`'s plans enter `zone`'s margin, then starts its 3-vehicle patrol
+    with the simulator recording ground truth: (patrol, connection, collector, truth CSV)."""
+    before = {i: min(clearance(q, zone) for _, q in plan_samples(mission, i, rate=20))
               for i in IDS}
     assert min(before.values()) < 0.0, before
     truth_csv = tmp_path / "truth.csv"
-    p = patrol(MISSION, vehicles=3, sim_args=("--record", truth_csv, "--record-rate", 50))
+    p = patrol(mission, vehicles=3, sim_args=("--record", truth_csv, "--record-rate", 50))
     m = mavutil.mavlink_connection(p.daemon.gcs_url(), source_system=255, source_component=0)
     col = Collector(m)
     try:
@@ -128,6 +131,55 @@ def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refus
         assert ack.result == M.MAV_RESULT_ACCEPTED
         for i in IDS:
             wait_daemon_text(col, rf"^V{i} Patrol:", 0)
+    except BaseException:
+        col.close()
+        raise
+    return p, m, col, truth_csv
+
+
+def assert_kept_out(p, truth_csv, zone, t_up, t_end, setpoints, positions):
+    """From the upload at sim time `t_up`: at least `setpoints` patrol setpoints per vehicle,
+    none within the margin, no jump in the 15 s after the upload, and (ground truth, up to
+    `t_end`) at least `positions` true positions, none within the margin; then the report's
+    separation over the whole flight."""
+    truth = read_truth(truth_csv)
+    for i in IDS:
+        rows = read_flight_log(p.log_dir / f"vehicle-{i}.csv")
+        # The daemon's rows carry the autopilot's boot clock: the simulator's clock here.
+        after = [r for r in rows if r["time_boot_ms"] / 1000.0 >= t_up and r["state"] == "Patrol"]
+        assert len(after) > setpoints, (i, len(after))
+        worst = min(clearance(sp(r), zone) for r in after)
+        print(f"V{i}: {len(after)} patrol setpoints after the upload, nearest {worst + MARGIN:.2f} m "
+              f"from the crane's edge")
+        assert worst >= 0.0, f"V{i}: a setpoint {-worst:.2f} m inside the crane's margin"
+        # No jump: each setpoint continues the last step, up to 0.2 m.
+        seq = [r for r in rows if t_up - 1.0 <= r["time_boot_ms"] / 1000.0 <= t_up + 15.0]
+        jumps = [
+            math.dist(sp(c), tuple(2 * bb - aa for aa, bb in zip(sp(a), sp(b))))
+            for a, b, c in zip(seq, seq[1:], seq[2:])
+            if 0 < c["time_boot_ms"] - b["time_boot_ms"] <= 80
+            and 0 < b["time_boot_ms"] - a["time_boot_ms"] <= 80
+        ]
+        assert len(jumps) > 100 and max(jumps) <= 0.2, (i, len(jumps), max(jumps, default=0))
+        flown = [q for t, q in truth[i] if t_up + 0.5 <= t <= t_end]
+        assert len(flown) > positions, (i, len(flown))
+        nearest = min(clearance(q, zone) for q in flown)
+        print(f"V{i}: truth nearest {nearest + MARGIN:.2f} m from the crane's edge")
+        assert nearest >= 0.0, f"V{i} flew {-nearest:.2f} m into the crane's margin"
+    # Separation over the whole flight, by the report (ground truth).
+    shutil.copy(truth_csv, p.log_dir / "truth.csv")
+    r = run_hyperpatrol("report", p.log_dir, "--json", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    fleet = json.loads(r.stdout)["fleet"]
+    print("closest approach", fleet["separation"])
+    assert fleet["separation_ok"], fleet["separation"]
+
+
+def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refused(
+        patrol, tmp_path):
+    # The crane is across the paths: the plans without it come inside its margin.
+    p, m, col, truth_csv = start_across(patrol, MISSION, CRANE, tmp_path)
+    try:
         wait_sim_seconds(p.sim, 10.0)
 
         # --- the crane moves in: uploaded while no vehicle is within 12 m of it.
@@ -161,40 +213,7 @@ def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refus
     replaced = [t for t in texts if "plan replaced" in t]
     assert {int(t[1]) for t in replaced} == set(IDS), texts
 
-    truth = read_truth(truth_csv)
-    for i in IDS:
-        rows = read_flight_log(p.log_dir / f"vehicle-{i}.csv")
-        # The daemon's rows carry the autopilot's boot clock: the simulator's clock here.
-        after = [r for r in rows if r["time_boot_ms"] / 1000.0 >= t_up and r["state"] == "Patrol"]
-        assert len(after) > 500, (i, len(after))
-        worst = min(clearance(sp(r), CRANE) for r in after)
-        print(f"V{i}: {len(after)} patrol setpoints after the upload, nearest {worst + MARGIN:.2f} m "
-              f"from the crane's edge")
-        assert worst >= 0.0, f"V{i}: a setpoint {-worst:.2f} m inside the crane's margin"
-        # No jump: each setpoint continues the last step, up to 0.2 m.
-        seq = [r for r in rows if r["time_boot_ms"] / 1000.0 >= t_up - 1.0
-               and r["time_boot_ms"] / 1000.0 <= t_up + 15.0]
-        jumps = [
-            math.dist(sp(c), tuple(2 * bb - aa for aa, bb in zip(sp(a), sp(b))))
-            for a, b, c in zip(seq, seq[1:], seq[2:])
-            if 0 < c["time_boot_ms"] - b["time_boot_ms"] <= 80
-            and 0 < b["time_boot_ms"] - a["time_boot_ms"] <= 80
-        ]
-        assert len(jumps) > 100 and max(jumps) <= 0.2, (i, len(jumps), max(jumps, default=0))
-        # Ground truth: no true position inside the crane's margin from the upload to the land.
-        flown = [q for t, q in truth[i] if t_up + 0.5 <= t <= t_bad]
-        assert len(flown) > 1000, (i, len(flown))
-        nearest = min(clearance(q, CRANE) for q in flown)
-        print(f"V{i}: truth nearest {nearest + MARGIN:.2f} m from the crane's edge")
-        assert nearest >= 0.0, f"V{i} flew {-nearest:.2f} m into the crane's margin"
-
-    # Separation over the whole flight, by the report (ground truth).
-    shutil.copy(truth_csv, p.log_dir / "truth.csv")
-    r = run_hyperpatrol("report", p.log_dir, "--json", "--no-plots")
-    assert r.returncode == 0, r.stderr
-    fleet = json.loads(r.stdout)["fleet"]
-    print("closest approach", fleet["separation"])
-    assert fleet["separation_ok"], fleet["separation"]
+    assert_kept_out(p, truth_csv, CRANE, t_up, t_bad, setpoints=500, positions=1000)
 
 
 def test_the_tower_crane_demo_visits_every_station_and_enters_no_margin(tmp_path):
@@ -219,3 +238,46 @@ def test_the_tower_crane_demo_visits_every_station_and_enters_no_margin(tmp_path
     price = report["fleet"]["keepout_price"]
     assert price["with"]["fraction"] < price["without"]["fraction"], price
     assert [n for n, _ in price["each"]] == ["crane mast", "crane jib", "roof mast"], price
+
+
+# ring3 (r = 10 m, z = 10 m) patrolled endlessly: its cycles are ~40 s, so a flight of two
+# minutes crosses several cycles planned in flight after the upload.
+RING_CRANE = (0.0, 14.0, 1.0)  # north of the ring: its offsets reach 3 m out, the contour 1 m
+
+
+def test_an_endless_patrol_is_replanned_around_a_live_crane_cycle_after_cycle(patrol, tmp_path):
+    """Issue 22 for missions of cycles: an exclusion circle uploaded into an endless patrol
+    re-plans the whole patrol (the cycle search from its start, up to where the fleet has got
+    to) and the cycles the daemon plans in flight afterwards keep its margin too; no setpoint
+    and no true position enters it, with no jump at the switch."""
+    text = (MISSIONS / "ring3.toml").read_text()
+    text = re.sub(r"(?m)^waypoints\s*=.*$", 'cycles = "endless"\nmax_duration = 900', text)
+    mission = tmp_path / "ring3-endless.toml"
+    mission.write_text(text)
+    p, m, col, truth_csv = start_across(patrol, mission, RING_CRANE, tmp_path)
+    try:
+        wait_sim_seconds(p.sim, 5.0)
+        wait_all_far(p.sim, RING_CRANE, 9.0)
+        up = upload_circle(m, col, RING_CRANE)
+        t_up = sim_time_s(p.sim)
+        wait_daemon_text(col, r"^keep-outs: 3 vehicles re-planned", up)
+        # Three cycles past the upload: at least two of them planned in flight by the new
+        # plans' planner thread.
+        wait_sim_seconds(p.sim, 125.0)
+        t_end = sim_time_s(p.sim)
+        ack = daemon_command(m, col, M.MAV_CMD_NAV_LAND)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        wait_for(lambda: all(v["landed"] == 1 for v in sim_vehicles(p.sim).values()),
+                 "every vehicle landed")
+    finally:
+        col.close()
+    p.daemon.stop()
+    log = p.daemon.stderr()
+    switch = log.find("fleet re-planned")
+    assert switch >= 0, log[-3000:]
+    later = re.findall(r"planned cycle (\d+) \((\d+)\.\.(\d+) s\)", log[switch:])
+    print("cycles planned after the re-plan:", later)
+    assert len(later) >= 2, log[-3000:]
+    assert all(float(s) > t_up for _, s, _ in later), (t_up, later)
+
+    assert_kept_out(p, truth_csv, RING_CRANE, t_up, t_end, setpoints=1500, positions=3000)

@@ -448,12 +448,17 @@ def rejoin_figures(rows):
     return gap, d0, max(speeds) if speeds else math.nan
 
 
-@pytest.mark.parametrize("seconds", [2, 10, 60])
+@pytest.mark.parametrize("seconds", [0.5, 10, 60])
 @pytest.mark.parametrize("flavor", flavors())
 def test_link_cut_then_restore(patrol, flavor, seconds):
-    """A cut shorter than `link_timeout` (3 s) is flown through; a longer one stops the
-    setpoints (LinkLost) and the vehicle holds on its own; after the restore the patrol
-    rejoins where the vehicle is (first setpoint within 1 m, no faster than max_speed)."""
+    """A cut whose heartbeat gap stays under `link_timeout` (3 s) is flown through; a longer
+    one stops the setpoints (LinkLost) and the vehicle holds on its own; after the restore the
+    patrol rejoins where the vehicle is (first setpoint within 1 m, no faster than max_speed).
+
+    The daemon times the link by heartbeats, which come at 1 Hz: a cut of L s leaves a gap
+    between heartbeats of up to ceil(L) + 1 s: 2 s for L <= 1, 4 s for L just over 2. A 2 s
+    cut (as this test had; the poll ends it a little late) flew through or lost the link by
+    where the cut fell between two heartbeats; 0.5 s leaves at most 2 s, a second of margin."""
     res = {}
     p, rows, sps = fly(patrol, flavor=flavor, during=cut_during(seconds, res))
     gap, d0, vmax = rejoin_figures(rows)
@@ -469,10 +474,11 @@ def test_link_cut_then_restore(patrol, flavor, seconds):
         return
     assert_completed(rows, rep)
     states = {r["state"] for r in rows}
-    if seconds < 3:
+    if seconds < 1:
         # Flown through, and the rejoin after the gap starts from where the vehicle held.
         assert "LinkLost" not in states
-        assert gap > 1000 and d0 < 1.0, (gap, d0)
+        # At least four setpoints (20 Hz) lost: the cut happened (one run: 287 ms for 0.5 s).
+        assert gap >= 200 and d0 < 1.0, (gap, d0)
     else:
         # No setpoints while the link was lost; the rejoin does not jump.
         assert gap >= (seconds - 3.5) * 1000, gap
