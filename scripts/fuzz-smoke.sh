@@ -22,7 +22,10 @@ build() {
     echo "fuzz: installing cargo-fuzz 0.13.2 into .tools/"
     cargo install cargo-fuzz --version 0.13.2 --locked --root .tools --quiet
   fi
-  cargo fuzz build -s none -a
+  # Optimised less than the long runs (opt-level 1, no debug info: 232 s and 369 s of CPU
+  # for the build on the 2-core machine, against 283 s and 445 s at the release profile's 3);
+  # the 10 s runs then execute 2-4x fewer inputs, still 13 000 to 520 000 per target.
+  CARGO_PROFILE_RELEASE_OPT_LEVEL=1 CARGO_PROFILE_RELEASE_DEBUG=0 cargo fuzz build -s none -a
 }
 
 # One target: its log in $work/log; prints one line, returns non-zero on a failure.

@@ -13,7 +13,8 @@
 # flights to host stalls, a 20 % loss run among them holding for good after four "link"
 # losses in 5 s, and pytest took 7.5 min instead of 5.)
 #
-#   PYTEST_WORKERS (default 3): tests pytest runs at a time; 0 = one at a time.
+#   PYTEST_WORKERS (default 4): tests pytest runs at a time; 0 = one at a time. Measured on
+#   the 2-core machine: 4 at a time 4 min 48 s (0.63 cores busy on average), 3 at a time 6 min 40 s.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -37,11 +38,12 @@ cargo test --workspace --locked --no-run
 step "cargo test (unit, property, integration; the flights of daemon_sim:: follow)"
 cargo test --workspace --locked -- --skip daemon_sim::
 
-# The daemon's fleet flights at 10x, alone: beside pytest's flights PX4 lost its offboard link
-# (a host stall of 100 ms is a simulated second), and beside the idle-priority fuzz build the
-# ArduPilot fleet's plan clocks drifted apart until its vehicles held each other (each of the 3
-# runs tried, before a vehicle made up lost plan time); alone they pass.
-step "cargo test daemon_sim:: (three-vehicle fleets against the simulator, one at a time)"
+# The daemon's fleet flights at 10x, both at once and nothing else: beside pytest's flights PX4
+# lost its offboard link (a host stall of 100 ms is a simulated second), and beside the
+# idle-priority fuzz build the ArduPilot fleet's plan clocks drifted apart until its vehicles
+# held each other (each of the 3 runs tried, before a vehicle made up lost plan time). Two
+# fleets side by side fly as one alone does (tests/common says how it was measured).
+step "cargo test daemon_sim:: (three-vehicle fleets against the simulator, two at a time)"
 cargo_rc=0
 # --workspace, as the build: with -p hyperpatrol alone cargo resolves the shared crates'
 # features without the other members' (crates/microbench's criterion) and compiles them again
@@ -57,7 +59,7 @@ fi
 export HYPERPATROL_BIN_DIR="$PWD/target/debug"
 pytest=(.venv/bin/python -m pytest -q)
 set +e
-if [ "${PYTEST_WORKERS:-3}" = 0 ]; then
+if [ "${PYTEST_WORKERS:-4}" = 0 ]; then
   step "pytest tests/python (one at a time)"
   "${pytest[@]}" --durations=15 tests/python
   pytest_rc=$?
@@ -65,8 +67,8 @@ else
   step "pytest tests/python -m solo (the tests that need the CPU to themselves, alone)"
   "${pytest[@]}" -m solo tests/python
   solo_rc=$?
-  step "pytest tests/python (${PYTEST_WORKERS:-3} at a time)"
-  "${pytest[@]}" --durations=15 -n "${PYTEST_WORKERS:-3}" --dist worksteal -m "not solo" tests/python
+  step "pytest tests/python (${PYTEST_WORKERS:-4} at a time)"
+  "${pytest[@]}" --durations=15 -n "${PYTEST_WORKERS:-4}" --dist worksteal -m "not solo" tests/python
   pytest_rc=$?
   [ "$pytest_rc" -eq 0 ] && pytest_rc=$solo_rc
 fi

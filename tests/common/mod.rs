@@ -3,7 +3,6 @@
 #![allow(dead_code)] // each test binary uses its own subset
 
 use std::path::PathBuf;
-use std::sync::Mutex;
 use std::time::Duration;
 
 use hyperpatrol::demo::{ensure_sim, simulated_mission, Flavor, SimOptions, SimProcess};
@@ -56,14 +55,12 @@ pub struct Flight {
     pub report: FlightReport,
 }
 
-/// One flight at a time: at 10x a 100 ms scheduling stall is a second of simulated time
-/// (PX4's offboard-loss timeout), and two fleets in parallel on a small machine invite it.
-static ONE_FLIGHT: Mutex<()> = Mutex::new(());
-
+/// Flights run side by side (the test harness's threads). At 10x a 100 ms scheduling stall is
+/// a second of simulated time (PX4's offboard-loss timeout), but two fleets take 15 % of one
+/// core between them: measured on the 2-core machine, the two daemon_sim fleets at once flew
+/// within 0.002 m RMS and 0.007 m of separation of the same fleets one at a time, in 120 s
+/// instead of 238 s. What stalls them is a compile beside them (scripts/test.sh keeps that apart).
 pub fn fly(flavor: Flavor, mission_text: &str, name: &str) -> Flight {
-    let _one = ONE_FLIGHT
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let dir = log_dir(name);
     let text = simulated_mission(mission_text, true, Some("land"))
         .unwrap_or_else(|e| panic!("mission: {e:#}"));
