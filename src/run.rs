@@ -252,6 +252,14 @@ fn fleet(
     for (id, k) in known {
         fleet.know_vehicle(id, k);
     }
+    for k in &m.keepouts {
+        tracing::info!(
+            name = %k.name,
+            margin_m = k.margin,
+            "mission keep-out in force: {}",
+            k.shape.describe()
+        );
+    }
     fleet.set_mission_keepouts(m.keepouts.clone());
     let (tx, rx) = watch::channel(status.clone());
     Ok((

@@ -227,6 +227,33 @@ impl CyclePlanner {
         }
     }
 
+    /// Plans cycles until the plan reaches a cycle past plan time `t` (its last cycle starts
+    /// after `t`: the condition the daemon's planner thread plans the next one on) or covers
+    /// `max_duration`, forgetting the cycles that ended `keep_behind` s before `t`: a patrol
+    /// planned again in flight starts where the old one had got to.
+    pub fn plan_past(
+        &mut self,
+        t: f64,
+        max_duration: Option<f64>,
+        keep_behind: f64,
+    ) -> Result<(), CycleError> {
+        loop {
+            let plans = self.patrols.iter().flatten().map(|p| &p.plan);
+            let horizon = plans
+                .clone()
+                .map(Plan::duration)
+                .fold(f64::INFINITY, f64::min);
+            let last_start = plans
+                .filter_map(|p| p.cycle_start(p.cycles() - 1))
+                .fold(0.0, f64::max);
+            if self.finished() || max_duration.is_some_and(|m| horizon >= m) || t < last_start {
+                return Ok(());
+            }
+            self.forget_before(t - keep_behind);
+            self.next_cycle()?;
+        }
+    }
+
     /// Vehicle `i`'s plan so far.
     pub fn plan(&self, i: usize) -> Option<&Plan> {
         self.patrols.get(i)?.as_ref().map(|p| &p.plan)

@@ -28,6 +28,9 @@ pub enum PlotKind {
     Contour,
     /// Every vehicle's waypoints and trajectory, 3-D and XY/XZ (needs MISSION).
     Trajectories,
+    /// The mission's figures, contour and trajectories: its keep-outs, their margins and
+    /// each station's plane at its adapted scale S_n (needs MISSION).
+    Mission,
     /// All of the above (the mission figures only with MISSION).
     All,
 }
@@ -109,7 +112,10 @@ pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
         }
     };
     let mut written = chaos_figures(args, &m, init)?;
-    let mission_kind = matches!(args.what, PlotKind::Contour | PlotKind::Trajectories);
+    let mission_kind = matches!(
+        args.what,
+        PlotKind::Contour | PlotKind::Trajectories | PlotKind::Mission
+    );
     match &validated {
         None if mission_kind => anyhow::bail!("`plot {:?}` needs a MISSION file", args.what),
         None => {}
@@ -127,7 +133,8 @@ impl PlotArgs {
     }
 
     fn wants(&self, k: PlotKind) -> bool {
-        self.what == k || self.what == PlotKind::All
+        let mission = matches!(k, PlotKind::Contour | PlotKind::Trajectories);
+        self.what == k || self.what == PlotKind::All || (mission && self.what == PlotKind::Mission)
     }
 }
 
@@ -303,6 +310,50 @@ mod tests {
             assert_eq!(files.len(), 1);
             assert!(std::fs::metadata(&files[0]).unwrap().len() > 1000);
         }
+        let cli = Cli::try_parse_from(["plot", "mission", "--out", out]).unwrap();
+        assert!(
+            write_plots(&cli.args).is_err(),
+            "`plot mission` needs a MISSION"
+        );
+    }
+
+    /// `plot mission`: the mission's two figures and none of the map's, with the keep-outs
+    /// drawn (their outlines add to the figure, which is otherwise the same).
+    #[test]
+    fn plot_mission_draws_the_mission_figures_with_its_keepouts() {
+        let dir =
+            std::env::temp_dir().join(format!("hyperpatrol-plotcli-k-{}", std::process::id()));
+        let out = dir.to_str().unwrap();
+        let crane = concat!(env!("CARGO_MANIFEST_DIR"), "/config/tower-crane.toml");
+        let cli = Cli::try_parse_from(["plot", "mission", crane, "--out", out]).unwrap();
+        let files = write_plots(&cli.args).unwrap();
+        let names: Vec<String> = files
+            .iter()
+            .filter_map(|f| Some(f.file_name()?.to_str()?.to_owned()))
+            .collect();
+        assert_eq!(names.len(), 2, "{names:?}");
+        assert!(
+            names.iter().any(|n| n.ends_with("-contour.svg")),
+            "{names:?}"
+        );
+        assert!(
+            names.iter().any(|n| n.ends_with("-trajectories.svg")),
+            "{names:?}"
+        );
+        let with = std::fs::read_to_string(&files[0]).unwrap();
+        let mut v = crate::preflight::validate(&std::fs::read_to_string(crane).unwrap()).unwrap();
+        v.mission.keepouts.clear();
+        let bare = dir.join("bare");
+        std::fs::create_dir_all(&bare).unwrap();
+        let cli = Cli::try_parse_from(["plot", "mission", crane, "--out", bare.to_str().unwrap()])
+            .unwrap();
+        let without = mission_figures(&cli.args, &v).unwrap();
+        let without = std::fs::read_to_string(&without[0]).unwrap();
+        assert!(
+            with.len() > without.len() + 1000,
+            "keep-outs add {} bytes to the contour figure",
+            with.len() as i64 - without.len() as i64
+        );
     }
 
     #[test]

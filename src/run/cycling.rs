@@ -12,11 +12,12 @@
 //! end of plan runs the mission's end action, with the reason in the log.
 //!
 //! A re-plan in flight (live keep-outs, HP_SCALE) plans the patrol again from its start with the
-//! new inputs, up to a cycle past the flown time ([`catch_up`]), and [`Endless::replace`] puts
+//! new inputs, up to a cycle past the flown time ([`CyclePlanner::plan_past`]), and [`Endless::replace`] puts
 //! the new plans in place of the old ones: a new planner thread extends them, the old plans are
 //! superseded (their thread stops updating the recorder's table, and ends when nothing flies
 //! them any more), and the machines blend onto views of the new ones.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Duration;
@@ -29,7 +30,7 @@ use super::replan::PlanTable;
 
 /// Cycles that ended longer ago than this (plan s) are forgotten: nothing samples that far
 /// back (a rejoin looks 60 s, the guard and the recorder at now and ahead).
-const KEEP_BEHIND_S: f64 = 600.0;
+pub(crate) const KEEP_BEHIND_S: f64 = 600.0;
 /// How often the planner thread looks at the fleet's plan clock.
 const POLL: Duration = Duration::from_millis(200);
 
@@ -203,8 +204,12 @@ fn extend(fleet: &FleetCycles, planner: &mut CyclePlanner, table: &PlanTable, id
     match planner.next_cycle() {
         Ok(r) => {
             let plans: Vec<Arc<Plan>> = planner.plans().into_iter().map(Arc::new).collect();
-            if !fleet.superseded() {
-                publish(table, ids, &plans);
+            // Under the table's lock, as a re-plan supersedes these plans: no stale entry can
+            // land after the new plans'.
+            if let Ok(mut t) = table.lock() {
+                if !fleet.superseded() {
+                    publish(&mut t, ids, &plans);
+                }
             }
             if let Ok(mut w) = fleet.plans.write() {
                 *w = plans;
@@ -231,39 +236,11 @@ fn extend(fleet: &FleetCycles, planner: &mut CyclePlanner, table: &PlanTable, id
 }
 
 /// The plans of the vehicles `table` already holds (this daemon's own) into it.
-fn publish(table: &PlanTable, ids: &[SystemId], plans: &[Arc<Plan>]) {
-    if let Ok(mut t) = table.lock() {
-        for (id, p) in ids.iter().zip(plans) {
-            if t.contains_key(id) {
-                t.insert(*id, p.clone());
-            }
+fn publish(table: &mut BTreeMap<SystemId, Arc<Plan>>, ids: &[SystemId], plans: &[Arc<Plan>]) {
+    for (id, p) in ids.iter().zip(plans) {
+        if table.contains_key(id) {
+            table.insert(*id, p.clone());
         }
-    }
-}
-
-/// Plans cycles until the plan reaches a cycle past plan time `flown` (the planner thread's
-/// own condition to plan another) or covers `max_duration`: a patrol planned again in flight
-/// then starts where the old one had got to.
-pub(crate) fn catch_up(
-    planner: &mut CyclePlanner,
-    flown: f64,
-    max_duration: Option<f64>,
-) -> Result<(), crate::plan::cycles::CycleError> {
-    loop {
-        let plans = planner.plans();
-        let horizon = plans
-            .iter()
-            .map(|p| p.duration())
-            .fold(f64::INFINITY, f64::min);
-        let last_start = plans
-            .iter()
-            .filter_map(|p| p.cycle_start(p.cycles() - 1))
-            .fold(0.0, f64::max);
-        if max_duration.is_some_and(|m| horizon >= m) || flown < last_start {
-            return Ok(());
-        }
-        planner.forget_before(flown - KEEP_BEHIND_S);
-        planner.next_cycle()?;
     }
 }
 
@@ -324,8 +301,11 @@ impl Endless {
             self.ids.clone(),
             self.stop.clone(),
         )?;
+        let table = self.table.lock();
         cur.superseded.store(true, Ordering::Release);
-        publish(&self.table, &self.ids, &plans);
+        if let Ok(mut t) = table {
+            publish(&mut t, &self.ids, &plans);
+        }
         *cur = new.clone();
         Ok(new)
     }

@@ -176,7 +176,8 @@ impl PlanReplanner {
         };
         let mut planner = c.planner;
         let flown = old.flown();
-        cycling::catch_up(&mut planner, flown, max_duration)
+        planner
+            .plan_past(flown, max_duration, cycling::KEEP_BEHIND_S)
             .map_err(|e| format!("planning again up to {flown:.0} s: {e}"))?;
         let new = e.replace(planner).map_err(|e| e.to_string())?;
         Ok(ids

@@ -225,6 +225,10 @@ def test_the_tower_crane_demo_visits_every_station_and_enters_no_margin(tmp_path
     r = run_hyperpatrol("demo", "--mission", mission, "--out", out, "--speedup", 10, timeout=240)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "keep-out coverage price:" in r.stdout, r.stdout
+    # The daemon says at its start which of the mission's keep-outs are in force.
+    for name in ("crane mast", "crane jib", "roof mast"):
+        assert re.search(rf"mission keep-out in force: .*name={name}|name={name}.*mission keep-out "
+                         rf"in force", r.stderr.replace('"', '')), r.stderr[-3000:]
     rep = run_hyperpatrol("report", out, "--json", "--no-plots")
     assert rep.returncode == 0, rep.stderr
     report = json.loads(rep.stdout)
