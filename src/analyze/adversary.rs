@@ -15,6 +15,8 @@ use crate::contour::Station;
 use crate::plan::Plan;
 use crate::timing::warp::Warp;
 
+pub mod predict;
+
 /// The game's settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Game {
@@ -345,6 +347,8 @@ pub struct Row {
     pub observed_s: f64,
     /// The seconds after the first game's watch (the later games start within its first half).
     pub played_s: f64,
+    /// Where the vehicles will be, foretold by observers without the mission file.
+    pub predictability: Vec<predict::HorizonError>,
 }
 
 /// The plans the mission flies (`cycles` cycles of a mission of cycles, else its plan), and
@@ -420,7 +424,7 @@ fn score_row(
 ) -> Row {
     let steps = truth.iter().map(Vec::len).min().unwrap_or(0);
     let span = (steps as f64 * g.dt - g.observe_s).max(0.0);
-    let (mut an, mut file, mut nokey) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut an, mut file, mut nokey, mut pos) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for k in 0..origins.max(1) {
         let game = Game {
             observe_s: g.observe_s + span * k as f64 / (2 * origins.max(1)) as f64,
@@ -428,12 +432,9 @@ fn score_row(
         };
         let observed = (game.observe_s / g.dt).round() as usize;
         let window = ((g.dwell_s / g.dt).round() as usize).max(observed / 4);
-        an.push(score(
-            truth,
-            &analogue_prediction(truth, observed, window),
-            points,
-            &game,
-        ));
+        let analogue = analogue_prediction(truth, observed, window);
+        an.push(score(truth, &analogue, points, &game));
+        pos.push(predict::errors(truth, &analogue, observed, g.dt));
         file.push(score(truth, truth, points, &game));
         if let Some(bare) = without_key {
             nokey.push(score(truth, bare, points, &game));
@@ -446,6 +447,7 @@ fn score_row(
         without_key: without_key.map(|_| mean(&nokey)),
         observed_s: g.observe_s,
         played_s: span,
+        predictability: predict::mean(&pos),
     }
 }
 
@@ -655,6 +657,7 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
         return super::write_json(out, &rows);
     }
     write_table(out, &g, (points.len(), origins), &rows)?;
+    write_predictability(out, &rows)?;
     for f in failed {
         writeln!(out, "not compared: {f}")?;
     }
@@ -710,6 +713,37 @@ fn write_table(
             ],
             None,
         )?;
+    }
+    Ok(())
+}
+
+/// The second table: for each patrol, the best observer's position error without the mission
+/// file at each horizon, against guessing.
+fn write_predictability(out: &mut dyn std::io::Write, rows: &[Row]) -> anyhow::Result<()> {
+    writeln!(out)?;
+    writeln!(
+        out,
+        "where the vehicles will be, h s after the watch: best of analogue and constant velocity / guessing the mean watched position (m, mean over vehicles and games)"
+    )?;
+    let widths = [20, 13, 13, 13, 13];
+    let mut t = super::Table::new(out, &widths).names_first();
+    let mut head = vec!["patrol".to_string()];
+    head.extend(predict::HORIZONS_S.iter().map(|h| format!("{h:.0} s")));
+    t.row(&head, None)?;
+    for r in rows {
+        let mut cells = vec![r.variant.clone()];
+        cells.extend(r.predictability.iter().map(|e| {
+            if e.guess_m.is_finite() {
+                format!(
+                    "{} / {}",
+                    super::fixed(e.best_m(), 2),
+                    super::fixed(e.guess_m, 2)
+                )
+            } else {
+                "-".to_string()
+            }
+        }));
+        t.row(&cells, None)?;
     }
     Ok(())
 }
