@@ -175,15 +175,32 @@ fn diverged(inp: &PlanInputs, source: ChaosError) -> PlanError {
 
 /// Plans one vehicle: W[j] = P[s] + S·(q·E1[s] + x·E2[s]) with the state at iterate N0 + j.
 pub fn plan_vehicle(inp: &PlanInputs) -> Result<Plan, PlanError> {
+    let states = orbit_states(inp)?;
+    plan_from_waypoints(inp, waypoints_of(inp, &states))
+}
+
+/// Vehicle `inp`'s plan with its map states drawn uniformly (ChaCha8 from `seed`) from the
+/// box its own orbit spans: offsets as large as the map's, with no dynamics to learn from.
+/// The adversary analysis compares it (`analyze adversary`'s "uniform random offsets").
+pub fn plan_vehicle_random(inp: &PlanInputs, seed: u64) -> Result<Plan, PlanError> {
+    let states = orbit_states(inp)?;
+    let random = match chaos::BoundingBox::of(&states) {
+        Some(b) => chaos::uniform_random_points(&b, states.len(), seed),
+        None => states,
+    };
+    plan_from_waypoints(inp, waypoints_of(inp, &random))
+}
+
+/// The orbit's states for the waypoints (iterates N0 .. N0 + waypoints).
+fn orbit_states(inp: &PlanInputs) -> Result<Vec<State>, PlanError> {
     // Dispatch once, so the 10⁴–10⁵-step inner loop is monomorphised for the concrete map.
     let (init, first, count, bound) = (inp.initial, inp.transient, inp.waypoints, inp.bound);
-    let states = match &inp.map {
+    match &inp.map {
         MapKind::Ndmh(m) => chaos::orbit(m, init, first, count, bound),
         MapKind::Henon(m) => chaos::orbit(m, init, first, count, bound),
         MapKind::Lozi(m) => chaos::orbit(m, init, first, count, bound),
     }
-    .map_err(|e| diverged(inp, e))?;
-    plan_from_waypoints(inp, waypoints_of(inp, &states))
+    .map_err(|e| diverged(inp, e))
 }
 
 /// The waypoints of vehicles that share the map, transient, waypoint count and bound, their

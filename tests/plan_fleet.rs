@@ -316,3 +316,53 @@ fn deconflict_keeps_the_flown_allowance_above_min_separation_on_one_clock() {
         assert!(d.after.min_distance >= d.before.min_distance);
     }
 }
+
+/// The adversary analysis's uniform random offsets: as large as the map's (each waypoint's
+/// offset inside the box the vehicle's own offsets span), but not the map's, and the same for
+/// the same seed.
+#[test]
+fn random_offsets_fill_the_maps_box_and_repeat_with_the_seed() {
+    let m = mission(&helix(1, "", "waypoints = 120"));
+    let stations = m.stations().expect("stations");
+    let inp = PlanInputs::for_vehicle(&m, &stations, 0);
+    let chaotic = plan_vehicle(&inp).expect("plan");
+    let a = plan::plan_vehicle_random(&inp, 7).expect("random");
+    let b = plan::plan_vehicle_random(&inp, 7).expect("random");
+    let c = plan::plan_vehicle_random(&inp, 8).expect("random");
+    let w = |p: &plan::Plan| p.waypoints().map(|w| w.pos).collect::<Vec<_>>();
+    assert_eq!(w(&a), w(&b));
+    assert_ne!(w(&a), w(&c));
+    assert_ne!(w(&a), w(&chaotic));
+    // Offsets from each waypoint's station, along the station's (e1, e2): inside the box
+    // the map's own offsets span.
+    let offsets = |p: &plan::Plan| -> Vec<(f64, f64)> {
+        p.waypoints()
+            .map(|w| {
+                let st = &stations[w.station];
+                let d = w.pos - st.position;
+                (d.dot(&st.e1), d.dot(&st.e2))
+            })
+            .collect()
+    };
+    let (mine, theirs) = (offsets(&a), offsets(&chaotic));
+    let span = |v: &[(f64, f64)], f: fn(&(f64, f64)) -> f64| {
+        let it = v.iter().map(f);
+        (
+            it.clone().fold(f64::INFINITY, f64::min),
+            it.fold(f64::NEG_INFINITY, f64::max),
+        )
+    };
+    for f in [|o: &(f64, f64)| o.0, |o: &(f64, f64)| o.1] {
+        let (lo, hi) = span(&theirs, f);
+        let (rlo, rhi) = span(&mine, f);
+        assert!(
+            rlo >= lo - 1e-9 && rhi <= hi + 1e-9,
+            "{rlo}..{rhi} outside {lo}..{hi}"
+        );
+        // 120 uniform draws fill most of the box.
+        assert!(
+            rhi - rlo > 0.8 * (hi - lo),
+            "{rlo}..{rhi} against {lo}..{hi}"
+        );
+    }
+}

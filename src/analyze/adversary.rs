@@ -380,23 +380,44 @@ fn watched(plans: &[Plan], cycle_len: usize, t_end: f64) -> f64 {
     }
 }
 
-/// The mission's contour, timing and fleet with another chaotic source, as one plan of
-/// `waypoints` waypoints (no search, no checks: only predictability is compared).
+/// How a compared patrol's offsets are made.
+#[derive(Clone, Copy)]
+enum Offsets {
+    /// By a map: the mission's (`None`) or another.
+    Map(Option<crate::chaos::MapKind>),
+    /// None: on the stations.
+    Fixed,
+    /// Drawn uniformly from the box the mission's orbit spans, seeded.
+    Random(u64),
+}
+
+/// The mission's contour, timing and fleet with other offsets, as one plan of `waypoints`
+/// waypoints (no search, no checks: only predictability is compared).
 fn variant_plans(
     m: &crate::mission::Mission,
-    kind: Option<crate::chaos::MapKind>,
-    fixed: bool,
+    offsets: Offsets,
     waypoints: usize,
 ) -> Result<Vec<Plan>, crate::plan::PlanError> {
     let mut v = m.clone();
     v.map.cycles = crate::mission::Cycles::Single;
     v.map.waypoints = waypoints;
     v.map.key = None;
-    if let Some(k) = kind {
-        v.map.kind = k;
-    }
-    if fixed {
-        v.map.scale = 1e-9;
+    match offsets {
+        Offsets::Map(Some(k)) => v.map.kind = k,
+        Offsets::Map(None) => {}
+        Offsets::Fixed => v.map.scale = 1e-9,
+        Offsets::Random(seed) => {
+            let stations = v.stations()?;
+            return (0..v.vehicles.len())
+                .map(|i| {
+                    let inp = crate::plan::PlanInputs::for_vehicle(&v, &stations, i);
+                    let s = seed
+                        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                        .wrapping_add(i as u64);
+                    crate::plan::plan_vehicle_random(&inp, s)
+                })
+                .collect();
+        }
     }
     crate::plan::plan_mission(&v)
 }
@@ -609,27 +630,24 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
     )?);
     let waypoints = flown[0].waypoint_count();
     let ndmh = matches!(m.map.kind, crate::chaos::MapKind::Ndmh(_));
+    let map = |name: &str| Offsets::Map(crate::chaos::MapKind::from_name(name).ok());
     let variants = [
-        ("fixed orbit (S = 0)", None, true),
+        ("fixed orbit (S = 0)", Offsets::Fixed),
         (
             if ndmh {
                 "NDMH, one plan"
             } else {
                 "its map, one plan"
             },
-            None,
-            false,
+            Offsets::Map(None),
         ),
-        (
-            "Henon",
-            crate::chaos::MapKind::from_name("henon").ok(),
-            false,
-        ),
-        ("Lozi", crate::chaos::MapKind::from_name("lozi").ok(), false),
+        ("Henon", map("henon")),
+        ("Lozi", map("lozi")),
+        ("uniform random", Offsets::Random(a.seed)),
     ];
     let mut failed = Vec::new();
-    for (label, kind, fixed) in variants {
-        match variant_plans(&m, kind, fixed, waypoints) {
+    for (label, offsets) in variants {
+        match variant_plans(&m, offsets, waypoints) {
             Ok(p) => {
                 let t = p.iter().map(Plan::duration).fold(f64::INFINITY, f64::min);
                 let tracks = sample_plans(&p, g.dt, t);

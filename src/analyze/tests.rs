@@ -185,7 +185,8 @@ fn adversary_scores_every_variant_and_the_mission_file_is_the_best_predictor() {
             "fixed orbit (S = 0)",
             "NDMH, one plan",
             "Henon",
-            "Lozi"
+            "Lozi",
+            "uniform random"
         ]
     );
     for r in rows {
@@ -204,11 +205,25 @@ fn adversary_scores_every_variant_and_the_mission_file_is_the_best_predictor() {
             get("analogue", "oblivious")
         );
         assert!(r["without_key"].is_null());
+        let horizons = r["predictability"].as_array().expect("predictability");
+        assert_eq!(horizons.len(), 4, "{r}");
     }
-    // The table form has the same rows.
+    // Watched for a cycle and a quarter, the fixed orbit is foretold to within a tenth of the
+    // spread 30 s on (its period found); the mission's patrol is not.
+    let at_30 = |i: usize| {
+        let e = &rows[i]["predictability"][3];
+        let best = e["analogue_m"]
+            .as_f64()
+            .expect("m")
+            .min(e["velocity_m"].as_f64().expect("m"));
+        best / e["guess_m"].as_f64().expect("m")
+    };
+    assert!(at_30(3) < 0.1, "fixed orbit: {}", rows[3]["predictability"]);
+    assert!(at_30(0) > 0.5, "mission: {}", rows[0]["predictability"]);
+    // The table form has the same rows, in both tables.
     let table =
         run_cli(&["adversary", path.to_str().expect("utf-8"), "--points", "60"]).expect("table");
-    assert_eq!(table.lines().count(), 3 + names.len(), "{table}");
+    assert_eq!(table.lines().count(), 2 * (3 + names.len()), "{table}");
 }
 
 /// With the plan key, an intruder holding the mission file but not the key (observer iii)
