@@ -15,7 +15,9 @@ use crate::contour::Station;
 use crate::plan::Plan;
 use crate::timing::warp::Warp;
 
+pub mod flight;
 pub mod predict;
+mod table;
 
 /// The game's settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -431,6 +433,14 @@ fn mean(scores: &[Score]) -> Score {
     }
 }
 
+/// What the observers who hold the mission file predict: `file` (by default the patrol scored
+/// itself, exactly) and, for a keyed patrol, `without_key` (the keyless plans).
+#[derive(Clone, Copy, Default)]
+struct FilePredictions<'a> {
+    file: Option<&'a Tracks>,
+    without_key: Option<&'a Tracks>,
+}
+
 /// Scores one patrol for every observer, averaged over `origins` games: the intruder acts
 /// after watching `g.observe_s`, and in the later games that much plus k/(2·origins) of the
 /// rest of the plan (one game's luck is large: the tower's rows moved by up to 0.1 from one
@@ -438,11 +448,15 @@ fn mean(scores: &[Score]) -> Score {
 fn score_row(
     variant: String,
     truth: &Tracks,
-    without_key: Option<&Tracks>,
+    predictions: FilePredictions,
     points: &[Vector3<f64>],
     g: &Game,
     origins: usize,
 ) -> Row {
+    let FilePredictions {
+        file: by_file,
+        without_key,
+    } = predictions;
     let steps = truth.iter().map(Vec::len).min().unwrap_or(0);
     let span = (steps as f64 * g.dt - g.observe_s).max(0.0);
     let (mut an, mut file, mut nokey, mut pos) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -456,7 +470,7 @@ fn score_row(
         let analogue = analogue_prediction(truth, observed, window);
         an.push(score(truth, &analogue, points, &game));
         pos.push(predict::errors(truth, &analogue, observed, g.dt));
-        file.push(score(truth, truth, points, &game));
+        file.push(score(truth, by_file.unwrap_or(truth), points, &game));
         if let Some(bare) = without_key {
             nokey.push(score(truth, bare, points, &game));
         }
@@ -544,7 +558,14 @@ fn other_schedules(
                 observe_s: watch_time(w, observe, watch_plan, g.dt, t_end),
                 ..*g
             };
-            score_row(label, &tracks, None, points, &own, origins)
+            score_row(
+                label,
+                &tracks,
+                FilePredictions::default(),
+                points,
+                &own,
+                origins,
+            )
         })
         .collect())
 }
@@ -610,14 +631,21 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
     };
     let name = if keyed { "mission, keyed" } else { "mission" };
     let origins = a.origins as usize;
+    let keyless = FilePredictions {
+        file: None,
+        without_key: bare.as_ref(),
+    };
     rows.push(score_row(
         name.into(),
         &truth,
-        bare.as_ref(),
+        keyless,
         &points,
         &g,
         origins,
     ));
+    if let Some(dir) = &a.flight {
+        rows.push(flown_row(dir, &m, &truth, keyless, &points, (&g, origins))?);
+    }
     let watch = (a.observe, watch_plan, t_end);
     rows.extend(other_schedules(
         &m,
@@ -659,10 +687,11 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
                     },
                     ..g
                 };
+                let none = FilePredictions::default();
                 rows.push(score_row(
                     label.into(),
                     &tracks,
-                    None,
+                    none,
                     &points,
                     &own,
                     origins,
@@ -674,94 +703,57 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
     if a.output.json {
         return super::write_json(out, &rows);
     }
-    write_table(out, &g, (points.len(), origins), &rows)?;
-    write_predictability(out, &rows)?;
+    table::write_table(out, &g, (points.len(), origins), &rows)?;
+    table::write_predictability(out, &rows)?;
     for f in failed {
         writeln!(out, "not compared: {f}")?;
     }
     Ok(())
 }
 
-fn write_table(
-    out: &mut dyn std::io::Write,
-    g: &Game,
-    (points, origins): (usize, usize),
-    rows: &[Row],
-) -> anyhow::Result<()> {
-    writeln!(
-        out,
-        "intruder: {points} points on the contour, unseen {} s (no vehicle within {} m), after watching its first cycle and a quarter (or --observe), {origins} games; sampled every {} s",
-        g.dwell_s, g.range_m, g.dt
-    )?;
-    writeln!(
-        out,
-        "success: oblivious (random start) / informed (first start its prediction says is safe); advantage = informed - oblivious"
-    )?;
-    let widths = [20, 9, 9, 9, 9, 9, 9, 10, 8];
-    let mut t = super::Table::new(out, &widths).names_first();
-    t.row(
-        &[
-            "patrol",
-            "oblivious",
-            "analogue",
-            "adv (i)",
-            "file",
-            "adv (ii)",
-            "adv (iii)",
-            "watched s",
-            "played s",
-        ],
-        None,
-    )?;
-    for r in rows {
-        let nokey = r
-            .without_key
-            .map_or_else(|| "-".to_string(), |s| super::fixed(s.advantage(), 3));
-        t.row(
-            &[
-                r.variant.clone(),
-                super::fixed(r.analogue.oblivious, 3),
-                super::fixed(r.analogue.informed, 3),
-                super::fixed(r.analogue.advantage(), 3),
-                super::fixed(r.mission_file.informed, 3),
-                super::fixed(r.mission_file.advantage(), 3),
-                nokey,
-                super::fixed(r.observed_s, 1),
-                super::fixed(r.played_s, 0),
-            ],
-            None,
-        )?;
+/// The row of `--flight DIR`: the flown positions scored, the mission file's observer
+/// predicting them with the plans (`planned`), as far as the flight went.
+fn flown_row(
+    dir: &std::path::Path,
+    m: &crate::mission::Mission,
+    planned: &Tracks,
+    keyless: FilePredictions,
+    points: &[Vector3<f64>],
+    (g, origins): (&Game, usize),
+) -> anyhow::Result<Row> {
+    use crate::error::InvalidInput;
+    if m.timing.schedule != crate::mission::Schedule::Bounce {
+        return Err(InvalidInput(
+            "--flight: a chaotic schedule's flight logs are on its plan clock, not yet scored"
+                .into(),
+        )
+        .into());
     }
-    Ok(())
-}
-
-/// The second table: for each patrol, the best observer's position error without the mission
-/// file at each horizon, against guessing.
-fn write_predictability(out: &mut dyn std::io::Write, rows: &[Row]) -> anyhow::Result<()> {
-    writeln!(out)?;
-    writeln!(
-        out,
-        "where the vehicles will be, h s after the watch: best of analogue and constant velocity / guessing the mean watched position (m, mean over vehicles and games)"
-    )?;
-    let widths = [20, 13, 13, 13, 13];
-    let mut t = super::Table::new(out, &widths).names_first();
-    let mut head = vec!["patrol".to_string()];
-    head.extend(predict::HORIZONS_S.iter().map(|h| format!("{h:.0} s")));
-    t.row(&head, None)?;
-    for r in rows {
-        let mut cells = vec![r.variant.clone()];
-        cells.extend(r.predictability.iter().map(|e| {
-            if e.guess_m.is_finite() {
-                format!(
-                    "{} / {}",
-                    super::fixed(e.best_m(), 2),
-                    super::fixed(e.guess_m, 2)
-                )
-            } else {
-                "-".to_string()
-            }
-        }));
-        t.row(&cells, None)?;
+    let flown = flight::flown_tracks(dir, m, g.dt)?;
+    let steps = flown.iter().map(Vec::len).min().unwrap_or(0);
+    let flown_s = steps as f64 * g.dt;
+    if flown_s <= g.observe_s + g.dwell_s {
+        return Err(InvalidInput(format!(
+            "--flight: {} has {flown_s:.0} s of patrol, not more than the watch and a dwell \
+             ({:.0} s): fly longer or give a shorter --observe",
+            dir.display(),
+            g.observe_s + g.dwell_s
+        ))
+        .into());
     }
-    Ok(())
+    let cut =
+        |t: &Tracks| -> Tracks { t.iter().map(|v| v[..steps.min(v.len())].to_vec()).collect() };
+    let (file, bare) = (cut(planned), keyless.without_key.map(cut));
+    let predictions = FilePredictions {
+        file: Some(&file),
+        without_key: bare.as_ref(),
+    };
+    let label = format!(
+        "flown ({})",
+        dir.file_name().map_or_else(
+            || dir.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
+    );
+    Ok(score_row(label, &flown, predictions, points, g, origins))
 }

@@ -235,6 +235,10 @@ pub struct AdversaryArgs {
     /// the first half of what follows.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u64).range(1..=100))]
     pub origins: u64,
+    /// A flight of the mission (the directory `run --log-dir` or `demo --out` wrote): its
+    /// flown positions are scored too, in a row of their own.
+    #[arg(long, value_name = "DIR")]
+    pub flight: Option<std::path::PathBuf>,
 }
 
 pub(super) fn parse_assignment(s: &str) -> Result<(String, f64), String> {

@@ -1,0 +1,128 @@
+//! `analyze adversary --flight DIR`: the patrol as it was flown, from the daemon's flight logs
+//! (`run --log-dir` or `demo --out`), scored like its plans. An observer watches the flown
+//! positions; the mission file's observer (ii) predicts them with the plans, which a flight
+//! follows to its tracking error (a few decimetres, against a 10 m sensor range).
+
+use std::path::Path;
+
+use anyhow::Context;
+use nalgebra::Vector3;
+
+use super::Tracks;
+use crate::mission::Mission;
+use crate::record::{read_flight_log, FlightRow};
+use crate::report::vehicle_log_file;
+use crate::vehicle::State;
+
+/// Every vehicle's reported positions while it patrolled, on its plan clock (the rows' `t`),
+/// sampled every `dt` from plan time 0 (the first patrol position before its first row)
+/// to the earliest last row over the fleet, linearly between rows.
+pub fn flown_tracks(dir: &Path, m: &Mission, dt: f64) -> anyhow::Result<Tracks> {
+    let ids: Vec<u8> = m.vehicles.iter().map(|v| v.id.0).collect();
+    let mut rows = Vec::with_capacity(ids.len());
+    for (i, id) in ids.iter().enumerate() {
+        let path = dir.join(vehicle_log_file(&ids, i));
+        let log = read_flight_log(&path)
+            .with_context(|| format!("--flight: vehicle {id}'s flight log"))?;
+        let patrol: Vec<(f64, Vector3<f64>)> = log
+            .iter()
+            .filter(|r| r.state == State::Patrol && r.t.is_finite() && finite(r))
+            .map(|r| (r.t, r.pos))
+            .collect();
+        if patrol.len() < 2 {
+            anyhow::bail!(
+                "--flight: vehicle {id} did not patrol in {} ({} rows, {} in Patrol)",
+                path.display(),
+                log.len(),
+                patrol.len()
+            );
+        }
+        rows.push(patrol);
+    }
+    let end = rows
+        .iter()
+        .filter_map(|r| r.last().map(|l| l.0))
+        .fold(f64::INFINITY, f64::min);
+    let n = (end / dt).floor() as usize + 1;
+    Ok(rows
+        .iter()
+        .map(|r| (0..n).map(|i| at(r, i as f64 * dt)).collect())
+        .collect())
+}
+
+fn finite(r: &FlightRow) -> bool {
+    r.pos.iter().all(|c| c.is_finite())
+}
+
+/// The position at plan time `t` between the rows around it (rows in time order, as the
+/// daemon writes them; a rejoin that moved the plan clock back is taken as it comes).
+fn at(rows: &[(f64, Vector3<f64>)], t: f64) -> Vector3<f64> {
+    let k = rows.partition_point(|r| r.0 <= t);
+    match (k.checked_sub(1).and_then(|j| rows.get(j)), rows.get(k)) {
+        (Some(a), Some(b)) if b.0 > a.0 => a.1 + (b.1 - a.1) * ((t - a.0) / (b.0 - a.0)),
+        (Some(a), _) => a.1,
+        (None, Some(b)) => b.1,
+        (None, None) => Vector3::from_element(f64::NAN),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::sample_plans;
+    use super::*;
+    use crate::record::FlightLogWriter;
+
+    /// Flight logs written from the plans themselves (every 50 ms of plan time, the daemon's
+    /// rate, with a transit row first): the flown tracks are the plans' samples, to the
+    /// interpolation between rows.
+    #[test]
+    fn flown_tracks_follow_the_rows_and_fail_clearly_without_them() {
+        let v =
+            crate::preflight::validate(include_str!("../../../config/tower.toml")).expect("tower");
+        let dir = std::env::temp_dir().join(format!("hp-adv-flight-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let ids: Vec<u8> = v.mission.vehicles.iter().map(|u| u.id.0).collect();
+        let span = 60.0;
+        for (i, p) in v.plans.iter().enumerate() {
+            let path = dir.join(vehicle_log_file(&ids, i));
+            let mut w = FlightLogWriter::create(&path).expect("log");
+            let transit = FlightRow {
+                state: State::Transit,
+                pos: Vector3::new(99.0, 99.0, 99.0),
+                ..FlightRow::default()
+            };
+            w.write_row(&transit).expect("row");
+            for k in 0..=(span * 20.0) as usize {
+                let t = k as f64 / 20.0;
+                let row = FlightRow {
+                    t,
+                    state: State::Patrol,
+                    pos: p.sample(t).pos,
+                    ..FlightRow::default()
+                };
+                w.write_row(&row).expect("row");
+            }
+            w.flush().expect("flush");
+        }
+        let flown = flown_tracks(&dir, &v.mission, 0.5).expect("tracks");
+        let plans = sample_plans(&v.plans, 0.5, span);
+        assert_eq!(flown.len(), plans.len());
+        for (f, p) in flown.iter().zip(&plans) {
+            assert_eq!(f.len(), p.len());
+            let worst = f
+                .iter()
+                .zip(p)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-9, "off the plan by {worst} m");
+        }
+        // A vehicle's log missing: the error names the file.
+        std::fs::remove_file(dir.join(vehicle_log_file(&ids, 1))).expect("rm");
+        let e = format!(
+            "{:#}",
+            flown_tracks(&dir, &v.mission, 0.5).expect_err("missing")
+        );
+        assert!(e.contains("vehicle 2"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
