@@ -18,6 +18,7 @@ use crate::timing::warp::Warp;
 pub mod flight;
 pub mod predict;
 mod table;
+pub mod visits;
 
 /// The game's settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -140,7 +141,7 @@ pub fn informed(seen: &[bool], predicted: &[bool], from: usize, d: usize) -> f64
 }
 
 /// Fewest samples an analogue is judged on (see [`analogue_prediction`]).
-const MIN_OVERLAP: usize = 10;
+pub(crate) const MIN_OVERLAP: usize = 10;
 
 /// Lorenz's method of analogues on the observed tracks: the lag `L` (at least `window` steps)
 /// whose past best matches the last `window` steps seen — every vehicle's position compared,
@@ -203,12 +204,25 @@ impl Score {
 
 /// Scores the patrol `truth` against the prediction `predicted` over `points`.
 pub fn score(truth: &Tracks, predicted: &Tracks, points: &[Vector3<f64>], g: &Game) -> Score {
+    score_by(truth, points, g, |x, _, _, _| {
+        seen_by(x, predicted, g.range_m)
+    })
+}
+
+/// Scores the patrol `truth` over `points`, the predicted record at each point `x` being
+/// `predict(x, seen, from, d)` (its true record, the watch's length and the dwell, in steps).
+pub(crate) fn score_by(
+    truth: &Tracks,
+    points: &[Vector3<f64>],
+    g: &Game,
+    predict: impl Fn(&Vector3<f64>, &[bool], usize, usize) -> Vec<bool>,
+) -> Score {
     let from = (g.observe_s / g.dt).round() as usize;
     let d = (g.dwell_s / g.dt).round().max(1.0) as usize;
     let (mut a, mut b) = (0.0, 0.0);
     for x in points {
         let seen = seen_by(x, truth, g.range_m);
-        let pred = seen_by(x, predicted, g.range_m);
+        let pred = predict(x, &seen, from, d);
         a += oblivious(&seen, from, d);
         b += informed(&seen, &pred, from, d);
     }
@@ -341,6 +355,8 @@ pub struct Row {
     pub variant: String,
     /// (i) the analogue observer: it saw the vehicles, not the mission file.
     pub analogue: Score,
+    /// (i) by the periodicity of visits: it saw only its own point.
+    pub visits: Score,
     /// (ii) holds the mission file (and the key): it predicts exactly.
     pub mission_file: Score,
     /// (iii) holds the mission file but not the key (keyed patrols only).
@@ -460,6 +476,7 @@ fn score_row(
     let steps = truth.iter().map(Vec::len).min().unwrap_or(0);
     let span = (steps as f64 * g.dt - g.observe_s).max(0.0);
     let (mut an, mut file, mut nokey, mut pos) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut vis = Vec::new();
     for k in 0..origins.max(1) {
         let game = Game {
             observe_s: g.observe_s + span * k as f64 / (2 * origins.max(1)) as f64,
@@ -469,6 +486,7 @@ fn score_row(
         let window = ((g.dwell_s / g.dt).round() as usize).max(observed / 4);
         let analogue = analogue_prediction(truth, observed, window);
         an.push(score(truth, &analogue, points, &game));
+        vis.push(visits::score(truth, points, &game));
         pos.push(predict::errors(truth, &analogue, observed, g.dt));
         file.push(score(truth, by_file.unwrap_or(truth), points, &game));
         if let Some(bare) = without_key {
@@ -478,6 +496,7 @@ fn score_row(
     Row {
         variant,
         analogue: mean(&an),
+        visits: mean(&vis),
         mission_file: mean(&file),
         without_key: without_key.map(|_| mean(&nokey)),
         observed_s: g.observe_s,

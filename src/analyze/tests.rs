@@ -204,6 +204,8 @@ fn adversary_scores_every_variant_and_the_mission_file_is_the_best_predictor() {
             get("mission_file", "oblivious"),
             get("analogue", "oblivious")
         );
+        assert_eq!(get("visits", "oblivious"), get("analogue", "oblivious"));
+        assert!((0.0..=1.0).contains(&get("visits", "informed")), "{r}");
         assert!(r["without_key"].is_null());
         let horizons = r["predictability"].as_array().expect("predictability");
         assert_eq!(horizons.len(), 4, "{r}");

@@ -16,9 +16,9 @@ pub(super) fn write_table(
     )?;
     writeln!(
         out,
-        "success: oblivious (random start) / informed (first start its prediction says is safe); advantage = informed - oblivious"
+        "success: oblivious (random start) / informed (first start its prediction says is safe); advantage = informed - oblivious; observer (i) by analogues of the tracks, (i)v by the period of the visits it saw at its point"
     )?;
-    let widths = [20, 9, 9, 9, 9, 9, 9, 10, 8];
+    let widths = [20, 9, 9, 9, 9, 9, 9, 9, 9, 10, 8];
     let mut t = Table::new(out, &widths).names_first();
     t.row(
         &[
@@ -26,6 +26,8 @@ pub(super) fn write_table(
             "oblivious",
             "analogue",
             "adv (i)",
+            "visits",
+            "adv (i)v",
             "file",
             "adv (ii)",
             "adv (iii)",
@@ -44,6 +46,8 @@ pub(super) fn write_table(
                 fixed(r.analogue.oblivious, 3),
                 fixed(r.analogue.informed, 3),
                 fixed(r.analogue.advantage(), 3),
+                fixed(r.visits.informed, 3),
+                fixed(r.visits.advantage(), 3),
                 fixed(r.mission_file.informed, 3),
                 fixed(r.mission_file.advantage(), 3),
                 nokey,
