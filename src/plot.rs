@@ -6,6 +6,7 @@
 //! Every public drawing function takes plain data (slices, not files) and an output path, and
 //! returns `Result<(), PlotError>`: the `plot` subcommand and the `report` module both use them.
 
+mod adversary_fig;
 mod chaos_figs;
 mod cli;
 mod keepout_lines;
@@ -23,6 +24,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
+pub use adversary_fig::adversary;
 pub use chaos_figs::{attractor, bifurcation, coverage_curves, lyapunov_sweep, sensitivity};
 pub use cli::{run, write_plots, ImageFormat, PlotArgs, PlotKind};
 pub use mission_figs::{contour_frames, fleet_paths, FrameStyle};

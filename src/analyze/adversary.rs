@@ -591,6 +591,31 @@ fn other_schedules(
 
 /// `hyperpatrol analyze adversary MISSION`: the table of docs/adversary.md.
 pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Result<()> {
+    let r = analyse(a)?;
+    if a.output.json {
+        return super::write_json(out, &r.rows);
+    }
+    table::write_table(out, &r.game, (r.points, r.origins), &r.rows)?;
+    table::write_predictability(out, &r.rows)?;
+    for f in r.failed {
+        writeln!(out, "not compared: {f}")?;
+    }
+    Ok(())
+}
+
+/// What `analyze adversary` found: the game played (its watch the mission's), the rows, and
+/// the compared patrols that could not be planned.
+#[derive(Debug)]
+pub struct Analysis {
+    pub game: Game,
+    pub points: usize,
+    pub origins: usize,
+    pub rows: Vec<Row>,
+    pub failed: Vec<String>,
+}
+
+/// Plays the game of `a` on its mission and every compared patrol.
+pub fn analyse(a: &super::AdversaryArgs) -> anyhow::Result<Analysis> {
     use crate::error::InvalidInput;
     for (name, v, lo) in [
         ("--dwell", a.dwell, 0.0),
@@ -663,7 +688,14 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
         origins,
     ));
     if let Some(dir) = &a.flight {
-        rows.push(flown_row(dir, &m, &truth, keyless, &points, (&g, origins))?);
+        rows.push(flight::flown_row(
+            dir,
+            &m,
+            &truth,
+            keyless,
+            &points,
+            (&g, origins),
+        )?);
     }
     let watch = (a.observe, watch_plan, t_end);
     rows.extend(other_schedules(
@@ -719,60 +751,11 @@ pub fn run(a: &super::AdversaryArgs, out: &mut dyn std::io::Write) -> anyhow::Re
             Err(e) => failed.push(format!("{label}: {e}")),
         }
     }
-    if a.output.json {
-        return super::write_json(out, &rows);
-    }
-    table::write_table(out, &g, (points.len(), origins), &rows)?;
-    table::write_predictability(out, &rows)?;
-    for f in failed {
-        writeln!(out, "not compared: {f}")?;
-    }
-    Ok(())
-}
-
-/// The row of `--flight DIR`: the flown positions scored, the mission file's observer
-/// predicting them with the plans (`planned`), as far as the flight went.
-fn flown_row(
-    dir: &std::path::Path,
-    m: &crate::mission::Mission,
-    planned: &Tracks,
-    keyless: FilePredictions,
-    points: &[Vector3<f64>],
-    (g, origins): (&Game, usize),
-) -> anyhow::Result<Row> {
-    use crate::error::InvalidInput;
-    if m.timing.schedule != crate::mission::Schedule::Bounce {
-        return Err(InvalidInput(
-            "--flight: a chaotic schedule's flight logs are on its plan clock, not yet scored"
-                .into(),
-        )
-        .into());
-    }
-    let flown = flight::flown_tracks(dir, m, g.dt)?;
-    let steps = flown.iter().map(Vec::len).min().unwrap_or(0);
-    let flown_s = steps as f64 * g.dt;
-    if flown_s <= g.observe_s + g.dwell_s {
-        return Err(InvalidInput(format!(
-            "--flight: {} has {flown_s:.0} s of patrol, not more than the watch and a dwell \
-             ({:.0} s): fly longer or give a shorter --observe",
-            dir.display(),
-            g.observe_s + g.dwell_s
-        ))
-        .into());
-    }
-    let cut =
-        |t: &Tracks| -> Tracks { t.iter().map(|v| v[..steps.min(v.len())].to_vec()).collect() };
-    let (file, bare) = (cut(planned), keyless.without_key.map(cut));
-    let predictions = FilePredictions {
-        file: Some(&file),
-        without_key: bare.as_ref(),
-    };
-    let label = format!(
-        "flown ({})",
-        dir.file_name().map_or_else(
-            || dir.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        )
-    );
-    Ok(score_row(label, &flown, predictions, points, g, origins))
+    Ok(Analysis {
+        game: g,
+        points: points.len(),
+        origins,
+        rows,
+        failed,
+    })
 }

@@ -31,6 +31,9 @@ pub enum PlotKind {
     /// The mission's figures, contour and trajectories: its keep-outs, their margins and
     /// each station's plane at its adapted scale S_n (needs MISSION).
     Mission,
+    /// `analyze adversary`'s figure at its defaults: the intruder's advantage per patrol and
+    /// observer, and position predictability against the horizon (needs MISSION).
+    Adversary,
     /// All of the above (the mission figures only with MISSION).
     All,
 }
@@ -114,14 +117,43 @@ pub fn write_plots(args: &PlotArgs) -> anyhow::Result<Vec<PathBuf>> {
     let mut written = chaos_figures(args, &m, init)?;
     let mission_kind = matches!(
         args.what,
-        PlotKind::Contour | PlotKind::Trajectories | PlotKind::Mission
+        PlotKind::Contour | PlotKind::Trajectories | PlotKind::Mission | PlotKind::Adversary
     );
     match &validated {
         None if mission_kind => anyhow::bail!("`plot {:?}` needs a MISSION file", args.what),
         None => {}
         Some(v) => written.extend(mission_figures(args, v)?),
     }
+    if let (Some(path), Some(v)) = (&args.mission, &validated) {
+        if args.wants(PlotKind::Adversary) {
+            written.push(adversary_figure(args, path, &v.mission.name)?);
+        }
+    }
     Ok(written)
+}
+
+/// `analyze adversary MISSION` at its defaults, drawn.
+fn adversary_figure(
+    args: &PlotArgs,
+    mission: &std::path::Path,
+    name: &str,
+) -> anyhow::Result<PathBuf> {
+    #[derive(clap::Parser)]
+    struct Defaults {
+        #[command(flatten)]
+        a: crate::analyze::AdversaryArgs,
+    }
+    use clap::Parser as _;
+    let d = Defaults::try_parse_from([std::ffi::OsStr::new("adversary"), mission.as_os_str()])
+        .context("the adversary analysis' defaults")?;
+    let r = crate::analyze::adversary::analyse(&d.a)?;
+    let f = args.out.join(format!("{name}-adversary.{}", args.ext()));
+    let title = format!(
+        "{name}: an intruder unseen {} s (sensor {} m) after watching {:.0} s",
+        r.game.dwell_s, r.game.range_m, r.game.observe_s
+    );
+    super::adversary(&r.rows, &title, &f)?;
+    Ok(f)
 }
 
 impl PlotArgs {
@@ -310,11 +342,17 @@ mod tests {
             assert_eq!(files.len(), 1);
             assert!(std::fs::metadata(&files[0]).unwrap().len() > 1000);
         }
-        let cli = Cli::try_parse_from(["plot", "mission", "--out", out]).unwrap();
-        assert!(
-            write_plots(&cli.args).is_err(),
-            "`plot mission` needs a MISSION"
-        );
+        for what in ["mission", "adversary"] {
+            let cli = Cli::try_parse_from(["plot", what, "--out", out]).unwrap();
+            assert!(
+                write_plots(&cli.args).is_err(),
+                "`plot {what}` needs a MISSION"
+            );
+        }
+        let cli = Cli::try_parse_from(["plot", "adversary", mission, "--out", out]).unwrap();
+        let files = write_plots(&cli.args).unwrap();
+        assert_eq!(files.len(), 1, "{files:?}");
+        assert!(files[0].ends_with("tower-adversary.svg"), "{files:?}");
     }
 
     /// `plot mission`: the mission's two figures and none of the map's, with the keep-outs

@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::Context;
 use nalgebra::Vector3;
 
-use super::Tracks;
+use super::{score_row, FilePredictions, Game, Row, Tracks};
 use crate::mission::Mission;
 use crate::record::{read_flight_log, FlightRow};
 use crate::report::vehicle_log_file;
@@ -48,6 +48,53 @@ pub fn flown_tracks(dir: &Path, m: &Mission, dt: f64) -> anyhow::Result<Tracks> 
         .iter()
         .map(|r| (0..n).map(|i| at(r, i as f64 * dt)).collect())
         .collect())
+}
+
+/// The row of `--flight DIR`: the flown positions scored, the mission file's observer
+/// predicting them with the plans (`planned`), as far as the flight went.
+pub(super) fn flown_row(
+    dir: &std::path::Path,
+    m: &crate::mission::Mission,
+    planned: &Tracks,
+    keyless: FilePredictions,
+    points: &[Vector3<f64>],
+    (g, origins): (&Game, usize),
+) -> anyhow::Result<Row> {
+    use crate::error::InvalidInput;
+    if m.timing.schedule != crate::mission::Schedule::Bounce {
+        return Err(InvalidInput(
+            "--flight: a chaotic schedule's flight logs are on its plan clock, not yet scored"
+                .into(),
+        )
+        .into());
+    }
+    let flown = flown_tracks(dir, m, g.dt)?;
+    let steps = flown.iter().map(Vec::len).min().unwrap_or(0);
+    let flown_s = steps as f64 * g.dt;
+    if flown_s <= g.observe_s + g.dwell_s {
+        return Err(InvalidInput(format!(
+            "--flight: {} has {flown_s:.0} s of patrol, not more than the watch and a dwell \
+             ({:.0} s): fly longer or give a shorter --observe",
+            dir.display(),
+            g.observe_s + g.dwell_s
+        ))
+        .into());
+    }
+    let cut =
+        |t: &Tracks| -> Tracks { t.iter().map(|v| v[..steps.min(v.len())].to_vec()).collect() };
+    let (file, bare) = (cut(planned), keyless.without_key.map(cut));
+    let predictions = FilePredictions {
+        file: Some(&file),
+        without_key: bare.as_ref(),
+    };
+    let label = format!(
+        "flown ({})",
+        dir.file_name().map_or_else(
+            || dir.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
+    );
+    Ok(score_row(label, &flown, predictions, points, g, origins))
 }
 
 fn finite(r: &FlightRow) -> bool {
