@@ -50,6 +50,20 @@ mod tlog;
 pub use flight::*;
 pub use tlog::*;
 
+/// File name of vehicle `index`'s flight log, given the system ids of the whole mission in
+/// order: `vehicle-<sysid>.csv`, or `vehicle-<sysid>-<index>.csv` when the id is shared by
+/// another vehicle (on another link).
+pub fn vehicle_log_file(ids: &[u8], index: usize) -> String {
+    let Some(&id) = ids.get(index) else {
+        return format!("vehicle-unknown-{index}.csv");
+    };
+    if ids.iter().filter(|&&x| x == id).count() > 1 {
+        format!("vehicle-{id}-{index}.csv")
+    } else {
+        format!("vehicle-{id}.csv")
+    }
+}
+
 /// Errors of recording and reading logs.
 #[derive(Debug, Error)]
 pub enum RecordError {

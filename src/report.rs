@@ -105,19 +105,8 @@ pub const TRUTH_FILE: &str = "truth.csv";
 /// machine lost power).
 pub const END_FILE: &str = "run-end.txt";
 
-/// File name of vehicle `index`'s flight log, given the system ids of the whole mission in
-/// order: `vehicle-<sysid>.csv`, or `vehicle-<sysid>-<index>.csv` when the id is shared by
-/// another vehicle (on another link).
-pub fn vehicle_log_file(ids: &[u8], index: usize) -> String {
-    let Some(&id) = ids.get(index) else {
-        return format!("vehicle-unknown-{index}.csv");
-    };
-    if ids.iter().filter(|&&x| x == id).count() > 1 {
-        format!("vehicle-{id}-{index}.csv")
-    } else {
-        format!("vehicle-{id}.csv")
-    }
-}
+/// The flight logs' file names are the recorder's (`record::vehicle_log_file`).
+pub use crate::record::vehicle_log_file;
 
 /// Errors of the report. Bad logs are errors naming the file (and line), never panics.
 #[derive(Debug, Error)]

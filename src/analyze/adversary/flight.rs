@@ -10,8 +10,7 @@ use nalgebra::Vector3;
 
 use super::{score_row, FilePredictions, Game, Row, Tracks};
 use crate::mission::Mission;
-use crate::record::{read_flight_log, FlightRow};
-use crate::report::vehicle_log_file;
+use crate::record::{read_flight_log, vehicle_log_file, FlightRow};
 use crate::vehicle::State;
 
 /// Every vehicle's reported positions while it patrolled, on its plan clock (the rows' `t`),
