@@ -226,6 +226,17 @@ fn adversary_scores_every_variant_and_the_mission_file_is_the_best_predictor() {
     let table =
         run_cli(&["adversary", path.to_str().expect("utf-8"), "--points", "60"]).expect("table");
     assert_eq!(table.lines().count(), 2 * (3 + names.len()), "{table}");
+    // A watch of less than one sample (0.1 s at dt 0.5 s) predicts nothing, without a panic.
+    let short = run_cli(&[
+        "adversary",
+        path.to_str().expect("utf-8"),
+        "--observe",
+        "0.1",
+        "--points",
+        "20",
+    ])
+    .expect("a watch shorter than a sample");
+    assert!(short.contains(" - "), "{short}");
 }
 
 /// With the plan key, an intruder holding the mission file but not the key (observer iii)

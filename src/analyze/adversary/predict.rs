@@ -44,33 +44,42 @@ impl HorizonError {
 /// The errors at [`HORIZONS_S`] of predictions made after watching `observed` steps of
 /// `truth` (sampled every `dt`), the analogue observer's being `analogue`.
 pub fn errors(truth: &Tracks, analogue: &Tracks, observed: usize, dt: f64) -> Vec<HorizonError> {
+    let steps: Vec<usize> = HORIZONS_S
+        .iter()
+        .map(|h| (h / dt).round().max(1.0) as usize)
+        .collect();
+    let mut sums = vec![[0.0; 3]; HORIZONS_S.len()];
+    let mut n = vec![0usize; HORIZONS_S.len()];
+    // At least two positions seen (the velocity needs them).
+    let e = observed.checked_sub(1).filter(|&e| e >= 1);
+    for (v, a) in truth.iter().zip(analogue) {
+        let Some(e) = e.filter(|&e| e < v.len()) else {
+            continue;
+        };
+        let guess = v[..=e].iter().sum::<Vector3<f64>>() / (e + 1) as f64;
+        let step = v[e] - v[e - 1];
+        for (i, &k) in steps.iter().enumerate() {
+            // The horizon within both tracks.
+            let (Some(at), Some(pred)) = (v.get(e + k), a.get(e + k)) else {
+                continue;
+            };
+            let velocity = v[e] + step * k as f64;
+            sums[i][0] += (pred - at).norm();
+            sums[i][1] += (velocity - at).norm();
+            sums[i][2] += (guess - at).norm();
+            n[i] += 1;
+        }
+    }
     HORIZONS_S
         .iter()
-        .map(|&h| {
-            let k = (h / dt).round().max(1.0) as usize;
-            let mut sums = [0.0; 3];
-            let mut n = 0usize;
-            for (v, a) in truth.iter().zip(analogue) {
-                let (Some(e), Some(at)) = (observed.checked_sub(1), v.get(observed - 1 + k)) else {
-                    continue;
-                };
-                let (Some(pred), true) = (a.get(e + k), e >= 1) else {
-                    continue;
-                };
-                let step = v[e] - v[e - 1];
-                let velocity = v[e] + step * k as f64;
-                let guess = v[..observed].iter().sum::<Vector3<f64>>() / observed as f64;
-                sums[0] += (pred - at).norm();
-                sums[1] += (velocity - at).norm();
-                sums[2] += (guess - at).norm();
-                n += 1;
-            }
-            let mean = |s: f64| if n > 0 { s / n as f64 } else { f64::NAN };
+        .zip(sums.iter().zip(&n))
+        .map(|(&h, (s, &n))| {
+            let mean = |x: f64| if n > 0 { x / n as f64 } else { f64::NAN };
             HorizonError {
                 horizon_s: h,
-                analogue_m: mean(sums[0]),
-                velocity_m: mean(sums[1]),
-                guess_m: mean(sums[2]),
+                analogue_m: mean(s[0]),
+                velocity_m: mean(s[1]),
+                guess_m: mean(s[2]),
             }
         })
         .collect()
@@ -160,5 +169,11 @@ mod tests {
         assert!(e[3].guess_m.is_nan());
         let m = mean(&[e.clone(), e]);
         assert!(m[3].guess_m.is_nan() && m[0].guess_m == 0.0);
+        // Nothing or one position watched (`--observe` under half a `--dt`): no prediction,
+        // and no panic.
+        for observed in [0, 1] {
+            let e = errors(&truth, &truth, observed, DT);
+            assert!(e.iter().all(|h| h.guess_m.is_nan()), "{observed}: {e:?}");
+        }
     }
 }
