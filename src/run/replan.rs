@@ -392,16 +392,24 @@ mod tests {
         );
     }
 
+    /// A mast on the tower's contour, which no scale flies around: refused, naming it and
+    /// the vehicles that must hold (all of the fleet's).
+    fn refused_on_the_contour(rp: &PlanReplanner, ids: &[SystemId]) -> ReplanError {
+        let s = Settings::from(&rp.mission);
+        let e = rp
+            .replan_fleet(ids, &s, &[mast(0.0, 15.0, 1.5)])
+            .expect_err("the contour passes through it");
+        assert!(e.reason.contains("keep-out crane"), "{}", e.reason);
+        assert!(!e.endangered.is_empty());
+        assert!(e.endangered.iter().all(|id| ids.contains(id)));
+        e
+    }
+
     #[test]
     fn a_keepout_on_the_contour_of_an_endless_patrol_is_refused() {
         let (rp, e, ids) = endless();
         let old = e.current().expect("plans");
-        let s = Settings::from(&rp.mission);
-        let err = rp
-            .replan_fleet(&ids, &s, &[mast(0.0, 15.0, 1.5)])
-            .expect_err("the contour passes through it");
-        assert!(err.reason.contains("keep-out crane"), "{}", err.reason);
-        assert!(!err.endangered.is_empty());
+        refused_on_the_contour(&rp, &ids);
         let cur = e.current().expect("plans");
         assert!(Arc::ptr_eq(&cur, &old), "nothing replaced on a refusal");
         e.stop();
@@ -410,12 +418,6 @@ mod tests {
     #[test]
     fn a_keepout_on_the_contour_is_refused_and_names_who_must_hold() {
         let (rp, _table, ids) = replanner();
-        let s = Settings::from(&rp.mission);
-        let e = rp
-            .replan_fleet(&ids, &s, &[mast(0.0, 15.0, 1.5)])
-            .expect_err("the contour passes through it");
-        assert!(e.reason.contains("keep-out crane"), "{}", e.reason);
-        assert!(!e.endangered.is_empty());
-        assert!(e.endangered.iter().all(|id| ids.contains(id)));
+        refused_on_the_contour(&rp, &ids);
     }
 }

@@ -137,6 +137,25 @@ def start_across(patrol, mission, zone, tmp_path):
     return p, m, col, truth_csv
 
 
+def upload_across(p, m, col, zone, far, replanned=r"\d+"):
+    """Uploads `zone` once every vehicle is `far` m from it, and waits for the fleet's
+    re-plan of `replanned` vehicles (a pattern): (the collector's mark of the upload, its sim
+    time)."""
+    wait_all_far(p.sim, zone, far)
+    up = upload_circle(m, col, zone)
+    t_up = sim_time_s(p.sim)
+    wait_daemon_text(col, rf"^keep-outs: {replanned} vehicles re-planned", up)
+    return up, t_up
+
+
+def land_all(p, m, col):
+    """NAV_LAND for the fleet, accepted, and every vehicle on the ground."""
+    ack = daemon_command(m, col, M.MAV_CMD_NAV_LAND)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    wait_for(lambda: all(v["landed"] == 1 for v in sim_vehicles(p.sim).values()),
+             "every vehicle landed")
+
+
 def assert_kept_out(p, truth_csv, zone, t_up, t_end, setpoints, positions):
     """From the upload at sim time `t_up`: at least `setpoints` patrol setpoints per vehicle,
     none within the margin, no jump in the 15 s after the upload, and (ground truth, up to
@@ -183,10 +202,7 @@ def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refus
         wait_sim_seconds(p.sim, 10.0)
 
         # --- the crane moves in: uploaded while no vehicle is within 12 m of it.
-        wait_all_far(p.sim, CRANE, 12.0)
-        up = upload_circle(m, col, CRANE)
-        t_up = sim_time_s(p.sim)
-        wait_daemon_text(col, r"^keep-outs: \d+ vehicles re-planned", up)
+        up, t_up = upload_across(p, m, col, CRANE, 12.0)
         # Two turns of the helix: every vehicle passes the crane's side twice.
         wait_sim_seconds(p.sim, 45.0)
 
@@ -201,10 +217,7 @@ def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refus
         wait_sim_seconds(p.sim, 5.0)
         t_bad = sim_time_s(p.sim)
 
-        ack = daemon_command(m, col, M.MAV_CMD_NAV_LAND)
-        assert ack.result == M.MAV_RESULT_ACCEPTED
-        wait_for(lambda: all(v["landed"] == 1 for v in sim_vehicles(p.sim).values()),
-                 "every vehicle landed")
+        land_all(p, m, col)
         texts = [statustext(s) for _, s in col.since(up, "STATUSTEXT", DAEMON_SYSID)]
     finally:
         col.close()
@@ -261,18 +274,12 @@ def test_an_endless_patrol_is_replanned_around_a_live_crane_cycle_after_cycle(pa
     p, m, col, truth_csv = start_across(patrol, mission, RING_CRANE, tmp_path)
     try:
         wait_sim_seconds(p.sim, 5.0)
-        wait_all_far(p.sim, RING_CRANE, 9.0)
-        up = upload_circle(m, col, RING_CRANE)
-        t_up = sim_time_s(p.sim)
-        wait_daemon_text(col, r"^keep-outs: 3 vehicles re-planned", up)
+        up, t_up = upload_across(p, m, col, RING_CRANE, 9.0, replanned="3")
         # Three cycles past the upload: at least two of them planned in flight by the new
         # plans' planner thread.
         wait_sim_seconds(p.sim, 125.0)
         t_end = sim_time_s(p.sim)
-        ack = daemon_command(m, col, M.MAV_CMD_NAV_LAND)
-        assert ack.result == M.MAV_RESULT_ACCEPTED
-        wait_for(lambda: all(v["landed"] == 1 for v in sim_vehicles(p.sim).values()),
-                 "every vehicle landed")
+        land_all(p, m, col)
     finally:
         col.close()
     p.daemon.stop()
