@@ -8,10 +8,10 @@
 # at a time: 16 % of one core) but stall when the host does: at 5-10x a stall of a tenth of a
 # second is a simulated second without setpoints or heartbeats. So, after the one compile the
 # tests need: the Rust tests, the daemon's fleet flights alone, pytest's flights (several at a
-# time, nothing else), and only then the lints and the fuzz targets, compiled side by side.
-# (Compiled at idle priority beside pytest they still cost it: one clean-clone run lost three
-# flights to host stalls, a 20 % loss run among them holding for good after four "link"
-# losses in 5 s, and pytest took 7.5 min instead of 5.)
+# time, nothing else), and only then the fuzz targets' build (clippy lints during the first
+# build). (Compiled at idle priority beside pytest, builds still cost it: one clean-clone run
+# lost three flights to host stalls, a 20 % loss run among them holding for good after four
+# "link" losses in 5 s, and pytest took 7.5 min instead of 5.)
 #
 #   PYTEST_WORKERS (default 4): tests pytest runs at a time; 0 = one at a time. Measured on
 #   the 2-core machine: 4 at a time 4 min 48 s (0.63 cores busy on average), 3 at a time 6 min 40 s.
@@ -30,8 +30,31 @@ mkdir -p "$logs"
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
-step "build: binaries and tests"
-cargo test --workspace --locked --no-run
+# Clippy lints the workspace's crates during the one build the tests need: clippy-driver
+# stands in for rustc on the workspace members (deps are built by rustc as usual), which is
+# what `cargo clippy` does for its check build. A separate `cargo clippy --all-targets` was a
+# second front-end pass over every crate: 5.5-8.7 min of the 2-core runner's CPU. CLIPPY_ARGS
+# carries `-D warnings` as `cargo clippy -- -D warnings` hands it to the driver. Every cargo
+# call of this script keeps both variables, or it would rebuild the workspace without them.
+export RUSTC_WORKSPACE_WRAPPER
+RUSTC_WORKSPACE_WRAPPER=$(command -v clippy-driver) || {
+  echo "clippy-driver not found: rustup component add clippy" >&2
+  exit 1
+}
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+# That the driver lints (and a lint fails the build) is checked, not assumed: one lint on a
+# two-line crate must fail it.
+lint_probe=$(mktemp -d)
+printf 'pub fn f(v: &Vec<u8>) -> usize {\n    v.len()\n}\n' >"$lint_probe/probe.rs"
+if "$RUSTC_WORKSPACE_WRAPPER" rustc --edition 2021 --crate-type lib --emit metadata \
+  --out-dir "$lint_probe" "$lint_probe/probe.rs" >/dev/null 2>&1; then
+  echo "clippy-driver did not fail a crate with a lint warning: lints would go unchecked" >&2
+  exit 1
+fi
+rm -rf "$lint_probe"
+
+step "build: binaries, tests, benches; clippy's lints on every target, warnings are errors"
+cargo test --workspace --all-targets --locked --no-run
 
 # The Rust tests first, but for the daemon's flights against the simulator (daemon_sim::):
 # their unit and property tests are CPU-bound, and beside the flights they would stall them.
@@ -74,22 +97,12 @@ else
 fi
 set -e
 
-# Clippy checks into its own target directory: a check build shares no compiled crate with
-# the test build except proc-macros and build scripts, and a second directory keeps cargo's
-# lock on target/ free. The fuzz targets build beside it (their own workspace, fuzz/target).
-step "clippy (all targets, warnings are errors) and the fuzz targets' build, side by side"
-rm -f "$logs/clippy.rc" "$logs/fuzz-build.rc"
-(
-  CARGO_TARGET_DIR=target/clippy cargo clippy --workspace --all-targets --locked -- -D warnings \
-    >"$logs/clippy.log" 2>&1
-  echo $? >"$logs/clippy.rc"
-) &
-clippy_job=$!
-bash scripts/fuzz-smoke.sh build >"$logs/fuzz-build.log" 2>&1 && echo 0 >"$logs/fuzz-build.rc" ||
-  echo $? >"$logs/fuzz-build.rc"
-wait "$clippy_job" || true
-cat "$logs/clippy.log"
-clippy_rc=$(cat "$logs/clippy.rc" 2>/dev/null || echo 1)
+# The fuzz targets are their own workspace (fuzz/target), not linted: build them with plain
+# rustc (cargo install cargo-fuzz, if it runs, would lint cargo-fuzz itself otherwise).
+step "the fuzz targets' build (scripts/fuzz-smoke.sh build)"
+rm -f "$logs/fuzz-build.rc"
+env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS bash scripts/fuzz-smoke.sh build \
+  >"$logs/fuzz-build.log" 2>&1 && echo 0 >"$logs/fuzz-build.rc" || echo $? >"$logs/fuzz-build.rc"
 
 step "fuzz smoke: every target for ${FUZZ_SMOKE_SECONDS:-10} s (scripts/fuzz-smoke.sh)"
 fuzz_rc=0
@@ -103,7 +116,6 @@ fi
 
 failed=()
 [ "$cargo_rc" -ne 0 ] && failed+=("cargo test daemon_sim:: (exit $cargo_rc)")
-[ "$clippy_rc" != 0 ] && failed+=("clippy (exit $clippy_rc)")
 # pytest exits 5 when it collected no tests: that is a failure of this suite, not a pass.
 [ "$pytest_rc" -ne 0 ] && failed+=("pytest (exit $pytest_rc)")
 [ "$fuzz_rc" -ne 0 ] && failed+=("fuzz smoke")
