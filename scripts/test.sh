@@ -79,7 +79,19 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 
+# The web view's browser test drives Debian's Chromium through its chromedriver.
+if ! command -v chromedriver >/dev/null || ! command -v chromium >/dev/null; then
+  step "chromium and chromium-driver (apt-get; for tests/python/test_web_view.py)"
+  sudo=()
+  [ "$(id -u)" = 0 ] || sudo=(sudo -n)
+  "${sudo[@]}" apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends \
+    chromium chromium-driver >/dev/null
+fi
+
 export HYPERPATROL_BIN_DIR="$PWD/target/debug"
+# Screenshots the browser tests take are kept here.
+export HP_ARTIFACTS="$PWD/$logs/artifacts"
 pytest=(.venv/bin/python -m pytest -q)
 set +e
 if [ "${PYTEST_WORKERS:-4}" = 0 ]; then

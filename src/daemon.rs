@@ -19,6 +19,8 @@ pub use live::{replan_each, ReplanError, Replanner};
 pub mod neighbours;
 pub mod params;
 mod start;
+mod view;
+pub use view::{FleetView, NeighbourView};
 
 pub use component::{
     ComponentAction, DaemonComponent, FleetAction, Vehicles, DAEMON_COMPONENT, DEFAULT_DAEMON_SYSID,
@@ -470,7 +472,7 @@ impl Fleet {
             FleetAction::Start(t) => (t, VehicleCommand::Start),
             FleetAction::Pause(t) => (t, VehicleCommand::Pause),
             FleetAction::Continue(t) => (t, VehicleCommand::Continue),
-            FleetAction::Stop(a) => (Vehicles::All, VehicleCommand::Stop(a)),
+            FleetAction::Stop(t, a) => (t, VehicleCommand::Stop(a)),
         };
         let ids: Vec<SystemId> = match target {
             Vehicles::All => self.vehicles.keys().copied().collect(),
@@ -591,6 +593,13 @@ pub trait FleetSink {
     fn batch_done(&mut self) -> Result<(), DaemonError> {
         Ok(())
     }
+    /// Whether the sink wants the fleet's [`FleetView`] now (a live view is watching and its
+    /// last one is old enough); the loop asks after every turn, so this must be cheap.
+    fn view_due(&mut self) -> bool {
+        false
+    }
+    /// The fleet's view, taken because [`Self::view_due`] said so.
+    fn view(&mut self, _view: FleetView) {}
     /// Flush everything to disk (on shutdown).
     fn flush(&mut self) -> Result<(), DaemonError>;
     /// A problem the operator must hear of (e.g. the log disk is full), taken once: the loop
@@ -740,6 +749,9 @@ where
         let flushed = flush_outputs(&mut fleet, &mut io, &mut sink, &mut summary, &mut spare);
         if let Err(e) = flushed.await {
             break Err(e);
+        }
+        if sink.view_due() {
+            sink.view(fleet.view(start.elapsed()));
         }
     };
     summary.vehicle_ticks = fleet.served;

@@ -77,6 +77,8 @@ pub struct DemoArgs {
     /// Fly the plans of this plan key (as `run --plan-key`; the mission needs `map.cycles`).
     #[arg(long, value_name = "FILE")]
     pub plan_key: Option<PathBuf>,
+    #[command(flatten)]
+    pub web: crate::web::WebArgs,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -511,6 +513,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     if live {
         log_to_file(&out.join("demo.log"))?;
     }
+    let web = a.web.options()?;
     let sim_bin = ensure_sim()?;
     let every = Duration::from_secs_f64(a.progress_every.clamp(0.5, 60.0));
     println!(
@@ -533,6 +536,12 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         })
         .await?;
         let (tx, mut rx) = watch::channel(FleetStatus::default());
+        let (web_tx, web_rx) = tokio::sync::oneshot::channel::<String>();
+        tokio::spawn(async move {
+            if let Ok(url) = web_rx.await {
+                println!("demo: live view at {url}");
+            }
+        });
         let opts = RunOptions {
             links: vec![format!("tcpout:{}", sim.tcp)],
             log_dir: Some(out.clone()),
@@ -540,6 +549,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             exit_when_done: true,
             status: Some(tx),
             signing_key: a.signing_key.clone(),
+            web: web.clone(),
+            on_web: Some(web_tx),
             ..RunOptions::default()
         };
         let start = std::time::Instant::now();

@@ -24,3 +24,4 @@ pub mod report;
 pub mod run;
 pub mod timing;
 pub mod vehicle;
+pub mod web;

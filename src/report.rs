@@ -14,7 +14,8 @@
 //! When two vehicles of a mission share a system id (on different links) their logs are named
 //! `vehicle-<sysid>-<i>.csv` instead, `i` the 0-based position in the mission's vehicle list.
 //! The report writes its pictures into the same directory (`paths-3d`, `paths-xy`, `paths-xz`,
-//! `tracking-error`, each `.svg` and `.png`).
+//! `tracking-error`, each `.svg` and `.png`), and with `--html` the flight as one page
+//! (`report.html`, see `html`).
 //!
 //! # Clocks
 //!
@@ -55,6 +56,7 @@
 //! * **Geofence**: setpoints (and, separately, flown positions) outside the mission's fence
 //!   (`max_radius` round the axis, `min_alt..max_alt`).
 
+mod html;
 mod metrics;
 mod plots;
 mod price;
@@ -501,6 +503,10 @@ pub struct ReportArgs {
     /// Coverage cells per side of each station's grid.
     #[arg(long, default_value_t = 8)]
     pub grid: usize,
+    /// Also write DIR/report.html: the flight's picture as one self-contained page (top and
+    /// side view, tracking error over time; hover shows time, state, station and error).
+    #[arg(long)]
+    pub html: bool,
 }
 
 /// Runs `hyperpatrol report`: analyses the directory and prints the report to stdout.
@@ -515,6 +521,15 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{}", report.to_text());
+    }
+    if args.html {
+        let page = html::write(&args.dir)?;
+        // On stderr with --json, so that stdout stays one JSON document.
+        if args.json {
+            eprintln!("html: {}", page.display());
+        } else {
+            println!("html: {}", page.display());
+        }
     }
     Ok(())
 }

@@ -5,7 +5,8 @@
 //! exists for a mission that passed `check`): it opens the endpoints, the log directory, the
 //! fleet and the hub, prints one readiness line per bound endpoint and then `ready`, and
 //! drives [`crate::daemon::run_fleet`] until a signal, `--duration`, or (with
-//! `exit_when_done`) the end of every vehicle's patrol. The pieces: `config` (mission →
+//! `exit_when_done`) the end of every vehicle's patrol. The pieces: `web` (the live view's
+//! start), `config` (mission →
 //! vehicle configuration and HP_* settings), `replan` (the plan as a trajectory, and the
 //! re-planner), `endpoints`, `logdir`, `sink` (the fleet loop's rows and events into the
 //! flight logs and the status), `status` and `stop`.
@@ -32,6 +33,7 @@ mod replan;
 mod sink;
 mod status;
 mod stop;
+mod web;
 
 pub use config::TRACKING_GRACE_S;
 pub use endpoints::{BoundEndpoint, Role};
@@ -116,6 +118,10 @@ pub struct RunOptions {
     pub no_separation_guard: bool,
     /// Start with HP_FF = 0: no adaptive feed-forward (`--no-feedforward`).
     pub no_feedforward: bool,
+    /// Serve the live web view (`--web ADDR:PORT`, `--web-token-file`).
+    pub web: Option<crate::web::WebOptions>,
+    /// Told the web view's address (and the URL with a made-up token) once it listens.
+    pub on_web: Option<oneshot::Sender<String>>,
 }
 
 /// Errors of [`run`].
@@ -141,6 +147,9 @@ pub enum RunError {
     /// The mission could not be re-planned.
     #[error("planning: {0}")]
     Plan(String),
+    /// The live web view could not be served.
+    #[error(transparent)]
+    Web(#[from] crate::web::WebError),
     /// The daemon loop stopped with an error.
     #[error("daemon: {0}")]
     Daemon(#[from] DaemonError),
@@ -305,6 +314,25 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
     hub_cfg.watched = fleet.states().into_iter().map(|(id, _)| id).collect();
     let (hub, rx) = Hub::open(hub_cfg, &specs).await?;
     let bound = endpoints::bound(&hub, &roles);
+    let web = match &opts.web {
+        Some(w) => {
+            // Each link by its readiness line (`link 0 udpin 127.0.0.1:14550`): no key path.
+            let links = hub
+                .links()
+                .into_iter()
+                .zip(&bound)
+                .map(|(l, b)| (b.to_string(), l.stats))
+                .collect();
+            Some(web::serve(w, m, &plans, sysid, &board, links)?)
+        }
+        None => None,
+    };
+    if let Some((server, _, url)) = &web {
+        tracing::info!(addr = %server.addr(), "live web view");
+        if opts.announce {
+            web::announce(url);
+        }
+    }
     if opts.announce {
         endpoints::announce(&bound);
     }
@@ -330,7 +358,19 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
     let mut sink = RunSink::new(logs, plans, board);
     sink.tlog = tlog.as_ref().map(|r| r.sink());
     let io = daemon::HubIo::new(hub.handle(), rx);
-    let result = daemon::run_fleet(fleet, io, sink, shutdown).await;
+    let result = match web {
+        Some((server, link, url)) => {
+            if let Some(tx) = opts.on_web {
+                let _ = tx.send(url);
+            }
+            sink.web = Some(sink::WebFeed::new(link.frames));
+            let io = crate::web::CommandIo::new(io, link.commands, sysid);
+            let result = daemon::run_fleet(fleet, io, sink, shutdown).await;
+            drop(server);
+            result
+        }
+        None => daemon::run_fleet(fleet, io, sink, shutdown).await,
+    };
     hub.shutdown().await;
     let tlog_frames = match tlog {
         Some(r) => r.finish().await?.frames,

@@ -48,12 +48,14 @@ mod safety;
 mod setpoint;
 mod telemetry;
 pub mod traj;
+mod view;
 
 pub use clock::VehicleClock;
 pub use guard::{GuardConfig, Neighbour};
 pub use machine::VehicleMachine;
 pub use modes::{Flavour, FlightMode, ModeTarget};
 pub use traj::{SharedTrajectory, TrajSample, Trajectory, Transit};
+pub use view::VehicleView;
 
 use nalgebra::Vector3;
 use std::fmt;

@@ -329,8 +329,20 @@ fn analyze_dir_on_the_fixture_reports_truth_metrics_and_writes_plots() {
         json: true,
         no_plots: true,
         grid: 4,
+        html: true,
     })
     .expect("report run");
+    // --html: one page with the flight's data and the script inline.
+    let page = std::fs::read_to_string(dir.join("report.html")).expect("report.html");
+    assert!(
+        page.contains("const DATA = {\"mission\""),
+        "no data in the page"
+    );
+    assert!(
+        page.contains("\"vehicles\":[{\"id\":"),
+        "no vehicle in the page"
+    );
+    assert!(!page.contains("/*SCRIPT*/") && !page.contains("src=\"http"));
     // Without the truth file the flight log is the source.
     std::fs::remove_file(dir.join("truth.csv")).expect("rm");
     let r = analyze_dir_with(

@@ -10,7 +10,8 @@
 # run the daemon with --log-dir (recording every setpoint row and the tlog), HYPERPATROL_BIN
 # (a prebuilt hyperpatrol to measure instead of building this checkout's), NICE (e.g. -10:
 # run the receiver and both senders at that nice level, to shield them from other load),
-# TASKSET (a CPU list, e.g. 1: pin the receiver and both senders to those cores).
+# TASKSET (a CPU list, e.g. 1: pin the receiver and both senders to those cores), WEB_PAGES
+# (e.g. "1 10": the daemon also with --web and that many pages reading its live feed).
 # Everything is on 127.0.0.1 with OS-chosen ports, and every wait is bounded.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -135,6 +136,20 @@ for n in "${VEHICLES[@]}"; do
 
   phase "daemon-$n" "$n" "$WARMUP" "" -- \
     "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --sysid "$SYSID"
+
+  # WEB_PAGES="1 10": the daemon again with --web and that many pages reading its live
+  # feed (plus one stuck page that never reads), to measure what watching costs it.
+  for pages in ${WEB_PAGES:-}; do
+    wport=$("$PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+    "$PY" bench/stream/web_pages.py --url "http://127.0.0.1:$wport" --pages "$pages" --stuck 1 \
+      --duration "$((WARMUP + WINDOW + 40))" >"$OUT/web-pages-$pages-$n.json" &
+    PIDS+=("$!")
+    phase "daemon-web$pages-$n" "$n" "$WARMUP" "" -- \
+      "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --sysid "$SYSID" \
+      --web "127.0.0.1:$wport"
+    wait "${PIDS[-1]}" 2>/dev/null || true
+    echo "    pages: $(cat "$OUT/web-pages-$pages-$n.json")" >&2
+  done
 
   if [ "${LOG_DIR:-0}" = 1 ]; then
     rm -rf "$OUT/logs-$n"

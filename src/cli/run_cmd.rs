@@ -78,6 +78,8 @@ pub struct RunArgs {
     /// companion given the same key flies the same keyed plans (docs/mission.md).
     #[arg(long, value_name = "FILE")]
     pub plan_key: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub web: crate::web::WebArgs,
 }
 
 /// The `run` subcommand.
@@ -101,6 +103,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         duration,
         announce: true,
         signing_key: a.signing_key.clone(),
+        web: a.web.options()?,
         ..RunOptions::default()
     };
     let outcome = run::runtime()?

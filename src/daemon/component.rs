@@ -9,7 +9,8 @@
 //! - `MAV_CMD_OVERRIDE_GOTO` (252): param1 = 0 (MAV_GOTO_DO_HOLD) stops the patrol and puts
 //!   every vehicle in its hold mode; param1 = 1 (MAV_GOTO_DO_CONTINUE) = continue all.
 //! - `MAV_CMD_NAV_LAND` (21) / `MAV_CMD_NAV_RETURN_TO_LAUNCH` (20) / `MAV_CMD_NAV_LOITER_UNLIM`
-//!   (17) addressed to the daemon: stop the patrol and land / RTL / hold, on all vehicles.
+//!   (17) addressed to the daemon: stop the patrol and land / RTL / hold; param3 = vehicle
+//!   sysid, 0 (or NaN) = all vehicles (param 3 is unused by these commands in MAVLink).
 //! - Anything else addressed to the daemon: MAV_RESULT_UNSUPPORTED.
 //!
 //! The daemon has no MAVLink FTP server: every FTP request addressed to it gets a NAK with
@@ -51,7 +52,7 @@ pub enum FleetAction {
     /// Continue.
     Continue(Vehicles),
     /// Stop and run an end action.
-    Stop(EndAction),
+    Stop(Vehicles, EndAction),
 }
 
 /// What the component wants done after a message.
@@ -364,12 +365,17 @@ impl DaemonComponent {
                 if p[0] == 1.0 {
                     Some(FleetAction::Continue(Vehicles::All))
                 } else {
-                    Some(FleetAction::Stop(EndAction::Hold))
+                    Some(FleetAction::Stop(Vehicles::All, EndAction::Hold))
                 }
             }
-            C::MAV_CMD_NAV_LAND => Some(FleetAction::Stop(EndAction::Land)),
-            C::MAV_CMD_NAV_RETURN_TO_LAUNCH => Some(FleetAction::Stop(EndAction::Rtl)),
-            C::MAV_CMD_NAV_LOITER_UNLIM => Some(FleetAction::Stop(EndAction::Hold)),
+            // Param 3 is unused by all three in MAVLink: here the vehicle (0 or NaN: all).
+            C::MAV_CMD_NAV_LAND => Some(FleetAction::Stop(vehicle_param(p[2]), EndAction::Land)),
+            C::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
+                Some(FleetAction::Stop(vehicle_param(p[2]), EndAction::Rtl))
+            }
+            C::MAV_CMD_NAV_LOITER_UNLIM => {
+                Some(FleetAction::Stop(vehicle_param(p[2]), EndAction::Hold))
+            }
             _ => None,
         };
         match action {
@@ -458,6 +464,59 @@ mod tests {
             unreachable!()
         };
         assert_eq!((a.target_system, a.target_component), (255, 190));
+    }
+
+    /// LAND / RTL / LOITER_UNLIM end the patrol of every vehicle, or with param 3 of one
+    /// (the live view's per-vehicle end, and a GCS script's).
+    #[test]
+    fn an_end_action_takes_its_vehicle_from_param_3() {
+        let mut c = component();
+        let gcs = (SystemId(255), ComponentId(190));
+        let end = |c: &mut DaemonComponent, cmd, p3: f32| {
+            let mut msg = command(cmd, 0.0);
+            if let MavMessage::COMMAND_LONG(d) = &mut msg {
+                d.param3 = p3;
+            }
+            match c.handle(gcs, &msg).as_slice() {
+                [ComponentAction::Fleet { action, .. }] => Some(*action),
+                _ => None,
+            }
+        };
+        use mav::MavCmd as C;
+        let cases = [
+            (C::MAV_CMD_NAV_LAND, 0.0, Vehicles::All, EndAction::Land),
+            (
+                C::MAV_CMD_NAV_LAND,
+                2.0,
+                Vehicles::One(SystemId(2)),
+                EndAction::Land,
+            ),
+            (
+                C::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                f32::NAN,
+                Vehicles::All,
+                EndAction::Rtl,
+            ),
+            (
+                C::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                3.0,
+                Vehicles::One(SystemId(3)),
+                EndAction::Rtl,
+            ),
+            (
+                C::MAV_CMD_NAV_LOITER_UNLIM,
+                1.0,
+                Vehicles::One(SystemId(1)),
+                EndAction::Hold,
+            ),
+        ];
+        for (cmd, p3, who, how) in cases {
+            assert_eq!(
+                end(&mut c, cmd, p3),
+                Some(FleetAction::Stop(who, how)),
+                "{cmd:?} {p3}"
+            );
+        }
     }
 
     #[test]

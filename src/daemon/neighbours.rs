@@ -147,6 +147,13 @@ impl Neighbours {
         self.tracks.is_empty()
     }
 
+    /// Every tracked system's last reported place and its age (wall s), for the live view.
+    pub fn heard(&self, wall: Duration) -> impl Iterator<Item = (SystemId, GeoPoint, f64)> + '_ {
+        self.tracks
+            .iter()
+            .map(move |(id, t)| (*id, t.at, wall.saturating_sub(t.wall).as_secs_f64()))
+    }
+
     /// Lets vehicle `v` look at every other tracked system (its guard acts while it
     /// patrols or flies a transit).
     pub fn show(&mut self, wall: Duration, v: &mut VehicleMachine) {

@@ -2,9 +2,16 @@
 //! fleet's status ([`StatusBoard`]). Transitions and texts are logged by the vehicle machine
 //! itself; this sink does not log them a second time.
 
-use crate::daemon::{DaemonError, FleetSink};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+use tokio::sync::watch;
+
+use crate::daemon::{DaemonError, FleetSink, FleetView};
 use crate::record::{FlightLogError, FlightLogs, FlightRow};
 use crate::vehicle::{State, SystemId, TrackRow, VehicleEvent};
+use crate::web::{LiveFrame, RecordedVehicle};
 
 use super::replan::PlanTable;
 use super::status::StatusBoard;
@@ -19,6 +26,27 @@ pub(crate) struct RunSink {
     pub(crate) tlog: Option<crate::record::TlogSink>,
     /// A recording failure was reported (it is reported once).
     alerted: bool,
+    /// The live web view's feed, when `--web` serves one.
+    pub(crate) web: Option<WebFeed>,
+}
+
+/// Where the run's frames for the live web view go, and what only the sink hears of (the
+/// autopilots' texts).
+#[derive(Debug)]
+pub(crate) struct WebFeed {
+    tx: watch::Sender<Option<Arc<LiveFrame>>>,
+    last: Option<Instant>,
+    texts: BTreeMap<SystemId, String>,
+}
+
+impl WebFeed {
+    pub(crate) fn new(tx: watch::Sender<Option<Arc<LiveFrame>>>) -> Self {
+        Self {
+            tx,
+            last: None,
+            texts: BTreeMap::new(),
+        }
+    }
 }
 
 fn record_err(e: FlightLogError) -> DaemonError {
@@ -33,6 +61,7 @@ impl RunSink {
             board,
             tlog: None,
             alerted: false,
+            web: None,
         }
     }
 
@@ -65,10 +94,54 @@ impl FleetSink for RunSink {
     }
 
     fn event(&mut self, vehicle: SystemId, event: &VehicleEvent) -> Result<(), DaemonError> {
-        if let VehicleEvent::Transition { to, .. } = event {
-            self.board.transition(vehicle, *to);
+        match event {
+            VehicleEvent::Transition { to, .. } => self.board.transition(vehicle, *to),
+            VehicleEvent::AutopilotText { text, .. } => {
+                if let Some(web) = &mut self.web {
+                    web.texts.insert(vehicle, text.clone());
+                }
+            }
+            VehicleEvent::Notice { .. } => {}
         }
         Ok(())
+    }
+
+    fn view_due(&mut self) -> bool {
+        self.web.as_ref().is_some_and(|w| {
+            w.last
+                .is_none_or(|t| t.elapsed() >= crate::web::FRAME_EVERY)
+        })
+    }
+
+    fn view(&mut self, view: FleetView) {
+        let Some(web) = &mut self.web else {
+            return;
+        };
+        web.last = Some(Instant::now());
+        let status = self.board.current();
+        let vehicles = status
+            .vehicles
+            .iter()
+            .map(|v| {
+                let id = SystemId(v.sysid);
+                (
+                    id,
+                    RecordedVehicle {
+                        station: v.station,
+                        stations: v.stations,
+                        duration: v.duration,
+                        error: v.tracking_error,
+                        text: web.texts.get(&id).cloned(),
+                    },
+                )
+            })
+            .collect();
+        let finished = status.finished.map(|f| format!("{f:?}"));
+        web.tx.send_replace(Some(Arc::new(LiveFrame {
+            view,
+            vehicles,
+            finished,
+        })));
     }
 
     fn alert(&mut self) -> Option<String> {

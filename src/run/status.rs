@@ -145,6 +145,11 @@ impl StatusBoard {
         }
     }
 
+    /// The status as the rows and events have made it (published or not).
+    pub(crate) fn current(&self) -> &FleetStatus {
+        &self.status
+    }
+
     /// A new receiver of the published status.
     pub(crate) fn subscribe(&self) -> watch::Receiver<FleetStatus> {
         self.tx.subscribe()

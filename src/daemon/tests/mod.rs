@@ -356,6 +356,61 @@ fn mission_start_pause_continue_are_acked_by_outcome() {
     );
 }
 
+/// An end action for one vehicle (NAV_LAND with param 3 = its sysid, what the live view's
+/// per-vehicle Land sends) ends that vehicle's patrol and no other's.
+#[test]
+fn an_end_action_for_one_vehicle_leaves_the_others_flying() {
+    let mut f = fleet(&[1, 2], None);
+    let comp = DAEMON_COMPONENT.0;
+    let mut vs = [Vehicle::new(1), Vehicle::new(2)];
+    vs[1].ned = (0.0, -20.0, -10.0);
+    let mut wall = Duration::from_secs(2);
+    let fly = |f: &mut Fleet, wall: &mut Duration, vs: &mut [Vehicle; 2], steps: usize| {
+        for _ in 0..steps {
+            *wall += Duration::from_millis(50);
+            for v in vs.iter_mut() {
+                v.feed(f, *wall);
+            }
+            f.tick(*wall);
+            for m in sends(f) {
+                if let MavMessage::COMMAND_LONG(c) = m {
+                    if c.command == mav::MavCmd::MAV_CMD_DO_SET_MODE {
+                        if let Some(v) = vs.iter_mut().find(|v| v.id == c.target_system) {
+                            v.mode = px4_custom_mode(c.param2 as u8, c.param3 as u8);
+                        }
+                    }
+                }
+            }
+        }
+    };
+    fly(&mut f, &mut wall, &mut vs, 10);
+    let start = mav::MavCmd::MAV_CMD_MISSION_START;
+    f.handle_message(wall, &command(start, 0.0, 0.0, comp));
+    assert_eq!(
+        acks(&sends(&mut f)),
+        vec![(start, mav::MavResult::MAV_RESULT_ACCEPTED)]
+    );
+    fly(&mut f, &mut wall, &mut vs, 60);
+    let flying = |s: Option<State>| matches!(s, Some(State::Transit | State::Patrol));
+    assert!(flying(f.vehicle(SystemId(1)).map(|v| v.state())));
+    assert!(flying(f.vehicle(SystemId(2)).map(|v| v.state())));
+    let land = mav::MavCmd::MAV_CMD_NAV_LAND;
+    let mut msg = command(land, 0.0, 0.0, comp);
+    if let MavMessage::COMMAND_LONG(c) = &mut msg.msg {
+        c.param3 = 1.0;
+    }
+    f.handle_message(wall, &msg);
+    assert_eq!(
+        acks(&sends(&mut f)),
+        vec![(land, mav::MavResult::MAV_RESULT_ACCEPTED)]
+    );
+    assert_eq!(
+        f.vehicle(SystemId(1)).map(|v| v.state()),
+        Some(State::Ending(crate::vehicle::EndAction::Land))
+    );
+    assert!(flying(f.vehicle(SystemId(2)).map(|v| v.state())));
+}
+
 #[test]
 fn unsupported_and_misaddressed_commands() {
     let mut f = fleet(&[1], None);
