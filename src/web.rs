@@ -21,6 +21,8 @@ mod frame;
 mod http;
 
 pub use args::WebArgs;
+/// The page's drawing code, which `report --html` inlines too.
+pub const DRAW_JS: &str = http::DRAW_JS;
 pub use commands::{Answer, CommandIo, Control, WebCommand, WEB_COMPONENT};
 pub use frame::{
     closest_pair, Closest, KeepoutOutline, LinkCounters, LiveFrame, PlanLookup, RecordedVehicle,

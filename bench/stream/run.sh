@@ -142,12 +142,13 @@ for n in "${VEHICLES[@]}"; do
   for pages in ${WEB_PAGES:-}; do
     wport=$("$PY" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
     "$PY" bench/stream/web_pages.py --url "http://127.0.0.1:$wport" --pages "$pages" --stuck 1 \
-      --duration "$((WARMUP + WINDOW + 40))" >"$OUT/web-pages-$pages-$n.json" &
-    PIDS+=("$!")
+      --duration "$((WARMUP + WINDOW + 15))" >"$OUT/web-pages-$pages-$n.json" &
+    pages_pid=$!
+    PIDS+=("$pages_pid")
     phase "daemon-web$pages-$n" "$n" "$WARMUP" "" -- \
       "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --sysid "$SYSID" \
       --web "127.0.0.1:$wport"
-    wait "${PIDS[-1]}" 2>/dev/null || true
+    wait "$pages_pid" 2>/dev/null || true
     echo "    pages: $(cat "$OUT/web-pages-$pages-$n.json")" >&2
   done
 

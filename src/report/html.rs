@@ -91,10 +91,12 @@ fn vehicle(id: u8, rows: &[FlightRow], states: &mut Vec<String>) -> VehicleData 
 /// made safe inside `<script>` (no `</` can close it early).
 fn page(data: &Data) -> Result<String, serde_json::Error> {
     let json = serde_json::to_string(data)?.replace("</", "<\\/");
+    // The data last: a mission name cannot hold a placeholder that is replaced after it.
     Ok(TEMPLATE
         .replacen("/*STYLE*/", STYLE, 1)
-        .replacen("/*DATA*/null", &json, 1)
-        .replacen("/*SCRIPT*/", SCRIPT, 1))
+        .replacen("/*DRAW*/", crate::web::DRAW_JS, 1)
+        .replacen("/*SCRIPT*/", SCRIPT, 1)
+        .replacen("/*DATA*/null", &json, 1))
 }
 
 /// Writes `dir/report.html` for the flight logged in `dir`; returns its path.
@@ -204,7 +206,7 @@ mod tests {
     fn the_embedded_data_cannot_close_its_script_early() {
         let data = Data {
             scene: crate::web::Scene {
-                mission: "</script><script>alert(1)".into(),
+                mission: "</script><script>alert(1)/*SCRIPT*/".into(),
                 ..Default::default()
             },
             states: vec![],
@@ -214,6 +216,8 @@ mod tests {
         assert!(!html.contains("</script><script>alert"));
         assert!(html.contains("<\\/script><script>alert"));
         assert!(!html.contains("/*DATA*/"));
-        assert!(!html.contains("/*SCRIPT*/"));
+        assert!(!html.contains("/*DRAW*/"));
+        // Only the mission's own text still says it.
+        assert_eq!(html.matches("/*SCRIPT*/").count(), 1);
     }
 }

@@ -125,9 +125,11 @@ impl KeepoutOutline {
     }
 }
 
-/// Flown track kept per vehicle (s) and its spacing (s).
+/// Flown track kept per vehicle (s) and its spacing (s): every snapshot carries it whole,
+/// so its points are what a 100-vehicle feed costs (at 0.2 s spacing 280 KB a snapshot, and
+/// 5 µs more CPU per setpoint in the streaming bench).
 const TRACK_S: f64 = 60.0;
-const TRACK_EVERY_S: f64 = 0.2;
+const TRACK_EVERY_S: f64 = 0.5;
 /// Error sparkline: one value a second for this many seconds.
 const ERRORS_KEPT: usize = 60;
 /// Planned path drawn ahead of each vehicle (s) and its spacing (s).
@@ -492,9 +494,13 @@ mod tests {
             .as_array()
             .cloned()
             .unwrap_or_default();
-        // 99.8 s flown at 5 Hz: the last 60 s, one point every 0.2 s.
-        assert!((299..=302).contains(&track.len()), "{}", track.len());
-        assert_eq!(track.last().and_then(|p| p[0].as_f64()), Some(99.8));
+        // 99.8 s of snapshots at 5 Hz: the last 60 s, one point every 0.4-0.6 s (every other
+        // snapshot, or every third after a late one).
+        assert!((100..=152).contains(&track.len()), "{}", track.len());
+        let last = track.last().and_then(|p| p[0].as_f64()).unwrap_or(0.0);
+        assert!(last >= 99.8 - TRACK_EVERY_S, "{last}");
+        let first = track.first().and_then(|p| p[0].as_f64()).unwrap_or(0.0);
+        assert!(first >= 99.8 - TRACK_S - 1e-9, "{first}");
         let planned = v["vehicles"][0]["planned"]
             .as_array()
             .cloned()

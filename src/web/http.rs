@@ -33,6 +33,8 @@ const BODY_LIMIT: usize = 4096;
 
 const INDEX_HTML: &str = include_str!("assets/index.html");
 const APP_JS: &str = include_str!("assets/app.js");
+/// Drawing shared with `report --html`.
+pub(crate) const DRAW_JS: &str = include_str!("assets/draw.js");
 const STYLE_CSS: &str = include_str!("assets/style.css");
 
 /// What the handlers share.
@@ -75,6 +77,10 @@ pub(super) fn router(shared: Shared) -> Router {
         .route(
             "/app.js",
             get(|| async { asset("text/javascript; charset=utf-8", APP_JS) }),
+        )
+        .route(
+            "/draw.js",
+            get(|| async { asset("text/javascript; charset=utf-8", DRAW_JS) }),
         )
         .route(
             "/style.css",

@@ -91,7 +91,7 @@ async fn the_page_and_its_assets_are_served_and_unknown_paths_are_404() {
     assert_eq!(code, 200);
     assert!(body.contains("<title>"), "{body}");
     assert!(body.contains("app.js"));
-    for path in ["/app.js", "/style.css"] {
+    for path in ["/app.js", "/draw.js", "/style.css"] {
         let (code, body) = request(addr, &get(path)).await;
         assert_eq!(code, 200, "{path}");
         assert!(body.len() > 100, "{path}: {} bytes", body.len());

@@ -11,9 +11,11 @@ import bisect
 import csv
 import io
 import itertools
+import json
 import math
 import threading
 import time
+import urllib.request
 
 import pytest
 from pymavlink import mavutil
@@ -154,7 +156,8 @@ class Fleet:
         return read_flight_log(self.daemons[i].log_dir / f"vehicle-{i}.csv")
 
 
-def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True, plan_key=None):
+def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True, plan_key=None,
+                web=False):
     truth = tmp_path / f"truth-{name}.csv"
     links = [a for i in VEHICLES for a in ("--link-vehicle", f"{i}=tcpin:127.0.0.1:0")]
     sim = sim_factory("--flavor", "ardupilot", "--vehicles", len(VEHICLES), "--no-default-links",
@@ -167,6 +170,8 @@ def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True, plan_ke
     for i in VEHICLES:
         extra = ["--vehicle", str(i)] + ([] if guard else ["--no-separation-guard"])
         extra += [] if plan_key is None else ["--plan-key", str(plan_key)]
+        # Companion 1 serves the live view (it draws the neighbours it hears).
+        extra += ["--web", "127.0.0.1:0"] if web and i == 1 else []
         daemons[i] = daemon_factory(
             MISSION, links=[f"tcpout:127.0.0.1:{ports[i]}"],
             gcs=[f"udpout:127.0.0.1:{relay.port}"], exit_when_done=True,
@@ -215,6 +220,26 @@ def patrol_window(fleet):
     return max(a for a, _ in spans), min(b for _, b in spans)
 
 
+def neighbours_on_the_web_view(daemon):
+    """Companion 1's live view lists its own vehicle and draws the other two, which it only
+    hears on the network, where they fly: on ring3's circle (r 10 m at 10 m height)."""
+    url = next(ln.split()[1] for ln in daemon.lines if ln.startswith("web "))
+    status_url = url.split("#", 1)[0] + "api/status"
+
+    def placed():
+        with urllib.request.urlopen(status_url, timeout=10) as r:
+            s = json.loads(r.read())
+        if [v["id"] for v in s["vehicles"]] != [1] or s["vehicles"][0]["state"] != "Patrol":
+            return None
+        n = {x["id"]: x["position"] for x in s["neighbours"]}
+        return n if set(n) >= {2, 3} else None
+
+    n = wait_for(placed, "companion 1's view with its neighbours 2 and 3", timeout=3 * GUARD_S)
+    for i in (2, 3):
+        x, y, z = n[i]
+        assert abs(math.hypot(x, y) - 10.0) < 4.0 and 4.0 < z < 16.0, (i, n[i])
+
+
 def plan_key_file(tmp_path):
     """A plan key as an operator keeps it: one line in a file only its owner may read."""
     key = tmp_path / "plan.key"
@@ -229,9 +254,12 @@ def test_three_companions_start_their_plans_together_and_keep_apart(
     # Keyed (issue 19): every companion is given the plan key, and they must still fly the
     # plans one process computes with that key, not the mission file's own.
     key = plan_key_file(tmp_path) if keyed else None
-    fleet = start_fleet(sim_factory, daemon_factory, tmp_path, "start", plan_key=key)
+    fleet = start_fleet(sim_factory, daemon_factory, tmp_path, "start", plan_key=key,
+                        web=not keyed)
     # Starts up to 2 s of wall time (10 simulated s) apart.
     tow, st = common_start(fleet, stagger_s=1.0)
+    if not keyed:
+        neighbours_on_the_web_view(fleet.daemons[1])
     wait_done(fleet)
 
     # The plan clock's zero of each vehicle, from its own flight log (vehicle time of a

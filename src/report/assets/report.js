@@ -4,90 +4,26 @@
 (function () {
   'use strict';
 
-  var PALETTE = ['#1f5fbf', '#c45500', '#17803a', '#7b2cbf', '#00798a', '#b0006d', '#7a5c00', '#3b3b9e'];
-  var MINUS = '\u2212';
-  var DASH = '\u2014';
+  var HP = window.HPDraw; // draw.js, inlined before this script
+  if (!HP) { // a page without it shows nothing, but still says it is done
+    window.hpHoverAt = function () { return ''; };
+    try { console.error('hyperpatrol report: draw.js (window.HPDraw) is missing'); } catch (e) { /* ignore */ }
+    var done = function () { if (document.body) document.body.setAttribute('data-ready', '1'); };
+    if (document.readyState === 'loading') document.addEventListener('DOMContentLoaded', done); else done();
+    return;
+  }
+  var DASH = HP.DASH;
   var PATROL = 'Patrol';
 
   var $ = function (id) { return document.getElementById(id); };
   var D = (typeof DATA !== 'undefined' && DATA && typeof DATA === 'object') ? DATA : null;
 
-  /* ---------- helpers (shared style with the live view) ---------- */
-  function isNum(v) { return typeof v === 'number' && isFinite(v); }
-  function arr(v) { return Array.isArray(v) ? v : []; }
-  function str(v) {
-    if (v === null || v === undefined) return '';
-    if (typeof v === 'string') return v;
-    try { return JSON.stringify(v); } catch (e) { return String(v); }
-  }
-  function colour(id, i) {
-    var n = Number(id);
-    var k = id !== null && id !== undefined && isFinite(n) && Math.floor(n) === n ? n - 1 : i;
-    return PALETTE[((k % PALETTE.length) + PALETTE.length) % PALETTE.length];
-  }
+  /* ---------- helpers (shared with the live view: draw.js) ---------- */
+  var isNum = HP.isNum, arr = HP.arr, str = HP.str, mk = HP.mk, pt2 = HP.pt2, colour = HP.colour;
+  var niceStep = HP.niceStep, fmtTick = HP.fmtTick;
   function vname(id) { return 'V' + (id === null || id === undefined ? '?' : str(id)); }
-  function mk(tag, cls, text) {
-    var n = document.createElement(tag);
-    if (cls) n.className = cls;
-    if (text !== undefined) n.textContent = text;
-    return n;
-  }
-  function pt2(p, j) { // p when p[0] and p[j] are finite, else null
-    return Array.isArray(p) && isNum(p[0]) && isNum(p[j]) ? p : null;
-  }
   function fixed(v, d, unit) { return isNum(v) ? v.toFixed(d) + (unit || '') : DASH; }
   function log(e) { try { if (window.console) console.error(e); } catch (x) { /* ignore */ } }
-  function niceStep(span, target) {
-    if (!isNum(span) || span <= 0) span = 1;
-    var raw = span / Math.max(1, target);
-    var p = Math.pow(10, Math.floor(Math.log10(raw)));
-    var m = raw / p;
-    return (m < 1.5 ? 1 : m < 3.5 ? 2 : m < 7.5 ? 5 : 10) * p;
-  }
-  function fmtTick(v, step) {
-    var d = step >= 1 ? 0 : Math.min(3, Math.ceil(-Math.log10(step) - 1e-9));
-    var t = v.toFixed(d);
-    if (/^-0(\.0*)?$/.test(t)) t = t.slice(1);
-    return t.replace('-', MINUS);
-  }
-  function sizeCanvas(c) {
-    var dpr = window.devicePixelRatio || 1;
-    var w = c.clientWidth || 300, h = c.clientHeight || 200;
-    var bw = Math.max(1, Math.round(w * dpr)), bh = Math.max(1, Math.round(h * dpr));
-    if (c.width !== bw || c.height !== bh) { c.width = bw; c.height = bh; }
-    var g = c.getContext('2d');
-    g.setTransform(dpr, 0, 0, dpr, 0, 0);
-    return { g: g, w: w, h: h, dpr: dpr };
-  }
-  function polyline(g, pts, j, tx) {
-    var started = false;
-    for (var i = 0; i < pts.length; i++) {
-      var p = pts[i];
-      if (!pt2(p, j)) { started = false; continue; }
-      var x = tx.x(p[0]), y = tx.y(p[j]);
-      if (started) g.lineTo(x, y); else { g.moveTo(x, y); started = true; }
-    }
-  }
-  function offsetPolygon(pts, m) {
-    var n = pts.length, area = 0, out = [];
-    for (var i = 0; i < n; i++) {
-      var a = pts[i], b = pts[(i + 1) % n];
-      area += a[0] * b[1] - b[0] * a[1];
-    }
-    var sgn = area >= 0 ? 1 : -1;
-    for (i = 0; i < n; i++) {
-      var p0 = pts[(i - 1 + n) % n], p1 = pts[i], p2 = pts[(i + 1) % n];
-      var e1x = p1[0] - p0[0], e1y = p1[1] - p0[1], e2x = p2[0] - p1[0], e2y = p2[1] - p1[1];
-      var l1 = Math.hypot(e1x, e1y) || 1, l2 = Math.hypot(e2x, e2y) || 1;
-      var n1x = sgn * e1y / l1, n1y = -sgn * e1x / l1, n2x = sgn * e2y / l2, n2y = -sgn * e2x / l2;
-      var bx = n1x + n2x, by = n1y + n2y, bl = Math.hypot(bx, by);
-      if (bl < 1e-9) { bx = n1x; by = n1y; bl = 1; }
-      bx /= bl; by /= bl;
-      var d = m / Math.max(bx * n1x + by * n1y, 0.33);
-      out.push([p1[0] + bx * d, p1[1] + by * d]);
-    }
-    return out;
-  }
   // An offscreen copy of a drawn canvas, so hover overlays need not redraw thousands of points.
   function snapshot(c) {
     try {
@@ -234,174 +170,31 @@
   ];
 
   function bounds(j) {
-    var b = { x0: Infinity, x1: -Infinity, y0: Infinity, y1: -Infinity };
-    function addXY(x, y) {
-      if (!isNum(x) || !isNum(y)) return;
-      if (x < b.x0) b.x0 = x; if (x > b.x1) b.x1 = x;
-      if (y < b.y0) b.y0 = y; if (y > b.y1) b.y1 = y;
-    }
-    function add(p) { if (pt2(p, j)) addXY(p[0], p[j]); }
-    arr(D && D.contour).forEach(add);
-    arr(D && D.stations).forEach(add);
-    arr(D && D.keepouts).forEach(function (k) {
-      if (!k || typeof k !== 'object') return;
-      var m = isNum(k.margin) ? k.margin : 0;
-      arr(k.outline).forEach(function (p) {
-        if (!pt2(p, 1)) return;
-        if (j === 1) { addXY(p[0] - m, p[1] - m); addXY(p[0] + m, p[1] + m); }
-        else {
-          if (isNum(k.z_lo)) addXY(p[0] - m, k.z_lo - m);
-          if (isNum(k.z_hi)) addXY(p[0] + m, k.z_hi + m);
-        }
-      });
-    });
-    V.forEach(function (v) { v.pos.forEach(add); v.sp.forEach(add); });
-    if (!isFinite(b.x0)) b = { x0: -10, x1: 10, y0: j === 2 ? 0 : -10, y1: 10 };
-    if (j === 2 && b.y0 > 0) b.y0 = 0; // show the ground
-    return b;
+    var e = HP.extent(j);
+    arr(D && D.contour).forEach(e.add);
+    arr(D && D.stations).forEach(e.add);
+    e.keepouts(D && D.keepouts, true);
+    V.forEach(function (v) { v.pos.forEach(e.add); v.sp.forEach(e.add); });
+    return e.box({ x0: -10, x1: 10, y0: j === 2 ? 0 : -10, y1: 10 });
   }
 
   function drawView(view) {
     var c = view.canvas;
     if (!c || !c.getContext) return;
-    var sz = sizeCanvas(c), g = sz.g, W = sz.w, H = sz.h, j = view.j;
+    var sz = HP.blank(c), g = sz.g, j = view.j;
     view.dpr = sz.dpr;
-    g.clearRect(0, 0, W, H);
-    g.fillStyle = '#fff';
-    g.fillRect(0, 0, W, H);
-    var b = bounds(j);
-    var padL = 48, padR = 14, padT = 20, padB = 34;
-    var dx = Math.max(b.x1 - b.x0, 1), dy = Math.max(b.y1 - b.y0, 1);
-    var k = Math.max(1e-6, Math.min((W - padL - padR) / dx, (H - padT - padB) / dy));
-    var cx = (b.x0 + b.x1) / 2, cy = (b.y0 + b.y1) / 2;
-    var ox = padL + (W - padL - padR) / 2, oy = padT + (H - padT - padB) / 2;
-    var tx = {
-      x: function (x) { return ox + (x - cx) * k; },
-      y: function (y) { return oy - (y - cy) * k; }
-    };
+    var f = HP.fit(sz.w, sz.h, bounds(j), { l: 48, r: 14, t: 20, b: 34 }, 1);
+    var tx = f.tx;
     view.tx = tx;
-    view.clip = [padL, padT, Math.max(0, W - padL - padR), Math.max(0, H - padT - padB)];
-    var wx0 = cx - (ox - padL) / k, wx1 = cx + (W - padR - ox) / k;
-    var wy0 = cy - (H - padB - oy) / k, wy1 = cy + (oy - padT) / k;
-
-    // grid + axis labels
-    var step = niceStep(Math.max(wx1 - wx0, wy1 - wy0), 8);
-    g.font = '11px system-ui, sans-serif';
-    g.lineWidth = 1;
-    g.strokeStyle = '#ececec';
-    g.fillStyle = '#555';
-    g.textAlign = 'center'; g.textBaseline = 'top';
-    g.beginPath();
-    var v, guard = 0;
-    for (v = Math.ceil(wx0 / step) * step; v <= wx1 && guard < 200; v += step, guard++) {
-      var X = Math.round(tx.x(v)) + 0.5;
-      g.moveTo(X, padT); g.lineTo(X, H - padB);
-      g.fillText(fmtTick(v, step), X, H - padB + 3);
-    }
-    g.textAlign = 'right'; g.textBaseline = 'middle';
-    for (guard = 0, v = Math.ceil(wy0 / step) * step; v <= wy1 && guard < 200; v += step, guard++) {
-      var Y = Math.round(tx.y(v)) + 0.5;
-      g.moveTo(padL, Y); g.lineTo(W - padR, Y);
-      g.fillText(fmtTick(v, step), padL - 4, Y);
-    }
-    g.stroke();
-    g.strokeStyle = '#bbb';
-    g.strokeRect(padL + 0.5, padT + 0.5, Math.max(0, W - padL - padR - 1), Math.max(0, H - padT - padB - 1));
-    g.fillStyle = '#333';
-    g.textAlign = 'left'; g.textBaseline = 'bottom';
-    g.fillText('x east (m) \u2192', padL, H - 2);
-    g.save();
-    g.translate(11, padT + 2);
-    g.rotate(-Math.PI / 2);
-    g.textAlign = 'right'; g.textBaseline = 'middle';
-    g.fillText(j === 1 ? 'y north (m) \u2192' : 'z up (m) \u2192', 0, 0);
-    g.restore();
-    // scale bar
-    var sb = niceStep(wx1 - wx0, 5), sbPx = sb * k;
-    var sx = W - padR - sbPx - 4, sy = H - 10;
-    g.strokeStyle = '#111'; g.lineWidth = 2;
-    g.beginPath();
-    g.moveTo(sx, sy - 4); g.lineTo(sx, sy); g.lineTo(sx + sbPx, sy); g.lineTo(sx + sbPx, sy - 4);
-    g.stroke();
-    g.textAlign = 'right'; g.textBaseline = 'bottom'; g.fillStyle = '#111';
-    g.fillText(fmtTick(sb, sb) + ' m', sx - 4, H - 3);
-    if (j === 2 && wy0 <= 0 && wy1 >= 0) { // ground
-      g.strokeStyle = '#7a6a55'; g.lineWidth = 1.5;
-      g.beginPath(); g.moveTo(padL, tx.y(0)); g.lineTo(W - padR, tx.y(0)); g.stroke();
-    }
-
-    g.save();
-    g.beginPath(); g.rect(padL, padT, W - padL - padR, H - padT - padB); g.clip();
-
-    // keep-outs
-    arr(D && D.keepouts).forEach(function (ko) {
-      if (!ko || typeof ko !== 'object') return;
-      var ol = arr(ko.outline).filter(function (p) { return pt2(p, 1); });
-      if (ol.length < 2) return;
-      var m = isNum(ko.margin) ? ko.margin : 0;
-      g.fillStyle = 'rgba(200,30,30,0.22)';
-      g.strokeStyle = '#b00020';
-      g.lineWidth = 1.5;
-      var lx = Infinity, hx = -Infinity;
-      ol.forEach(function (p) { if (p[0] < lx) lx = p[0]; if (p[0] > hx) hx = p[0]; });
-      var labelX, labelY;
-      if (j === 1) {
-        g.beginPath(); polyline(g, ol, 1, tx); g.closePath(); g.fill(); g.stroke();
-        if (m > 0 && ol.length >= 3) {
-          g.setLineDash([5, 4]); g.lineWidth = 1;
-          g.beginPath(); polyline(g, offsetPolygon(ol, m), 1, tx); g.closePath(); g.stroke();
-          g.setLineDash([]);
-        }
-        var hy = -Infinity;
-        ol.forEach(function (p) { if (p[1] > hy) hy = p[1]; });
-        labelX = tx.x((lx + hx) / 2); labelY = tx.y(hy + m) - 3;
-      } else {
-        var zl = isNum(ko.z_lo) ? ko.z_lo : wy0, zh = isNum(ko.z_hi) ? ko.z_hi : wy1;
-        var rx = tx.x(lx), ry = tx.y(zh);
-        g.fillRect(rx, ry, (hx - lx) * k, (zh - zl) * k);
-        g.strokeRect(rx, ry, (hx - lx) * k, (zh - zl) * k);
-        if (m > 0) {
-          g.setLineDash([5, 4]); g.lineWidth = 1;
-          g.strokeRect(tx.x(lx - m), tx.y(zh + m), (hx - lx + 2 * m) * k, (zh - zl + 2 * m) * k);
-          g.setLineDash([]);
-        }
-        labelX = tx.x((lx + hx) / 2); labelY = Math.max(ry + 3, padT + 2);
-      }
-      if (ko.name) {
-        g.fillStyle = '#b00020'; g.font = '11px system-ui, sans-serif';
-        g.textAlign = 'center'; g.textBaseline = j === 1 ? 'bottom' : 'top';
-        g.fillText(str(ko.name), labelX, labelY);
-      }
-    });
-
-    // contour
-    g.strokeStyle = '#8a8a8a'; g.lineWidth = 1.5; g.lineJoin = 'round';
-    g.beginPath(); polyline(g, arr(D && D.contour), j, tx); g.stroke();
-    // stations: short ticks across the local direction
-    var st = arr(D && D.stations);
-    g.strokeStyle = '#555'; g.lineWidth = 1;
-    g.beginPath();
-    for (var i = 0; i < st.length; i++) {
-      var p = pt2(st[i], j);
-      if (!p) continue;
-      var a = pt2(st[i - 1], j) || p, bb = pt2(st[i + 1], j) || p;
-      var ddx = (bb[0] - a[0]) * k, ddy = -(bb[j] - a[j]) * k, l = Math.hypot(ddx, ddy);
-      var X0 = tx.x(p[0]), Y0 = tx.y(p[j]);
-      if (l < 1e-6) { g.moveTo(X0 - 2.5, Y0); g.lineTo(X0 + 2.5, Y0); continue; }
-      var nx = -ddy / l * 3.5, ny = ddx / l * 3.5;
-      g.moveTo(X0 - nx, Y0 - ny); g.lineTo(X0 + nx, Y0 + ny);
-    }
-    g.stroke();
+    view.clip = [f.padL, f.padT, Math.max(0, f.W - f.padL - f.padR), Math.max(0, f.H - f.padT - f.padB)];
+    HP.drawAxes(g, f, j, { eps: 0, border: true });
+    HP.clipPlot(g, f);
+    HP.drawKeepouts(g, D && D.keepouts, j, f, true);
+    HP.drawContour(g, D && D.contour, D && D.stations, j, f, { colour: '#8a8a8a', width: 1.5, flat: 2.5 });
 
     // vehicles: flown track (solid), setpoints (dashed)
     V.forEach(function (veh) {
-      g.strokeStyle = veh.col; g.lineJoin = 'round';
-      g.lineWidth = 1.25; g.globalAlpha = 0.85;
-      g.beginPath(); polyline(g, veh.pos, j, tx); g.stroke();
-      g.globalAlpha = 1;
-      g.lineWidth = 1.5; g.setLineDash([6, 4]);
-      g.beginPath(); polyline(g, veh.sp, j, tx); g.stroke();
-      g.setLineDash([]);
+      HP.drawTracks(g, f, j, veh.col, veh.pos, veh.sp, { flown: 1.25, alpha: 0.85, planned: 1.5 });
     });
     // start (hollow circle) and end (filled square, labelled) of each flown track
     V.forEach(function (veh) {
@@ -420,11 +213,7 @@
         var X = tx.x(last[0]), Y = tx.y(last[j]);
         g.fillStyle = veh.col; g.strokeStyle = '#fff'; g.lineWidth = 1.5;
         g.fillRect(X - 4, Y - 4, 8, 8); g.strokeRect(X - 4, Y - 4, 8, 8);
-        g.font = 'bold 12px system-ui, sans-serif';
-        g.textAlign = 'left'; g.textBaseline = 'bottom';
-        g.lineWidth = 3; g.strokeStyle = 'rgba(255,255,255,0.9)';
-        g.strokeText(veh.name, X + 6, Y - 4);
-        g.fillText(veh.name, X + 6, Y - 4);
+        HP.label(g, veh.name, X + 6, Y - 4, veh.col);
       }
     });
     g.restore();
@@ -446,14 +235,8 @@
       var k = rowsAt[i];
       if (k === null || k === undefined) return;
       var p = pt2(veh.pos[k], j), s = pt2(veh.sp[k], j);
-      if (s) {
-        g.strokeStyle = veh.col; g.lineWidth = 1.5;
-        g.beginPath(); g.arc(tx.x(s[0]), tx.y(s[j]), 7, 0, 2 * Math.PI); g.stroke();
-      }
-      if (p) {
-        g.fillStyle = veh.col; g.strokeStyle = '#fff'; g.lineWidth = 1.5;
-        g.beginPath(); g.arc(tx.x(p[0]), tx.y(p[j]), 5.5, 0, 2 * Math.PI); g.fill(); g.stroke();
-      }
+      if (s) HP.ring(g, tx.x(s[0]), tx.y(s[j]), 7, veh.col, 1.5);
+      if (p) HP.dot(g, tx.x(p[0]), tx.y(p[j]), 5.5, veh.col);
     });
     g.restore();
   }
@@ -495,11 +278,8 @@
   function drawChart() {
     var c = chart.canvas;
     if (!c || !c.getContext) return;
-    var sz = sizeCanvas(c), g = sz.g, W = sz.w, H = sz.h;
+    var sz = HP.blank(c), g = sz.g, W = sz.w, H = sz.h;
     chart.dpr = sz.dpr;
-    g.clearRect(0, 0, W, H);
-    g.fillStyle = '#fff';
-    g.fillRect(0, 0, W, H);
     var r = chartRange();
     var lanes = V.length;
     var padL = 52, padR = 14, padT = 10, padB = 34 + Math.min(lanes, 8) * 4;
@@ -609,8 +389,7 @@
       var e = v.err[k], tt = v.time[k];
       if (!isNum(e) || !isNum(tt)) return;
       var ey = Math.max(p[1], Math.min(p[1] + p[3], Y(e)));
-      g.fillStyle = v.col; g.strokeStyle = '#fff'; g.lineWidth = 1.5;
-      g.beginPath(); g.arc(X(tt), ey, 4, 0, 2 * Math.PI); g.fill(); g.stroke();
+      HP.dot(g, X(tt), ey, 4, v.col);
     });
   }
 

@@ -1,16 +1,17 @@
-/* hyperpatrol live view: plain ES2017, no dependencies. */
+/* hyperpatrol live view: plain ES2017, no dependencies beyond draw.js (window.HPDraw, the
+ * drawing shared with the flight report), loaded before this script. */
 (function () {
   'use strict';
 
-  var PALETTE = ['#1f5fbf', '#c45500', '#17803a', '#7b2cbf', '#00798a', '#b0006d', '#7a5c00', '#3b3b9e'];
+  var HP = window.HPDraw;
   var ACTIONS = [
     ['start', 'Start'], ['pause', 'Pause'], ['continue', 'Continue'],
     ['land', 'Land'], ['rtl', 'RTL'], ['hold', 'Hold']
   ];
   var COLS = ['id', 'state', 'mode', 'station', 'progress', 'error', 'spark', 'link', 'guard', 'waits', 'controls'];
   var TOKEN_KEY = 'hyperpatrol.token';
-  var MINUS = '\u2212';
-  var DASH = '\u2014';
+  var MINUS = HP.MINUS;
+  var DASH = HP.DASH;
 
   var $ = function (id) { return document.getElementById(id); };
   var el = {
@@ -32,14 +33,7 @@
   var wrongToken = false;
 
   /* ---------- helpers ---------- */
-  function isNum(v) { return typeof v === 'number' && isFinite(v); }
-  function fix(v, d) { return isNum(v) ? v.toFixed(d) : null; }
-  function arr(v) { return Array.isArray(v) ? v : []; }
-  function str(v) {
-    if (v === null || v === undefined) return '';
-    if (typeof v === 'string') return v;
-    try { return JSON.stringify(v); } catch (e) { return String(v); }
-  }
+  var isNum = HP.isNum, arr = HP.arr, str = HP.str, mk = HP.mk, pt2 = HP.pt2;
   function secs(v) { return isNum(v) ? v.toFixed(1) + ' s' : DASH; }
   function mss(v) {
     if (!isNum(v)) return '';
@@ -47,24 +41,12 @@
     s -= m * 60;
     return (v < 0 ? MINUS : '') + m + ':' + (s < 10 ? '0' : '') + s;
   }
-  function colour(id, i) {
-    var n = Number(id);
-    var k = isFinite(n) && Math.floor(n) === n ? n - 1 : i;
-    return PALETTE[((k % PALETTE.length) + PALETTE.length) % PALETTE.length];
-  }
+  // A null id takes the colour of id 0 here (the table never shows such a vehicle).
+  function colour(id, i) { return HP.colour(id === null ? 0 : id, i); }
   function vname(id) { return 'V' + str(id); }
   function setText(node, text) { if (node.textContent !== text) node.textContent = text; }
   function setCls(node, cls) { if (node.className !== cls) node.className = cls; }
   function setAttr(node, name, v) { if (node.getAttribute(name) !== v) node.setAttribute(name, v); }
-  function mk(tag, cls, text) {
-    var n = document.createElement(tag);
-    if (cls) n.className = cls;
-    if (text !== undefined) n.textContent = text;
-    return n;
-  }
-  function pt2(p, j) { // [p[0], p[j]] when both finite, else null
-    return Array.isArray(p) && isNum(p[0]) && isNum(p[j]) ? p : null;
-  }
 
   /* ---------- token ---------- */
   function loadToken() {
@@ -130,7 +112,7 @@
       return (x < 10 ? '0' : '') + x;
     }).join(':'));
     li.appendChild(tm);
-    li.appendChild(document.createTextNode(text));
+    li.appendChild(document.createTextNode(' ' + text));
     el.result.insertBefore(li, el.result.firstChild);
     while (el.result.children.length > 6) el.result.removeChild(el.result.lastChild);
   }
@@ -294,9 +276,11 @@
     r.c.spark.appendChild(r.spark);
     r.c.spark.appendChild(r.sparkMax);
     r.guardText = mk('span');
-    r.holding = mk('span', 'holding', 'HOLDING');
+    r.holding = mk('span', 'holding');
     r.holding.hidden = true;
+    r.gsep = document.createTextNode('');
     r.c.guard.appendChild(r.guardText);
+    r.c.guard.appendChild(r.gsep);
     r.c.guard.appendChild(r.holding);
     r.wf = mk('span', 'wf');
     r.tx = mk('span', 'tx');
@@ -370,15 +354,21 @@
     if (g) {
       setText(r.guardText, 'pace ' + (isNum(g.pace) ? g.pace.toFixed(2) : DASH) + ', ' +
         (isNum(g.behind) ? g.behind.toFixed(1) : DASH) + ' s behind');
-      r.holding.hidden = g.holding !== true;
+      setHolding(r, g.holding === true);
       setCls(r.c.guard, 'guard' + (isNum(g.pace) && g.pace < 0.999 ? ' slowed' : ''));
-    } else { setText(r.guardText, DASH); r.holding.hidden = true; setCls(r.c.guard, 'guard'); }
+    } else { setText(r.guardText, DASH); setHolding(r, false); setCls(r.c.guard, 'guard'); }
     var wf = v.waits_for ? str(v.waits_for) : '';
     var tx = v.text ? str(v.text) : '';
     setText(r.wf, wf ? 'waits for ' + wf : '');
     r.wf.hidden = !wf;
     setText(r.tx, tx);
     r.tx.hidden = !tx;
+  }
+
+  function setHolding(r, on) {
+    r.holding.hidden = !on;
+    setText(r.holding, on ? 'HOLDING' : '');
+    if (r.gsep.data !== (on ? ' ' : '')) r.gsep.data = on ? ' ' : '';
   }
 
   function drawSpark(r, hist, col) {
@@ -448,221 +438,32 @@
     { canvas: el.side, j: 2, name: 'z' }   // x–z
   ];
 
-  function niceStep(span, target) {
-    var raw = span / Math.max(1, target);
-    var p = Math.pow(10, Math.floor(Math.log10(raw)));
-    var m = raw / p;
-    return (m < 1.5 ? 1 : m < 3.5 ? 2 : m < 7.5 ? 5 : 10) * p;
-  }
-
   function bounds(s, j) {
-    var b = { x0: Infinity, x1: -Infinity, y0: Infinity, y1: -Infinity };
-    function add(p) {
-      if (!pt2(p, j)) return;
-      var x = p[0], y = p[j];
-      if (x < b.x0) b.x0 = x; if (x > b.x1) b.x1 = x;
-      if (y < b.y0) b.y0 = y; if (y > b.y1) b.y1 = y;
-    }
-    function addXY(x, y) { add(j === 1 ? [x, y] : [x, 0, y]); }
-    arr(s.contour).forEach(add);
-    arr(s.stations).forEach(add);
-    arr(s.keepouts).forEach(function (k) {
-      if (!k) return;
-      var m = isNum(k.margin) ? k.margin : 0;
-      arr(k.outline).forEach(function (p) {
-        if (!pt2(p, 1)) return;
-        if (j === 1) { addXY(p[0] - m, p[1] - m); addXY(p[0] + m, p[1] + m); }
-        else {
-          if (isNum(k.z_lo)) addXY(p[0] - m, k.z_lo);
-          if (isNum(k.z_hi)) addXY(p[0] + m, k.z_hi);
-        }
-      });
-    });
+    var e = HP.extent(j);
+    arr(s.contour).forEach(e.add);
+    arr(s.stations).forEach(e.add);
+    e.keepouts(s.keepouts, false);
     arr(s.vehicles).forEach(function (v) {
       if (!v) return;
-      add(v.position); add(v.setpoint);
-      arr(v.planned).forEach(add);
-      arr(v.track).forEach(add);
+      e.add(v.position); e.add(v.setpoint);
+      arr(v.planned).forEach(e.add);
+      arr(v.track).forEach(e.add);
     });
-    arr(s.neighbours).forEach(function (n) { if (n) add(n.position); });
-    if (!isFinite(b.x0)) b = { x0: -10, x1: 10, y0: -10, y1: 10 };
-    if (j === 2) { if (b.y0 > 0) b.y0 = 0; }  // show the ground
-    return b;
-  }
-
-  function sizeCanvas(c) {
-    var dpr = window.devicePixelRatio || 1;
-    var w = c.clientWidth || 300, h = c.clientHeight || 200;
-    var bw = Math.round(w * dpr), bh = Math.round(h * dpr);
-    if (c.width !== bw || c.height !== bh) { c.width = bw; c.height = bh; }
-    var g = c.getContext('2d');
-    g.setTransform(dpr, 0, 0, dpr, 0, 0);
-    return { g: g, w: w, h: h };
-  }
-
-  function polyline(g, pts, j, tx) {
-    var started = false;
-    for (var i = 0; i < pts.length; i++) {
-      var p = pts[i];
-      if (!pt2(p, j)) { started = false; continue; }
-      var x = tx.x(p[0]), y = tx.y(p[j]);
-      if (started) g.lineTo(x, y); else { g.moveTo(x, y); started = true; }
-    }
-  }
-
-  function offsetPolygon(pts, m) {
-    // outward offset by m (miter, clamped): fine for the convex-ish outlines of keep-outs
-    var n = pts.length, area = 0, out = [];
-    for (var i = 0; i < n; i++) {
-      var a = pts[i], b = pts[(i + 1) % n];
-      area += a[0] * b[1] - b[0] * a[1];
-    }
-    var sgn = area >= 0 ? 1 : -1;
-    for (i = 0; i < n; i++) {
-      var p0 = pts[(i - 1 + n) % n], p1 = pts[i], p2 = pts[(i + 1) % n];
-      var e1x = p1[0] - p0[0], e1y = p1[1] - p0[1], e2x = p2[0] - p1[0], e2y = p2[1] - p1[1];
-      var l1 = Math.hypot(e1x, e1y) || 1, l2 = Math.hypot(e2x, e2y) || 1;
-      // outward normals (for CCW polygon: (dy, -dx))
-      var n1x = sgn * e1y / l1, n1y = -sgn * e1x / l1, n2x = sgn * e2y / l2, n2y = -sgn * e2x / l2;
-      var bx = n1x + n2x, by = n1y + n2y, bl = Math.hypot(bx, by);
-      if (bl < 1e-9) { bx = n1x; by = n1y; bl = 1; }
-      bx /= bl; by /= bl;
-      var cosh = bx * n1x + by * n1y;
-      var d = m / Math.max(cosh, 0.33);
-      out.push([p1[0] + bx * d, p1[1] + by * d]);
-    }
-    return out;
+    arr(s.neighbours).forEach(function (n) { if (n) e.add(n.position); });
+    return e.box({ x0: -10, x1: 10, y0: -10, y1: 10 });
   }
 
   function drawView(view, s) {
     var c = view.canvas;
     if (!c) return;
-    var sz = sizeCanvas(c), g = sz.g, W = sz.w, H = sz.h, j = view.j;
-    g.clearRect(0, 0, W, H);
-    g.fillStyle = '#fff';
-    g.fillRect(0, 0, W, H);
+    var sz = HP.blank(c), g = sz.g, j = view.j;
     if (!s) return;
-    var b = bounds(s, j);
-    var padL = 48, padR = 14, padT = 14, padB = 34;
-    var dx = Math.max(b.x1 - b.x0, 1), dy = Math.max(b.y1 - b.y0, 1);
-    var k = Math.max(1e-6, Math.min((W - padL - padR) / dx, (H - padT - padB) / dy));
-    var cx = (b.x0 + b.x1) / 2, cy = (b.y0 + b.y1) / 2;
-    var ox = padL + (W - padL - padR) / 2, oy = padT + (H - padT - padB) / 2;
-    var tx = {
-      x: function (x) { return ox + (x - cx) * k; },
-      y: function (y) { return oy - (y - cy) * k; }
-    };
-    var wx0 = cx - (ox - padL) / k, wx1 = cx + (W - padR - ox) / k;
-    var wy0 = cy - (H - padB - oy) / k, wy1 = cy + (oy - padT) / k;
-
-    // grid + axis labels
-    var step = niceStep(Math.max(wx1 - wx0, wy1 - wy0), 8);
-    g.font = '11px system-ui, sans-serif';
-    g.lineWidth = 1;
-    g.strokeStyle = '#ececec';
-    g.fillStyle = '#555';
-    g.textAlign = 'center'; g.textBaseline = 'top';
-    g.beginPath();
-    var v;
-    for (v = Math.ceil(wx0 / step) * step; v <= wx1; v += step) {
-      var X = Math.round(tx.x(v)) + 0.5;
-      g.moveTo(X, padT); g.lineTo(X, H - padB);
-      g.fillText(fmtTick(v, step), X, H - padB + 3);
-    }
-    g.textAlign = 'right'; g.textBaseline = 'middle';
-    for (v = Math.ceil(wy0 / step) * step; v <= wy1; v += step) {
-      var Y = Math.round(tx.y(v)) + 0.5;
-      g.moveTo(padL, Y); g.lineTo(W - padR, Y);
-      g.fillText(fmtTick(v, step), padL - 4, Y);
-    }
-    g.stroke();
-    g.fillStyle = '#333';
-    g.textAlign = 'left'; g.textBaseline = 'bottom';
-    g.fillText(j === 1 ? 'x east (m) \u2192' : 'x east (m) \u2192', padL, H - 2);
-    g.save();
-    g.translate(11, padT + 2);
-    g.rotate(-Math.PI / 2);
-    g.textAlign = 'right'; g.textBaseline = 'middle';
-    g.fillText(j === 1 ? 'y north (m) \u2192' : 'z up (m) \u2192', 0, 0);
-    g.restore();
-    // scale bar
-    var sb = niceStep((wx1 - wx0), 5), sbPx = sb * k;
-    var sx = W - padR - sbPx - 4, sy = H - 10;
-    g.strokeStyle = '#111'; g.lineWidth = 2;
-    g.beginPath();
-    g.moveTo(sx, sy - 4); g.lineTo(sx, sy); g.lineTo(sx + sbPx, sy); g.lineTo(sx + sbPx, sy - 4);
-    g.stroke();
-    g.textAlign = 'right'; g.textBaseline = 'bottom'; g.fillStyle = '#111';
-    g.fillText(fmtTick(sb, sb) + ' m', sx - 4, H - 3);
-    if (j === 2 && wy0 <= 0 && wy1 >= 0) { // ground
-      g.strokeStyle = '#7a6a55'; g.lineWidth = 1.5;
-      g.beginPath(); g.moveTo(padL, tx.y(0)); g.lineTo(W - padR, tx.y(0)); g.stroke();
-    }
-
-    // clip to plot area
-    g.save();
-    g.beginPath(); g.rect(padL, padT, W - padL - padR, H - padT - padB); g.clip();
-
-    // keep-outs
-    arr(s.keepouts).forEach(function (ko) {
-      if (!ko) return;
-      var ol = arr(ko.outline).filter(function (p) { return pt2(p, 1); });
-      if (ol.length < 2) return;
-      var m = isNum(ko.margin) ? ko.margin : 0;
-      g.fillStyle = 'rgba(200,30,30,0.22)';
-      g.strokeStyle = '#b00020';
-      g.lineWidth = 1.5;
-      var lx = Infinity, hx = -Infinity;
-      ol.forEach(function (p) { if (p[0] < lx) lx = p[0]; if (p[0] > hx) hx = p[0]; });
-      var labelX, labelY;
-      if (j === 1) {
-        g.beginPath(); polyline(g, ol, 1, tx); g.closePath(); g.fill(); g.stroke();
-        if (m > 0 && ol.length >= 3) {
-          g.setLineDash([5, 4]); g.lineWidth = 1;
-          g.beginPath(); polyline(g, offsetPolygon(ol, m), 1, tx); g.closePath(); g.stroke();
-          g.setLineDash([]);
-        }
-        var hy = -Infinity;
-        ol.forEach(function (p) { if (p[1] > hy) hy = p[1]; });
-        labelX = tx.x((lx + hx) / 2); labelY = tx.y(hy + m) - 3;
-      } else {
-        var zl = isNum(ko.z_lo) ? ko.z_lo : wy0, zh = isNum(ko.z_hi) ? ko.z_hi : wy1;
-        var rx = tx.x(lx), ry = tx.y(zh);
-        g.fillRect(rx, ry, (hx - lx) * k, (zh - zl) * k);
-        g.strokeRect(rx, ry, (hx - lx) * k, (zh - zl) * k);
-        if (m > 0) {
-          g.setLineDash([5, 4]); g.lineWidth = 1;
-          g.strokeRect(tx.x(lx - m), tx.y(zh + m), (hx - lx + 2 * m) * k, (zh - zl + 2 * m) * k);
-          g.setLineDash([]);
-        }
-        labelX = tx.x((lx + hx) / 2); labelY = tx.y(zh + m) - 3;
-      }
-      if (ko.name) {
-        g.fillStyle = '#b00020'; g.font = '11px system-ui, sans-serif';
-        g.textAlign = 'center'; g.textBaseline = 'bottom';
-        g.fillText(str(ko.name), labelX, labelY);
-      }
-    });
-
-    // contour
-    var contour = arr(s.contour);
-    g.strokeStyle = '#8a8a8a'; g.lineWidth = 1.5; g.lineJoin = 'round';
-    g.beginPath(); polyline(g, contour, j, tx); g.stroke();
-    // stations: short ticks across the local direction
-    var st = arr(s.stations);
-    g.strokeStyle = '#555'; g.lineWidth = 1;
-    g.beginPath();
-    for (var i = 0; i < st.length; i++) {
-      var p = pt2(st[i], j);
-      if (!p) continue;
-      var a = pt2(st[i - 1], j) || p, bb = pt2(st[i + 1], j) || p;
-      var ddx = (bb[0] - a[0]) * k, ddy = -(bb[j] - a[j]) * k, l = Math.hypot(ddx, ddy);
-      var X0 = tx.x(p[0]), Y0 = tx.y(p[j]);
-      if (l < 1e-6) { g.moveTo(X0 - 2, Y0); g.lineTo(X0 + 2, Y0); continue; }
-      var nx = -ddy / l * 3.5, ny = ddx / l * 3.5;
-      g.moveTo(X0 - nx, Y0 - ny); g.lineTo(X0 + nx, Y0 + ny);
-    }
-    g.stroke();
+    var f = HP.fit(sz.w, sz.h, bounds(s, j), { l: 48, r: 14, t: 14, b: 34 }, 1.04);
+    var tx = f.tx;
+    HP.drawAxes(g, f, j, { eps: 1e-6 });
+    HP.clipPlot(g, f);
+    HP.drawKeepouts(g, s.keepouts, j, f, false);
+    HP.drawContour(g, s.contour, s.stations, j, f, { colour: '#9a9a9a', width: 1.25, flat: 2 });
 
     // neighbours
     g.font = 'bold 11px system-ui, sans-serif';
@@ -679,48 +480,25 @@
       g.globalAlpha = 1;
     });
 
-    // vehicles
+    // vehicles: flown (last ~60 s) solid, planned (next ~30 s) dashed, setpoint ring, position
     var vs = arr(s.vehicles);
     vs.forEach(function (veh, idx) {
       if (!veh) return;
-      var col = colour(veh.id, idx);
-      g.strokeStyle = col; g.lineJoin = 'round';
-      g.lineWidth = 1; g.globalAlpha = 0.8;
-      g.beginPath(); polyline(g, arr(veh.track), j, tx); g.stroke();
-      g.globalAlpha = 1;
-      g.lineWidth = 2; g.setLineDash([6, 4]);
-      g.beginPath(); polyline(g, arr(veh.planned), j, tx); g.stroke();
-      g.setLineDash([]);
+      HP.drawTracks(g, f, j, colour(veh.id, idx), arr(veh.track), arr(veh.planned),
+        { flown: 1, alpha: 0.8, planned: 2.5 });
     });
     vs.forEach(function (veh, idx) {
       if (!veh) return;
       var col = colour(veh.id, idx);
       var sp = pt2(veh.setpoint, j), ps = pt2(veh.position, j);
-      if (sp) {
-        g.strokeStyle = col; g.lineWidth = 2;
-        g.beginPath(); g.arc(tx.x(sp[0]), tx.y(sp[j]), 6.5, 0, 2 * Math.PI); g.stroke();
-      }
+      if (sp) HP.ring(g, tx.x(sp[0]), tx.y(sp[j]), 6.5, col, 2);
       if (ps) {
         var X = tx.x(ps[0]), Y = tx.y(ps[j]);
-        g.fillStyle = col; g.strokeStyle = '#fff'; g.lineWidth = 1.5;
-        g.beginPath(); g.arc(X, Y, 5.5, 0, 2 * Math.PI); g.fill(); g.stroke();
-        var lab = vname(veh.id);
-        g.font = 'bold 12px system-ui, sans-serif';
-        g.textAlign = 'left'; g.textBaseline = 'bottom';
-        g.lineWidth = 3; g.strokeStyle = 'rgba(255,255,255,0.9)';
-        g.strokeText(lab, X + 7, Y - 4);
-        g.fillStyle = col;
-        g.fillText(lab, X + 7, Y - 4);
+        HP.dot(g, X, Y, 5.5, col);
+        HP.label(g, vname(veh.id), X + 7, Y - 4, col);
       }
     });
     g.restore();
-  }
-
-  function fmtTick(v, step) {
-    var d = step >= 1 ? 0 : Math.min(3, Math.ceil(-Math.log10(step)));
-    var t = v.toFixed(d);
-    if (/^-0(\.0*)?$/.test(t)) t = t.slice(1);
-    return t.replace('-', MINUS);
   }
 
   function drawViews() {
