@@ -257,8 +257,10 @@ pub fn find_sim() -> Option<PathBuf> {
 
 /// How `cargo build` must be called to put the simulator next to the executable in `dir`
 /// (a cargo profile directory such as `target/release`, or its `deps`): that profile, that
-/// target directory, this workspace. The workspace's shared dependencies have one feature set
-/// for both binaries (see the root Cargo.toml), so this builds only the simulator's own crates.
+/// target directory, this workspace. The daemon's package is named too, so that the shared
+/// dependencies are resolved with the features the daemon was just built with and only the
+/// simulator's own crates compile (measured on a fresh clone: the simulator alone resolved
+/// fewer features and compiled 21 dependencies again, 50 s; with the daemon, 18 s).
 /// `None` when `dir` is not a cargo output directory (an installed binary).
 pub fn sim_build_args(dir: &Path, manifest: &Path) -> Option<Vec<String>> {
     let dir = if dir.ends_with("deps") {
@@ -275,10 +277,18 @@ pub fn sim_build_args(dir: &Path, manifest: &Path) -> Option<Vec<String>> {
         name => name,
     };
     let parent = dir.parent()?;
-    let mut args: Vec<String> = ["build", "-p", "hyperpatrol-sim", "--bin", SIM_BIN]
-        .into_iter()
-        .map(String::from)
-        .collect();
+    let mut args: Vec<String> = [
+        "build",
+        "-p",
+        "hyperpatrol-sim",
+        "-p",
+        "hyperpatrol",
+        "--bin",
+        SIM_BIN,
+    ]
+    .into_iter()
+    .map(String::from)
+    .collect();
     args.extend(["--profile".into(), profile.into()]);
     args.extend(["--manifest-path".into(), manifest.display().to_string()]);
     let target_dir = if parent.join("CACHEDIR.TAG").is_file() {
@@ -643,6 +653,9 @@ mod tests {
             Some("/src/hyperpatrol/Cargo.toml")
         );
         assert_eq!(arg_after(&a, "-p"), Some("hyperpatrol-sim"));
+        // With the daemon's package: its features, nothing compiled twice.
+        assert!(a.windows(2).any(|w| w == ["-p", "hyperpatrol"]), "{a:?}");
+        assert_eq!(arg_after(&a, "--bin"), Some("hyperpatrol-sim"));
         assert!(!a.iter().any(|x| x == "--target"), "{a:?}");
 
         // A test binary in target/debug/deps: the dev profile, the same target directory.

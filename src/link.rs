@@ -25,6 +25,7 @@
 //! ```
 
 pub mod router;
+pub mod sequence;
 mod serial;
 pub mod signing;
 mod stream;
@@ -354,6 +355,12 @@ impl HubHandle {
     /// Every (system, component) seen so far and the links it was seen on.
     pub fn routes(&self) -> Vec<(SystemId, ComponentId, Vec<LinkId>)> {
         self.inner.router().known()
+    }
+
+    /// Frames of `system` received and lost on the way so far, from their sequence numbers
+    /// (every link and component).
+    pub fn sequence_counts(&self, system: SystemId) -> (u64, u64) {
+        self.inner.router().sequence_counts(system)
     }
 
     /// Whether `system` has been seen on any link (i.e. targeted sends to it can go out).

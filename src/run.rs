@@ -323,7 +323,15 @@ pub async fn run(mission: &LoadedMission, opts: RunOptions) -> Result<RunOutcome
                 .zip(&bound)
                 .map(|(l, b)| (b.to_string(), l.stats))
                 .collect();
-            Some(web::serve(w, m, &plans, sysid, &board, links)?)
+            Some(web::serve(
+                w,
+                m,
+                &plans,
+                sysid,
+                &board,
+                links,
+                hub.handle(),
+            )?)
         }
         None => None,
     };

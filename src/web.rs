@@ -26,7 +26,7 @@ pub const DRAW_JS: &str = http::DRAW_JS;
 pub use commands::{Answer, CommandIo, Control, WebCommand, WEB_COMPONENT};
 pub use frame::{
     closest_pair, Closest, KeepoutOutline, LinkCounters, LiveFrame, PlanLookup, RecordedVehicle,
-    Scene, Snapshots,
+    Scene, SequenceLookup, Snapshots,
 };
 
 use crate::mission::Mission;
@@ -235,6 +235,8 @@ pub struct Served {
     pub vehicles: Vec<u8>,
     /// The links, with their counters.
     pub links: Vec<LinkCounters>,
+    /// Each vehicle's frames received and lost.
+    pub sequences: SequenceLookup,
 }
 
 /// The live view's side of the fleet loop: where its frames and controls go.
@@ -275,7 +277,8 @@ pub fn start(
         vehicles: served.vehicles.clone().into(),
         feeds: Arc::new(AtomicUsize::new(0)),
     };
-    let snapshots = Snapshots::new(served.scene, served.plans, served.links, true);
+    let snapshots = Snapshots::new(served.scene, served.plans, served.links, true)
+        .with_sequences(served.sequences);
     let thread = std::thread::Builder::new()
         .name("web".into())
         .spawn(move || serve(listener, shared, snapshots, frames, json_tx, stop_rx))

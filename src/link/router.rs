@@ -17,6 +17,7 @@
 
 use std::collections::HashMap;
 
+use super::sequence::SequenceLoss;
 use super::LinkId;
 use crate::mavio::{ComponentId, FrameHeader, SystemId, Target};
 
@@ -42,6 +43,8 @@ pub struct Router {
     /// (a GCS commanding a vehicle directly is a takeover), and their own frames are never
     /// dropped on the way to the daemon.
     watched: Vec<SystemId>,
+    /// Frames received and lost per sender, from their sequence numbers.
+    sequences: SequenceLoss,
 }
 
 impl Router {
@@ -53,7 +56,13 @@ impl Router {
             links: Vec::new(),
             seen: HashMap::new(),
             watched: Vec::new(),
+            sequences: SequenceLoss::default(),
         }
+    }
+
+    /// Frames of `system` received and lost on the way so far (every link and component).
+    pub fn sequence_counts(&self, system: SystemId) -> (u64, u64) {
+        self.sequences.counts(system)
     }
 
     /// Watches a system the daemon drives (see the field's doc).
@@ -192,6 +201,8 @@ impl Router {
             };
         }
         self.learn(link, header.system, header.component);
+        self.sequences
+            .frame(link, header.system, header.component, header.sequence);
         let local = self.is_local(target) || self.for_watched(target, header.system);
         let forward = match target {
             // Exactly for us: nobody else needs it.

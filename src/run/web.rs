@@ -21,6 +21,7 @@ pub(super) fn serve(
     daemon: SystemId,
     board: &StatusBoard,
     links: Vec<LinkCounters>,
+    hub: crate::link::HubHandle,
 ) -> Result<(WebServer, WebLink, String), WebError> {
     let table = plans.clone();
     let lookup: PlanLookup = std::sync::Arc::new(move |id| {
@@ -34,6 +35,7 @@ pub(super) fn serve(
         daemon,
         vehicles,
         links,
+        sequences: std::sync::Arc::new(move |id| hub.sequence_counts(id)),
     };
     let (server, link, token) = web::start(opts, served)?;
     let mut url = format!("http://{}/", server.addr());

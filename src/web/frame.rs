@@ -142,7 +142,32 @@ struct History {
     track: VecDeque<(f64, [f64; 3])>,
     errors: VecDeque<f64>,
     last_error_t: Option<f64>,
+    /// (t, received, lost) once a second, the last [`LOSS_WINDOW`] + 1.
+    counts: VecDeque<(f64, u64, u64)>,
 }
+
+impl History {
+    /// Frames lost of those sent over the last [`LOSS_WINDOW`] s (%), once two samples span
+    /// some frames.
+    fn loss(&mut self, t: f64, (received, lost): (u64, u64)) -> Option<f64> {
+        if self.counts.back().is_none_or(|(at, _, _)| t - at >= 0.95) {
+            self.counts.push_back((t, received, lost));
+            if self.counts.len() > LOSS_WINDOW + 1 {
+                self.counts.pop_front();
+            }
+        }
+        let (_, r0, l0) = *self.counts.front()?;
+        let (dr, dl) = (received.saturating_sub(r0), lost.saturating_sub(l0));
+        let sent = dr + dl;
+        (sent > 0).then(|| 100.0 * dl as f64 / sent as f64)
+    }
+}
+
+/// A vehicle's frames received and lost on the way so far (from the hub's sequence counts).
+pub type SequenceLookup = Arc<dyn Fn(SystemId) -> (u64, u64) + Send + Sync>;
+
+/// Loss is shown over this many seconds of counts (one sample a second).
+const LOSS_WINDOW: usize = 10;
 
 /// A link as the page lists it: its name and its live counters.
 pub type LinkCounters = (String, Arc<crate::link::LinkStats>);
@@ -152,6 +177,7 @@ pub struct Snapshots {
     scene: Scene,
     plans: PlanLookup,
     links: Vec<LinkCounters>,
+    sequences: SequenceLookup,
     history: BTreeMap<SystemId, History>,
     controls: bool,
 }
@@ -245,6 +271,8 @@ struct VehicleJson {
     planned: Vec<[f64; 3]>,
     track: Vec<[f64; 3]>,
     last_heard: Option<f64>,
+    /// Frames lost on the way over the last 10 s (%).
+    loss: Option<f64>,
     guard: GuardJson,
     waits_for: Option<String>,
     text: Option<String>,
@@ -283,9 +311,16 @@ impl Snapshots {
             scene,
             plans,
             links,
+            sequences: Arc::new(|_| (0, 0)),
             history: BTreeMap::new(),
             controls,
         }
+    }
+
+    /// Shows each vehicle's frame loss from these counts.
+    pub fn with_sequences(mut self, sequences: SequenceLookup) -> Self {
+        self.sequences = sequences;
+        self
     }
 
     /// Adds `frame` to the history and returns the snapshot's JSON.
@@ -316,6 +351,7 @@ impl Snapshots {
                     }
                 }
             }
+            let loss = h.loss(t, (self.sequences)(v.id));
             let patrolling = rec.station.is_some();
             let planned = match (patrolling, (self.plans)(v.id)) {
                 (true, Some(plan)) => {
@@ -346,6 +382,7 @@ impl Snapshots {
                 planned,
                 track: h.track.iter().map(|(_, p)| *p).collect(),
                 last_heard: v.last_heard,
+                loss: loss.map(|l| (l * 10.0).round() / 10.0),
                 guard: GuardJson {
                     pace: v.guard_pace,
                     behind: v.behind,
@@ -516,6 +553,26 @@ mod tests {
             .as_f64()
             .unwrap_or(f64::NAN);
         assert!((d - 49.8).abs() < 1e-6, "{d}");
+    }
+
+    #[test]
+    fn loss_is_over_the_last_ten_seconds_of_counts() {
+        let mut h = History::default();
+        // 50 frames a second, none lost for 20 s, then 5 of every 50 lost.
+        let mut out = None;
+        for k in 0..=30u64 {
+            let lost = k.saturating_sub(20) * 5;
+            let received = k * 50 - lost;
+            out = h.loss(k as f64, (received, lost));
+            if k == 20 {
+                assert_eq!(out, Some(0.0));
+            }
+        }
+        assert!((out.unwrap_or(0.0) - 10.0).abs() < 1e-9, "{out:?}");
+        // Nothing heard since: no frames to say anything of.
+        let mut quiet = History::default();
+        assert_eq!(quiet.loss(0.0, (0, 0)), None);
+        assert_eq!(quiet.loss(1.0, (0, 0)), None);
     }
 
     #[test]

@@ -40,6 +40,7 @@ fn fixture() -> Fixture {
         daemon: SystemId(199),
         vehicles: vec![1, 2],
         links: Vec::new(),
+        sequences: Arc::new(|_| (0, 0)),
     };
     let (server, link, token) = start(&opts, served).unwrap_or_else(|e| panic!("{e}"));
     assert!(token.matches(TOKEN));

@@ -179,6 +179,14 @@ def test_the_live_view_shows_the_fleet_as_the_flight_log_and_pauses_with_the_tok
         ),
         "every vehicle patrolling (api/status)",
     )
+    # Each vehicle's frame loss, from the hub's sequence counts: none on loopback TCP.
+    status = wait_for(
+        lambda: (lambda s: s[1] if all(v["loss"] is not None for v in s[1]["vehicles"]) else None)(
+            api(url, "/api/status")
+        ),
+        "every vehicle's loss counted",
+    )
+    assert all(v["loss"] == 0.0 for v in status["vehicles"]), status["vehicles"]
     d = browser()
     try:
         d.get(url)

@@ -347,7 +347,8 @@
     setText(r.c.error, isNum(v.error) ? v.error.toFixed(2) + ' m' : DASH);
     drawSpark(r, arr(v.error_history), col);
     if (isNum(v.last_heard)) {
-      setText(r.c.link, v.last_heard.toFixed(1) + ' s ago');
+      setText(r.c.link, v.last_heard.toFixed(1) + ' s ago' +
+        (isNum(v.loss) ? ' · loss ' + v.loss.toFixed(1) + ' %' : ''));
       setCls(r.c.link, v.last_heard > 3 ? 'link late' : 'link');
     } else { setText(r.c.link, DASH); setCls(r.c.link, 'link'); }
     var g = v.guard && typeof v.guard === 'object' ? v.guard : null;
