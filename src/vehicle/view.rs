@@ -25,6 +25,8 @@ pub struct VehicleView {
     pub setpoint: Option<Vector3<f64>>,
     /// Trajectory time (s).
     pub plan_time: f64,
+    /// The vehicle's own clock (s since its boot), once known.
+    pub vehicle_time: Option<f64>,
     /// Seconds since the autopilot's last heartbeat.
     pub last_heard: Option<f64>,
     /// The pace the separation guard allows the plan clock (1 = the plan's own).
@@ -69,6 +71,7 @@ impl VehicleMachine {
                 .filter(|_| self.state().streams())
                 .map(|s| s.pos),
             plan_time: self.plan_t,
+            vehicle_time: self.clock.peek(wall),
             last_heard: self
                 .ap
                 .last_hb_wall

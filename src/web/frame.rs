@@ -147,6 +147,15 @@ struct History {
 }
 
 impl History {
+    /// A clock that went back (the vehicle rebooted, or its clock became known): the history
+    /// starts again.
+    fn restart_if_behind(&mut self, t: f64) {
+        let last = self.track.back().map(|(at, _)| *at).or(self.last_error_t);
+        if last.is_some_and(|last| t < last - 1.0) {
+            *self = Self::default();
+        }
+    }
+
     /// Frames lost of those sent over the last [`LOSS_WINDOW`] s (%), once two samples span
     /// some frames.
     fn loss(&mut self, t: f64, (received, lost): (u64, u64)) -> Option<f64> {
@@ -329,29 +338,33 @@ impl Snapshots {
         let mut vehicles = Vec::with_capacity(frame.view.vehicles.len());
         for v in &frame.view.vehicles {
             let rec = frame.vehicles.get(&v.id).cloned().unwrap_or_default();
+            // The track and sparkline run on the vehicle's own clock (simulated time under a
+            // simulator's speedup), the daemon's until the vehicle's is known.
+            let vt = v.vehicle_time.unwrap_or(t);
             let h = self.history.entry(v.id).or_default();
+            h.restart_if_behind(vt);
             if let Some(p) = v.position {
                 // A snapshot a little early (the timer's jitter) still counts as the next.
                 if h.track
                     .back()
-                    .is_none_or(|(last, _)| t - last >= 0.75 * TRACK_EVERY_S)
+                    .is_none_or(|(last, _)| vt - last >= 0.75 * TRACK_EVERY_S)
                 {
-                    h.track.push_back((t, arr(&p)));
+                    h.track.push_back((vt, arr(&p)));
                 }
             }
-            while h.track.front().is_some_and(|(at, _)| t - at > TRACK_S) {
+            while h.track.front().is_some_and(|(at, _)| vt - at > TRACK_S) {
                 h.track.pop_front();
             }
             if let Some(e) = rec.error {
-                if h.last_error_t.is_none_or(|last| t - last >= 0.95) {
+                if h.last_error_t.is_none_or(|last| vt - last >= 0.95) {
                     h.errors.push_back(e);
-                    h.last_error_t = Some(t);
+                    h.last_error_t = Some(vt);
                     if h.errors.len() > ERRORS_KEPT {
                         h.errors.pop_front();
                     }
                 }
             }
-            let loss = h.loss(t, (self.sequences)(v.id));
+            let loss = h.loss(vt, (self.sequences)(v.id));
             let patrolling = rec.station.is_some();
             let planned = match (patrolling, (self.plans)(v.id)) {
                 (true, Some(plan)) => {
@@ -461,6 +474,7 @@ mod tests {
             position: Some(Vector3::new(x, 0.0, 10.0)),
             setpoint: Some(Vector3::new(x, 0.5, 10.0)),
             plan_time: t,
+            vehicle_time: Some(1000.0 + t),
             last_heard: Some(0.1),
             guard_pace: 1.0,
             behind: 0.0,
@@ -573,6 +587,36 @@ mod tests {
         let mut quiet = History::default();
         assert_eq!(quiet.loss(0.0, (0, 0)), None);
         assert_eq!(quiet.loss(1.0, (0, 0)), None);
+    }
+
+    /// Under a simulator's speedup the vehicle's clock runs faster than the daemon's: the
+    /// track keeps 60 s of the vehicle's time, and a reboot starts it again.
+    #[test]
+    fn the_track_runs_on_the_vehicles_clock() {
+        let mut s = snapshots();
+        let mut json = String::new();
+        for k in 0..100 {
+            let t = k as f64 * 0.2;
+            let mut f = frame(t, &[t]);
+            f.view.vehicles[0].vehicle_time = Some(5000.0 + 5.0 * t);
+            json = s.json(&f);
+        }
+        let v: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
+        let track = v["vehicles"][0]["track"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default();
+        // 19.8 s of the daemon's, 99 s of the vehicle's: the last 60 s of it, a point a
+        // snapshot (1 s of vehicle time apart).
+        assert!((59..=61).contains(&track.len()), "{}", track.len());
+        let mut f = frame(20.0, &[20.0]);
+        f.view.vehicles[0].vehicle_time = Some(3.0);
+        let v: serde_json::Value = serde_json::from_str(&s.json(&f)).unwrap_or_default();
+        assert_eq!(v["vehicles"][0]["track"].as_array().map(Vec::len), Some(1));
+        assert_eq!(
+            v["vehicles"][0]["error_history"].as_array().map(Vec::len),
+            Some(1)
+        );
     }
 
     #[test]

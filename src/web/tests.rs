@@ -120,6 +120,7 @@ async fn the_status_is_the_fleet_loops_latest_frame() {
         position: Some(Vector3::new(1.0, 2.0, 3.0)),
         setpoint: None,
         plan_time: 4.0,
+        vehicle_time: Some(40.0),
         last_heard: Some(0.3),
         guard_pace: 1.0,
         behind: 0.0,
