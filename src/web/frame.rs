@@ -10,6 +10,7 @@ use serde::Serialize;
 
 use crate::daemon::FleetView;
 use crate::keepout::{Keepout, Shape};
+use crate::vehicle::VehicleView;
 use crate::vehicle::{SharedTrajectory, SystemId};
 
 /// What the run hands the web thread, at most every [`super::FRAME_EVERY`].
@@ -147,6 +148,34 @@ struct History {
 }
 
 impl History {
+    /// One snapshot of the vehicle at its time `t`: its position into the track, its error
+    /// into the sparkline (once a second).
+    fn record(&mut self, t: f64, position: Option<[f64; 3]>, error: Option<f64>) {
+        self.restart_if_behind(t);
+        if let Some(p) = position {
+            // A snapshot a little early (the timer's jitter) still counts as the next.
+            if self
+                .track
+                .back()
+                .is_none_or(|(last, _)| t - last >= 0.75 * TRACK_EVERY_S)
+            {
+                self.track.push_back((t, p));
+            }
+        }
+        while self.track.front().is_some_and(|(at, _)| t - at > TRACK_S) {
+            self.track.pop_front();
+        }
+        if let Some(e) = error {
+            if self.last_error_t.is_none_or(|last| t - last >= 0.95) {
+                self.errors.push_back(e);
+                self.last_error_t = Some(t);
+                if self.errors.len() > ERRORS_KEPT {
+                    self.errors.pop_front();
+                }
+            }
+        }
+    }
+
     /// A clock that went back (the vehicle rebooted, or its clock became known): the history
     /// starts again.
     fn restart_if_behind(&mut self, t: f64) {
@@ -335,77 +364,15 @@ impl Snapshots {
     /// Adds `frame` to the history and returns the snapshot's JSON.
     pub fn json(&mut self, frame: &LiveFrame) -> String {
         let t = frame.view.t;
-        let mut vehicles = Vec::with_capacity(frame.view.vehicles.len());
-        for v in &frame.view.vehicles {
-            let rec = frame.vehicles.get(&v.id).cloned().unwrap_or_default();
-            // The track and sparkline run on the vehicle's own clock (simulated time under a
-            // simulator's speedup), the daemon's until the vehicle's is known.
-            let vt = v.vehicle_time.unwrap_or(t);
-            let h = self.history.entry(v.id).or_default();
-            h.restart_if_behind(vt);
-            if let Some(p) = v.position {
-                // A snapshot a little early (the timer's jitter) still counts as the next.
-                if h.track
-                    .back()
-                    .is_none_or(|(last, _)| vt - last >= 0.75 * TRACK_EVERY_S)
-                {
-                    h.track.push_back((vt, arr(&p)));
-                }
-            }
-            while h.track.front().is_some_and(|(at, _)| vt - at > TRACK_S) {
-                h.track.pop_front();
-            }
-            if let Some(e) = rec.error {
-                if h.last_error_t.is_none_or(|last| vt - last >= 0.95) {
-                    h.errors.push_back(e);
-                    h.last_error_t = Some(vt);
-                    if h.errors.len() > ERRORS_KEPT {
-                        h.errors.pop_front();
-                    }
-                }
-            }
-            let loss = h.loss(vt, (self.sequences)(v.id));
-            let patrolling = rec.station.is_some();
-            let planned = match (patrolling, (self.plans)(v.id)) {
-                (true, Some(plan)) => {
-                    let steps = (AHEAD_S / AHEAD_EVERY_S) as usize;
-                    (0..=steps)
-                        .map(|k| arr(&plan.sample(v.plan_time + k as f64 * AHEAD_EVERY_S).pos))
-                        .collect()
-                }
-                _ => Vec::new(),
-            };
-            vehicles.push(VehicleJson {
-                id: v.id.0,
-                state: v.state.to_string(),
-                flavour: v.flavour.map(|f| match f {
-                    crate::vehicle::Flavour::Px4 => "PX4",
-                    crate::vehicle::Flavour::ArduPilot => "ArduPilot",
-                }),
-                mode: v.mode.clone(),
-                armed: v.armed,
-                station: rec.station,
-                stations: rec.stations,
-                plan_time: v.plan_time,
-                duration: finite(rec.duration),
-                error: rec.error,
-                error_history: h.errors.iter().copied().collect(),
-                position: v.position.as_ref().map(arr),
-                setpoint: v.setpoint.as_ref().map(arr),
-                planned,
-                track: h.track.iter().map(|(_, p)| *p).collect(),
-                last_heard: v.last_heard,
-                loss: loss.map(|l| (l * 10.0).round() / 10.0),
-                guard: GuardJson {
-                    pace: v.guard_pace,
-                    behind: v.behind,
-                    holding: v.yielding_to.is_some(),
-                    yielding_to: v.yielding_to.map(|id| id.0),
-                },
-                waits_for: v.waits_for.clone(),
-                text: rec.text,
-            });
-        }
+        let vehicles = frame
+            .view
+            .vehicles
+            .iter()
+            .map(|v| {
+                let rec = frame.vehicles.get(&v.id).cloned().unwrap_or_default();
+                self.vehicle(v, rec, t)
+            })
+            .collect();
         self.history
             .retain(|id, _| frame.view.vehicles.iter().any(|v| v.id == *id));
         let mut points: Vec<(u8, Vector3<f64>)> = frame
@@ -436,26 +403,80 @@ impl Snapshots {
                     age: n.age,
                 })
                 .collect(),
-            links: self
-                .links
-                .iter()
-                .map(|(name, stats)| {
-                    let s = stats.snapshot();
-                    LinkJson {
-                        name: name.clone(),
-                        peers: s.peers,
-                        packets_in: s.packets_in,
-                        packets_out: s.packets_out,
-                        parse_errors: s.parse_errors,
-                        signature_rejects: s.signature_rejects,
-                        drops: s.drops,
-                    }
-                })
-                .collect(),
+            links: self.links_json(),
             controls: self.controls,
         };
         // Serialising plain structs of numbers and strings cannot fail.
         serde_json::to_string(&snapshot).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
+    }
+
+    /// One vehicle of the snapshot, its history brought up to date.
+    fn vehicle(&mut self, v: &VehicleView, rec: RecordedVehicle, t: f64) -> VehicleJson {
+        // The track and sparkline run on the vehicle's own clock (simulated time under a
+        // simulator's speedup), the daemon's until the vehicle's is known.
+        let vt = v.vehicle_time.unwrap_or(t);
+        let counts = (self.sequences)(v.id);
+        let h = self.history.entry(v.id).or_default();
+        h.record(vt, v.position.as_ref().map(arr), rec.error);
+        let loss = h.loss(vt, counts);
+        let planned = match (rec.station.is_some(), (self.plans)(v.id)) {
+            (true, Some(plan)) => {
+                let steps = (AHEAD_S / AHEAD_EVERY_S) as usize;
+                (0..=steps)
+                    .map(|k| arr(&plan.sample(v.plan_time + k as f64 * AHEAD_EVERY_S).pos))
+                    .collect()
+            }
+            _ => Vec::new(),
+        };
+        VehicleJson {
+            id: v.id.0,
+            state: v.state.to_string(),
+            flavour: v.flavour.map(|f| match f {
+                crate::vehicle::Flavour::Px4 => "PX4",
+                crate::vehicle::Flavour::ArduPilot => "ArduPilot",
+            }),
+            mode: v.mode.clone(),
+            armed: v.armed,
+            station: rec.station,
+            stations: rec.stations,
+            plan_time: v.plan_time,
+            duration: finite(rec.duration),
+            error: rec.error,
+            error_history: h.errors.iter().copied().collect(),
+            position: v.position.as_ref().map(arr),
+            setpoint: v.setpoint.as_ref().map(arr),
+            planned,
+            track: h.track.iter().map(|(_, p)| *p).collect(),
+            last_heard: v.last_heard,
+            loss: loss.map(|l| (l * 10.0).round() / 10.0),
+            guard: GuardJson {
+                pace: v.guard_pace,
+                behind: v.behind,
+                holding: v.yielding_to.is_some(),
+                yielding_to: v.yielding_to.map(|id| id.0),
+            },
+            waits_for: v.waits_for.clone(),
+            text: rec.text,
+        }
+    }
+
+    /// Every link's counters now.
+    fn links_json(&self) -> Vec<LinkJson> {
+        self.links
+            .iter()
+            .map(|(name, stats)| {
+                let s = stats.snapshot();
+                LinkJson {
+                    name: name.clone(),
+                    peers: s.peers,
+                    packets_in: s.packets_in,
+                    packets_out: s.packets_out,
+                    parse_errors: s.parse_errors,
+                    signature_rejects: s.signature_rejects,
+                    drops: s.drops,
+                }
+            })
+            .collect()
     }
 }
 
