@@ -171,14 +171,24 @@ def assert_kept_out(p, truth_csv, zone, t_up, t_end, setpoints, positions):
         print(f"V{i}: {len(after)} patrol setpoints after the upload, nearest {worst + MARGIN:.2f} m "
               f"from the crane's edge")
         assert worst >= 0.0, f"V{i}: a setpoint {-worst:.2f} m inside the crane's margin"
-        # No jump: each setpoint continues the last step, up to 0.2 m.
+        # No jump: each setpoint continues the last step, scaled to its own interval of the
+        # vehicle's clock, up to 0.2 m. Setpoints are not evenly spaced on a loaded host, and
+        # extrapolated as if they were, a short step then a long one was "a jump" of 0.21 m at
+        # 5 m/s. (Not plan time: a re-plan moves each vehicle to the nearest point of its new
+        # plan, so plan time jumps where the setpoints must not.)
         seq = [r for r in rows if t_up - 1.0 <= r["time_boot_ms"] / 1000.0 <= t_up + 15.0]
+
+        def step_miss(a, b, c):
+            k = (c["time_boot_ms"] - b["time_boot_ms"]) / (b["time_boot_ms"] - a["time_boot_ms"])
+            return math.dist(sp(c), tuple(bb + (bb - aa) * k for aa, bb in zip(sp(a), sp(b))))
+
         jumps = [
-            math.dist(sp(c), tuple(2 * bb - aa for aa, bb in zip(sp(a), sp(b))))
+            step_miss(a, b, c)
             for a, b, c in zip(seq, seq[1:], seq[2:])
             if 0 < c["time_boot_ms"] - b["time_boot_ms"] <= 80
             and 0 < b["time_boot_ms"] - a["time_boot_ms"] <= 80
         ]
+        print(f"V{i}: largest step miss {max(jumps, default=0):.3f} m over {len(jumps)} steps")
         assert len(jumps) > 100 and max(jumps) <= 0.2, (i, len(jumps), max(jumps, default=0))
         flown = [q for t, q in truth[i] if t_up + 0.5 <= t <= t_end]
         assert len(flown) > positions, (i, len(flown))
