@@ -25,8 +25,8 @@ pub use args::WebArgs;
 pub const DRAW_JS: &str = http::DRAW_JS;
 pub use commands::{Answer, CommandIo, Control, WebCommand, WEB_COMPONENT};
 pub use frame::{
-    closest_pair, Closest, KeepoutOutline, LinkCounters, LiveFrame, PlanLookup, RecordedVehicle,
-    Scene, SequenceLookup, Snapshots,
+    arr, closest_pair, cm, Closest, KeepoutOutline, LinkCounters, LiveFrame, PlanLookup,
+    RecordedVehicle, Scene, SequenceLookup, Snapshots,
 };
 
 use crate::mission::Mission;
@@ -171,8 +171,7 @@ impl Token {
 
 /// The mission's geometry for the page.
 pub fn scene(m: &Mission) -> Scene {
-    let cm = |x: f64| (x * 100.0).round() / 100.0;
-    let arr = |v: &nalgebra::Vector3<f64>| [cm(v.x), cm(v.y), cm(v.z)];
+    use frame::arr;
     Scene {
         mission: m.name.clone(),
         min_separation: m.safety.min_separation,

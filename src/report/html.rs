@@ -50,14 +50,8 @@ struct VehicleData {
     station: Vec<Option<usize>>,
 }
 
-fn cm(x: f64) -> f64 {
-    (x * 100.0).round() / 100.0
-}
-
 fn point(v: &nalgebra::Vector3<f64>) -> Option<[f64; 3]> {
-    v.iter()
-        .all(|c| c.is_finite())
-        .then(|| [cm(v.x), cm(v.y), cm(v.z)])
+    v.iter().all(|c| c.is_finite()).then(|| crate::web::arr(v))
 }
 
 fn vehicle(id: u8, rows: &[FlightRow], states: &mut Vec<String>) -> VehicleData {
@@ -76,7 +70,7 @@ fn vehicle(id: u8, rows: &[FlightRow], states: &mut Vec<String>) -> VehicleData 
             }
         };
         d.time.push(f64::from(r.time_boot_ms) / 1000.0);
-        d.t.push(cm(r.t));
+        d.t.push(crate::web::cm(r.t));
         d.state.push(s);
         d.pos.push(point(&r.pos));
         d.sp.push(point(&r.sp_pos).unwrap_or([f64::NAN; 3]));

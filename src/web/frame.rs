@@ -228,9 +228,13 @@ impl std::fmt::Debug for Snapshots {
     }
 }
 
-/// A position to the centimetre: the page needs no more, and the feed is half the size.
-fn arr(v: &Vector3<f64>) -> [f64; 3] {
-    let cm = |x: f64| (x * 100.0).round() / 100.0;
+/// A length to the centimetre: the pages need no more, and the feed is half the size.
+pub fn cm(x: f64) -> f64 {
+    (x * 100.0).round() / 100.0
+}
+
+/// A position to the centimetre (see [`cm`]).
+pub fn arr(v: &Vector3<f64>) -> [f64; 3] {
     [cm(v.x), cm(v.y), cm(v.z)]
 }
 
