@@ -33,6 +33,9 @@ const INTERLEAVE_RESETS: usize = 3;
 pub struct VehicleClock {
     samples: VecDeque<(f64, f64)>,
     rate: f64,
+    /// The upper envelope of the recent stamps at the newest one (see [`Self::predict`]): it
+    /// changes only with a stamp, so it is found once per stamp, not once per question.
+    envelope: Option<(f64, f64)>,
     last_out: Option<f64>,
     resets: u32,
     /// Wall times (s) of the recent resets.
@@ -58,6 +61,7 @@ impl VehicleClock {
             if b + 1.0 < last_b {
                 // The vehicle rebooted (or a different clock source): start over.
                 self.samples.clear();
+                self.envelope = None;
                 self.last_out = None;
                 self.rate = 1.0;
                 self.resets += 1;
@@ -98,16 +102,18 @@ impl VehicleClock {
                 self.rate = ((b1 - b0) / span).clamp(0.01, 1000.0);
             }
         }
+        self.envelope = self.find_envelope();
     }
 
-    fn predict(&self, wall: Duration) -> Option<f64> {
+    /// Every stamp arrives late by its delivery delay (queues, scheduling), and a sped-up
+    /// simulator multiplies that delay by its rate. The stamp that arrived with the least
+    /// delay bounds the vehicle's time from below: the upper envelope of the recent stamps,
+    /// projected to the newest one with the measured rate. Only the stamps since the last gap
+    /// in the stream count: across a stall (a simulator on a busy host running late) the rate
+    /// says nothing about how far the vehicle got. `(wall of the newest stamp, vehicle time
+    /// there)`.
+    fn find_envelope(&self) -> Option<(f64, f64)> {
         let &(w1, b1) = self.samples.back()?;
-        // Every stamp arrives late by its delivery delay (queues, scheduling), and a sped-up
-        // simulator multiplies that delay by its rate. The stamp that arrived with the least
-        // delay bounds the vehicle's time from below: take the upper envelope of the recent
-        // stamps, projected to the newest one with the measured rate. Only the stamps since the
-        // last gap in the stream count: across a stall (a simulator on a busy host running late)
-        // the rate says nothing about how far the vehicle got.
         let max_gap = MAX_AHEAD_S / self.rate;
         let mut newer = w1;
         let at_w1 = self
@@ -121,6 +127,12 @@ impl VehicleClock {
             })
             .map(|&(w, b)| b + self.rate * (w1 - w))
             .fold(b1, f64::max);
+        Some((w1, at_w1))
+    }
+
+    fn predict(&self, wall: Duration) -> Option<f64> {
+        let (w1, at_w1) = self.envelope?;
+        let &(_, b1) = self.samples.back()?;
         let ahead = self.rate * (wall.as_secs_f64() - w1).max(0.0);
         Some((at_w1 + ahead).min(b1 + MAX_AHEAD_S))
     }
