@@ -26,7 +26,7 @@ pub use component::{
     ComponentAction, DaemonComponent, FleetAction, Vehicles, DAEMON_COMPONENT, DEFAULT_DAEMON_SYSID,
 };
 pub use hub::HubIo;
-pub use neighbours::{Known, Neighbours};
+pub use neighbours::{Known, LookCounts, Neighbours};
 pub use params::{Param, ParamError, Settings, YawMode};
 
 use crate::keepout::Keepout;
@@ -639,6 +639,8 @@ pub struct RunSummary {
     /// Vehicle ticks those wake-ups made (vehicles served): with batching, several per
     /// wake-up.
     pub vehicle_ticks: u64,
+    /// What the separation guard's looks cost (pairs per tick: `guard.pairs / guard.ticks`).
+    pub guard: neighbours::LookCounts,
 }
 
 /// Resolves on SIGINT or SIGTERM.
@@ -755,10 +757,16 @@ where
         }
     };
     summary.vehicle_ticks = fleet.served;
-    tracing::debug!(
+    summary.guard = fleet.neighbours().look_counts();
+    let g = summary.guard;
+    tracing::info!(
         wakeups = summary.wakeups,
         vehicle_ticks = summary.vehicle_ticks,
         received = summary.received,
+        guard_ticks = g.ticks,
+        guard_pairs = g.pairs,
+        guard_scans = g.scans,
+        guard_scanned = g.scanned,
         "fleet loop"
     );
     fleet.shutdown();

@@ -19,6 +19,7 @@ mod module_graph;
 mod plan_fleet;
 mod record_tlog;
 mod report_metrics;
+mod vehicle_broad_phase;
 mod vehicle_faults;
 mod vehicle_feedforward;
 mod vehicle_fleet;

@@ -6,6 +6,13 @@
 //! the ground-station network by the other companions, mavlink-router or MAVProxy). Tracks
 //! are geodetic; each observing vehicle places them in its own mission frame. They are never
 //! dropped: a stale one only grows more uncertain.
+//!
+//! Each vehicle looks only at the tracks a broad phase says can reach its guard before the
+//! broad phase looks again: every [`LOOK_AGAIN_S`] of the vehicle's time (and at once when its
+//! state changes or a new system is heard) the tracks within
+//! [`VehicleMachine::guard_reach`] of it, on distances in one level frame kept for the whole
+//! fleet. So a tick costs the pairs that can meet, not the size of the fleet: in a fleet
+//! spread along a contour, a handful, however many fly.
 
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -13,13 +20,16 @@ use std::time::Duration;
 use mavlink::dialects::ardupilotmega as mav;
 use nalgebra::Vector3;
 
+use crate::geo::LocalLevelFrame;
 use crate::vehicle::frames::{self, GeoPoint};
-use crate::vehicle::{Neighbour, SharedTrajectory, SystemId, VehicleMachine};
+use crate::vehicle::{Neighbour, SharedTrajectory, State, SystemId, VehicleMachine};
 
 /// One system's latest report.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Track {
     at: GeoPoint,
+    /// `at` in the fleet's level frame (see [`Neighbours::level`]), for the broad phase.
+    level: Vector3<f64>,
     vel_enu: Vector3<f64>,
     /// Acceleration from the velocities of its last two reports (zero when unknown).
     acc_enu: Vector3<f64>,
@@ -35,6 +45,91 @@ const ACC_DT_MIN_S: f64 = 0.02;
 const ACC_DT_MAX_S: f64 = 1.0;
 /// An estimate above this is noise or a collision, not a manoeuvre (m/s²).
 const ACC_MAX_MPS2: f64 = 5.0;
+
+/// How often (the vehicle's s) the broad phase chooses again the tracks a vehicle looks at.
+pub const LOOK_AGAIN_S: f64 = 0.25;
+/// Added to the broad phase's reach (m): its distances are between reported global
+/// positions in one level frame, the guard's between a placed report and the vehicle's own
+/// fix in its mission frame (another message, another origin).
+const BROAD_SLACK_M: f64 = 3.0;
+
+/// A table by system id: one slot for each of the 256, so that every look-up of a tick is an
+/// index, not a search.
+#[derive(Debug, Clone)]
+struct ById<T> {
+    slots: Vec<Option<T>>,
+    len: usize,
+}
+
+impl<T> Default for ById<T> {
+    fn default() -> Self {
+        Self {
+            slots: Vec::new(),
+            len: 0,
+        }
+    }
+}
+
+impl<T> ById<T> {
+    fn get(&self, id: SystemId) -> Option<&T> {
+        self.slots.get(usize::from(id.0))?.as_ref()
+    }
+
+    fn get_mut(&mut self, id: SystemId) -> Option<&mut T> {
+        self.slots.get_mut(usize::from(id.0))?.as_mut()
+    }
+
+    /// Sets `id`'s entry; `true` if it had none.
+    fn insert(&mut self, id: SystemId, value: T) -> bool {
+        let i = usize::from(id.0);
+        if self.slots.len() <= i {
+            self.slots.resize_with(i + 1, || None);
+        }
+        let new = self.slots[i].replace(value).is_none();
+        self.len += usize::from(new);
+        new
+    }
+
+    fn iter(&self) -> impl Iterator<Item = (SystemId, &T)> + '_ {
+        self.slots
+            .iter()
+            .enumerate()
+            .filter_map(|(i, v)| Some((SystemId(i as u8), v.as_ref()?)))
+    }
+}
+
+impl<T> FromIterator<(SystemId, T)> for ById<T> {
+    fn from_iter<I: IntoIterator<Item = (SystemId, T)>>(iter: I) -> Self {
+        let mut t = Self::default();
+        for (id, v) in iter {
+            t.insert(id, v);
+        }
+        t
+    }
+}
+
+/// The tracks one vehicle looks at, until it is time to choose again.
+#[derive(Debug, Clone)]
+struct Near {
+    ids: Vec<SystemId>,
+    until: Duration,
+    state: State,
+    generation: u64,
+}
+
+/// What the guard's looks cost, counted since the start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LookCounts {
+    /// Tracks a vehicle's tick looked at (pairs evaluated), over all ticks of vehicles that
+    /// patrol or fly a transit.
+    pub pairs: u64,
+    /// Those ticks.
+    pub ticks: u64,
+    /// Broad-phase choices made.
+    pub scans: u64,
+    /// Tracks those choices went through.
+    pub scanned: u64,
+}
 
 /// What the mission says of a vehicle: its guard priority and its plan.
 #[derive(Debug, Clone)]
@@ -52,12 +147,18 @@ pub const SHARED_CLOCK_S: f64 = 0.25;
 /// The tracks, and the mission's knowledge of each vehicle.
 #[derive(Debug, Default)]
 pub struct Neighbours {
-    tracks: BTreeMap<SystemId, Track>,
+    tracks: ById<Track>,
     known: BTreeMap<SystemId, Known>,
     /// The vehicles this daemon flies, with their plan clocks while they patrol (see
     /// [`Self::flown_here`]).
-    own: BTreeMap<SystemId, Option<f64>>,
+    own: ById<Option<f64>>,
     scratch: Vec<Neighbour>,
+    /// The level frame of the broad phase: at the first report heard.
+    level: Option<LocalLevelFrame>,
+    near: BTreeMap<SystemId, Near>,
+    /// Bumped when a system is first heard or a plan changes: every vehicle chooses again.
+    generation: u64,
+    counts: LookCounts,
 }
 
 impl Neighbours {
@@ -73,14 +174,14 @@ impl Neighbours {
 
     /// Notes an own vehicle's plan clock after its tick (`None`: not patrolling).
     pub fn note_clock(&mut self, id: SystemId, plan_t: Option<f64>) {
-        if let Some(t) = self.own.get_mut(&id) {
+        if let Some(t) = self.own.get_mut(id) {
             *t = plan_t;
         }
     }
 
     /// Whether `other` is one of ours flying on the same plan clock as `me` at `my_t`.
     fn on_shared_clock(&self, my_t: f64, other: SystemId) -> bool {
-        matches!(self.own.get(&other), Some(Some(t)) if (t - my_t).abs() <= SHARED_CLOCK_S)
+        matches!(self.own.get(other), Some(Some(t)) if (t - my_t).abs() <= SHARED_CLOCK_S)
     }
 
     /// Adds what the mission says of vehicle `id` (the plan its own daemon flies).
@@ -94,6 +195,12 @@ impl Neighbours {
         if let Some(k) = self.known.get_mut(&id) {
             k.plan = plan;
         }
+        self.generation += 1;
+    }
+
+    /// What the looks have cost so far.
+    pub fn look_counts(&self) -> LookCounts {
+        self.counts
     }
 
     /// Feeds a position report of system `id`'s autopilot; other messages are ignored.
@@ -111,7 +218,7 @@ impl Neighbours {
         }
         let ned = Vector3::new(f64::from(g.vx), f64::from(g.vy), f64::from(g.vz)) / 100.0;
         let vel_enu = frames::ned_to_enu(&ned);
-        let acc_enu = match self.tracks.get(&id) {
+        let acc_enu = match self.tracks.get(id) {
             Some(prev) => {
                 let dt = f64::from(g.time_boot_ms.wrapping_sub(prev.boot_ms) as i32) / 1000.0;
                 if dt.abs() < ACC_DT_MIN_S {
@@ -125,39 +232,41 @@ impl Neighbours {
             }
             None => Vector3::zeros(),
         };
-        self.tracks.insert(
-            id,
-            Track {
-                at,
-                vel_enu,
-                acc_enu,
-                boot_ms: g.time_boot_ms,
-                wall,
-            },
-        );
+        let level = self.level.get_or_insert_with(|| LocalLevelFrame::new(at));
+        let level = level.geodetic_to_enu(at);
+        let track = Track {
+            at,
+            level,
+            vel_enu,
+            acc_enu,
+            boot_ms: g.time_boot_ms,
+            wall,
+        };
+        if self.tracks.insert(id, track) {
+            self.generation += 1;
+        }
     }
 
     /// Number of systems tracked.
     pub fn len(&self) -> usize {
-        self.tracks.len()
+        self.tracks.len
     }
 
     /// Whether no system is tracked.
     pub fn is_empty(&self) -> bool {
-        self.tracks.is_empty()
+        self.tracks.len == 0
     }
 
     /// Every tracked system's last reported place and its age (wall s), for the live view.
     pub fn heard(&self, wall: Duration) -> impl Iterator<Item = (SystemId, GeoPoint, f64)> + '_ {
         self.tracks
             .iter()
-            .map(move |(id, t)| (*id, t.at, wall.saturating_sub(t.wall).as_secs_f64()))
+            .map(move |(id, t)| (id, t.at, wall.saturating_sub(t.wall).as_secs_f64()))
     }
 
-    /// Lets vehicle `v` look at every other tracked system (its guard acts while it
-    /// patrols or flies a transit).
+    /// Lets vehicle `v` look at the tracked systems the broad phase chose for it (its guard
+    /// acts while it patrols or flies a transit).
     pub fn show(&mut self, wall: Duration, v: &mut VehicleMachine) {
-        use crate::vehicle::State;
         if !matches!(v.state(), State::Patrol | State::Transit) {
             v.observe_neighbours(&[]);
             return;
@@ -170,17 +279,23 @@ impl Neighbours {
             f64::NAN
         };
         let rate = v.clock().rate().max(1e-3);
+        let ids = self.choose(wall, v);
+        self.counts.ticks += 1;
+        self.counts.pairs += ids.len() as u64;
         self.scratch.clear();
-        for (id, t) in &self.tracks {
-            if *id == me || self.on_shared_clock(my_t, *id) {
+        for &id in &ids {
+            if self.on_shared_clock(my_t, id) {
                 continue;
             }
+            let Some(t) = self.tracks.get(id) else {
+                continue;
+            };
             let Some(pos) = v.place(&t.at) else {
                 continue;
             };
-            let known = self.known.get(id);
+            let known = self.known.get(&id);
             self.scratch.push(Neighbour {
-                sysid: *id,
+                sysid: id,
                 pos,
                 vel: t.vel_enu,
                 acc: t.acc_enu,
@@ -189,7 +304,50 @@ impl Neighbours {
                 plan: known.map(|k| k.plan.clone()),
             });
         }
+        if let Some(near) = self.near.get_mut(&me) {
+            near.ids = ids;
+        }
         v.observe_neighbours(&self.scratch);
+    }
+
+    /// The tracks `v` looks at now: those the broad phase chose, chosen again when
+    /// [`LOOK_AGAIN_S`] of its time has passed, its state changed or the generation moved on.
+    /// Without its own report every other track is chosen.
+    fn choose(&mut self, wall: Duration, v: &VehicleMachine) -> Vec<SystemId> {
+        let me = v.sysid();
+        if let Some(near) = self.near.get_mut(&me) {
+            if wall < near.until && near.state == v.state() && near.generation == self.generation {
+                return std::mem::take(&mut near.ids);
+            }
+        }
+        self.counts.scans += 1;
+        self.counts.scanned += self.tracks.len as u64;
+        let rate = v.clock().rate().max(1e-3);
+        let own = self.tracks.get(me);
+        let reach = own.map(|o| (o, v.guard_reach(o.vel_enu.norm(), LOOK_AGAIN_S)));
+        let ids: Vec<SystemId> = self
+            .tracks
+            .iter()
+            .filter(|(id, t)| {
+                *id != me
+                    && reach.is_none_or(|(o, reach)| {
+                        let age_s = wall.saturating_sub(t.wall).as_secs_f64() * rate;
+                        let r = reach.of(t.vel_enu.norm(), age_s) + BROAD_SLACK_M;
+                        (t.level - o.level).norm_squared() <= r * r
+                    })
+            })
+            .map(|(id, _)| id)
+            .collect();
+        self.near.insert(
+            me,
+            Near {
+                ids: Vec::new(),
+                until: wall + Duration::from_secs_f64(LOOK_AGAIN_S / rate),
+                state: v.state(),
+                generation: self.generation,
+            },
+        );
+        ids
     }
 }
 
@@ -227,7 +385,9 @@ mod tests {
     }
 
     fn acc(n: &Neighbours) -> Vector3<f64> {
-        n.tracks[&SystemId(2)].acc_enu
+        n.tracks
+            .get(SystemId(2))
+            .map_or_else(Vector3::zeros, |t| t.acc_enu)
     }
 
     #[test]

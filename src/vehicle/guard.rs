@@ -76,6 +76,10 @@ const CATCH_UP_LOOKAHEAD_S: f64 = 3.0;
 const STALE_SPEED_MPS: f64 = 5.0;
 /// Cap on the stale margin (m): beyond it the neighbour is anywhere nearby anyway.
 const STALE_MARGIN_MAX_M: f64 = 20.0;
+/// The fastest change of speed (m/s per s) the fleet's broad phase allows either vehicle of a
+/// pair between two of its looks (see [`VehicleMachine::guard_reach`]): twice a multirotor's
+/// usual acceleration limit (ArduCopter's WPNAV_ACCEL 2.5 m/s², PX4's MPC_ACC_HOR_MAX 5).
+pub const SPEED_CHANGE_MPS2: f64 = 10.0;
 /// How long a neighbour's present acceleration is predicted to last (s): a transit's or a
 /// blend's speeding up takes a second or two.
 const ACC_LASTS_S: f64 = 1.5;
@@ -132,6 +136,36 @@ pub struct Neighbour {
     pub priority: Option<u8>,
     /// Its plan, for a vehicle of the mission.
     pub plan: Option<SharedTrajectory>,
+}
+
+/// One vehicle's guard as the fleet's broad phase sees it (from
+/// [`VehicleMachine::guard_reach`]).
+#[derive(Debug, Clone, Copy)]
+pub struct GuardReach {
+    guard: GuardConfig,
+    own_speed: f64,
+    lead_s: f64,
+}
+
+impl GuardReach {
+    /// How far (m) a neighbour reported at `other_speed`, its report `age_s` old (the
+    /// vehicle's s), can be and still come within the guard's look at some moment of the
+    /// next `lead_s`: the look's own distance as its report ages meanwhile, plus what the two
+    /// can close in that time, if neither changes its speed faster than
+    /// [`SPEED_CHANGE_MPS2`]. Farther ones the broad phase leaves out until it looks again.
+    pub fn of(&self, other_speed: f64, age_s: f64) -> f64 {
+        let g = &self.guard;
+        let dv = 2.0 * SPEED_CHANGE_MPS2 * self.lead_s;
+        let closing = self.own_speed + other_speed + dv;
+        let stale =
+            ((age_s + self.lead_s - g.stale_s).max(0.0) * STALE_SPEED_MPS).min(STALE_MARGIN_MAX_M);
+        (closing + STALE_SPEED_MPS) * g.horizon_s
+            + closing * self.lead_s
+            + g.min_separation
+            + g.margin
+            + stale
+            + RESUME_HYSTERESIS_M
+    }
 }
 
 /// The guard's state inside one machine.
@@ -305,6 +339,25 @@ impl VehicleMachine {
         &self.plan
     }
 
+    /// The speed of the path the guard predicts this vehicle by (m/s; 0 when it has none):
+    /// what the fleet's broad phase bounds its reach with.
+    pub fn guard_speed(&self) -> f64 {
+        let now = self.last_tick_v.unwrap_or(self.state_since_v);
+        self.own_path(now).map_or(0.0, |p| p.velocity().norm())
+    }
+
+    /// What the fleet's broad phase needs of this guard to bound, for the next `lead_s`
+    /// vehicle seconds, which neighbours its look (the distance check that opens
+    /// [`Self::observe_neighbours`]'s loop) can let through; `own_speed` is the vehicle's
+    /// reported speed (its path's counts too). See [`GuardReach::of`].
+    pub fn guard_reach(&self, own_speed: f64, lead_s: f64) -> GuardReach {
+        GuardReach {
+            guard: self.cfg.guard,
+            own_speed: self.guard_speed().max(own_speed),
+            lead_s: lead_s.max(0.0),
+        }
+    }
+
     /// Where the vehicle is going: along its plan while it patrols, along its transit while
     /// it flies one (`None` otherwise: held, or waiting at the plan's start).
     fn own_path(&self, now: f64) -> Option<OwnPath> {
@@ -348,6 +401,16 @@ impl VehicleMachine {
         };
         let g = self.cfg.guard;
         let me = self.cfg.sysid;
+        if neighbours.iter().all(|n| n.sysid == me) {
+            // No one to look at (what the loop below makes of none, without its samples of
+            // the own path: most ticks of a fleet flown on one plan clock).
+            let catch_up = self.catch_up_pace();
+            self.guard
+                .warned
+                .retain(|(_, last)| now - *last < ANNOUNCE_CLEAR_S);
+            self.apply_guard(now, catch_up, None, g.enabled);
+            return;
+        }
         // Where the vehicle is, not where it is sent: the tracking lag (tenths of a metre)
         // is of the size of the margin. Its future is its path's motion from there. "Its
         // path" is the blend while one runs: a blend starts from the vehicle at rest while
