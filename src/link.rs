@@ -381,6 +381,8 @@ struct LinkCtx {
     reconnect_min: Duration,
     reconnect_max: Duration,
     queue_len: usize,
+    /// `,pack`: several frames to a datagram, at most this many bytes (UDP).
+    pack: Option<usize>,
 }
 
 impl LinkCtx {
@@ -507,6 +509,7 @@ impl Hub {
                 reconnect_min: config.reconnect_min,
                 reconnect_max: config.reconnect_max.max(config.reconnect_min),
                 queue_len,
+                pack: spec.pack,
             };
             let (tx, rx) = mpsc::channel::<RawFrame>(queue_len);
             let (local_addr, task) = match &spec.endpoint {
@@ -713,6 +716,11 @@ mod tests {
                 baud: 921_600
             }
         );
+        assert_eq!(s.pack, None);
+        let s = parse_endpoint("udpout:127.0.0.1:14550,pack").expect("valid");
+        assert_eq!(s.pack, Some(endpoint::PACK_DEFAULT));
+        let s = parse_endpoint("udpin:0.0.0.0:14550,unsigned,pack=600").expect("valid");
+        assert_eq!((s.pack, s.allow_unsigned), (Some(600), true));
     }
 
     #[test]
@@ -728,6 +736,11 @@ mod tests {
             ("serial:/dev/ttyS0:fast", "baud"),
             ("serial:/dev/ttyS0:0", "baud"),
             ("serial::57600", "path"),
+            ("udpout:127.0.0.1:14550,pack=100", "datagram size"),
+            ("udpout:127.0.0.1:14550,pack=70000", "datagram size"),
+            ("udpout:127.0.0.1:14550,pack=big", "datagram size"),
+            ("tcpout:127.0.0.1:5760,pack", "UDP links"),
+            ("udpout:127.0.0.1:14550,packed", "unknown option"),
         ] {
             match parse_endpoint(text) {
                 Err(LinkError::BadEndpoint { spec, reason }) => {

@@ -41,6 +41,10 @@ pub use mavlink::MavlinkVersion;
 /// The exact bytes of one MAVLink frame, shared cheaply between link queues and the tlog.
 pub type RawFrame = Arc<[u8]>;
 
+/// The longest MAVLink frame: MAVLink 2's 10-byte header and 255 bytes of payload, its
+/// checksum, and a 13-byte signature.
+pub const MAX_FRAME_LEN: usize = 10 + 255 + 2 + 13;
+
 /// A MAVLink system id (1..=255; 0 means "all systems" as a target).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
 pub struct SystemId(pub u8);

@@ -563,6 +563,56 @@ async fn serial_link_over_a_pty() {
     hub.shutdown().await;
 }
 
+/// Queues `n` heartbeats on a udpout towards a plain socket and reads datagrams until all
+/// `n` frames came: the datagrams' sizes, and the frames' sequence numbers in order.
+async fn queued_heartbeats(options: &str, n: u8) -> (Vec<usize>, Vec<u8>, u64) {
+    let peer = UdpSocket::bind("127.0.0.1:0").await.expect("bind peer");
+    let port = peer.local_addr().expect("addr").port();
+    let spec = parse_endpoint(&format!("udpout:127.0.0.1:{port}{options}")).expect("spec");
+    let (hub, _rx) = Hub::open(config(251), &[spec]).await.expect("open udpout");
+    let h = hub.handle();
+    // One turn of this (one-thread) runtime: all are queued before the link task runs.
+    for i in 0..n {
+        h.broadcast(&hb(u32::from(i))).expect("queued");
+    }
+    let (mut sizes, mut seqs) = (Vec::new(), Vec::new());
+    let mut dec = FrameDecoder::new();
+    let mut buf = vec![0u8; 65_536];
+    within("every frame", async {
+        while seqs.len() < usize::from(n) {
+            let (len, _) = peer.recv_from(&mut buf).await.expect("recv");
+            sizes.push(len);
+            let mut frames = Vec::new();
+            dec.decode_datagram(&buf[..len], &mut frames);
+            seqs.extend(frames.iter().map(|f| f.header.sequence));
+        }
+    })
+    .await;
+    let out = h.link_stats(LinkId(0)).expect("stats").packets_out;
+    hub.shutdown().await;
+    (sizes, seqs, out)
+}
+
+#[tokio::test]
+async fn a_pack_link_sends_the_queued_frames_several_to_a_datagram_and_none_split() {
+    let (sizes, seqs, out) = queued_heartbeats(",pack=300", 40).await;
+    let frame = encode_v2(hdr(251, 191, 0), &hb(0)).len();
+    assert_eq!(seqs, (0..40).collect::<Vec<u8>>(), "every frame, in order");
+    assert!(
+        sizes.iter().all(|&s| s <= 300 && s % frame == 0),
+        "{sizes:?}"
+    );
+    // 14 frames of 21 bytes fit in 300: 40 frames in 3 datagrams.
+    assert_eq!(sizes.len(), 40_usize.div_ceil(300 / frame), "{sizes:?}");
+    assert_eq!(out, 40, "packets_out counts frames");
+
+    // Without the option, one frame to a datagram, as every MAVLink peer reads them.
+    let (sizes, seqs, out) = queued_heartbeats("", 40).await;
+    assert_eq!(seqs, (0..40).collect::<Vec<u8>>());
+    assert_eq!(sizes, vec![frame; 40]);
+    assert_eq!(out, 40);
+}
+
 #[tokio::test]
 async fn bad_endpoints_fail_clearly_at_open() {
     let err = Hub::open(

@@ -100,7 +100,20 @@ pub struct EndpointSpec {
     pub allow_unsigned: bool,
     /// `,key=FILE`: this link's own key (a flight controller set up with SETUP_SIGNING).
     pub key_file: Option<PathBuf>,
+    /// `,pack` / `,pack=BYTES` (UDP only): the frames queued together go out several to a
+    /// datagram of at most this many bytes (default [`PACK_DEFAULT`]), not one each. For peers
+    /// that parse every frame of a datagram, as ArduPilot, PX4, MAVSDK, pymavlink,
+    /// mavlink-router and this project's simulator do (docs/daemon.md lists where).
+    pub pack: Option<usize>,
 }
+
+/// `,pack` without a size: under an Ethernet MTU's UDP payload (1472), with room to spare for
+/// a tunnel's header.
+pub const PACK_DEFAULT: usize = 1400;
+/// The largest datagram `,pack=` may ask for: an IPv4 UDP payload's limit.
+pub const PACK_MAX: usize = 65_507;
+/// The smallest: one frame of the largest kind (MAVLink 2, 255 bytes of payload, signed).
+pub const PACK_MIN: usize = crate::mavio::MAX_FRAME_LEN;
 
 impl EndpointSpec {
     /// The same endpoint with signing turned on.
@@ -142,13 +155,32 @@ pub fn parse_endpoint(text: &str) -> Result<EndpointSpec, LinkError> {
     let head = parts.next().unwrap_or_default();
     let mut allow_unsigned = false;
     let mut key_file = None;
+    let mut pack = None;
     for opt in parts {
         match opt.trim().split_once('=') {
             None if opt.trim() == "unsigned" => allow_unsigned = true,
+            None if opt.trim() == "pack" => pack = Some(PACK_DEFAULT),
             Some(("key", path)) if !path.trim().is_empty() => {
                 key_file = Some(PathBuf::from(path.trim()));
             }
-            _ => return Err(bad(&format!("unknown option `{opt}` (unsigned, key=FILE)"))),
+            Some(("pack", n)) => {
+                let n = n
+                    .trim()
+                    .parse::<usize>()
+                    .ok()
+                    .filter(|n| (PACK_MIN..=PACK_MAX).contains(n))
+                    .ok_or_else(|| {
+                        bad(&format!(
+                            "pack=`{n}`: a datagram size in bytes, {PACK_MIN}..={PACK_MAX}"
+                        ))
+                    })?;
+                pack = Some(n);
+            }
+            _ => {
+                return Err(bad(&format!(
+                    "unknown option `{opt}` (unsigned, key=FILE, pack, pack=BYTES)"
+                )))
+            }
         }
     }
     let (scheme, rest) = head
@@ -196,6 +228,11 @@ pub fn parse_endpoint(text: &str) -> Result<EndpointSpec, LinkError> {
             )))
         }
     };
+    if pack.is_some() && !matches!(endpoint, Endpoint::UdpIn(_) | Endpoint::UdpOut(_)) {
+        return Err(bad(
+            "pack is for UDP links (a stream already carries frames back to back)",
+        ));
+    }
     if let Endpoint::UdpOut(a) | Endpoint::TcpOut(a) = &endpoint {
         if a.ends_with(":0") {
             return Err(bad("cannot send to port 0"));
@@ -206,5 +243,6 @@ pub fn parse_endpoint(text: &str) -> Result<EndpointSpec, LinkError> {
         signing: None,
         allow_unsigned,
         key_file,
+        pack,
     })
 }

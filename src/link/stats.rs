@@ -98,7 +98,12 @@ impl LinkStats {
     }
 
     pub(super) fn sent(&self, bytes: usize) {
-        self.packets_out.fetch_add(1, Ordering::Relaxed);
+        self.sent_frames(1, bytes);
+    }
+
+    /// `frames` frames in `bytes` bytes (one datagram of a `,pack` link).
+    pub(super) fn sent_frames(&self, frames: usize, bytes: usize) {
+        self.packets_out.fetch_add(frames as u64, Ordering::Relaxed);
         self.bytes_out.fetch_add(bytes as u64, Ordering::Relaxed);
     }
 

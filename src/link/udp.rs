@@ -10,6 +10,9 @@ use tokio::sync::mpsc;
 use super::{LinkCtx, LinkError, StateLog};
 use crate::mavio::RawFrame;
 
+/// The most frames taken off the queue for one round of sends.
+const MAX_BATCH: usize = 256;
+
 /// Binds a UDP socket (port 0: the OS picks).
 pub(super) async fn bind(addr: SocketAddr) -> Result<UdpSocket, LinkError> {
     UdpSocket::bind(addr)
@@ -42,6 +45,8 @@ pub(super) async fn run(
     let mut buf = vec![0u8; 65_536];
     let mut rx_log = StateLog::default();
     let mut tx_log = StateLog::default();
+    let mut batch: Vec<RawFrame> = Vec::with_capacity(MAX_BATCH);
+    let mut packed: Vec<u8> = Vec::with_capacity(ctx.pack.unwrap_or(0));
     if fixed.is_some() {
         ctx.stats.set_peers(1);
     }
@@ -73,7 +78,16 @@ pub(super) async fn run(
             },
             f = out.recv() => {
                 let Some(raw) = f else { return };
-                let raw = ctx.outgoing(raw);
+                // What else is queued was sent in the same turn of the fleet loop: it goes
+                // out now too, without a wake-up of this task for each frame.
+                batch.clear();
+                batch.push(ctx.outgoing(raw));
+                while batch.len() < MAX_BATCH {
+                    match out.try_recv() {
+                        Ok(raw) => batch.push(ctx.outgoing(raw)),
+                        Err(_) => break,
+                    }
+                }
                 let targets: Vec<SocketAddr> = match fixed {
                     Some(a) => vec![a],
                     None => {
@@ -85,22 +99,66 @@ pub(super) async fn run(
                 };
                 if targets.is_empty() {
                     // udpin cannot talk before someone has talked to it.
-                    ctx.stats.dropped();
+                    batch.iter().for_each(|_| ctx.stats.dropped());
                     continue;
                 }
                 for t in targets {
-                    match sock.send_to(&raw, t).await {
-                        Ok(n) => {
-                            tx_log.ok(&ctx.name, "sending");
-                            ctx.stats.sent(n);
-                        }
-                        Err(e) => {
-                            tx_log.err(&ctx.name, "send error", &e);
-                            ctx.stats.dropped();
-                        }
-                    }
+                    send_frames(&sock, t, &batch, &ctx, &mut packed, &mut tx_log).await;
                 }
             }
+        }
+    }
+}
+
+/// Sends `frames` to `to`: one datagram each, or with `,pack` as few datagrams as fit them
+/// whole (a frame is never split across two).
+async fn send_frames(
+    sock: &UdpSocket,
+    to: SocketAddr,
+    frames: &[RawFrame],
+    ctx: &LinkCtx,
+    packed: &mut Vec<u8>,
+    log: &mut StateLog,
+) {
+    let Some(limit) = ctx.pack else {
+        for f in frames {
+            send_datagram(sock, to, f, 1, ctx, log).await;
+        }
+        return;
+    };
+    packed.clear();
+    let mut n = 0;
+    for f in frames {
+        if n > 0 && packed.len() + f.len() > limit {
+            send_datagram(sock, to, packed, n, ctx, log).await;
+            packed.clear();
+            n = 0;
+        }
+        packed.extend_from_slice(f);
+        n += 1;
+    }
+    if n > 0 {
+        send_datagram(sock, to, packed, n, ctx, log).await;
+    }
+}
+
+/// One datagram of `frames` frames; a failed send drops (and counts) all of them.
+async fn send_datagram(
+    sock: &UdpSocket,
+    to: SocketAddr,
+    bytes: &[u8],
+    frames: usize,
+    ctx: &LinkCtx,
+    log: &mut StateLog,
+) {
+    match sock.send_to(bytes, to).await {
+        Ok(n) => {
+            log.ok(&ctx.name, "sending");
+            ctx.stats.sent_frames(frames, n);
+        }
+        Err(e) => {
+            log.err(&ctx.name, "send error", &e);
+            (0..frames).for_each(|_| ctx.stats.dropped());
         }
     }
 }
