@@ -96,6 +96,7 @@ phase() {
   step "$label: $n vehicles at $RATE Hz (warm-up ${warm} s, window ${WINDOW} s)"
   # shellcheck disable=SC2086
   "${PRIO[@]}" "$RECV" --vehicles "$n" --rate-hz "$RATE" --warmup "$warm" --window "$WINDOW" \
+    --homes "$OUT/homes-$n.json" \
     --timeout "$timeout" --pid-file "$dir/sender.pid" --clk-tck "$CLK_TCK" \
     --label "$label" $rflags >"$dir/receiver.out" 2>"$dir/receiver.err" &
   local rpid=$!
@@ -123,8 +124,15 @@ phase() {
     tail -n 5 "$dir/receiver.err" "$dir/sender.err" >&2 || true
     return 1
   fi
-  tail -n1 "$dir/receiver.out" >>"$RESULTS"
-  tail -n1 "$dir/receiver.out" >&2
+  local line fleet
+  line=$(tail -n1 "$dir/receiver.out")
+  # The daemon's guard counts, from its log line at exit ("fleet loop ... guard_pairs=").
+  fleet=$(grep -ho 'fleet loop.*' "$dir/sender.err" "$dir/sender.out" 2>/dev/null | tail -n1 || true)
+  if [ -n "$fleet" ]; then
+    line=$("$PY" bench/stream/report.py --guard "$n" "$line" "$fleet") || return 1
+  fi
+  echo "$line" >>"$RESULTS"
+  echo "$line" >&2
 }
 
 for n in "${VEHICLES[@]}"; do
@@ -136,6 +144,10 @@ for n in "${VEHICLES[@]}"; do
 
   phase "daemon-$n" "$n" "$WARMUP" "" -- \
     "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@" --autostart --sysid "$SYSID"
+
+  # The same link with `,pack`: the frames of one wake-up several to a datagram.
+  phase "daemon-pack-$n" "$n" "$WARMUP" "" -- \
+    "$HP" run "$m" --link "udpout:127.0.0.1:@PORT@,pack" --autostart --sysid "$SYSID"
 
   # WEB_PAGES="1 10": the daemon again with --web and that many pages reading its live
   # feed (plus one stuck page that never reads), to measure what watching costs it.

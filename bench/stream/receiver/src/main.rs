@@ -63,6 +63,12 @@ struct Args {
     /// Initial custom_mode (ArduCopter numbering; 4 = GUIDED, 5 = LOITER).
     #[arg(long, default_value_t = GUIDED)]
     initial_mode: u32,
+    /// The vehicles' homes, a JSON object {sysid: [east, north, up]} in metres from one
+    /// point (gen_mission.py's --homes-out): each reports its own HOME_POSITION and its
+    /// GLOBAL_POSITION_INT from it, so the fleet is spread as the mission flies it. Without
+    /// it every vehicle's home is one point.
+    #[arg(long)]
+    homes: Option<std::path::PathBuf>,
     /// Seconds after every vehicle has had its first setpoint before measuring.
     #[arg(long, default_value_t = 8.0)]
     warmup: f64,
@@ -102,6 +108,8 @@ struct Vehicle {
     mode: u32,
     armed: bool,
     ned: [f32; 3],
+    /// Home (east, north) from HOME_*, metres.
+    home: [f64; 2],
     seq: u8,
     next_hb: Duration,
     next_pos: Duration,
@@ -152,6 +160,7 @@ fn run() -> Result<i32> {
             start_alt: args.start_alt as f32,
             initial_mode: args.initial_mode,
             timeout: Duration::from_secs_f64(args.timeout),
+            homes: read_homes(args.homes.as_deref())?,
         };
         Some(thread::spawn(move || {
             telemetry_loop(&sock, &cfg, start, &rx)
@@ -569,9 +578,23 @@ struct TelemetryCfg {
     start_alt: f32,
     initial_mode: u32,
     timeout: Duration,
+    /// (east, north) of each vehicle's home from HOME_*, metres; by sysid.
+    homes: std::collections::HashMap<u8, [f64; 2]>,
 }
 
-/// Home of every fake vehicle (they only differ in the local frame, which is per vehicle).
+fn read_homes(path: Option<&std::path::Path>) -> Result<std::collections::HashMap<u8, [f64; 2]>> {
+    let Some(path) = path else {
+        return Ok(Default::default());
+    };
+    let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let raw: std::collections::HashMap<String, [f64; 3]> =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    raw.into_iter()
+        .map(|(k, v)| Ok((k.parse::<u8>().with_context(|| format!("sysid `{k}`"))?, [v[0], v[1]])))
+        .collect()
+}
+
+/// The point the vehicles' homes are given from (`--homes`); without it, every home.
 const HOME_LAT_E7: i32 = -353_632_610;
 const HOME_LON_E7: i32 = 1_491_652_300;
 const HOME_ALT_MM: i32 = 584_000;
@@ -593,6 +616,7 @@ fn telemetry_loop(
                 mode: cfg.initial_mode,
                 armed: true,
                 ned: [0.0, 0.0, -cfg.start_alt],
+                home: cfg.homes.get(&sysid).copied().unwrap_or_default(),
                 seq: 0,
                 next_hb: Duration::from_secs(1) * k / n,
                 next_pos: pos_period * k / n,
@@ -629,7 +653,7 @@ fn telemetry_loop(
                 v.next_hb += Duration::from_secs(1);
                 send(sock, to, v, &heartbeat(v));
                 send(sock, to, v, &global_position(v, now));
-                send(sock, to, v, &home_position());
+                send(sock, to, v, &home_position(v));
             }
             if now >= v.next_pos {
                 v.next_pos += pos_period;
@@ -669,7 +693,7 @@ fn handle_event(sock: &UdpSocket, fleet: &mut [Vehicle], peer: &mut Option<Socke
                     send(sock, to, v, &heartbeat(v));
                 }
                 mav::MavCmd::MAV_CMD_REQUEST_MESSAGE if cmd.param1 == 242.0 => {
-                    send(sock, to, v, &home_position());
+                    send(sock, to, v, &home_position(v));
                 }
                 _ => {}
             }
@@ -728,10 +752,24 @@ fn local_position(v: &Vehicle, now: Duration) -> MavMessage {
     })
 }
 
+/// Degrees of latitude per metre north (1e-7 degrees are about 1.1 cm: good enough for a
+/// fake), and of longitude per metre east at the home's latitude (cos 35.36° = 0.8).
+const DEG_E7_PER_M_NORTH: f64 = 1.0 / 0.011_132;
+const DEG_E7_PER_M_EAST: f64 = 1.0 / (0.011_132 * 0.8);
+
+/// A point `north`, `east` metres from HOME_*, in 1e-7 degrees.
+fn lat_lon(north: f64, east: f64) -> (i32, i32) {
+    (
+        HOME_LAT_E7 + (north * DEG_E7_PER_M_NORTH) as i32,
+        HOME_LON_E7 + (east * DEG_E7_PER_M_EAST) as i32,
+    )
+}
+
 fn global_position(v: &Vehicle, now: Duration) -> MavMessage {
-    // 1e-7 degrees of latitude are about 1.1 cm: good enough for a fake.
-    let lat = HOME_LAT_E7 + (f64::from(v.ned[0]) / 0.011_132) as i32;
-    let lon = HOME_LON_E7 + (f64::from(v.ned[1]) / (0.011_132 * 0.8)) as i32;
+    let (lat, lon) = lat_lon(
+        v.home[1] + f64::from(v.ned[0]),
+        v.home[0] + f64::from(v.ned[1]),
+    );
     MavMessage::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
         time_boot_ms: boot_ms(now),
         lat,
@@ -745,10 +783,11 @@ fn global_position(v: &Vehicle, now: Duration) -> MavMessage {
     })
 }
 
-fn home_position() -> MavMessage {
+fn home_position(v: &Vehicle) -> MavMessage {
+    let (latitude, longitude) = lat_lon(v.home[1], v.home[0]);
     MavMessage::HOME_POSITION(mav::HOME_POSITION_DATA {
-        latitude: HOME_LAT_E7,
-        longitude: HOME_LON_E7,
+        latitude,
+        longitude,
         altitude: HOME_ALT_MM,
         q: [1.0, 0.0, 0.0, 0.0],
         ..mav::HOME_POSITION_DATA::DEFAULT
