@@ -6,19 +6,21 @@
 # The order is chosen for the 2-core machine CI runs on. Compiling is CPU-bound; the flights
 # of the integration tests and of pytest are paced by the wall clock (pytest alone, one test
 # at a time: 16 % of one core) but stall when the host does: at 5-10x a stall of a tenth of a
-# second is a simulated second without setpoints or heartbeats. So, after the one compile the
-# tests need: the Rust tests, the daemon's fleet flights alone, pytest's flights (several at a
-# time, nothing else), and only then the fuzz targets' build (clippy lints during the first
-# build). (Compiled at idle priority beside pytest, builds still cost it: one clean-clone run
-# lost three flights to host stalls, a 20 % loss run among them holding for good after four
-# "link" losses in 5 s, and pytest took 7.5 min instead of 5.)
+# second is a simulated second without setpoints or heartbeats. So every compile comes first:
+# the one build the tests need (clippy lints during it) and, beside it at the lowest priority,
+# the fuzz targets' build, which takes the cores whenever the test build leaves one idle and
+# goes on through the CPU-bound Rust tests. Then the fuzz smoke, the daemon's fleet flights
+# alone, and pytest's flights (several at a time, nothing else). (Compiled at idle priority
+# beside pytest, builds still cost it: one clean-clone run lost three flights to host stalls,
+# a 20 % loss run among them holding for good after four "link" losses in 5 s, and pytest
+# took 7.5 min instead of 5.) Each step's line gives the minutes:seconds since the start.
 #
 #   PYTEST_WORKERS (default 4): tests pytest runs at a time; 0 = one at a time. Measured on
 #   the 2-core machine: 4 at a time 4 min 48 s (0.63 cores busy on average), 3 at a time 6 min 40 s.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+step() { printf '\n==> [%d:%02d] %s\n' $((SECONDS / 60)) $((SECONDS % 60)) "$*"; }
 
 # A clean CI checkout gains nothing from incremental compilation, and pays for writing it.
 if [ "${CI:-}" = true ]; then
@@ -53,6 +55,19 @@ if "$RUSTC_WORKSPACE_WRAPPER" rustc --edition 2021 --crate-type lib --emit metad
 fi
 rm -rf "$lint_probe"
 
+# The fuzz targets are their own workspace (fuzz/target), not linted: built with plain rustc
+# (cargo install cargo-fuzz, if it runs, would lint cargo-fuzz itself otherwise), at nice 19 so
+# that the test build and the Rust tests beside it keep the CPU they can use.
+step "the fuzz targets' build, beside what follows (scripts/fuzz-smoke.sh build, nice 19)"
+rm -f "$logs/fuzz-build.rc"
+# In a session of its own, so that if this script ends early (a failed build) the whole
+# fuzz build, cargo and every rustc under it, ends with it.
+env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS setsid nice -n 19 bash -c \
+  'bash scripts/fuzz-smoke.sh build >"$1" 2>&1; echo $? >"$2"' _ \
+  "$logs/fuzz-build.log" "$logs/fuzz-build.rc" &
+fuzz_build=$!
+trap 'kill -- -"$fuzz_build" 2>/dev/null || true' EXIT
+
 step "build: binaries, tests, benches; clippy's lints on every target, warnings are errors"
 cargo test --workspace --all-targets --locked --no-run
 
@@ -60,6 +75,19 @@ cargo test --workspace --all-targets --locked --no-run
 # their unit and property tests are CPU-bound, and beside the flights they would stall them.
 step "cargo test (unit, property, integration; the flights of daemon_sim:: follow)"
 cargo test --workspace --locked -- --skip daemon_sim::
+
+step "waiting for the fuzz targets' build"
+wait "$fuzz_build" || true
+trap - EXIT
+step "fuzz smoke: every target for ${FUZZ_SMOKE_SECONDS:-10} s (scripts/fuzz-smoke.sh)"
+fuzz_rc=0
+if [ "$(cat "$logs/fuzz-build.rc" 2>/dev/null || echo 1)" != 0 ]; then
+  echo "fuzz: the build failed:" >&2
+  tail -40 "$logs/fuzz-build.log" >&2
+  fuzz_rc=1
+else
+  bash scripts/fuzz-smoke.sh run || fuzz_rc=1
+fi
 
 # The daemon's fleet flights at 10x, both at once and nothing else: beside pytest's flights PX4
 # lost its offboard link (a host stall of 100 ms is a simulated second), and beside the
@@ -108,23 +136,6 @@ else
   [ "$pytest_rc" -eq 0 ] && pytest_rc=$solo_rc
 fi
 set -e
-
-# The fuzz targets are their own workspace (fuzz/target), not linted: build them with plain
-# rustc (cargo install cargo-fuzz, if it runs, would lint cargo-fuzz itself otherwise).
-step "the fuzz targets' build (scripts/fuzz-smoke.sh build)"
-rm -f "$logs/fuzz-build.rc"
-env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS bash scripts/fuzz-smoke.sh build \
-  >"$logs/fuzz-build.log" 2>&1 && echo 0 >"$logs/fuzz-build.rc" || echo $? >"$logs/fuzz-build.rc"
-
-step "fuzz smoke: every target for ${FUZZ_SMOKE_SECONDS:-10} s (scripts/fuzz-smoke.sh)"
-fuzz_rc=0
-if [ "$(cat "$logs/fuzz-build.rc" 2>/dev/null || echo 1)" != 0 ]; then
-  echo "fuzz: the build failed:" >&2
-  tail -40 "$logs/fuzz-build.log" >&2
-  fuzz_rc=1
-else
-  bash scripts/fuzz-smoke.sh run || fuzz_rc=1
-fi
 
 failed=()
 [ "$cargo_rc" -ne 0 ] && failed+=("cargo test daemon_sim:: (exit $cargo_rc)")
