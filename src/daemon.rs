@@ -302,8 +302,13 @@ impl Fleet {
                 }
             }
         }
-        let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
-        self.component.set_utc_now(utc);
+        // The vehicles' UTC is for checking an HP_START_TOW being set: found for a PARAM_SET
+        // only, not by a search of every vehicle at every message (6 % of the CPU of a
+        // 250-vehicle fleet whose autopilots send no SYSTEM_TIME).
+        if matches!(inc.msg, MavMessage::PARAM_SET(_)) {
+            let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
+            self.component.set_utc_now(utc);
+        }
         let actions =
             self.component
                 .handle_at(wall.as_secs_f64(), (inc.sysid, inc.compid), &inc.msg);
