@@ -60,12 +60,17 @@ rm -rf "$lint_probe"
 # that the test build and the Rust tests beside it keep the CPU they can use.
 step "the fuzz targets' build, beside what follows (scripts/fuzz-smoke.sh build, nice 19)"
 rm -f "$logs/fuzz-build.rc"
-# In a session of its own, so that if this script ends early (a failed build) the whole
-# fuzz build, cargo and every rustc under it, ends with it.
-env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS setsid nice -n 19 bash -c \
+# In a process group of its own (job control on while it starts), so that if this script ends
+# early (a failed build) the whole fuzz build, cargo and every rustc under it, ends with it.
+# Not a session of its own (setsid): with the kernel's autogroups each session gets an equal
+# share of the CPU whatever its nice level, and the fuzz build then took half of it (the test
+# build 11 min instead of 6).
+set -m
+env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS nice -n 19 bash -c \
   'bash scripts/fuzz-smoke.sh build >"$1" 2>&1; echo $? >"$2"' _ \
   "$logs/fuzz-build.log" "$logs/fuzz-build.rc" &
 fuzz_build=$!
+set +m
 trap 'kill -- -"$fuzz_build" 2>/dev/null || true' EXIT
 
 step "build: binaries, tests, benches; clippy's lints on every target, warnings are errors"
