@@ -55,9 +55,8 @@ if "$RUSTC_WORKSPACE_WRAPPER" rustc --edition 2021 --crate-type lib --emit metad
 fi
 rm -rf "$lint_probe"
 
-# The fuzz targets are their own workspace (fuzz/target), not linted: built with plain rustc
-# (cargo install cargo-fuzz, if it runs, would lint cargo-fuzz itself otherwise), at nice 19 so
-# that the test build and the Rust tests beside it keep the CPU they can use.
+# The fuzz targets are their own workspace (fuzz/target), not linted: built with plain rustc,
+# at nice 19 so that the test build and the Rust tests beside it keep the CPU they can use.
 step "the fuzz targets' build, beside what follows (scripts/fuzz-smoke.sh build, nice 19)"
 rm -f "$logs/fuzz-build.rc"
 # In a process group of its own (job control on while it starts), so that if this script ends
