@@ -306,7 +306,7 @@ impl Fleet {
         // only, not by a search of every vehicle at every message (6 % of the CPU of a
         // 250-vehicle fleet whose autopilots send no SYSTEM_TIME).
         if matches!(inc.msg, MavMessage::PARAM_SET(_)) {
-            let utc = self.vehicles.values().find_map(|v| v.utc_at(wall));
+            let utc = self.utc_at(wall);
             self.component.set_utc_now(utc);
         }
         let actions =
@@ -325,6 +325,11 @@ impl Fleet {
         // A fleet command or parameter may have changed any vehicle.
         self.collect();
         self.reschedule_all(wall);
+    }
+
+    /// The vehicles' UTC (Unix s) at `wall`, from the first vehicle whose autopilot gave it.
+    pub(crate) fn utc_at(&self, wall: Duration) -> Option<f64> {
+        self.vehicles.values().find_map(|v| v.utc_at(wall))
     }
 
     /// Heartbeat, every machine's timers and due setpoints (all vehicles are ticked; the run

@@ -45,7 +45,7 @@ impl Fleet {
             .filter(|v| v.state == State::Patrol)
             .map(|v| v.plan_time)
             .reduce(f64::max);
-        let utc_now = self.vehicles.values().find_map(|v| v.utc_at(wall));
+        let utc_now = self.utc_at(wall);
         let latched = self.vehicles.values().find_map(|v| v.common_start_utc());
         let start_in = utc_now.and_then(|now| {
             let at = latched.or_else(|| {

@@ -405,9 +405,6 @@ impl VehicleMachine {
             // No one to look at (what the loop below makes of none, without its samples of
             // the own path: most ticks of a fleet flown on one plan clock).
             let catch_up = self.catch_up_pace();
-            self.guard
-                .warned
-                .retain(|(_, last)| now - *last < ANNOUNCE_CLEAR_S);
             self.apply_guard(now, catch_up, None, g.enabled);
             return;
         }
@@ -562,9 +559,6 @@ impl VehicleMachine {
                 worst = Some((n.sysid, d1, tau1, chosen));
             }
         }
-        self.guard
-            .warned
-            .retain(|(_, last)| now - *last < ANNOUNCE_CLEAR_S);
         self.apply_guard(now, allowed, worst, g.enabled);
     }
 
@@ -575,6 +569,9 @@ impl VehicleMachine {
         worst: Option<(SystemId, f64, f64, f64)>,
         enabled: bool,
     ) {
+        self.guard
+            .warned
+            .retain(|(_, last)| now - *last < ANNOUNCE_CLEAR_S);
         let me = self.cfg.sysid.0;
         if worst.is_some() {
             self.guard.clear_since = None;
