@@ -557,6 +557,14 @@ mod tests {
         Snapshots::new(Scene::default(), plans, Vec::new(), true)
     }
 
+    /// The first vehicle's list `key` of a snapshot (empty if missing).
+    fn first_vehicle_list(v: &serde_json::Value, key: &str) -> Vec<serde_json::Value> {
+        v["vehicles"][0][key]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+    }
+
     #[test]
     fn the_track_keeps_sixty_seconds_and_the_plan_thirty_ahead() {
         let mut s = snapshots();
@@ -566,10 +574,7 @@ mod tests {
             last = s.json(&frame(t, &[t, 50.0]));
         }
         let v: serde_json::Value = serde_json::from_str(&last).unwrap_or_default();
-        let track = v["vehicles"][0]["track"]
-            .as_array()
-            .cloned()
-            .unwrap_or_default();
+        let track = first_vehicle_list(&v, "track");
         // 99.8 s of snapshots at 5 Hz: the last 60 s, one point every 0.4-0.6 s (every other
         // snapshot, or every third after a late one).
         assert!((100..=152).contains(&track.len()), "{}", track.len());
@@ -577,16 +582,10 @@ mod tests {
         assert!(last >= 99.8 - TRACK_EVERY_S, "{last}");
         let first = track.first().and_then(|p| p[0].as_f64()).unwrap_or(0.0);
         assert!(first >= 99.8 - TRACK_S - 1e-9, "{first}");
-        let planned = v["vehicles"][0]["planned"]
-            .as_array()
-            .cloned()
-            .unwrap_or_default();
+        let planned = first_vehicle_list(&v, "planned");
         assert_eq!(planned.len(), 31);
         assert_eq!(planned[30][0].as_f64(), Some(99.8 + 30.0));
-        let errors = v["vehicles"][0]["error_history"]
-            .as_array()
-            .cloned()
-            .unwrap_or_default();
+        let errors = first_vehicle_list(&v, "error_history");
         assert_eq!(errors.len(), 60);
         let d = v["fleet"]["closest"]["distance"]
             .as_f64()
@@ -627,10 +626,7 @@ mod tests {
             json = s.json(&f);
         }
         let v: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
-        let track = v["vehicles"][0]["track"]
-            .as_array()
-            .cloned()
-            .unwrap_or_default();
+        let track = first_vehicle_list(&v, "track");
         // 19.8 s of the daemon's, 99 s of the vehicle's: the last 60 s of it, a point a
         // snapshot (1 s of vehicle time apart).
         assert!((59..=61).contains(&track.len()), "{}", track.len());
