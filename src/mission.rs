@@ -108,8 +108,13 @@ pub struct TimingSpec {
 pub enum Schedule {
     /// The plan's own pace (the paper's).
     Bounce,
-    /// A chaotic pace between `min_pace` and 1, through knots `period` plan seconds apart.
-    Chaotic { min_pace: f64, period: f64 },
+    /// A chaotic pace between `min_pace` (below 0: the fleet turns back) and `max_pace`,
+    /// through knots `period` schedule seconds apart.
+    Chaotic {
+        min_pace: f64,
+        max_pace: f64,
+        period: f64,
+    },
 }
 
 /// Which way the vehicle's nose (camera) points.
@@ -367,9 +372,11 @@ pub const INITIAL_STEP: f64 = 0.01;
 pub const DEFAULT_TRANSIENT: u64 = 49_000;
 pub const DEFAULT_BOUND: f64 = 1e3;
 /// `timing.schedule_min_pace` by default (docs/adversary.md measures it).
-pub const DEFAULT_SCHEDULE_MIN_PACE: f64 = 0.5;
-/// `timing.schedule_period` by default, plan s.
-pub const DEFAULT_SCHEDULE_PERIOD: f64 = 20.0;
+pub const DEFAULT_SCHEDULE_MIN_PACE: f64 = -0.3;
+/// `timing.schedule_max_pace` by default.
+pub const DEFAULT_SCHEDULE_MAX_PACE: f64 = 1.5;
+/// `timing.schedule_period` by default, schedule s.
+pub const DEFAULT_SCHEDULE_PERIOD: f64 = 10.0;
 pub const DEFAULT_RATE_HZ: f64 = 20.0;
 const MAX_STEPS: i64 = 1_000_000;
 /// Waypoints per vehicle, and over the whole fleet: planning costs ~10 µs and ~90 bytes per

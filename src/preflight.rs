@@ -87,8 +87,13 @@ pub fn validate_mission_cycles(
     if is.len() > 0 {
         return Err(MissionErrors { issues: is.0 });
     }
-    let slip = check_slip(&mission, &plans, &mut warnings);
     let warp = check_schedule(&mission, &plans)?;
+    // A schedule clock off by δ reads plans up to |g|·δ apart: at its fastest pace (or
+    // fastest reversal) the slip in plan time is that much larger.
+    let stretch = warp
+        .as_ref()
+        .map_or(1.0, |w| w.max_pace().max(-w.min_pace()).max(1.0));
+    let slip = check_slip(&mission, &plans, stretch, &mut warnings);
     Ok(Validated {
         mission,
         plans,
@@ -100,9 +105,9 @@ pub fn validate_mission_cycles(
     })
 }
 
-/// The chaotic schedule of a mission that has one, checked against max_accel: read at pace f,
-/// the plan's acceleration becomes a·f² + v·f'·f (f' = d f / d p), sampled every 0.1 plan s
-/// of every plan. Speeds only fall (f ≤ 1).
+/// The chaotic schedule of a mission that has one, checked against max_speed and max_accel:
+/// read at plan time W(σ), the plan's velocity becomes v·g and its acceleration a·g² + v·g'
+/// (g = W', g' = d g / d σ), sampled every 0.1 schedule s until every plan has ended.
 fn check_schedule(
     m: &Mission,
     plans: &[Plan],
@@ -115,31 +120,49 @@ fn check_schedule(
             message,
         }],
     };
-    let Some(w) = plan::schedule::warp_of(m, horizon)
+    let Some(w) = plan::schedule::warp_of(m, plans, horizon)
         .map_err(|e| fail(format!("the schedule's orbit diverged: {e}")))?
     else {
         return Ok(None);
     };
-    let limit = m.timing.limits.max_accel;
-    let mut worst = (0.0_f64, 0, 0.0);
+    let limits = m.timing.limits;
+    let steps = (w.reach(plan_s) / 0.1).ceil() as usize;
+    // The largest acceleration and speed: (value, vehicle, σ) each.
+    let (mut acc_worst, mut speed_worst) = ((0.0_f64, 0, 0.0), (0.0_f64, 0, 0.0));
     for (i, p) in plans.iter().enumerate() {
-        let steps = (p.duration() / 0.1).ceil() as usize;
         for k in 0..=steps {
-            let t = k as f64 * 0.1;
+            let sigma = k as f64 * 0.1;
+            let t = w.plan_time(sigma);
+            if t > p.duration() {
+                continue;
+            }
             let s = p.kinematics(t);
-            let (f, df) = w.pace(t);
-            let acc = (s.acc * (f * f) + s.vel * (df * f)).norm();
-            if acc > worst.0 {
-                worst = (acc, i, t);
+            let (g, dg) = w.pace(sigma);
+            let acc = (s.acc * (g * g) + s.vel * dg).norm();
+            let speed = s.vel.norm() * g.abs();
+            if acc > acc_worst.0 {
+                acc_worst = (acc, i, sigma);
+            }
+            if speed > speed_worst.0 {
+                speed_worst = (speed, i, sigma);
             }
         }
     }
-    // The plans' own timing keeps max_accel up to its spline's rounding: the same 2 % here.
-    if worst.0 > limit * 1.02 {
-        let (acc, i, t) = worst;
+    // The plans' own timing keeps its limits up to its spline's rounding: the same 2 % here.
+    let (acc, i, sigma) = acc_worst;
+    if acc > limits.max_accel * plan::schedule::LIMIT_ROUNDING {
+        let id = m.vehicles[i].id;
         return Err(fail(format!(
-            "the chaotic pace brings vehicle {} to {acc:.2} m/s² at plan t = {t:.1} s, above max_accel = {limit} m/s²: raise schedule_period or schedule_min_pace",
-            m.vehicles[i].id
+            "the chaotic pace brings vehicle {id} to {acc:.2} m/s² at schedule time {sigma:.1} s, above max_accel = {} m/s²: raise schedule_period or narrow schedule_min_pace..schedule_max_pace",
+            limits.max_accel
+        )));
+    }
+    let (speed, i, sigma) = speed_worst;
+    if speed > limits.max_speed * plan::schedule::LIMIT_ROUNDING {
+        let id = m.vehicles[i].id;
+        return Err(fail(format!(
+            "the chaotic pace brings vehicle {id} to {speed:.2} m/s at schedule time {sigma:.1} s, above max_speed = {} m/s: lower schedule_max_pace",
+            limits.max_speed
         )));
     }
     Ok(Some(w))
@@ -270,8 +293,15 @@ fn check_plan(
 /// `separation_policy`: the plan itself keeps the separation (that is what the policy
 /// enforces); the margin says how much start-time error and lateness in flight it tolerates
 /// before the daemon's in-flight guard has to step in, which is the operator's call.
-fn check_slip(m: &Mission, plans: &[Plan], warnings: &mut Vec<MissionIssue>) -> Option<SlipReport> {
-    let slip = m.safety.timing_slip;
+///
+/// `stretch`: plan seconds per second of clock error (a chaotic schedule's fastest pace).
+fn check_slip(
+    m: &Mission,
+    plans: &[Plan],
+    stretch: f64,
+    warnings: &mut Vec<MissionIssue>,
+) -> Option<SlipReport> {
+    let slip = m.safety.timing_slip * stretch;
     if slip <= 0.0 {
         return None;
     }

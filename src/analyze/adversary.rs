@@ -45,8 +45,8 @@ pub fn sample_plans(plans: &[Plan], dt: f64, t_end: f64) -> Tracks {
         .collect()
 }
 
-/// The fleet as it flies its plans: read at the schedule's pace when it has one (plan time
-/// p(t) with dp/dt = f(p), every `dt` of real time), until the shortest plan ends.
+/// The fleet as it flies its plans: read at the schedule's plan time W(t) when it has one,
+/// every `dt` of real time, until the shortest plan's end is first reached.
 pub fn sample_fleet(plans: &[Plan], warp: Option<&Warp>, dt: f64) -> Tracks {
     let end = plans
         .iter()
@@ -55,12 +55,11 @@ pub fn sample_fleet(plans: &[Plan], warp: Option<&Warp>, dt: f64) -> Tracks {
     let Some(w) = warp else {
         return sample_plans(plans, dt, end);
     };
-    let mut times = vec![0.0];
-    let mut p = 0.0;
-    while p < end && times.len() < 10_000_000 {
-        p = w.advance(p, dt);
-        times.push(p.min(end));
-    }
+    let last = w.reach(end);
+    let n = ((last / dt).ceil() as usize).min(10_000_000);
+    let times: Vec<f64> = (0..=n)
+        .map(|i| w.plan_time(i as f64 * dt).min(end))
+        .collect();
     plans
         .iter()
         .map(|pl| times.iter().map(|&t| pl.sample(t).pos).collect())
@@ -505,20 +504,12 @@ fn score_row(
     }
 }
 
-/// The watch in real seconds: `observe` if given, else as long as it takes to get `watch_plan`
-/// plan seconds along at the schedule's pace.
-fn watch_time(
-    warp: Option<&Warp>,
-    observe: Option<f64>,
-    watch_plan: f64,
-    dt: f64,
-    t_end: f64,
-) -> f64 {
+/// The watch in real seconds: `observe` if given, else until the schedule first reaches plan
+/// time `watch_plan`.
+fn watch_time(warp: Option<&Warp>, observe: Option<f64>, watch_plan: f64) -> f64 {
     match (observe, warp) {
         (Some(o), _) => o,
-        (None, Some(w)) => w
-            .time_to_reach(watch_plan, dt, 10.0 * t_end)
-            .unwrap_or(watch_plan),
+        (None, Some(w)) => w.reach(watch_plan),
         (None, None) => watch_plan,
     }
 }
@@ -543,20 +534,17 @@ fn other_schedules(
             let mut c = m.clone();
             c.timing.schedule = crate::mission::Schedule::Chaotic {
                 min_pace: crate::mission::DEFAULT_SCHEDULE_MIN_PACE,
+                max_pace: crate::mission::DEFAULT_SCHEDULE_MAX_PACE,
                 period: crate::mission::DEFAULT_SCHEDULE_PERIOD,
             };
-            crate::plan::schedule::warp_of(&c, t_end)?
+            crate::plan::schedule::warp_of(&c, flown, t_end)?
                 .ok_or_else(|| anyhow::anyhow!("no chaotic schedule"))?
         }
     };
-    let mean = chaotic
-        .time_to_reach(t_end, g.dt, 10.0 * t_end)
-        .map_or(1.0, |t| t_end / t);
-    let steady = Warp {
-        period: t_end.max(1.0),
-        min_pace: mean,
-        knots: vec![0.0; 3],
-    };
+    let took = chaotic.reach(t_end);
+    let mean = t_end / took.max(1e-9);
+    let steady = Warp::steady(mean, 2.0 * took)
+        .ok_or_else(|| anyhow::anyhow!("no steady schedule at pace {mean}"))?;
     let label = format!("steady, pace {mean:.2}");
     let runs = if warp.is_some() {
         [
@@ -574,7 +562,7 @@ fn other_schedules(
         .map(|(label, w)| {
             let tracks = sample_fleet(flown, w, g.dt);
             let own = Game {
-                observe_s: watch_time(w, observe, watch_plan, g.dt, t_end),
+                observe_s: watch_time(w, observe, watch_plan),
                 ..*g
             };
             score_row(
@@ -653,7 +641,7 @@ pub fn analyse(a: &super::AdversaryArgs) -> anyhow::Result<Analysis> {
     };
     // The default watch is that far along the plans: in real time, longer at a slower pace.
     let watch_plan = observe_s;
-    let observe_s = watch_time(warp.as_ref(), a.observe, watch_plan, a.dt, t_end);
+    let observe_s = watch_time(warp.as_ref(), a.observe, watch_plan);
     let g = Game {
         dwell_s: a.dwell,
         range_m: a.sensor_range,

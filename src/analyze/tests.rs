@@ -181,7 +181,7 @@ fn adversary_scores_every_variant_and_the_mission_file_is_the_best_predictor() {
         [
             "mission",
             "chaotic schedule",
-            "steady, pace 0.74",
+            "steady, pace 0.51",
             "fixed orbit (S = 0)",
             "NDMH, one plan",
             "Henon",

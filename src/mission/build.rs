@@ -126,16 +126,30 @@ fn build_timing(t: &RawTiming, is: &mut Issues) -> Option<TimingSpec> {
         RawSchedule::Bounce => {
             for (path, v) in [
                 ("timing.schedule_min_pace", &t.schedule_min_pace),
+                ("timing.schedule_max_pace", &t.schedule_max_pace),
                 ("timing.schedule_period", &t.schedule_period),
             ] {
                 is.unused(path, v, "with timing.schedule = \"bounce\"");
             }
             Schedule::Bounce
         }
-        RawSchedule::Chaotic => Schedule::Chaotic {
-            min_pace: is.field(&TIMING_SCHEDULE_MIN_PACE, t.schedule_min_pace),
-            period: is.field(&TIMING_SCHEDULE_PERIOD, t.schedule_period),
-        },
+        RawSchedule::Chaotic => {
+            let min_pace = is.field(&TIMING_SCHEDULE_MIN_PACE, t.schedule_min_pace);
+            let max_pace = is.field(&TIMING_SCHEDULE_MAX_PACE, t.schedule_max_pace);
+            if max_pace - min_pace < 0.1 {
+                is.push(
+                    "timing.schedule_max_pace",
+                    format!(
+                        "must be at least 0.1 above timing.schedule_min_pace ({min_pace}), got {max_pace}"
+                    ),
+                );
+            }
+            Schedule::Chaotic {
+                min_pace,
+                max_pace,
+                period: is.field(&TIMING_SCHEDULE_PERIOD, t.schedule_period),
+            }
+        }
     };
     (is.len() == before).then_some(TimingSpec {
         mode: t.mode.unwrap_or(TimingMode::Smooth),

@@ -190,7 +190,12 @@ pub(super) const TIMING_SEGMENT_DURATION: Field = Field::new(
 pub(super) const TIMING_SCHEDULE_MIN_PACE: Field = Field::new(
     "timing.schedule_min_pace",
     super::DEFAULT_SCHEDULE_MIN_PACE,
-    Accepts::closed(0.1, 0.95, ""),
+    Accepts::closed(-1.0, 0.95, ""),
+);
+pub(super) const TIMING_SCHEDULE_MAX_PACE: Field = Field::new(
+    "timing.schedule_max_pace",
+    super::DEFAULT_SCHEDULE_MAX_PACE,
+    Accepts::closed(0.2, 2.0, ""),
 );
 pub(super) const TIMING_SCHEDULE_PERIOD: Field = Field::new(
     "timing.schedule_period",

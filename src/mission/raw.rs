@@ -148,6 +148,7 @@ pub(super) struct RawTiming {
     pub(super) max_accel: Option<f64>,
     pub(super) schedule: Option<RawSchedule>,
     pub(super) schedule_min_pace: Option<f64>,
+    pub(super) schedule_max_pace: Option<f64>,
     pub(super) schedule_period: Option<f64>,
 }
 

@@ -621,12 +621,13 @@ impl VehicleMachine {
         if !following || self.guard.behind < ON_TIME_S {
             return 1.0;
         }
-        let k = (self.time_scale * self.warp_pace().0).max(1e-3);
+        // The plan read ahead the way the schedule moves along it (back when g < 0).
+        let k = self.time_scale * self.warp_pace().0;
         let steps = (CATCH_UP_LOOKAHEAD_S / 0.25) as usize;
         let (mut vel, mut acc) = (0.0_f64, 0.0_f64);
         for i in 0..=steps {
             let s = self.plan.sample(self.plan_t + i as f64 * 0.25 * k);
-            vel = vel.max(s.vel.norm() * k);
+            vel = vel.max(s.vel.norm() * k.abs());
             acc = acc.max(s.acc.norm() * k * k);
         }
         let by_speed = self.cfg.max_speed / vel.max(1e-6);

@@ -159,6 +159,9 @@ pub struct VehicleMachine {
     pub(super) last_tick_v: Option<f64>,
     pub(super) state_since_v: f64,
     pub(super) plan_t: f64,
+    /// The schedule clock σ (`timing::warp`): patrol seconds at the operator's and the
+    /// guard's pace, from the plan's start. The plan time moves by W's change over it.
+    pub(super) sched_t: f64,
     pub(super) time_scale: f64,
     pub(super) time_scale_target: f64,
     pub(super) motion: Motion,
@@ -206,6 +209,7 @@ impl VehicleMachine {
             last_tick_v: None,
             state_since_v: 0.0,
             plan_t: 0.0,
+            sched_t: 0.0,
             time_scale: 1.0,
             time_scale_target: 1.0,
             motion: Motion::Idle,
@@ -283,11 +287,16 @@ impl VehicleMachine {
         &self.keepouts
     }
 
-    /// The schedule's pace at the present plan time and its derivative d f / d p.
+    /// The schedule's pace g = dW/dσ at the present schedule time and its derivative d g / d σ.
     pub(super) fn warp_pace(&self) -> (f64, f64) {
         self.warp
             .as_ref()
-            .map_or((1.0, 0.0), |w| w.pace(self.plan_t))
+            .map_or((1.0, 0.0), |w| w.pace(self.sched_t))
+    }
+
+    /// Schedule time σ of the patrol (plan time on the bounce).
+    pub fn schedule_time(&self) -> f64 {
+        self.sched_t
     }
 
     /// The vehicle clock (for diagnostics and pacing).
@@ -460,15 +469,21 @@ impl VehicleMachine {
     /// Advances the trajectory clock while following it, and ends transits that arrived.
     fn advance_plan(&mut self, v: f64, dv: f64) {
         if self.phase == Phase::Patrol {
-            let schedule = self.warp_pace().0;
             if let Motion::Follow { blend } = &mut self.motion {
                 let step = TIME_SCALE_SLEW * dv;
                 self.time_scale += (self.time_scale_target - self.time_scale).clamp(-step, step);
                 self.guard.step(dv);
-                let pace = self.time_scale * schedule;
-                let adv = dv * pace * self.guard.scale;
+                // The schedule clock runs at the operator's and the guard's pace; the plan
+                // time by W's change over that step (the step itself on the bounce).
+                let pace = self.time_scale;
+                let step = dv * pace * self.guard.scale;
+                let adv = match &self.warp {
+                    Some(w) => w.plan_time(self.sched_t + step) - w.plan_time(self.sched_t),
+                    None => step,
+                };
+                self.sched_t += step;
                 self.plan_t += adv;
-                // What the guard's pace lost against the plan's (or made up, above 1).
+                // What the guard's pace lost against the schedule (or made up, above 1).
                 let lost = dv * pace * (1.0 - self.guard.scale);
                 self.guard.behind = (self.guard.behind + lost).max(0.0);
                 if let Some(Blend {
@@ -693,7 +708,10 @@ impl VehicleMachine {
         let common = self.common_start_v.is_some();
         let to_start = ((self.sync_start || common) && join == Join::Fresh).then_some(false);
         let t_star = match join {
-            Join::Fresh => 0.0,
+            Join::Fresh => {
+                self.sched_t = 0.0;
+                0.0
+            }
             Join::Resume => {
                 let (plan, t0) = (self.plan.as_ref(), self.plan_t);
                 traj::nearest_time(

@@ -109,6 +109,7 @@ impl VehicleMachine {
         let guess = old_t * ratio;
         let new_t = traj::nearest_time(self.plan.as_ref(), &here, guess, 30.0, 0.0);
         self.plan_t = if matches!(self.phase, Phase::Ready | Phase::Discovering) {
+            self.sched_t = 0.0;
             0.0
         } else {
             new_t
@@ -168,12 +169,13 @@ impl VehicleMachine {
                 Some(s)
             }
             Motion::Follow { blend } => {
-                // The plan clock runs at k = time scale × guard pace × the schedule's pace
-                // f(p); its change (the guard's slew, f along the plan) adds dk/dt · v to
-                // the acceleration: dk/dt = s·(ġ·f + g·f'(p)·k).
-                let (f, df) = self.warp_pace();
-                let k = self.time_scale * self.guard.scale * f;
-                let dk = self.time_scale * (self.guard.rate * f + self.guard.scale * df * k);
+                // The plan clock runs at k = time scale s × guard pace q × the schedule's
+                // pace g(σ), σ running at s·q; k's change (the guard's slew, g along the
+                // schedule) adds dk/dt · v to the acceleration: dk/dt = s·(q̇·g + q·g'·s·q).
+                let (g, dg) = self.warp_pace();
+                let (s, q) = (self.time_scale, self.guard.scale);
+                let k = s * q * g;
+                let dk = s * (self.guard.rate * g + q * dg * s * q);
                 let scale = |mut s: TrajSample| {
                     s.acc = s.acc * (k * k) + s.vel * dk;
                     s.vel *= k;

@@ -1,8 +1,8 @@
 """A chaotic schedule (issue 19 §3): the tower patrol, three vehicles, read at a chaotic pace
 (`timing.schedule = "chaotic"`), flown through the daemon against the simulator's ArduPilot
 and PX4 flavours: every vehicle visits every station, tracks as it does on the bounce
-schedule, keeps the separation, and its plan clock runs at the schedule's pace (slower than
-real time, and not steadily)."""
+schedule, keeps the separation, and its plan clock runs at the schedule's pace: slower than
+real time overall, not steadily, and for a while back along the plan (the pace below 0)."""
 
 import math
 import re
@@ -52,8 +52,11 @@ def test_a_chaotic_schedule_flies_the_tower(patrol, tmp_path, flavor):
         print(f"{flavor} vehicle {i}: {span_p:.0f} plan s in {span_v:.0f} s, pace "
               f"{min(paces):.2f}..{max(paces):.2f}, RMS "
               f"{math.sqrt(sum(e * e for e in errs) / len(errs)):.3f} m")
+        back = sum(1 for a, b in zip(t, t[1:]) if b[1] < a[1] - 1e-6)
+        print(f"{flavor} vehicle {i}: {back} of {len(t)} rows with the plan clock going back")
         assert span_p < 0.9 * span_v, (span_p, span_v)
         assert max(paces) - min(paces) > 0.2, paces
+        assert back > 40, back
     rms = math.sqrt(sum(e * e for e in every) / len(every))
     print(f"{flavor} tower, chaotic schedule: fleet RMS {rms:.3f} m")
     assert rms <= RMS_BOUND[flavor], rms

@@ -157,7 +157,7 @@ class Fleet:
 
 
 def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True, plan_key=None,
-                web=False):
+                web=False, mission=MISSION):
     truth = tmp_path / f"truth-{name}.csv"
     links = [a for i in VEHICLES for a in ("--link-vehicle", f"{i}=tcpin:127.0.0.1:0")]
     sim = sim_factory("--flavor", "ardupilot", "--vehicles", len(VEHICLES), "--no-default-links",
@@ -173,7 +173,7 @@ def start_fleet(sim_factory, daemon_factory, tmp_path, name, guard=True, plan_ke
         # Companion 1 serves the live view (it draws the neighbours it hears).
         extra += ["--web", "127.0.0.1:0"] if web and i == 1 else []
         daemons[i] = daemon_factory(
-            MISSION, links=[f"tcpout:127.0.0.1:{ports[i]}"],
+            mission, links=[f"tcpout:127.0.0.1:{ports[i]}"],
             gcs=[f"udpout:127.0.0.1:{relay.port}"], exit_when_done=True,
             log_dir=tmp_path / f"{name}-log{i}", extra=extra)
     gcs = Gcs(relay.port)
@@ -248,14 +248,56 @@ def plan_key_file(tmp_path):
     return key
 
 
-@pytest.mark.parametrize("keyed", [False, True], ids=["keyless", "keyed"])
+def chaotic_mission(tmp_path):
+    """ring3_fleet read at the chaotic schedule (issue 19 §3), its defaults."""
+    path = tmp_path / "ring3_fleet_chaotic.toml"
+    path.write_text(MISSION.read_text().replace("[timing]", '[timing]\nschedule = "chaotic"', 1))
+    return path
+
+
+def plan_clocks_agree(fleet):
+    """The companions' plan clocks at equal vehicle time (their vehicles share the
+    simulator's clock): each computed the same schedule from the mission and the key, so
+    they read the same plan time while all patrol, also while it runs back: within 0.1 s on
+    nine rows in ten. Not on all: the separation guard slows a vehicle now and then on this
+    faint map, and its clock makes the time up afterwards (seen: 0.37 s behind for a few
+    seconds; tens of ms for longer). Companions with different schedules would be seconds
+    apart. Returns the rows of vehicle 1 on which its plan clock went back."""
+    rows = {i: [(r["time_boot_ms"] / 1000, r["t"]) for r in fleet.rows(i)
+                if r["state"] == "Patrol"] for i in VEHICLES}
+    a, b = patrol_window(fleet)
+    gaps = []
+    for i in VEHICLES[1:]:
+        times = [v for v, _ in rows[i]]
+        for v, t in rows[1]:
+            if not a + 1 < v < b - 1:
+                continue
+            k = bisect.bisect_left(times, v)
+            if 0 < k < len(times) and times[k] - times[k - 1] < 0.2:
+                (v0, t0), (v1, t1) = rows[i][k - 1], rows[i][k]
+                other = t0 + (t1 - t0) * (v - v0) / (v1 - v0) if v1 > v0 else t0
+                gaps.append(abs(other - t))
+    back = sum(1 for x, y in zip(rows[1], rows[1][1:]) if y[1] < x[1] - 1e-6)
+    gaps.sort()
+    close = sum(1 for g in gaps if g < 0.1) / max(len(gaps), 1)
+    print(f"plan clocks at equal vehicle time: {close:.1%} of {len(gaps)} rows within 0.1 s, "
+          f"median {gaps[len(gaps) // 2] * 1000:.1f} ms, at most {gaps[-1] * 1000:.0f} ms; "
+          f"{back} rows of vehicle 1 going back")
+    assert len(gaps) > 200 and close > 0.9, (len(gaps), close)
+    return back
+
+
+@pytest.mark.parametrize("keyed,chaotic", [(False, False), (True, False), (True, True)],
+                         ids=["keyless", "keyed", "keyed-chaotic"])
 def test_three_companions_start_their_plans_together_and_keep_apart(
-        sim_factory, daemon_factory, tmp_path, keyed):
+        sim_factory, daemon_factory, tmp_path, keyed, chaotic):
     # Keyed (issue 19): every companion is given the plan key, and they must still fly the
-    # plans one process computes with that key, not the mission file's own.
+    # plans one process computes with that key, not the mission file's own. Chaotic (§3):
+    # and the schedule the key draws, with its reversals, on every companion alike.
     key = plan_key_file(tmp_path) if keyed else None
+    mission = chaotic_mission(tmp_path) if chaotic else MISSION
     fleet = start_fleet(sim_factory, daemon_factory, tmp_path, "start", plan_key=key,
-                        web=not keyed)
+                        web=not keyed, mission=mission)
     # Starts up to 2 s of wall time (10 simulated s) apart.
     tow, st = common_start(fleet, stagger_s=1.0)
     if not keyed:
@@ -275,13 +317,16 @@ def test_three_companions_start_their_plans_together_and_keep_apart(
     utc_minus_boot = st.time_unix_usec / 1e6 - st.time_boot_ms / 1000
     for i, z in zeros.items():
         assert abs(gps_tow(z + utc_minus_boot) - tow) < 0.05, (i, z, tow)
+    back = plan_clocks_agree(fleet)
+    if chaotic:
+        assert back > 20, f"the schedule never turned the fleet back ({back} rows)"
 
     # Every companion flies the cycles one process plans for the whole fleet (`hyperpatrol
     # plan`): the cycle search is the same everywhere, so the setpoints are the plan's.
     for i in VEHICLES:
-        plan = plan_samples(MISSION, i, rate=100, plan_key=key)
+        plan = plan_samples(mission, i, rate=100, plan_key=key)
         if keyed:
-            bare = plan_samples(MISSION, i, rate=100)
+            bare = plan_samples(mission, i, rate=100)
             moved = max(math.dist(a, b) for (_, a), (_, b) in zip(plan, bare))
             print(f"vehicle {i}: the keyed plan is up to {moved:.2f} m from the keyless one")
             assert moved > 0.5, "the key did not change the plan"
