@@ -4,6 +4,7 @@ and PX4 flavours: every vehicle visits every station, tracks as it does on the b
 schedule, keeps the separation, and its plan clock runs at the schedule's pace: slower than
 real time overall, not steadily, and for a while back along the plan (the pace below 0)."""
 
+import json
 import math
 import re
 
@@ -66,3 +67,13 @@ def test_a_chaotic_schedule_flies_the_tower(patrol, tmp_path, flavor):
     assert sep, report.stdout
     print(f"{flavor}: fleet min separation {sep.group(1)} m")
     assert float(sep.group(1)) >= MIN_SEPARATION
+    # The flight scores like the plans it flew at the schedule (`analyze adversary --flight`,
+    # sampled on the vehicle clock, where the plan clock runs back and forth).
+    r = run_hyperpatrol("analyze", "adversary", mission, "--flight", p.log_dir, "--json",
+                        "--points", 100, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = {row["variant"]: row for row in json.loads(r.stdout)}
+    flown, planned = rows[f"flown ({p.log_dir.name})"], rows["mission"]
+    print(f"{flavor}: oblivious flown {flown['analogue']['oblivious']:.3f} against planned "
+          f"{planned['analogue']['oblivious']:.3f}")
+    assert abs(flown["analogue"]["oblivious"] - planned["analogue"]["oblivious"]) < 0.05

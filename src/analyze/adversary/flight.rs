@@ -13,20 +13,35 @@ use crate::mission::Mission;
 use crate::record::{read_flight_log, vehicle_log_file, FlightRow};
 use crate::vehicle::State;
 
-/// Every vehicle's reported positions while it patrolled, on its plan clock (the rows' `t`),
-/// sampled every `dt` from plan time 0 (the first patrol position before its first row)
-/// to the earliest last row over the fleet, linearly between rows.
-pub fn flown_tracks(dir: &Path, m: &Mission, dt: f64) -> anyhow::Result<Tracks> {
+/// The clock a flight is sampled on: the plans' own on the bounce, where plan time is
+/// patrol time; the vehicle's on a chaotic schedule, whose plan time runs back and forth
+/// (patrol seconds from each vehicle's first patrol row, the fleet's schedule clock while
+/// nothing slowed it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlightClock {
+    Plan,
+    Vehicle,
+}
+
+/// Every vehicle's reported positions while it patrolled, on `clock` (the rows' `t`, or
+/// their vehicle time from the first patrol row, plus that row's `t`), sampled every `dt`
+/// from 0 (the first patrol position before its first row) to the earliest last row over
+/// the fleet, linearly between rows.
+pub fn flown_tracks(
+    dir: &Path,
+    m: &Mission,
+    dt: f64,
+    clock: FlightClock,
+) -> anyhow::Result<Tracks> {
     let ids: Vec<u8> = m.vehicles.iter().map(|v| v.id.0).collect();
     let mut rows = Vec::with_capacity(ids.len());
     for (i, id) in ids.iter().enumerate() {
         let path = dir.join(vehicle_log_file(&ids, i));
         let log = read_flight_log(&path)
             .with_context(|| format!("--flight: vehicle {id}'s flight log"))?;
-        let patrol: Vec<(f64, Vector3<f64>)> = log
+        let patrol: Vec<&FlightRow> = log
             .iter()
             .filter(|r| r.state == State::Patrol && r.t.is_finite() && finite(r))
-            .map(|r| (r.t, r.pos))
             .collect();
         if patrol.len() < 2 {
             anyhow::bail!(
@@ -36,7 +51,14 @@ pub fn flown_tracks(dir: &Path, m: &Mission, dt: f64) -> anyhow::Result<Tracks> 
                 patrol.len()
             );
         }
-        rows.push(patrol);
+        let first = patrol[0];
+        let time = |r: &FlightRow| match clock {
+            FlightClock::Plan => r.t,
+            FlightClock::Vehicle => {
+                first.t + (f64::from(r.time_boot_ms) - f64::from(first.time_boot_ms)) / 1000.0
+            }
+        };
+        rows.push(patrol.iter().map(|r| (time(r), r.pos)).collect::<Vec<_>>());
     }
     let end = rows
         .iter()
@@ -60,14 +82,11 @@ pub(super) fn flown_row(
     (g, origins): (&Game, usize),
 ) -> anyhow::Result<Row> {
     use crate::error::InvalidInput;
-    if m.timing.schedule != crate::mission::Schedule::Bounce {
-        return Err(InvalidInput(
-            "--flight: a chaotic schedule's flight logs are on its plan clock, not yet scored"
-                .into(),
-        )
-        .into());
-    }
-    let flown = flown_tracks(dir, m, g.dt)?;
+    let clock = match m.timing.schedule {
+        crate::mission::Schedule::Bounce => FlightClock::Plan,
+        crate::mission::Schedule::Chaotic { .. } => FlightClock::Vehicle,
+    };
+    let flown = flown_tracks(dir, m, g.dt, clock)?;
     let steps = flown.iter().map(Vec::len).min().unwrap_or(0);
     let flown_s = steps as f64 * g.dt;
     if flown_s <= g.observe_s + g.dwell_s {
@@ -100,8 +119,8 @@ fn finite(r: &FlightRow) -> bool {
     r.pos.iter().all(|c| c.is_finite())
 }
 
-/// The position at plan time `t` between the rows around it (rows in time order, as the
-/// daemon writes them; a rejoin that moved the plan clock back is taken as it comes).
+/// The position at time `t` between the rows around it (rows in time order, as the daemon
+/// writes them; a rejoin that moved the plan clock back is taken as it comes).
 fn at(rows: &[(f64, Vector3<f64>)], t: f64) -> Vector3<f64> {
     let k = rows.partition_point(|r| r.0 <= t);
     match (k.checked_sub(1).and_then(|j| rows.get(j)), rows.get(k)) {
@@ -150,7 +169,7 @@ mod tests {
             }
             w.flush().expect("flush");
         }
-        let flown = flown_tracks(&dir, &v.mission, 0.5).expect("tracks");
+        let flown = flown_tracks(&dir, &v.mission, 0.5, FlightClock::Plan).expect("tracks");
         let plans = sample_plans(&v.plans, 0.5, span);
         assert_eq!(flown.len(), plans.len());
         for (f, p) in flown.iter().zip(&plans) {
@@ -166,9 +185,55 @@ mod tests {
         std::fs::remove_file(dir.join(vehicle_log_file(&ids, 1))).expect("rm");
         let e = format!(
             "{:#}",
-            flown_tracks(&dir, &v.mission, 0.5).expect_err("missing")
+            flown_tracks(&dir, &v.mission, 0.5, FlightClock::Plan).expect_err("missing")
         );
         assert!(e.contains("vehicle 2"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A chaotic schedule's flight (its plan clock runs back and forth) is sampled on the
+    /// vehicle clock: flight logs written at the plans' warped plan time every 50 ms of
+    /// vehicle time give the fleet as the analysis plays it (`sample_fleet`).
+    #[test]
+    fn a_chaotic_flight_is_sampled_on_the_vehicle_clock() {
+        use super::super::sample_fleet;
+        use crate::timing::warp::Warp;
+        let v =
+            crate::preflight::validate(include_str!("../../../config/tower.toml")).expect("tower");
+        let w = Warp::new(10.0, vec![1.0, 1.2, -0.4, 0.5, 1.0]).expect("a schedule");
+        let dir = std::env::temp_dir().join(format!("hp-adv-chaotic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let ids: Vec<u8> = v.mission.vehicles.iter().map(|u| u.id.0).collect();
+        for (i, p) in v.plans.iter().enumerate() {
+            let mut log =
+                FlightLogWriter::create(dir.join(vehicle_log_file(&ids, i))).expect("log");
+            for k in 0..=1200_u32 {
+                let t = w.plan_time(f64::from(k) / 20.0);
+                let row = FlightRow {
+                    t,
+                    time_boot_ms: 30_000 + 50 * k,
+                    state: State::Patrol,
+                    pos: p.sample(t).pos,
+                    ..FlightRow::default()
+                };
+                log.write_row(&row).expect("row");
+            }
+            log.flush().expect("flush");
+        }
+        let flown = flown_tracks(&dir, &v.mission, 0.5, FlightClock::Vehicle).expect("tracks");
+        let played = sample_fleet(&v.plans, Some(&w), 0.5);
+        for (f, p) in flown.iter().zip(&played) {
+            assert_eq!(f.len(), 121);
+            let worst = f
+                .iter()
+                .zip(p)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            assert!(worst < 0.01, "off the played fleet by {worst} m");
+        }
+        // On the plan clock the same rows would be read out of order: not the flight.
+        let muddled = flown_tracks(&dir, &v.mission, 0.5, FlightClock::Plan).expect("tracks");
+        assert!(muddled[0].len() < 121);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
