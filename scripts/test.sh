@@ -80,6 +80,23 @@ cargo test --workspace --all-targets --locked --no-run
 step "cargo test (unit, property, integration; the flights of daemon_sim:: follow)"
 cargo test --workspace --locked -- --skip daemon_sim::
 
+# Set up for pytest while the fuzz build finishes: downloads and installs, little CPU.
+step "python venv (pymavlink, mavsdk, pytest)"
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
+
+# The web view's browser test drives Debian's Chromium through its chromedriver.
+if ! command -v chromedriver >/dev/null || ! command -v chromium >/dev/null; then
+  step "chromium and chromium-driver (apt-get; for tests/python/test_web_view.py)"
+  sudo=()
+  [ "$(id -u)" = 0 ] || sudo=(sudo -n)
+  "${sudo[@]}" apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends \
+    chromium chromium-driver >/dev/null
+fi
+
 step "waiting for the fuzz targets' build"
 wait "$fuzz_build" || true
 trap - EXIT
@@ -104,22 +121,6 @@ cargo_rc=0
 # features without the other members' (crates/microbench's criterion) and compiles them again
 # (73 s on the CI runner).
 cargo test --workspace --locked --test integration daemon_sim:: || cargo_rc=$?
-
-step "python venv (pymavlink, mavsdk, pytest)"
-if [ ! -x .venv/bin/python ]; then
-  python3 -m venv .venv
-fi
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
-
-# The web view's browser test drives Debian's Chromium through its chromedriver.
-if ! command -v chromedriver >/dev/null || ! command -v chromium >/dev/null; then
-  step "chromium and chromium-driver (apt-get; for tests/python/test_web_view.py)"
-  sudo=()
-  [ "$(id -u)" = 0 ] || sudo=(sudo -n)
-  "${sudo[@]}" apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends \
-    chromium chromium-driver >/dev/null
-fi
 
 export HYPERPATROL_BIN_DIR="$PWD/target/debug"
 # Screenshots the browser tests take are kept here.
