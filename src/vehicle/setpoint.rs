@@ -169,13 +169,13 @@ impl VehicleMachine {
                 Some(s)
             }
             Motion::Follow { blend } => {
-                // The plan clock runs at k = time scale s × guard pace q × the schedule's
-                // pace g(σ), σ running at s·q; k's change (the guard's slew, g along the
-                // schedule) adds dk/dt · v to the acceleration: dk/dt = s·(q̇·g + q·g'·s·q).
+                // The plan clock runs at k = time scale c × guard pace q × the schedule's
+                // pace g(σ), σ running at c·q; k's change (the guard's slew, g along the
+                // schedule) adds dk/dt · v to the acceleration: dk/dt = c·(q̇·g + q·g'·c·q).
                 let (g, dg) = self.warp_pace();
-                let (s, q) = (self.time_scale, self.guard.scale);
-                let k = s * q * g;
-                let dk = s * (self.guard.rate * g + q * dg * s * q);
+                let (c, q) = (self.time_scale, self.guard.scale);
+                let k = c * q * g;
+                let dk = c * (self.guard.rate * g + q * dg * c * q);
                 let scale = |mut s: TrajSample| {
                     s.acc = s.acc * (k * k) + s.vel * dk;
                     s.vel *= k;
