@@ -43,6 +43,7 @@ pub mod gps_time;
 pub mod guard;
 pub mod machine;
 pub mod modes;
+mod plan_clock;
 mod recovery;
 mod safety;
 mod setpoint;

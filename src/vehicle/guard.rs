@@ -295,7 +295,7 @@ impl OwnPath {
                 };
                 let target = scale(plan.sample(t0 + ahead));
                 match blend {
-                    // A blend runs at the guard's pace too (machine.rs `advance_plan`).
+                    // A blend runs at the guard's pace too (plan_clock.rs `advance_plan`).
                     Some((b, elapsed)) => b.sample(&target, elapsed + s * tau, ahead, scale, b.dur),
                     None => target,
                 }

@@ -25,8 +25,6 @@ pub(super) const TAKEOFF_TIMEOUT_S: f64 = 60.0;
 /// After handing a vehicle to LAND/RTL, wait this long (vehicle seconds) for the touchdown
 /// before calling the end action done unconfirmed (an autopilot that never auto-disarms).
 const TOUCHDOWN_TIMEOUT_S: f64 = 300.0;
-/// How fast the trajectory time scale may change (per vehicle second).
-const TIME_SCALE_SLEW: f64 = 0.2;
 
 /// How a start joins the trajectory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -271,12 +269,6 @@ impl VehicleMachine {
         self.guard.behind
     }
 
-    /// Reads the plan at the fleet's chaotic pace (every vehicle of the fleet is given the
-    /// same; `None`: the plan's own pace).
-    pub fn set_warp(&mut self, warp: Option<Arc<Warp>>) {
-        self.warp = warp;
-    }
-
     /// The keep-outs in force from now on (the fleet shares one set).
     pub fn set_keepouts(&mut self, zones: Arc<[Keepout]>) {
         self.keepouts = zones;
@@ -285,18 +277,6 @@ impl VehicleMachine {
     /// The keep-outs in force.
     pub fn keepouts(&self) -> &[Keepout] {
         &self.keepouts
-    }
-
-    /// The schedule's pace g = dW/dσ at the present schedule time and its derivative d g / d σ.
-    pub(super) fn warp_pace(&self) -> (f64, f64) {
-        self.warp
-            .as_ref()
-            .map_or((1.0, 0.0), |w| w.pace(self.sched_t))
-    }
-
-    /// Schedule time σ of the patrol (plan time on the bounce).
-    pub fn schedule_time(&self) -> f64 {
-        self.sched_t
     }
 
     /// The vehicle clock (for diagnostics and pacing).
@@ -387,7 +367,7 @@ impl VehicleMachine {
     }
 
     /// Starts following the plan at plan time `plan_t`.
-    fn begin_patrol(&mut self, v: f64, plan_t: f64, why: &str) {
+    pub(super) fn begin_patrol(&mut self, v: f64, plan_t: f64, why: &str) {
         self.motion = Motion::Follow { blend: None };
         self.safety.reset_tracking();
         self.plan_t = plan_t;
@@ -401,7 +381,7 @@ impl VehicleMachine {
     /// A vehicle holding its first point for the common start (HP_START_TOW) starts its plan
     /// when the vehicle clock reaches it, with the plan clock reading exactly the time since
     /// (a tick is up to one setpoint period late); one that arrives late starts at once.
-    fn common_start(&mut self, v: f64) {
+    pub(super) fn common_start(&mut self, v: f64) {
         let Some(t0) = self.common_start_v else {
             return;
         };
@@ -463,82 +443,6 @@ impl VehicleMachine {
             if due {
                 self.stream_setpoint(v);
             }
-        }
-    }
-
-    /// Advances the trajectory clock while following it, and ends transits that arrived.
-    fn advance_plan(&mut self, v: f64, dv: f64) {
-        if self.phase == Phase::Patrol {
-            if let Motion::Follow { blend } = &mut self.motion {
-                let step = TIME_SCALE_SLEW * dv;
-                self.time_scale += (self.time_scale_target - self.time_scale).clamp(-step, step);
-                self.guard.step(dv);
-                // The schedule clock runs at the operator's and the guard's pace; the plan
-                // time by W's change over that step (the step itself on the bounce).
-                let pace = self.time_scale;
-                let step = dv * pace * self.guard.scale;
-                let adv = match &self.warp {
-                    Some(w) => w.plan_time(self.sched_t + step) - w.plan_time(self.sched_t),
-                    None => step,
-                };
-                self.sched_t += step;
-                self.plan_t += adv;
-                // What the guard's pace lost against the schedule (or made up, above 1).
-                let lost = dv * pace * (1.0 - self.guard.scale);
-                self.guard.behind = (self.guard.behind + lost).max(0.0);
-                if let Some(Blend {
-                    from: Anchor::Plan { t, .. },
-                    ..
-                }) = blend
-                {
-                    *t += adv;
-                }
-                if let Some(b) = blend {
-                    // The blend runs at the guard's pace too: a held vehicle stays held.
-                    b.start_v += dv * (1.0 - self.guard.scale);
-                    if v - b.start_v >= b.dur {
-                        *blend = None;
-                    }
-                }
-            }
-            if matches!(self.motion, Motion::Follow { blend: None }) {
-                if let Some((p, speed)) = self.pending_plan.take() {
-                    self.swap_plan(Some(v), p, speed);
-                }
-            }
-            if self.plan_t >= self.plan.duration() {
-                let action = self.cfg.safety.end_action;
-                self.begin_ending(v, action, "end of plan");
-            }
-        }
-        let Phase::Transit { to_start } = self.phase else {
-            return;
-        };
-        if to_start != Some(true) && matches!(self.motion, Motion::Transit { .. }) {
-            // The separation guard slows a transit as it slows the patrol: its clock runs
-            // at the guard's pace.
-            self.guard.step(dv);
-            let k = self.guard.scale;
-            if let Motion::Transit { start_v, .. } = &mut self.motion {
-                *start_v += dv * (1.0 - k);
-            }
-        }
-        let Motion::Transit { tr, start_v } = &self.motion else {
-            return;
-        };
-        if v - start_v < tr.dur {
-            return;
-        }
-        if to_start.is_some() {
-            // Hold the plan's first point (the transit's clamped end) until released.
-            self.phase = Phase::Transit {
-                to_start: Some(true),
-            };
-            // Checked after the plan clock's advance above: it starts counting from here.
-            self.common_start(v);
-        } else {
-            let t = self.plan_t;
-            self.begin_patrol(v, t, "reached the trajectory");
         }
     }
 
