@@ -137,6 +137,50 @@ mod tests {
     use super::*;
     use crate::record::FlightLogWriter;
 
+    /// Flight logs of `plans` in `dir`: rows k = 0..=n every 50 ms of vehicle time at plan
+    /// time `at(k)`, in Patrol, at the plan's position there; after a Transit row far off
+    /// the plans when `transit_first`.
+    fn write_logs(
+        dir: &Path,
+        ids: &[u8],
+        plans: &[crate::plan::Plan],
+        n: u32,
+        at: impl Fn(u32) -> f64,
+        transit_first: bool,
+    ) {
+        for (i, p) in plans.iter().enumerate() {
+            let mut log = FlightLogWriter::create(dir.join(vehicle_log_file(ids, i))).expect("log");
+            if transit_first {
+                let transit = FlightRow {
+                    state: State::Transit,
+                    pos: Vector3::new(99.0, 99.0, 99.0),
+                    ..FlightRow::default()
+                };
+                log.write_row(&transit).expect("row");
+            }
+            for k in 0..=n {
+                let t = at(k);
+                let row = FlightRow {
+                    t,
+                    time_boot_ms: 30_000 + 50 * k,
+                    state: State::Patrol,
+                    pos: p.sample(t).pos,
+                    ..FlightRow::default()
+                };
+                log.write_row(&row).expect("row");
+            }
+            log.flush().expect("flush");
+        }
+    }
+
+    /// The largest distance between two tracks' positions at the same steps.
+    fn farthest(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).norm())
+            .fold(0.0, f64::max)
+    }
+
     /// Flight logs written from the plans themselves (every 50 ms of plan time, the daemon's
     /// rate, with a transit row first): the flown tracks are the plans' samples, to the
     /// interpolation between rows.
@@ -148,37 +192,20 @@ mod tests {
         std::fs::create_dir_all(&dir).expect("dir");
         let ids: Vec<u8> = v.mission.vehicles.iter().map(|u| u.id.0).collect();
         let span = 60.0;
-        for (i, p) in v.plans.iter().enumerate() {
-            let path = dir.join(vehicle_log_file(&ids, i));
-            let mut w = FlightLogWriter::create(&path).expect("log");
-            let transit = FlightRow {
-                state: State::Transit,
-                pos: Vector3::new(99.0, 99.0, 99.0),
-                ..FlightRow::default()
-            };
-            w.write_row(&transit).expect("row");
-            for k in 0..=(span * 20.0) as usize {
-                let t = k as f64 / 20.0;
-                let row = FlightRow {
-                    t,
-                    state: State::Patrol,
-                    pos: p.sample(t).pos,
-                    ..FlightRow::default()
-                };
-                w.write_row(&row).expect("row");
-            }
-            w.flush().expect("flush");
-        }
+        write_logs(
+            &dir,
+            &ids,
+            &v.plans,
+            (span * 20.0) as u32,
+            |k| f64::from(k) / 20.0,
+            true,
+        );
         let flown = flown_tracks(&dir, &v.mission, 0.5, FlightClock::Plan).expect("tracks");
         let plans = sample_plans(&v.plans, 0.5, span);
         assert_eq!(flown.len(), plans.len());
         for (f, p) in flown.iter().zip(&plans) {
             assert_eq!(f.len(), p.len());
-            let worst = f
-                .iter()
-                .zip(p)
-                .map(|(a, b)| (a - b).norm())
-                .fold(0.0, f64::max);
+            let worst = farthest(f, p);
             assert!(worst < 1e-9, "off the plan by {worst} m");
         }
         // A vehicle's log missing: the error names the file.
@@ -204,31 +231,19 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("hp-adv-chaotic-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let ids: Vec<u8> = v.mission.vehicles.iter().map(|u| u.id.0).collect();
-        for (i, p) in v.plans.iter().enumerate() {
-            let mut log =
-                FlightLogWriter::create(dir.join(vehicle_log_file(&ids, i))).expect("log");
-            for k in 0..=1200_u32 {
-                let t = w.plan_time(f64::from(k) / 20.0);
-                let row = FlightRow {
-                    t,
-                    time_boot_ms: 30_000 + 50 * k,
-                    state: State::Patrol,
-                    pos: p.sample(t).pos,
-                    ..FlightRow::default()
-                };
-                log.write_row(&row).expect("row");
-            }
-            log.flush().expect("flush");
-        }
+        write_logs(
+            &dir,
+            &ids,
+            &v.plans,
+            1200,
+            |k| w.plan_time(f64::from(k) / 20.0),
+            false,
+        );
         let flown = flown_tracks(&dir, &v.mission, 0.5, FlightClock::Vehicle).expect("tracks");
         let played = sample_fleet(&v.plans, Some(&w), 0.5);
         for (f, p) in flown.iter().zip(&played) {
             assert_eq!(f.len(), 121);
-            let worst = f
-                .iter()
-                .zip(p)
-                .map(|(a, b)| (a - b).norm())
-                .fold(0.0, f64::max);
+            let worst = farthest(f, p);
             assert!(worst < 0.01, "off the played fleet by {worst} m");
         }
         // On the plan clock the same rows would be read out of order: not the flight.
