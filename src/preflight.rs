@@ -107,7 +107,9 @@ pub fn validate_mission_cycles(
 
 /// The chaotic schedule of a mission that has one, checked against max_speed and max_accel:
 /// read at plan time W(σ), the plan's velocity becomes v·g and its acceleration a·g² + v·g'
-/// (g = W', g' = d g / d σ), sampled every 0.1 schedule s until every plan has ended.
+/// (g = W', g' = d g / d σ), sampled every 0.1 schedule s until every plan has ended. The
+/// knots are drawn within these bounds already (`plan::schedule`); this catches the one
+/// fallback that may not be (a knot no candidate fitted) and a schedule built otherwise.
 fn check_schedule(
     m: &Mission,
     plans: &[Plan],
