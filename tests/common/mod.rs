@@ -59,7 +59,8 @@ pub struct Flight {
 /// a second of simulated time (PX4's offboard-loss timeout), but two fleets take 15 % of one
 /// core between them: measured on the 2-core machine, the two daemon_sim fleets at once flew
 /// within 0.002 m RMS and 0.007 m of separation of the same fleets one at a time, in 120 s
-/// instead of 238 s. What stalls them is a compile beside them (scripts/test.sh keeps that apart).
+/// instead of 238 s. What stalls them is a compile beside them at normal priority: scripts/test.sh
+/// flies them beside pytest's flights, with only an idle-class compile (SCHED_IDLE) on the side.
 pub fn fly(flavor: Flavor, mission_text: &str, name: &str) -> Flight {
     let dir = log_dir(name);
     let text = simulated_mission(mission_text, true, Some("land"))

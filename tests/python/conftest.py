@@ -263,3 +263,29 @@ def pytest_configure(config):
         "or as fast as it reads); scripts/test.sh runs these alone, before the others run "
         "several at a time",
     )
+    config.addinivalue_line(
+        "markers",
+        "long(seconds): a flight of about this many wall seconds on the 2-core machine; "
+        "started first, so that when several run at a time the longest do not start last",
+    )
+
+
+def pytest_collection_modifyitems(config, items):
+    """The `long` flights first, longest first, each followed by one short test.
+
+    xdist's `--dist load` starts each worker with two consecutive tests (and later hands out
+    small runs from the front of the queue): in file order the two tower-schedule flights
+    (100 s each) went to one worker one after the other, and the pool took 210 s for 1155 s
+    of tests on 8 workers. Long, short, long, short... gives every worker one long flight
+    to begin with and no second one behind it, so the pool ends near
+    max(longest, sum / workers)."""
+    def seconds(item):
+        mark = item.get_closest_marker("long")
+        return mark.args[0] if mark else 0
+
+    long = sorted((i for i in items if seconds(i) > 0), key=seconds, reverse=True)
+    short = [i for i in items if seconds(i) == 0]
+    order = []
+    for k in range(max(len(long), len(short))):
+        order.extend(group[k] for group in (long, short) if k < len(group))
+    items[:] = order

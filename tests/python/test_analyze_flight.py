@@ -6,11 +6,14 @@ score like the mission's, and the mission file must still be the best predictor 
 import json
 from pathlib import Path
 
+import pytest
+
 from daemon_fixtures import run_hyperpatrol
 
 TOWER = Path(__file__).resolve().parents[2] / "config" / "tower.toml"
 
 
+@pytest.mark.long(30)
 def test_a_flown_patrol_scores_like_its_plans(tmp_path):
     out = tmp_path / "flight"
     r = run_hyperpatrol("demo", "--out", out, "--speedup", 10, timeout=240)

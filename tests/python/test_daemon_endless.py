@@ -4,6 +4,7 @@ long before `max_duration`."""
 
 import re
 
+import pytest
 from pymavlink import mavutil
 
 from conftest import wait_for
@@ -32,6 +33,7 @@ def endless_ring(tmp_path):
     return path
 
 
+@pytest.mark.long(35)
 def test_an_endless_patrol_plans_cycles_in_flight_and_ends_on_a_gcs_land(patrol, tmp_path):
     mission = endless_ring(tmp_path)
     p = patrol(mission, vehicles=3, log_dir=tmp_path / "logs")

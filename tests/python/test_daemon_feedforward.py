@@ -14,6 +14,7 @@ The figures printed (`-s`) are those of BENCHMARKS.md ("Adaptive feed-forward").
 
 import math
 
+import pytest
 from daemon_fixtures import MISSIONS, read_flight_log
 
 TOWER = MISSIONS / "tower3.toml"
@@ -56,6 +57,7 @@ def report(label, rows):
     return fleet
 
 
+@pytest.mark.long(63)
 def test_feedforward_tracks_px4_at_default_gains_within_half_a_metre(patrol):
     rows = fly(patrol, "px4", True, sim_args=("--model", "sih"))
     fleet = report("px4 sih ff on", rows)
@@ -70,6 +72,7 @@ def test_feedforward_tracks_px4_at_default_gains_within_half_a_metre(patrol):
     assert fleet <= 0.5, f"RMS {fleet:.3f} m"
 
 
+@pytest.mark.long(59)
 def test_feedforward_does_not_make_ardupilot_worse(patrol):
     climb = dict(mission=CLIMB, vehicles=1, min_rows=1800)
     without = report("ardupilot ff off", fly(patrol, "ardupilot", False, **climb))

@@ -5,6 +5,7 @@ fleet-wide land, each acknowledged; the flight is checked against `hyperpatrol p
 import math
 import re
 
+import pytest
 from pymavlink import mavutil
 
 from conftest import wait_for
@@ -74,6 +75,7 @@ def longest_run(js):
     return best
 
 
+@pytest.mark.long(32)
 def test_mission_script_on_the_gcs_endpoint_drives_the_fleet(patrol, tmp_path):
     # The plans at scale S and S/2, computed before the flight: on a 2-core host the test's
     # own CPU use must not starve the simulator and the daemon while they fly.

@@ -8,6 +8,7 @@ import csv
 import io
 import math
 
+import pytest
 from daemon_fixtures import MISSIONS, Polyline, home_enu, read_flight_log, sp, tlog_messages
 
 LOCAL = MISSIONS / "ring1.toml"
@@ -152,6 +153,7 @@ TOWER_GLOBAL = MISSIONS / "tower1_global.toml"
 TOWER_RMS_M = 0.5
 
 
+@pytest.mark.long(30)
 def test_tower_global_mission_tracks_as_well_as_the_local_one(patrol, tmp_path):
     """The climb of the tower helix (3 turns, r = 15 m, 25 m up) from a local and from a
     global origin against the ArduPilot flavour, which drops the acceleration of

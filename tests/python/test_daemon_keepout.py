@@ -16,6 +16,7 @@ import shutil
 
 os.environ["MAVLINK20"] = "1"  # mission_type is a MAVLink 2 extension field
 
+import pytest  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from daemon_fixtures import (  # noqa: E402
@@ -204,6 +205,7 @@ def assert_kept_out(p, truth_csv, zone, t_up, t_end, setpoints, positions):
     assert fleet["separation_ok"], fleet["separation"]
 
 
+@pytest.mark.long(28)
 def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refused(
         patrol, tmp_path):
     # The crane is across the paths: the plans without it come inside its margin.
@@ -239,6 +241,7 @@ def test_a_live_exclusion_circle_is_flown_around_and_one_on_the_contour_is_refus
     assert_kept_out(p, truth_csv, CRANE, t_up, t_bad, setpoints=500, positions=1000)
 
 
+@pytest.mark.long(28)
 def test_the_tower_crane_demo_visits_every_station_and_enters_no_margin(tmp_path):
     """`hyperpatrol demo --mission config/tower-crane.toml`: the shipped mission with a crane
     and a roof mast flies round them, every station visited, no setpoint and no true position
@@ -272,6 +275,7 @@ def test_the_tower_crane_demo_visits_every_station_and_enters_no_margin(tmp_path
 RING_CRANE = (0.0, 14.0, 1.0)  # north of the ring: its offsets reach 3 m out, the contour 1 m
 
 
+@pytest.mark.long(39)
 def test_an_endless_patrol_is_replanned_around_a_live_crane_cycle_after_cycle(patrol, tmp_path):
     """Issue 22 for missions of cycles: an exclusion circle uploaded into an endless patrol
     re-plans the whole patrol (the cycle search from its start, up to where the fleet has got

@@ -13,6 +13,7 @@ feed-forward carries, to a slow integrator (docs/autopilots.md section 6)."""
 
 import math
 
+import pytest
 from daemon_fixtures import MISSIONS, read_flight_log
 
 TOWER = MISSIONS / "tower3.toml"
@@ -25,6 +26,7 @@ def patrol_errors(log_dir, sysid):
     return [r["err"] for r in rows if r["state"] == "Patrol" and math.isfinite(r["err"])]
 
 
+@pytest.mark.long(63)
 def test_px4_flavour_tracks_the_tower_patrol_like_px4_sitl(patrol):
     p = patrol(TOWER, vehicles=3, flavor="px4", autostart=True, exit_when_done=True,
                sim_args=("--model", "sih"), extra=("--no-feedforward",))

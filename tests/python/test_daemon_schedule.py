@@ -29,6 +29,7 @@ def chaotic_tower(tmp_path):
     return path
 
 
+@pytest.mark.long(100)
 @pytest.mark.parametrize("flavor", ["ardupilot", "px4"])
 def test_a_chaotic_schedule_flies_the_tower(patrol, tmp_path, flavor):
     mission = chaotic_tower(tmp_path)

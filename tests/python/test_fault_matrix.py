@@ -268,6 +268,34 @@ def test_baseline_no_fault(patrol, flavor):
     assert_completed(rows, rep)
 
 
+# A start cut short by a link loss is not resumed (the daemon waits for a new start); the
+# daemon logs this when the link comes back.
+START_ABORTED = "link back: start aborted"
+
+
+def fly_lossy(patrol, loss, flavor):
+    """`fly` through a link losing `loss` of the frames each way. Up to 20 % a start that a run
+    of three lost heartbeats cut short (by design: 1 in 125 each second at 20 %, and the
+    arming and take-off take several) is flown again with the next seed, up to twice, as an
+    operator would send the start again: the row is about the patrol under loss, which must
+    then complete. Any other failure to start fails the row."""
+    seeds = (0, 1, 2) if loss <= 0.2 else (0,)
+    for k, seed in enumerate(seeds):
+        try:
+            return fly(patrol, sim_args=("--loss", loss, "--seed", seed), flavor=flavor,
+                       start_guard=30.0, during=until_settled if loss > 0.2 else None)
+        except NeverStarted as e:
+            aborted = START_ABORTED in ANSI.sub("", e.p.daemon.stderr())
+            if loss > 0.2:
+                raise
+            assert aborted and k + 1 < len(seeds), \
+                f"never patrolled within 30 s at {loss:.0%} loss (start aborted: {aborted})"
+            print(f"\nloss {loss:.0%}: the start was cut by a link loss (seed {seed}); again")
+            e.p.daemon.stop()
+            e.p.sim.stop()
+    raise AssertionError("unreachable")
+
+
 @pytest.mark.parametrize("loss", [0.05, 0.20, 0.50])
 @pytest.mark.parametrize("flavor", flavors())
 def test_loss_on_the_vehicle_link(patrol, flavor, loss):
@@ -275,9 +303,7 @@ def test_loss_on_the_vehicle_link(patrol, flavor, loss):
     at 50 % it completes or the vehicle ends in a safe state (the link-loss timeout may fire
     on a run of lost heartbeats)."""
     try:
-        p, rows, sps = fly(patrol, sim_args=("--loss", loss), flavor=flavor,
-                           start_guard=FLIGHT_GUARD_S if loss <= 0.2 else 30.0,
-                           during=until_settled if loss > 0.2 else None)
+        p, rows, sps = fly_lossy(patrol, loss, flavor)
     except NeverStarted as e:
         # Also safe: the vehicle never left the ground (at 50 % a start can still be cut short
         # by a link loss: three heartbeats in a row lost is 1 in 8).

@@ -287,6 +287,7 @@ def plan_clocks_agree(fleet):
     return back
 
 
+@pytest.mark.long(25)
 @pytest.mark.parametrize("keyed,chaotic", [(False, False), (True, False), (True, True)],
                          ids=["keyless", "keyed", "keyed-chaotic"])
 def test_three_companions_start_their_plans_together_and_keep_apart(
@@ -383,6 +384,7 @@ def pause_and_measure(fleet):
     return min_separation(read_truth(fleet.truth), a, b), texts
 
 
+@pytest.mark.long(47)
 def test_the_separation_guard_keeps_vehicles_apart_when_one_stops(
         sim_factory, daemon_factory, tmp_path):
     # Guard off first: the same scenario breaks the separation, so it is the guard that
