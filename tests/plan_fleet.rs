@@ -97,6 +97,23 @@ fn waypoints_follow_the_bounce_sequence_with_the_phase() {
 }
 
 #[test]
+fn station_at_is_the_station_of_the_sample() {
+    // The status board takes each setpoint's station from `station_at`, not a whole sample.
+    let m = mission(&helix(2, "", "transient = 100\nwaypoints = 40"));
+    let plans = plan_mission(&m).expect("plans");
+    for p in &plans {
+        let n = (p.duration() / 0.013).ceil() as usize;
+        let mut seen = std::collections::BTreeSet::new();
+        for i in 0..=n + 10 {
+            let t = i as f64 * 0.013 - 0.05;
+            assert_eq!(p.station_at(t), p.sample(t).station, "t = {t}");
+            seen.insert(p.station_at(t));
+        }
+        assert!(seen.len() > 5, "stations seen: {seen:?}");
+    }
+}
+
+#[test]
 fn default_phases_start_vehicles_on_different_stations() {
     let m = mission(&helix(3, "", "transient = 100"));
     let plans = plan_mission(&m).expect("plans");

@@ -211,6 +211,32 @@ impl Plan {
         let leg = &self.legs[self.leg_at(t)];
         let local = t - leg.t0;
         let k = leg.trajectory.sample(local);
+        let (seg, nearer) = self.waypoints_at(leg, local);
+        let yaw = self.yaw_at(leg, &k, nearer);
+        PlanSample {
+            t,
+            pos: k.pos,
+            vel: k.vel,
+            acc: k.acc,
+            yaw,
+            segment: leg.j0 + seg,
+            waypoint: nearer,
+            station: self.station_of(nearer),
+        }
+    }
+
+    /// [`Plan::sample`]'s station alone, without the kinematics and the yaw: the status
+    /// board asks it of every setpoint the daemon sends.
+    pub fn station_at(&self, t: f64) -> usize {
+        let t = self.clamp(t);
+        let leg = &self.legs[self.leg_at(t)];
+        let (_, nearer) = self.waypoints_at(leg, t - leg.t0);
+        self.station_of(nearer)
+    }
+
+    /// At `local` s into `leg`: the segment flown (an index of the leg's waypoints) and the
+    /// plan index of the nearer of its two waypoints.
+    fn waypoints_at(&self, leg: &Leg, local: f64) -> (usize, usize) {
         let times = leg.trajectory.waypoint_times();
         let seg = leg
             .trajectory
@@ -226,17 +252,7 @@ impl Plan {
             seg + 1
         };
         let nearer = (leg.j0 + nearer).min(self.waypoint_count().saturating_sub(1));
-        let yaw = self.yaw_at(leg, &k, nearer);
-        PlanSample {
-            t,
-            pos: k.pos,
-            vel: k.vel,
-            acc: k.acc,
-            yaw,
-            segment: leg.j0 + seg,
-            waypoint: nearer,
-            station: self.station_of(nearer),
-        }
+        (seg, nearer)
     }
 
     /// Yaw at kinematics `k` of `leg`, `nearer` the plan index of the nearer waypoint.

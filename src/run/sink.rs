@@ -71,7 +71,7 @@ impl RunSink {
             return None;
         }
         let plans = self.plans.lock().ok()?;
-        plans.get(&vehicle).map(|p| p.sample(row.plan_time).station)
+        plans.get(&vehicle).map(|p| p.station_at(row.plan_time))
     }
 }
 

@@ -358,6 +358,18 @@ impl VehicleMachine {
         }
     }
 
+    /// Whether [`Self::own_path`] is `Some`, without building it (a clone of the plan and
+    /// of a running blend).
+    fn has_own_path(&self) -> bool {
+        use super::machine::Phase;
+        use super::setpoint::Motion;
+        match (&self.phase, &self.motion) {
+            (Phase::Patrol, _) => true,
+            (Phase::Transit { to_start }, Motion::Transit { .. }) => *to_start != Some(true),
+            _ => false,
+        }
+    }
+
     /// Where the vehicle is going: along its plan while it patrols, along its transit while
     /// it flies one (`None` otherwise: held, or waiting at the plan's start).
     fn own_path(&self, now: f64) -> Option<OwnPath> {
@@ -392,22 +404,25 @@ impl VehicleMachine {
     /// the pace recover (a hold has its own rules).
     pub fn observe_neighbours(&mut self, neighbours: &[Neighbour]) {
         let now = self.last_tick_v.unwrap_or(self.state_since_v);
-        let Some(own) = self.own_path(now) else {
+        let g = self.cfg.guard;
+        let me = self.cfg.sysid;
+        if !self.has_own_path() {
             self.guard.target = 1.0;
             self.guard.yielding_to = None;
             self.guard.clear_since = None;
             self.guard.warned.clear();
             return;
-        };
-        let g = self.cfg.guard;
-        let me = self.cfg.sysid;
+        }
         if neighbours.iter().all(|n| n.sysid == me) {
-            // No one to look at (what the loop below makes of none, without its samples of
-            // the own path: most ticks of a fleet flown on one plan clock).
+            // No one to look at (what the loop below makes of none, without building or
+            // sampling the own path: most ticks of a fleet flown on one plan clock).
             let catch_up = self.catch_up_pace();
             self.apply_guard(now, catch_up, None, g.enabled);
             return;
         }
+        let Some(own) = self.own_path(now) else {
+            return;
+        };
         // Where the vehicle is, not where it is sent: the tracking lag (tenths of a metre)
         // is of the size of the margin. Its future is its path's motion from there. "Its
         // path" is the blend while one runs: a blend starts from the vehicle at rest while
