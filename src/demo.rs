@@ -304,7 +304,7 @@ pub fn sim_build_args(dir: &Path, manifest: &Path) -> Option<Vec<String>> {
 }
 
 /// The simulator binary, building it with cargo when it is missing and this executable is
-/// one cargo built (`cargo run --release -- demo` on a fresh clone).
+/// one cargo built (`cargo run --profile quick -- demo` on a fresh clone).
 pub fn ensure_sim() -> Result<PathBuf> {
     if let Some(p) = find_sim() {
         return Ok(p);
