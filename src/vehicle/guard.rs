@@ -359,7 +359,8 @@ impl VehicleMachine {
     }
 
     /// Whether [`Self::own_path`] is `Some`, without building it (a clone of the plan and
-    /// of a running blend).
+    /// of a running blend). Its match must stay that of `own_path`: `observe_neighbours`
+    /// checks that the two agree in debug builds, so every test tick checks it.
     fn has_own_path(&self) -> bool {
         use super::machine::Phase;
         use super::setpoint::Motion;
@@ -413,6 +414,10 @@ impl VehicleMachine {
             self.guard.warned.clear();
             return;
         }
+        debug_assert!(
+            self.own_path(now).is_some(),
+            "has_own_path and own_path disagree"
+        );
         if neighbours.iter().all(|n| n.sysid == me) {
             // No one to look at (what the loop below makes of none, without building or
             // sampling the own path: most ticks of a fleet flown on one plan clock).
