@@ -143,6 +143,7 @@ mod tests {
             ff_lag: if i == 3 { f64::NAN } else { 0.2 },
             ff_advance: 0.1,
             ff_acc: Vector3::new(f, -0.5, 1e-7),
+            ff_vel: Vector3::new(-0.25, f, f64::NAN),
         }
     }
 
@@ -196,6 +197,7 @@ mod tests {
             && eq(a.ff_lag, b.ff_lag)
             && eq(a.ff_advance, b.ff_advance)
             && eq3(&a.ff_acc, &b.ff_acc)
+            && eq3(&a.ff_vel, &b.ff_vel)
     }
 
     #[test]
@@ -221,16 +223,15 @@ mod tests {
         }
         assert!(same(&back[50], &FlightRow::default()));
         let text = std::fs::read_to_string(&path).expect("read");
-        assert!(text.starts_with("t,time_boot_ms,state,sp_x,sp_y,sp_z,sp_vx,sp_vy,sp_vz,sp_ax,sp_ay,sp_az,sp_yaw,pos_x,pos_y,pos_z,vel_x,vel_y,vel_z,err,station,ff_c,ff_tau,ff_adv,ff_ax,ff_ay,ff_az\n"));
+        assert!(text.starts_with("t,time_boot_ms,state,sp_x,sp_y,sp_z,sp_vx,sp_vy,sp_vz,sp_ax,sp_ay,sp_az,sp_yaw,pos_x,pos_y,pos_z,vel_x,vel_y,vel_z,err,station,ff_c,ff_tau,ff_adv,ff_ax,ff_ay,ff_az,ff_vx,ff_vy,ff_vz\n"));
         std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
     fn flight_log_errors_name_the_line() {
         let header = FLIGHT_LOG_COLUMNS.join(",");
-        let text = format!(
-            "{header}\n0,1,Patrol,,,,,,,,,,,,,,,,,,,,,,,,\n0,x,Patrol,,,,,,,,,,,,,,,,,,,,,,,,\n"
-        );
+        let empty = ",".repeat(FLIGHT_LOG_COLUMNS.len() - 3);
+        let text = format!("{header}\n0,1,Patrol{empty}\n0,x,Patrol{empty}\n");
         match parse_flight_log(text.as_bytes(), "mem.csv") {
             Err(RecordError::Csv { line, reason, .. }) => {
                 assert_eq!(line, 3);
@@ -247,11 +248,7 @@ mod tests {
             parse_flight_log(short.as_bytes(), "m"),
             Err(RecordError::Csv { line: 2, .. })
         ));
-        let unknown = format!(
-            "{}\n1,2,Hovering{}\n",
-            FLIGHT_LOG_COLUMNS.join(","),
-            ",".repeat(24)
-        );
+        let unknown = format!("{header}\n1,2,Hovering{empty}\n");
         assert!(matches!(
             parse_flight_log(unknown.as_bytes(), "m"),
             Err(RecordError::Csv { line: 2, reason, .. }) if reason.contains("Hovering")
@@ -269,6 +266,16 @@ mod tests {
         // But not a row of the other width.
         let mixed = format!("{header}\n1.5,1500,Patrol{}\n", ",".repeat(24));
         assert!(parse_flight_log(mixed.as_bytes(), "mixed.csv").is_err());
+    }
+
+    #[test]
+    fn a_log_from_before_the_velocity_columns_still_reads() {
+        let header = FLIGHT_LOG_COLUMNS[..27].join(",");
+        let text =
+            format!("{header}\n1.5,1500,Patrol,1,2,3,,,,,,,,1,2,3.5,,,,0.5,4,1,0.1,0.1,0.5,0,0\n");
+        let rows = parse_flight_log(text.as_bytes(), "old.csv").expect("old log");
+        assert_eq!((rows[0].ff_drag, rows[0].ff_acc.x), (1.0, 0.5));
+        assert!(rows[0].ff_vel.iter().all(|c| c.is_nan()));
     }
 
     #[test]

@@ -328,6 +328,8 @@ pub struct FeedForwardRow {
     pub advance: f64,
     /// The acceleration sent minus the plan's (m/s², mission ENU).
     pub acc: Vector3<f64>,
+    /// The velocity sent minus the plan's (m/s, mission ENU).
+    pub vel: Vector3<f64>,
 }
 
 /// What the machine asks its driver to do.

@@ -362,6 +362,11 @@ impl Autopilot {
     pub fn truth(&self) -> &BodyState {
         &self.quad.state
     }
+    /// The state as the estimator has it ([`Quad::estimate`]): what the controller flies on
+    /// and the position telemetry reports.
+    pub fn estimate(&self) -> BodyState {
+        self.quad.estimate()
+    }
     pub fn quad(&self) -> &Quad {
         &self.quad
     }

@@ -32,6 +32,9 @@ use hyperpatrol_sim::model::QuadModel;
 use hyperpatrol_sim::physics::Environment;
 use hyperpatrol_sim::protocol::{BootTimes, Flavor, SimVehicle, VehicleConfig};
 
+/// EKF2 on SIH (PX4 v1.15.4 SITL, measured on the tower patrol): the rate of its position less
+/// its velocity, 0.27 m/s rms per horizontal axis.
+const SIH_VELOCITY_BIAS: f64 = 0.27;
 /// Earth radius used to place the vehicles' homes side by side, m.
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
 
@@ -168,6 +171,12 @@ struct Cli {
     /// GPS horizontal noise standard deviation, m.
     #[arg(long, default_value_t = 0.0)]
     gps_noise: f64,
+    /// Slow error of the velocity estimate, standard deviation m/s (horizontal; vertical
+    /// 0.63 of it; correlation time 7 s): the reported velocity and the rate of the reported
+    /// position disagree by it, and the controller flies on it. Default: 0.27 for PX4 with
+    /// `--model sih` (EKF2 on SIH, measured), else 0.
+    #[arg(long, value_name = "M/S")]
+    velocity_bias: Option<f64>,
     /// MAVLink 2 signing as ArduPilot: FILE holds a passphrase (key = SHA-256 of it, as
     /// MAVProxy's `signing setup`; mode 600). Everything sent is signed; only signed frames are
     /// accepted (RADIO_STATUS/RADIO excepted). SETUP_SIGNING changes the key at run time.
@@ -418,7 +427,15 @@ fn build_vehicles(cli: &Cli) -> Result<Vec<SimVehicle>> {
     if !cli.spacing.is_finite() {
         bail!("--spacing must be a number");
     }
-    for (name, v) in [("--gust", cli.gust), ("--gps-noise", cli.gps_noise)] {
+    let sih_px4 = flavor == Flavor::Px4 && cli.model == "sih";
+    let vel_bias = cli
+        .velocity_bias
+        .unwrap_or(if sih_px4 { SIH_VELOCITY_BIAS } else { 0.0 });
+    for (name, v) in [
+        ("--gust", cli.gust),
+        ("--gps-noise", cli.gps_noise),
+        ("--velocity-bias", vel_bias),
+    ] {
         if !(v.is_finite() && v >= 0.0) {
             bail!("{name} must be a standard deviation >= 0, got {v}");
         }
@@ -433,6 +450,7 @@ fn build_vehicles(cli: &Cli) -> Result<Vec<SimVehicle>> {
         wind: Vector3::new(w[0], w[1], w[2]),
         gust_std: cli.gust,
         gps_noise_std: cli.gps_noise,
+        vel_bias_std: vel_bias,
     };
     let boot = if cli.instant_ready {
         BootTimes::INSTANT

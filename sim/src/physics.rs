@@ -22,6 +22,35 @@ const GUST_VERTICAL_RATIO: f64 = 0.5;
 /// Correlation time of the GPS position error, s. Receivers (and the EKF output autopilots
 /// report) wander smoothly rather than jumping independently on every fix.
 const GPS_CORRELATION_TIME: f64 = 1.0;
+/// Correlation time of the velocity estimate's error, s. PX4 v1.15.4 SIH, measured: the
+/// rate of EKF2's position less its velocity, over one second, predicts the next second's to
+/// half, over three seconds to 0.64 (a first-order process of ~7 s).
+const VEL_BIAS_CORRELATION_TIME: f64 = 7.0;
+/// The vertical velocity error against the horizontal (SIH: 0.17 against 0.27 m/s rms).
+const VEL_BIAS_VERTICAL_RATIO: f64 = 0.63;
+
+/// Advances a first-order Gauss-Markov process per axis exactly over `dt`: standard
+/// deviation `std` horizontally, `vertical` of it in z, correlation time `tau` (zero when
+/// `std` is not positive).
+fn gauss_markov(
+    x: &mut Vector3<f64>,
+    rng: &mut ChaCha8Rng,
+    std: f64,
+    vertical: f64,
+    tau: f64,
+    dt: f64,
+) {
+    if std.is_nan() || std <= 0.0 {
+        *x = Vector3::zeros();
+        return;
+    }
+    let phi = (-dt / tau).exp();
+    let sigma = std * (1.0 - phi * phi).sqrt();
+    for (k, ratio) in [1.0, 1.0, vertical].into_iter().enumerate() {
+        let n: f64 = rng.sample(StandardNormal);
+        x[k] = phi * x[k] + ratio * sigma * n;
+    }
+}
 
 /// The full physical state of one vehicle.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,6 +103,11 @@ pub struct Environment {
     pub gust_std: f64,
     /// GPS horizontal noise standard deviation, m (0 = perfect).
     pub gps_noise_std: f64,
+    /// Standard deviation of the velocity estimate's slow error, horizontal, m/s (0 =
+    /// exact; vertical [`VEL_BIAS_VERTICAL_RATIO`] of it). The position estimate stays on
+    /// the truth (GNSS holds it), so the reported velocity and the rate of the reported
+    /// position disagree by it, as PX4's EKF2 on SIH does.
+    pub vel_bias_std: f64,
 }
 
 /// One simulated airframe.
@@ -96,6 +130,9 @@ pub struct Quad {
     /// Current horizontal GPS error (NED x, y) and the simulated time it was drawn at.
     gps_err: [f64; 2],
     gps_err_time: Option<f64>,
+    bias_rng: ChaCha8Rng,
+    /// Current error of the velocity estimate, NED m/s.
+    vel_bias: Vector3<f64>,
 }
 
 impl Quad {
@@ -106,6 +143,8 @@ impl Quad {
         wind_rng.set_stream(1);
         let mut gps_rng = ChaCha8Rng::seed_from_u64(seed);
         gps_rng.set_stream(2);
+        let mut bias_rng = ChaCha8Rng::seed_from_u64(seed);
+        bias_rng.set_stream(3);
         Quad {
             model,
             state: BodyState::on_ground(),
@@ -118,6 +157,8 @@ impl Quad {
             gps_rng,
             gps_err: [0.0; 2],
             gps_err_time: None,
+            bias_rng,
+            vel_bias: Vector3::zeros(),
         }
     }
 
@@ -159,17 +200,20 @@ impl Quad {
             torque.z += dirs[i] * m.torque_per_thrust * t;
         }
 
-        // Wind: steady plus a first-order Gauss-Markov gust per axis.
-        if self.env.gust_std > 0.0 {
-            let phi = (-dt / GUST_CORRELATION_TIME).exp();
-            let sigma = self.env.gust_std * (1.0 - phi * phi).sqrt();
-            for (k, ratio) in [1.0, 1.0, GUST_VERTICAL_RATIO].into_iter().enumerate() {
-                let n: f64 = self.wind_rng.sample(StandardNormal);
-                self.gust[k] = phi * self.gust[k] + ratio * sigma * n;
-            }
-        } else {
-            self.gust = Vector3::zeros();
-        }
+        // Wind: steady plus a first-order Gauss-Markov gust per axis; the velocity
+        // estimate's error likewise.
+        let (g, gr) = (self.env.gust_std, GUST_VERTICAL_RATIO);
+        gauss_markov(
+            &mut self.gust,
+            &mut self.wind_rng,
+            g,
+            gr,
+            GUST_CORRELATION_TIME,
+            dt,
+        );
+        let (b, br) = (self.env.vel_bias_std, VEL_BIAS_VERTICAL_RATIO);
+        let tau = VEL_BIAS_CORRELATION_TIME;
+        gauss_markov(&mut self.vel_bias, &mut self.bias_rng, b, br, tau, dt);
         let air = s.vel - self.env.wind - self.gust;
         let drag = -(m.drag_linear + m.drag_quadratic * air.norm()) * air;
 
@@ -243,6 +287,16 @@ impl Quad {
         p
     }
 
+    /// The state as the autopilot's estimator has it: the truth with the velocity estimate's
+    /// error added (none while landed: the estimator knows it is at rest).
+    pub fn estimate(&self) -> BodyState {
+        let mut s = self.state.clone();
+        if !s.landed {
+            s.vel += self.vel_bias;
+        }
+        s
+    }
+
     /// Acceleration over the last step, NED m/s^2 (zero while landed).
     pub fn acceleration(&self) -> Vector3<f64> {
         self.accel
@@ -313,6 +367,7 @@ mod tests {
             wind: Vector3::new(2.0, 0.0, 0.0),
             gust_std: 1.5,
             gps_noise_std: 0.0,
+            vel_bias_std: 0.0,
         };
         let mut q = Quad::new(QuadModel::by_name("default").unwrap(), env, 4);
         let n = 40_000;

@@ -447,6 +447,7 @@ fn trajectory(seed: u64) -> Vec<(Vector3<f64>, Vector3<f64>)> {
         wind: v(3.0, -1.0, 0.0),
         gust_std: 1.5,
         gps_noise_std: 0.8,
+        vel_bias_std: 0.0,
     };
     let mut sim = Sim::with_env("default", env, seed);
     let mut out = Vec::new();
@@ -556,4 +557,56 @@ proptest! {
             }
         }
     }
+}
+
+#[test]
+fn velocity_estimate_error_has_the_configured_spread_and_is_slow() {
+    let env = Environment {
+        vel_bias_std: 0.27,
+        ..Default::default()
+    };
+    let model = QuadModel::by_name("sih").expect("sih");
+    let mut q = Quad::new(model.clone(), env, 11);
+    assert_eq!(
+        q.estimate(),
+        q.state,
+        "landed: the estimator knows it is at rest"
+    );
+    q.state.pos = v(0.0, 0.0, -1000.0);
+    q.state.landed = false;
+    let h = model.hover_level();
+    let dt = 0.02;
+    let mut errs = Vec::new();
+    for _ in 0..100_000 {
+        q.step([h; 4], dt);
+        // Held in place: only the estimator's error is under test here.
+        q.state.pos = v(0.0, 0.0, -1000.0);
+        q.state.vel = Vector3::zeros();
+        let e = q.estimate();
+        assert_eq!(
+            e.pos, q.state.pos,
+            "the position estimate stays on the truth"
+        );
+        errs.push(e.vel - q.state.vel);
+    }
+    let n = errs.len() as f64;
+    let rms = |k: usize| (errs.iter().map(|e| e[k] * e[k]).sum::<f64>() / n).sqrt();
+    let (x, y, z) = (rms(0), rms(1), rms(2));
+    assert!(
+        (x - 0.27).abs() < 0.05 && (y - 0.27).abs() < 0.05,
+        "{x} {y}"
+    );
+    assert!((z - 0.17).abs() < 0.04, "{z}");
+    // Slow: a second apart it is still most of itself (EKF2 on SIH: ~0.87).
+    let lag = (1.0 / dt) as usize;
+    let c = errs
+        .windows(lag + 1)
+        .map(|w| w[0].x * w[lag].x)
+        .sum::<f64>()
+        / (n - lag as f64);
+    assert!(
+        c / (x * x) > 0.75,
+        "autocorrelation at 1 s: {}",
+        c / (x * x)
+    );
 }

@@ -4,7 +4,7 @@ use super::*;
 use crate::vehicle::State;
 
 /// Column names of the per-vehicle flight log, in order.
-pub const FLIGHT_LOG_COLUMNS: [&str; 27] = [
+pub const FLIGHT_LOG_COLUMNS: [&str; 30] = [
     "t",
     "time_boot_ms",
     "state",
@@ -32,11 +32,14 @@ pub const FLIGHT_LOG_COLUMNS: [&str; 27] = [
     "ff_ax",
     "ff_ay",
     "ff_az",
+    "ff_vx",
+    "ff_vy",
+    "ff_vz",
 ];
 
-/// Logs written before the feed-forward's columns have only the first this many; they are
-/// still read.
-const LEGACY_COLUMNS: usize = 21;
+/// Logs written before the feed-forward's columns have only the first 21, and before its
+/// velocity columns the first 27; they are still read.
+const LEGACY_COLUMNS: [usize; 2] = [21, 27];
 
 /// One flight-log row. Everything in the **mission frame** (ENU metres, m/s, m/s², yaw in ENU
 /// radians). Unknown values are NaN (written as empty fields, which pandas reads as NaN).
@@ -72,6 +75,8 @@ pub struct FlightRow {
     pub ff_advance: f64,
     /// The acceleration sent minus the plan's (`sp_a*`).
     pub ff_acc: Vector3<f64>,
+    /// The velocity sent minus the plan's (`sp_v*`): the time advance and the drift.
+    pub ff_vel: Vector3<f64>,
 }
 
 impl Default for FlightRow {
@@ -93,6 +98,7 @@ impl Default for FlightRow {
             ff_lag: f64::NAN,
             ff_advance: f64::NAN,
             ff_acc: nan3,
+            ff_vel: nan3,
         }
     }
 }
@@ -182,7 +188,7 @@ impl<W: Write> FlightLogWriter<W> {
         for v in [row.ff_drag, row.ff_lag, row.ff_advance] {
             push_f64(line, v);
         }
-        for c in row.ff_acc.iter() {
+        for c in row.ff_acc.iter().chain(row.ff_vel.iter()) {
             push_f64(line, *c);
         }
         line.push('\n');
@@ -288,7 +294,7 @@ pub fn parse_flight_log(
     let mut rows = Vec::new();
     let mut header_seen = false;
     // Columns in this file: all, or the first LEGACY_COLUMNS of a log written before the
-    // feed-forward's (its columns then read as NaN).
+    // feed-forward's columns (those then read as NaN).
     let mut columns = FLIGHT_LOG_COLUMNS.len();
     for (i, line) in r.lines().enumerate() {
         let n = i + 1;
@@ -296,8 +302,11 @@ pub fn parse_flight_log(
         let line = line.trim_end_matches('\r');
         if !header_seen {
             let want = FLIGHT_LOG_COLUMNS.join(",");
-            if line == FLIGHT_LOG_COLUMNS[..LEGACY_COLUMNS].join(",") {
-                columns = LEGACY_COLUMNS;
+            if let Some(&k) = LEGACY_COLUMNS
+                .iter()
+                .find(|&&k| line == FLIGHT_LOG_COLUMNS[..k].join(","))
+            {
+                columns = k;
             } else if line != want {
                 return Err(csv_err(n, format!("header must be `{want}`")));
             }
@@ -369,6 +378,7 @@ pub fn parse_flight_log(
             ff_lag: num(22)?,
             ff_advance: num(23)?,
             ff_acc: v3(24)?,
+            ff_vel: v3(27)?,
         });
     }
     if !header_seen {

@@ -55,6 +55,7 @@ impl FlightRow {
             ff_lag: row.feedforward.lag,
             ff_advance: row.feedforward.advance,
             ff_acc: row.feedforward.acc,
+            ff_vel: row.feedforward.vel,
         }
     }
 }

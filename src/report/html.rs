@@ -165,6 +165,7 @@ mod tests {
             ff_lag: 0.0,
             ff_advance: 0.0,
             ff_acc: Vector3::zeros(),
+            ff_vel: Vector3::zeros(),
         }
     }
 

@@ -16,9 +16,23 @@
 //!   whatever advance is applied (the position error `e` is taken against the plan at the
 //!   fix's own time).
 //!
-//! The machine sends `a_ff + w_c·ĉ·v` (capped at [`DRAG_ACC_MAX`]) and samples the plan
-//! `w_τ·τ̂` ahead (at most [`LAG_MAX_S`]); the weights `w` slew between 0 and 1, so the
-//! correction fades in once an estimate has converged and out when it may not be used.
+//!
+//! And one thing is measured, not fitted:
+//!
+//! * **Drift** `b̂` (m/s): how fast the reported position moves beyond what the reported
+//!   velocity accounts for, `b̂ = (Δp − ∫v dt)/T` over the last [`DRIFT_WINDOW_S`]. An
+//!   estimator that corrects its position from GNSS but not its velocity in step (PX4's EKF2
+//!   on SIH: 0.27 m/s RMS horizontally and 0.17 m/s vertically, measured) makes the vehicle fly
+//!   its velocity setpoint while its position runs off at `b`, until the position loop's
+//!   `K_p·e` balances it (PX4's MPC_XY_P 0.95: `e ≈ b/K_p`, a third of a metre). Sending the
+//!   velocity `v_ff − b̂` cancels it. A consistent estimator (ArduPilot's, the simulator's)
+//!   gives `b̂ ≈ 0`.
+//!
+//! The machine sends `a_ff + w_c·ĉ·v` (capped at [`DRAG_ACC_MAX`]) and `v_ff − w_b·b̂`
+//! (at most [`DRIFT_MAX`], fading out beyond it), and samples the plan `w_τ·τ̂` ahead (at most [`LAG_MAX_S`]);
+//! the weights `w` slew between 0 and 1, so the correction fades in once an estimate has
+//! converged and out when it may not be used; the drift's drops to 0 at once (a hold must
+//! be still).
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -30,6 +44,16 @@ pub const DRAG_MAX: f64 = 2.0;
 pub const DRAG_ACC_MAX: f64 = 6.0;
 /// Largest time advance (s).
 pub const LAG_MAX_S: f64 = 0.5;
+/// Largest drift the velocity sent is corrected by (m/s): beyond it the estimator is not
+/// drifting but failing (or the reports carry no real velocity), and that is the
+/// autopilot's to handle: the correction fades out.
+pub const DRIFT_MAX: f64 = 1.0;
+/// The drift is measured over this span of reports (vehicle s): it changes within seconds
+/// (measured on PX4 SIH: the last second's drift predicts the next second's to half).
+const DRIFT_WINDOW_S: f64 = 1.0;
+/// A report whose position moved this much (m) beyond its velocity is an estimator reset
+/// or a glitch, not drift: the measurement starts again.
+const DRIFT_STEP_MAX: f64 = 0.5;
 /// Largest constant acceleration (wind drag, attitude bias) the drag fit absorbs (m/s²).
 const BIAS_MAX: f64 = 3.0;
 /// Forgetting windows (vehicle s): long enough to average a patrol's turns, short enough to
@@ -79,6 +103,9 @@ pub struct Observation {
 /// What the machine lets the estimator do this tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Gate {
+    /// Flying under our setpoints (transit or patrol): its motion shows its drag, which is
+    /// physics whatever it is asked to do, so that is learnt before the patrol begins.
+    pub moving: bool,
     /// Steady following of the plan: the samples are the vehicle tracking its plan.
     pub learn: bool,
     /// The correction may be sent (the weights slew to 1; else to 0).
@@ -92,6 +119,8 @@ pub struct Applied {
     pub drag: f64,
     /// Time advance: the plan is sampled this far ahead (vehicle s).
     pub advance: f64,
+    /// Drift taken off the velocity sent (m/s, mission ENU).
+    pub drift: Vector3<f64>,
 }
 
 /// The estimator's state, for the flight log and tests.
@@ -105,6 +134,10 @@ pub struct Estimate {
     pub drag_converged: bool,
     /// The lag estimate is good enough to send.
     pub lag_converged: bool,
+    /// Measured drift of the reported position beyond the reported velocity (m/s).
+    pub drift: Vector3<f64>,
+    /// A full window of drift is measured.
+    pub drift_measured: bool,
 }
 
 /// `θ = [c, b_east, b_north]` of `P⊥(a + g·ẑ) = −c·P⊥v + P⊥b`, by recursive least squares.
@@ -238,6 +271,54 @@ impl LagFit {
     }
 }
 
+/// The reported position against the reported velocity's integral: `d = p − ∫v dt`, whose
+/// rate over the window is the drift.
+#[derive(Debug, Clone, Default)]
+struct DriftMeter {
+    /// `(t, d)` of the reports within the window (and the one just before it).
+    samples: std::collections::VecDeque<(f64, Vector3<f64>)>,
+    /// The last report: time, position, velocity.
+    last: Option<(f64, Vector3<f64>, Vector3<f64>)>,
+    /// `∫v dt` since the measurement began (m).
+    dead_reckoned: Vector3<f64>,
+}
+
+impl DriftMeter {
+    fn update(&mut self, t: f64, pos: Vector3<f64>, vel: Vector3<f64>) {
+        let sane = pos.iter().chain(vel.iter()).all(|c| c.is_finite()) && vel.norm() < SPEED_SANE;
+        if !sane {
+            *self = Self::default();
+            return;
+        }
+        if let Some((t0, p0, v0)) = self.last {
+            let dt = t - t0;
+            let step = (pos - p0) - (v0 + vel) * 0.5 * dt;
+            if !(dt > 0.0 && dt <= ACC_SPAN_MAX_S) || step.norm() > DRIFT_STEP_MAX {
+                // A gap, the clock going back, or a jump of the estimate: begin again here.
+                *self = Self::default();
+            } else {
+                self.dead_reckoned += (v0 + vel) * 0.5 * dt;
+            }
+        }
+        self.last = Some((t, pos, vel));
+        self.samples.push_back((t, pos - self.dead_reckoned));
+        while self
+            .samples
+            .get(1)
+            .is_some_and(|&(t1, _)| t - t1 >= DRIFT_WINDOW_S)
+        {
+            self.samples.pop_front();
+        }
+    }
+
+    /// The drift over a full window (`None` before one is measured).
+    fn drift(&self) -> Option<Vector3<f64>> {
+        let (&(t0, d0), &(t1, d1)) = (self.samples.front()?, self.samples.back()?);
+        let span = t1 - t0;
+        (span >= DRIFT_WINDOW_S).then(|| (d1 - d0) / span)
+    }
+}
+
 /// A velocity report kept for differencing.
 #[derive(Debug, Clone, Copy)]
 struct Motion {
@@ -253,6 +334,7 @@ pub struct FeedForward {
     enabled: bool,
     drag: DragFit,
     lag: LagFit,
+    drift: DriftMeter,
     /// Recent velocity reports (≤ [`ACC_SPAN_MAX_S`]).
     recent: Vec<Motion>,
     last_fix_t: Option<f64>,
@@ -261,6 +343,7 @@ pub struct FeedForward {
     last_v: Option<f64>,
     w_drag: f64,
     w_lag: f64,
+    w_drift: f64,
     /// The drag correction in force when the lag fit began.
     lag_basis: f64,
 }
@@ -273,6 +356,7 @@ impl FeedForward {
             enabled: true,
             drag: DragFit::new(),
             lag: LagFit::default(),
+            drift: DriftMeter::default(),
             recent: Vec::new(),
             last_fix_t: None,
             last_drag_t: None,
@@ -280,6 +364,7 @@ impl FeedForward {
             last_v: None,
             w_drag: 0.0,
             w_lag: 0.0,
+            w_drift: 0.0,
             lag_basis: 0.0,
         }
     }
@@ -302,6 +387,8 @@ impl FeedForward {
             lag: self.lag.lag(),
             drag_converged: self.drag.converged,
             lag_converged: self.lag.converged,
+            drift: self.drift.drift().unwrap_or_else(Vector3::zeros),
+            drift_measured: self.drift.drift().is_some(),
         }
     }
 
@@ -310,6 +397,10 @@ impl FeedForward {
         Applied {
             drag: self.w_drag * self.drag.theta[0],
             advance: self.w_lag * self.lag.lag(),
+            // Capped as well as faded, so that what is sent stays continuous.
+            drift: self.drift.drift().map_or_else(Vector3::zeros, |b| {
+                b * (self.w_drift * DRIFT_MAX / b.norm().max(DRIFT_MAX))
+            }),
         }
     }
 
@@ -332,8 +423,11 @@ impl FeedForward {
         if let Some(f) = fix.filter(|f| self.last_fix_t.is_none_or(|t| f.t > t)) {
             self.last_fix_t = Some(f.t);
             self.remember(f);
-            if gate.learn {
+            self.drift.update(f.t, f.pos, f.vel);
+            if gate.learn || gate.moving {
                 self.learn_drag();
+            }
+            if gate.learn {
                 // The lag is what is left with the drag correction in force: once that has
                 // changed, what was learnt of it no longer holds. And while the drag fit is
                 // young and about to be sent, the lag is not worth learning yet.
@@ -358,6 +452,14 @@ impl FeedForward {
         };
         slew(&mut self.w_drag, allow && self.drag.converged);
         slew(&mut self.w_lag, allow && self.lag.converged);
+        // A drift beyond DRIFT_MAX fades out; leaving the plan cuts it at once (a hold must
+        // be still, and its setpoint changes there anyway).
+        let drifting = self.drift.drift().is_some_and(|b| b.norm() <= DRIFT_MAX);
+        if allow {
+            slew(&mut self.w_drift, drifting);
+        } else {
+            self.w_drift = 0.0;
+        }
     }
 
     fn remember(&mut self, f: &Observation) {

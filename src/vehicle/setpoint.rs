@@ -330,6 +330,7 @@ impl VehicleMachine {
             })
         });
         let gate = Gate {
+            moving: matches!(self.phase, Phase::Transit { .. } | Phase::Patrol) && obs.is_some(),
             learn: steady && obs.is_some(),
             apply: following && current,
         };
@@ -351,6 +352,7 @@ impl VehicleMachine {
         };
         let drag = wire.vel * a.drag;
         wire.acc += drag * (DRAG_ACC_MAX / drag.norm().max(DRAG_ACC_MAX));
+        wire.vel -= a.drift;
         let mut parts = wire
             .pos
             .iter()
@@ -361,6 +363,7 @@ impl VehicleMachine {
         }
         row.advance = a.advance;
         row.acc = wire.acc - sp.acc;
+        row.vel = wire.vel - sp.vel;
         (wire, row)
     }
 

@@ -6,6 +6,10 @@ three vehicles, one bounce cycle) against the simulator.
   without it (test_daemon_px4_tracking.py flies that, feed-forward off); with it the daemon
   learns SIH's drag (1 N per m/s on 1 kg: 1 /s) and the lag that is left, and the patrol
   tracks within 0.5 m RMS.
+* The simulator's PX4 on SIH has EKF2's velocity-estimate error (`--velocity-bias`, 0.27 m/s
+  rms by default there): its position runs off beyond its reported velocity, and the daemon
+  measures that drift and takes it off the velocity it sends; the ArduPilot flavour's
+  estimate is consistent, so nothing is taken off there.
 * ArduPilot flavour: flown without and then with it in the same test, one vehicle on the
   tower's climb (tower1.toml, half the cycle: the suite's time); with it the patrol is not
   worse (within the run-to-run noise of this shared host).
@@ -45,6 +49,17 @@ def rms(xs):
     return math.sqrt(sum(x * x for x in xs) / len(xs))
 
 
+def drift_sent(rows):
+    """RMS (m/s, horizontal) of the drift taken off the velocity sent over the second half of
+    the patrol: `ff_v*` less the time advance's share (the plan's acceleration times it)."""
+    half = rows[len(rows) // 2:]
+    parts = [(r["ff_vx"] - r["sp_ax"] * r["ff_adv"], r["ff_vy"] - r["sp_ay"] * r["ff_adv"])
+             for r in half]
+    parts = [p for p in parts if all(map(math.isfinite, p))]
+    assert len(parts) > len(half) // 2, len(parts)
+    return math.sqrt(sum(x * x + y * y for x, y in parts) / (2 * len(parts)))
+
+
 def report(label, rows):
     """Prints per-vehicle RMS and max and the fleet's RMS (the benchmark's lines)."""
     for i, rs in rows.items():
@@ -69,6 +84,10 @@ def test_feedforward_tracks_px4_at_default_gains_within_half_a_metre(patrol):
         assert len(added) > len(rs) // 2, (i, len(added))
         # The plan's setpoint is logged, not the one sent: err is against the plan.
         assert all(math.isfinite(r["sp_x"]) for r in rs)
+        # SIH's EKF2 drifts (0.27 m/s rms per axis): the daemon takes most of it off.
+        drift = drift_sent(rs)
+        print(f"px4 sih ff on vehicle {i}: drift taken off the velocity {drift:.3f} m/s rms")
+        assert 0.12 <= drift <= 0.4, (i, drift)
     assert fleet <= 0.5, f"RMS {fleet:.3f} m"
 
 
@@ -76,6 +95,11 @@ def test_feedforward_tracks_px4_at_default_gains_within_half_a_metre(patrol):
 def test_feedforward_does_not_make_ardupilot_worse(patrol):
     climb = dict(mission=CLIMB, vehicles=1, min_rows=1800)
     without = report("ardupilot ff off", fly(patrol, "ardupilot", False, **climb))
-    with_ff = report("ardupilot ff on", fly(patrol, "ardupilot", True, **climb))
+    rows = fly(patrol, "ardupilot", True, **climb)
+    with_ff = report("ardupilot ff on", rows)
+    # A consistent estimate: no drift to take off.
+    drift = drift_sent(rows[1])
+    print(f"ardupilot ff on: drift taken off the velocity {drift:.3f} m/s rms")
+    assert drift < 0.05, drift
     # Run-to-run noise on the loaded 2-core host is a few centimetres.
     assert with_ff <= without + 0.05, f"RMS {with_ff:.3f} m with, {without:.3f} m without"

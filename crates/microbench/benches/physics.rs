@@ -24,6 +24,7 @@ fn bench_step(c: &mut Criterion) {
                 wind: Vector3::new(4.0, 1.0, 0.0),
                 gust_std: 1.5,
                 gps_noise_std: 0.5,
+                vel_bias_std: 0.0,
             },
         ),
     ] {

@@ -22,7 +22,8 @@ impl Autopilot {
             if self.flying {
                 self.flew_since_arm = true;
                 self.current_sp = Some(sp);
-                self.ctrl.update(&sp, &self.quad.state, dt)
+                // PX4: mc_pos_control flies on EKF2's vehicle_local_position, not the truth.
+                self.ctrl.update(&sp, &self.quad.estimate(), dt)
             } else {
                 self.current_sp = None;
                 [IDLE_THROTTLE; 4]

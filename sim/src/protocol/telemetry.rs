@@ -580,7 +580,7 @@ impl SimVehicle {
         let time_boot_ms = (now_us / 1000) as u32;
         let positioned = self.ap.boot_stage() >= BootStage::Origin;
         let frame = *self.ap.local_frame();
-        let s = self.ap.truth().clone();
+        let s = self.ap.estimate();
         Some(match t {
             Telem::LocalPositionNed => {
                 if !positioned {
