@@ -73,8 +73,19 @@ struct Flight {
 
 /// Starts a PX4 patrol of the fast circle, then flies `secs` of it on the dragged vehicle.
 fn fly(c: f64, feedforward: bool, secs: f64, pause_at: Option<f64>) -> (Flight, VehicleMachine) {
+    fly_as(Flavour::Px4, c, feedforward, secs, pause_at)
+}
+
+/// [`fly`] with an autopilot of `flavour` (the vehicle's law is PX4's either way).
+fn fly_as(
+    flavour: Flavour,
+    c: f64,
+    feedforward: bool,
+    secs: f64,
+    pause_at: Option<f64>,
+) -> (Flight, VehicleMachine) {
     let plan = fast_circle();
-    let mut f = Fake::new(Flavour::Px4);
+    let mut f = Fake::new(flavour);
     let mut m = machine(shared(plan), limits());
     m.set_feedforward(feedforward);
     to_patrol(&mut f, &mut m);
@@ -184,6 +195,34 @@ fn learns_the_drag_and_tracks_the_plan() {
     for r in without.rows.iter().filter(|r| r.vehicle_time > t0) {
         assert_eq!(r.feedforward.acc, Vector3::zeros());
         assert_eq!(r.feedforward.advance, 0.0);
+    }
+}
+
+#[test]
+fn ardupilot_is_sent_no_drag() {
+    // ArduCopter integrates its target with the acceleration field (AC_PosControl), so a
+    // drag term there runs the target ahead: the drag is learnt and logged, not sent.
+    let (fl, m) = fly_as(Flavour::ArduPilot, 1.0, true, 90.0, None);
+    let e = m.feedforward();
+    assert!(e.drag_converged && (e.drag - 1.0).abs() < 0.05, "{e:?}");
+    let t0 = fl.rows[0].vehicle_time + 60.0;
+    let late: Vec<_> = fl.sent_acc.iter().filter(|(t, _)| *t > t0).collect();
+    assert!(late.len() > 100, "{}", late.len());
+    // The plan's 1.25 m/s² inwards, sampled at most the time advance ahead.
+    assert!(
+        late.iter().all(|(_, a)| (a.norm() - 1.25).abs() < 0.01),
+        "{:?}",
+        late[0]
+    );
+    for r in fl.rows.iter().filter(|r| r.vehicle_time > t0) {
+        assert!(
+            (r.feedforward.drag - 1.0).abs() < 0.05,
+            "{:?}",
+            r.feedforward
+        );
+        // What was sent is the plan's own acceleration, a little ahead: no drag on it.
+        let sent = r.setpoint.acc + r.feedforward.acc;
+        assert!((sent.norm() - 1.25).abs() < 0.01, "{:?}", r.feedforward);
     }
 }
 

@@ -334,6 +334,8 @@ impl VehicleMachine {
             learn: steady && obs.is_some(),
             apply: following && current,
         };
+        self.ff
+            .set_drag_sendable(self.ap.flavour == Some(Flavour::Px4));
         self.ff.step(v, gate, sp.vel, sp.pos, obs.as_ref());
         let a = self.ff.applied();
         let est = self.ff.estimate();

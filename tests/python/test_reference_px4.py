@@ -86,3 +86,25 @@ def test_px4_sitl_takeoff_is_aimed_takeoff_alt_above_the_home_set_at_arming(px4_
           f"highest before OFFBOARD {highest - home:.3f} m above the home set at arming")
     assert abs(climb - 5.0) <= 0.2, f"climb asked {climb:.3f} m above the home set at arming"
     assert highest >= cmd.param7 - 0.2, f"taken over at {highest - home:.3f} m above home"
+
+
+def test_px4_sitl_tracks_the_tower_climb_within_half_a_metre(px4_sitl, daemon_factory):
+    """Issue 20's goal on the reference: PX4 at its default parameters, the adaptive
+    feed-forward on (drag, lag and EKF2's drift), the tower's climb (missions/tower1.toml:
+    3 turns, ~110 s of patrol) tracked within 0.5 m RMS of the plan (flight-log `err`), and
+    the drift measured as EKF2 on SIH has it (0.27 m/s rms per axis, measured) and sent."""
+    d = daemon_factory(MISSIONS / "tower1.toml", links=["udpin:127.0.0.1:14540"],
+                       autostart=True, exit_when_done=True)
+    assert d.wait_exit(timeout=420) == 0, d.stderr()[-2000:]
+    rows = [r for r in read_flight_log(d.log_dir / "vehicle-1.csv") if r["state"] == "Patrol"]
+    assert len(rows) > 1800, len(rows)
+    errs = [r["err"] for r in rows if r["err"] == r["err"]]
+    rms = (sum(e * e for e in errs) / len(errs)) ** 0.5
+    half = rows[len(rows) // 2:]
+    drift = [(r["ff_vx"] - r["sp_ax"] * r["ff_adv"], r["ff_vy"] - r["sp_ay"] * r["ff_adv"])
+             for r in half]
+    drift = (sum(x * x + y * y for x, y in drift) / (2 * len(drift))) ** 0.5
+    print(f"PX4 SITL tower climb: RMS {rms:.3f} m, max {max(errs):.2f} m, drag "
+          f"{rows[-1]['ff_c']:.3f} /s, drift taken off {drift:.3f} m/s rms")
+    assert rms <= 0.5, f"RMS {rms:.3f} m"
+    assert 0.1 <= drift <= 0.5, drift

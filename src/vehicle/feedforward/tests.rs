@@ -319,6 +319,18 @@ fn a_jump_of_the_estimate_is_no_drift() {
 }
 
 #[test]
+fn where_the_acceleration_is_kinematic_the_drag_is_learnt_but_not_sent() {
+    let mut ff = FeedForward::new(1);
+    ff.set_drag_sendable(false);
+    let mut sim = Sim::new(1.0, Vector3::zeros()).drifting(turning_drift);
+    fly(&mut ff, &mut sim, 60.0, true);
+    let (e, a) = (ff.estimate(), ff.applied());
+    assert!(e.drag_converged && (e.drag - 1.0).abs() < 0.05, "{e:?}");
+    assert_eq!(a.drag, 0.0, "{a:?}");
+    assert!(a.drift.norm() > 0.2, "the drift is still sent: {a:?}");
+}
+
+#[test]
 fn switched_off_it_learns_but_sends_nothing() {
     let mut ff = FeedForward::new(1);
     ff.set_enabled(false);
