@@ -12,7 +12,9 @@ three vehicles, one bounce cycle) against the simulator.
   estimate is consistent, so nothing is taken off there.
 * ArduPilot flavour: flown without and then with it in the same test, one vehicle on the
   tower's climb (tower1.toml, half the cycle: the suite's time); with it the patrol is not
-  worse (within the run-to-run noise of this shared host).
+  worse (within the run-to-run noise of this shared host). ArduCopter is sent no drag (it
+  integrates its target with the acceleration field; on ArduCopter SITL the drag sent made
+  the patrol 0.49 m RMS against 0.26 m without).
 
 The figures printed (`-s`) are those of BENCHMARKS.md ("Adaptive feed-forward")."""
 
@@ -101,5 +103,14 @@ def test_feedforward_does_not_make_ardupilot_worse(patrol):
     drift = drift_sent(rows[1])
     print(f"ardupilot ff on: drift taken off the velocity {drift:.3f} m/s rms")
     assert drift < 0.05, drift
+    # No drag in the acceleration sent: what it adds along the velocity averages to nothing
+    # (the drag would add ĉ·|v|, ~0.2 m/s² here; the time advance only moves the plan's own).
+    along = []
+    for r in rows[1]:
+        speed = math.hypot(r["sp_vx"], r["sp_vy"], r["sp_vz"])
+        if speed > 1.0 and math.isfinite(r["ff_ax"]):
+            along.append((r["ff_ax"] * r["sp_vx"] + r["ff_ay"] * r["sp_vy"]
+                          + r["ff_az"] * r["sp_vz"]) / speed)
+    assert along and abs(sum(along) / len(along)) < 0.05, sum(along) / max(len(along), 1)
     # Run-to-run noise on the loaded 2-core host is a few centimetres.
     assert with_ff <= without + 0.05, f"RMS {with_ff:.3f} m with, {without:.3f} m without"
