@@ -283,10 +283,10 @@ def plan_clocks_agree(fleet):
     print(f"plan clocks at equal vehicle time: {close:.1%} of {len(gaps)} rows within 0.1 s, "
           f"median {gaps[len(gaps) // 2] * 1000:.1f} ms, at most {gaps[-1] * 1000:.0f} ms; "
           f"{back} rows of vehicle 1 going back")
-    # Or a steady offset under a second: the guard slowed a vehicle and the plan left it no
-    # room to make the time up (the catch-up pace is capped by max_accel, and the tower's
-    # accelerations reach it; seen once in the suite beside seven other flights: median
-    # 293 ms, at most 654 ms). Different schedules would still be seconds apart.
+    # Or a steady offset under a second: the guard slowed a vehicle and the plan can leave it
+    # no room to make the time up (the catch-up pace is capped by max_speed and max_accel over
+    # the next 3 s of plan). Seen once in the suite beside seven other flights: median 293 ms,
+    # at most 654 ms. Different schedules would still be seconds apart.
     steady = gaps[len(gaps) // 2] < 0.5 and gaps[int(len(gaps) * 0.99)] < 1.0
     assert len(gaps) > 200 and (close > 0.9 or steady), (len(gaps), close)
     return back
