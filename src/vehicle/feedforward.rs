@@ -16,23 +16,22 @@
 //!   whatever advance is applied (the position error `e` is taken against the plan at the
 //!   fix's own time).
 //!
-//!
 //! And one thing is measured, not fitted:
 //!
 //! * **Drift** `b̂` (m/s): how fast the reported position moves beyond what the reported
-//!   velocity accounts for, `b̂ = (Δp − ∫v dt)/T` over the last [`DRIFT_WINDOW_S`]. An
+//!   velocity accounts for, `b̂ = (Δp − ∫v dt)/T` over the last second (`DRIFT_WINDOW_S`). An
 //!   estimator that corrects its position from GNSS but not its velocity in step (PX4's EKF2
 //!   on SIH: 0.27 m/s RMS horizontally and 0.17 m/s vertically, measured) makes the vehicle fly
 //!   its velocity setpoint while its position runs off at `b`, until the position loop's
 //!   `K_p·e` balances it (PX4's MPC_XY_P 0.95: `e ≈ b/K_p`, a third of a metre). Sending the
-//!   velocity `v_ff − b̂` cancels it. A consistent estimator (ArduPilot's, the simulator's)
-//!   gives `b̂ ≈ 0`.
+//!   velocity `v_ff − b̂` cancels it. A consistent estimator (ArduCopter's EKF3 in SITL: 0.02
+//!   m/s; the simulator's ArduPilot flavour) gives `b̂ ≈ 0`.
 //!
-//! The machine sends `a_ff + w_c·ĉ·v` (capped at [`DRAG_ACC_MAX`]) and `v_ff − w_b·b̂`
-//! (at most [`DRIFT_MAX`], fading out beyond it), and samples the plan `w_τ·τ̂` ahead (at most [`LAG_MAX_S`]);
-//! the weights `w` slew between 0 and 1, so the correction fades in once an estimate has
-//! converged and out when it may not be used; the drift's drops to 0 at once (a hold must
-//! be still).
+//! The machine sends `a_ff + w_c·ĉ·v` (capped at [`DRAG_ACC_MAX`]; PX4 only, see
+//! [`FeedForward::set_drag_sendable`]) and `v_ff − w_b·b̂` (at most [`DRIFT_MAX`], fading out
+//! beyond it), and samples the plan `w_τ·τ̂` ahead (at most [`LAG_MAX_S`]). The weights `w`
+//! slew between 0 and 1, so the correction fades in once an estimate has converged and out
+//! when it may not be used; the drift's drops to 0 at once (a hold must be still).
 
 use nalgebra::{Matrix3, Vector3};
 
