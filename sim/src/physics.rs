@@ -202,18 +202,24 @@ impl Quad {
 
         // Wind: steady plus a first-order Gauss-Markov gust per axis; the velocity
         // estimate's error likewise.
-        let (g, gr) = (self.env.gust_std, GUST_VERTICAL_RATIO);
+        let env = &self.env;
+        let (gust, bias) = (env.gust_std, env.vel_bias_std);
         gauss_markov(
             &mut self.gust,
             &mut self.wind_rng,
-            g,
-            gr,
+            gust,
+            GUST_VERTICAL_RATIO,
             GUST_CORRELATION_TIME,
             dt,
         );
-        let (b, br) = (self.env.vel_bias_std, VEL_BIAS_VERTICAL_RATIO);
-        let tau = VEL_BIAS_CORRELATION_TIME;
-        gauss_markov(&mut self.vel_bias, &mut self.bias_rng, b, br, tau, dt);
+        gauss_markov(
+            &mut self.vel_bias,
+            &mut self.bias_rng,
+            bias,
+            VEL_BIAS_VERTICAL_RATIO,
+            VEL_BIAS_CORRELATION_TIME,
+            dt,
+        );
         let air = s.vel - self.env.wind - self.gust;
         let drag = -(m.drag_linear + m.drag_quadratic * air.norm()) * air;
 

@@ -28,7 +28,7 @@
 //!   m/s; the simulator's ArduPilot flavour) gives `b̂ ≈ 0`.
 //!
 //! The machine sends `a_ff + w_c·ĉ·v` (capped at [`DRAG_ACC_MAX`]; PX4 only, see
-//! [`FeedForward::set_drag_sendable`]) and `v_ff − w_b·b̂` (at most [`DRIFT_MAX`], fading out
+//! [`Gate::drag`]) and `v_ff − w_b·b̂` (at most [`DRIFT_MAX`], fading out
 //! beyond it), and samples the plan `w_τ·τ̂` ahead (at most [`LAG_MAX_S`]). The weights `w`
 //! slew between 0 and 1, so the correction fades in once an estimate has converged and out
 //! when it may not be used; the drift's drops to 0 at once (a hold must be still).
@@ -109,6 +109,14 @@ pub struct Gate {
     pub learn: bool,
     /// The correction may be sent (the weights slew to 1; else to 0).
     pub apply: bool,
+    /// The autopilot takes the acceleration field as a force feed-forward, so the drag may go
+    /// there (else it is learnt and logged only). PX4 adds that field to its velocity loop's
+    /// output (`PositionControl::_velocityControl`). ArduCopter takes it as the target's own
+    /// acceleration and integrates its target with it (`AC_PosControl::
+    /// input_pos_vel_accel_NE_m`, `update_pos_vel_accel_xy`): a drag term there runs the
+    /// target ahead of the setpoint (ArduCopter SITL, tower patrol: 0.26 m RMS without the
+    /// feed-forward, 0.49 m with the drag sent).
+    pub drag: bool,
 }
 
 /// The correction to send now.
@@ -331,9 +339,6 @@ struct Motion {
 pub struct FeedForward {
     sysid: u8,
     enabled: bool,
-    /// The autopilot takes the acceleration field as a force feed-forward, so the drag may
-    /// go there (PX4); else it is learnt and logged only.
-    drag_sendable: bool,
     drag: DragFit,
     lag: LagFit,
     drift: DriftMeter,
@@ -356,7 +361,6 @@ impl FeedForward {
         Self {
             sysid,
             enabled: true,
-            drag_sendable: true,
             drag: DragFit::new(),
             lag: LagFit::default(),
             drift: DriftMeter::default(),
@@ -376,20 +380,6 @@ impl FeedForward {
     /// applies a settled estimate).
     pub fn set_enabled(&mut self, on: bool) {
         self.enabled = on;
-    }
-
-    /// Whether the drag may go into the acceleration sent. PX4 adds that field to its
-    /// velocity loop's output (PositionControl::_velocityControl), so drag there is carried.
-    /// ArduCopter takes it as the target's own acceleration and integrates its target with it
-    /// (AC_PosControl::input_pos_vel_accel_xy, update_pos_vel_accel_xy): a drag term there
-    /// runs the target ahead of the setpoint (measured on ArduCopter SITL, tower patrol:
-    /// 0.26 m RMS without the feed-forward, 0.49 m with the drag sent). Off, the drag's weight
-    /// drops to 0 at once.
-    pub fn set_drag_sendable(&mut self, on: bool) {
-        self.drag_sendable = on;
-        if !on {
-            self.w_drag = 0.0;
-        }
     }
 
     /// Whether the correction is switched on (HP_FF).
@@ -467,10 +457,7 @@ impl FeedForward {
             let target = if on { 1.0 } else { 0.0 };
             *w += (target - *w).clamp(-WEIGHT_SLEW * dt, WEIGHT_SLEW * dt);
         };
-        slew(
-            &mut self.w_drag,
-            allow && self.drag_sendable && self.drag.converged,
-        );
+        slew(&mut self.w_drag, allow && gate.drag && self.drag.converged);
         slew(&mut self.w_lag, allow && self.lag.converged);
         // A drift beyond DRIFT_MAX fades out; leaving the plan cuts it at once (a hold must
         // be still, and its setpoint changes there anyway).

@@ -333,9 +333,8 @@ impl VehicleMachine {
             moving: matches!(self.phase, Phase::Transit { .. } | Phase::Patrol) && obs.is_some(),
             learn: steady && obs.is_some(),
             apply: following && current,
+            drag: self.ap.flavour == Some(Flavour::Px4),
         };
-        self.ff
-            .set_drag_sendable(self.ap.flavour == Some(Flavour::Px4));
         self.ff.step(v, gate, sp.vel, sp.pos, obs.as_ref());
         let a = self.ff.applied();
         let est = self.ff.estimate();

@@ -452,6 +452,32 @@ def read_flight_log(path):
     return rows
 
 
+def drift_sent(rows):
+    """RMS (m/s, horizontal) of the drift the feed-forward took off the velocity sent, over
+    the second half of these Patrol rows: `ff_v*` less the time advance's share (the plan's
+    acceleration times it)."""
+    half = rows[len(rows) // 2:]
+    parts = [(r["ff_vx"] - r["sp_ax"] * r["ff_adv"], r["ff_vy"] - r["sp_ay"] * r["ff_adv"])
+             for r in half]
+    parts = [p for p in parts if all(map(math.isfinite, p))]
+    assert len(parts) > len(half) // 2, len(parts)
+    return math.sqrt(sum(x * x + y * y for x, y in parts) / (2 * len(parts)))
+
+
+def acc_added_along_velocity(rows):
+    """Mean (m/s²) of the acceleration the feed-forward added along the plan's velocity, over
+    the rows moving faster than 1 m/s: its drag term would add ĉ·|v|; the time advance only
+    moves the plan's own acceleration, which averages to nothing along the path."""
+    along = []
+    for r in rows:
+        speed = math.hypot(r["sp_vx"], r["sp_vy"], r["sp_vz"])
+        if speed > 1.0 and math.isfinite(r["ff_ax"]):
+            along.append((r["ff_ax"] * r["sp_vx"] + r["ff_ay"] * r["sp_vy"]
+                          + r["ff_az"] * r["sp_vz"]) / speed)
+    assert along, "no moving row with the feed-forward's columns"
+    return sum(along) / len(along)
+
+
 def sp(row):
     return (row["sp_x"], row["sp_y"], row["sp_z"])
 

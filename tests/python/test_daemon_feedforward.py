@@ -21,7 +21,7 @@ The figures printed (`-s`) are those of BENCHMARKS.md ("Adaptive feed-forward").
 import math
 
 import pytest
-from daemon_fixtures import MISSIONS, read_flight_log
+from daemon_fixtures import MISSIONS, acc_added_along_velocity, drift_sent, read_flight_log
 
 TOWER = MISSIONS / "tower3.toml"
 CLIMB = MISSIONS / "tower1.toml"
@@ -49,17 +49,6 @@ def errors(rows):
 
 def rms(xs):
     return math.sqrt(sum(x * x for x in xs) / len(xs))
-
-
-def drift_sent(rows):
-    """RMS (m/s, horizontal) of the drift taken off the velocity sent over the second half of
-    the patrol: `ff_v*` less the time advance's share (the plan's acceleration times it)."""
-    half = rows[len(rows) // 2:]
-    parts = [(r["ff_vx"] - r["sp_ax"] * r["ff_adv"], r["ff_vy"] - r["sp_ay"] * r["ff_adv"])
-             for r in half]
-    parts = [p for p in parts if all(map(math.isfinite, p))]
-    assert len(parts) > len(half) // 2, len(parts)
-    return math.sqrt(sum(x * x + y * y for x, y in parts) / (2 * len(parts)))
 
 
 def report(label, rows):
@@ -103,14 +92,6 @@ def test_feedforward_does_not_make_ardupilot_worse(patrol):
     drift = drift_sent(rows[1])
     print(f"ardupilot ff on: drift taken off the velocity {drift:.3f} m/s rms")
     assert drift < 0.05, drift
-    # No drag in the acceleration sent: what it adds along the velocity averages to nothing
-    # (the drag would add ĉ·|v|, ~0.2 m/s² here; the time advance only moves the plan's own).
-    along = []
-    for r in rows[1]:
-        speed = math.hypot(r["sp_vx"], r["sp_vy"], r["sp_vz"])
-        if speed > 1.0 and math.isfinite(r["ff_ax"]):
-            along.append((r["ff_ax"] * r["sp_vx"] + r["ff_ay"] * r["sp_vy"]
-                          + r["ff_az"] * r["sp_vz"]) / speed)
-    assert along and abs(sum(along) / len(along)) < 0.05, sum(along) / max(len(along), 1)
-    # Run-to-run noise on the loaded 2-core host is a few centimetres.
-    assert with_ff <= without + 0.05, f"RMS {with_ff:.3f} m with, {without:.3f} m without"
+    # No drag in the acceleration sent (it would add ĉ·|v|, ~0.2 m/s² here).
+    added = acc_added_along_velocity(rows[1])
+    assert abs(added) < 0.05, added

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from daemon_fixtures import MISSIONS, read_flight_log
+from daemon_fixtures import MISSIONS, acc_added_along_velocity, read_flight_log
 
 ARDUCOPTER = os.environ.get("HYPERPATROL_ARDUCOPTER_SITL")
 
@@ -80,13 +80,7 @@ def test_arducopter_sitl_is_no_worse_with_the_feedforward(arducopter, daemon_fac
     drift (EKF3's is small)."""
     _, without = fly(arducopter, daemon_factory, "--no-feedforward")
     rows, with_ff = fly(arducopter, daemon_factory)
-    along = []
-    for r in rows:
-        speed = (r["sp_vx"] ** 2 + r["sp_vy"] ** 2 + r["sp_vz"] ** 2) ** 0.5
-        if speed > 1.0 and r["ff_ax"] == r["ff_ax"]:
-            along.append((r["ff_ax"] * r["sp_vx"] + r["ff_ay"] * r["sp_vy"]
-                          + r["ff_az"] * r["sp_vz"]) / speed)
-    drag_sent = sum(along) / len(along)
+    drag_sent = acc_added_along_velocity(rows)
     print(f"ArduCopter SITL tower climb: RMS {without:.3f} m without, {with_ff:.3f} m with the "
           f"feed-forward (drag learnt {rows[-1]['ff_c']:.3f} /s, sent along the velocity "
           f"{drag_sent:+.3f} m/s²)")

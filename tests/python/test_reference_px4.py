@@ -15,7 +15,7 @@ import pytest
 from pymavlink import mavutil
 
 from conftest import wait_for
-from daemon_fixtures import MISSIONS, read_flight_log, tlog_messages
+from daemon_fixtures import MISSIONS, drift_sent, read_flight_log, tlog_messages
 
 M = mavutil.mavlink
 PX4_SITL = os.environ.get("HYPERPATROL_PX4_SITL")
@@ -100,10 +100,7 @@ def test_px4_sitl_tracks_the_tower_climb_within_half_a_metre(px4_sitl, daemon_fa
     assert len(rows) > 1800, len(rows)
     errs = [r["err"] for r in rows if r["err"] == r["err"]]
     rms = (sum(e * e for e in errs) / len(errs)) ** 0.5
-    half = rows[len(rows) // 2:]
-    drift = [(r["ff_vx"] - r["sp_ax"] * r["ff_adv"], r["ff_vy"] - r["sp_ay"] * r["ff_adv"])
-             for r in half]
-    drift = (sum(x * x + y * y for x, y in drift) / (2 * len(drift))) ** 0.5
+    drift = drift_sent(rows)
     print(f"PX4 SITL tower climb: RMS {rms:.3f} m, max {max(errs):.2f} m, drag "
           f"{rows[-1]['ff_c']:.3f} /s, drift taken off {drift:.3f} m/s rms")
     assert rms <= 0.5, f"RMS {rms:.3f} m"

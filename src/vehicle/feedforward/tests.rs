@@ -103,6 +103,7 @@ fn fly(ff: &mut FeedForward, sim: &mut Sim, seconds: f64, apply: bool) -> f64 {
         moving: true,
         learn: true,
         apply,
+        drag: true,
     };
     fly_parts(ff, sim, seconds, gate, true)
 }
@@ -218,6 +219,7 @@ fn a_drifting_estimate_is_measured_and_flown_out() {
         moving: true,
         learn: true,
         apply: true,
+        drag: true,
     };
     let without = fly_parts(&mut off, &mut sim, 120.0, gate, false);
     let mut on = FeedForward::new(1);
@@ -246,6 +248,7 @@ fn a_drifting_estimate_is_measured_and_flown_out() {
         moving: false,
         learn: false,
         apply: false,
+        drag: true,
     };
     let t = sim.t + 0.05;
     on.step(t, stop, Vector3::zeros(), sim.pos_est(), None);
@@ -269,6 +272,7 @@ fn moving_off_the_plan_teaches_the_drag_but_not_the_lag() {
         moving: true,
         learn: false,
         apply: false,
+        drag: true,
     };
     fly_parts(
         &mut ff,
@@ -290,6 +294,7 @@ fn a_jump_of_the_estimate_is_no_drift() {
         moving: false,
         learn: false,
         apply: true,
+        drag: true,
     };
     let v = Vector3::new(5.0, 0.0, 0.0);
     let step = |ff: &mut FeedForward, k: u32, jump: f64| {
@@ -321,9 +326,14 @@ fn a_jump_of_the_estimate_is_no_drift() {
 #[test]
 fn where_the_acceleration_is_kinematic_the_drag_is_learnt_but_not_sent() {
     let mut ff = FeedForward::new(1);
-    ff.set_drag_sendable(false);
+    let gate = Gate {
+        moving: true,
+        learn: true,
+        apply: true,
+        drag: false,
+    };
     let mut sim = Sim::new(1.0, Vector3::zeros()).drifting(turning_drift);
-    fly(&mut ff, &mut sim, 60.0, true);
+    fly_parts(&mut ff, &mut sim, 60.0, gate, true);
     let (e, a) = (ff.estimate(), ff.applied());
     assert!(e.drag_converged && (e.drag - 1.0).abs() < 0.05, "{e:?}");
     assert_eq!(a.drag, 0.0, "{a:?}");
@@ -351,6 +361,7 @@ fn frozen_it_learns_nothing_and_the_correction_fades() {
         moving: false,
         learn: false,
         apply: false,
+        drag: true,
     };
     for k in 0..60 {
         let t = 60.0 + 0.05 * f64::from(k);
@@ -394,6 +405,7 @@ fn hovering_teaches_nothing() {
         moving: true,
         learn: true,
         apply: true,
+        drag: true,
     };
     for k in 0..2000 {
         let t = 0.05 * f64::from(k);
@@ -457,7 +469,7 @@ proptest! {
         obs in proptest::collection::vec((wild(), vec3(), vec3(), vec3(), vec3(), vec3()), 1..300)
     ) {
         let mut ff = FeedForward::new(1);
-        let gate = Gate { moving: true, learn: true, apply: true };
+        let gate = Gate { moving: true, learn: true, apply: true, drag: true };
         let mut t = 0.0;
         for (dt, pos, vel, axis, pv, pp) in obs {
             t += if dt.is_finite() { dt.abs().min(1.0) } else { 0.05 };
